@@ -1,0 +1,16 @@
+"""sklearn-piesn: physics-informed echo state networks for controllable plants.
+
+The public API:
+
+- :class:`ESNRegressor`, an echo state network with inputs and output feedback;
+- :class:`PhysicsInformedESNRegressor`, the same network with a readout refined
+  by a physics loss (PI-ESN and its self-adaptive variant PI-ESN-a);
+- :mod:`sklearn_piesn.systems`, the built-in plants and their residuals;
+- :mod:`sklearn_piesn.datasets`, input signals and the dissertation's data sets.
+"""
+
+__version__ = "0.1.0"
+
+from ._esn import ESNRegressor
+
+__all__ = ["ESNRegressor", "__version__"]

@@ -1,0 +1,53 @@
+"""The trained linear readout: its features and the ridge solution (eq. 22-25)."""
+
+import numpy as np
+from scipy import linalg
+
+
+def readout_features(X, U, use_input, use_intercept):
+    """Features the readout sees: the state, optionally the input and a constant.
+
+    Returns an array of shape (n_steps, N_x [+ N_u] [+ 1]).
+    """
+    parts = [X]
+    if use_input:
+        parts.append(U)
+    if use_intercept:
+        parts.append(np.ones((X.shape[0], 1)))
+    return np.hstack(parts) if len(parts) > 1 else X
+
+
+def split_readout(W_out, n_reservoir, n_inputs, use_input, use_intercept):
+    """Split ``W_out`` into ``(W_x, W_u, c)`` for the free run."""
+    W_x = W_out[:, :n_reservoir]
+    W_u = W_out[:, n_reservoir:n_reservoir + n_inputs] if use_input else None
+    c = W_out[:, -1] if use_intercept else None
+    return W_x, W_u, c
+
+
+def ridge_penalty(n_features, ridge, use_intercept):
+    """Diagonal of the Tikhonov penalty; the intercept is not penalised."""
+    d = np.full(n_features, float(ridge))
+    if use_intercept:
+        d[-1] = 0.0
+    return d
+
+
+def solve_ridge(gram, cross, penalty):
+    """Solve ``(Phi^T Phi + gamma I) W_out^T = Phi^T Y`` (eq. 23, row form).
+
+    ``gram`` and ``cross`` are accumulated over every training sequence, so a
+    multi-sequence fit is one symmetric solve.  Falls back to a least-squares
+    solve when the system is singular, and never returns non-finite weights.
+    """
+    A = gram + np.diag(penalty)
+    try:
+        W_t = linalg.solve(A, cross, assume_a="pos", check_finite=False)
+    except (linalg.LinAlgError, ValueError):
+        W_t = linalg.lstsq(A, cross, check_finite=False)[0]
+    if not np.all(np.isfinite(W_t)):
+        raise FloatingPointError(
+            "The ridge solution for W_out is not finite; increase ridge (gamma) or "
+            "check the training data for extreme values."
+        )
+    return W_t.T

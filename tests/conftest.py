@@ -1,0 +1,34 @@
+import numpy as np
+import pytest
+
+
+def first_order_plant(n_steps, seed=0, a=0.9, b=0.1, hold=20):
+    """y[n+1] = a y[n] + b u[n] under a piecewise-constant random input."""
+    rng = np.random.default_rng(seed)
+    U = np.repeat(rng.uniform(0, 1, n_steps // hold + 1), hold)[:n_steps, None]
+    Y = np.zeros(n_steps)
+    for n in range(n_steps - 1):
+        Y[n + 1] = a * Y[n] + b * U[n, 0]
+    return U, Y
+
+
+def nonlinear_plant(n_steps, seed=0, hold=15):
+    """A saturating two-output plant with two inputs (cheap to simulate)."""
+    rng = np.random.default_rng(seed)
+    U = np.repeat(rng.uniform(0, 1, (n_steps // hold + 1, 2)), hold, axis=0)[:n_steps]
+    Y = np.zeros((n_steps, 2))
+    for n in range(n_steps - 1):
+        y1, y2 = Y[n]
+        Y[n + 1, 0] = 0.8 * y1 + 0.3 * np.tanh(U[n, 0] + 0.5 * y2)
+        Y[n + 1, 1] = 0.7 * y2 + 0.2 * U[n, 1] * (1 - y1)
+    return U, Y
+
+
+@pytest.fixture
+def linear_data():
+    return first_order_plant(1200)
+
+
+@pytest.fixture
+def mimo_data():
+    return nonlinear_plant(1500)

@@ -1,0 +1,261 @@
+"""Behaviour of ESNRegressor: equations, time convention, continuation, errors."""
+
+import pickle
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+from sklearn.base import clone
+from sklearn.model_selection import GridSearchCV, TimeSeriesSplit, cross_validate
+from sklearn.pipeline import Pipeline
+from sklearn.preprocessing import FunctionTransformer
+
+from sklearn_piesn import ESNRegressor
+
+from conftest import first_order_plant, nonlinear_plant
+
+
+def _hand_written_states(est, U, Y):
+    """Eq. 26 written out step by step, with the estimator's own scaling."""
+    Us = est.input_scaler_.transform(U)
+    Ys = est.output_scaler_.transform(Y.reshape(len(Y), -1))
+    a = est.leak_rate
+    x = np.zeros(est.n_reservoir)
+    y_prev = np.zeros(Ys.shape[1])
+    states = []
+    for n in range(len(Us)):
+        pre = est.W_in_ @ Us[n] + est.W_ @ x + est.W_fb_ @ y_prev + est.W_b_
+        x = (1 - a) * x + a * np.tanh(pre)
+        states.append(x)
+        y_prev = Ys[n]
+    return np.array(states), Ys
+
+
+def test_teacher_forcing_matches_hand_written_loop(mimo_data):
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=20, leak_rate=0.6, bias_scaling=0.2, washout=10,
+                       ridge=1e-6, random_state=1).fit(U[:300], Y[:300])
+    X, Ys = _hand_written_states(est, U[:300], Y[:300])
+    w = est.washout
+    expected = np.linalg.solve(X[w:].T @ X[w:] + 1e-6 * np.eye(20), X[w:].T @ Ys[w:]).T
+    assert_allclose(est.W_out_, expected, rtol=1e-8, atol=1e-10)
+
+
+def test_free_run_matches_hand_written_loop(mimo_data):
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=15, leak_rate=0.7, washout=5, readout_input=True,
+                       fit_intercept=True, random_state=2).fit(U[:200], Y[:200])
+    Us = est.input_scaler_.transform(U[200:260])
+    x, y = np.zeros(15), np.zeros(2)
+    out = []
+    for n in range(len(Us)):
+        pre = est.W_in_ @ Us[n] + est.W_ @ x + est.W_fb_ @ y + est.W_b_
+        x = 0.3 * x + 0.7 * np.tanh(pre)
+        y = est.W_out_ @ np.concatenate([x, Us[n], [1.0]])
+        out.append(y)
+    expected = est.output_scaler_.inverse_transform(np.array(out))
+    assert_allclose(est.predict(U[200:260]), expected, rtol=1e-10, atol=1e-12)
+
+
+def test_time_convention_state_n_sees_u_n_and_y_n_minus_1(mimo_data):
+    """Perturbing Y[k] first changes the state at k+1; perturbing U[k] at k."""
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=10, washout=0, random_state=0).fit(U[:100], Y[:100])
+    X0, _ = _hand_written_states(est, U[:50], Y[:50])
+    from sklearn_piesn._reservoir import teacher_forced_states
+    Us = est.input_scaler_.transform(U[:50])
+    Ys = est.output_scaler_.transform(Y[:50])
+    zero = np.zeros(10), np.zeros(2)
+    base = teacher_forced_states(Us, Ys, est._weights, 1.0, *zero)
+    assert_allclose(base, X0, atol=1e-12)
+    k = 20
+    Yp = Ys.copy(); Yp[k] += 0.5
+    moved = np.abs(teacher_forced_states(Us, Yp, est._weights, 1.0, *zero) - base).max(axis=1)
+    assert np.all(moved[: k + 1] == 0) and moved[k + 1] > 0
+    Up = Us.copy(); Up[k] += 0.5
+    moved = np.abs(teacher_forced_states(Up, Ys, est._weights, 1.0, *zero) - base).max(axis=1)
+    assert np.all(moved[:k] == 0) and moved[k] > 0
+
+
+def test_continuation_equals_one_longer_run(mimo_data):
+    """predict(U_b, U_past=U_a, Y_past=Y_a) is the tail of one run over U_a+U_b
+    teacher-forced on U_a and free-running on U_b."""
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=40, leak_rate=0.5, washout=20, random_state=3)
+    est.fit(U[:400], Y[:400])
+    Y_hat = est.predict(U[400:600], U_past=U[:400], Y_past=Y[:400])
+    # Split the history differently: drive 300 steps, then 100 more by teacher
+    # forcing inside a longer history; the free-run tail must not change.
+    Y_hat2 = est.predict(U[400:600], U_past=U[100:400], Y_past=Y[100:400])
+    # Different history lengths only differ through the fading initial state.
+    assert np.abs(Y_hat - Y_hat2).max() < 1e-3
+    # And exactly: continuation from the full history equals a single run of
+    # the hand-written loop.
+    Us = est.input_scaler_.transform(U[:600])
+    Ys = est.output_scaler_.transform(Y[:600])
+    x, y = np.zeros(40), np.zeros(2)
+    out = []
+    for n in range(600):
+        pre = est.W_in_ @ Us[n] + est.W_ @ x + est.W_fb_ @ y + est.W_b_
+        x = 0.5 * x + 0.5 * np.tanh(pre)
+        y_hat = est.W_out_ @ x
+        out.append(y_hat)
+        y = Ys[n] if n < 400 else y_hat
+    expected = est.output_scaler_.inverse_transform(np.array(out[400:]))
+    assert_allclose(Y_hat, expected, rtol=1e-10, atol=1e-12)
+
+
+def test_first_order_linear_plant_free_run_nrmse_below_one_percent():
+    U, Y = first_order_plant(3000, seed=4)
+    est = ESNRegressor(n_reservoir=100, ridge=1e-7, random_state=0).fit(U[:1000], Y[:1000])
+    Y_hat = est.predict(U[1000:], U_past=U[:1000], Y_past=Y[:1000])
+    nrmse = np.sqrt(np.mean((Y_hat - Y[1000:]) ** 2)) / (Y.max() - Y.min())
+    assert nrmse < 0.01
+
+
+def test_multiple_sequences_equal_stacked_design_matrices(mimo_data):
+    U, Y = mimo_data
+    parts = [(U[:300], Y[:300]), (U[500:700], Y[500:700]), (U[900:1300], Y[900:1300])]
+    est = ESNRegressor(n_reservoir=25, washout=15, ridge=1e-4, random_state=5)
+    est.fit([p[0] for p in parts], [p[1] for p in parts])
+    Xs, Ts = [], []
+    for u, y in parts:
+        X, Ys = _hand_written_states(est, u, y)
+        Xs.append(X[15:]); Ts.append(Ys[15:])
+    X, T = np.vstack(Xs), np.vstack(Ts)
+    expected = np.linalg.solve(X.T @ X + 1e-4 * np.eye(25), X.T @ T).T
+    assert_allclose(est.W_out_, expected, rtol=1e-8, atol=1e-10)
+    # The scalers are fitted on all sequences together.
+    assert_allclose(est.input_scaler_.offset_, np.vstack([p[0] for p in parts]).min(0))
+
+
+def test_determinism_and_idempotence(mimo_data):
+    U, Y = mimo_data
+    a = ESNRegressor(n_reservoir=30, random_state=7).fit(U[:400], Y[:400])
+    b = ESNRegressor(n_reservoir=30, random_state=7).fit(U[:400], Y[:400])
+    c = ESNRegressor(n_reservoir=30, random_state=8).fit(U[:400], Y[:400])
+    assert_array_equal(a.W_out_, b.W_out_)
+    assert not np.allclose(a.W_, c.W_)
+    W_first = a.W_out_.copy()
+    a.fit(U[:400], Y[:400])
+    assert_array_equal(a.W_out_, W_first)
+
+
+def test_weights_follow_section_4_3():
+    U, Y = nonlinear_plant(300)
+    est = ESNRegressor(n_reservoir=300, spectral_radius=0.7, input_scaling=0.3,
+                       feedback_scaling=0.2, bias_scaling=0.4, washout=0,
+                       random_state=0).fit(U, Y)
+    assert_allclose(np.abs(np.linalg.eigvals(est.W_)).max(), 0.7, rtol=1e-8)
+    assert set(np.unique(est.W_in_)) <= {-0.3, 0.0, 0.3}
+    assert abs(np.mean(est.W_in_ == 0) - 0.5) < 0.05
+    assert abs(np.mean(est.W_in_ == 0.3) - 0.25) < 0.05
+    assert np.abs(est.W_fb_).max() <= 0.2 and np.abs(est.W_fb_).max() > 0.19
+    assert np.abs(est.W_b_).max() <= 0.4 and np.abs(est.W_b_).max() > 0.39
+    sparse = ESNRegressor(n_reservoir=200, reservoir_connectivity=0.1, washout=0,
+                          random_state=0).fit(U, Y)
+    assert abs(np.mean(sparse.W_ != 0) - 0.1) < 0.02
+    assert_allclose(np.abs(np.linalg.eigvals(sparse.W_)).max(), 0.8, rtol=1e-6)
+
+
+def test_scaling_is_internal_predictions_in_user_units():
+    U, Y = first_order_plant(1500, seed=1)
+    est = ESNRegressor(n_reservoir=60, random_state=0).fit(U[:1000], Y[:1000])
+    big = clone(est).fit(1e4 * U[:1000] + 3, 1e6 * Y[:1000] - 7)
+    assert_allclose(big.predict(1e4 * U[1000:] + 3), 1e6 * est.predict(U[1000:]) - 7,
+                    rtol=1e-6, atol=1e-3)
+
+
+def test_pickle_round_trip(mimo_data):
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=30, random_state=0).fit(U[:500], Y[:500])
+    again = pickle.loads(pickle.dumps(est))
+    assert_array_equal(again.predict(U[500:700]), est.predict(U[500:700]))
+
+
+def test_score_uses_washout_rows_as_history(mimo_data):
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=50, washout=30, random_state=0).fit(U[:600], Y[:600])
+    from sklearn.metrics import r2_score
+    Y_hat = est.predict(U[630:900], U_past=U[600:630], Y_past=Y[600:630])
+    assert est.score(U[600:900], Y[600:900]) == pytest.approx(r2_score(Y[630:900], Y_hat))
+
+
+def test_free_run_stays_finite_under_feedback_instability():
+    U, Y = first_order_plant(600)
+    est = ESNRegressor(n_reservoir=40, feedback_scaling=5.0, spectral_radius=1.5,
+                       ridge=0.0, washout=0, random_state=0).fit(U[:300], Y[:300])
+    Y_hat = est.predict(U[300:])
+    assert np.all(np.isfinite(Y_hat))
+
+
+def test_pipeline_cross_validate_and_clone(mimo_data):
+    U, Y = mimo_data
+    pipe = Pipeline([("id", FunctionTransformer()),
+                     ("esn", ESNRegressor(n_reservoir=40, washout=20, random_state=0))])
+    res = cross_validate(pipe, U[:900], Y[:900], cv=TimeSeriesSplit(3))
+    assert np.all(np.isfinite(res["test_score"]))
+    assert res["test_score"].mean() > 0.5
+    assert clone(pipe).get_params()["esn__n_reservoir"] == 40
+
+
+def test_grid_search_beats_a_bad_default(mimo_data):
+    U, Y = mimo_data
+    bad = ESNRegressor(n_reservoir=50, input_scaling=3.0, feedback_scaling=3.0,
+                       spectral_radius=1.4, leak_rate=0.05, ridge=1e-1,
+                       washout=30, random_state=0)
+    grid = {"input_scaling": [0.1, 3.0], "feedback_scaling": [0.1, 3.0],
+            "ridge": [1e-6, 1e-1], "spectral_radius": [0.8, 1.4], "leak_rate": [0.05, 1.0]}
+    search = GridSearchCV(bad, grid, cv=TimeSeriesSplit(3)).fit(U[:1000], Y[:1000])
+    test_U, test_Y = U[1000:], Y[1000:]
+    best_r2 = search.best_estimator_.score(test_U, test_Y)
+    bad_r2 = bad.fit(U[:1000], Y[:1000]).score(test_U, test_Y)
+    # Unexplained variance on unseen data at least halves.
+    assert (1 - best_r2) < 0.6 * (1 - bad_r2)
+    assert search.best_params_["leak_rate"] == 1.0
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"spectral_radius": -0.1}, "spectral_radius"),
+        ({"leak_rate": 0.0}, "leak_rate"),
+        ({"leak_rate": 1.5}, "leak_rate"),
+        ({"n_reservoir": 0}, "n_reservoir"),
+        ({"input_connectivity": 2.0}, "input_connectivity"),
+    ],
+)
+def test_bad_parameters(kwargs, match, linear_data):
+    U, Y = linear_data
+    with pytest.raises(ValueError, match=match):
+        ESNRegressor(**kwargs).fit(U, Y)
+
+
+def test_bad_inputs(linear_data, mimo_data):
+    U, Y = linear_data
+    Ub = U.copy(); Ub[5, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        ESNRegressor().fit(Ub, Y)
+    Yb = Y.copy(); Yb[7] = np.inf
+    with pytest.raises(ValueError, match="infinity"):
+        ESNRegressor().fit(U, Yb)
+    with pytest.raises(ValueError, match="washout"):
+        ESNRegressor(washout=2000).fit(U, Y)
+    with pytest.raises(ValueError, match="0 sample"):
+        ESNRegressor().fit(U[:0], Y[:0])
+    with pytest.raises(ValueError, match="empty sequence"):
+        ESNRegressor().fit([U[:100], U[:0]], [Y[:100], Y[:0]])
+    with pytest.raises(ValueError, match="same number of sequences"):
+        ESNRegressor(washout=5).fit([U[:100], U[100:200]], [Y[:100]])
+    est = ESNRegressor(n_reservoir=20, random_state=0).fit(U[:500], Y[:500])
+    with pytest.raises(ValueError, match="expecting 1 features"):
+        est.predict(np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="U_past has 100 steps but Y_past has 99"):
+        est.predict(U[500:], U_past=U[400:500], Y_past=Y[401:500])
+    with pytest.raises(ValueError, match="without U_past"):
+        est.predict(U[500:], Y_past=Y[:500])
+    with pytest.raises(ValueError, match="together"):
+        est.predict(U[500:], U_past=U[:500])
+    Yp = Y[:500].copy(); Yp[3] = np.nan
+    with pytest.raises(ValueError, match="Y_past contains NaN"):
+        est.predict(U[500:], U_past=U[:500], Y_past=Yp)
