@@ -1,0 +1,141 @@
+"""A tiny numpy/torch dispatch, so each plant's equations are written once.
+
+A right-hand side receives either numpy arrays (simulation) or torch tensors
+(physics loss, with autograd). :func:`namespace` returns an object with the
+handful of functions whose spelling differs between the two libraries;
+everything else (``+``, ``*``, ``**``, indexing ``y[..., 0]``, builtin
+``abs``) already works on both.
+"""
+
+import sys
+
+import numpy as np
+
+__all__ = ["namespace", "is_tensor"]
+
+
+def is_tensor(x):
+    """Return True if ``x`` is a torch tensor.
+
+    torch is looked up in ``sys.modules`` rather than imported: if nobody has
+    imported torch, no tensor can exist, and numpy-only users never pay for
+    the torch import.
+    """
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(x, torch.Tensor)
+
+
+class _NumpyNamespace:
+    """numpy spellings of the functions plants need."""
+
+    name = "numpy"
+    sqrt = staticmethod(np.sqrt)
+    exp = staticmethod(np.exp)
+    log = staticmethod(np.log)
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    tanh = staticmethod(np.tanh)
+    abs = staticmethod(np.abs)
+
+    @staticmethod
+    def relu(x):
+        return np.maximum(x, 0.0)
+
+    @staticmethod
+    def cast(*arrays):
+        """Convert every argument to a float numpy array."""
+        return tuple(np.asarray(a, dtype=float) for a in arrays)
+
+    @staticmethod
+    def stack(components):
+        """Stack the components of dy/dt along a new last axis."""
+        components = [np.asarray(c) for c in components]
+        shapes = {c.shape for c in components}
+        if len(shapes) > 1:
+            # a component may not depend on every batched argument
+            # (dh1/dt = h2 ignores u), so broadcast before stacking
+            components = np.broadcast_arrays(*components)
+        return np.stack(components, axis=-1)
+
+    def __repr__(self):
+        return "namespace('numpy')"
+
+
+class _TorchNamespace:
+    """torch spellings of the functions plants need."""
+
+    name = "torch"
+
+    def __init__(self):
+        import torch
+
+        self._torch = torch
+        self.sqrt = torch.sqrt
+        self.exp = torch.exp
+        self.log = torch.log
+        self.sin = torch.sin
+        self.cos = torch.cos
+        self.tanh = torch.tanh
+        self.abs = torch.abs
+        self.relu = torch.relu
+
+    def cast(self, *arrays):
+        """Convert every argument to a tensor like the first tensor given."""
+        ref = next(a for a in arrays if is_tensor(a))
+        dtype = ref.dtype if ref.dtype.is_floating_point else self._torch.get_default_dtype()
+        return tuple(
+            a if is_tensor(a) and a.dtype == dtype else self._torch.as_tensor(a, dtype=dtype, device=ref.device)
+            for a in arrays
+        )
+
+    def stack(self, components):
+        """Stack the components of dy/dt along a new last axis."""
+        ref = next((c for c in components if is_tensor(c)), None)
+        if ref is None:
+            raise TypeError("stack() needs at least one tensor component")
+        components = [
+            c if is_tensor(c) else self._torch.as_tensor(c, dtype=ref.dtype, device=ref.device)
+            for c in components
+        ]
+        return self._torch.stack(self._torch.broadcast_tensors(*components), dim=-1)
+
+    def __repr__(self):
+        return "namespace('torch')"
+
+
+_NUMPY = _NumpyNamespace()
+_TORCH = None
+
+
+def namespace(*arrays):
+    """Return the array namespace (numpy or torch) for the given arrays.
+
+    Parameters
+    ----------
+    *arrays : array-like or torch.Tensor
+        If any argument is a torch tensor, the torch namespace is returned,
+        otherwise the numpy one.
+
+    Returns
+    -------
+    xp : object
+        Has ``sqrt, exp, log, sin, cos, tanh, abs, relu``, ``stack(list)``
+        (components stacked along a new last axis, broadcast first) and
+        ``cast(*arrays)`` (all arguments converted to the namespace's array
+        type; numpy arrays become tensors of the first tensor's dtype and
+        device).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn._backend import namespace
+    >>> xp = namespace(np.zeros(2))
+    >>> xp.stack([np.ones(3), 2.0]).shape
+    (3, 2)
+    """
+    global _TORCH
+    if any(is_tensor(a) for a in arrays):
+        if _TORCH is None:
+            _TORCH = _TorchNamespace()
+        return _TORCH
+    return _NUMPY

@@ -1,0 +1,296 @@
+"""The dissertation's data sets: simulated plants split in time."""
+
+import numbers
+
+import numpy as np
+from sklearn.utils import Bunch
+
+from ..systems import ElectricSubmersiblePump, FourTank, Plant, VanDerPol
+from ._aprbs import aprbs
+
+__all__ = ["make_van_der_pol", "make_four_tank", "make_esp"]
+
+_SPLITS = ("train", "validation", "collocation", "test")
+_SHORT = {"train": "train", "validation": "val", "collocation": "colloc", "test": "test"}
+
+
+def _check_size(value, name, minimum=0):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}.")
+    return int(value)
+
+
+def _build(plant, U, y0, dt, method, sizes, washout, title):
+    """Simulate and cut into contiguous splits, in the dissertation's order."""
+    Y = plant.simulate(U, y0, dt, method=method)
+    method = plant.default_method if method is None else method
+    slices, start = {}, 0
+    for name, size in zip(_SPLITS, sizes):
+        slices[name] = slice(start, start + size)
+        start += size
+    data = Bunch(
+        plant=plant,
+        dt=dt,
+        U=U,
+        Y=Y,
+        t=dt * np.arange(U.shape[0]),
+        washout=washout,
+        slices=slices,
+        method=method,
+    )
+    for name in _SPLITS:
+        data[f"U_{_SHORT[name]}"] = U[slices[name]]
+        data[f"Y_{_SHORT[name]}"] = Y[slices[name]]
+    sizes_txt = ", ".join(f"{name} {size}" for name, size in zip(_SPLITS, sizes))
+    data["DESCR"] = (
+        f"{title}\n\nPlant: {plant!r}; dt = {dt} s; simulated with method={method!r}; "
+        f"y0 = {np.asarray(y0, float).tolist()}.\n"
+        f"Contiguous splits in time order: {sizes_txt} steps (total {U.shape[0]}); "
+        f"washout {washout} steps at the start of train.\n"
+        "Y_colloc holds the true outputs of the collocation region, for evaluation only: "
+        "physics-informed training uses only U_colloc there.\n"
+        "Time convention: U[n] is held over [n dt, (n+1) dt) and Y[n+1] follows from Y[n] and U[n]."
+    )
+    return data
+
+
+def _sizes(n_train, n_val, n_colloc, n_test, washout):
+    sizes = (
+        _check_size(n_train, "n_train", 1),
+        _check_size(n_val, "n_val"),
+        _check_size(n_colloc, "n_colloc"),
+        _check_size(n_test, "n_test"),
+    )
+    washout = _check_size(washout, "washout")
+    if washout >= sizes[0]:
+        raise ValueError(f"washout must be smaller than n_train, got washout={washout}, n_train={sizes[0]}.")
+    return sizes, washout
+
+
+def _resolve_plant(plant, cls, default_factory):
+    if plant is None:
+        return default_factory()
+    if not isinstance(plant, cls):
+        raise ValueError(f"plant must be a {cls.__name__} instance, got {type(plant).__name__}.")
+    return plant
+
+
+def make_van_der_pol(
+    forced=True,
+    *,
+    n_train=None,
+    n_val=None,
+    n_colloc=None,
+    n_test=None,
+    washout=None,
+    dt=None,
+    y0=(2.0, 2.0),
+    mu=1.0,
+    plant=None,
+    input_low=0.0,
+    input_high=2.0,
+    min_hold=500,
+    max_hold=800,
+    method="euler",
+    random_state=0,
+):
+    """Van der Pol data set of the dissertation (sec. 5.1, eq. 39-40).
+
+    Defaults reproduce the dissertation: explicit Euler from y0 = (2, 2)
+    with mu = 1, and
+
+    - ``forced=True`` (sec. 5.1.2): dt = 0.03 s, APRBS input with levels
+      U(0, 2) held 500-800 steps; 500 train + 300 validation (washout 50),
+      2000 collocation, 3000 test steps;
+    - ``forced=False`` (sec. 5.1.1): dt = 0.05 s, u = 0; 90 train (washout
+      5, the dissertation's warm-up), no validation, 1000 collocation, and
+      1000 test steps (the dissertation does not state its test length).
+
+    Parameters
+    ----------
+    forced : bool, default=True
+        APRBS-forced (eq. 40) or unforced (eq. 39, u = 0).
+    n_train, n_val, n_colloc, n_test : int, default=None
+        Split sizes in steps; None takes the dissertation's value above.
+    washout : int, default=None
+        Initial train steps a reservoir should discard; None: 50 forced, 5
+        unforced.
+    dt : float, default=None
+        Sampling time, s; None: 0.03 forced, 0.05 unforced.
+    y0 : array-like of shape (2,), default=(2.0, 2.0)
+    mu : float, default=1.0
+        Damping parameter, used when ``plant`` is None.
+    plant : VanDerPol, default=None
+        A configured plant instead of ``VanDerPol(mu)``.
+    input_low, input_high : float, default=0.0, 2.0
+        APRBS level range (forced only).
+    min_hold, max_hold : int, default=500, 800
+        APRBS hold lengths in steps, inclusive (forced only).
+    method : str, default="euler"
+        Integrator, see :meth:`sklearn_piesn.systems.Plant.simulate`.
+    random_state : int, RandomState instance or None, default=0
+        Seed of the APRBS; the default makes the data set reproducible.
+
+    Returns
+    -------
+    data : sklearn.utils.Bunch
+        ``plant, dt, method, U, Y, t, washout``, ``slices`` (dict "train",
+        "validation", "collocation", "test" -> slice, contiguous and in that
+        time order), the split arrays ``U_train, Y_train, U_val, Y_val,
+        U_colloc, Y_colloc, U_test, Y_test`` (``Y_colloc`` for evaluation
+        only) and ``DESCR``.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.datasets import make_van_der_pol
+    >>> data = make_van_der_pol()
+    >>> data.U.shape, data.Y.shape, data.dt
+    ((5800, 1), (5800, 2), 0.03)
+    >>> data.slices["collocation"]
+    slice(800, 2800, None)
+    """
+    if forced:
+        defaults = dict(n_train=500, n_val=300, n_colloc=2000, n_test=3000, washout=50, dt=0.03)
+    else:
+        defaults = dict(n_train=90, n_val=0, n_colloc=1000, n_test=1000, washout=5, dt=0.05)
+    given = dict(n_train=n_train, n_val=n_val, n_colloc=n_colloc, n_test=n_test, washout=washout, dt=dt)
+    p = {k: defaults[k] if v is None else v for k, v in given.items()}
+    sizes, washout = _sizes(p["n_train"], p["n_val"], p["n_colloc"], p["n_test"], p["washout"])
+    if plant is not None and mu != 1.0:
+        raise ValueError("Give either mu or plant, not both.")
+    plant = _resolve_plant(plant, VanDerPol, lambda: VanDerPol(mu=mu))
+    n_steps = sum(sizes)
+    if forced:
+        U = aprbs(n_steps, input_low, input_high, min_hold, max_hold, n_inputs=1, random_state=random_state)
+        title = "Forced Van der Pol oscillator (dissertation sec. 5.1.2, eq. 40), APRBS input u."
+    else:
+        U = np.zeros((n_steps, 1))
+        title = "Unforced Van der Pol oscillator (dissertation sec. 5.1.1, eq. 39), u = 0."
+    return _build(plant, U, y0, p["dt"], method, sizes, washout, title)
+
+
+def make_four_tank(
+    *,
+    n_train=500,
+    n_val=300,
+    n_colloc=2000,
+    n_test=2000,
+    washout=50,
+    dt=1.0,
+    y0=(2.0, 2.0, 2.0, 2.0),
+    plant=None,
+    input_low=0.0,
+    input_high=5.0,
+    min_hold=100,
+    max_hold=200,
+    method="euler",
+    random_state=0,
+):
+    """Four-tank data set of the dissertation (sec. 5.2.1, eq. 41).
+
+    Defaults reproduce the dissertation: explicit Euler at dt = 1 s from
+    h = (2, 2, 2, 2) cm, two independent APRBS voltages with levels
+    U(0, 5) V held 100-200 steps; 500 train + 300 validation (washout 50),
+    2000 collocation, 2000 test steps (its reservoir-size study uses
+    ``n_test=4000``).
+
+    Parameters
+    ----------
+    n_train, n_val, n_colloc, n_test : int, default=500, 300, 2000, 2000
+        Split sizes in steps.
+    washout : int, default=50
+    dt : float, default=1.0
+        Sampling time, s.
+    y0 : array-like of shape (4,), default=(2, 2, 2, 2)
+        Initial levels, cm.
+    plant : FourTank, default=None
+        None uses ``FourTank()`` (a2 = a4 = 0.071 as in the dissertation;
+        ``FourTank.johansson()`` gives Johansson's 0.057).
+    input_low, input_high : float or sequence of 2 floats, default=0.0, 5.0
+        APRBS level range, V.
+    min_hold, max_hold : int, default=100, 200
+        APRBS hold lengths in steps, inclusive.
+    method : str, default="euler"
+    random_state : int, RandomState instance or None, default=0
+
+    Returns
+    -------
+    data : sklearn.utils.Bunch
+        As :func:`make_van_der_pol`.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.datasets import make_four_tank
+    >>> data = make_four_tank()
+    >>> data.U_train.shape, data.Y_test.shape
+    ((500, 2), (2000, 4))
+    """
+    sizes, washout = _sizes(n_train, n_val, n_colloc, n_test, washout)
+    plant = _resolve_plant(plant, FourTank, FourTank)
+    U = aprbs(sum(sizes), input_low, input_high, min_hold, max_hold, n_inputs=2, random_state=random_state)
+    title = "Four-tank process (dissertation sec. 5.2, eq. 41), APRBS pump voltages V1, V2."
+    return _build(plant, U, y0, dt, method, sizes, washout, title)
+
+
+def make_esp(
+    *,
+    n_train=4000,
+    n_val=2000,
+    n_colloc=2000,
+    n_test=4000,
+    washout=50,
+    dt=0.01,
+    y0=(70e5, 20e5, 0.01),
+    plant=None,
+    input_low=(35.0, 0.1),
+    input_high=(65.0, 1.0),
+    min_hold=500,
+    max_hold=800,
+    method=None,
+    random_state=0,
+):
+    """ESP-lifted well data set of the dissertation (sec. 5.3.1, eq. 42-44).
+
+    Defaults reproduce the dissertation: dt = 0.01 s from p_bh = 70e5 Pa
+    (the text's 70e6 is a typo, far above the reservoir pressure), p_wh =
+    20e5 Pa, q = 0.01 m^3/s; independent APRBS inputs f in [35, 65] Hz and
+    z in [0.1, 1] held 500-800 steps; 4000 train + 2000 validation (washout
+    50), 2000 collocation, 4000 test steps. The dissertation simulated the
+    DAE with Gekko; here the plant's accurate default integrator is used.
+
+    Parameters
+    ----------
+    n_train, n_val, n_colloc, n_test : int, default=4000, 2000, 2000, 4000
+        Split sizes in steps.
+    washout : int, default=50
+    dt : float, default=0.01
+        Sampling time, s.
+    y0 : array-like of shape (3,), default=(70e5, 20e5, 0.01)
+        Initial ``(p_bh, p_wh, q)`` in Pa, Pa, m^3/s.
+    plant : ElectricSubmersiblePump, default=None
+        None uses the default parameters (corrected, see the class).
+    input_low, input_high : sequence of 2 floats, default=(35, 0.1), (65, 1)
+        APRBS level ranges of f (Hz) and z (-).
+    min_hold, max_hold : int, default=500, 800
+        APRBS hold lengths in steps, inclusive.
+    method : str, default=None
+        None uses the plant's default (``"LSODA"``).
+    random_state : int, RandomState instance or None, default=0
+
+    Returns
+    -------
+    data : sklearn.utils.Bunch
+        As :func:`make_van_der_pol`.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.datasets import make_esp
+    >>> data = make_esp(n_train=600, n_val=0, n_colloc=200, n_test=200)
+    >>> data.Y.shape, data.plant.state_names
+    ((1000, 3), ('p_bh', 'p_wh', 'q'))
+    """
+    sizes, washout = _sizes(n_train, n_val, n_colloc, n_test, washout)
+    plant = _resolve_plant(plant, ElectricSubmersiblePump, ElectricSubmersiblePump)
+    U = aprbs(sum(sizes), input_low, input_high, min_hold, max_hold, n_inputs=2, random_state=random_state)
+    title = "ESP-lifted oil well (dissertation sec. 5.3, eq. 42-44), APRBS pump frequency f and choke opening z."
+    return _build(plant, U, y0, dt, method, sizes, washout, title)

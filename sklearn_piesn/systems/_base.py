@@ -1,0 +1,684 @@
+"""Plant base class: one right-hand side, from which simulation and physics follow.
+
+A plant is defined by its right-hand side ``f(y, u)`` (dy/dt for a constant
+input over the step) and its metadata (names, units, bounds). The base class
+derives from that single definition
+
+- :meth:`Plant.step`, one explicit Euler or RK4 step;
+- :meth:`Plant.simulate`, a trajectory for a piecewise-constant input
+  (explicit Euler, RK4, or a scipy integrator);
+- :meth:`Plant.residual`, the one-step physics residual used by the PI-ESN
+  loss (:class:`StepResidual`).
+
+so that the physics a network is trained with is exactly the physics that
+produced its data.
+"""
+
+import inspect
+import numbers
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .._backend import is_tensor, namespace
+
+__all__ = ["Plant", "ODEPlant", "StepResidual", "SCHEMES", "SIMULATION_METHODS"]
+
+#: Residual schemes accepted by :class:`StepResidual`.
+SCHEMES = ("euler", "trapezoidal", "rk4")
+
+#: Explicit fixed-step schemes run by :meth:`Plant.simulate` itself.
+_FIXED_STEP = ("euler", "rk4")
+#: Adaptive integrators delegated to :func:`scipy.integrate.solve_ivp`.
+_SCIPY_METHODS = ("Radau", "BDF", "LSODA", "RK45", "DOP853", "RK23")
+#: Every ``method`` accepted by :meth:`Plant.simulate`.
+SIMULATION_METHODS = _FIXED_STEP + _SCIPY_METHODS
+
+# A trajectory this many state-bound spans away from the bounds is treated as
+# divergent: far beyond any physical range, but well before overflow.
+_DIVERGENCE_SPANS = 1e3
+
+
+def _check_dt(dt, name="dt"):
+    if isinstance(dt, bool) or not isinstance(dt, numbers.Real):
+        raise ValueError(f"{name} must be a positive finite real number, got {dt!r}.")
+    dt = float(dt)
+    if not np.isfinite(dt) or dt <= 0:
+        raise ValueError(f"{name} must be a positive finite real number, got {dt!r}.")
+    return dt
+
+
+def _check_scheme(scheme):
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}.")
+    return scheme
+
+
+class Plant:
+    r"""Base class of a controllable plant :math:`\dot y = f(y, u)`.
+
+    A subclass writes only :meth:`rhs` and its metadata (the class
+    attributes below and, if the bounds depend on parameters, the
+    ``state_bounds``/``input_bounds`` properties). Constructor arguments are
+    the plant's parameters, stored verbatim under their own names, so
+    :meth:`get_params`, :meth:`set_params`, ``repr``, pickling and
+    :func:`sklearn.base.clone` work without extra code.
+
+    Attributes
+    ----------
+    state_names, state_units : tuple of str
+        Names and units of the states (the measured outputs ``y``).
+    input_names, input_units : tuple of str
+        Names and units of the inputs ``u``.
+    n_states, n_inputs : int
+        Number of states and inputs.
+    state_bounds, input_bounds : ndarray of shape (n, 2)
+        Physically sensible ``[low, high]`` per state and input: the range
+        the plant visits under its data set's excitation. Used to scale
+        integrator tolerances and to detect divergence, and useful to scale
+        a physics residual.
+    default_dt : float
+        Sampling time of the dissertation's data set, in seconds.
+    default_method : str
+        Integrator used by :meth:`simulate` when ``method`` is None.
+
+    See Also
+    --------
+    ODEPlant : a plant from a bare right-hand-side function.
+    StepResidual : the one-step physics residual.
+
+    Notes
+    -----
+    Time convention (discrete time, step ``dt``): ``Y[n]`` is the state at
+    ``t = n dt`` and ``U[n]`` is held constant over ``[n dt, (n+1) dt)``, so
+    ``Y[n+1]`` is produced from ``Y[n]`` and ``U[n]``; with explicit Euler
+    ``Y[n+1] = Y[n] + dt f(Y[n], U[n])``.
+
+    Examples
+    --------
+    A user's plant as a subclass, here a forced damped pendulum:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn._backend import namespace
+    >>> from sklearn_piesn.systems import Plant
+    >>> class Pendulum(Plant):
+    ...     state_names, state_units = ("theta", "omega"), ("rad", "rad/s")
+    ...     input_names, input_units = ("torque",), ("N m",)
+    ...     state_bounds = np.array([[-np.pi, np.pi], [-10.0, 10.0]])
+    ...     input_bounds = np.array([[-1.0, 1.0]])
+    ...     default_dt = 0.01
+    ...     def __init__(self, damping=0.1):
+    ...         self.damping = damping
+    ...     def rhs(self, y, u):
+    ...         xp = namespace(y, u)
+    ...         theta, omega = y[..., 0], y[..., 1]
+    ...         return xp.stack([omega, -xp.sin(theta) - self.damping * omega + u[..., 0]])
+    >>> plant = Pendulum(damping=0.2)
+    >>> plant
+    Pendulum(damping=0.2)
+    >>> Y = plant.simulate(np.zeros((100, 1)), y0=[0.5, 0.0], method="rk4")
+    >>> Y.shape
+    (100, 2)
+    >>> r = plant.residual(dt=0.01, scheme="rk4")
+    >>> float(np.abs(r(Y[1:], Y[:-1], np.zeros((99, 1)))).max()) < 1e-12
+    True
+    """
+
+    state_names = ()
+    state_units = ()
+    input_names = ()
+    input_units = ()
+    state_bounds = np.empty((0, 2))
+    input_bounds = np.empty((0, 2))
+    default_dt = None
+    default_method = "euler"
+
+    # ------------------------------------------------------------------ params
+    @classmethod
+    def _get_param_names(cls):
+        init = cls.__init__
+        if init is object.__init__:
+            return []
+        sig = inspect.signature(init)
+        return sorted(
+            p.name
+            for p in sig.parameters.values()
+            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        )
+
+    def _param_value(self, name):
+        return getattr(self, name)
+
+    def _set_param_value(self, name, value):
+        setattr(self, name, value)
+
+    def get_params(self, deep=True):
+        """Return the plant's parameters (constructor arguments) as a dict."""
+        return {name: self._param_value(name) for name in self._get_param_names()}
+
+    def set_params(self, **params):
+        """Set parameters by name; returns self."""
+        valid = self._get_param_names()
+        for name, value in params.items():
+            if name not in valid:
+                raise ValueError(f"Invalid parameter {name!r} for {type(self).__name__}; valid parameters: {valid}.")
+            self._set_param_value(name, value)
+        return self
+
+    def __repr__(self):
+        sig = inspect.signature(type(self).__init__)
+        parts = []
+        for name in self._get_param_names():
+            value = self._param_value(name)
+            default = sig.parameters[name].default
+            try:
+                same = default is not inspect.Parameter.empty and bool(value == default)
+            except Exception:  # arrays and other objects without a plain ==
+                same = False
+            if not same:
+                parts.append(f"{name}={getattr(value, '__name__', None) or repr(value)}")
+        return f"{type(self).__name__}({', '.join(parts)})"
+
+    # ---------------------------------------------------------------- metadata
+    @property
+    def n_states(self):
+        """Number of states."""
+        return len(self.state_names)
+
+    @property
+    def n_inputs(self):
+        """Number of inputs."""
+        return len(self.input_names)
+
+    # --------------------------------------------------------------- equations
+    def rhs(self, y, u):
+        """Right-hand side dy/dt = f(y, u).
+
+        Parameters
+        ----------
+        y : ndarray or torch.Tensor of shape (..., n_states)
+        u : ndarray or torch.Tensor of shape (..., n_inputs)
+
+        Returns
+        -------
+        dydt : same type as the inputs, shape (..., n_states)
+            numpy in, numpy out; torch in, torch out (same dtype and device,
+            differentiable). Leading dimensions broadcast.
+        """
+        raise NotImplementedError(f"{type(self).__name__} must implement rhs(y, u).")
+
+    def step(self, y, u, dt, scheme="euler"):
+        r"""One explicit step of length ``dt`` with ``u`` held constant.
+
+        Parameters
+        ----------
+        y : ndarray or torch.Tensor of shape (..., n_states)
+        u : ndarray or torch.Tensor of shape (..., n_inputs)
+        dt : float
+        scheme : {"euler", "rk4"}
+            ``"euler"``: :math:`y + \Delta t f(y, u)`; ``"rk4"``: the
+            classical fourth-order Runge-Kutta step.
+
+        Returns
+        -------
+        y_next : same type and shape as ``y``
+        """
+        f = self.rhs
+        if scheme == "euler":
+            return y + dt * f(y, u)
+        if scheme == "rk4":
+            k1 = f(y, u)
+            k2 = f(y + (0.5 * dt) * k1, u)
+            k3 = f(y + (0.5 * dt) * k2, u)
+            k4 = f(y + dt * k3, u)
+            return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        raise ValueError(f"step() supports the explicit schemes {_FIXED_STEP}, got {scheme!r}.")
+
+    def project(self, y):
+        """Map a simulated numpy state back into the plant's domain.
+
+        Applied by :meth:`simulate` after every step (and every integrator
+        segment). The default is the identity; a plant with a hard physical
+        limit (tank levels cannot be negative) overrides it and documents it.
+        """
+        return y
+
+    def residual(self, dt, scheme="euler"):
+        """Return the one-step physics residual of this plant.
+
+        Parameters
+        ----------
+        dt : float
+            Sampling time, > 0.
+        scheme : {"euler", "trapezoidal", "rk4"}, default="euler"
+
+        Returns
+        -------
+        StepResidual
+        """
+        return StepResidual(self, dt, scheme)
+
+    # -------------------------------------------------------------- simulation
+    def _check_U_y0(self, U, y0):
+        U = np.asarray(U, dtype=float)
+        if U.ndim == 1 and self.n_inputs == 1:
+            U = U.reshape(-1, 1)
+        if U.ndim != 2 or U.shape[1] != self.n_inputs:
+            raise ValueError(
+                f"U must be a 2-D array of shape (n_steps, {self.n_inputs}) "
+                f"(inputs {self.input_names}), got shape {U.shape}."
+            )
+        if U.shape[0] < 1:
+            raise ValueError("U must have at least one row (one time step).")
+        if not np.all(np.isfinite(U)):
+            bad = int(np.argmax(~np.all(np.isfinite(U), axis=1)))
+            raise ValueError(f"U must be finite; row {bad} is {U[bad]}.")
+        y0 = np.asarray(y0, dtype=float)
+        if y0.size != self.n_states or y0.ndim > 2:
+            raise ValueError(
+                f"y0 must have {self.n_states} entries (states {self.state_names}), got shape {y0.shape}."
+            )
+        y0 = y0.reshape(self.n_states)
+        if not np.all(np.isfinite(y0)):
+            raise ValueError(f"y0 must be finite, got {y0}.")
+        return U, y0
+
+    def _state_scale(self, y0):
+        """Per-state magnitude, for absolute tolerances and divergence checks."""
+        bounds = np.asarray(self.state_bounds, dtype=float).reshape(self.n_states, 2)
+        scale = np.max(np.abs(bounds), axis=1)
+        fallback = np.maximum(np.abs(y0), 1.0)
+        return np.where(np.isfinite(scale) & (scale > 0), scale, fallback)
+
+    def _check_trajectory(self, Y, method, dt):
+        finite = np.all(np.isfinite(Y), axis=1)
+        bounds = np.asarray(self.state_bounds, dtype=float).reshape(self.n_states, 2)
+        span = np.where(np.isfinite(bounds).all(axis=1), bounds[:, 1] - bounds[:, 0], np.inf)
+        span = np.where(span > 0, span, np.inf)
+        with np.errstate(invalid="ignore"):
+            far = (Y < bounds[:, 0] - _DIVERGENCE_SPANS * span) | (Y > bounds[:, 1] + _DIVERGENCE_SPANS * span)
+        bad = ~finite | far.any(axis=1)
+        if bad.any():
+            n = int(np.argmax(bad))
+            what = "non-finite" if not finite[n] else "diverged far outside state_bounds"
+            raise RuntimeError(
+                f"{type(self).__name__}.simulate(method={method!r}, dt={dt}) left the valid domain at step {n}: "
+                f"the state is {what} (Y[{n}] = {Y[n]}, previous {Y[n - 1] if n else None}). "
+                "Use a smaller dt, an accurate integrator (method='LSODA' or 'Radau'), "
+                "or an initial state and inputs within state_bounds/input_bounds."
+            )
+
+    def simulate(self, U, y0, dt=None, method=None, *, rtol=1e-9, atol=None):
+        """Simulate the plant for a piecewise-constant input sequence.
+
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs)
+            Inputs; ``U[n]`` is held over ``[n dt, (n+1) dt)``. A 1-D array
+            is accepted when the plant has one input. The last row has no
+            effect on ``Y`` (it would produce ``Y[n_steps]``).
+        y0 : array-like of shape (n_states,)
+            Initial state ``Y[0]``.
+        dt : float, default=None
+            Sampling time in seconds; None uses :attr:`default_dt`.
+        method : str, default=None
+            ``"euler"`` (explicit Euler), ``"rk4"`` (classical Runge-Kutta,
+            one step per sample), or a :func:`scipy.integrate.solve_ivp`
+            method (``"Radau"``, ``"BDF"``, ``"LSODA"``, ``"RK45"``,
+            ``"DOP853"``, ``"RK23"``), which integrates each constant-input
+            segment in one adaptive solve and reports the sampling grid. None
+            uses :attr:`default_method`.
+        rtol : float, default=1e-9
+            Relative tolerance of the scipy integrators.
+        atol : float or array-like of shape (n_states,), default=None
+            Absolute tolerance of the scipy integrators; None uses ``rtol``
+            times each state's magnitude (from :attr:`state_bounds`), because
+            the states of a plant can differ by orders of magnitude.
+
+        Returns
+        -------
+        Y : ndarray of shape (n_steps, n_states)
+            ``Y[0] = y0`` and ``Y[n+1]`` is the state after applying ``U[n]``.
+
+        Raises
+        ------
+        ValueError
+            Malformed or non-finite ``U``, ``y0``, ``dt``, unknown ``method``.
+        RuntimeError
+            The trajectory becomes non-finite or diverges, or the integrator
+            fails; the message names the step.
+        """
+        U, y0 = self._check_U_y0(U, y0)
+        dt = _check_dt(self.default_dt if dt is None else dt)
+        method = self.default_method if method is None else method
+        if method not in SIMULATION_METHODS:
+            raise ValueError(f"method must be one of {SIMULATION_METHODS}, got {method!r}.")
+        n_steps = U.shape[0]
+        Y = np.empty((n_steps, self.n_states))
+        Y[0] = y0
+        with np.errstate(all="ignore"):
+            if method in _FIXED_STEP:
+                self._simulate_fixed(U, Y, dt, method)
+            else:
+                self._simulate_scipy(U, Y, dt, method, rtol, atol)
+        self._check_trajectory(Y, method, dt)
+        return Y
+
+    def _simulate_fixed(self, U, Y, dt, method):
+        y = Y[0]
+        for n in range(U.shape[0] - 1):
+            y = self.project(self.step(y, U[n], dt, method))
+            Y[n + 1] = y
+            if not np.isfinite(y).all():
+                Y[n + 2 :] = np.nan  # let _check_trajectory report step n + 1
+                return
+
+    def _simulate_scipy(self, U, Y, dt, method, rtol, atol):
+        n_steps = U.shape[0]
+        if n_steps < 2:
+            return
+        atol = rtol * self._state_scale(Y[0]) if atol is None else np.broadcast_to(np.asarray(atol, float), (self.n_states,))
+        # rows where the input changes start a new constant-input segment;
+        # U[n_steps - 1] never acts, so segments end at n_steps - 1
+        changes = np.flatnonzero(np.any(U[1 : n_steps - 1] != U[: n_steps - 2], axis=1)) + 1
+        starts = np.concatenate(([0], changes))
+        ends = np.concatenate((changes, [n_steps - 1]))
+        for a, b in zip(starts, ends):
+            u = U[a]
+            m = b - a
+            t_eval = dt * np.arange(1, m + 1)
+            sol = solve_ivp(
+                _ScipyRHS(self, u),
+                (0.0, m * dt),  # the plant is autonomous in t, so each segment starts at 0
+                Y[a],
+                method=method,
+                t_eval=t_eval,
+                rtol=rtol,
+                atol=atol,
+                vectorized=True,
+            )
+            if sol.status != 0 or sol.y.shape[1] != m:
+                raise RuntimeError(
+                    f"{type(self).__name__}.simulate(method={method!r}) failed in the segment of steps {a}..{b} "
+                    f"(input {u}): {sol.message}. Try another method, a looser rtol, or inputs within input_bounds."
+                )
+            Y[a + 1 : b + 1] = self.project(sol.y.T)
+            if not np.isfinite(Y[b]).all():
+                Y[b + 1 :] = np.nan
+                return
+
+
+class _ScipyRHS:
+    """solve_ivp's ``fun(t, y)`` for a constant input (vectorized over columns)."""
+
+    __slots__ = ("plant", "u")
+
+    def __init__(self, plant, u):
+        self.plant = plant
+        self.u = u
+
+    def __call__(self, t, y):
+        if y.ndim == 1:
+            return self.plant.rhs(y, self.u)
+        return self.plant.rhs(y.T, self.u).T
+
+
+class ODEPlant(Plant):
+    r"""A plant from a user's right-hand-side function.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(y, u) -> dy/dt`` with ``y`` of shape (..., n_states) and ``u``
+        of shape (..., n_inputs), written with operations valid on numpy
+        arrays and torch tensors (``sklearn_piesn._backend.namespace`` gives
+        ``stack``, ``sqrt``, ``exp`` and friends for both). It must be a
+        module-level function (not a lambda or closure) for the plant, and
+        the estimators holding its residual, to be picklable.
+    n_states, n_inputs : int
+        Dimensions of ``y`` and ``u``.
+    state_names, input_names : sequence of str, default=None
+        None gives ``("y0", "y1", ...)`` and ``("u0", ...)``.
+    state_units, input_units : sequence of str, default=None
+        None gives ``"-"`` for each.
+    state_bounds, input_bounds : array-like of shape (n, 2), default=None
+        Sensible ranges; None means unbounded (``[-inf, inf]``).
+    default_dt : float, default=None
+        Sampling time used by :meth:`simulate` when ``dt`` is None.
+    default_method : str, default="euler"
+        Integrator used by :meth:`simulate` when ``method`` is None.
+
+    Examples
+    --------
+    The forced Van der Pol oscillator (dissertation eq. 40) as a bare
+    function (in a module; shown here at the prompt):
+
+    >>> import numpy as np
+    >>> from sklearn_piesn._backend import namespace
+    >>> from sklearn_piesn.systems import ODEPlant, VanDerPol
+    >>> def vdp(y, u):
+    ...     xp = namespace(y, u)
+    ...     h1, h2 = y[..., 0], y[..., 1]
+    ...     return xp.stack([h2, (1 - h1**2) * h2 - h1 + u[..., 0]])
+    >>> plant = ODEPlant(vdp, n_states=2, n_inputs=1, state_names=("h1", "h2"))
+    >>> U = np.full((200, 1), 0.5)
+    >>> Y = plant.simulate(U, y0=[2.0, 2.0], dt=0.03)
+    >>> bool(np.allclose(Y, VanDerPol().simulate(U, y0=[2.0, 2.0], dt=0.03)))
+    True
+    >>> r = plant.residual(dt=0.03)  # explicit Euler, eq. 29
+    >>> float(np.abs(r(Y[1:], Y[:-1], U[:-1])).max()) < 1e-12
+    True
+    """
+
+    def __init__(
+        self,
+        rhs,
+        n_states,
+        n_inputs,
+        state_names=None,
+        state_units=None,
+        input_names=None,
+        input_units=None,
+        state_bounds=None,
+        input_bounds=None,
+        default_dt=None,
+        default_method="euler",
+    ):
+        # parameters live under private names: their public names are the
+        # resolved metadata (and `rhs` is the method below)
+        self._rhs = rhs
+        self._n_states = n_states
+        self._n_inputs = n_inputs
+        self._state_names = state_names
+        self._state_units = state_units
+        self._input_names = input_names
+        self._input_units = input_units
+        self._state_bounds = state_bounds
+        self._input_bounds = input_bounds
+        self._default_dt = default_dt
+        self._default_method = default_method
+
+    def _param_value(self, name):
+        return getattr(self, "_" + name)
+
+    def _set_param_value(self, name, value):
+        setattr(self, "_" + name, value)
+
+    def rhs(self, y, u):
+        """The user's right-hand side ``rhs(y, u)``."""
+        return self._rhs(y, u)
+
+    @property
+    def n_states(self):
+        return _check_count(self._n_states, "n_states")
+
+    @property
+    def n_inputs(self):
+        return _check_count(self._n_inputs, "n_inputs")
+
+    @property
+    def state_names(self):
+        return _check_labels(self._state_names, self.n_states, "y", "state_names")
+
+    @property
+    def input_names(self):
+        return _check_labels(self._input_names, self.n_inputs, "u", "input_names")
+
+    @property
+    def state_units(self):
+        return _check_labels(self._state_units, self.n_states, None, "state_units")
+
+    @property
+    def input_units(self):
+        return _check_labels(self._input_units, self.n_inputs, None, "input_units")
+
+    @property
+    def state_bounds(self):
+        return _check_bounds(self._state_bounds, self.n_states, "state_bounds")
+
+    @property
+    def input_bounds(self):
+        return _check_bounds(self._input_bounds, self.n_inputs, "input_bounds")
+
+    @property
+    def default_dt(self):
+        return self._default_dt
+
+    @property
+    def default_method(self):
+        return self._default_method
+
+
+def _check_count(n, name):
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {n!r}.")
+    return int(n)
+
+
+def _check_labels(labels, n, prefix, name):
+    if labels is None:
+        return tuple(f"{prefix}{i}" for i in range(n)) if prefix else ("-",) * n
+    labels = (labels,) if isinstance(labels, str) else tuple(str(s) for s in labels)
+    if len(labels) != n:
+        raise ValueError(f"{name} must have {n} entries, got {len(labels)}.")
+    return labels
+
+
+def _check_bounds(bounds, n, name):
+    if bounds is None:
+        return np.tile([-np.inf, np.inf], (n, 1))
+    bounds = np.asarray(bounds, dtype=float)
+    if bounds.shape != (n, 2) or np.any(bounds[:, 0] > bounds[:, 1]):
+        raise ValueError(f"{name} must be an array of shape ({n}, 2) with low <= high, got {bounds!r}.")
+    return bounds
+
+
+class StepResidual:
+    r"""One-step physics residual of a plant, for the PI-ESN physics loss.
+
+    For consecutive states ``y = y[n]``, ``y_next = y[n+1]`` and the input
+    ``u = u[n]`` held over the step, the residual of the scheme is
+
+    - ``"euler"`` (dissertation eq. 29):
+      :math:`r = y_{n+1} - y_n - \Delta t\, f(y_n, u_n)`;
+    - ``"trapezoidal"``:
+      :math:`r = y_{n+1} - y_n - \tfrac{\Delta t}{2}\,(f(y_n, u_n) + f(y_{n+1}, u_n))`;
+    - ``"rk4"``: :math:`r = y_{n+1} - \mathrm{RK4}(y_n, u_n, \Delta t)`, the
+      classical Runge-Kutta step with ``u`` held constant.
+
+    On exact trajectories the residual is the scheme's local error,
+    :math:`O(\Delta t^{p+1})` with order p = 1, 2, 4.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant whose :meth:`Plant.rhs` defines ``f``.
+    dt : float
+        Sampling time, > 0.
+    scheme : {"euler", "trapezoidal", "rk4"}, default="euler"
+
+    Attributes
+    ----------
+    plant, dt, scheme
+        As given.
+    n_states, n_inputs : int
+        The plant's dimensions.
+
+    Notes
+    -----
+    The residual is in the plant's physical units. States of very different
+    magnitude (the ESP: Pa ~1e7 and m^3/s ~1e-2) must be scaled by the caller
+    before they are squared and summed into a loss, e.g. by the spans of
+    ``plant.state_bounds``. The object holds only the plant and two scalars,
+    so it pickles and deep-copies (``sklearn.base.clone``, joblib).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn.systems import VanDerPol
+    >>> plant = VanDerPol()
+    >>> U = np.ones((50, 1))
+    >>> Y = plant.simulate(U, y0=[2.0, 2.0], dt=0.03, method="euler")
+    >>> r = plant.residual(dt=0.03, scheme="euler")
+    >>> r
+    StepResidual(VanDerPol(), dt=0.03, scheme='euler')
+    >>> float(np.abs(r(Y[1:], Y[:-1], U[:-1])).max())
+    0.0
+    """
+
+    def __init__(self, plant, dt, scheme="euler"):
+        if not isinstance(plant, Plant):
+            raise TypeError(f"plant must be a Plant instance, got {type(plant).__name__}.")
+        self.plant = plant
+        self.dt = _check_dt(dt)
+        self.scheme = _check_scheme(scheme)
+
+    @property
+    def n_states(self):
+        return self.plant.n_states
+
+    @property
+    def n_inputs(self):
+        return self.plant.n_inputs
+
+    def __call__(self, y_next, y, u):
+        """Evaluate the residual row by row.
+
+        Parameters
+        ----------
+        y_next, y : ndarray or torch.Tensor of shape (n, n_states)
+        u : ndarray or torch.Tensor of shape (n, n_inputs)
+
+        Returns
+        -------
+        r : same type as the inputs, shape (n, n_states)
+            Row n depends only on row n of the arguments.
+        """
+        xp = namespace(y_next, y, u)
+        y_next, y, u = xp.cast(y_next, y, u)
+        if y.shape[-1:] != (self.n_states,) or y_next.shape[-1:] != (self.n_states,):
+            raise ValueError(
+                f"y and y_next must have {self.n_states} columns, got shapes {tuple(y.shape)}, {tuple(y_next.shape)}."
+            )
+        if u.shape[-1:] != (self.n_inputs,):
+            raise ValueError(f"u must have {self.n_inputs} columns, got shape {tuple(u.shape)}.")
+        dt = self.dt
+        if self.scheme == "trapezoidal":
+            f = self.plant.rhs
+            return y_next - y - (0.5 * dt) * (f(y, u) + f(y_next, u))
+        return y_next - self.plant.step(y, u, dt, self.scheme)
+
+    def __repr__(self):
+        return f"StepResidual({self.plant!r}, dt={self.dt!r}, scheme={self.scheme!r})"
+
+    def __eq__(self, other):
+        return (
+            type(other) is type(self)
+            and type(other.plant) is type(self.plant)
+            and repr(other.plant) == repr(self.plant)
+            and other.dt == self.dt
+            and other.scheme == self.scheme
+        )
+
+    def __hash__(self):
+        return hash((type(self.plant).__name__, repr(self.plant), self.dt, self.scheme))
