@@ -51,9 +51,9 @@ class VanDerPol(Plant):
     >>> import numpy as np
     >>> from sklearn_piesn.systems import VanDerPol
     >>> plant = VanDerPol(mu=1.0)
-    >>> Y = plant.simulate(np.zeros(2000), y0=[2.0, 2.0], dt=0.05)  # unforced
-    >>> round(float(np.abs(Y[1000:, 0]).max()), 1)
-    2.0
+    >>> Y = plant.simulate(np.zeros(2000), y0=[2.0, 2.0], dt=0.05, method="LSODA")
+    >>> round(float(np.abs(Y[1000:, 0]).max()), 2)  # unforced limit cycle
+    2.01
     >>> plant.steady_state(1.5)
     array([1.5, 0. ])
     """

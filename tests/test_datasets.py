@@ -1,0 +1,206 @@
+"""Tests of sklearn_piesn.datasets: APRBS inputs and the dissertation's data sets."""
+
+import numpy as np
+import pytest
+
+from sklearn_piesn.datasets import aprbs, make_esp, make_four_tank, make_van_der_pol
+from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, VanDerPol
+
+SPLITS = ("train", "validation", "collocation", "test")
+
+
+def run_lengths(x):
+    """Lengths of the runs of equal consecutive values of a 1-D array."""
+    edges = np.flatnonzero(np.diff(x) != 0) + 1
+    return np.diff(np.concatenate(([0], edges, [len(x)])))
+
+
+# -------------------------------------------------------------------- aprbs
+
+
+def test_aprbs_levels_and_holds_within_bounds():
+    U = aprbs(20000, 35.0, 65.0, 500, 800, random_state=0)
+    assert U.shape == (20000, 1)
+    assert U.min() >= 35.0 and U.max() <= 65.0
+    runs = run_lengths(U[:, 0])
+    # every hold but the last (cut at n_steps) lies in [min_hold, max_hold]
+    assert runs[:-1].min() >= 500 and runs[:-1].max() <= 800 and runs[-1] <= 800
+    assert len(runs) > 20
+    # levels uniform over the range: spread, not clumped
+    levels = U[np.concatenate(([0], np.cumsum(runs)[:-1])), 0]
+    assert levels.min() < 40 and levels.max() > 60
+
+
+def test_aprbs_inclusive_hold_bounds():
+    U = aprbs(50000, 0.0, 1.0, 3, 5, random_state=1)
+    runs = run_lengths(U[:, 0])[:-1]
+    assert set(np.unique(runs)) == {3, 4, 5}
+    U = aprbs(100, 0.0, 1.0, 10, 10, random_state=1)
+    assert np.all(run_lengths(U[:, 0]) == 10)
+
+
+def test_aprbs_per_input_bounds_and_independence():
+    U = aprbs(5000, [35.0, 0.1], [65.0, 1.0], 100, 200, random_state=2)
+    assert U.shape == (5000, 2)
+    assert U[:, 0].min() >= 35 and U[:, 0].max() <= 65
+    assert U[:, 1].min() >= 0.1 and U[:, 1].max() <= 1.0
+    switches = [set(np.flatnonzero(np.diff(U[:, j]))) for j in range(2)]
+    assert switches[0] != switches[1]
+    U3 = aprbs(100, 0.0, [1.0, 2.0, 3.0], 10, 20, random_state=0)
+    assert U3.shape == (100, 3) and U3[:, 2].max() <= 3.0
+    U3 = aprbs(100, 0.0, 5.0, 10, 20, n_inputs=3, random_state=0)
+    assert U3.shape == (100, 3)
+
+
+def test_aprbs_deterministic():
+    a = aprbs(3000, 0, 5, 100, 200, n_inputs=2, random_state=7)
+    np.testing.assert_array_equal(a, aprbs(3000, 0, 5, 100, 200, n_inputs=2, random_state=7))
+    rng = np.random.RandomState(7)
+    np.testing.assert_array_equal(a, aprbs(3000, 0, 5, 100, 200, n_inputs=2, random_state=rng))
+    assert not np.array_equal(a, aprbs(3000, 0, 5, 100, 200, n_inputs=2, random_state=8))
+
+
+def test_aprbs_constant_when_low_equals_high():
+    np.testing.assert_array_equal(aprbs(50, 1.5, 1.5, 5, 10), 1.5)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(n_steps=0), "n_steps"),
+        (dict(n_steps=10.5), "n_steps"),
+        (dict(min_hold=0), "min_hold"),
+        (dict(min_hold=20, max_hold=10), "max_hold must be >= min_hold"),
+        (dict(low=5.0, high=1.0), "low <= high"),
+        (dict(low=np.nan), "finite"),
+        (dict(n_inputs=0), "n_inputs"),
+        (dict(low=[0, 0, 0], n_inputs=2), "n_inputs=2"),
+        (dict(low=[[0.0]]), "1-D"),
+    ],
+)
+def test_aprbs_rejects_bad_arguments(kwargs, match):
+    args = dict(n_steps=100, low=0.0, high=1.0, min_hold=5, max_hold=10)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        aprbs(**args)
+
+
+# ----------------------------------------------------------------- datasets
+
+
+def check_bunch(data, sizes, n_states, n_inputs, washout, dt, y0):
+    n = sum(sizes)
+    assert data.U.shape == (n, n_inputs) and data.Y.shape == (n, n_states)
+    assert data.Y.flags.c_contiguous and data.dt == dt and data.washout == washout
+    np.testing.assert_allclose(data.t, dt * np.arange(n))
+    np.testing.assert_array_equal(data.Y[0], y0)
+    assert tuple(data.slices) == SPLITS
+    start = 0
+    for name, size in zip(SPLITS, sizes):
+        s = data.slices[name]
+        assert (s.start, s.stop) == (start, start + size)  # contiguous, in time order
+        start += size
+    assert start == n
+    for name, short in zip(SPLITS, ("train", "val", "colloc", "test")):
+        np.testing.assert_array_equal(data[f"U_{short}"], data.U[data.slices[name]])
+        np.testing.assert_array_equal(data[f"Y_{short}"], data.Y[data.slices[name]])
+    assert np.isfinite(data.Y).all()
+    assert isinstance(data.DESCR, str) and "dissertation" in data.DESCR
+
+
+def test_make_van_der_pol_forced_defaults():
+    data = make_van_der_pol()
+    check_bunch(data, (500, 300, 2000, 3000), 2, 1, 50, 0.03, [2.0, 2.0])
+    assert isinstance(data.plant, VanDerPol) and data.plant.mu == 1.0 and data.method == "euler"
+    assert data.U.min() >= 0 and data.U.max() <= 2
+    runs = run_lengths(data.U[:, 0])
+    assert runs[:-1].min() >= 500 and runs.max() <= 800
+    # the data are the plant's own explicit-Euler trajectory
+    r = data.plant.residual(data.dt)(data.Y[1:], data.Y[:-1], data.U[:-1])
+    assert np.abs(r).max() < 1e-13
+
+
+def test_make_van_der_pol_unforced_defaults():
+    data = make_van_der_pol(forced=False)
+    check_bunch(data, (90, 0, 1000, 1000), 2, 1, 5, 0.05, [2.0, 2.0])
+    np.testing.assert_array_equal(data.U, 0.0)
+    assert data.U_val.shape == (0, 1)
+
+
+def test_make_four_tank_defaults():
+    data = make_four_tank()
+    check_bunch(data, (500, 300, 2000, 2000), 4, 2, 50, 1.0, [2.0] * 4)
+    assert isinstance(data.plant, FourTank) and data.plant.a2 == 0.071
+    assert data.U.min() >= 0 and data.U.max() <= 5 and data.Y.min() >= 0
+    for j in range(2):
+        runs = run_lengths(data.U[:, j])
+        assert runs[:-1].min() >= 100 and runs.max() <= 200
+
+
+def test_make_esp_defaults():
+    data = make_esp()
+    check_bunch(data, (4000, 2000, 2000, 4000), 3, 2, 50, 0.01, [70e5, 20e5, 0.01])
+    assert isinstance(data.plant, ElectricSubmersiblePump) and data.method == data.plant.default_method
+    assert data.U[:, 0].min() >= 35 and data.U[:, 0].max() <= 65
+    assert data.U[:, 1].min() >= 0.1 and data.U[:, 1].max() <= 1
+    b = data.plant.state_bounds
+    assert np.all((data.Y >= b[:, 0]) & (data.Y <= b[:, 1]))
+
+
+@pytest.mark.parametrize(
+    "make, kwargs",
+    [
+        (make_van_der_pol, dict(n_train=100, n_val=20, n_colloc=50, n_test=30, min_hold=10, max_hold=20)),
+        (make_four_tank, dict(n_train=100, n_val=20, n_colloc=50, n_test=30)),
+        (make_esp, dict(n_train=300, n_val=100, n_colloc=100, n_test=100, min_hold=50, max_hold=80)),
+    ],
+)
+def test_datasets_sizes_and_determinism(make, kwargs):
+    a, b = make(**kwargs), make(**kwargs)
+    np.testing.assert_array_equal(a.U, b.U)
+    np.testing.assert_array_equal(a.Y, b.Y)
+    c = make(**kwargs, random_state=123)
+    assert not np.array_equal(a.U, c.U)
+    assert [a.slices[s].stop - a.slices[s].start for s in SPLITS] == [
+        kwargs["n_train"], kwargs["n_val"], kwargs["n_colloc"], kwargs["n_test"]
+    ]
+
+
+def test_datasets_plant_and_method_arguments():
+    small = dict(n_train=100, n_val=0, n_colloc=50, n_test=50)
+    data = make_four_tank(plant=FourTank.johansson(), method="LSODA", **small)
+    assert data.plant.a2 == 0.057 and data.method == "LSODA"
+    np.testing.assert_allclose(data.Y, FourTank.johansson().simulate(data.U, [2] * 4, 1.0, "LSODA"))
+    data = make_van_der_pol(mu=2.0, min_hold=10, max_hold=20, **small)
+    assert data.plant.mu == 2.0
+    data = make_esp(method="euler", dt=0.02, min_hold=20, max_hold=40, **small)
+    assert data.method == "euler" and data.dt == 0.02
+    with pytest.raises(ValueError, match="either mu or plant"):
+        make_van_der_pol(mu=2.0, plant=VanDerPol())
+    with pytest.raises(ValueError, match="FourTank instance"):
+        make_four_tank(plant=VanDerPol())
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(n_train=0), "n_train"),
+        (dict(n_test=-1), "n_test"),
+        (dict(n_val=2.5), "n_val"),
+        (dict(washout=500), "washout must be smaller"),
+        (dict(dt=0.0), "dt"),
+        (dict(y0=[1.0, 2.0]), "y0"),
+    ],
+)
+def test_datasets_reject_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make_four_tank(**kwargs)
+
+
+def test_docstring_examples():
+    import doctest
+
+    from sklearn_piesn.datasets import _aprbs, _plants
+
+    for module in (_aprbs, _plants):
+        assert doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE).failed == 0

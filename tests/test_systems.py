@@ -1,0 +1,522 @@
+"""Tests of sklearn_piesn.systems: plants, simulation and the one-step residual."""
+
+import copy
+import doctest
+import pickle
+
+import numpy as np
+import pytest
+import torch
+from sklearn.base import clone
+
+from sklearn_piesn import _backend
+from sklearn_piesn.datasets import aprbs
+from sklearn_piesn.systems import (
+    SCHEMES,
+    ElectricSubmersiblePump,
+    FourTank,
+    ODEPlant,
+    Plant,
+    StepResidual,
+    VanDerPol,
+    _base,
+    _esp,
+    _four_tank,
+    _van_der_pol,
+    namespace,
+)
+
+ESP_REF = np.array([8.311e6, 2.990e6, 9.950e-3])  # plants.md, f = 50 Hz, z = 0.5
+
+
+def vdp_rhs(y, u):
+    """Module-level (hence picklable) user rhs: forced Van der Pol, mu = 1."""
+    xp = namespace(y, u)
+    h1, h2 = y[..., 0], y[..., 1]
+    return xp.stack([h2, (1 - h1**2) * h2 - h1 + u[..., 0]])
+
+
+def make_plants():
+    return [VanDerPol(), FourTank(), ElectricSubmersiblePump(), ODEPlant(vdp_rhs, 2, 1)]
+
+
+PLANT_IDS = ["vdp", "four_tank", "esp", "ode_plant"]
+
+
+def span(plant):
+    s = np.diff(plant.state_bounds, axis=1).ravel()
+    return np.where(np.isfinite(s), s, 1.0)
+
+
+def aprbs_input(plant, n, min_hold, max_hold, seed=0):
+    b = plant.input_bounds
+    if not np.isfinite(b).all():
+        b = np.array([[0.0, 2.0]])
+    return aprbs(n, b[:, 0], b[:, 1], min_hold, max_hold, random_state=seed)
+
+
+def typical_y0(plant):
+    return {
+        "VanDerPol": [2.0, 2.0],
+        "FourTank": [2.0, 2.0, 2.0, 2.0],
+        "ElectricSubmersiblePump": [70e5, 20e5, 0.01],
+        "ODEPlant": [2.0, 2.0],
+    }[type(plant).__name__]
+
+
+def random_states(plant, n, rng, beyond=0.5):
+    """States and inputs in (and somewhat beyond) the plant's bounds."""
+    def draw(bounds, size):
+        bounds = np.where(np.isfinite(bounds), bounds, np.array([-3.0, 3.0]))
+        lo, hi = bounds[:, 0], bounds[:, 1]
+        w = hi - lo
+        return rng.uniform(lo - beyond * w, hi + beyond * w, size=(*size, len(lo)))
+
+    return draw(plant.state_bounds, n), draw(plant.input_bounds, n)
+
+
+# ----------------------------------------------------------------- interface
+
+
+def test_public_names():
+    assert SCHEMES == ("euler", "trapezoidal", "rk4")
+    for plant in make_plants():
+        assert isinstance(plant, Plant)
+        assert plant.n_states == len(plant.state_names) == len(plant.state_units)
+        assert plant.n_inputs == len(plant.input_names) == len(plant.input_units)
+        assert plant.state_bounds.shape == (plant.n_states, 2)
+        assert plant.input_bounds.shape == (plant.n_inputs, 2)
+        assert all(isinstance(s, str) for s in plant.state_names + plant.input_names)
+    esp = ElectricSubmersiblePump()
+    assert esp.state_names == ("p_bh", "p_wh", "q") and esp.input_names == ("f", "z")
+    assert esp.state_units == ("Pa", "Pa", "m^3/s")
+    assert FourTank().state_units == ("cm",) * 4 and FourTank().input_units == ("V", "V")
+    assert VanDerPol().default_method == "euler" and FourTank().default_method == "euler"
+    assert esp.default_method in ("LSODA", "Radau", "BDF")
+
+
+@pytest.mark.parametrize("module", [_backend, _base, _van_der_pol, _four_tank, _esp])
+def test_docstring_examples(module):
+    result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0
+
+
+def test_params_repr_and_johansson():
+    plant = FourTank.johansson()
+    assert plant.a2 == plant.a4 == 0.057 and plant.a1 == plant.a3 == 0.071
+    assert repr(plant) == "FourTank(a2=0.057, a4=0.057)"
+    assert repr(VanDerPol()) == "VanDerPol()"
+    assert VanDerPol(mu=2.0).get_params() == {"mu": 2.0}
+    esp = ElectricSubmersiblePump(L2=1.2)
+    assert esp.get_params()["L2"] == 1.2 and "L2=1.2" in repr(esp)
+    assert esp.set_params(L2=1200.0) is esp and repr(esp) == "ElectricSubmersiblePump()"
+    with pytest.raises(ValueError, match="Invalid parameter"):
+        esp.set_params(L3=1.0)
+    assert set(ElectricSubmersiblePump().get_params()) >= {
+        "g", "C_c", "A1", "A2", "D1", "D2", "h1", "h2", "L1", "L2", "V1", "V2",
+        "beta1", "beta2", "M", "rho", "p_r", "PI", "mu", "p_m", "f0",
+    }
+    assert ElectricSubmersiblePump().PI == 2.32e-9 and ElectricSubmersiblePump().L2 == 1200.0
+    plant = ODEPlant(vdp_rhs, 2, 1, state_names=("h1", "h2"))
+    assert "rhs=vdp_rhs" in repr(plant) and plant.state_names == ("h1", "h2")
+    assert plant.input_names == ("u0",) and plant.state_units == ("-", "-")
+
+
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_pickle_clone_round_trip(plant):
+    rng = np.random.default_rng(0)
+    y, u = random_states(plant, (6,), rng, beyond=0.0)
+    for obj in (plant, plant.residual(0.1, "rk4")):
+        for copy_ in (pickle.loads(pickle.dumps(obj)), copy.deepcopy(obj)):
+            assert type(copy_) is type(obj) and repr(copy_) == repr(obj)
+    p2 = pickle.loads(pickle.dumps(plant))
+    np.testing.assert_array_equal(p2.rhs(y, u), plant.rhs(y, u))
+    r, r2 = plant.residual(0.1, "rk4"), pickle.loads(pickle.dumps(plant.residual(0.1, "rk4")))
+    assert r2 == r and r2.dt == 0.1 and r2.scheme == "rk4"
+    np.testing.assert_array_equal(r2(y, y, u), r(y, y, u))
+    c = clone(plant)
+    assert c is not plant and c.get_params().keys() == plant.get_params().keys()
+    np.testing.assert_array_equal(c.rhs(y, u), plant.rhs(y, u))
+
+
+def test_residual_attributes_and_validation():
+    r = FourTank().residual(2.0, "trapezoidal")
+    assert isinstance(r, StepResidual)
+    assert (r.dt, r.scheme, r.n_states, r.n_inputs) == (2.0, "trapezoidal", 4, 2)
+    assert repr(r) == "StepResidual(FourTank(), dt=2.0, scheme='trapezoidal')"
+    for dt in (0, -1.0, np.nan, np.inf, "0.1", None, True):
+        with pytest.raises(ValueError, match="dt"):
+            StepResidual(VanDerPol(), dt)
+    with pytest.raises(ValueError, match="scheme"):
+        VanDerPol().residual(0.1, "midpoint")
+    with pytest.raises(TypeError, match="Plant"):
+        StepResidual(vdp_rhs, 0.1)
+    with pytest.raises(ValueError, match="columns"):
+        r(np.zeros((3, 4)), np.zeros((3, 3)), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="u must have 2 columns"):
+        r(np.zeros((3, 4)), np.zeros((3, 4)), np.zeros((3, 1)))
+
+
+# ------------------------------------------------------------ reference values
+
+
+def test_esp_steady_state_matches_reference():
+    esp = ElectricSubmersiblePump()
+    y = esp.steady_state(50.0, 0.5)
+    np.testing.assert_allclose(y, ESP_REF, rtol=1e-3)
+    alg = esp.algebraic(y, np.array([50.0, 0.5]))
+    assert abs(float(alg.H) - 592.0) < 1.0
+    np.testing.assert_allclose([alg.q_r, alg.q_c], [y[2], y[2]], rtol=1e-9)
+    # rhs vanishes there, relative to each state's rate scale
+    assert np.all(np.abs(esp.rhs(y, np.array([50.0, 0.5]))) < 1e-9 * span(esp))
+
+
+@pytest.mark.parametrize("method", ["LSODA", "Radau", "euler"])
+def test_esp_long_constant_simulation_converges(method):
+    esp = ElectricSubmersiblePump()
+    Y = esp.simulate(np.tile([50.0, 0.5], (6000, 1)), [70e5, 20e5, 0.01], 0.01, method=method)
+    np.testing.assert_allclose(Y[-1], ESP_REF, rtol=1e-3)
+    np.testing.assert_allclose(Y[-1], esp.steady_state(50.0, 0.5), rtol=1e-6)
+
+
+def test_esp_steady_states_span_reference_box():
+    esp = ElectricSubmersiblePump()
+    Y = np.array([esp.steady_state(f, z) for f in np.linspace(35, 65, 7) for z in np.linspace(0.1, 1, 7)])
+    np.testing.assert_allclose([Y[:, 2].min(), Y[:, 2].max()], [3.3e-3, 1.49e-2], rtol=0.02)
+    np.testing.assert_allclose([Y[:, 0].min(), Y[:, 0].max()], [62e5, 112e5], rtol=0.02)
+    np.testing.assert_allclose([Y[:, 1].min(), Y[:, 1].max()], [21e5, 106e5], rtol=0.03)
+    b = esp.state_bounds
+    assert np.all((Y >= b[:, 0]) & (Y <= b[:, 1]))
+
+
+def four_tank_closed_form(p, V1, V2):
+    """Steady levels from flow balances: each outflow equals its tank's inflow."""
+    c = np.sqrt(2 * p.g)
+    h3 = ((1 - p.gamma2) * p.k2 * V2 / (p.a3 * c)) ** 2
+    h4 = ((1 - p.gamma1) * p.k1 * V1 / (p.a4 * c)) ** 2
+    h1 = ((p.gamma1 * p.k1 * V1 + p.a3 * c * np.sqrt(h3)) / (p.a1 * c)) ** 2
+    h2 = ((p.gamma2 * p.k2 * V2 + p.a4 * c * np.sqrt(h4)) / (p.a2 * c)) ** 2
+    return np.array([h1, h2, h3, h4])
+
+
+@pytest.mark.parametrize("plant", [FourTank(), FourTank.johansson()], ids=["default", "johansson"])
+def test_four_tank_steady_state_closed_form(plant):
+    for V in [(3.0, 3.0), (1.0, 4.5), (5.0, 0.5)]:
+        h = four_tank_closed_form(plant, *V)
+        np.testing.assert_allclose(plant.steady_state(*V), h, rtol=1e-12)
+        assert np.all(np.abs(plant.rhs(h, np.array(V))) < 1e-10)
+    Y = plant.simulate(np.full((4000, 2), 3.0), [2.0, 2.0, 2.0, 2.0], 1.0)
+    np.testing.assert_allclose(Y[-1], four_tank_closed_form(plant, 3.0, 3.0), rtol=1e-4)
+
+
+def test_four_tank_levels_with_5V():
+    # plants.md: with 5 V inputs h1, h2 reach about 34-36 cm (Johansson's outlets)
+    h = FourTank.johansson().steady_state(5.0, 5.0)
+    assert 33 < h[0] < 37 and 33 < h[1] < 37
+    assert 33 < FourTank().steady_state(5.0, 5.0)[0] < 35
+
+
+@pytest.mark.parametrize("method", ["euler", "rk4", "LSODA", "Radau"])
+def test_four_tank_levels_never_negative(method):
+    plant = FourTank()
+    # pumps off: every tank drains; explicit Euler would overshoot below 0
+    Y = plant.simulate(np.zeros((1500, 2)), [2.0, 1.0, 0.5, 0.01], 1.0, method=method)
+    assert Y.min() >= 0.0
+    assert Y[-1].max() < 1e-3
+    U = aprbs(3000, 0.0, 5.0, 100, 200, n_inputs=2, random_state=1)
+    assert plant.simulate(U, [2.0, 2.0, 2.0, 2.0], 1.0, method=method).min() >= 0.0
+
+
+def test_four_tank_guard_shared_by_simulation_and_residual():
+    plant = FourTank()
+    # negative levels: no outflow, exactly as an empty tank
+    y = np.array([[-1.0, -1e-9, 0.0, -30.0]])
+    u = np.array([[2.0, 3.0]])
+    np.testing.assert_array_equal(plant.rhs(y, u), plant.rhs(np.zeros_like(y), u))
+    # the residual uses the same rhs as the simulator: at steps where the
+    # level was not clipped the Euler residual is 0, at clipped steps it is
+    # exactly the clipped amount (the negative overshoot of the Euler step)
+    U = np.zeros((300, 2))
+    U[:, 1] = 0.02
+    Y = plant.simulate(U, [2.0, 2.0, 0.3, 0.3], 1.0, method="euler")
+    r = plant.residual(1.0)(Y[1:], Y[:-1], U[:-1])
+    unclipped = Y[:-1] + 1.0 * plant.rhs(Y[:-1], U[:-1])
+    clipped = unclipped < 0
+    assert clipped.any()
+    np.testing.assert_array_equal(r[~clipped], 0.0)
+    np.testing.assert_allclose(r[clipped], -unclipped[clipped], rtol=1e-12)
+
+
+def test_van_der_pol_limit_cycle_amplitude():
+    plant = VanDerPol()
+    U = np.zeros(4000)
+    Y = plant.simulate(U, [2.0, 2.0], 0.05, method="euler")
+    assert 1.95 < np.abs(Y[2000:, 0]).max() < 2.15  # Euler at dt = 0.05 inflates it slightly
+    Y = plant.simulate(U, [2.0, 2.0], 0.05, method="LSODA")
+    np.testing.assert_allclose(np.abs(Y[2000:, 0]).max(), 2.0086, atol=5e-3)
+
+
+@pytest.mark.parametrize("u", [1.2, 1.5, 2.0])
+@pytest.mark.parametrize("method", ["euler", "LSODA"])
+def test_van_der_pol_constant_input_decays_to_equilibrium(u, method):
+    plant = VanDerPol()
+    Y = plant.simulate(np.full(6000, u), [2.0, 2.0], 0.03, method=method)
+    np.testing.assert_allclose(Y[-1], [u, 0.0], atol=1e-4)
+    np.testing.assert_array_equal(plant.steady_state(u), [u, 0.0])
+
+
+# ------------------------------------------------------ simulate conventions
+
+
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_simulate_time_convention(plant):
+    U = aprbs_input(plant, 50, 5, 10)
+    y0 = np.asarray(typical_y0(plant), float)
+    dt = plant.default_dt or 0.03
+    Y = plant.simulate(U, y0, dt, method="euler")
+    assert Y.shape == (50, plant.n_states)
+    np.testing.assert_array_equal(Y[0], y0)
+    np.testing.assert_allclose(Y[1], y0 + dt * plant.rhs(y0, U[0]), rtol=1e-15)
+    # the last input row never acts
+    U2 = U.copy()
+    U2[-1] = U2[0] + 0.1
+    for method in ("euler", "rk4", "LSODA"):
+        np.testing.assert_array_equal(plant.simulate(U2, y0, dt, method), plant.simulate(U, y0, dt, method))
+    assert plant.simulate(U[:1], y0, dt, method="Radau").shape == (1, plant.n_states)
+
+
+def test_scipy_methods_agree_on_piecewise_input():
+    esp = ElectricSubmersiblePump()
+    U = aprbs(2000, [35.0, 0.1], [65.0, 1.0], 200, 400, random_state=3)
+    y0 = [70e5, 20e5, 0.01]
+    Y = {m: esp.simulate(U, y0, 0.01, method=m) for m in ("Radau", "BDF", "LSODA", "rk4")}
+    for m, tol in (("BDF", 1e-6), ("LSODA", 1e-6), ("rk4", 1e-5)):
+        assert np.max(np.abs(Y[m] - Y["Radau"]) / span(esp)) < tol, m
+    # Euler at dt = 0.01 is first order: close, but visibly less accurate
+    assert np.max(np.abs(esp.simulate(U, y0, 0.01, "euler") - Y["Radau"]) / span(esp)) < 2e-2
+    # default method is the accurate one
+    np.testing.assert_array_equal(esp.simulate(U, y0), Y[esp.default_method])
+
+
+def test_simulate_accepts_1d_input_and_default_dt():
+    plant = VanDerPol()
+    Y1 = plant.simulate(np.ones(20), [2, 2])
+    Y2 = plant.simulate(np.ones((20, 1)), np.array([[2.0, 2.0]]), dt=plant.default_dt, method="euler")
+    np.testing.assert_array_equal(Y1, Y2)
+
+
+# ---------------------------------------------------------------- residuals
+
+
+@pytest.mark.parametrize("scheme", ["euler", "rk4"])
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_residual_of_own_scheme_simulation_is_zero(plant, scheme):
+    U = aprbs_input(plant, 600, 50, 100, seed=2)
+    dt = plant.default_dt or 0.03
+    Y = plant.simulate(U, typical_y0(plant), dt, method=scheme)
+    if isinstance(plant, FourTank):
+        assert Y.min() > 0  # no level clipped in this trajectory (see the guard test)
+    for to in (np.asarray, torch.from_numpy):
+        r = plant.residual(dt, scheme)(to(Y[1:]), to(Y[:-1]), to(U[:-1]))
+        r = np.asarray(r)
+        assert r.shape == (599, plant.n_states)
+        # rounding of the update y + dt * f: a few ulps of the state
+        assert np.all(np.abs(r) <= 1e-13 * np.maximum(np.abs(Y[1:]), span(plant))), scheme
+
+
+def order_case(plant):
+    """A smooth constant-input segment (away from guards and kinks), coarse dt."""
+    name = type(plant).__name__
+    if name == "ElectricSubmersiblePump":
+        return plant.steady_state(45.0, 0.4), [55.0, 0.6], 0.05
+    if name == "FourTank":
+        return [2.0, 2.0, 2.0, 2.0], [3.0, 3.0], 1.0
+    return [2.0, 2.0], [0.5], 0.025
+
+
+@pytest.mark.parametrize("scheme, order", [("euler", 1), ("trapezoidal", 2), ("rk4", 4)])
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_residual_converges_at_scheme_order(plant, scheme, order):
+    y0, u, dt = order_case(plant)
+    n = 40
+    U = np.tile(u, (4 * n + 1, 1))
+    Y = plant.simulate(U, y0, dt, method="DOP853", rtol=1e-13)
+    defects = []
+    for k in (4, 2, 1):  # step 4 dt, 2 dt, dt over the same time window
+        Yk, Uk = Y[::k], U[::k]
+        r = plant.residual(k * dt, scheme)(Yk[1:], Yk[:-1], Uk[:-1])
+        # residual / dt is the scheme's defect, O(dt^order)
+        defects.append(np.sqrt(np.mean((r / span(plant)) ** 2)) / (k * dt))
+    observed = np.log2(np.array(defects[:-1]) / np.array(defects[1:]))
+    np.testing.assert_allclose(observed, order, atol=0.15)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_residual_rows_independent_and_torch_dtype(plant, scheme):
+    rng = np.random.default_rng(1)
+    y, u = random_states(plant, (8,), rng, beyond=0.0)
+    y_next = y * (1 + 1e-3 * rng.standard_normal(y.shape))
+    res = plant.residual(0.1, scheme)
+    r0 = res(y_next, y, u)
+    y_next2, y2, u2 = y_next.copy(), y.copy(), u.copy()
+    y_next2[3] *= 1.01
+    y2[3] *= 0.99
+    u2[3] *= 1.02
+    r1 = res(y_next2, y2, u2)
+    changed = np.any(r1 != r0, axis=1)
+    assert changed[3] and not changed[np.arange(8) != 3].any()
+    rt = res(torch.tensor(y_next), torch.tensor(y), torch.tensor(u))
+    assert isinstance(rt, torch.Tensor) and rt.dtype == torch.float64
+    np.testing.assert_allclose(rt.numpy(), r0, rtol=1e-10, atol=1e-12 * span(plant).max())
+    r32 = res(torch.tensor(y_next, dtype=torch.float32), torch.tensor(y, dtype=torch.float32), u)
+    assert r32.dtype == torch.float32
+
+
+# -------------------------------------------------------- numpy/torch, grads
+
+
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_numpy_and_torch_rhs_agree(plant):
+    rng = np.random.default_rng(2)
+    y, u = random_states(plant, (5, 7), rng)
+    f_np = plant.rhs(y, u)
+    f_t = plant.rhs(torch.tensor(y), torch.tensor(u))
+    assert isinstance(f_np, np.ndarray) and f_np.shape == (5, 7, plant.n_states)
+    assert isinstance(f_t, torch.Tensor) and f_t.dtype == torch.float64
+    scale = np.max(np.abs(f_np), axis=(0, 1)) + 1e-300
+    np.testing.assert_allclose(f_t.numpy() / scale, f_np / scale, rtol=0, atol=1e-13)
+    # a single state with a batch of inputs broadcasts
+    assert plant.rhs(y[0, 0], u[0]).shape == (7, plant.n_states)
+
+
+def test_esp_algebraic_numpy_torch_agree():
+    esp = ElectricSubmersiblePump()
+    rng = np.random.default_rng(3)
+    y, u = random_states(esp, (10,), rng)
+    a_np = esp.algebraic(y, u)
+    a_t = esp.algebraic(torch.tensor(y), torch.tensor(u))
+    assert set(a_np) == {"q_r", "q_c", "F1", "F2", "H"}
+    for key in a_np:
+        np.testing.assert_allclose(a_t[key].numpy(), a_np[key], rtol=1e-12, atol=1e-300)
+
+
+def edge_states(plant):
+    """States at and beyond every guard: negative and zero levels, p_wh = p_m, q <= 0, f = 0."""
+    name = type(plant).__name__
+    if name == "FourTank":
+        y = [[0.0, -1.0, 1e-30, -1e-30], [-40.0, 0.0, 0.0, 5.0], [35.0, 20.0, 4.0, 2.0]]
+        u = [[0.0, 0.0], [-1.0, 5.0], [5.0, 5.0]]
+    elif name == "ElectricSubmersiblePump":
+        y = [[8e6, 2e6, 0.0], [8e6, 1e6, -0.01], [2e7, 1e5, 1e-30], [-1e6, 3e7, 0.05], [8.3e6, 3e6, 0.01]]
+        u = [[0.0, 0.0], [50.0, 0.5], [-10.0, -1.0], [65.0, 1.0], [35.0, 0.1]]
+    else:
+        y = [[0.0, 0.0], [-5.0, 5.0], [2.0, 2.0]]
+        u = [[0.0], [3.0], [-2.0]]
+    return np.array(y, float), np.array(u, float)
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_gradients_finite_for_any_finite_input(plant, dtype):
+    rng = np.random.default_rng(4)
+    y, u = random_states(plant, (64,), rng, beyond=1.0)
+    ye, ue = edge_states(plant)
+    y, u = np.vstack([y, ye]), np.vstack([u, ue])
+    yt = torch.tensor(y, dtype=dtype, requires_grad=True)
+    ut = torch.tensor(u, dtype=dtype, requires_grad=True)
+    f = plant.rhs(yt, ut)
+    assert torch.isfinite(f).all()
+    (f / torch.tensor(span(plant), dtype=dtype)).sum().backward()
+    assert torch.isfinite(yt.grad).all() and torch.isfinite(ut.grad).all()
+    for scheme in SCHEMES:
+        y_next = yt.detach().clone().requires_grad_(True)
+        y_prev = yt.detach().clone().requires_grad_(True)
+        r = plant.residual(0.5 * (plant.default_dt or 0.03), scheme)(y_next, y_prev, ut.detach())
+        (r / torch.tensor(span(plant), dtype=dtype)).pow(2).mean().backward()
+        assert torch.isfinite(y_next.grad).all() and torch.isfinite(y_prev.grad).all(), scheme
+
+
+def test_guards_are_accurate_away_from_the_singularity():
+    ft = FourTank()
+    h = np.array([[1e-3, 0.5, 4.0, 30.0]])
+    c = np.sqrt(2 * ft.g)
+    exact_out = np.array([ft.a1, ft.a2, ft.a3, ft.a4]) * c * np.sqrt(h[0])
+    f = ft.rhs(h, np.zeros((1, 2)))[0]
+    expected = np.array([
+        (-exact_out[0] + exact_out[2]) / ft.A1, (-exact_out[1] + exact_out[3]) / ft.A2,
+        -exact_out[2] / ft.A3, -exact_out[3] / ft.A4,
+    ])
+    # relative error of the guard is (1e-6 cm / h)^2 / 4: 2.5e-7 at 10 micrometres
+    np.testing.assert_allclose(f, expected, rtol=1e-6)
+    np.testing.assert_allclose(f[1:], expected[1:], rtol=1e-12)
+    esp = ElectricSubmersiblePump()
+    y, u = np.array([9e6, 3e6, 0.01]), np.array([50.0, 0.5])
+    a = esp.algebraic(y, u)
+    np.testing.assert_allclose(a.q_c, esp.C_c * 0.5 * np.sqrt(3e6 - esp.p_m), rtol=1e-12)
+    F1 = 0.158 * esp.rho * esp.L1 * 0.01**2 / (esp.D1 * esp.A1**2) * (esp.mu / (esp.rho * esp.D1 * 0.01)) ** 0.25
+    np.testing.assert_allclose(a.F1, F1, rtol=1e-12)
+    q0 = 0.01 / (2.7944 * 0.025**4 - 6.8104 * 0.025**3 + 6.0032 * 0.025**2 - 2.6266 * 0.025 + 1) * (60 / 50)
+    H = (1 - 0.03 * 0.025) * (959.70 + 7495.9 * q0 - 1.2454e6 * q0**2) * (50 / 60) ** 2
+    np.testing.assert_allclose(a.H, H, rtol=1e-12)
+    # reverse flow: friction opposes it, backflow through the choke below p_m
+    a = esp.algebraic(np.array([9e6, 1.5e6, -0.01]), u)
+    assert a.F1 < 0 and a.F2 < 0 and a.q_c < 0
+
+
+# --------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
+def test_simulate_rejects_bad_input(plant):
+    y0 = typical_y0(plant)
+    U = aprbs_input(plant, 20, 5, 10)
+    with pytest.raises(ValueError, match="U must be a 2-D array"):
+        plant.simulate(np.zeros((20, plant.n_inputs + 1)), y0, 0.1)
+    with pytest.raises(ValueError, match="U must be a 2-D array"):
+        plant.simulate(np.zeros((20, plant.n_inputs, 1)), y0, 0.1)
+    if plant.n_inputs > 1:
+        with pytest.raises(ValueError, match="U must be a 2-D array"):
+            plant.simulate(np.zeros(20), y0, 0.1)
+    with pytest.raises(ValueError, match="at least one row"):
+        plant.simulate(np.zeros((0, plant.n_inputs)), y0, 0.1)
+    bad_U = U.copy()
+    bad_U[7, 0] = np.nan
+    with pytest.raises(ValueError, match="U must be finite; row 7"):
+        plant.simulate(bad_U, y0, 0.1)
+    for dt in (0.0, -0.1, np.nan, np.inf, "0.1", [0.1]):
+        with pytest.raises(ValueError, match="dt"):
+            plant.simulate(U, y0, dt)
+    with pytest.raises(ValueError, match="y0 must have"):
+        plant.simulate(U, list(y0) + [1.0], 0.1)
+    with pytest.raises(ValueError, match="y0 must be finite"):
+        plant.simulate(U, [np.nan] + list(y0[1:]), 0.1)
+    with pytest.raises(ValueError, match="method must be one of"):
+        plant.simulate(U, y0, 0.1, method="heun")
+
+
+def test_divergence_raises_with_step():
+    with pytest.raises(RuntimeError, match=r"left the valid domain at step \d+.*smaller dt"):
+        VanDerPol().simulate(np.zeros(200), [50.0, 50.0], 0.05, method="euler")
+    # explicit Euler far beyond its stability limit (time constants ~1 s)
+    with pytest.raises(RuntimeError, match="left the valid domain at step"):
+        ElectricSubmersiblePump().simulate(np.tile([50.0, 0.5], (300, 1)), [70e5, 20e5, 0.01], 5.0, method="euler")
+
+
+def test_ode_plant_validation():
+    with pytest.raises(ValueError, match="state_names must have 2 entries"):
+        _ = ODEPlant(vdp_rhs, 2, 1, state_names=("a",)).state_names
+    with pytest.raises(ValueError, match="n_states"):
+        _ = ODEPlant(vdp_rhs, -1, 1).n_states
+    with pytest.raises(ValueError, match="state_bounds"):
+        _ = ODEPlant(vdp_rhs, 2, 1, state_bounds=[[0, 1]]).state_bounds
+    plant = ODEPlant(vdp_rhs, 2, 1, default_dt=0.03)
+    U = aprbs(300, 0, 2, 50, 80, random_state=0)
+    np.testing.assert_allclose(plant.simulate(U, [2, 2]), VanDerPol().simulate(U, [2, 2], 0.03), rtol=1e-14)
+
+
+def test_steady_state_validation():
+    with pytest.raises(ValueError, match="f > 0 and z > 0"):
+        ElectricSubmersiblePump().steady_state(0.0, 0.5)
+    with pytest.raises(ValueError, match="non-negative"):
+        FourTank().steady_state(-1.0, 2.0)
