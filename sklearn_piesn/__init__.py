@@ -12,5 +12,6 @@ The public API:
 __version__ = "0.1.0"
 
 from ._esn import ESNRegressor
+from ._piesn import PhysicsInformedESNRegressor
 
-__all__ = ["ESNRegressor", "__version__"]
+__all__ = ["ESNRegressor", "PhysicsInformedESNRegressor", "__version__"]
