@@ -268,6 +268,7 @@ class ElectricSubmersiblePump(Plant):
     def rhs(self, y, u):
         """Right-hand side of eq. 42, batched, numpy or torch (see :meth:`Plant.rhs`)."""
         xp = namespace(y, u)
+        y, u = xp.cast(y, u)
         p_bh, p_wh, q = y[..., 0], y[..., 1], y[..., 2]
         q_r, q_c, F1, F2, H = self._algebraic(p_bh, p_wh, q, u[..., 0], u[..., 1])
         rho_g = self.rho * self.g

@@ -154,6 +154,7 @@ class FourTank(Plant):
     def rhs(self, y, u):
         """Right-hand side of eq. 41, batched, numpy or torch (see :meth:`Plant.rhs`)."""
         xp = namespace(y, u)
+        y, u = xp.cast(y, u)
         r = (2.0 * self.g) ** 0.5
         s1, s2, s3, s4 = (_sqrt_level(y[..., i], xp) for i in range(4))
         V1, V2 = u[..., 0], u[..., 1]

@@ -79,6 +79,7 @@ class VanDerPol(Plant):
     def rhs(self, y, u):
         """Right-hand side of eq. 40, batched, numpy or torch (see :meth:`Plant.rhs`)."""
         xp = namespace(y, u)
+        y, u = xp.cast(y, u)
         h1, h2 = y[..., 0], y[..., 1]
         return xp.stack([h2, self.mu * (1.0 - h1 * h1) * h2 - h1 + u[..., 0]])
 
