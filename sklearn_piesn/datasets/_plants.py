@@ -5,7 +5,7 @@ import numbers
 import numpy as np
 from sklearn.utils import Bunch
 
-from ..systems import ElectricSubmersiblePump, FourTank, Plant, VanDerPol
+from ..systems import ElectricSubmersiblePump, FourTank, VanDerPol
 from ._aprbs import aprbs
 
 __all__ = ["make_van_der_pol", "make_four_tank", "make_esp"]

@@ -20,7 +20,7 @@ import numbers
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .._backend import is_tensor, namespace
+from .._backend import namespace
 
 __all__ = ["Plant", "ODEPlant", "StepResidual", "SCHEMES", "SIMULATION_METHODS"]
 
