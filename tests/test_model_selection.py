@@ -1,0 +1,451 @@
+"""Splitters, time-order checks, grid search and Optuna search."""
+
+import os
+import subprocess
+import sys
+import textwrap
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from sklearn.base import clone
+from sklearn.metrics import mean_squared_error, r2_score
+from sklearn.model_selection import (
+    GridSearchCV,
+    KFold,
+    ParameterGrid,
+    PredefinedSplit,
+    ShuffleSplit,
+    TimeSeriesSplit,
+    cross_validate,
+)
+
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn.datasets import make_van_der_pol
+from sklearn_piesn.model_selection import (
+    ContiguousSplit,
+    ForwardChainingSplit,
+    check_time_cv,
+    dissertation_grid,
+    grid_search,
+    make_free_run_scorer,
+)
+
+from conftest import first_order_plant
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+W = 20  # washout of the small test networks
+
+
+def small_esn(**kw):
+    return ESNRegressor(n_reservoir=30, washout=W, random_state=0, **kw)
+
+
+@pytest.fixture(scope="module")
+def seq():
+    return first_order_plant(800)
+
+
+@pytest.fixture(scope="module")
+def vdp():
+    return make_van_der_pol(n_train=200, n_val=100, n_colloc=300, n_test=10,
+                            washout=W, min_hold=30, max_hold=60)
+
+
+# ----------------------------------------------------------------- splitters
+def test_contiguous_split_indices():
+    cv = ContiguousSplit(n_train=500, n_val=300, history=50)
+    (train, test), = cv.split(np.zeros((800, 1)))
+    assert_allclose(train, np.arange(500))
+    assert_allclose(test, np.arange(450, 800))
+    assert cv.get_n_splits() == 1
+
+
+@pytest.mark.parametrize(
+    "kw, n, train_end, val_end",
+    [
+        ({}, 800, 500, 800),                      # the dissertation's 3/8
+        ({"n_val": 0.25}, 800, 600, 800),
+        ({"n_train": 0.5}, 800, 400, 800),
+        ({"n_val": 100}, 800, 700, 800),
+        ({"n_train": 500, "n_val": 100}, 800, 500, 600),  # rows after are unused
+    ],
+)
+def test_contiguous_split_sizes(kw, n, train_end, val_end):
+    (train, test), = ContiguousSplit(**kw, history=10).split(np.zeros((n, 1)))
+    assert train[-1] + 1 == train_end and train[0] == 0
+    assert test[0] == train_end - 10 and test[-1] + 1 == val_end
+
+
+@pytest.mark.parametrize(
+    "cv, match",
+    [
+        (ContiguousSplit(n_train=30, n_val=10, history=50), "history=50 rows are needed"),
+        (ContiguousSplit(n_train=500, n_val=400), "needs at least one training"),
+        (ContiguousSplit(n_val=1.5), "fraction"),
+        (ContiguousSplit(n_val=0), ">= 1 row"),
+        (ContiguousSplit(history=-1), "history must be"),
+        (ForwardChainingSplit(n_splits=0), "n_splits"),
+        (ForwardChainingSplit(n_splits=4, val_size=200), "does not fit"),
+        (ForwardChainingSplit(max_train_size=0), "max_train_size"),
+    ],
+)
+def test_splitter_bad_parameters(cv, match):
+    with pytest.raises(ValueError, match=match):
+        list(cv.split(np.zeros((800, 1))))
+
+
+def test_forward_chaining_folds():
+    cv = ForwardChainingSplit(n_splits=3, val_size=100, history=20)
+    folds = list(cv.split(np.zeros((500, 1))))
+    assert cv.get_n_splits() == 3 and len(folds) == 3
+    for k, (train, test) in enumerate(folds):
+        v0 = 200 + 100 * k
+        assert_allclose(train, np.arange(v0))
+        assert_allclose(test, np.arange(v0 - 20, v0 + 100))
+    sliding = ForwardChainingSplit(n_splits=3, val_size=100, max_train_size=150, history=20)
+    assert [tr[0] for tr, _ in sliding.split(np.zeros((500, 1)))] == [50, 150, 250]
+    default = list(ForwardChainingSplit(n_splits=3, history=0).split(np.zeros((400, 1))))
+    assert [len(te) for _, te in default] == [100, 100, 100]
+
+
+def test_contiguous_split_scores_the_validation_free_run(seq):
+    """The CV score equals a manual free run continuing from the history."""
+    U, Y = seq
+    cv = ContiguousSplit(n_train=500, n_val=300, history=W)
+    res = cross_validate(small_esn(), U, Y, cv=cv, return_estimator=True)
+    manual = small_esn().fit(U[:500], Y[:500])
+    Y_hat = manual.predict(U[500:], U_past=U[500 - W:500], Y_past=Y[500 - W:500])
+    assert_allclose(res["test_score"][0], r2_score(Y[500:], Y_hat), rtol=1e-12)
+    # The history rows are the end of the measured training data:
+    assert_allclose(res["estimator"][0].W_out_, manual.W_out_)
+
+
+def test_forward_chaining_scores_match_manual(seq):
+    U, Y = seq
+    cv = ForwardChainingSplit(n_splits=3, val_size=150, history=W)
+    scores = cross_validate(small_esn(), U, Y, cv=cv)["test_score"]
+    for k, v0 in enumerate([350, 500, 650]):
+        est = small_esn().fit(U[:v0], Y[:v0])
+        Y_hat = est.predict(U[v0:v0 + 150], U_past=U[v0 - W:v0], Y_past=Y[v0 - W:v0])
+        assert_allclose(scores[k], r2_score(Y[v0:v0 + 150], Y_hat), rtol=1e-12)
+
+
+# ------------------------------------------------------------ check_time_cv
+def test_check_time_cv_accepts_time_ordered_splitters(seq):
+    est = small_esn()
+    for cv in [ContiguousSplit(history=W), ForwardChainingSplit(history=W),
+               TimeSeriesSplit(3), TimeSeriesSplit(3, gap=10)]:
+        assert check_time_cv(cv, 800, estimator=est) is cv
+    pairs = [(np.arange(500), np.arange(500 - W, 800))]
+    wrapped = check_time_cv(iter(pairs), 800, estimator=est)
+    assert len(list(wrapped.split(np.zeros((800, 1))))) == 1  # reusable
+
+
+@pytest.mark.parametrize(
+    "cv, match",
+    [
+        (5, "KFold"),
+        (None, "KFold"),
+        (KFold(5), r"training rows 160\.\.799 lie after validation rows 0\.\.159"),
+        (KFold(5, shuffle=True, random_state=0), "shuffles"),
+        (ShuffleSplit(1, random_state=0), "non-adjacent"),
+        (PredefinedSplit(np.r_[-np.ones(300), np.zeros(200), -np.ones(300)]), "non-adjacent"),
+        ([(np.arange(500), np.r_[500:600, 700:800])], "not one increasing contiguous"),
+        ([(np.arange(800), np.arange(500, 800))], "cover the whole"),
+        ([(np.arange(600), np.arange(500, 800))], "include 80 rows it was trained on"),
+        ([(np.arange(300), np.arange(400, 900))], "outside"),
+        ([], "no folds"),
+    ],
+)
+def test_check_time_cv_refuses_time_breaking_cv(cv, match):
+    with pytest.raises(ValueError, match=match):
+        check_time_cv(cv, 800, estimator=small_esn())
+
+
+def test_check_time_cv_warns_on_short_history():
+    with pytest.warns(UserWarning, match="history=20"):
+        check_time_cv(ContiguousSplit(history=5), 800, estimator=small_esn())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_time_cv(ContiguousSplit(history=5), 800)  # no estimator: no opinion
+
+
+# -------------------------------------------------------------- grid search
+def test_dissertation_grid():
+    grid = dissertation_grid()
+    assert_allclose(grid["input_scaling"], np.arange(1, 20) * 0.05)
+    assert grid["input_scaling"] == grid["feedback_scaling"]
+    assert_allclose(grid["ridge"], [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7])
+    assert len(ParameterGrid(grid)) == 2166
+    grid["ridge"].append(1.0)
+    assert len(dissertation_grid()["ridge"]) == 6  # a fresh dict each call
+
+
+SMALL_GRID = {"input_scaling": [0.1, 0.5], "ridge": [1e-6, 1e-3]}
+
+
+def test_gridsearchcv_pi_estimator_n_jobs_matches_explicit_loop(vdp):
+    """GridSearchCV(n_jobs=2) with u_colloc=[U_f] equals a loop over the grid."""
+    U, Y = vdp.U[:300], vdp.Y[:300]
+    U_f = vdp.U_colloc
+    est = PhysicsInformedESNRegressor(n_reservoir=20, washout=W, residual=vdp.plant.residual(vdp.dt),
+                                      max_iter=3, random_state=0)
+    cv = ContiguousSplit(n_train=200, n_val=100, history=W)
+    search = GridSearchCV(est, SMALL_GRID, cv=cv, n_jobs=2).fit(U, Y, u_colloc=[U_f])
+    loop = []
+    for params in search.cv_results_["params"]:
+        fitted = clone(est).set_params(**params).fit(U[:200], Y[:200], u_colloc=[U_f])
+        assert fitted.n_iter_ > 1  # the physics training did run
+        Y_hat = fitted.predict(U[200:], U_past=U[200 - W:200], Y_past=Y[200 - W:200])
+        loop.append(r2_score(Y[200:], Y_hat))
+    assert_allclose(search.cv_results_["mean_test_score"], loop, rtol=1e-10)
+    assert search.best_params_ == search.cv_results_["params"][int(np.argmax(loop))]
+    # The helper gives the same search and refits on all 300 rows.
+    helped = grid_search(est, U, Y, param_grid=SMALL_GRID, cv=cv, n_jobs=2,
+                         fit_params={"u_colloc": [U_f]})
+    assert_allclose(helped.cv_results_["mean_test_score"], loop, rtol=1e-10)
+    refit = clone(est).set_params(**helped.best_params_).fit(U, Y, u_colloc=[U_f])
+    assert_allclose(helped.best_estimator_.W_out_, refit.W_out_)
+
+
+def test_u_colloc_as_array_is_refused_through_search(vdp):
+    U, Y = vdp.U[:300], vdp.Y[:300]
+    est = PhysicsInformedESNRegressor(n_reservoir=20, washout=W, residual=vdp.plant.residual(vdp.dt),
+                                      max_iter=1, random_state=0)
+    with pytest.raises(ValueError, match="list of arrays"):
+        grid_search(est, U, Y, param_grid={"ridge": [1e-5]}, error_score="raise",
+                    cv=ContiguousSplit(200, 100, history=W), fit_params={"u_colloc": vdp.U[:300]})
+
+
+def test_grid_search_scoring_names_are_free_runs(seq):
+    U, Y = seq
+    cv = ContiguousSplit(500, 300, history=W)
+    search = grid_search(small_esn(), U, Y, param_grid={"ridge": [1e-5]}, cv=cv,
+                         scoring="neg_mean_squared_error", refit=False)
+    est = small_esn().fit(U[:500], Y[:500])
+    Y_hat = est.predict(U[500:], U_past=U[500 - W:500], Y_past=Y[500 - W:500])
+    assert_allclose(search.best_score_, -mean_squared_error(Y[500:], Y_hat), rtol=1e-12)
+    r2 = make_free_run_scorer(r2_score)
+    assert_allclose(r2(est, U[500 - W:], Y[500 - W:]), est.score(U[500 - W:], Y[500 - W:]))
+
+
+@pytest.mark.parametrize(
+    "grid, match",
+    [
+        ({"ridg": [1e-5]}, r"'ridg' \(did you mean 'ridge'\?\), which ESNRegressor does not have"),
+        ({}, "non-empty dict"),
+        ([], "non-empty dict or list"),
+        ({"ridge": []}, r"param_grid\['ridge'\]"),
+        ([{"ridge": [1e-5]}, {}], "non-empty dict"),
+    ],
+)
+def test_grid_search_bad_grid(seq, grid, match):
+    U, Y = seq
+    with pytest.raises(ValueError, match=match):
+        grid_search(small_esn(), U, Y, param_grid=grid)
+
+
+@pytest.mark.parametrize("cv", [5, KFold(4), ContiguousSplit(history=40)])
+def test_grid_search_refuses_time_breaking_cv(seq, cv):
+    U, Y = seq
+    with pytest.raises(ValueError, match="cv"):
+        grid_search(small_esn(), U, Y, param_grid={"ridge": [1e-5]}, cv=cv)
+
+
+def test_grid_search_default_cv_is_contiguous(seq):
+    U, Y = seq
+    search = grid_search(small_esn(), U, Y, param_grid={"ridge": [1e-6, 1e-4]})
+    assert isinstance(search.cv, ContiguousSplit) and search.cv.history == W
+    assert search.best_estimator_.n_features_in_ == 1
+
+
+# ------------------------------------------------------------------- optuna
+optuna = pytest.importorskip("optuna")
+from optuna.distributions import CategoricalDistribution, FloatDistribution  # noqa: E402
+from optuna_integration import OptunaSearchCV  # noqa: E402
+
+from sklearn_piesn.model_selection import dissertation_space, optuna_search  # noqa: E402
+
+RIDGE = {"ridge": FloatDistribution(1e-7, 1e-2, log=True)}
+
+
+@pytest.mark.filterwarnings("ignore:OptunaSearchCV is experimental")
+@pytest.mark.filterwarnings("ignore:Failed to report cross validation scores")  # one split
+@pytest.mark.filterwarnings("ignore:`optuna.terminator` module has been deprecated")
+def test_optunasearchcv_with_estimators(seq, vdp):
+    U, Y = seq
+    cv = ContiguousSplit(500, 300, history=W)
+    search = OptunaSearchCV(small_esn(), RIDGE, cv=cv, n_trials=4, random_state=0)
+    search.fit(U, Y)
+    manual = small_esn(**search.best_params_).fit(U[:500], Y[:500])
+    assert_allclose(search.best_score_, manual.score(U[500 - W:], Y[500 - W:]), rtol=1e-12)
+    assert search.best_estimator_.predict(U[:10]).shape == (10,)
+    # The physics-informed estimator, with u_colloc passed through untouched.
+    Uv, Yv = vdp.U[:300], vdp.Y[:300]
+    pi = PhysicsInformedESNRegressor(n_reservoir=20, washout=W, residual=vdp.plant.residual(vdp.dt),
+                                     max_iter=2, random_state=0)
+    search = OptunaSearchCV(pi, {"input_scaling": FloatDistribution(0.05, 0.95)}, n_trials=3,
+                            cv=ContiguousSplit(200, 100, history=W), random_state=0,
+                            error_score="raise")
+    search.fit(Uv, Yv, u_colloc=[vdp.U_colloc])
+    assert search.best_estimator_.n_iter_ > 1
+
+
+def test_optuna_search_refits_best(seq):
+    U, Y = seq
+    cv = ContiguousSplit(500, 300, history=W)
+    res = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=6, cv=cv, random_state=0)
+    assert res.n_trials == 6 and len(res.study.trials) == 6
+    assert set(res.best_params) == {"ridge"}
+    manual = small_esn(**res.best_params).fit(U[:500], Y[:500])
+    assert_allclose(res.best_score, manual.score(U[500 - W:], Y[500 - W:]), rtol=1e-12)
+    assert res.best_score == max(t.value for t in res.study.trials)
+    refit = small_esn(**res.best_params).fit(U, Y)
+    assert_allclose(res.best_estimator.W_out_, refit.W_out_)
+    assert "worker" in res.best_trial.user_attrs
+    assert isinstance(res.study.pruner, optuna.pruners.MedianPruner)
+    assert "OptunaSearchResult(best_score=" in repr(res)
+
+
+def test_optuna_search_default_space_and_reproducible(seq):
+    U, Y = seq
+    a = optuna_search(small_esn(), U, Y, n_trials=3, random_state=1, refit=False)
+    b = optuna_search(small_esn(), U, Y, n_trials=3, random_state=1, refit=False)
+    assert set(a.best_params) == set(dissertation_space())
+    assert a.best_params == b.best_params and a.best_estimator is None
+    assert dissertation_space()["ridge"].log
+
+
+def test_optuna_pruning_between_folds_only(seq):
+    U, Y = seq
+    always = optuna.pruners.ThresholdPruner(lower=1e9)  # prunes whenever it is asked
+    res_cf = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=3, pruner=always,
+                           cv=ContiguousSplit(history=W), refit=False)
+    assert res_cf.n_trials == 3  # a single split has nothing to prune
+    cv = ForwardChainingSplit(n_splits=3, val_size=150, history=W)
+    with pytest.raises(RuntimeError, match="No trial"):
+        optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=3, pruner=always, cv=cv)
+    res = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=8, cv=cv, random_state=0)
+    for t in res.study.trials:
+        if t.state == optuna.trial.TrialState.COMPLETE:
+            assert len(t.intermediate_values) == 3
+            assert_allclose(t.value, np.mean(t.user_attrs["fold_scores"]))
+
+
+def test_optuna_search_failed_trials(seq):
+    U, Y = seq
+    space = {"washout": CategoricalDistribution([W, 900])}  # 900 leaves no training rows
+    res = optuna_search(small_esn(), U, Y, param_space=space, n_trials=6, random_state=0,
+                        cv=ContiguousSplit(history=W), refit=False)
+    failed = [t for t in res.study.trials if t.state == optuna.trial.TrialState.FAIL]
+    assert res.best_params == {"washout": W} and failed
+    assert "no training rows" in failed[0].user_attrs["error"]
+    with pytest.raises(ValueError, match="no training rows"):
+        optuna_search(small_esn(), U, Y, param_space={"washout": [900]}, n_trials=1,
+                      cv=ContiguousSplit(history=W), error_score="raise")
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"param_space": {"leak": FloatDistribution(0.1, 1)}}, r"'leak' \(did you mean 'leak_rate'"),
+        ({"param_space": {}}, "non-empty dict"),
+        ({"param_space": {"ridge": []}}, "empty list"),
+        ({"param_space": {"ridge": (1e-7, 1e-2)}}, None),  # a tuple is a list of choices
+        ({"param_space": {"ridge": 1e-5}}, "Optuna distribution"),
+        ({"cv": KFold(3)}, "lie after validation"),
+        ({"cv": 3}, "KFold"),
+        ({"storage": "study.txt"}, "cannot tell which storage"),
+        ({"storage": "/nonexistent-dir/x.db"}, "does not exist"),
+        ({"storage": "sqlite:////nonexistent-dir/x.db"}, "cannot be opened"),
+        ({"storage": "postgresql://me:secret@127.0.0.1:1/db"}, "cannot be opened"),
+        ({"pruner": "hyperband"}, "pruner must be"),
+        ({"n_trials": 0}, "n_trials"),
+        ({"error_score": "ignore"}, "error_score"),
+    ],
+)
+def test_optuna_search_bad_input(seq, kw, match):
+    U, Y = seq
+    kw = {"param_space": RIDGE, "n_trials": 1, **kw}
+    if match is None:
+        assert optuna_search(small_esn(), U, Y, refit=False, **kw).n_trials == 1
+        return
+    with pytest.raises(ValueError, match=match) as info:
+        optuna_search(small_esn(), U, Y, **kw)
+    assert "secret" not in str(info.value)
+
+
+def test_optuna_search_sqlite_study_continues(seq, tmp_path):
+    U, Y = seq
+    db = str(tmp_path / "search.db")
+    kw = dict(param_space=RIDGE, storage=db, study_name="esn", refit=False)
+    optuna_search(small_esn(), U, Y, n_trials=2, random_state=0, **kw)
+    res = optuna_search(small_esn(), U, Y, n_trials=3, random_state=1, **kw)
+    assert res.n_trials == 5
+    assert len(optuna.load_study(study_name="esn", storage="sqlite:///" + db).trials) == 5
+
+
+def test_optuna_search_n_jobs_processes(seq):
+    U, Y = seq
+    res = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=5, n_jobs=2,
+                        random_state=0)
+    numbers = [t.number for t in res.study.trials]
+    assert sorted(numbers) == list(range(5)) and res.n_trials == 5
+    assert isinstance(res.study._storage, optuna.storages.InMemoryStorage)
+    assert res.best_estimator is not None
+
+
+WORKER = textwrap.dedent(
+    """
+    import sys
+    sys.path.insert(0, {repo!r})
+    sys.path.insert(0, {tests!r})
+    from optuna.distributions import FloatDistribution
+    from sklearn_piesn import ESNRegressor
+    from sklearn_piesn.model_selection import ContiguousSplit, optuna_search
+    from conftest import first_order_plant
+
+    U, Y = first_order_plant(800)
+    optuna_search(ESNRegressor(n_reservoir=30, washout={w}, random_state=0), U, Y,
+                  param_space={{"ridge": FloatDistribution(1e-7, 1e-2, log=True),
+                                "input_scaling": FloatDistribution(0.05, 0.95)}},
+                  n_trials=int(sys.argv[3]), cv=ContiguousSplit(history={w}),
+                  storage=sys.argv[1], study_name="shared", random_state=int(sys.argv[2]),
+                  refit=False)
+    """
+)
+
+
+@pytest.mark.parametrize("filename", ["study.journal", "study.db"])
+def test_one_study_from_two_worker_processes(tmp_path, filename):
+    script = tmp_path / "worker.py"
+    script.write_text(WORKER.format(repo=REPO, tests=os.path.join(REPO, "tests"), w=W))
+    storage = str(tmp_path / filename)
+    if filename.endswith(".db"):
+        # SQLite: create the tables and the study once, then start the workers.
+        optuna.create_study(study_name="shared", storage="sqlite:///" + storage,
+                            direction="maximize")
+    n = {0: 5, 1: 4}
+    procs = [
+        subprocess.Popen([sys.executable, str(script), storage, str(seed), str(n[seed])],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for seed in n
+    ]
+    pids = set()
+    for p in procs:
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        pids.add(p.pid)
+    from sklearn_piesn.model_selection._optuna import open_storage
+
+    study = optuna.load_study(study_name="shared", storage=open_storage(storage))
+    trials = study.trials
+    assert len(trials) == sum(n.values())  # nothing lost
+    assert sorted(t.number for t in trials) == list(range(sum(n.values())))  # no duplicate
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
+    workers = {int(t.user_attrs["worker"].rsplit(":", 1)[1]) for t in trials}
+    assert workers == pids  # both workers' trials landed in the one study
+    per_worker = [sum(t.user_attrs["worker"].endswith(f":{p.pid}") for t in trials) for p in procs]
+    assert per_worker == [n[0], n[1]]
