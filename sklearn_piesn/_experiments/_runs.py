@@ -1,0 +1,169 @@
+"""One run of an experiment: one data set, one random reservoir, several models.
+
+A run fits the plain ESN (:class:`ESNRegressor`) and its physics-informed
+counterparts (:class:`PhysicsInformedESNRegressor` with the same reservoir
+parameters and seed, so the same reservoir and the same ridge readout to start
+from) through their public API, free-runs each from the end of the training
+data over the rest of the inputs, and measures the MSE over the collocation
+and test regions.  :func:`run_one` takes a plain dict so that joblib can ship
+it to a worker process.
+"""
+
+import time
+import traceback
+
+import numpy as np
+
+from .._esn import ESNRegressor
+from .._piesn import PhysicsInformedESNRegressor
+from ..datasets import make_esp, make_four_tank, make_van_der_pol
+from ._search import QUICK_GRID, FULL_GRID, grid_search_esn
+
+#: Output scaling of the reported MSE per plant: None for physical units,
+#: "minmax" for the min-max scaled outputs (the ESP; see notes).
+MSE_SCALING = {"vdp-unforced": None, "vdp-forced": None, "four-tank": None, "esp": "minmax"}
+#: Fraction of the training data the search validates on (300 of 800; 2000 of 6000).
+SEARCH_VAL_FRACTION = {"vdp-unforced": 0.375, "vdp-forced": 0.375, "four-tank": 0.375,
+                       "esp": 1 / 3}
+
+
+def make_data(plant, data_seed, n_train, n_colloc, n_test, washout, plant_params=None):
+    """The data set of a plant, with train, collocation and test in time order.
+
+    The validation split of the dissertation is part of ``n_train`` here (the
+    final ESN is retrained on train + validation).
+    """
+    kw = dict(n_train=n_train, n_val=0, n_colloc=n_colloc, n_test=n_test, washout=washout)
+    if plant_params:
+        kw.update(plant_params)
+    if plant == "vdp-forced":
+        return make_van_der_pol(forced=True, random_state=data_seed, **kw)
+    if plant == "vdp-unforced":
+        return make_van_der_pol(forced=False, **kw)
+    if plant == "four-tank":
+        return make_four_tank(random_state=data_seed, **kw)
+    if plant == "esp":
+        return make_esp(random_state=data_seed, **kw)
+    raise ValueError(f"unknown plant {plant!r}")
+
+
+def mse(Y_hat, Y, scale=None):
+    """Mean squared error over all steps and outputs (optionally scaled outputs)."""
+    d = np.asarray(Y_hat, float) - np.asarray(Y, float)
+    if scale is not None:
+        d = d / scale
+    return float(np.mean(d ** 2))
+
+
+def _residual(data, params):
+    plant = data.plant
+    if params:
+        plant = type(plant)(**{**plant.get_params(), **params})
+    return plant.residual(data.dt, scheme="euler")
+
+
+def run_one(task):
+    """Fit and evaluate the models of one run.
+
+    Parameters
+    ----------
+    task : dict
+        ``plant, data_seed, seed (reservoir), n_train, n_colloc, n_test,
+        washout, esn_params, conditions, keep, search, quick``; each condition
+        is a dict ``table, condition, n_colloc (used by the physics), models``
+        (list of ``(name, pi_params or None)``) and optionally
+        ``residual_params`` (plant parameters of the physics loss only) and
+        ``regions`` (extra regions).
+
+    Returns
+    -------
+    dict
+        ``records`` (one per condition and model) and ``kept`` (predictions
+        and histories, when ``keep``).
+    """
+    data = make_data(task["plant"], task["data_seed"], task["n_train"], task["n_colloc"],
+                     task["n_test"], task["washout"])
+    nt = task["n_train"]
+    U, Y = data.U, data.Y
+    U_tr, Y_tr = U[:nt], Y[:nt]
+    scale = None
+    if MSE_SCALING[task["plant"]] == "minmax":
+        lo, hi = Y_tr.min(axis=0), Y_tr.max(axis=0)
+        scale = np.where(hi > lo, hi - lo, 1.0)
+    params = dict(task["esn_params"], washout=task["washout"], random_state=task["seed"])
+    search_info = None
+    if task.get("search"):
+        n_val = max(params["washout"] + 10, int(round(SEARCH_VAL_FRACTION[task["plant"]] * nt)))
+        params, search_info = grid_search_esn(
+            params, U_tr, Y_tr, n_val, QUICK_GRID if task.get("quick") else FULL_GRID
+        )
+    base = dict(plant=task["plant"], run=task["seed"], data_seed=task["data_seed"],
+                n_train=nt)
+    if search_info:
+        base.update(input_scaling=params["input_scaling"],
+                    feedback_scaling=params["feedback_scaling"], ridge=params["ridge"])
+    Y_rest = Y[nt:]
+    n_colloc_region = task["n_colloc"]
+
+    def regions_for(cond):
+        nf = cond.get("n_colloc", n_colloc_region)
+        reg = {"colloc": slice(0, nf), "test": slice(n_colloc_region, None)}
+        if cond.get("total"):
+            reg["total"] = slice(0, None)
+        return reg
+
+    def evaluate(Y_hat, cond):
+        return {f"mse_{k}": mse(Y_hat[s], Y_rest[s], scale) for k, s in regions_for(cond).items()}
+
+    records, kept = [], {}
+    # the plain ESN: fitted once, evaluated for every condition
+    t0 = time.perf_counter()
+    esn_pred, esn_err = None, None
+    try:
+        esn = ESNRegressor(**params).fit(U_tr, Y_tr)
+        esn_fit = time.perf_counter() - t0
+        esn_pred = esn.predict(U[nt:], U_past=U_tr, Y_past=Y_tr)
+        if not np.all(np.isfinite(esn_pred)):
+            raise FloatingPointError("non-finite prediction")
+    except Exception as exc:  # recorded as an excluded run
+        esn_err, esn_fit = f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
+    if task.get("keep"):
+        kept["data"] = dict(t=data.t, U=U, Y=Y, n_train=nt, n_colloc=n_colloc_region,
+                            dt=data.dt, state_names=data.plant.state_names,
+                            state_units=data.plant.state_units, scale=scale)
+        kept["pred"] = {"ESN": esn_pred}
+        kept["estimators"] = {"ESN": esn} if esn_err is None else {}
+        kept["history"] = {}
+    for cond in task["conditions"]:
+        for name, pi in cond["models"]:
+            rec = dict(base, table=cond["table"], condition=cond["condition"], model=name)
+            if pi is None:
+                rec.update(ok=esn_err is None, error=esn_err or "", fit_time_s=esn_fit, n_iter=1)
+                if esn_err is None:
+                    rec.update(evaluate(esn_pred, cond))
+                records.append(rec)
+                continue
+            t0 = time.perf_counter()
+            try:
+                nf = cond.get("n_colloc", n_colloc_region)
+                est = PhysicsInformedESNRegressor(
+                    **params, residual=_residual(data, cond.get("residual_params")), **pi
+                ).fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]])
+                fit_time = time.perf_counter() - t0
+                pred = est.predict(U[nt:], U_past=U_tr, Y_past=Y_tr)
+                if not np.all(np.isfinite(pred)):
+                    raise FloatingPointError("non-finite prediction")
+                rec.update(ok=True, error="", fit_time_s=fit_time, n_iter=int(est.n_iter_))
+                rec.update(evaluate(pred, cond))
+                if task.get("keep"):
+                    kept["pred"][name] = pred
+                    kept["history"][name] = {k: np.asarray(v).tolist()
+                                             for k, v in est.history_.items()}
+                    kept["estimators"][name] = est
+            except Exception as exc:  # recorded as an excluded run
+                rec.update(ok=False, error=f"{type(exc).__name__}: {exc}",
+                           fit_time_s=time.perf_counter() - t0, n_iter=0)
+                if task.get("debug"):
+                    traceback.print_exc()
+            records.append(rec)
+    return dict(records=records, kept=kept, search=search_info)

@@ -1,0 +1,74 @@
+"""The ``--search`` option: rerun the ESN hyperparameter search.
+
+The dissertation searched delta_in, delta_fb and gamma by grid search on a
+contiguous split of the training data (500 steps to fit, the next 300 to
+validate, for the Van der Pol and four-tank plants) and then retrained on all
+of it.  This module does the same with scikit-learn's :class:`GridSearchCV` and
+one predefined time-respecting split, scoring the free run on the validation
+steps (:meth:`ESNRegressor.score`).  It is kept in one function so that it can
+be switched to the package's search helpers when they exist.
+"""
+
+import warnings
+
+import numpy as np
+from sklearn.model_selection import GridSearchCV
+
+from .._esn import ESNRegressor
+
+#: Grid of the full search (a coarse version of the dissertation's 19 x 19 x 6).
+FULL_GRID = {
+    "input_scaling": [0.05, 0.1, 0.2, 0.4],
+    "feedback_scaling": [0.05, 0.1, 0.2, 0.4],
+    "ridge": [1e-7, 1e-5, 1e-3],
+}
+#: Grid of ``--quick`` runs.
+QUICK_GRID = {
+    "input_scaling": [0.1, 0.3],
+    "feedback_scaling": [0.1, 0.3],
+    "ridge": [1e-6, 1e-4],
+}
+
+
+def grid_search_esn(esn_params, U, Y, n_val, grid=None):
+    """Grid search of delta_in, delta_fb and gamma on a contiguous split.
+
+    Parameters
+    ----------
+    esn_params : dict
+        Parameters of :class:`ESNRegressor`; the searched ones are overridden.
+    U, Y : ndarray
+        The training data; its first ``len(U) - n_val`` steps fit, the last
+        ``n_val`` steps validate (their first ``washout`` steps are the
+        measured history of the free run).
+    n_val : int
+        Number of validation steps.
+    grid : dict, optional
+        Parameter grid; default :data:`FULL_GRID`.  A parameter whose value
+        in ``esn_params`` is 0 (no input weights, as in the unforced Van der
+        Pol) is not searched.
+
+    Returns
+    -------
+    best : dict
+        ``esn_params`` updated with the best values.
+    info : dict
+        ``best_score`` (validation R^2) and ``n_candidates``.
+    """
+    grid = dict(FULL_GRID if grid is None else grid)
+    for name in list(grid):
+        if esn_params.get(name, None) == 0:
+            del grid[name]
+    n = len(U)
+    n_fit = n - n_val
+    cv = [(np.arange(n_fit), np.arange(n_fit, n))]
+    search = GridSearchCV(
+        ESNRegressor(**esn_params), grid, cv=cv, refit=False, error_score=-np.inf, n_jobs=1,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        search.fit(U, Y)
+    best = dict(esn_params)
+    best.update(search.best_params_)
+    n_candidates = int(np.prod([len(v) for v in grid.values()])) if grid else 1
+    return best, dict(best_score=float(search.best_score_), n_candidates=n_candidates)
