@@ -61,13 +61,19 @@ def grid_search_esn(esn_params, U, Y, n_val, grid=None):
             del grid[name]
     n = len(U)
     n_fit = n - n_val
-    cv = [(np.arange(n_fit), np.arange(n_fit, n))]
-    search = GridSearchCV(
-        ESNRegressor(**esn_params), grid, cv=cv, refit=False, error_score=-np.inf, n_jobs=1,
-    )
+    estimator = ESNRegressor(**esn_params)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        search.fit(U, Y)
+        try:  # the package's time-respecting search helpers
+            from ..model_selection import ContiguousSplit, grid_search
+        except ImportError:  # pragma: no cover - older package layout
+            cv = [(np.arange(n_fit), np.arange(n_fit, n))]
+            search = GridSearchCV(estimator, grid, cv=cv, refit=False, error_score=-np.inf)
+            search.fit(U, Y)
+        else:
+            cv = ContiguousSplit(n_train=n_fit, n_val=n_val, history=estimator.washout)
+            search = grid_search(estimator, U, Y, param_grid=grid, cv=cv, refit=False,
+                                 error_score=-np.inf, n_jobs=1)
     best = dict(esn_params)
     best.update(search.best_params_)
     n_candidates = int(np.prod([len(v) for v in grid.values()])) if grid else 1

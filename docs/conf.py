@@ -1,0 +1,216 @@
+"""Sphinx configuration of the sklearn-piesn documentation.
+
+Build (no network needed)::
+
+    PIESN_EXAMPLES_FAST=1 sphinx-build -W -b html docs docs/_build/html
+
+Environment variables:
+
+- ``PIESN_EXAMPLES_FAST=1``: the gallery examples shrink themselves (smaller
+  reservoirs and data) so the build takes about a minute or two;
+- ``PIESN_DOCS_INTERSPHINX=1``: link to the numpy, scipy, scikit-learn, torch
+  and matplotlib docs (needs network; off by default);
+- ``PIESN_DOCS_NO_GALLERY=1``: do not run the examples at all;
+- ``PIESN_RESULTS=DIR``: fill the "measured" columns of the results page from
+  the ``summary.csv`` written by ``python -m sklearn_piesn reproduce all
+  --output DIR``.
+"""
+
+import csv
+import math
+import os
+import re
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+
+import sklearn_piesn  # noqa: E402
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+project = "sklearn-piesn"
+author = "sklearn-piesn developers"
+copyright = "2024-2025, sklearn-piesn developers"
+release = sklearn_piesn.__version__
+version = release
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+]
+if os.environ.get("PIESN_DOCS_INTERSPHINX") == "1":
+    extensions.append("sphinx.ext.intersphinx")
+    intersphinx_mapping = {
+        "python": ("https://docs.python.org/3", None),
+        "numpy": ("https://numpy.org/doc/stable/", None),
+        "scipy": ("https://docs.scipy.org/doc/scipy/", None),
+        "sklearn": ("https://scikit-learn.org/stable/", None),
+        "torch": ("https://pytorch.org/docs/stable/", None),
+        "matplotlib": ("https://matplotlib.org/stable/", None),
+    }
+
+WITH_GALLERY = os.environ.get("PIESN_DOCS_NO_GALLERY") != "1"
+if WITH_GALLERY:
+    extensions.append("sphinx_gallery.gen_gallery")
+    sphinx_gallery_conf = {
+        "examples_dirs": str(ROOT / "examples"),
+        "gallery_dirs": "auto_examples",
+        "filename_pattern": r"/plot_",
+        "ignore_pattern": r"__init__\.py",
+        "download_all_examples": False,
+        "remove_config_comments": True,
+        "within_subsection_order": "FileNameSortKey",
+        "matplotlib_animations": False,
+        "image_scrapers": ("matplotlib",),
+        "reset_modules": ("matplotlib",),
+        "abort_on_example_error": True,
+        "show_memory": False,
+        "plot_gallery": "True",
+    }
+
+autosummary_generate = True
+# scikit-learn's generated set_*_request methods and the plants' bounds arrays
+# (documented in the class docstrings) would pull in foreign docstrings
+autodoc_default_options = {
+    "members": True,
+    "inherited-members": False,
+    "exclude-members": "set_fit_request,set_score_request,set_predict_request,"
+                       "set_partial_fit_request,state_bounds,input_bounds",
+}
+autodoc_typehints = "none"
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+
+templates_path = ["_templates"]
+exclude_patterns = ["_build", "generated/*.inc", "**.ipynb_checkpoints", "auto_examples/*.py",
+                    "auto_examples/*.ipynb", "auto_examples/*.zip", "auto_examples/*.json",
+                    "auto_examples/*.md5", "sg_execution_times.rst"]
+if not WITH_GALLERY:
+    exclude_patterns.append("auto_examples")
+suppress_warnings = []
+
+html_theme = "pydata_sphinx_theme"
+html_title = f"sklearn-piesn {release}"
+html_static_path = []
+html_theme_options = {
+    "navigation_with_keys": False,
+    "show_toc_level": 2,
+    "navbar_align": "left",
+}
+html_show_sourcelink = False
+
+
+# -------------------------------------------------------- generated parts
+def _write_if_changed(path, text):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+
+
+def _user_guide_toc():
+    """The user guide's toctree; includes model_selection.rst once it exists."""
+    pages = ["model", "residuals", "hyperparameters", "when_physics_helps"]
+    if (HERE / "user_guide" / "model_selection.rst").exists():
+        pages.insert(3, "model_selection")
+    body = "\n".join(f"   {p}" for p in pages)
+    _write_if_changed(HERE / "generated" / "user_guide_toc.inc",
+                      f".. toctree::\n   :maxdepth: 2\n\n{body}\n")
+
+
+def _fmt(x):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return ""
+    return f"{x:.3g}" if abs(x) < 1e-3 or abs(x) >= 1e3 else f"{x:.4f}"
+
+
+def _results_tables():
+    """List tables of the published numbers, with measured ones if PIESN_RESULTS is set."""
+    from sklearn_piesn._experiments._published import PUBLISHED
+
+    measured = {}
+    src = os.environ.get("PIESN_RESULTS")
+    if src:
+        p = Path(src)
+        p = p / "summary.csv" if p.is_dir() else p
+        with open(p, newline="") as fh:
+            for r in csv.DictReader(fh):
+                key = (r["table"], r["condition"], r["model"], r["region"])
+                if r["mean"]:
+                    measured[key] = (float(r["mean"]), float(r["std"] or "nan"),
+                                     r["n_runs"], r["n_excluded"])
+    groups = {}
+    for key, value in PUBLISHED.items():
+        groups.setdefault(key[0], []).append((key, value))
+    out = []
+    if not measured:
+        out.append(".. note::\n\n   The measured column is empty in this build: run "
+                   "``python -m sklearn_piesn reproduce all --output DIR`` and build the docs "
+                   "with ``PIESN_RESULTS=DIR`` to fill it.\n")
+    for table, items in groups.items():
+        out.append(f".. list-table:: {table}\n   :header-rows: 1\n   :widths: 14 12 22 12 26 10\n")
+        out.append("   * - condition\n     - region\n     - model\n     - published\n"
+                   "     - measured (mean ± std)\n     - runs / excl.")
+        for (tab, cond, model, region), pub in items:
+            m = measured.get((tab, cond, model, region))
+            meas = f"{_fmt(m[0])} ± {_fmt(m[1])}" if m else ""
+            runs = f"{m[2]} / {m[3]}" if m else ""
+            out.append(f"   * - {cond}\n     - {region}\n     - {model}\n     - {_fmt(pub)}\n"
+                       f"     - {meas}\n     - {runs}")
+        out.append("")
+    _write_if_changed(HERE / "generated" / "results_tables.inc", "\n".join(out) + "\n")
+
+
+def _join_continued_lines(app, what, name, obj, options, lines):
+    """Join a numpydoc parameter list continued with a trailing backslash.
+
+    In a raw docstring (``r\"\"\"``) the backslash that scikit-learn uses to
+    continue a long list of parameter names is kept literally, which breaks
+    the section's indentation; join such lines as Python would.
+    """
+    i = 0
+    while i < len(lines) - 1:
+        if lines[i].rstrip().endswith("\\") and not lines[i].rstrip().endswith("\\\\"):
+            lines[i] = lines[i].rstrip()[:-1].rstrip() + " " + lines.pop(i + 1).strip()
+        else:
+            i += 1
+
+
+_TRAILING_UNDERSCORE = re.compile(r"\b([A-Za-z][A-Za-z0-9_]*[A-Za-z0-9])_(?=[,)\s]|$)")
+
+
+def _escape_fitted_names(app, what, name, obj, options, lines):
+    """Escape fitted-attribute names (``n_outputs_``) in numpydoc type lines.
+
+    numpydoc passes a type such as ``ndarray of shape (n_outputs_, n)`` to
+    docutils as text, where a trailing underscore makes a reference.
+    """
+    for i, line in enumerate(lines):
+        head, sep, typ = line.partition(" : ")
+        if sep and "shape" in typ and "`" not in typ:
+            lines[i] = head + sep + _TRAILING_UNDERSCORE.sub(r"\1\\_", typ)
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _join_continued_lines, priority=100)
+    app.connect("autodoc-process-docstring", _escape_fitted_names, priority=101)
+
+
+def _main_toc():
+    pages = ["install", "user_guide/index", "api", "results", "cli"]
+    if WITH_GALLERY:
+        pages.insert(2, "auto_examples/index")
+    body = "\n".join(f"   {p}" for p in pages)
+    _write_if_changed(HERE / "generated" / "main_toc.inc",
+                      f".. toctree::\n   :maxdepth: 2\n   :hidden:\n\n{body}\n")
+
+
+_main_toc()
+_user_guide_toc()
+_results_tables()
