@@ -88,7 +88,7 @@ numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
-templates_path = ["_templates"]
+templates_path = []
 exclude_patterns = ["_build", "generated/*.inc", "**.ipynb_checkpoints", "auto_examples/*.py",
                     "auto_examples/*.ipynb", "auto_examples/*.zip", "auto_examples/*.json",
                     "auto_examples/*.md5", "sg_execution_times.rst"]

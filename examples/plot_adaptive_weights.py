@@ -1,0 +1,60 @@
+"""
+Training curves of the adaptive weights
+=======================================
+
+PI-ESN-a balances the data loss and the physics loss with two learned weights
+(dissertation eq. 37):
+
+.. math::
+
+    L = \\tfrac12 e^{-s_d} J_{data} + \\tfrac12 e^{-s_f} J_{phy} + s_d + s_f
+
+At the optimum :math:`e^{s} = J/2`, so each loss is divided by (about) its
+own size.  The PI-ESN with fixed weights :math:`\\lambda_{data} =
+\\lambda_{phy} = 1` is its simpler sibling.  ``history_`` records every
+iteration, starting from the ridge readout.
+"""
+
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sklearn_piesn import PhysicsInformedESNRegressor
+from sklearn_piesn.datasets import make_van_der_pol
+from sklearn_piesn.plotting import plot_training_history
+
+FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
+
+data = make_van_der_pol(n_colloc=1000 if FAST else 2000, n_test=1000 if FAST else 3000)
+n = 800
+U, Y = data.U[:n], data.Y[:n]
+params = dict(n_reservoir=100 if FAST else 200, spectral_radius=0.8, input_scaling=0.1,
+              feedback_scaling=0.1, ridge=1e-5, washout=50, random_state=0)
+residual = data.plant.residual(data.dt)
+
+models = {}
+for name, weighting in [("PI-ESN-a", "adaptive"), ("PI-ESN", "fixed")]:
+    models[name] = PhysicsInformedESNRegressor(
+        **params, residual=residual, loss_weighting=weighting).fit(U, Y, u_colloc=[data.U_colloc])
+
+# %%
+# The adaptive run: both losses and the weights s_d, s_f
+h = models["PI-ESN-a"].history_
+plot_training_history(h, title="PI-ESN-a: losses and adaptive weights")
+plt.show()
+print("final s_d, s_f:", np.round(h["s_d"][-1], 2), np.round(h["s_f"][-1], 2))
+share = np.exp(-h["s_d"][-1]) / (np.exp(-h["s_d"][-1]) + np.exp(-h["s_f"][-1]))
+print(f"relative weight of the data loss: {100 * share:.1f} %")
+
+# %%
+# The fixed weighting, for comparison
+plot_training_history(models["PI-ESN"].history_, title="PI-ESN: fixed weights")
+plt.show()
+
+# %%
+# Both on the test region
+test = slice(n + len(data.U_colloc), None)
+for name, m in models.items():
+    P = m.predict(data.U[n:], U_past=U, Y_past=Y)
+    print(f"{name:9s} test MSE {np.mean((P[len(data.U_colloc):] - data.Y[test]) ** 2):.4f}")

@@ -1,0 +1,64 @@
+"""
+A grid search that respects time
+================================
+
+The dissertation chose the input and feedback scalings and the ridge factor by
+grid search on a contiguous split: the first 500 measured steps train, the
+next 300 validate, scored as a free run.  :mod:`sklearn_piesn.model_selection`
+does this with scikit-learn's machinery; shuffled or interleaved folds would
+leak the future into the past.
+"""
+
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn.datasets import make_van_der_pol
+from sklearn_piesn.model_selection import ContiguousSplit, grid_search
+
+FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
+
+data = make_van_der_pol(n_colloc=1000 if FAST else 2000, n_test=1000 if FAST else 3000)
+n = 800
+U, Y = data.U[:n], data.Y[:n]
+scalings = [0.05, 0.2, 0.4] if FAST else [0.05, 0.1, 0.2, 0.3, 0.4, 0.6]
+grid = {"input_scaling": scalings, "feedback_scaling": scalings,
+        "ridge": [1e-6, 1e-4] if FAST else [1e-7, 1e-5, 1e-3]}
+base = ESNRegressor(n_reservoir=50 if FAST else 100, spectral_radius=0.8, washout=50,
+                    random_state=0)
+
+# %%
+# The search: 500 steps fit, 300 validate (with 50 measured steps of history)
+search = grid_search(base, U, Y, param_grid=grid,
+                     cv=ContiguousSplit(n_train=500, n_val=300, history=50))
+print("best:", search.best_params_, "validation R^2 %.3f" % search.best_score_)
+
+# %%
+# The validation score over input and feedback scaling, at the best ridge
+res = search.cv_results_
+best_ridge = search.best_params_["ridge"]
+S = np.full((len(scalings), len(scalings)), np.nan)
+for p, s in zip(res["params"], res["mean_test_score"]):
+    if p["ridge"] == best_ridge:
+        S[scalings.index(p["input_scaling"]), scalings.index(p["feedback_scaling"])] = s
+fig, ax = plt.subplots(figsize=(5, 4))
+im = ax.imshow(np.clip(S, -1, 1), origin="lower", cmap="viridis", vmin=-1, vmax=1)
+ax.set_xticks(range(len(scalings)), scalings)
+ax.set_yticks(range(len(scalings)), scalings)
+ax.set_xlabel(r"feedback scaling $\delta_{fb}$")
+ax.set_ylabel(r"input scaling $\delta_{in}$")
+ax.set_title(f"validation R$^2$ of the free run (ridge {best_ridge:g})")
+fig.colorbar(im, ax=ax)
+plt.show()
+
+# %%
+# The best network (refit on all 800 steps), then physics on top of it
+best = search.best_estimator_
+pi = PhysicsInformedESNRegressor(**best.get_params(), residual=data.plant.residual(data.dt))
+pi.fit(U, Y, u_colloc=[data.U_colloc])
+test = slice(n + len(data.U_colloc), None)
+for name, m in [("ESN (searched)", best), ("PI-ESN-a", pi)]:
+    P = m.predict(data.U[n:], U_past=U, Y_past=Y)
+    print(f"{name:15s} test MSE {np.mean((P[len(data.U_colloc):] - data.Y[test]) ** 2):.4f}")

@@ -1,0 +1,71 @@
+"""
+Forced Van der Pol: the value of collocation inputs
+===================================================
+
+The physics loss needs only *inputs*: wherever the plant will be driven, the
+network can be checked against the equations without a single measurement.
+Here the forced Van der Pol oscillator (dissertation eq. 40) is learned from
+800 measured steps, and the PI-ESN-a is given more and more collocation steps
+after them.  The test region is the same for every network.
+"""
+
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn.datasets import make_van_der_pol
+from sklearn_piesn.plotting import plot_prediction
+
+FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
+
+n = 800
+n_colloc_max = 1000 if FAST else 2000
+data = make_van_der_pol(n_colloc=n_colloc_max, n_test=1000 if FAST else 3000)
+U, Y = data.U[:n], data.Y[:n]
+test = slice(n + n_colloc_max, None)
+params = dict(n_reservoir=100 if FAST else 200, spectral_radius=0.8, input_scaling=0.1,
+              feedback_scaling=0.1, ridge=1e-5, washout=50, random_state=1)
+residual = data.plant.residual(data.dt, scheme="euler")
+
+# %%
+# More collocation steps
+# ----------------------
+# ``n_f = 0`` is the plain ESN.  Each PI-ESN-a uses the first ``n_f``
+# collocation inputs after the training data.
+sizes = [0, 250, 1000] if FAST else [0, 250, 500, 1000, 2000]
+test_mse, preds = [], {}
+for n_f in sizes:
+    if n_f == 0:
+        model = ESNRegressor(**params).fit(U, Y)
+    else:
+        model = PhysicsInformedESNRegressor(**params, residual=residual)
+        model.fit(U, Y, u_colloc=[data.U[n:n + n_f]])
+    P = model.predict(data.U[n:], U_past=U, Y_past=Y)
+    test_mse.append(np.mean((P[n_colloc_max:] - data.Y[test]) ** 2))
+    preds["ESN" if n_f == 0 else f"PI-ESN-a, N_f={n_f}"] = P
+    print(f"N_f = {n_f:5d}: test MSE {test_mse[-1]:.4f}")
+
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.bar([str(s) for s in sizes], test_mse, color=["tab:red"] + ["tab:blue"] * (len(sizes) - 1))
+ax.set_yscale("log")
+ax.set_xlabel("collocation steps $N_f$ (0 = plain ESN)")
+ax.set_ylabel("test MSE")
+ax.set_title("Forced Van der Pol: test error against $N_f$")
+plt.show()
+
+# %%
+# The predictions
+# ---------------
+# The background shows each model's absolute error; the dotted line is where
+# the longest collocation region ends and the test region begins.
+keep = {k: preds[k] for k in ("ESN", f"PI-ESN-a, N_f={sizes[-1]}")}
+plot_prediction(data.t[n:], data.Y[n:], keep, boundaries=[data.t[n + n_colloc_max]],
+                output_names=data.plant.state_names)
+plt.show()
+
+# %%
+# More is not always better: the dissertation (fig. 30) found N_f = 2000 worse
+# than 1000 or 1500.  Collocation inputs should cover the operating range the
+# network will be used in; their number matters less.
