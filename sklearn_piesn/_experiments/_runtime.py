@@ -83,6 +83,6 @@ def gekko_simulate(plant, U, y0, dt):
     m.options.IMODE = 4
     m.options.NODES = 2
     m.solve(disp=False)
-    Y = np.column_stack([np.asarray(v.value, float) for v in (p_bh, p_wh, q)])
+    Y = np.column_stack([np.array(list(v.value), dtype=float) for v in (p_bh, p_wh, q)])
     m.cleanup()
     return Y
