@@ -291,14 +291,20 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             design.append((self._features(X[w:], u[w:]), y[w:], X[-1], y[-1]))
         return design
 
-    def _ridge_readout(self, design):
+    def _normal_equations(self, design):
+        """``Phi^T Phi`` and ``Phi^T Y`` summed over sequences (eq. 23)."""
         n_feat = design[0][0].shape[1]
         gram = np.zeros((n_feat, n_feat))
         cross = np.zeros((n_feat, self.n_outputs_))
-        for Phi, T, _, _ in design:
+        for Phi, T, *_ in design:
             gram += Phi.T @ Phi
             cross += Phi.T @ T
-        return solve_ridge(gram, cross, ridge_penalty(n_feat, self.ridge, self.fit_intercept))
+        return gram, cross
+
+    def _ridge_readout(self, design, ridge=None):
+        gram, cross = self._normal_equations(design)
+        ridge = self.ridge if ridge is None else ridge
+        return solve_ridge(gram, cross, ridge_penalty(len(gram), ridge, self.fit_intercept))
 
     # ------------------------------------------------------------------- api
     @_fit_context(prefer_skip_nested_validation=True)

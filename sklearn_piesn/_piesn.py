@@ -2,6 +2,8 @@
 
 from numbers import Integral, Real
 
+import warnings
+
 import numpy as np
 import torch
 from sklearn.base import _fit_context
@@ -10,8 +12,9 @@ from sklearn.utils.validation import check_is_fitted
 
 from . import _sequences
 from ._esn import ESNRegressor
-from ._physics import CollocationDesign, PhysicsLoss
+from ._physics import CollocationDesign, PhysicsLoss, solve_trajectory
 from ._reservoir import teacher_forced_states
+from ._readout import ridge_penalty, solve_ridge
 from ._training import DataTerm, TrainingProblem, first_order, gauss_newton
 
 _DTYPES = {"float64": torch.float64, "float32": torch.float32}
@@ -61,11 +64,26 @@ readout_input, fit_intercept, scaling, random_state
         Initial ``(s_d, s_f)`` of the adaptive weights (sec. 5.1.2.3); used by
         the gradient optimizers ("adam", "lbfgs").  The Gauss-Newton optimizer
         sets them to their closed-form optimum at every step.
+    pretraining : {"physics", "ridge"}, default="physics"
+        Starting readout of the outer iterations.  "ridge" is Algorithm 1's
+        ridge pretraining on the data alone.  "physics" adds *physics teacher
+        forcing*: the residual is solved forward from the last measured output
+        over the collocation inputs, giving the output sequence on which
+        ``J_phy`` vanishes; the reservoir is driven by it (as teacher forcing
+        drives it by measured outputs) and the readout is the ridge solution
+        over training and collocation rows, weighted as the two losses are.
+        Needs a residual with one component per output that can be solved
+        for ``y_next``; otherwise it falls back to "ridge" with a warning.
+    physics_holdout : float in [0, 1), default=0.25
+        Fraction at the end of each collocation sequence held out when
+        ``pretraining="physics"`` chooses its ridge factor (by the physics loss
+        of the free run there, which no fitted row has seen).  0 scores on the
+        whole collocation region.
     optimizer : {"gauss-newton", "lbfgs", "adam"}, default="gauss-newton"
         "gauss-newton" is a Levenberg-Marquardt method that exploits the
         least-squares form of both losses (matrix-free, preconditioned
         conjugate gradients); "lbfgs" and "adam" are the dissertation's.
-    max_iter : int, default=30
+    max_iter : int, default=10
         Maximum number of outer iterations (free-run regenerations of ``X_f``).
     inner_iter : int, default=50
         Optimizer steps per outer iteration for "adam" and "lbfgs" (M2 of
@@ -77,6 +95,9 @@ readout_input, fit_intercept, scaling, random_state
     tol : float, default=1e-4
         Stop when an accepted step lowers the loss by less than
         ``tol * max(1, |loss|)``.
+    n_iter_no_change : int, default=3
+        Stop after this many consecutive rejected outer iterations (steps
+        that made the regenerated free run's physics or total loss worse).
     residual_scale : "auto", array-like of shape (k,) or None, default="auto"
         Divides each residual component before it enters ``J_phy``.  "auto"
         uses the output ranges when ``k == n_outputs`` (the residual then lives
@@ -94,8 +115,9 @@ readout_input, fit_intercept, scaling, random_state
     verbose : bool, default=False
         Print one line per outer iteration.
     callback : callable or None, default=None
-        Called as ``callback(history)`` after every outer iteration; return
-        True to stop training (e.g. early stopping on your own validation data).
+        Called as ``callback(history)`` once the pretrained readout is
+        recorded and after every outer iteration; return True to stop training
+        (e.g. early stopping on your own validation data).
 
     Attributes
     ----------
@@ -107,6 +129,10 @@ readout_input, fit_intercept, scaling, random_state
         Final adaptive weights (only with ``loss_weighting="adaptive"``).
     residual_scale_ : ndarray of shape (k,)
         The residual normalisation used.
+    pretraining_scores_ : dict
+        With ``pretraining="physics"``: the held-out ``J_phy`` of every
+        candidate starting readout (the ridge readout and the physics
+        teacher-forced ones); training starts from the lowest.
     n_iter_ : int
         Iterations of Algorithm 1 run, the ridge pretraining counting as the
         first (so a fit without physics has ``n_iter_ == 1``).
@@ -161,12 +187,15 @@ readout_input, fit_intercept, scaling, random_state
         "lambda_data": [Interval(Real, 0, None, closed="left")],
         "lambda_physics": [Interval(Real, 0, None, closed="left")],
         "s_init": [tuple, list],
+        "pretraining": [StrOptions({"physics", "ridge"})],
+        "physics_holdout": [Interval(Real, 0, 1, closed="left")],
         "optimizer": [StrOptions({"gauss-newton", "lbfgs", "adam"})],
         "max_iter": [Interval(Integral, 0, None, closed="left")],
         "inner_iter": [Interval(Integral, 1, None, closed="left")],
         "learning_rate": [Interval(Real, 0, None, closed="neither")],
         "damping": [Interval(Real, 0, None, closed="neither")],
         "tol": [Interval(Real, 0, None, closed="left")],
+        "n_iter_no_change": [Interval(Integral, 1, None, closed="left")],
         "residual_scale": [StrOptions({"auto"}), "array-like", None],
         "collocate_training": ["boolean"],
         "device": [str, torch.device],
@@ -197,12 +226,15 @@ readout_input, fit_intercept, scaling, random_state
         lambda_data=1.0,
         lambda_physics=1.0,
         s_init=(1.0, 1.0),
+        pretraining="physics",
+        physics_holdout=0.25,
         optimizer="gauss-newton",
-        max_iter=30,
+        max_iter=10,
         inner_iter=50,
         learning_rate=1e-3,
         damping=1e-3,
         tol=1e-4,
+        n_iter_no_change=3,
         residual_scale="auto",
         collocate_training=False,
         device="cpu",
@@ -231,12 +263,15 @@ readout_input, fit_intercept, scaling, random_state
         self.lambda_data = lambda_data
         self.lambda_physics = lambda_physics
         self.s_init = s_init
+        self.pretraining = pretraining
+        self.physics_holdout = physics_holdout
         self.optimizer = optimizer
         self.max_iter = max_iter
         self.inner_iter = inner_iter
         self.learning_rate = learning_rate
         self.damping = damping
         self.tol = tol
+        self.n_iter_no_change = n_iter_no_change
         self.residual_scale = residual_scale
         self.collocate_training = collocate_training
         self.device = device
@@ -371,7 +406,7 @@ readout_input, fit_intercept, scaling, random_state
         if len(self.s_init) != 2:
             raise ValueError(f"s_init must be a pair (s_d, s_f); got {self.s_init!r}.")
         segments = self._segments(U_s, Y_s, design, colloc)
-        self._train_physics(design, segments)
+        self._train_physics(U_s, Y_s, design, segments)
         return self
 
     def _make_physics(self, scale):
@@ -380,24 +415,35 @@ readout_input, fit_intercept, scaling, random_state
             scale, torch.device(self.device), _DTYPES[self.dtype],
         )
 
-    def _calibrate_residual_scale(self, segments):
+    def _calibrate_residual_scale(self, segments, design_rows):
         """Fix ``residual_scale_`` and check the residual's contract once."""
         probe = self._make_physics(None)
-        first = self._collocation_design(segments, self.W_out_ridge_)
-        r = probe.evaluate(first, self.W_out_ridge_)
+        # The measured training transitions check the residual's contract
+        # (shape, finiteness) without a free run.
+        Y_meas = self.output_scaler_.inverse_transform(design_rows[1])
+        U_meas = self.input_scaler_.inverse_transform(design_rows[0])
+        t = probe._t
+        with torch.no_grad():
+            r = probe.raw(t(self.output_scaler_.transform(Y_meas[1:])),
+                          t(self.output_scaler_.transform(Y_meas[:-1])),
+                          t(U_meas[:-1])).cpu().numpy()
         if not np.all(np.isfinite(r)):
             raise FloatingPointError(
-                "residual returned NaN or infinity on the free run of the pretrained "
-                "ESN; check its domain guards (e.g. square roots of levels) or the "
-                "units of its arguments (physical units, not scaled)."
+                "residual returned NaN or infinity on the measured training data; "
+                "check its domain guards (e.g. square roots of levels) and the units "
+                "of its arguments (physical units, not scaled)."
             )
         k = r.shape[1]
         if isinstance(self.residual_scale, str):
             if k == self.n_outputs_:
                 scale = self.output_scaler_.scale_.copy()
             else:
-                scale = np.sqrt(np.mean(r ** 2, axis=0))
-                scale = np.where(scale > 0, scale, 1.0)
+                # The data may satisfy the physics exactly: calibrate on the
+                # pretrained network's free run instead.
+                first = self._collocation_design(segments, self.W_out_ridge_)
+                r = probe.evaluate(first, self.W_out_ridge_)
+                scale = np.sqrt(np.mean(r ** 2, axis=0)) if r.size else np.ones(k)
+                scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
         elif self.residual_scale is None:
             scale = np.ones(k)
         else:
@@ -408,46 +454,151 @@ readout_input, fit_intercept, scaling, random_state
                     f"residual component); got {self.residual_scale!r}."
                 )
         self.residual_scale_ = scale
-        return first
 
-    def _train_physics(self, design, segments):
+    #: Multiples of ``ridge`` tried for the physics teacher-forced readout: with
+    #: thousands of physics rows the best regularisation is usually weaker than
+    #: for the training data alone.
+    _PHYSICS_RIDGE_FACTORS = (10.0, 1.0, 1e-1, 1e-2, 1e-3)
+
+    def _physics_rows(self, segments):
+        """Teacher-forced features and targets on the physics-solved trajectories.
+
+        Returns a list (one per segment with a measured start) of
+        ``(Phi, Y_star_scaled)``, or None when the residual cannot be solved.
+        """
+        rows = []
+        scaler = self.output_scaler_
+        for x0, y0, u0, U_s, U_phys in segments:
+            if u0 is None:
+                continue
+            drive = np.vstack([u0[None, :], U_phys[:-1]])
+            y0_phys = scaler.inverse_transform(y0)
+            try:
+                Y_star = solve_trajectory(self.residual, y0_phys, drive, scaler.scale_)
+            except (FloatingPointError, ValueError) as exc:
+                warnings.warn(
+                    f"pretraining='physics' fell back to 'ridge': {exc}. Set "
+                    "pretraining='ridge' to silence this warning.", RuntimeWarning,
+                )
+                return None
+            Y_star_s = scaler.transform(Y_star)
+            X = teacher_forced_states(U_s, Y_star_s, self._weights, self.leak_rate, x0, y0)
+            rows.append((self._features(X, U_s), Y_star_s))
+        return rows
+
+    def _physics_pretraining(self, problem, design, segments):
+        """Physics teacher forcing, its ridge chosen on held-out collocation inputs.
+
+        The readout is the ridge solution over the training rows and the
+        teacher-forced rows of the physics-solved collocation trajectories.  The
+        ridge factor is chosen by the physics loss of the free run over the last
+        ``physics_holdout`` fraction of each collocation sequence, fitted
+        without those rows; the data-only ridge readout competes on the same
+        score.  The winner is refitted on all rows.  No measured output of the
+        collocation region is used at any point.
+
+        Returns
+        -------
+        W_out : ndarray
+        scores : dict
+            Held-out ``J_phy`` of each candidate.
+        """
+        if self.loss_weighting == "fixed":
+            if self.lambda_physics == 0:
+                return self.W_out_ridge_, {}
+            ratio = self.lambda_physics / max(self.lambda_data, np.finfo(float).tiny)
+        else:
+            ratio = float(np.exp(self.s_init[0] - self.s_init[1]))
+        rows = self._physics_rows(segments)
+        if not rows:
+            return self.W_out_ridge_, {}
+        # Physics-solved rows count as much as measured rows (each transition
+        # is one sample of either kind), times the balance of the two losses.
+        w = np.sqrt(ratio)
+        lengths = [len(T) for _, T in rows]
+        cut = [n - max(1, int(round(self.physics_holdout * n))) if self.physics_holdout > 0 else n
+               for n in lengths]
+
+        # Normal equations of the fitted part and of the held-out tail, once.
+        g_fit, c_fit = self._normal_equations(
+            list(design) + [(w * P[:k], w * T[:k]) for (P, T), k in zip(rows, cut)])
+        if any(k < n for k, n in zip(cut, lengths)):
+            g_tail, c_tail = self._normal_equations(
+                [(w * P[k:], w * T[k:]) for (P, T), k in zip(rows, cut) if k < len(T)])
+        else:
+            g_tail, c_tail = 0.0, 0.0
+
+        def fit(factor, keep):
+            gram, cross = (g_fit, c_fit) if keep is cut else (g_fit + g_tail, c_fit + c_tail)
+            penalty = ridge_penalty(len(gram), factor * self.ridge, self.fit_intercept)
+            return solve_ridge(gram, cross, penalty)
+
+        candidates = [("ridge", None, self.W_out_ridge_)]
+        for factor in self._PHYSICS_RIDGE_FACTORS:
+            try:
+                candidates.append((f"physics, ridge x{factor:g}", factor, fit(factor, cut)))
+            except FloatingPointError:
+                continue
+        if self.physics_holdout > 0 and any(k < n for k, n in zip(cut, lengths)):
+            held_out = np.concatenate([np.arange(n) >= k for k, n in zip(cut, lengths)])
+        else:
+            held_out = None
+        scores = {}
+        best, best_score = None, np.inf
+        for label, factor, W in candidates:
+            score = problem.physics_score(W, held_out)
+            scores[label] = score
+            if best is None or score < best_score:
+                best, best_score = (factor, W), score
+        factor, W = best
+        if factor is not None and held_out is not None:
+            W = fit(factor, lengths)
+        return W, scores
+
+    def _train_physics(self, U_s, Y_s, design, segments):
         Phi = np.vstack([d[0] for d in design])
         T = np.vstack([d[1] for d in design])
         n_feat = Phi.shape[1]
         pen = np.ones(n_feat)
         if self.fit_intercept:
             pen[-1] = 0.0
-        first = self._calibrate_residual_scale(segments)
+        U_last, Y_last = U_s[-1], Y_s[-1]
+        self._calibrate_residual_scale(segments, (U_last, Y_last))
         physics = self._make_physics(self.residual_scale_)
-        cache = {id(self.W_out_ridge_): first}
-
         def regenerate(W_out):
-            hit = cache.pop(id(W_out), None)
-            return hit if hit is not None else self._collocation_design(segments, W_out)
+            return self._collocation_design(segments, W_out)
 
         problem = TrainingProblem(
             DataTerm(Phi, T, self.ridge, pen), physics, regenerate,
             self.loss_weighting, self.lambda_data, self.lambda_physics,
             tuple(float(v) for v in self.s_init),
         )
+        if self.pretraining == "physics":
+            W_start, self.pretraining_scores_ = self._physics_pretraining(problem, design, segments)
+        else:
+            W_start, self.pretraining_scores_ = self.W_out_ridge_, {}
         if self.optimizer == "gauss-newton":
             W, s, history, n_iter = gauss_newton(
-                problem, self.W_out_ridge_, max_iter=self.max_iter, tol=self.tol,
-                damping=self.damping, verbose=self.verbose, callback=self.callback,
+                problem, W_start, max_iter=self.max_iter, tol=self.tol,
+                damping=self.damping, n_iter_no_change=self.n_iter_no_change,
+                verbose=self.verbose, callback=self.callback,
             )
         else:
             W, s, history, n_iter = first_order(
-                problem, self.W_out_ridge_, optimizer=self.optimizer,
+                problem, W_start, optimizer=self.optimizer,
                 max_iter=self.max_iter, inner_iter=self.inner_iter,
                 learning_rate=self.learning_rate, tol=self.tol,
+                n_iter_no_change=self.n_iter_no_change,
                 verbose=self.verbose, callback=self.callback,
             )
         self.W_out_ = W
         self.history_ = {k: np.asarray(v) for k, v in history.items()}
         self.n_iter_ = 1 + n_iter
         if self.loss_weighting == "adaptive":
-            self.s_d_ = float(self.history_["s_d"][-1 if s is None else 0] if s is None else s[0])
-            self.s_f_ = float(self.history_["s_f"][-1] if s is None else s[1])
+            # Gauss-Newton keeps s at its closed-form optimum (recorded in the
+            # history); the gradient optimizers return the s they trained.
+            s_d, s_f = (self.history_["s_d"][-1], self.history_["s_f"][-1]) if s is None else s
+            self.s_d_, self.s_f_ = float(s_d), float(s_f)
 
     def physics_residual(self, U, Y_pred=None, *, U_past=None, Y_past=None):
         """Residual of the plant along a free run (physical units).

@@ -42,7 +42,8 @@ def solve_ridge(gram, cross, penalty):
     """
     A = gram + np.diag(penalty)
     try:
-        W_t = linalg.solve(A, cross, assume_a="pos", check_finite=False)
+        W_t = linalg.cho_solve(linalg.cho_factor(A, check_finite=False), cross,
+                               check_finite=False)
     except (linalg.LinAlgError, ValueError):
         W_t = linalg.lstsq(A, cross, check_finite=False)[0]
     if not np.all(np.isfinite(W_t)):

@@ -33,6 +33,25 @@ import torch
 from scipy import linalg
 
 
+def adaptive_loss(j_data, j_phy, s_d, s_f):
+    """Eq. 37: ``1/2 exp(-s_d) J_data + 1/2 exp(-s_f) J_phy + s_d + s_f``.
+
+    Works on floats (numpy) and torch tensors alike.
+    """
+    exp = np.exp if isinstance(s_d, (float, np.floating)) else type(s_d).exp
+    return 0.5 * exp(-s_d) * j_data + 0.5 * exp(-s_f) * j_phy + s_d + s_f
+
+
+def optimal_log_variances(j_data, j_phy):
+    """Closed-form minimiser of :func:`adaptive_loss` for fixed losses.
+
+    ``d/ds (1/2 exp(-s) J + s) = 0`` gives ``s = log(J / 2)``, where the loss
+    weights ``1/2 exp(-s)`` become ``1 / J``.
+    """
+    tiny = np.finfo(float).tiny
+    return float(np.log(max(j_data, tiny) / 2)), float(np.log(max(j_phy, tiny) / 2))
+
+
 class DataTerm:
     """Ridge-regularised data loss on the teacher-forced training rows."""
 
@@ -71,20 +90,24 @@ class TrainingProblem:
         j_phy = float(np.mean(r ** 2)) if r.size else 0.0
         return design, self.data.mse(W), j_phy, self.data.penalty(W)
 
+    def physics_score(self, W, rows=None):
+        """J_phy of the regenerated free run, over ``rows`` (a mask) or all."""
+        design = self.regenerate(W)
+        r = self.physics.evaluate_rows(design, W, rows)
+        return float(np.mean(r ** 2)) if r.size and np.all(np.isfinite(r)) else np.inf
+
     def weights(self, j_data, j_phy):
         """Effective (lambda_data, lambda_physics) at the current losses."""
         if self.weighting == "fixed":
             return self.lambda_data, self.lambda_physics
-        tiny = np.finfo(float).tiny
-        # 1/2 exp(-s) at the closed-form optimum s = log(J / 2) is 1 / J.
-        return 1.0 / max(j_data, tiny), 1.0 / max(j_phy, tiny)
+        s_d, s_f = optimal_log_variances(j_data, j_phy)
+        return 0.5 * np.exp(-s_d), 0.5 * np.exp(-s_f)
 
     def objective(self, j_data, j_phy, penalty):
         """Total loss; adaptive: eq. 37 at the closed-form optimum of s."""
         if self.weighting == "fixed":
             return self.lambda_data * j_data + self.lambda_physics * j_phy + penalty
-        tiny = np.finfo(float).tiny
-        return 2.0 + np.log(max(j_data, tiny) / 2) + np.log(max(j_phy, tiny) / 2) + penalty
+        return adaptive_loss(j_data, j_phy, *optimal_log_variances(j_data, j_phy)) + penalty
 
 
 class History(dict):
@@ -109,14 +132,13 @@ class _Reporter:
 
     def __call__(self, it, W, j_data, j_phy, loss, s, accepted, damping):
         penalty = self.problem.data.penalty(W)
+        s_pair = optimal_log_variances(j_data, j_phy) if s is None else (float(s[0]), float(s[1]))
         lam = self.problem.weights(j_data, j_phy) if s is None else (
             0.5 * np.exp(-s[0]), 0.5 * np.exp(-s[1]))
         self.history.add(
             iteration=it, j_data=j_data, j_physics=j_phy, penalty=penalty, loss=loss, lambda_data=lam[0], lambda_physics=lam[1],
-            s_d=np.nan if self.problem.weighting == "fixed" else (
-                np.log(j_data / 2) if s is None else s[0]),
-            s_f=np.nan if self.problem.weighting == "fixed" else (
-                np.log(j_phy / 2) if s is None else s[1]),
+            s_d=np.nan if self.problem.weighting == "fixed" else s_pair[0],
+            s_f=np.nan if self.problem.weighting == "fixed" else s_pair[1],
             accepted=accepted, damping=damping, time=time.perf_counter() - self.t0,
         )
         if self.verbose:
@@ -216,7 +238,7 @@ def _pcg(hess_mu, rhs, precond, tol=1e-6, maxiter=60):
     return x
 
 
-def gauss_newton(problem, W0, *, max_iter, tol, damping, verbose, callback):
+def gauss_newton(problem, W0, *, max_iter, tol, damping, n_iter_no_change, verbose, callback):
     """Levenberg-Marquardt on ``W_out`` with frozen ``X_f`` per outer iteration."""
     t0 = time.perf_counter()
     history = History()
@@ -228,6 +250,7 @@ def gauss_newton(problem, W0, *, max_iter, tol, damping, verbose, callback):
     report(0, W, j_d, j_p, loss, None, True, np.nan)
     mu_rel = damping
     n_iter = 0
+    rejected = 0
     system = None
     for it in range(1, max_iter + 1):
         n_iter = it
@@ -249,21 +272,23 @@ def gauss_newton(problem, W0, *, max_iter, tol, damping, verbose, callback):
             W, design, j_d, j_p, loss = W_new, design_new, j_d_new, j_p_new, loss_new
             mu_rel = max(mu_rel / 3.0, 1e-9)
             system = None
+            rejected = 0
         else:
             mu_rel *= 4.0
+            rejected += 1
         stop = report(it, W, j_d, j_p, loss, None, accepted, mu_rel)
         if stop:
             break
         if accepted and improvement <= tol * max(1.0, abs(loss)):
             break
-        if mu_rel > 1e8:
+        if rejected >= n_iter_no_change or mu_rel > 1e8:
             break
     return W, None, history, n_iter
 
 
 # ------------------------------------------------------- first-order (torch)
 def first_order(problem, W0, *, optimizer, max_iter, inner_iter, learning_rate, tol,
-                verbose, callback):
+                n_iter_no_change, verbose, callback):
     """Adam or L-BFGS on the frozen-state loss, as in the dissertation."""
     t0 = time.perf_counter()
     history = History()
@@ -280,12 +305,12 @@ def first_order(problem, W0, *, optimizer, max_iter, inner_iter, learning_rate, 
         j_p = physics.torch_loss(design_t, W_t)
         pen = data.ridge * ((W_t * pen_t) ** 2).sum() / data.norm
         if adaptive:
-            return 0.5 * torch.exp(-s_t[0]) * j_d + 0.5 * torch.exp(-s_t[1]) * j_p + s_t.sum() + pen
+            return adaptive_loss(j_d, j_p, s_t[0], s_t[1]) + pen
         return problem.lambda_data * j_d + problem.lambda_physics * j_p + pen
 
     def loss_value(j_d, j_p, pen, s):
         if adaptive:
-            return 0.5 * np.exp(-s[0]) * j_d + 0.5 * np.exp(-s[1]) * j_p + s[0] + s[1] + pen
+            return adaptive_loss(j_d, j_p, float(s[0]), float(s[1])) + pen
         return problem.objective(j_d, j_p, pen)
 
     W = W0.copy()
@@ -296,6 +321,7 @@ def first_order(problem, W0, *, optimizer, max_iter, inner_iter, learning_rate, 
     report(0, W, j_d, j_p, best[5], s if adaptive else None, True, learning_rate)
     lr = learning_rate
     n_iter = 0
+    rejected = 0
     for it in range(1, max_iter + 1):
         n_iter = it
         W_t = torch.as_tensor(W, dtype=dt, device=dev).clone().requires_grad_(True)
@@ -333,14 +359,16 @@ def first_order(problem, W0, *, optimizer, max_iter, inner_iter, learning_rate, 
             improvement = best[5] - loss_new
             W, s, design, j_d, j_p = W_new, s_new, design_new, j_d_new, j_p_new
             best = (W.copy(), s.copy(), design, j_d, j_p, loss_new)
+            rejected = 0
         else:
             W, s, design, j_d, j_p = best[0].copy(), best[1].copy(), best[2], best[3], best[4]
             lr *= 0.5
+            rejected += 1
         stop = report(it, W, j_d, j_p, best[5], s if adaptive else None, accepted, lr)
         if stop:
             break
         if accepted and abs(improvement) <= tol * max(1.0, abs(best[5])):
             break
-        if lr < learning_rate * 1e-6:
+        if rejected >= n_iter_no_change or lr < learning_rate * 1e-6:
             break
     return best[0], (best[1] if adaptive else None), history, n_iter

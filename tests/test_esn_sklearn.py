@@ -1,8 +1,8 @@
-"""scikit-learn conformance of ESNRegressor."""
+"""scikit-learn conformance of the estimators (``parametrize_with_checks``)."""
 
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from sklearn_piesn import ESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
 
 #: Row order is time for a sequence model: permuting or subsetting rows changes
 #: the input sequence the reservoir sees, so these two checks cannot hold.
@@ -17,13 +17,26 @@ SEQUENCE_XFAILS = {
     ),
 }
 
+def decay_residual(y_next, y, u):
+    """Euler residual of dy/dt = -y at dt = 0.1: defined for any output count."""
+    return y_next - 0.9 * y
+
 
 def _expected_failed_checks(estimator):
+    # The residual-holding instance passes check_regressors_train as well, so
+    # every instance declares the same two sequence-order failures only.
     return SEQUENCE_XFAILS
 
 
 @parametrize_with_checks(
-    [ESNRegressor(n_reservoir=30, washout=0, random_state=0)],
+    [
+        ESNRegressor(n_reservoir=30, washout=0, random_state=0),
+        PhysicsInformedESNRegressor(n_reservoir=30, washout=0, random_state=0),
+        PhysicsInformedESNRegressor(
+            n_reservoir=30, washout=0, random_state=0, residual=decay_residual,
+            collocate_training=True, max_iter=2,
+        ),
+    ],
     expected_failed_checks=_expected_failed_checks,
     xfail_strict=True,
 )
