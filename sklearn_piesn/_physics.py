@@ -122,14 +122,6 @@ class PhysicsLoss:
             r = self.scaled(self._t(Y), self._t(Y_prev), self._t(design.u))
         return r.cpu().numpy()[design.mask]
 
-    def evaluate_rows(self, design, W_out, rows=None):
-        """Like :meth:`evaluate`, restricted to a boolean mask of rows."""
-        Y, Y_prev = design.outputs(W_out)
-        keep = design.mask if rows is None else design.mask & rows
-        with torch.no_grad():
-            r = self.scaled(self._t(Y[keep]), self._t(Y_prev[keep]), self._t(design.u[keep]))
-        return r.cpu().numpy()
-
     def jacobians(self, design, W_out):
         """Residual rows and their Jacobians w.r.t. the scaled outputs.
 

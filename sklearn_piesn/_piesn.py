@@ -76,9 +76,9 @@ readout_input, fit_intercept, scaling, random_state
         for ``y_next``; otherwise it falls back to "ridge" with a warning.
     physics_holdout : float in [0, 1), default=0.25
         Fraction at the end of each collocation sequence held out when
-        ``pretraining="physics"`` chooses its ridge factor (by the physics loss
-        of the free run there, which no fitted row has seen).  0 scores on the
-        whole collocation region.
+        ``pretraining="physics"`` chooses its ridge factor (by the deviation of
+        the free run from the physics-solved trajectory there, which no fitted
+        row has seen).  0 scores on the whole collocation region.
     optimizer : {"gauss-newton", "lbfgs", "adam"}, default="gauss-newton"
         "gauss-newton" is a Levenberg-Marquardt method that exploits the
         least-squares form of both losses (matrix-free, preconditioned
@@ -130,9 +130,10 @@ readout_input, fit_intercept, scaling, random_state
     residual_scale_ : ndarray of shape (k,)
         The residual normalisation used.
     pretraining_scores_ : dict
-        With ``pretraining="physics"``: the held-out ``J_phy`` of every
-        candidate starting readout (the ridge readout and the physics
-        teacher-forced ones); training starts from the lowest.
+        With ``pretraining="physics"``: for every candidate starting readout
+        (the ridge readout and the physics teacher-forced ones), the mean
+        squared deviation of its free run from the physics-solved trajectory
+        over the held-out collocation steps; training starts from the lowest.
     n_iter_ : int
         Iterations of Algorithm 1 run, the ridge pretraining counting as the
         first (so a fit without physics has ``n_iter_ == 1``).
@@ -464,7 +465,8 @@ readout_input, fit_intercept, scaling, random_state
         """Teacher-forced features and targets on the physics-solved trajectories.
 
         Returns a list (one per segment with a measured start) of
-        ``(Phi, Y_star_scaled)``, or None when the residual cannot be solved.
+        ``(segment, Phi, Y_star_scaled)``, or None when the residual cannot be
+        solved.
         """
         rows = []
         scaler = self.output_scaler_
@@ -483,25 +485,27 @@ readout_input, fit_intercept, scaling, random_state
                 return None
             Y_star_s = scaler.transform(Y_star)
             X = teacher_forced_states(U_s, Y_star_s, self._weights, self.leak_rate, x0, y0)
-            rows.append((self._features(X, U_s), Y_star_s))
+            rows.append(((x0, y0, U_s), self._features(X, U_s), Y_star_s))
         return rows
 
-    def _physics_pretraining(self, problem, design, segments):
+    def _physics_pretraining(self, design, segments):
         """Physics teacher forcing, its ridge chosen on held-out collocation inputs.
 
         The readout is the ridge solution over the training rows and the
         teacher-forced rows of the physics-solved collocation trajectories.  The
-        ridge factor is chosen by the physics loss of the free run over the last
-        ``physics_holdout`` fraction of each collocation sequence, fitted
-        without those rows; the data-only ridge readout competes on the same
-        score.  The winner is refitted on all rows.  No measured output of the
-        collocation region is used at any point.
+        ridge factor is chosen by how far the network's free run strays from
+        the physics-solved trajectory over the last ``physics_holdout`` fraction
+        of each collocation sequence, fitted without those rows (a multi-step
+        physics error: unlike the one-step residual it also sees phase drift);
+        the data-only ridge readout competes on the same score.  The winner is
+        refitted on all rows.  No measured output of the collocation region is
+        used at any point.
 
         Returns
         -------
         W_out : ndarray
         scores : dict
-            Held-out ``J_phy`` of each candidate.
+            Held-out mean squared deviation (scaled outputs) of each candidate.
         """
         if self.loss_weighting == "fixed":
             if self.lambda_physics == 0:
@@ -515,6 +519,8 @@ readout_input, fit_intercept, scaling, random_state
         # Physics-solved rows count as much as measured rows (each transition
         # is one sample of either kind), times the balance of the two losses.
         w = np.sqrt(ratio)
+        segs = [seg for seg, _, _ in rows]
+        rows = [(P, T) for _, P, T in rows]
         lengths = [len(T) for _, T in rows]
         cut = [n - max(1, int(round(self.physics_holdout * n))) if self.physics_holdout > 0 else n
                for n in lengths]
@@ -539,19 +545,26 @@ readout_input, fit_intercept, scaling, random_state
                 candidates.append((f"physics, ridge x{factor:g}", factor, fit(factor, cut)))
             except FloatingPointError:
                 continue
-        if self.physics_holdout > 0 and any(k < n for k, n in zip(cut, lengths)):
-            held_out = np.concatenate([np.arange(n) >= k for k, n in zip(cut, lengths)])
-        else:
-            held_out = None
+        held_out = self.physics_holdout > 0 and any(k < n for k, n in zip(cut, lengths))
+        first = [k if held_out else 0 for k in cut]
+
+        def deviation(W):
+            errs = []
+            for (x0, y0, U_s), (_, T), k in zip(segs, rows, first):
+                _, Y_s = self._free_run_scaled(U_s, x0, y0, W)
+                errs.append((Y_s[k:] - T[k:]) ** 2)
+            e = float(np.mean(np.concatenate(errs)))
+            return e if np.isfinite(e) else np.inf
+
         scores = {}
         best, best_score = None, np.inf
         for label, factor, W in candidates:
-            score = problem.physics_score(W, held_out)
+            score = deviation(W)
             scores[label] = score
             if best is None or score < best_score:
                 best, best_score = (factor, W), score
         factor, W = best
-        if factor is not None and held_out is not None:
+        if factor is not None and held_out:
             W = fit(factor, lengths)
         return W, scores
 
@@ -574,7 +587,7 @@ readout_input, fit_intercept, scaling, random_state
             tuple(float(v) for v in self.s_init),
         )
         if self.pretraining == "physics":
-            W_start, self.pretraining_scores_ = self._physics_pretraining(problem, design, segments)
+            W_start, self.pretraining_scores_ = self._physics_pretraining(design, segments)
         else:
             W_start, self.pretraining_scores_ = self.W_out_ridge_, {}
         if self.optimizer == "gauss-newton":

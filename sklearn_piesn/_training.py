@@ -90,12 +90,6 @@ class TrainingProblem:
         j_phy = float(np.mean(r ** 2)) if r.size else 0.0
         return design, self.data.mse(W), j_phy, self.data.penalty(W)
 
-    def physics_score(self, W, rows=None):
-        """J_phy of the regenerated free run, over ``rows`` (a mask) or all."""
-        design = self.regenerate(W)
-        r = self.physics.evaluate_rows(design, W, rows)
-        return float(np.mean(r ** 2)) if r.size and np.all(np.isfinite(r)) else np.inf
-
     def weights(self, j_data, j_phy):
         """Effective (lambda_data, lambda_physics) at the current losses."""
         if self.weighting == "fixed":
