@@ -42,6 +42,11 @@ def small_esn(**kw):
     return ESNRegressor(n_reservoir=30, washout=W, random_state=0, **kw)
 
 
+def small_pi(vdp, max_iter):
+    return PhysicsInformedESNRegressor(n_reservoir=20, washout=W, max_iter=max_iter,
+                                       residual=vdp.plant.residual(vdp.dt), random_state=0)
+
+
 @pytest.fixture(scope="module")
 def seq():
     return first_order_plant(800)
@@ -190,8 +195,7 @@ def test_gridsearchcv_pi_estimator_n_jobs_matches_explicit_loop(vdp):
     """GridSearchCV(n_jobs=2) with u_colloc=[U_f] equals a loop over the grid."""
     U, Y = vdp.U[:300], vdp.Y[:300]
     U_f = vdp.U_colloc
-    est = PhysicsInformedESNRegressor(n_reservoir=20, washout=W, residual=vdp.plant.residual(vdp.dt),
-                                      max_iter=3, random_state=0)
+    est = small_pi(vdp, max_iter=3)
     cv = ContiguousSplit(n_train=200, n_val=100, history=W)
     search = GridSearchCV(est, SMALL_GRID, cv=cv, n_jobs=2).fit(U, Y, u_colloc=[U_f])
     loop = []
@@ -212,8 +216,7 @@ def test_gridsearchcv_pi_estimator_n_jobs_matches_explicit_loop(vdp):
 
 def test_u_colloc_as_array_is_refused_through_search(vdp):
     U, Y = vdp.U[:300], vdp.Y[:300]
-    est = PhysicsInformedESNRegressor(n_reservoir=20, washout=W, residual=vdp.plant.residual(vdp.dt),
-                                      max_iter=1, random_state=0)
+    est = small_pi(vdp, max_iter=1)
     with pytest.raises(ValueError, match="list of arrays"):
         grid_search(est, U, Y, param_grid={"ridge": [1e-5]}, error_score="raise",
                     cv=ContiguousSplit(200, 100, history=W), fit_params={"u_colloc": vdp.U[:300]})
@@ -284,8 +287,7 @@ def test_optunasearchcv_with_estimators(seq, vdp):
     assert search.best_estimator_.predict(U[:10]).shape == (10,)
     # The physics-informed estimator, with u_colloc passed through untouched.
     Uv, Yv = vdp.U[:300], vdp.Y[:300]
-    pi = PhysicsInformedESNRegressor(n_reservoir=20, washout=W, residual=vdp.plant.residual(vdp.dt),
-                                     max_iter=2, random_state=0)
+    pi = small_pi(vdp, max_iter=2)
     search = OptunaSearchCV(pi, {"input_scaling": FloatDistribution(0.05, 0.95)}, n_trials=3,
                             cv=ContiguousSplit(200, 100, history=W), random_state=0,
                             error_score="raise")
@@ -350,7 +352,8 @@ def test_optuna_search_failed_trials(seq):
 @pytest.mark.parametrize(
     "kw, match",
     [
-        ({"param_space": {"leak": FloatDistribution(0.1, 1)}}, r"'leak' \(did you mean 'leak_rate'"),
+        ({"param_space": {"leak": FloatDistribution(0.1, 1)}},
+         r"'leak' \(did you mean 'leak_rate'"),
         ({"param_space": {}}, "non-empty dict"),
         ({"param_space": {"ridge": []}}, "empty list"),
         ({"param_space": {"ridge": (1e-7, 1e-2)}}, None),  # a tuple is a list of choices
@@ -418,7 +421,9 @@ WORKER = textwrap.dedent(
 )
 
 
-@pytest.mark.parametrize("filename", ["study.journal", "study.db"])
+@pytest.mark.parametrize(
+    "filename", ["study.journal", pytest.param("study.db", marks=pytest.mark.slow)]
+)
 def test_one_study_from_two_worker_processes(tmp_path, filename):
     script = tmp_path / "worker.py"
     script.write_text(WORKER.format(repo=REPO, tests=os.path.join(REPO, "tests"), w=W))

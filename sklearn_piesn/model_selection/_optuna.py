@@ -532,7 +532,9 @@ def optuna_search(
     best_estimator = None
     if refit:
         best_params = dict(study.best_params)
-        check_param_names(estimator, list(best_params), f"the best trial of study {study.study_name!r}")
+        check_param_names(
+            estimator, list(best_params), f"the best trial of study {study.study_name!r}"
+        )
         best_estimator = clone(estimator).set_params(**best_params)
         best_estimator.fit(U, y, **(fit_params or {}))
     return OptunaSearchResult(best_estimator, study, cv)

@@ -32,7 +32,8 @@ class _FreeRunScorer:
             Y_hat = estimator.predict(U[w:], U_past=U[:w], Y_past=Y[:w])
         else:
             Y_hat = estimator.predict(U)
-        return self._sign * float(self._score_func(Y[w:].reshape(Y_hat.shape), Y_hat, **self._kwargs))
+        value = self._score_func(Y[w:].reshape(Y_hat.shape), Y_hat, **self._kwargs)
+        return self._sign * float(value)
 
     def __repr__(self):
         name = getattr(self._score_func, "__name__", repr(self._score_func))
