@@ -19,7 +19,6 @@ Environment variables:
 import csv
 import math
 import os
-import re
 import sys
 from pathlib import Path
 
@@ -165,41 +164,6 @@ def _results_tables():
                        f"     - {meas}\n     - {runs}")
         out.append("")
     _write_if_changed(HERE / "generated" / "results_tables.inc", "\n".join(out) + "\n")
-
-
-def _join_continued_lines(app, what, name, obj, options, lines):
-    """Join a numpydoc parameter list continued with a trailing backslash.
-
-    In a raw docstring (``r\"\"\"``) the backslash that scikit-learn uses to
-    continue a long list of parameter names is kept literally, which breaks
-    the section's indentation; join such lines as Python would.
-    """
-    i = 0
-    while i < len(lines) - 1:
-        if lines[i].rstrip().endswith("\\") and not lines[i].rstrip().endswith("\\\\"):
-            lines[i] = lines[i].rstrip()[:-1].rstrip() + " " + lines.pop(i + 1).strip()
-        else:
-            i += 1
-
-
-_TRAILING_UNDERSCORE = re.compile(r"\b([A-Za-z][A-Za-z0-9_]*[A-Za-z0-9])_(?=[,)\s]|$)")
-
-
-def _escape_fitted_names(app, what, name, obj, options, lines):
-    """Escape fitted-attribute names (``n_outputs_``) in numpydoc type lines.
-
-    numpydoc passes a type such as ``ndarray of shape (n_outputs_, n)`` to
-    docutils as text, where a trailing underscore makes a reference.
-    """
-    for i, line in enumerate(lines):
-        head, sep, typ = line.partition(" : ")
-        if sep and "shape" in typ and "`" not in typ:
-            lines[i] = head + sep + _TRAILING_UNDERSCORE.sub(r"\1\\_", typ)
-
-
-def setup(app):
-    app.connect("autodoc-process-docstring", _join_continued_lines, priority=100)
-    app.connect("autodoc-process-docstring", _escape_fitted_names, priority=101)
 
 
 def _main_toc():

@@ -76,13 +76,13 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
     ----------
     W_ : ndarray of shape (n_reservoir, n_reservoir)
         Reservoir matrix W.
-    W_in_ : ndarray of shape (n_reservoir, n_features_in_)
+    W_in_ : ndarray of shape (n_reservoir, n_inputs)
         Input matrix W_in.
-    W_fb_ : ndarray of shape (n_reservoir, n_outputs_)
+    W_fb_ : ndarray of shape (n_reservoir, n_outputs)
         Feedback matrix W_fb.
     W_b_ : ndarray of shape (n_reservoir,)
         Bias W_b.
-    W_out_ : ndarray of shape (n_outputs_, n_readout_features)
+    W_out_ : ndarray of shape (n_outputs, n_readout_features)
         Trained readout; columns are the state, then the input (if
         ``readout_input``), then the intercept (if ``fit_intercept``).
     input_scaler_, output_scaler_ : AffineScaler

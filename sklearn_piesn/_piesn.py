@@ -45,9 +45,11 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
     Parameters
     ----------
-    n_reservoir, spectral_radius, leak_rate, input_scaling, feedback_scaling, \
-bias_scaling, input_connectivity, reservoir_connectivity, ridge, washout, \
-readout_input, fit_intercept, scaling, random_state
+    n_reservoir, spectral_radius, leak_rate, input_scaling, feedback_scaling
+        As in :class:`ESNRegressor`.
+    bias_scaling, input_connectivity, reservoir_connectivity, ridge, washout
+        As in :class:`ESNRegressor`.
+    readout_input, fit_intercept, scaling, random_state
         As in :class:`ESNRegressor`.
     residual : callable or None, default=None
         The plant's one-step residual ``r = residual(y_next, y, u)`` on torch
@@ -121,9 +123,9 @@ readout_input, fit_intercept, scaling, random_state
 
     Attributes
     ----------
-    W_out_ridge_ : ndarray of shape (n_outputs_, n_readout_features)
+    W_out_ridge_ : ndarray of shape (n_outputs, n_readout_features)
         The pretrained ridge readout.
-    W_out_ : ndarray of shape (n_outputs_, n_readout_features)
+    W_out_ : ndarray of shape (n_outputs, n_readout_features)
         The final (best) physics-informed readout.
     s_d_, s_f_ : float
         Final adaptive weights (only with ``loss_weighting="adaptive"``).
