@@ -97,7 +97,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
     tol : float, default=1e-4
         Stop when an accepted step lowers the loss by less than
         ``tol * max(1, |loss|)``.
-    n_iter_no_change : int, default=3
+    n_iter_no_change : int, default=2
         Stop after this many consecutive rejected outer iterations (steps
         that made the regenerated free run's physics or total loss worse).
     residual_scale : "auto", array-like of shape (k,) or None, default="auto"
@@ -237,7 +237,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         learning_rate=1e-3,
         damping=1e-3,
         tol=1e-4,
-        n_iter_no_change=3,
+        n_iter_no_change=2,
         residual_scale="auto",
         collocate_training=False,
         device="cpu",
@@ -467,8 +467,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         """Teacher-forced features and targets on the physics-solved trajectories.
 
         Returns a list (one per segment with a measured start) of
-        ``(segment, Phi, Y_star_scaled)``, or None when the residual cannot be
-        solved.
+        ``(segment, X, Phi, Y_star_scaled)``, or None when the residual cannot
+        be solved.
         """
         rows = []
         scaler = self.output_scaler_
@@ -487,7 +487,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                 return None
             Y_star_s = scaler.transform(Y_star)
             X = teacher_forced_states(U_s, Y_star_s, self._weights, self.leak_rate, x0, y0)
-            rows.append(((x0, y0, U_s), self._features(X, U_s), Y_star_s))
+            rows.append(((x0, y0, U_s), X, self._features(X, U_s), Y_star_s))
         return rows
 
     def _physics_pretraining(self, design, segments):
@@ -497,7 +497,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         teacher-forced rows of the physics-solved collocation trajectories.  The
         ridge factor is chosen by how far the network's free run strays from
         the physics-solved trajectory over the last ``physics_holdout`` fraction
-        of each collocation sequence, fitted without those rows (a multi-step
+        of each collocation sequence, fitted without those rows and started
+        from the physics teacher-forced state where they begin (a multi-step
         physics error: unlike the one-step residual it also sees phase drift);
         the data-only ridge readout competes on the same score.  The winner is
         refitted on all rows.  No measured output of the collocation region is
@@ -521,8 +522,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         # Physics-solved rows count as much as measured rows (each transition
         # is one sample of either kind), times the balance of the two losses.
         w = np.sqrt(ratio)
-        segs = [seg for seg, _, _ in rows]
-        rows = [(P, T) for _, P, T in rows]
+        segs = [(seg, X) for seg, X, _, _ in rows]
+        rows = [(P, T) for _, _, P, T in rows]
         lengths = [len(T) for _, T in rows]
         cut = [n - max(1, int(round(self.physics_holdout * n))) if self.physics_holdout > 0 else n
                for n in lengths]
@@ -551,21 +552,19 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         first = [k if held_out else 0 for k in cut]
 
         def deviation(W):
+            # Free run over the held-out steps from the physics teacher-forced
+            # state where they begin: a test of extrapolation to unseen inputs.
             errs = []
-            for (x0, y0, U_s), (_, T), k in zip(segs, rows, first):
-                _, Y_s = self._free_run_scaled(U_s, x0, y0, W)
-                errs.append((Y_s[k:] - T[k:]) ** 2)
+            for ((x0, y0, U_s), X), (_, T), k in zip(segs, rows, first):
+                if k > 0:
+                    x0, y0 = X[k - 1], T[k - 1]
+                _, Y_s = self._free_run_scaled(U_s[k:], x0, y0, W)
+                errs.append((Y_s - T[k:]) ** 2)
             e = float(np.mean(np.concatenate(errs)))
             return e if np.isfinite(e) else np.inf
 
-        scores = {}
-        best, best_score = None, np.inf
-        for label, factor, W in candidates:
-            score = deviation(W)
-            scores[label] = score
-            if best is None or score < best_score:
-                best, best_score = (factor, W), score
-        factor, W = best
+        scores = {label: deviation(W) for label, _, W in candidates}
+        label, factor, W = min(candidates, key=lambda c: scores[c[0]])
         if factor is not None and held_out:
             W = fit(factor, lengths)
         return W, scores

@@ -54,7 +54,7 @@ PI_ESN_A = dict(loss_weighting="adaptive", s_init=(1.0, 1.0))
 VDP_UNFORCED_ESN = dict(n_reservoir=50, spectral_radius=0.4, leak_rate=1.0, input_scaling=0.0,
                         feedback_scaling=0.15, bias_scaling=0.0, ridge=1e-5)
 VDP_FORCED_ESN = dict(n_reservoir=200, spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1,
-                      feedback_scaling=0.1, bias_scaling=0.0, ridge=1e-5)
+                      feedback_scaling=0.1, bias_scaling=0.0, ridge=1e-2)
 FOUR_TANK_ESN = dict(n_reservoir=400, spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1,
                      feedback_scaling=0.2, bias_scaling=0.0, ridge=1e-5)
 ESP_ESN = dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15, input_scaling=0.1,
@@ -196,8 +196,11 @@ def vdp_forced(ctx):
         if h is not None:
             figs["fig28_training.png"] = h
     notes = COMMON_NOTES + [
-        "delta_in = delta_fb = 0.1, delta_b = 0 and gamma = 1e-5 for both: table 2 lost the "
-        "exponent of gamma and table 3 searched them per run (use --search for that).",
+        "delta_in = delta_fb = 0.1, delta_b = 0 (table 2) and gamma = 1e-2: table 2 lost the "
+        "exponent of gamma, the 500/300 validation split cannot choose it (every gamma of the "
+        "dissertation's grid gives a negative validation R^2 there), and 1e-2, the largest of "
+        "the grid, gives the most stable ESN free runs (1e-5 makes most of them diverge). "
+        "Table 3 searched the scalings per run: use --search for that.",
         "fig. 29: several reservoirs on the dissertation's data set (data seed = --seed); "
         "table 3: run k uses reservoir seed and input seed --seed + k.",
     ] + _search_notes(ctx, searches)
