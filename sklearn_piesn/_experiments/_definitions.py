@@ -140,6 +140,25 @@ def _history_figure(kept, model, title):
 
 
 # ------------------------------------------------------------ experiments
+def _runs_with_figures(ctx, plant, esn, sizes, cond, n_res, figures):
+    """Run ``n_res`` reservoirs of one condition on the ``--seed`` data set.
+
+    ``figures`` is ``(prediction file, title, models, history file, history
+    model, history title)``; both figures show the first run.
+    """
+    tasks = [_task(ctx, plant, esn, sizes, [cond], ctx.seed + k, ctx.seed, keep=k == 0)
+             for k in range(n_res)]
+    records, kept, searches = _collect(run_tasks(run_one, tasks, ctx.n_jobs, plant, ctx.progress))
+    figs = {}
+    if kept:
+        pred_file, title, models, hist_file, hist_model, hist_title = figures
+        figs[pred_file] = _prediction_figure(kept[0], title, models)
+        h = _history_figure(kept[0], hist_model, hist_title)
+        if h is not None:
+            figs[hist_file] = h
+    return records, kept, searches, figs
+
+
 def vdp_unforced(ctx):
     """Unforced Van der Pol (sec. 5.1.1, fig. 23): ESN against PI-ESN."""
     esn = dict(VDP_UNFORCED_ESN)
@@ -148,17 +167,10 @@ def vdp_unforced(ctx):
     n_res = ctx.pick(10, 3, 1)
     cond = dict(table="fig. 23", condition="Nx=50",
                 models=_models(ctx, "ESN", "PI-ESN", unforced=True))
-    tasks = [_task(ctx, "vdp-unforced", esn, sizes, [cond], ctx.seed + k, ctx.seed, keep=k == 0)
-             for k in range(n_res)]
-    records, kept, searches = _collect(run_tasks(run_one, tasks, ctx.n_jobs, "vdp-unforced",
-                                                 ctx.progress))
-    figs = {}
-    if kept:
-        figs["fig23_prediction.png"] = _prediction_figure(
-            kept[0], "Unforced Van der Pol: ESN vs PI-ESN (fig. 23)", ["ESN", "PI-ESN"])
-        h = _history_figure(kept[0], "PI-ESN", "PI-ESN training (fig. 22)")
-        if h is not None:
-            figs["fig22_training.png"] = h
+    records, kept, searches, figs = _runs_with_figures(
+        ctx, "vdp-unforced", esn, sizes, cond, n_res,
+        ("fig23_prediction.png", "Unforced Van der Pol: ESN vs PI-ESN (fig. 23)",
+         ["ESN", "PI-ESN"], "fig22_training.png", "PI-ESN", "PI-ESN training (fig. 22)"))
     notes = COMMON_NOTES + [
         "u = 0 (the plant's single input held at zero) and input_scaling = 0: no input weights.",
         "PI-ESN with fixed weights lambda_data = 1, lambda_phy = 0.01 as in the dissertation.",
@@ -368,17 +380,10 @@ def four_tank(ctx):
                  washout=50)
     n_res = ctx.pick(5, 1, 1)
     cond = dict(table="fig. 35", condition=f"Nx={esn['n_reservoir']}", models=_models(ctx, "ESN", "PI-ESN-a"))
-    tasks = [_task(ctx, "four-tank", esn, sizes, [cond], ctx.seed + k, ctx.seed, keep=k == 0)
-             for k in range(n_res)]
-    records, kept, searches = _collect(run_tasks(run_one, tasks, ctx.n_jobs, "four-tank",
-                                                 ctx.progress))
-    figs = {}
-    if kept:
-        figs["fig35_prediction.png"] = _prediction_figure(
-            kept[0], "Four-tank: ESN vs PI-ESN-a (fig. 35)", ["ESN", "PI-ESN-a"])
-        h = _history_figure(kept[0], "PI-ESN-a", "PI-ESN-a training (fig. 34)")
-        if h is not None:
-            figs["fig34_training.png"] = h
+    records, kept, searches, figs = _runs_with_figures(
+        ctx, "four-tank", esn, sizes, cond, n_res,
+        ("fig35_prediction.png", "Four-tank: ESN vs PI-ESN-a (fig. 35)", ["ESN", "PI-ESN-a"],
+         "fig34_training.png", "PI-ESN-a", "PI-ESN-a training (fig. 34)"))
     notes = COMMON_NOTES + [
         "four-tank with a2 = a4 = 0.071 cm^2 and k1, k2 = 3.33, 3.35 (the dissertation lost "
         "k; Johansson's minimum-phase values). Published figures are one run.",
@@ -395,11 +400,12 @@ def esp(ctx):
                  n_test=ctx.pick(4000, 4000, 500), washout=50)
     n_res = ctx.pick(3, 1, 1)
     cond = dict(table="fig. 41", condition=f"Nx={esn['n_reservoir']}", models=_models(ctx, "ESN", "PI-ESN-a"))
-    tasks = [_task(ctx, "esp", esn, sizes, [cond], ctx.seed + k, ctx.seed, keep=k == 0)
-             for k in range(n_res)]
-    records, kept, searches = _collect(run_tasks(run_one, tasks, ctx.n_jobs, "esp", ctx.progress))
+    records, kept, searches, figs = _runs_with_figures(
+        ctx, "esp", esn, sizes, cond, n_res,
+        ("fig41_prediction.png", "ESP: ESN vs PI-ESN-a (fig. 41)", ["ESN", "PI-ESN-a"],
+         "fig40_training.png", "PI-ESN-a", "PI-ESN-a training (fig. 40)"))
     rows = summarize(records, PUBLISHED)
-    figs, extra = {}, {}
+    extra = {}
     notes = COMMON_NOTES + [
         "ESP MSE on min-max scaled outputs (each output divided by its training range), as "
         "the dissertation evidently did: raw pressures in Pa would give MSE ~1e10.",
@@ -408,11 +414,6 @@ def esp(ctx):
     ] + _search_notes(ctx, searches)
     if kept:
         k0 = kept[0]
-        figs["fig41_prediction.png"] = _prediction_figure(
-            k0, "ESP: ESN vs PI-ESN-a (fig. 41)", ["ESN", "PI-ESN-a"])
-        h = _history_figure(k0, "PI-ESN-a", "PI-ESN-a training (fig. 40)")
-        if h is not None:
-            figs["fig40_training.png"] = h
         ests = k0.get("estimators", {})
         label = "PI-ESN-a" if "PI-ESN-a" in ests else "ESN"
         if label in ests:  # the PI-ESN-a, or the plain ESN (same cost) if its fit failed
