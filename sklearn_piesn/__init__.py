@@ -6,7 +6,13 @@ The public API:
 - :class:`PhysicsInformedESNRegressor`, the same network with a readout refined
   by a physics loss (PI-ESN and its self-adaptive variant PI-ESN-a);
 - :mod:`sklearn_piesn.systems`, the built-in plants and their residuals;
-- :mod:`sklearn_piesn.datasets`, input signals and the dissertation's data sets.
+- :mod:`sklearn_piesn.datasets`, input signals and the dissertation's data sets;
+- :mod:`sklearn_piesn.model_selection`, time-respecting splitters, grid search
+  and Optuna helpers;
+- :mod:`sklearn_piesn.plotting`, figures of predictions, training curves and
+  error studies (needs matplotlib);
+- ``python -m sklearn_piesn reproduce EXPERIMENT``, the dissertation's
+  experiments beside its published numbers.
 """
 
 __version__ = "0.1.0"
