@@ -418,18 +418,16 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             scale, torch.device(self.device), _DTYPES[self.dtype],
         )
 
-    def _calibrate_residual_scale(self, segments, design_rows):
+    def _calibrate_residual_scale(self, segments, last_sequence):
         """Fix ``residual_scale_`` and check the residual's contract once."""
         probe = self._make_physics(None)
         # The measured training transitions check the residual's contract
         # (shape, finiteness) without a free run.
-        Y_meas = self.output_scaler_.inverse_transform(design_rows[1])
-        U_meas = self.input_scaler_.inverse_transform(design_rows[0])
+        U_s, Y_s = last_sequence
+        U_meas = self.input_scaler_.inverse_transform(U_s)
         t = probe._t
         with torch.no_grad():
-            r = probe.raw(t(self.output_scaler_.transform(Y_meas[1:])),
-                          t(self.output_scaler_.transform(Y_meas[:-1])),
-                          t(U_meas[:-1])).cpu().numpy()
+            r = probe.raw(t(Y_s[1:]), t(Y_s[:-1]), t(U_meas[:-1])).cpu().numpy()
         if not np.all(np.isfinite(r)):
             raise FloatingPointError(
                 "residual returned NaN or infinity on the measured training data; "
@@ -537,15 +535,15 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         else:
             g_tail, c_tail = 0.0, 0.0
 
-        def fit(factor, keep):
-            gram, cross = (g_fit, c_fit) if keep is cut else (g_fit + g_tail, c_fit + c_tail)
+        def fit(factor, with_tail=False):
+            gram, cross = (g_fit + g_tail, c_fit + c_tail) if with_tail else (g_fit, c_fit)
             penalty = ridge_penalty(len(gram), factor * self.ridge, self.fit_intercept)
             return solve_ridge(gram, cross, penalty)
 
         candidates = [("ridge", None, self.W_out_ridge_)]
         for factor in self._PHYSICS_RIDGE_FACTORS:
             try:
-                candidates.append((f"physics, ridge x{factor:g}", factor, fit(factor, cut)))
+                candidates.append((f"physics, ridge x{factor:g}", factor, fit(factor)))
             except FloatingPointError:
                 continue
         held_out = self.physics_holdout > 0 and any(k < n for k, n in zip(cut, lengths))
@@ -566,7 +564,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         scores = {label: deviation(W) for label, _, W in candidates}
         label, factor, W = min(candidates, key=lambda c: scores[c[0]])
         if factor is not None and held_out:
-            W = fit(factor, lengths)
+            W = fit(factor, with_tail=True)
         return W, scores
 
     def _train_physics(self, U_s, Y_s, design, segments):
@@ -576,21 +574,29 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         pen = np.ones(n_feat)
         if self.fit_intercept:
             pen[-1] = 0.0
-        U_last, Y_last = U_s[-1], Y_s[-1]
-        self._calibrate_residual_scale(segments, (U_last, Y_last))
+        self._calibrate_residual_scale(segments, (U_s[-1], Y_s[-1]))
         physics = self._make_physics(self.residual_scale_)
+
         def regenerate(W_out):
             return self._collocation_design(segments, W_out)
 
+        data = DataTerm(Phi, T, self.ridge, pen)
         problem = TrainingProblem(
-            DataTerm(Phi, T, self.ridge, pen), physics, regenerate,
-            self.loss_weighting, self.lambda_data, self.lambda_physics,
-            tuple(float(v) for v in self.s_init),
+            data, physics, regenerate, self.loss_weighting, self.lambda_data,
+            self.lambda_physics, tuple(float(v) for v in self.s_init),
+            data_floor=data.mse(self.W_out_ridge_),
         )
+        W_start, self.pretraining_scores_ = self.W_out_ridge_, {}
         if self.pretraining == "physics":
-            W_start, self.pretraining_scores_ = self._physics_pretraining(design, segments)
-        else:
-            W_start, self.pretraining_scores_ = self.W_out_ridge_, {}
+            W_phys, self.pretraining_scores_ = self._physics_pretraining(design, segments)
+            # The held-out score starts from teacher-forced states; the free run
+            # from the end of the training data must be sound too: keep the
+            # physics start only if its physics loss beats the ridge readout's.
+            if W_phys is not self.W_out_ridge_:
+                j_phys = problem.evaluate(W_phys)[2]
+                j_ridge = problem.evaluate(self.W_out_ridge_)[2]
+                if np.isfinite(j_phys) and j_phys < j_ridge:
+                    W_start = W_phys
         if self.optimizer == "gauss-newton":
             W, s, history, n_iter = gauss_newton(
                 problem, W_start, max_iter=self.max_iter, tol=self.tol,

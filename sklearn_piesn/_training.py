@@ -18,7 +18,12 @@ outside the balance because inside it the adaptive weight ``1 / J_data``
 For fixed ``W_out`` the adaptive loss is minimised in closed form by
 ``s_d = log(J_data / 2)`` and ``s_f = log(J_phy / 2)``; the Gauss-Newton
 optimizer alternates this update with a Levenberg-Marquardt step on
-``W_out``, which amounts to minimising ``log J_data + log J_phy``.
+``W_out``, which amounts to minimising ``log J_data + log J_phy``.  Left
+alone, that objective gains as much from fitting the training data ever more
+closely as from satisfying the physics, and readily overfits the data; so the
+data variance is bounded below by the pretrained readout's ``J_data``
+(``s_d >= log(J_data(W_ridge) / 2)``): under the bound the data term keeps a
+fixed weight and only the physics can lower the loss further.
 
 Every step is judged on the *regenerated* free run: a step that makes the
 physics loss or the total loss worse, or anything non-finite, is rejected
@@ -42,14 +47,17 @@ def adaptive_loss(j_data, j_phy, s_d, s_f):
     return 0.5 * exp(-s_d) * j_data + 0.5 * exp(-s_f) * j_phy + s_d + s_f
 
 
-def optimal_log_variances(j_data, j_phy):
+def optimal_log_variances(j_data, j_phy, data_floor=0.0):
     """Closed-form minimiser of :func:`adaptive_loss` for fixed losses.
 
     ``d/ds (1/2 exp(-s) J + s) = 0`` gives ``s = log(J / 2)``, where the loss
-    weights ``1/2 exp(-s)`` become ``1 / J``.
+    weights ``1/2 exp(-s)`` become ``1 / J``.  With ``data_floor`` the data
+    variance is bounded below, ``s_d >= log(data_floor / 2)``, and the bound is
+    the minimiser whenever ``J_data`` lies under it.
     """
     tiny = np.finfo(float).tiny
-    return float(np.log(max(j_data, tiny) / 2)), float(np.log(max(j_phy, tiny) / 2))
+    return (float(np.log(max(j_data, data_floor, tiny) / 2)),
+            float(np.log(max(j_phy, tiny) / 2)))
 
 
 class DataTerm:
@@ -74,7 +82,8 @@ class TrainingProblem:
     """Everything the optimizers need: data, physics, collocation generator."""
 
     def __init__(self, data, physics, regenerate, weighting, lambda_data,
-                 lambda_physics, s_init):
+                 lambda_physics, s_init, data_floor=0.0):
+        self.data_floor = data_floor
         self.data = data
         self.physics = physics
         self.regenerate = regenerate  # W_out -> CollocationDesign
@@ -94,14 +103,15 @@ class TrainingProblem:
         """Effective (lambda_data, lambda_physics) at the current losses."""
         if self.weighting == "fixed":
             return self.lambda_data, self.lambda_physics
-        s_d, s_f = optimal_log_variances(j_data, j_phy)
+        s_d, s_f = optimal_log_variances(j_data, j_phy, self.data_floor)
         return 0.5 * np.exp(-s_d), 0.5 * np.exp(-s_f)
 
     def objective(self, j_data, j_phy, penalty):
         """Total loss; adaptive: eq. 37 at the closed-form optimum of s."""
         if self.weighting == "fixed":
             return self.lambda_data * j_data + self.lambda_physics * j_phy + penalty
-        return adaptive_loss(j_data, j_phy, *optimal_log_variances(j_data, j_phy)) + penalty
+        s_opt = optimal_log_variances(j_data, j_phy, self.data_floor)
+        return adaptive_loss(j_data, j_phy, *s_opt) + penalty
 
 
 class History(dict):
@@ -126,7 +136,8 @@ class _Reporter:
 
     def __call__(self, it, W, j_data, j_phy, loss, s, accepted, damping):
         penalty = self.problem.data.penalty(W)
-        s_pair = optimal_log_variances(j_data, j_phy) if s is None else (float(s[0]), float(s[1]))
+        s_pair = (optimal_log_variances(j_data, j_phy, self.problem.data_floor) if s is None
+                  else (float(s[0]), float(s[1])))
         lam = self.problem.weights(j_data, j_phy) if s is None else (
             0.5 * np.exp(-s[0]), 0.5 * np.exp(-s[1]))
         self.history.add(

@@ -145,10 +145,24 @@ def test_gauss_newton_records_closed_form_adaptive_weights(tank):
                                       pretraining="ridge", max_iter=3)
     est.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
     h = est.history_
-    assert_allclose(h["s_d"], np.log(h["j_data"] / 2))
+    # The data variance is bounded below by the ridge readout's J_data (row 0).
+    var_d = np.maximum(h["j_data"], h["j_data"][0])
+    assert_allclose(h["s_d"], np.log(var_d / 2))
     assert_allclose(h["s_f"], np.log(h["j_physics"] / 2))
-    assert_allclose(h["lambda_data"], 1 / h["j_data"])
+    assert_allclose(h["lambda_data"], 1 / var_d)
+    assert_allclose(h["lambda_physics"], 1 / h["j_physics"])
     assert est.s_d_ == pytest.approx(h["s_d"][-1])
+
+
+def test_data_variance_floor_is_the_closed_form_of_the_bounded_problem():
+    """Under the bound, s_d sits on it; above it, the unbounded optimum."""
+    floor = 1e-6
+    assert optimal_log_variances(1e-8, 1e-4, floor)[0] == pytest.approx(np.log(floor / 2))
+    assert optimal_log_variances(1e-5, 1e-4, floor)[0] == pytest.approx(np.log(1e-5 / 2))
+    # The bounded minimiser beats any other feasible s_d.
+    s_star = optimal_log_variances(1e-8, 1e-4, floor)[0]
+    for s_d in s_star + np.array([0.1, 1.0, 3.0]):
+        assert adaptive_loss(1e-8, 1e-4, s_star, 0.0) < adaptive_loss(1e-8, 1e-4, s_d, 0.0)
 
 
 # --------------------------------------------------------------- behaviour
