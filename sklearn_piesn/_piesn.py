@@ -456,10 +456,11 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                 )
         self.residual_scale_ = scale
 
-    #: Multiples of ``ridge`` tried for the physics teacher-forced readout: with
-    #: thousands of physics rows the best regularisation is usually weaker than
-    #: for the training data alone.
-    _PHYSICS_RIDGE_FACTORS = (10.0, 1.0, 1e-1, 1e-2, 1e-3)
+    #: Multiples of ``ridge`` tried for the physics teacher-forced readout.
+    #: At most one decade below the user's ridge: much weaker ones win on the
+    #: collocation region but extrapolate unstably beyond it (four-tank, 4000
+    #: test steps: test MSE 280 against the ESN's 1.9 with ridge x 0.001).
+    _PHYSICS_RIDGE_FACTORS = (10.0, 3.0, 1.0, 0.3, 0.1)
 
     def _physics_rows(self, segments):
         """Teacher-forced features and targets on the physics-solved trajectories.
