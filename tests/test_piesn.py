@@ -72,10 +72,10 @@ def test_physics_loss_of_hand_computed_case():
 def test_gradients_match_finite_differences(tank):
     d = tank
     est = PhysicsInformedESNRegressor(**tank_kwargs(n_reservoir=20), residual=d.plant.residual(d.dt),
-                                      max_iter=0).fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+                                      max_iter=0)
     from sklearn_piesn._training import _gn_system
     captured = {}
-    # Rebuild the problem the estimator trained on.
+    # Capture the training problem the estimator builds.
     import sklearn_piesn._piesn as mod
     orig = mod.gauss_newton
 
@@ -111,7 +111,6 @@ def test_gradients_match_finite_differences(tank):
     # Autograd of the torch loss agrees with the same finite differences.
     W_t = torch.as_tensor(W).clone().requires_grad_(True)
     problem.physics.torch_loss(problem.physics.to_torch(design), W_t).backward()
-    r = problem.physics.evaluate(design, W)
 
     def phys(Wv):
         return np.mean(problem.physics.evaluate(design, Wv) ** 2)
@@ -119,7 +118,6 @@ def test_gradients_match_finite_differences(tank):
     Wp[1, 3] += h
     Wm[1, 3] -= h
     assert float(W_t.grad[1, 3]) == pytest.approx((phys(Wp) - phys(Wm)) / (2 * h), rel=1e-4)
-    assert r.size > 0
 
 
 def test_adaptive_weights_reach_closed_form_optimum():
@@ -182,7 +180,6 @@ def test_zero_physics_weight_equals_plain_esn(tank, optimizer):
 @pytest.mark.parametrize("pretraining", ["physics", "ridge"])
 def test_piesn_a_lowers_collocation_mse_of_its_esn(tank, pretraining):
     d = tank
-    n = len(d.U_train)
     pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
                                      pretraining=pretraining, max_iter=5)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
@@ -193,7 +190,6 @@ def test_piesn_a_lowers_collocation_mse_of_its_esn(tank, pretraining):
     assert pi.history_["j_physics"][-1] <= pi.history_["j_physics"][0]
     if pretraining == "physics":
         assert mse(P, d.Y_colloc) < 0.2 * mse(E, d.Y_colloc)
-    assert n == 350
 
 
 def test_physics_trajectory_solves_the_residual():
