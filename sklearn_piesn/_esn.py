@@ -12,7 +12,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from . import _sequences
 from ._readout import readout_features, ridge_penalty, solve_ridge, split_readout
 from ._reservoir import free_run_states, initialize_weights, teacher_forced_states
-from ._scaling import AffineScaler
+from ._scaling import AffineScaler, check_range
 
 
 class ESNRegressor(RegressorMixin, BaseEstimator):
@@ -69,6 +69,13 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
     scaling : {"minmax", "standard"} or None, default="minmax"
         How inputs and outputs are scaled before they enter the network,
         fitted on the training data.  ``None`` feeds them unscaled.
+    input_range, output_range : pair (lo, hi) or None, default=None
+        Known physical range of each input (actuator limits, e.g. ``(0, 5)``
+        V for a pump) or output column; scalars or arrays with one value per
+        column.  With ``scaling="minmax"`` it replaces the training data's
+        minimum and maximum in eq. 28, so that a short training record that
+        visits only a few input levels does not map the rest of the operating
+        range far outside [0, 1].  ``None`` fits the range on the data.
     random_state : int, RandomState instance or None, default=None
         Seeds the reservoir.  An int gives the same network at every fit.
 
@@ -137,6 +144,8 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         "readout_input": ["boolean"],
         "fit_intercept": ["boolean"],
         "scaling": [StrOptions({"minmax", "standard"}), None],
+        "input_range": ["array-like", None],
+        "output_range": ["array-like", None],
         "random_state": ["random_state"],
     }
 
@@ -156,6 +165,8 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         readout_input=False,
         fit_intercept=False,
         scaling="minmax",
+        input_range=None,
+        output_range=None,
         random_state=None,
     ):
         self.n_reservoir = n_reservoir
@@ -171,6 +182,8 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         self.readout_input = readout_input
         self.fit_intercept = fit_intercept
         self.scaling = scaling
+        self.input_range = input_range
+        self.output_range = output_range
         self.random_state = random_state
 
     def __sklearn_tags__(self):
@@ -222,8 +235,10 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                     f"washout={self.washout} leaves no training rows in sequence {i}, "
                     f"which has {n} steps; reduce washout or pass longer sequences."
                 )
-        self.input_scaler_ = AffineScaler(self.scaling).fit(U_cat)
-        self.output_scaler_ = AffineScaler(self.scaling).fit(Y_cat)
+        self.input_scaler_ = AffineScaler(self.scaling).fit(
+            U_cat, check_range(self.input_range, U_cat.shape[1], "input_range", self.scaling))
+        self.output_scaler_ = AffineScaler(self.scaling).fit(
+            Y_cat, check_range(self.output_range, Y_cat.shape[1], "output_range", self.scaling))
         U_s = _sequences.split(self.input_scaler_.transform(U_cat), lengths)
         Y_s = _sequences.split(self.output_scaler_.transform(Y_cat), lengths)
         return U_s, Y_s

@@ -49,7 +49,9 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         As in :class:`ESNRegressor`.
     bias_scaling, input_connectivity, reservoir_connectivity, ridge, washout
         As in :class:`ESNRegressor`.
-    readout_input, fit_intercept, scaling, random_state
+    readout_input, fit_intercept, scaling, input_range, output_range
+        As in :class:`ESNRegressor`.
+    random_state
         As in :class:`ESNRegressor`.
     residual : callable or None, default=None
         The plant's one-step residual ``r = residual(y_next, y, u)`` on torch
@@ -223,6 +225,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         readout_input=False,
         fit_intercept=False,
         scaling="minmax",
+        input_range=None,
+        output_range=None,
         random_state=None,
         residual=None,
         loss_weighting="adaptive",
@@ -259,6 +263,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             readout_input=readout_input,
             fit_intercept=fit_intercept,
             scaling=scaling,
+            input_range=input_range,
+            output_range=output_range,
             random_state=random_state,
         )
         self.residual = residual
@@ -594,8 +600,10 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             # from the end of the training data must be sound too: keep the
             # physics start only if its physics loss beats the ridge readout's.
             if W_phys is not self.W_out_ridge_:
-                j_phys = problem.evaluate(W_phys)[2]
+                # (ridge first: the problem keeps the last free run, which the
+                # optimizer reuses when it starts from W_phys)
                 j_ridge = problem.evaluate(self.W_out_ridge_)[2]
+                j_phys = problem.evaluate(W_phys)[2]
                 if np.isfinite(j_phys) and j_phys < j_ridge:
                     W_start = W_phys
         if self.optimizer == "gauss-newton":

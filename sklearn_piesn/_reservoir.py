@@ -23,26 +23,19 @@ estimators.
 """
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse import linalg as sparse_linalg
 
 
 def spectral_radius_of(W):
-    """Largest absolute eigenvalue of a square matrix, rho(W)."""
-    n = W.shape[0]
-    if n == 0:
+    """Largest absolute eigenvalue of a square matrix, rho(W).
+
+    A dense eigendecomposition: ARPACK's dominant-eigenvalue iteration is
+    cheaper, but the eigenvalues of a random reservoir fill a disk and crowd
+    its rim, and ARPACK then converges to one that is not the largest (rho
+    1.6% low at N = 800, seed 0), so the reservoir would not have the
+    spectral radius asked for.
+    """
+    if W.shape[0] == 0:
         return 0.0
-    if n > 600:
-        # ARPACK finds the dominant eigenvalue in O(n^2) work per iteration, far
-        # cheaper than a full dense eigendecomposition for large reservoirs.
-        try:
-            vals = sparse_linalg.eigs(
-                sparse.csr_matrix(W), k=1, which="LM", return_eigenvectors=False,
-                maxiter=20 * n, tol=1e-8,
-            )
-            return float(np.abs(vals).max())
-        except sparse_linalg.ArpackNoConvergence:  # pragma: no cover - rare
-            pass
     return float(np.abs(np.linalg.eigvals(W)).max())
 
 

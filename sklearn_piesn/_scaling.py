@@ -19,10 +19,18 @@ class AffineScaler:
     def __init__(self, method="minmax"):
         self.method = method
 
-    def fit(self, V):
+    def fit(self, V, bounds=None):
+        """Fit the map on the rows of ``V``.
+
+        ``bounds``, an already validated ``(lo, hi)`` pair of arrays, replaces
+        the data's minimum and maximum of the min-max method: the known
+        physical range of each column (actuator limits, tank heights).
+        """
         V = np.asarray(V, dtype=float)
         n = V.shape[1]
-        if self.method == "minmax":
+        if bounds is not None:
+            offset, scale = bounds[0], bounds[1] - bounds[0]
+        elif self.method == "minmax":
             lo, hi = V.min(axis=0), V.max(axis=0)
             offset, scale = lo, hi - lo
         elif self.method == "standard":
@@ -41,3 +49,32 @@ class AffineScaler:
 
     def inverse_transform(self, Z):
         return Z * self.scale_ + self.offset_
+
+
+def check_range(value, n_columns, name, method):
+    """Validate a user's ``(lo, hi)`` range of ``n_columns`` columns.
+
+    Returns the pair as two float arrays of shape (n_columns,), or None when
+    ``value`` is None.
+    """
+    if value is None:
+        return None
+    if method != "minmax":
+        raise ValueError(
+            f"{name} fixes the min-max scaling and needs scaling='minmax'; got "
+            f"scaling={method!r}. Set scaling='minmax' or {name}=None."
+        )
+    try:
+        lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (n_columns,)).copy()
+                  for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a pair (lo, hi) of scalars or of arrays with one value "
+            f"per column ({n_columns}); got {value!r}."
+        ) from None
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+        raise ValueError(
+            f"{name} needs finite bounds with hi > lo in every column; got "
+            f"lo={lo.tolist()}, hi={hi.tolist()}."
+        )
+    return lo, hi

@@ -204,3 +204,35 @@ def test_docstring_examples():
 
     for module in (_aprbs, _plants):
         assert doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE).failed == 0
+
+
+def test_operating_envelope_bounds_four_tank_steady_state_and_data():
+    # The four-tank is monotone in its inputs: the levels at full voltage bound
+    # every trajectory from below-full levels, so the envelope must contain the
+    # closed-form steady state at (5, 5) V and the whole simulated data set.
+    data = make_four_tank()
+    lo, hi = data.output_range
+    h_max = np.asarray(data.plant.steady_state(5.0, 5.0))
+    assert np.all(hi >= h_max) and np.all(hi <= 1.25 * h_max)
+    assert np.all(lo <= 0.0)
+    assert np.all(data.Y >= lo) and np.all(data.Y <= hi)
+    np.testing.assert_allclose(data.input_range[0], [0.0, 0.0])
+    np.testing.assert_allclose(data.input_range[1], [5.0, 5.0])
+
+
+def test_operating_envelope_van_der_pol_contains_limit_cycle():
+    # Unforced, mu = 1: the limit cycle reaches |h1| ~ 2.0 and |h2| ~ 2.7.
+    data = make_van_der_pol(forced=False)
+    lo, hi = data.output_range
+    assert data.input_range is None
+    assert np.all(lo < [-2.0, -2.6]) and np.all(hi > [2.0, 2.6])
+    assert np.all(hi - lo < [7.0, 8.0])
+
+
+def test_operating_envelope_direct_call_matches_data_set():
+    from sklearn_piesn.datasets import operating_envelope
+
+    data = make_van_der_pol()
+    lo, hi = operating_envelope(data.plant, (2.0, 2.0), data.dt, 0.0, 2.0)
+    np.testing.assert_allclose(lo, data.output_range[0])
+    np.testing.assert_allclose(hi, data.output_range[1])

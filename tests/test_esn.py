@@ -259,3 +259,45 @@ def test_bad_inputs(linear_data, mimo_data):
     Yp = Y[:500].copy(); Yp[3] = np.nan
     with pytest.raises(ValueError, match="Y_past contains NaN"):
         est.predict(U[500:], U_past=U[:500], Y_past=Yp)
+
+
+def test_known_ranges_fix_the_minmax_scaling():
+    rng = np.random.default_rng(0)
+    U = np.repeat(rng.uniform(1.0, 2.0, (12, 2)), 25, axis=0)
+    Y = np.cumsum(U, axis=0)[:, :1] * 0.01
+    est = ESNRegressor(n_reservoir=30, random_state=0, input_range=(0.0, (5.0, 4.0)),
+                       output_range=(-1.0, 10.0)).fit(U, Y)
+    np.testing.assert_allclose(est.input_scaler_.transform(np.array([[0.0, 0.0], [5.0, 4.0]])),
+                               [[0.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_allclose(est.output_scaler_.offset_, [-1.0])
+    np.testing.assert_allclose(est.output_scaler_.scale_, [11.0])
+    # Ranges equal to the data's min and max reproduce the default fit exactly.
+    same = ESNRegressor(n_reservoir=30, random_state=0, input_range=(U.min(0), U.max(0)),
+                        output_range=(Y.min(0), Y.max(0))).fit(U, Y)
+    plain = ESNRegressor(n_reservoir=30, random_state=0).fit(U, Y)
+    np.testing.assert_allclose(same.W_out_, plain.W_out_, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(same.predict(U[:50]), plain.predict(U[:50]), rtol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(input_range=(2.0, 1.0)), "input_range needs finite bounds with hi > lo"),
+    (dict(input_range=((0, 0, 0), (1, 1, 1))), "input_range must be a pair"),
+    (dict(output_range=(0.0, np.inf)), "output_range needs finite"),
+    (dict(output_range=(0.0,)), "output_range must be a pair"),
+    (dict(input_range=(0.0, 1.0), scaling="standard"), "needs scaling='minmax'"),
+])
+def test_bad_ranges_name_the_parameter(kwargs, match):
+    U = np.linspace(0, 1, 200)[:, None]
+    with pytest.raises(ValueError, match=match):
+        ESNRegressor(n_reservoir=10, washout=5, **kwargs).fit(U, U[:, 0])
+
+
+@pytest.mark.parametrize("random_state", [0, 3])
+def test_large_reservoir_has_the_requested_spectral_radius(random_state):
+    # Seeds 0 and 3 are ones where an ARPACK dominant-eigenvalue search stopped
+    # at a smaller eigenvalue on the crowded rim of the spectrum (rho 0.813
+    # and 0.804 instead of 0.8).
+    U = np.random.default_rng(0).uniform(size=(60, 1))
+    est = ESNRegressor(n_reservoir=800, spectral_radius=0.8, washout=5,
+                       random_state=random_state).fit(U, U[:, 0])
+    assert abs(np.abs(np.linalg.eigvals(est.W_)).max() - 0.8) < 1e-9

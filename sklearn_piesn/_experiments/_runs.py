@@ -90,7 +90,9 @@ def run_one(task):
     if MSE_SCALING[task["plant"]] == "minmax":
         lo, hi = Y_tr.min(axis=0), Y_tr.max(axis=0)
         scale = np.where(hi > lo, hi - lo, 1.0)
-    params = dict(task["esn_params"], washout=task["washout"], random_state=task["seed"])
+    # Known ranges, not the training record's min and max (see COMMON_NOTES).
+    params = dict(input_range=data.input_range, output_range=data.output_range,
+                  **task["esn_params"], washout=task["washout"], random_state=task["seed"])
     search_info = None
     if task.get("search"):
         n_val = max(params["washout"] + 10, int(round(SEARCH_VAL_FRACTION[task["plant"]] * nt)))

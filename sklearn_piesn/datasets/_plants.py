@@ -8,7 +8,7 @@ from sklearn.utils import Bunch
 from ..systems import ElectricSubmersiblePump, FourTank, VanDerPol
 from ._aprbs import aprbs
 
-__all__ = ["make_van_der_pol", "make_four_tank", "make_esp"]
+__all__ = ["make_van_der_pol", "make_four_tank", "make_esp", "operating_envelope"]
 
 _SPLITS = ("train", "validation", "collocation", "test")
 _SHORT = {"train": "train", "validation": "val", "collocation": "colloc", "test": "test"}
@@ -20,10 +20,47 @@ def _check_size(value, name, minimum=0):
     return int(value)
 
 
-def _build(plant, U, y0, dt, method, sizes, washout, title):
+#: Constant-input responses used for the operating envelope: steps simulated,
+#: levels per input, and the margin added on each side (fraction of the span).
+_ENVELOPE_STEPS, _ENVELOPE_LEVELS, _ENVELOPE_MARGIN = 1000, 3, 0.1
+
+
+def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
+    """Approximate output range of a plant over a box of constant inputs.
+
+    Every combination of ``3`` levels per input (low, middle, high) is held
+    from ``y0`` for 1000 steps; the envelope is the minimum and maximum over
+    these responses, widened by 10% of its span on each side (switching
+    transients can overshoot the constant-input responses).  It is what an
+    engineer knows of a plant before any experiment -- the range of levels,
+    pressures or amplitudes it can reach -- and serves as ``output_range`` of
+    the estimators.
+
+    Returns
+    -------
+    lo, hi : ndarray of shape (n_outputs,)
+    """
+    lo_u = np.asarray(input_low, dtype=float).reshape(-1)
+    hi_u = np.asarray(input_high, dtype=float).reshape(-1)
+    grids = [np.unique(g) for g in np.linspace(lo_u, hi_u, _ENVELOPE_LEVELS).T]
+    lows, highs = [], []
+    for levels in np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, len(grids)):
+        Y = plant.simulate(np.tile(levels, (_ENVELOPE_STEPS, 1)), y0, dt, method=method)
+        lows.append(Y.min(axis=0))
+        highs.append(Y.max(axis=0))
+    lo, hi = np.min(lows, axis=0), np.max(highs, axis=0)
+    pad = _ENVELOPE_MARGIN * np.where(hi > lo, hi - lo, np.abs(hi) + 1.0)
+    return lo - pad, hi + pad
+
+
+def _build(plant, U, y0, dt, method, sizes, washout, title, input_range):
     """Simulate and cut into contiguous splits, in the dissertation's order."""
     Y = plant.simulate(U, y0, dt, method=method)
     method = plant.default_method if method is None else method
+    n_in = U.shape[1]
+    box = tuple(np.broadcast_to(np.asarray(v, dtype=float), (n_in,)).copy() for v in input_range)
+    # A constant input (unforced Van der Pol) has no range to scale by.
+    input_range = box if np.all(box[1] > box[0]) else None
     slices, start = {}, 0
     for name, size in zip(_SPLITS, sizes):
         slices[name] = slice(start, start + size)
@@ -37,6 +74,8 @@ def _build(plant, U, y0, dt, method, sizes, washout, title):
         washout=washout,
         slices=slices,
         method=method,
+        input_range=input_range,
+        output_range=operating_envelope(plant, y0, dt, *box, method=method),
     )
     for name in _SPLITS:
         data[f"U_{_SHORT[name]}"] = U[slices[name]]
@@ -49,7 +88,10 @@ def _build(plant, U, y0, dt, method, sizes, washout, title):
         f"washout {washout} steps at the start of train.\n"
         "Y_colloc holds the true outputs of the collocation region, for evaluation only: "
         "physics-informed training uses only U_colloc there.\n"
-        "Time convention: U[n] is held over [n dt, (n+1) dt) and Y[n+1] follows from Y[n] and U[n]."
+        "Time convention: U[n] is held over [n dt, (n+1) dt) and Y[n+1] follows from Y[n] and U[n].\n"
+        "input_range: the input signal's bounds; output_range: the plant's approximate operating "
+        "envelope (responses to constant inputs over the input box, see operating_envelope), "
+        "prior knowledge to pass as input_range / output_range of the estimators."
     )
     return data
 
@@ -138,7 +180,10 @@ def make_van_der_pol(
         "validation", "collocation", "test" -> slice, contiguous and in that
         time order), the split arrays ``U_train, Y_train, U_val, Y_val,
         U_colloc, Y_colloc, U_test, Y_test`` (``Y_colloc`` for evaluation
-        only) and ``DESCR``.
+        only), ``input_range`` and ``output_range`` (the input bounds and
+        the plant's :func:`operating_envelope`, pairs ``(lo, hi)`` to pass to
+        the estimators; ``input_range`` is None for a constant input) and
+        ``DESCR``.
 
     Examples
     --------
@@ -166,7 +211,8 @@ def make_van_der_pol(
     else:
         U = np.zeros((n_steps, 1))
         title = "Unforced Van der Pol oscillator (dissertation sec. 5.1.1, eq. 39), u = 0."
-    return _build(plant, U, y0, p["dt"], method, sizes, washout, title)
+    bounds = (input_low, input_high) if forced else (0.0, 0.0)
+    return _build(plant, U, y0, p["dt"], method, sizes, washout, title, bounds)
 
 
 def make_four_tank(
@@ -229,7 +275,7 @@ def make_four_tank(
     plant = _resolve_plant(plant, FourTank, FourTank)
     U = aprbs(sum(sizes), input_low, input_high, min_hold, max_hold, n_inputs=2, random_state=random_state)
     title = "Four-tank process (dissertation sec. 5.2, eq. 41), APRBS pump voltages V1, V2."
-    return _build(plant, U, y0, dt, method, sizes, washout, title)
+    return _build(plant, U, y0, dt, method, sizes, washout, title, (input_low, input_high))
 
 
 def make_esp(
@@ -293,4 +339,4 @@ def make_esp(
     plant = _resolve_plant(plant, ElectricSubmersiblePump, ElectricSubmersiblePump)
     U = aprbs(sum(sizes), input_low, input_high, min_hold, max_hold, n_inputs=2, random_state=random_state)
     title = "ESP-lifted oil well (dissertation sec. 5.3, eq. 42-44), APRBS pump frequency f and choke opening z."
-    return _build(plant, U, y0, dt, method, sizes, washout, title)
+    return _build(plant, U, y0, dt, method, sizes, washout, title, (input_low, input_high))

@@ -156,7 +156,8 @@ class FourTank(Plant):
         xp = namespace(y, u)
         y, u = xp.cast(y, u)
         r = (2.0 * self.g) ** 0.5
-        s1, s2, s3, s4 = (_sqrt_level(y[..., i], xp) for i in range(4))
+        s = _sqrt_level(y, xp)  # all four levels at once: a few array ops, not 16
+        s1, s2, s3, s4 = s[..., 0], s[..., 1], s[..., 2], s[..., 3]
         V1, V2 = u[..., 0], u[..., 1]
         q1, q2, q3, q4 = self.a1 * r * s1, self.a2 * r * s2, self.a3 * r * s3, self.a4 * r * s4
         return xp.stack(
