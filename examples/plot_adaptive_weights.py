@@ -30,7 +30,10 @@ data = make_van_der_pol(n_colloc=1000 if FAST else 2000, n_test=1000 if FAST els
 n = 800
 U, Y = data.U[:n], data.Y[:n]
 params = dict(n_reservoir=100 if FAST else 200, spectral_radius=0.8, input_scaling=0.1,
-              feedback_scaling=0.1, ridge=1e-5, washout=50, random_state=0)
+              feedback_scaling=1.0, ridge=1e-4, washout=50,
+              # known ranges: the input bounds and the plant's operating envelope
+              input_range=data.input_range, output_range=data.output_range,
+              random_state=0)
 residual = data.plant.residual(data.dt)
 
 models = {}

@@ -47,7 +47,10 @@ print("RMS residual, scaled:", np.sqrt(np.mean((r / span) ** 2, axis=0)))
 # PI-ESN-a with the dissertation's Bayesian-search hyperparameters
 params = dict(n_reservoir=100 if FAST else 300, spectral_radius=0.8, leak_rate=0.15,
               input_scaling=0.1, feedback_scaling=0.1, bias_scaling=0.1, ridge=0.0599,
-              washout=50, random_state=0)
+              washout=50,
+              # known ranges: the input bounds and the plant's operating envelope
+              input_range=data.input_range, output_range=data.output_range,
+              random_state=0)
 pi = PhysicsInformedESNRegressor(**params, residual=residual, residual_scale="auto")
 pi.fit(U, Y, u_colloc=[data.U_colloc], )
 P = pi.predict(data.U[n:], U_past=U, Y_past=Y)

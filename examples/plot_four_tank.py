@@ -39,6 +39,8 @@ print(data.plant, data.U.shape, data.Y.shape)
 # reservoir, so the physics-informed fit starts from the ESN's readout.
 params = dict(n_reservoir=100 if FAST else 400, spectral_radius=0.8, leak_rate=1.0,
               input_scaling=0.1, feedback_scaling=0.2, ridge=1e-5, washout=50,
+              # known ranges: the input bounds and the plant's operating envelope
+              input_range=data.input_range, output_range=data.output_range,
               random_state=0)
 esn = ESNRegressor(**params).fit(U, Y)
 pi = PhysicsInformedESNRegressor(**params, residual=data.plant.residual(data.dt, scheme="euler"))

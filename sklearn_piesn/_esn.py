@@ -13,6 +13,7 @@ from . import _sequences
 from ._readout import readout_features, ridge_penalty, solve_ridge, split_readout
 from ._reservoir import free_run_states, initialize_weights, teacher_forced_states
 from ._scaling import AffineScaler, check_range
+from ._threads import limit_blas
 
 
 class ESNRegressor(RegressorMixin, BaseEstimator):
@@ -340,9 +341,10 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         self : ESNRegressor
             The fitted estimator.
         """
-        U_s, Y_s = self._validate_training_data(U, y)
-        self._init_reservoir()
-        self.W_out_ = self._ridge_readout(self._teacher_forced(U_s, Y_s))
+        with limit_blas(self.n_reservoir):
+            U_s, Y_s = self._validate_training_data(U, y)
+            self._init_reservoir()
+            self.W_out_ = self._ridge_readout(self._teacher_forced(U_s, Y_s))
         return self
 
     def _history_state(self, U_past, Y_past):
@@ -404,9 +406,10 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                 "Y_past was given without U_past: pass the inputs of the history "
                 "steps as U_past."
             )
-        x0, y_prev = self._history_state(U_past, Y_past)
-        U_s = self._validate_inputs(U)
-        _, Y_s = self._free_run_scaled(U_s, x0, y_prev)
+        with limit_blas(self.n_reservoir):
+            x0, y_prev = self._history_state(U_past, Y_past)
+            U_s = self._validate_inputs(U)
+            _, Y_s = self._free_run_scaled(U_s, x0, y_prev)
         return self._format_output(Y_s)
 
     def score(self, U, y, sample_weight=None):

@@ -14,6 +14,7 @@ from . import _sequences
 from ._esn import ESNRegressor
 from ._physics import CollocationDesign, PhysicsLoss, solve_trajectory
 from ._reservoir import teacher_forced_states
+from ._threads import limit_blas
 from ._readout import ridge_penalty, solve_ridge
 from ._training import DataTerm, TrainingProblem, first_order, gauss_newton
 
@@ -145,7 +146,10 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         Per iteration (row 0 is the pretrained readout): ``j_data`` (eq. 22),
         ``j_data_penalised``, ``j_physics`` (eq. 30, on the regenerated free
         run), ``loss``, ``lambda_data``, ``lambda_physics``, ``s_d``, ``s_f``,
-        ``accepted``, ``damping`` and cumulative wall ``time`` in seconds.
+        ``accepted``, ``damping``, ``deviation`` (with ``pretraining="physics"``:
+        mean squared deviation, in scaled outputs, of the collocation free run
+        from the physics-solved trajectory; a step that raises it is rejected)
+        and cumulative wall ``time`` in seconds.
     W_, W_in_, W_fb_, W_b_, input_scaler_, output_scaler_, n_features_in_, n_outputs_
         As in :class:`ESNRegressor`.
 
@@ -395,6 +399,10 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         self : PhysicsInformedESNRegressor
             The fitted estimator.
         """
+        with limit_blas(self.n_reservoir):
+            return self._fit(U, y, u_colloc)
+
+    def _fit(self, U, y, u_colloc):
         U_s, Y_s = self._validate_training_data(U, y)
         self._init_reservoir()
         design = self._teacher_forced(U_s, Y_s)
@@ -462,11 +470,32 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                 )
         self.residual_scale_ = scale
 
-    #: Multiples of ``ridge`` tried for the physics teacher-forced readout.
-    #: At most one decade below the user's ridge: much weaker ones win on the
-    #: collocation region but extrapolate unstably beyond it (four-tank, 4000
-    #: test steps: test MSE 280 against the ESN's 1.9 with ridge x 0.001).
-    _PHYSICS_RIDGE_FACTORS = (10.0, 3.0, 1.0, 0.3, 0.1)
+    #: Multiples of ``ridge`` tried for the physics teacher-forced readout:
+    #: two decades below the user's ridge, which was tuned on fewer rows.  A
+    #: third decade (x0.001) wins on the collocation region but extrapolates
+    #: worse beyond it (forced Van der Pol, 10 runs: test MSE reduction 67%
+    #: against 87% with x0.01 at the bottom).
+    _PHYSICS_RIDGE_FACTORS = (10.0, 3.0, 1.0, 0.3, 0.1, 0.03, 0.01)
+    #: Physics candidates (best held-out scores first) tried against the ridge
+    #: readout on the free run from the end of the training data.
+    _PHYSICS_TRIES = 3
+
+    @staticmethod
+    def _reference(segments, rows):
+        """Row mask and scaled outputs of the physics-solved trajectories,
+        aligned with the rows of the collocation design (or None)."""
+        if not rows:
+            return None
+        solved = iter(rows)
+        mask, Y_ref = [], []
+        for seg in segments:
+            n = len(seg[3])
+            if seg[2] is None:
+                mask.append(np.zeros(n, dtype=bool))
+            else:
+                mask.append(np.ones(n, dtype=bool))
+                Y_ref.append(next(solved)[3])
+        return np.concatenate(mask), np.vstack(Y_ref)
 
     def _physics_rows(self, segments):
         """Teacher-forced features and targets on the physics-solved trajectories.
@@ -495,7 +524,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             rows.append(((x0, y0, U_s), X, self._features(X, U_s), Y_star_s))
         return rows
 
-    def _physics_pretraining(self, design, segments):
+    def _physics_pretraining(self, design, rows, full_deviation):
         """Physics teacher forcing, its ridge chosen on held-out collocation inputs.
 
         The readout is the ridge solution over the training rows and the
@@ -505,9 +534,12 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         of each collocation sequence, fitted without those rows and started
         from the physics teacher-forced state where they begin (a multi-step
         physics error: unlike the one-step residual it also sees phase drift);
-        the data-only ridge readout competes on the same score.  The winner is
-        refitted on all rows.  No measured output of the collocation region is
-        used at any point.
+        the data-only ridge readout is scored too, for the record.  The best
+        candidates are refitted on all rows, in order, until one whose free run
+        from the end of the training data (``full_deviation``) strays less from
+        the physics-solved trajectory than the ridge readout's; if none of the
+        first ``_PHYSICS_TRIES`` does, the ridge readout is the start.  No
+        measured output of the collocation region is used at any point.
 
         Returns
         -------
@@ -521,7 +553,6 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             ratio = self.lambda_physics / max(self.lambda_data, np.finfo(float).tiny)
         else:
             ratio = float(np.exp(self.s_init[0] - self.s_init[1]))
-        rows = self._physics_rows(segments)
         if not rows:
             return self.W_out_ridge_, {}
         # Physics-solved rows count as much as measured rows (each transition
@@ -569,10 +600,21 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             return e if np.isfinite(e) else np.inf
 
         scores = {label: deviation(W) for label, _, W in candidates}
-        label, factor, W = min(candidates, key=lambda c: scores[c[0]])
-        if factor is not None and held_out:
-            W = fit(factor, with_tail=True)
-        return W, scores
+        # Best held-out scores first; the free run from the end of the training
+        # data (which the held-out score does not test: it starts from
+        # teacher-forced states) must stray less from the physics-solved
+        # trajectory than the ridge readout's, else the next one is tried.
+        ranked = sorted((c for c in candidates if c[1] is not None),
+                        key=lambda c: scores[c[0]])[:self._PHYSICS_TRIES]
+        d_ridge = full_deviation(self.W_out_ridge_)
+        for label, factor, W in ranked:
+            if not np.isfinite(scores[label]):
+                break
+            if held_out:
+                W = fit(factor, with_tail=True)
+            if full_deviation(W) < d_ridge:
+                return W, scores
+        return self.W_out_ridge_, scores
 
     def _train_physics(self, U_s, Y_s, design, segments):
         Phi = np.vstack([d[0] for d in design])
@@ -595,17 +637,10 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         )
         W_start, self.pretraining_scores_ = self.W_out_ridge_, {}
         if self.pretraining == "physics":
-            W_phys, self.pretraining_scores_ = self._physics_pretraining(design, segments)
-            # The held-out score starts from teacher-forced states; the free run
-            # from the end of the training data must be sound too: keep the
-            # physics start only if its physics loss beats the ridge readout's.
-            if W_phys is not self.W_out_ridge_:
-                # (ridge first: the problem keeps the last free run, which the
-                # optimizer reuses when it starts from W_phys)
-                j_ridge = problem.evaluate(self.W_out_ridge_)[2]
-                j_phys = problem.evaluate(W_phys)[2]
-                if np.isfinite(j_phys) and j_phys < j_ridge:
-                    W_start = W_phys
+            rows = self._physics_rows(segments)
+            problem.reference = self._reference(segments, rows)
+            W_start, self.pretraining_scores_ = self._physics_pretraining(
+                design, rows, problem.deviation)
         if self.optimizer == "gauss-newton":
             W, s, history, n_iter = gauss_newton(
                 problem, W_start, max_iter=self.max_iter, tol=self.tol,

@@ -82,8 +82,10 @@ class TrainingProblem:
     """Everything the optimizers need: data, physics, collocation generator."""
 
     def __init__(self, data, physics, regenerate, weighting, lambda_data,
-                 lambda_physics, s_init, data_floor=0.0):
+                 lambda_physics, s_init, data_floor=0.0, reference=None):
         self.data_floor = data_floor
+        # (row mask, scaled outputs) of the physics-solved trajectory, or None
+        self.reference = reference
         self.data = data
         self.physics = physics
         self.regenerate = regenerate  # W_out -> CollocationDesign
@@ -109,6 +111,25 @@ class TrainingProblem:
         self._last = (np.array(W, copy=True), result)
         return result
 
+    def deviation(self, W):
+        """Mean squared deviation of the free run from the reference trajectory.
+
+        The reference is the physics-solved trajectory over the collocation
+        inputs (zero residual at every step), so this is the physics error of
+        the whole free run, phase drift included, which the one-step residual
+        of ``J_phy`` barely sees.  NaN without a reference.
+        """
+        if self.reference is None:
+            return np.nan
+        mask, Y_ref = self.reference
+        Y = self.evaluate(W)[0].outputs(W)[0]
+        d = float(np.mean((Y[mask] - Y_ref) ** 2))
+        return d if np.isfinite(d) else np.inf
+
+    def no_worse(self, dev_new, dev):
+        """Whether a step keeps the free run's deviation (when there is one)."""
+        return self.reference is None or dev_new <= dev * (1 + 1e-12)
+
     def weights(self, j_data, j_phy):
         """Effective (lambda_data, lambda_physics) at the current losses."""
         if self.weighting == "fixed":
@@ -129,7 +150,7 @@ class History(dict):
 
     KEYS = ("iteration", "j_data", "j_physics", "penalty", "loss",
             "lambda_data", "lambda_physics", "s_d", "s_f", "accepted", "damping",
-            "time")
+            "deviation", "time")
 
     def __init__(self):
         super().__init__({k: [] for k in self.KEYS})
@@ -144,7 +165,7 @@ class _Reporter:
         self.problem, self.history, self.t0 = problem, history, t0
         self.verbose, self.callback = verbose, callback
 
-    def __call__(self, it, W, j_data, j_phy, loss, s, accepted, damping):
+    def __call__(self, it, W, j_data, j_phy, loss, s, accepted, damping, deviation):
         penalty = self.problem.data.penalty(W)
         s_pair = (optimal_log_variances(j_data, j_phy, self.problem.data_floor) if s is None
                   else (float(s[0]), float(s[1])))
@@ -154,7 +175,8 @@ class _Reporter:
             iteration=it, j_data=j_data, j_physics=j_phy, penalty=penalty, loss=loss, lambda_data=lam[0], lambda_physics=lam[1],
             s_d=np.nan if self.problem.weighting == "fixed" else s_pair[0],
             s_f=np.nan if self.problem.weighting == "fixed" else s_pair[1],
-            accepted=accepted, damping=damping, time=time.perf_counter() - self.t0,
+            accepted=accepted, damping=damping, deviation=deviation,
+            time=time.perf_counter() - self.t0,
         )
         if self.verbose:
             print(f"[PI-ESN] iter {it:4d}  J_data {j_data:10.3e}  J_phy {j_phy:10.3e}  "
@@ -261,8 +283,9 @@ def gauss_newton(problem, W0, *, max_iter, tol, damping, n_iter_no_change, verbo
     W = W0.copy()
     design, j_d, j_p, pen = problem.evaluate(W)
     _check_initial(j_p)
+    dev = problem.deviation(W)
     loss = problem.objective(j_d, j_p, pen)
-    report(0, W, j_d, j_p, loss, None, True, np.nan)
+    report(0, W, j_d, j_p, loss, None, True, np.nan, dev)
     mu_rel = damping
     n_iter = 0
     rejected = 0
@@ -280,18 +303,20 @@ def gauss_newton(problem, W0, *, max_iter, tol, damping, n_iter_no_change, verbo
         if np.all(np.isfinite(W_new)):
             design_new, j_d_new, j_p_new, pen_new = problem.evaluate(W_new)
             loss_new = problem.objective(j_d_new, j_p_new, pen_new)
+            dev_new = problem.deviation(W_new)
             accepted = (np.isfinite(loss_new) and np.isfinite(j_p_new)
-                        and loss_new < loss and j_p_new <= j_p)
+                        and loss_new < loss and j_p_new <= j_p
+                        and problem.no_worse(dev_new, dev))
         if accepted:
             improvement = loss - loss_new
-            W, design, j_d, j_p, loss = W_new, design_new, j_d_new, j_p_new, loss_new
+            W, design, j_d, j_p, loss, dev = W_new, design_new, j_d_new, j_p_new, loss_new, dev_new
             mu_rel = max(mu_rel / 3.0, 1e-9)
             system = None
             rejected = 0
         else:
             mu_rel *= 4.0
             rejected += 1
-        stop = report(it, W, j_d, j_p, loss, None, accepted, mu_rel)
+        stop = report(it, W, j_d, j_p, loss, None, accepted, mu_rel, dev)
         if stop:
             break
         if accepted and improvement <= tol * max(1.0, abs(loss)):
@@ -332,8 +357,9 @@ def first_order(problem, W0, *, optimizer, max_iter, inner_iter, learning_rate, 
     s = np.array(problem.s_init, dtype=float)
     design, j_d, j_p, pen = problem.evaluate(W)
     _check_initial(j_p)
+    stray = problem.deviation(W)
     best = (W.copy(), s.copy(), design, j_d, j_p, loss_value(j_d, j_p, pen, s))
-    report(0, W, j_d, j_p, best[5], s if adaptive else None, True, learning_rate)
+    report(0, W, j_d, j_p, best[5], s if adaptive else None, True, learning_rate, stray)
     lr = learning_rate
     n_iter = 0
     rejected = 0
@@ -367,19 +393,21 @@ def first_order(problem, W0, *, optimizer, max_iter, inner_iter, learning_rate, 
         if np.all(np.isfinite(W_new)) and np.all(np.isfinite(s_new)):
             design_new, j_d_new, j_p_new, pen_new = problem.evaluate(W_new)
             loss_new = loss_value(j_d_new, j_p_new, pen_new, s_new)
+            stray_new = problem.deviation(W_new)
             accepted = bool(np.isfinite(loss_new) and np.isfinite(j_p_new)
                             and j_p_new <= best[4] * (1 + 1e-12)
-                            and (adaptive or loss_new <= best[5]))
+                            and (adaptive or loss_new <= best[5])
+                            and problem.no_worse(stray_new, stray))
         if accepted:
             improvement = best[5] - loss_new
-            W, s, design, j_d, j_p = W_new, s_new, design_new, j_d_new, j_p_new
+            W, s, design, j_d, j_p, stray = W_new, s_new, design_new, j_d_new, j_p_new, stray_new
             best = (W.copy(), s.copy(), design, j_d, j_p, loss_new)
             rejected = 0
         else:
             W, s, design, j_d, j_p = best[0].copy(), best[1].copy(), best[2], best[3], best[4]
             lr *= 0.5
             rejected += 1
-        stop = report(it, W, j_d, j_p, best[5], s if adaptive else None, accepted, lr)
+        stop = report(it, W, j_d, j_p, best[5], s if adaptive else None, accepted, lr, stray)
         if stop:
             break
         if accepted and abs(improvement) <= tol * max(1.0, abs(best[5])):

@@ -192,6 +192,30 @@ def test_piesn_a_lowers_collocation_mse_of_its_esn(tank, pretraining):
         assert mse(P, d.Y_colloc) < 0.2 * mse(E, d.Y_colloc)
 
 
+def test_deviation_is_the_collocation_free_run_error_and_never_rises():
+    # On Euler-simulated data the physics-solved trajectory is the true
+    # collocation output, so the recorded deviation must equal the scaled MSE
+    # of the estimator's own free run over the collocation inputs.
+    U, Y = first_order_data(900, seed=3)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=1,
+                                     residual=first_order_residual, max_iter=6)
+    pi.fit(U[:200], Y[:200], u_colloc=[U[200:700]])
+    h = pi.history_
+    scale = pi.output_scaler_.scale_
+
+    def deviation(W):
+        est = pickle.loads(pickle.dumps(pi))
+        est.W_out_ = W
+        P = est.predict(U[200:700], U_past=U[:200], Y_past=Y[:200]).reshape(-1, 1)
+        return mse(P / scale, Y[200:700] / scale)
+
+    assert_allclose(h["deviation"][-1], deviation(pi.W_out_), rtol=1e-8)
+    kept = h["deviation"][h["accepted"].astype(bool)]
+    assert np.all(np.diff(kept) <= 1e-12 * kept[:-1])
+    # the start is kept only if its free run beats the ridge readout's
+    assert h["deviation"][0] <= deviation(pi.W_out_ridge_)
+
+
 def test_physics_trajectory_solves_the_residual():
     plant = FourTank()
     U = np.full((50, 2), 3.0)
