@@ -36,12 +36,37 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     pressures or amplitudes it can reach -- and serves as ``output_range`` of
     the estimators.
 
+    Parameters
+    ----------
+    plant : Plant
+    y0 : array-like of shape (n_states,)
+        Initial state of every response.
+    dt : float
+        Sampling time.
+    input_low, input_high : float or array-like of shape (n_inputs,)
+        The input box.
+    method : str, optional
+        Integrator, see :meth:`sklearn_piesn.systems.Plant.simulate`.
+
     Returns
     -------
     lo, hi : ndarray of shape (n_outputs,)
+
+    Examples
+    --------
+    The four-tank levels reach the steady state of full pump voltage, about
+    34 cm in the bottom tank 1:
+
+    >>> from sklearn_piesn.datasets import operating_envelope
+    >>> from sklearn_piesn.systems import FourTank
+    >>> lo, hi = operating_envelope(FourTank(), (2, 2, 2, 2), 1.0, 0.0, 5.0,
+    ...                             method="euler")
+    >>> bool(FourTank().steady_state(5.0, 5.0)[0] < hi[0])
+    True
     """
-    lo_u = np.asarray(input_low, dtype=float).reshape(-1)
-    hi_u = np.asarray(input_high, dtype=float).reshape(-1)
+    n_in = plant.n_inputs
+    lo_u = np.broadcast_to(np.asarray(input_low, dtype=float), (n_in,))
+    hi_u = np.broadcast_to(np.asarray(input_high, dtype=float), (n_in,))
     grids = [np.unique(g) for g in np.linspace(lo_u, hi_u, _ENVELOPE_LEVELS).T]
     lows, highs = [], []
     for levels in np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, len(grids)):
