@@ -69,6 +69,29 @@ plot_prediction(data.t[n:], data.Y[n:], keep, boundaries=[data.t[n + n_colloc_ma
 plt.show()
 
 # %%
+# Collocation inputs that cover the operating range
+# -------------------------------------------------
 # More is not always better: the dissertation (fig. 30) found N_f = 2000 worse
-# than 1000 or 1500.  Collocation inputs should cover the operating range the
-# network will be used in; their number matters less.
+# than 1000 or 1500.  What matters is where the inputs go.  The test region of
+# this data set holds forcing levels above any the network has seen in
+# training or collocation, and a network extrapolates there at its peril.
+# The physics needs no measurement, so collocation inputs can be *designed*:
+# here a second collocation sequence, an APRBS over the whole input range,
+# starts from the same end of the training data (``u_colloc`` takes a list of
+# futures of the training sequence).
+from sklearn_piesn.datasets import aprbs  # noqa: E402
+
+seen = np.unique(data.U[:n + n_colloc_max])
+print(f"input levels of training + collocation: {np.round(seen, 2)}")
+print(f"input levels of the test region: {np.round(np.unique(data.U[test]), 2)}")
+designed = aprbs(n_colloc_max, *data.input_range, 500, 800, random_state=99)
+cover = PhysicsInformedESNRegressor(**params, residual=residual)
+cover.fit(U, Y, u_colloc=[data.U[n:n + n_colloc_max], designed])
+P = cover.predict(data.U[n:], U_past=U, Y_past=Y)
+print(f"PI-ESN-a with the designed collocation inputs: test MSE "
+      f"{np.mean((P[n_colloc_max:] - data.Y[test]) ** 2):.4f}")
+plot_prediction(data.t[n:], data.Y[n:],
+                {"PI-ESN-a, N_f=%d" % sizes[-1]: preds[f"PI-ESN-a, N_f={sizes[-1]}"],
+                 "PI-ESN-a, + designed inputs": P},
+                boundaries=[data.t[n + n_colloc_max]], output_names=data.plant.state_names)
+plt.show()
