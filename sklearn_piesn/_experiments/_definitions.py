@@ -63,8 +63,10 @@ ESP_ESN = dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15, input_scali
 COMMON_NOTES = [
     "MSE over all outputs and steps of the region, in physical units, of a free run started "
     "at the end of the training data; mean and sample std (ddof=1) over random reservoirs.",
-    "ESN and PI models of one run share the reservoir (same random_state): the PI readout "
-    "starts from the ESN's ridge readout.",
+    "ESN and PI models of one run share the reservoir and the scaling (same random_state "
+    "and ranges); the PI readout starts from its physics teacher-forced pretraining when "
+    "that free run strays less from the physics-solved collocation trajectory than the "
+    "ESN's ridge readout does, else from the ridge readout.",
     "excluded = runs whose fit or free run failed or gave non-finite outputs; they are "
     "counted, never silently dropped. reduction = 100 (1 - MSE_PI / MSE_ESN) of the means "
     "(the dissertation prints it with a minus sign).",
