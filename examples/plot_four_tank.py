@@ -35,8 +35,10 @@ print(data.plant, data.U.shape, data.Y.shape)
 # %%
 # ESN and PI-ESN-a with the same reservoir
 # ----------------------------------------
-# The dissertation's hyperparameters; the same ``random_state`` gives the same
-# reservoir, so the physics-informed fit starts from the ESN's readout.
+# The dissertation's hyperparameters; the same ``random_state`` and ranges give
+# the same reservoir and scaling, so the ESN's readout is one of the starts the
+# physics-informed fit weighs (it keeps its physics teacher-forced readout only
+# if that free run strays less from the physics-solved trajectory).
 params = dict(n_reservoir=100 if FAST else 400, spectral_radius=0.8, leak_rate=1.0,
               input_scaling=0.1, feedback_scaling=0.2, ridge=1e-5, washout=50,
               # known ranges: the input bounds and the plant's operating envelope

@@ -77,13 +77,20 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         ``J_phy`` vanishes; the reservoir is driven by it (as teacher forcing
         drives it by measured outputs) and the readout is the ridge solution
         over training and collocation rows, weighted as the two losses are.
-        Needs a residual with one component per output that can be solved
-        for ``y_next``; otherwise it falls back to "ridge" with a warning.
+        It is kept only if its collocation free run strays less from the
+        physics-solved trajectory than the ridge readout's, and every later
+        step must not raise that deviation (``history_["deviation"]``): a
+        multi-step physics error that, unlike the one-step ``J_phy``, also
+        sees phase drift.  Needs a residual with one component per output
+        that can be solved for ``y_next``; otherwise it falls back to "ridge"
+        with a warning.
     physics_holdout : float in [0, 1), default=0.25
         Fraction at the end of each collocation sequence held out when
-        ``pretraining="physics"`` chooses its ridge factor (by the deviation of
+        ``pretraining="physics"`` ranks its ridge factors (by the deviation of
         the free run from the physics-solved trajectory there, which no fitted
-        row has seen).  0 scores on the whole collocation region.
+        row has seen); the best three are then tried, refitted on all rows,
+        against the ridge readout on the whole collocation free run.  0 scores
+        on the whole collocation region.
     optimizer : {"gauss-newton", "lbfgs", "adam"}, default="gauss-newton"
         "gauss-newton" is a Levenberg-Marquardt method that exploits the
         least-squares form of both losses (matrix-free, preconditioned
@@ -102,7 +109,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         ``tol * max(1, |loss|)``.
     n_iter_no_change : int, default=2
         Stop after this many consecutive rejected outer iterations (steps
-        that made the regenerated free run's physics or total loss worse).
+        that made the regenerated free run's physics or total loss, or its
+        deviation from the physics-solved trajectory, worse).
     residual_scale : "auto", array-like of shape (k,) or None, default="auto"
         Divides each residual component before it enters ``J_phy``.  "auto"
         uses the output ranges when ``k == n_outputs`` (the residual then lives
@@ -138,7 +146,11 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         With ``pretraining="physics"``: for every candidate starting readout
         (the ridge readout and the physics teacher-forced ones), the mean
         squared deviation of its free run from the physics-solved trajectory
-        over the held-out collocation steps; training starts from the lowest.
+        over the held-out collocation steps.  Training starts from the best
+        physics candidate (of the three best scores) whose free run from the
+        end of the training data strays less from that trajectory than the
+        ridge readout's, else from the ridge readout; so the fitted network's
+        collocation free run never strays more than its ESN's.
     n_iter_ : int
         Iterations of Algorithm 1 run, the ridge pretraining counting as the
         first (so a fit without physics has ``n_iter_ == 1``).
@@ -148,7 +160,9 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         run), ``loss``, ``lambda_data``, ``lambda_physics``, ``s_d``, ``s_f``,
         ``accepted``, ``damping``, ``deviation`` (with ``pretraining="physics"``:
         mean squared deviation, in scaled outputs, of the collocation free run
-        from the physics-solved trajectory; a step that raises it is rejected)
+        from the physics-solved trajectory; a step that raises it is rejected;
+        NaN when there is no such trajectory, i.e. with ``pretraining="ridge"``
+        or after the fall-back to it)
         and cumulative wall ``time`` in seconds.
     W_, W_in_, W_fb_, W_b_, input_scaler_, output_scaler_, n_features_in_, n_outputs_
         As in :class:`ESNRegressor`.

@@ -26,7 +26,9 @@ data variance is bounded below by the pretrained readout's ``J_data``
 fixed weight and only the physics can lower the loss further.
 
 Every step is judged on the *regenerated* free run: a step that makes the
-physics loss or the total loss worse, or anything non-finite, is rejected
+physics loss or the total loss worse, raises the free run's deviation from
+the physics-solved trajectory (when the estimator has one, see
+:meth:`TrainingProblem.deviation`), or gives anything non-finite, is rejected
 (the damping grows, or the learning rate shrinks) and the best readout seen is
 kept, so training never returns NaN weights.
 """

@@ -236,3 +236,21 @@ def test_operating_envelope_direct_call_matches_data_set():
     lo, hi = operating_envelope(data.plant, (2.0, 2.0), data.dt, 0.0, 2.0)
     np.testing.assert_allclose(lo, data.output_range[0])
     np.testing.assert_allclose(hi, data.output_range[1])
+
+
+def test_operating_envelope_does_not_depend_on_the_sampling_time():
+    # The responses run until they settle, not for a fixed number of steps:
+    # at dt = 0.1 s the four-tank needs ten times the steps to reach the same
+    # full-voltage levels, and the unforced Van der Pol cycle (period ~6.6 s)
+    # spans 2200 steps at dt = 0.003.
+    from sklearn_piesn.datasets import operating_envelope
+
+    tank = FourTank()
+    coarse = operating_envelope(tank, (2, 2, 2, 2), 1.0, 0.0, 5.0, method="euler")
+    fine = operating_envelope(tank, (2, 2, 2, 2), 0.1, 0.0, 5.0, method="euler")
+    np.testing.assert_allclose(fine[1], coarse[1], rtol=0.01)
+    vdp = VanDerPol()
+    coarse = operating_envelope(vdp, (2, 2), 0.03, 0.0, 0.0, method="rk4")
+    fine = operating_envelope(vdp, (2, 2), 0.003, 0.0, 0.0, method="rk4")
+    np.testing.assert_allclose(fine[0], coarse[0], rtol=0.02)
+    np.testing.assert_allclose(fine[1], coarse[1], rtol=0.02)

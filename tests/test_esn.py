@@ -301,3 +301,34 @@ def test_large_reservoir_has_the_requested_spectral_radius(random_state):
     est = ESNRegressor(n_reservoir=800, spectral_radius=0.8, washout=5,
                        random_state=random_state).fit(U, U[:, 0])
     assert abs(np.abs(np.linalg.eigvals(est.W_)).max() - 0.8) < 1e-9
+
+
+def test_overlapping_fits_in_threads_restore_blas_threads():
+    # BLAS's thread count is per process: two fits that overlap in threads must
+    # not leave it at the one thread that each of them sets while it runs.
+    import threading
+    import time
+
+    from threadpoolctl import threadpool_info
+
+    def blas_threads():
+        return sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+
+    U = np.random.default_rng(0).uniform(size=(4000, 1))
+    ESNRegressor(n_reservoir=300, washout=5, random_state=0).fit(U, U[:, 0])
+    before = blas_threads()
+    if before == [1]:
+        pytest.skip("BLAS runs on one thread here: nothing to restore")
+
+    def work(delay):
+        # the second fit starts while the first runs and ends after it
+        time.sleep(delay)
+        ESNRegressor(n_reservoir=300, washout=5, random_state=0).fit(U, U[:, 0])
+
+    for _ in range(3):
+        threads = [threading.Thread(target=work, args=(d,)) for d in (0.0, 0.05)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert blas_threads() == before

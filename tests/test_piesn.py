@@ -389,3 +389,33 @@ def test_fit_runs_blas_on_one_thread_and_restores_it(tank):
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
     assert seen and all(set(s.values()) == {1} for s in seen)
     assert blas_threads() == before
+
+
+@pytest.mark.parametrize("optimizer", ["gauss-newton", "adam"])
+def test_start_and_steps_never_raise_the_free_run_deviation(tank, monkeypatch, optimizer):
+    # Make the reference trajectory the ridge readout's own free run, so that
+    # its deviation is exactly 0: no physics start can beat it and every step
+    # that changes the readout raises it, so the fit must return the ridge
+    # readout.  The control shows that without a reference the same optimizer
+    # does move the readout (its steps lower the loss and J_phy).
+    d = tank
+    kw = dict(tank_kwargs(), residual=d.plant.residual(d.dt), max_iter=4, optimizer=optimizer,
+              learning_rate=1e-3)
+    est = PhysicsInformedESNRegressor(**kw)
+
+    def own_free_run(segments, rows):
+        Y = [est._free_run_scaled(seg[3], seg[0], seg[1], est.W_out_ridge_)[1]
+             for seg in segments]
+        return np.ones(sum(len(y) for y in Y), dtype=bool), np.vstack(Y)
+
+    monkeypatch.setattr(est, "_reference", own_free_run)
+    est.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    assert len(est.pretraining_scores_) > 1        # physics candidates were tried
+    assert est.history_["deviation"][0] == 0.0
+    assert_allclose(est.W_out_, est.W_out_ridge_, rtol=0, atol=0)
+    assert not any(est.history_["accepted"][1:])
+
+    control = PhysicsInformedESNRegressor(**kw, pretraining="ridge")
+    control.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    assert any(control.history_["accepted"][1:])
+    assert np.all(np.isnan(control.history_["deviation"]))

@@ -20,21 +20,47 @@ def _check_size(value, name, minimum=0):
     return int(value)
 
 
-#: Constant-input responses used for the operating envelope: steps simulated,
-#: levels per input, and the margin added on each side (fraction of the span).
-_ENVELOPE_STEPS, _ENVELOPE_LEVELS, _ENVELOPE_MARGIN = 1000, 3, 0.1
+#: Constant-input responses used for the operating envelope: first chunk of
+#: steps, most steps in all, levels per input, the margin added on each side
+#: (fraction of the span), and the growth below which a response has settled.
+_ENVELOPE_CHUNK, _ENVELOPE_MAX_STEPS = 500, 64000
+_ENVELOPE_LEVELS, _ENVELOPE_MARGIN, _ENVELOPE_SETTLED = 3, 0.1, 0.01
+
+
+def _response_range(plant, levels, y0, dt, method):
+    """Min and max of the response to constant inputs, run until it settles.
+
+    After a first 500 steps the response is continued by chunks as long as
+    everything simulated so far (so a chunk spans any period shorter than
+    the time already run), until a chunk widens the range by less than 1% of
+    its span -- a steady state or a limit cycle -- or 64,000 steps have run.
+    A fixed number of steps would make the envelope depend on ``dt``.
+    """
+    n = _ENVELOPE_CHUNK
+    Y = plant.simulate(np.tile(levels, (n, 1)), y0, dt, method=method)
+    lo, hi = Y.min(axis=0), Y.max(axis=0)
+    while 2 * n <= _ENVELOPE_MAX_STEPS:
+        Y = plant.simulate(np.tile(levels, (n + 1, 1)), Y[-1], dt, method=method)
+        new_lo, new_hi = np.minimum(lo, Y.min(axis=0)), np.maximum(hi, Y.max(axis=0))
+        span = np.where(new_hi > new_lo, new_hi - new_lo, 1.0)
+        grown = np.max(((lo - new_lo) + (new_hi - hi)) / span)
+        lo, hi, n = new_lo, new_hi, 2 * n
+        if grown < _ENVELOPE_SETTLED:
+            break
+    return lo, hi
 
 
 def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     """Approximate output range of a plant over a box of constant inputs.
 
-    Every combination of ``3`` levels per input (low, middle, high) is held
-    from ``y0`` for 1000 steps; the envelope is the minimum and maximum over
-    these responses, widened by 10% of its span on each side (switching
-    transients can overshoot the constant-input responses).  It is what an
-    engineer knows of a plant before any experiment -- the range of levels,
-    pressures or amplitudes it can reach -- and serves as ``output_range`` of
-    the estimators.
+    Every combination of 3 levels per input (low, middle, high) is held from
+    ``y0`` until the response settles (a steady state or a limit cycle; at
+    most 64,000 steps); the envelope is the minimum and maximum over these
+    responses, widened by 10% of its span on each side (switching transients
+    can overshoot the constant-input responses, so the data may still stray
+    slightly beyond it).  It is what an engineer knows of a plant before any
+    experiment -- the range of levels, pressures or amplitudes it can reach
+    -- and serves as ``output_range`` of the estimators.
 
     Parameters
     ----------
@@ -70,9 +96,9 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     grids = [np.unique(g) for g in np.linspace(lo_u, hi_u, _ENVELOPE_LEVELS).T]
     lows, highs = [], []
     for levels in np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, len(grids)):
-        Y = plant.simulate(np.tile(levels, (_ENVELOPE_STEPS, 1)), y0, dt, method=method)
-        lows.append(Y.min(axis=0))
-        highs.append(Y.max(axis=0))
+        lo, hi = _response_range(plant, levels, y0, dt, method)
+        lows.append(lo)
+        highs.append(hi)
     lo, hi = np.min(lows, axis=0), np.max(highs, axis=0)
     pad = _ENVELOPE_MARGIN * np.where(hi > lo, hi - lo, np.abs(hi) + 1.0)
     return lo - pad, hi + pad
