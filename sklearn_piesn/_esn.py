@@ -72,8 +72,9 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         fitted on the training data.  ``None`` feeds them unscaled.
     input_range, output_range : pair (lo, hi) or None, default=None
         Known physical range of each input (actuator limits, e.g. ``(0, 5)``
-        V for a pump) or output column; scalars or arrays with one value per
-        column.  With ``scaling="minmax"`` it replaces the training data's
+        V for a pump) or output column: ``lo`` and ``hi`` are scalars or
+        arrays with one value per column, so the pair has shape
+        ``(2, n_columns)`` (not one ``(lo, hi)`` pair per column).  With ``scaling="minmax"`` it replaces the training data's
         minimum and maximum in eq. 28, so that a short training record that
         visits only a few input levels does not map the rest of the operating
         range far outside [0, 1].  ``None`` fits the range on the data.

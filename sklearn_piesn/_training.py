@@ -95,22 +95,24 @@ class TrainingProblem:
         self.lambda_data = lambda_data
         self.lambda_physics = lambda_physics
         self.s_init = s_init
-        self._last = None
+        self._recent = []  # the last two (W, result), newest first
 
     def evaluate(self, W):
         """Regenerate the free run for ``W``; return (design, J_data, J_phy, R).
 
-        The last result is kept: the estimator judges its starting readout and
-        the optimizer then starts from it, and a free run over thousands of
-        collocation steps is the most expensive part of an iteration.
+        The last two results are kept: the estimator judges its starting
+        readout against the ridge readout and the optimizer then starts from
+        either, and a free run over thousands of collocation steps is the most
+        expensive part of an iteration.
         """
-        if self._last is not None and np.array_equal(self._last[0], W):
-            return self._last[1]
+        for W_seen, result in self._recent:
+            if np.array_equal(W_seen, W):
+                return result
         design = self.regenerate(W)
         r = self.physics.evaluate(design, W)
         j_phy = float(np.mean(r ** 2)) if r.size else 0.0
         result = design, self.data.mse(W), j_phy, self.data.penalty(W)
-        self._last = (np.array(W, copy=True), result)
+        self._recent = [(np.array(W, copy=True), result)] + self._recent[:1]
         return result
 
     def deviation(self, W):
