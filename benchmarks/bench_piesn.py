@@ -93,7 +93,7 @@ def accuracy(plants, runs, n_jobs):
 
 def speed(repeats):
     d = make_four_tank(n_train=800, n_val=0, n_colloc=2000, n_test=1, random_state=0)
-    U, Y, Uf = d.U_train, d.Y_train, d.U_colloc
+    U, Y, Uf = d.U_train, d.Y_train, d.u_colloc
     est = PhysicsInformedESNRegressor(**FOUR_TANK_ESN, residual=d.plant.residual(d.dt),
                                       input_range=d.input_range, output_range=d.output_range,
                                       random_state=0)

@@ -39,7 +39,7 @@ residual = data.plant.residual(data.dt)
 models = {}
 for name, weighting in [("PI-ESN-a", "adaptive"), ("PI-ESN", "fixed")]:
     models[name] = PhysicsInformedESNRegressor(
-        **params, residual=residual, loss_weighting=weighting).fit(U, Y, u_colloc=[data.U_colloc])
+        **params, residual=residual, loss_weighting=weighting).fit(U, Y, u_colloc=[data.u_colloc])
 
 # %%
 # The adaptive run: both losses and the weights s_d, s_f
@@ -57,7 +57,7 @@ plt.show()
 
 # %%
 # Both on the test region
-test = slice(n + len(data.U_colloc), None)
+test = slice(n + len(data.u_colloc), None)
 for name, m in models.items():
     P = m.predict(data.U[n:], U_past=U, Y_past=Y)
-    print(f"{name:9s} test MSE {np.mean((P[len(data.U_colloc):] - data.Y[test]) ** 2):.4f}")
+    print(f"{name:9s} test MSE {np.mean((P[len(data.u_colloc):] - data.Y[test]) ** 2):.4f}")

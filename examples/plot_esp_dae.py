@@ -52,7 +52,7 @@ params = dict(n_reservoir=100 if FAST else 300, spectral_radius=0.8, leak_rate=0
               input_range=data.input_range, output_range=data.output_range,
               random_state=0)
 pi = PhysicsInformedESNRegressor(**params, residual=residual, residual_scale="auto")
-pi.fit(U, Y, u_colloc=[data.U_colloc], )
+pi.fit(U, Y, u_colloc=[data.u_colloc], )
 P = pi.predict(data.U[n:], U_past=U, Y_past=Y)
 esn = PhysicsInformedESNRegressor(**params).fit(U, Y)  # residual=None: the plain ESN
 E = esn.predict(data.U[n:], U_past=U, Y_past=Y)
@@ -61,7 +61,7 @@ for name, pred in [("ESN", E), ("PI-ESN-a", P)]:
           np.mean(((pred - data.Y[n:]) / span) ** 2).round(5))
 
 plot_prediction(data.t[n:], data.Y[n:], {"ESN": E, "PI-ESN-a": P},
-                boundaries=[data.t[n + len(data.U_colloc)]],
+                boundaries=[data.t[n + len(data.u_colloc)]],
                 output_names=data.plant.state_names, output_units=data.plant.state_units,
                 title="ESP: free runs after the training data")
 plt.show()

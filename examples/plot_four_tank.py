@@ -46,7 +46,7 @@ params = dict(n_reservoir=100 if FAST else 400, spectral_radius=0.8, leak_rate=1
               random_state=0)
 esn = ESNRegressor(**params).fit(U, Y)
 pi = PhysicsInformedESNRegressor(**params, residual=data.plant.residual(data.dt, scheme="euler"))
-pi.fit(U, Y, u_colloc=[data.U_colloc])
+pi.fit(U, Y, u_colloc=[data.u_colloc])
 
 # %%
 # Free runs after the measured data

@@ -57,8 +57,8 @@ plt.show()
 # The best network (refit on all 800 steps), then physics on top of it
 best = search.best_estimator_
 pi = PhysicsInformedESNRegressor(**best.get_params(), residual=data.plant.residual(data.dt))
-pi.fit(U, Y, u_colloc=[data.U_colloc])
-test = slice(n + len(data.U_colloc), None)
+pi.fit(U, Y, u_colloc=[data.u_colloc])
+test = slice(n + len(data.u_colloc), None)
 for name, m in [("ESN (searched)", best), ("PI-ESN-a", pi)]:
     P = m.predict(data.U[n:], U_past=U, Y_past=Y)
-    print(f"{name:15s} test MSE {np.mean((P[len(data.U_colloc):] - data.Y[test]) ** 2):.4f}")
+    print(f"{name:15s} test MSE {np.mean((P[len(data.u_colloc):] - data.Y[test]) ** 2):.4f}")

@@ -194,7 +194,7 @@ SMALL_GRID = {"input_scaling": [0.1, 0.5], "ridge": [1e-6, 1e-3]}
 def test_gridsearchcv_pi_estimator_n_jobs_matches_explicit_loop(vdp):
     """GridSearchCV(n_jobs=2) with u_colloc=[U_f] equals a loop over the grid."""
     U, Y = vdp.U[:300], vdp.Y[:300]
-    U_f = vdp.U_colloc
+    U_f = vdp.u_colloc
     est = small_pi(vdp, max_iter=3)
     cv = ContiguousSplit(n_train=200, n_val=100, history=W)
     search = GridSearchCV(est, SMALL_GRID, cv=cv, n_jobs=2).fit(U, Y, u_colloc=[U_f])
@@ -291,7 +291,7 @@ def test_optunasearchcv_with_estimators(seq, vdp):
     search = OptunaSearchCV(pi, {"input_scaling": FloatDistribution(0.05, 0.95)}, n_trials=3,
                             cv=ContiguousSplit(200, 100, history=W), random_state=0,
                             error_score="raise")
-    search.fit(Uv, Yv, u_colloc=[vdp.U_colloc])
+    search.fit(Uv, Yv, u_colloc=[vdp.u_colloc])
     assert search.best_estimator_.n_iter_ > 1
 
 

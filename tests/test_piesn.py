@@ -84,7 +84,7 @@ def test_gradients_match_finite_differences(tank):
         return orig(problem, W0, **kw)
     mod.gauss_newton = spy
     try:
-        est.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     finally:
         mod.gauss_newton = orig
     problem = captured["problem"]
@@ -141,7 +141,7 @@ def test_gauss_newton_records_closed_form_adaptive_weights(tank):
     d = tank
     est = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
                                       pretraining="ridge", max_iter=3)
-    est.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     h = est.history_
     # The data variance is bounded below by the ridge readout's J_data (row 0).
     var_d = np.maximum(h["j_data"], h["j_data"][0])
@@ -172,7 +172,7 @@ def test_zero_physics_weight_equals_plain_esn(tank, optimizer):
         **tank_kwargs(), residual=d.plant.residual(d.dt), loss_weighting="fixed",
         lambda_physics=0.0, optimizer=optimizer, max_iter=3, inner_iter=5,
         learning_rate=1e-6,
-    ).fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    ).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert_allclose(pi.W_out_ridge_, esn.W_out_, rtol=1e-10, atol=1e-12)
     assert_allclose(pi.W_out_, esn.W_out_, rtol=1e-6, atol=1e-8)
 
@@ -182,10 +182,10 @@ def test_piesn_a_lowers_collocation_mse_of_its_esn(tank, pretraining):
     d = tank
     pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
                                      pretraining=pretraining, max_iter=5)
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     esn = ESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train)
-    P = pi.predict(d.U_colloc, U_past=d.U_train, Y_past=d.Y_train)
-    E = esn.predict(d.U_colloc, U_past=d.U_train, Y_past=d.Y_train)
+    P = pi.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train)
+    E = esn.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train)
     assert mse(P, d.Y_colloc) < mse(E, d.Y_colloc)
     assert pi.history_["j_physics"][-1] <= pi.history_["j_physics"][0]
     if pretraining == "physics":
@@ -235,7 +235,7 @@ def test_history_and_attributes(tank):
     pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
                                      pretraining="ridge", max_iter=4,
                                      callback=lambda h: calls.append(len(h["loss"])))
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     h = pi.history_
     n_rows = len(h["loss"])
     assert pi.n_iter_ == n_rows  # row 0 is the pretrained readout
@@ -251,13 +251,13 @@ def test_callback_stops_training(tank):
     d = tank
     pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
                                      max_iter=10, callback=lambda h: True)
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert pi.n_iter_ == 2
 
 
 def test_no_physics_is_plain_esn(tank):
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    pi = PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     esn = ESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train)
     assert_allclose(pi.W_out_, esn.W_out_)
     assert pi.n_iter_ == 1
@@ -266,7 +266,7 @@ def test_no_physics_is_plain_esn(tank):
 def test_several_collocation_sequences(tank):
     d = tank
     pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt), max_iter=2)
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc[:250], d.U_colloc[250:]])
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc[:250], d.u_colloc[250:]])
     assert np.all(np.isfinite(pi.W_out_))
     assert len(pi.pretraining_scores_) > 1
 
@@ -282,7 +282,7 @@ def test_pickle_round_trip_with_builtin_and_user_residuals(tank):
             Ut = U[600:]
         else:
             pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=residual, max_iter=2)
-            pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+            pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
             Ut = d.U_test
         again = pickle.loads(pickle.dumps(pi))
         assert_allclose(again.predict(Ut), pi.predict(Ut))
@@ -294,7 +294,7 @@ def test_out_of_domain_predictions_never_give_nan_weights(tank):
 
     pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=BoxedResidual(d.plant.residual(d.dt)),
                                      pretraining="ridge", damping=1e-9, max_iter=6)
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert np.all(np.isfinite(pi.W_out_))
     assert np.all(np.isfinite(pi.predict(d.U_test)))
 
@@ -336,17 +336,17 @@ def test_bad_inputs(tank):
         PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(d.U_train, d.Y_train)
     with pytest.raises(ValueError, match="input columns"):
         PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(
-            d.U_train, d.Y_train, u_colloc=[d.U_colloc[:, :1]])
+            d.U_train, d.Y_train, u_colloc=[d.u_colloc[:, :1]])
     with pytest.raises(ValueError, match="residual returned shape"):
         PhysicsInformedESNRegressor(**kw, residual=wrong_shape_residual).fit(
-            d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+            d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     with pytest.raises(FloatingPointError, match="NaN"):
         PhysicsInformedESNRegressor(**kw, residual=nan_residual).fit(
-            d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+            d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     with pytest.raises(ValueError, match="as many rows"):
         PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(
-            d.U_train, d.Y_train, u_colloc=d.U_colloc[:350])
-    Ub = d.U_colloc.copy()
+            d.U_train, d.Y_train, u_colloc=d.u_colloc[:350])
+    Ub = d.u_colloc.copy()
     Ub[3, 1] = np.inf
     with pytest.raises(ValueError, match="u_colloc contains NaN"):
         PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(
@@ -357,12 +357,12 @@ def test_bad_inputs(tank):
 
 def test_grid_search_cannot_slice_u_colloc_by_accident(tank):
     d = tank
-    U = np.vstack([d.U_train, d.U_colloc])[:700]
+    U = np.vstack([d.U_train, d.u_colloc])[:700]
     Y = np.vstack([d.Y_train, d.Y_colloc])[:700]
     est = PhysicsInformedESNRegressor(**tank_kwargs(n_reservoir=30), residual=d.plant.residual(d.dt),
                                       max_iter=1)
     grid = {"ridge": [1e-5, 1e-3]}
-    U_f_same_length = np.vstack([d.U_colloc, d.U_test])[:700]
+    U_f_same_length = np.vstack([d.u_colloc, d.U_test])[:700]
     search = GridSearchCV(est, grid, cv=TimeSeriesSplit(2), error_score="raise")
     with pytest.raises(ValueError, match="as many rows"):
         search.fit(U, Y, u_colloc=U_f_same_length)
@@ -386,7 +386,7 @@ def test_fit_runs_blas_on_one_thread_and_restores_it(tank):
     d = tank
     pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
                                      max_iter=1, callback=lambda h: seen.append(blas_threads()))
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert seen and all(set(s.values()) == {1} for s in seen)
     assert blas_threads() == before
 
@@ -409,13 +409,13 @@ def test_start_and_steps_never_raise_the_free_run_deviation(tank, monkeypatch, o
         return np.ones(sum(len(y) for y in Y), dtype=bool), np.vstack(Y)
 
     monkeypatch.setattr(est, "_reference", own_free_run)
-    est.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert len(est.pretraining_scores_) > 1        # physics candidates were tried
     assert est.history_["deviation"][0] == 0.0
     assert_allclose(est.W_out_, est.W_out_ridge_, rtol=0, atol=0)
     assert not any(est.history_["accepted"][1:])
 
     control = PhysicsInformedESNRegressor(**kw, pretraining="ridge")
-    control.fit(d.U_train, d.Y_train, u_colloc=[d.U_colloc])
+    control.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert any(control.history_["accepted"][1:])
     assert np.all(np.isnan(control.history_["deviation"]))

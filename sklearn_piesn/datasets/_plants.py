@@ -129,7 +129,8 @@ def _build(plant, U, y0, dt, method, sizes, washout, title, input_range):
         output_range=operating_envelope(plant, y0, dt, *box, method=method),
     )
     for name in _SPLITS:
-        data[f"U_{_SHORT[name]}"] = U[slices[name]]
+        # the collocation inputs carry the estimator's name for them, u_colloc
+        data["u_colloc" if name == "collocation" else f"U_{_SHORT[name]}"] = U[slices[name]]
         data[f"Y_{_SHORT[name]}"] = Y[slices[name]]
     sizes_txt = ", ".join(f"{name} {size}" for name, size in zip(_SPLITS, sizes))
     data["DESCR"] = (
@@ -138,7 +139,7 @@ def _build(plant, U, y0, dt, method, sizes, washout, title, input_range):
         f"Contiguous splits in time order: {sizes_txt} steps (total {U.shape[0]}); "
         f"washout {washout} steps at the start of train.\n"
         "Y_colloc holds the true outputs of the collocation region, for evaluation only: "
-        "physics-informed training uses only U_colloc there.\n"
+        "physics-informed training uses only u_colloc there.\n"
         "Time convention: U[n] is held over [n dt, (n+1) dt) and Y[n+1] follows from Y[n] and U[n].\n"
         "input_range: the input signal's bounds; output_range: the plant's approximate operating "
         "envelope (responses to constant inputs over the input box, see operating_envelope), "
@@ -230,7 +231,7 @@ def make_van_der_pol(
         ``plant, dt, method, U, Y, t, washout``, ``slices`` (dict "train",
         "validation", "collocation", "test" -> slice, contiguous and in that
         time order), the split arrays ``U_train, Y_train, U_val, Y_val,
-        U_colloc, Y_colloc, U_test, Y_test`` (``Y_colloc`` for evaluation
+        u_colloc, Y_colloc, U_test, Y_test`` (``Y_colloc`` for evaluation
         only), ``input_range`` and ``output_range`` (the input bounds and
         the plant's :func:`operating_envelope`, pairs ``(lo, hi)`` to pass to
         the estimators; ``input_range`` is None for a constant input) and
