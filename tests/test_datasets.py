@@ -102,7 +102,8 @@ def check_bunch(data, sizes, n_states, n_inputs, washout, dt, y0):
         start += size
     assert start == n
     for name, short in zip(SPLITS, ("train", "val", "colloc", "test")):
-        np.testing.assert_array_equal(data[f"U_{short}"], data.U[data.slices[name]])
+        u_key = "u_colloc" if short == "colloc" else f"U_{short}"
+        np.testing.assert_array_equal(data[u_key], data.U[data.slices[name]])
         np.testing.assert_array_equal(data[f"Y_{short}"], data.Y[data.slices[name]])
     assert np.isfinite(data.Y).all()
     assert isinstance(data.DESCR, str) and "dissertation" in data.DESCR
