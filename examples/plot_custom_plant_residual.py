@@ -38,8 +38,8 @@ def tank(y, u):
     return xp.stack([(K * u[..., 0] - A_OUT * xp.sqrt(2 * G * h + 1e-9)) / A])
 
 
-plant = ODEPlant(tank, n_states=1, n_inputs=1, state_names=("h",), state_units=("cm",),
-                 input_names=("u",), state_bounds=[[0.0, 60.0]], default_dt=DT)
+plant = ODEPlant(tank, states=("h",), inputs=("u",), units={"h": "cm", "u": "V"},
+                 bounds={"h": (0.0, 60.0), "u": (0.0, 5.0)}, default_dt=DT)
 
 # %%
 # Data from an accurate integrator; training on the first 300 steps only

@@ -144,8 +144,8 @@ def test_make_esp_defaults():
     assert isinstance(data.plant, ElectricSubmersiblePump) and data.method == data.plant.default_method
     assert data.U[:, 0].min() >= 35 and data.U[:, 0].max() <= 65
     assert data.U[:, 1].min() >= 0.1 and data.U[:, 1].max() <= 1
-    b = data.plant.state_bounds
-    assert np.all((data.Y >= b[:, 0]) & (data.Y <= b[:, 1]))
+    lo, hi = data.plant.state_bounds
+    assert np.all((data.Y >= lo) & (data.Y <= hi))
 
 
 @pytest.mark.parametrize(

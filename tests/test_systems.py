@@ -7,7 +7,7 @@ import pickle
 import numpy as np
 import pytest
 import torch
-from sklearn.base import clone
+from sklearn.base import BaseEstimator, clone
 
 from sklearn_piesn import _backend
 from sklearn_piesn.datasets import aprbs
@@ -44,15 +44,15 @@ PLANT_IDS = ["vdp", "four_tank", "esp", "ode_plant"]
 
 
 def span(plant):
-    s = np.diff(plant.state_bounds, axis=1).ravel()
-    return np.where(np.isfinite(s), s, 1.0)
+    lo, hi = plant.state_bounds
+    return np.where(np.isfinite(hi - lo), hi - lo, 1.0)
 
 
 def aprbs_input(plant, n, min_hold, max_hold, seed=0):
-    b = plant.input_bounds
-    if not np.isfinite(b).all():
-        b = np.array([[0.0, 2.0]])
-    return aprbs(n, b[:, 0], b[:, 1], min_hold, max_hold, random_state=seed)
+    lo, hi = plant.input_bounds
+    if not np.isfinite([lo, hi]).all():
+        lo, hi = [0.0], [2.0]
+    return aprbs(n, lo, hi, min_hold, max_hold, random_state=seed)
 
 
 def typical_y0(plant):
@@ -67,8 +67,7 @@ def typical_y0(plant):
 def random_states(plant, n, rng, beyond=0.5):
     """States and inputs in (and somewhat beyond) the plant's bounds."""
     def draw(bounds, size):
-        bounds = np.where(np.isfinite(bounds), bounds, np.array([-3.0, 3.0]))
-        lo, hi = bounds[:, 0], bounds[:, 1]
+        lo, hi = np.where(np.isfinite(bounds), bounds, np.array([[-3.0], [3.0]]))
         w = hi - lo
         return rng.uniform(lo - beyond * w, hi + beyond * w, size=(*size, len(lo)))
 
@@ -84,8 +83,11 @@ def test_public_names():
         assert isinstance(plant, Plant)
         assert plant.n_states == len(plant.state_names) == len(plant.state_units)
         assert plant.n_inputs == len(plant.input_names) == len(plant.input_units)
-        assert plant.state_bounds.shape == (plant.n_states, 2)
-        assert plant.input_bounds.shape == (plant.n_inputs, 2)
+        # the estimators' (lo, hi) convention: row 0 the lows, row 1 the highs
+        assert plant.state_bounds.shape == (2, plant.n_states)
+        assert plant.input_bounds.shape == (2, plant.n_inputs)
+        lo, hi = plant.input_bounds
+        assert np.all(lo <= hi) and np.all(plant.state_bounds[0] <= plant.state_bounds[1])
         assert all(isinstance(s, str) for s in plant.state_names + plant.input_names)
     esp = ElectricSubmersiblePump()
     assert esp.state_names == ("p_bh", "p_wh", "q") and esp.input_names == ("f", "z")
@@ -117,9 +119,43 @@ def test_params_repr_and_johansson():
         "beta1", "beta2", "M", "rho", "p_r", "PI", "mu", "p_m", "f0",
     }
     assert ElectricSubmersiblePump().PI == 2.32e-9 and ElectricSubmersiblePump().L2 == 1200.0
-    plant = ODEPlant(vdp_rhs, 2, 1, state_names=("h1", "h2"))
-    assert "rhs=vdp_rhs" in repr(plant) and plant.state_names == ("h1", "h2")
+    plant = ODEPlant(vdp_rhs, ("h1", "h2"), 1)
+    assert "func=<function vdp_rhs" in repr(plant) and plant.state_names == ("h1", "h2")
     assert plant.input_names == ("u0",) and plant.state_units == ("-", "-")
+
+
+def test_plants_are_scikit_learn_estimators():
+    # get_params, set_params, repr and clone come from BaseEstimator, which
+    # needs every constructor argument stored unchanged under its own name
+    for plant in make_plants():
+        assert isinstance(plant, BaseEstimator)
+        for name in ("get_params", "set_params", "__repr__"):
+            assert getattr(type(plant), name) is getattr(BaseEstimator, name), name
+    names, units, bounds = ["h1", "h2"], {"h1": "m", "u": "V"}, {"u": (0.0, 2.0)}
+    plant = ODEPlant(vdp_rhs, names, ("u",), units=units, bounds=bounds, default_dt=0.03)
+    params = plant.get_params()
+    assert params["states"] is names and params["units"] is units and params["bounds"] is bounds
+    assert params["func"] is vdp_rhs and params["default_dt"] == 0.03
+    # the resolved metadata live under other names than the parameters
+    assert plant.state_names == ("h1", "h2") and plant.n_states == 2 and plant.n_inputs == 1
+    assert plant.state_units == ("m", "-") and plant.input_units == ("V",)
+    np.testing.assert_array_equal(plant.input_bounds, [[0.0], [2.0]])
+    np.testing.assert_array_equal(plant.state_bounds, [[-np.inf, -np.inf], [np.inf, np.inf]])
+    c = clone(plant)  # sklearn checks that every parameter round-trips unchanged
+    assert c.get_params().keys() == params.keys() and c.state_units == plant.state_units
+    assert plant.set_params(states=3, units=None).state_names == ("y0", "y1", "y2")
+    assert plant.state_units == ("-",) * 3
+    tank = clone(FourTank(a2=0.057))
+    assert repr(tank) == "FourTank(a2=0.057)" and tank.state_bounds[1, 1] > FourTank().state_bounds[1, 1]
+
+
+def test_bounds_in_the_wrong_layout_are_rejected():
+    class OldLayout(VanDerPol):
+        # (n, 2), the layout before the estimators' (lo, hi) convention
+        state_bounds = np.array([[-3.0, 3.0], [-4.0, 4.0]])
+
+    with pytest.raises(ValueError, match=r"OldLayout.state_bounds must be an array of shape \(2, 2\)"):
+        OldLayout().simulate(np.zeros(10), [2.0, 2.0])
 
 
 @pytest.mark.parametrize("plant", make_plants(), ids=PLANT_IDS)
@@ -185,8 +221,8 @@ def test_esp_steady_states_span_reference_box():
     np.testing.assert_allclose([Y[:, 2].min(), Y[:, 2].max()], [3.3e-3, 1.49e-2], rtol=0.02)
     np.testing.assert_allclose([Y[:, 0].min(), Y[:, 0].max()], [62e5, 112e5], rtol=0.02)
     np.testing.assert_allclose([Y[:, 1].min(), Y[:, 1].max()], [21e5, 106e5], rtol=0.03)
-    b = esp.state_bounds
-    assert np.all((Y >= b[:, 0]) & (Y <= b[:, 1]))
+    lo, hi = esp.state_bounds
+    assert np.all((Y >= lo) & (Y <= hi))
 
 
 def four_tank_closed_form(p, V1, V2):
@@ -503,13 +539,36 @@ def test_divergence_raises_with_step():
         ElectricSubmersiblePump().simulate(np.tile([50.0, 0.5], (300, 1)), [70e5, 20e5, 0.01], 5.0, method="euler")
 
 
-def test_ode_plant_validation():
-    with pytest.raises(ValueError, match="state_names must have 2 entries"):
-        _ = ODEPlant(vdp_rhs, 2, 1, state_names=("a",)).state_names
-    with pytest.raises(ValueError, match="n_states"):
-        _ = ODEPlant(vdp_rhs, -1, 1).n_states
-    with pytest.raises(ValueError, match="state_bounds"):
-        _ = ODEPlant(vdp_rhs, 2, 1, state_bounds=[[0, 1]]).state_bounds
+@pytest.mark.parametrize(
+    "kwargs, attribute, match",
+    [
+        (dict(states=-1), "state_names", "states must be a non-negative count"),
+        (dict(states=("a", "a")), "state_names", "states must hold distinct names"),
+        (dict(inputs=[1.0]), "input_names", "inputs must hold non-empty strings"),
+        (dict(inputs=None), "input_names", "inputs must be a count or a sequence"),
+        (dict(units=("cm", "cm")), "state_units", "units must be a dict"),
+        (dict(units={"h": "cm"}), "state_units", r"units has unknown names \['h'\]"),
+        (dict(states=("u0", "y1"), bounds={"u0": (0, 1)}), "state_bounds", "distinct names"),
+        (dict(bounds={"y0": 1.0}), "state_bounds", r"bounds\['y0'\] must be a pair"),
+        (dict(bounds={"u0": (2.0, 1.0)}), "input_bounds", "low <= high"),
+    ],
+)
+def test_ode_plant_validation(kwargs, attribute, match):
+    plant = ODEPlant(**{"func": vdp_rhs, "states": 2, "inputs": 1, **kwargs})  # stored as given
+    with pytest.raises(ValueError, match=match):
+        getattr(plant, attribute)  # checked when used
+
+
+def test_ode_plant_names():
+    plant = ODEPlant(vdp_rhs, "x", ["u0", "v"])
+    assert plant.state_names == ("x",) and plant.n_states == 1 and plant.n_inputs == 2
+    # names may repeat across states and inputs as long as nothing is keyed by name
+    plant = ODEPlant(vdp_rhs, ("u0", "y1"), 1)
+    assert plant.state_names == ("u0", "y1") and plant.input_names == ("u0",)
+    assert plant.input_bounds.shape == (2, 1)
+
+
+def test_ode_plant_simulates_like_the_built_in_plant():
     plant = ODEPlant(vdp_rhs, 2, 1, default_dt=0.03)
     U = aprbs(300, 0, 2, 50, 80, random_state=0)
     np.testing.assert_allclose(plant.simulate(U, [2, 2]), VanDerPol().simulate(U, [2, 2], 0.03), rtol=1e-14)

@@ -14,11 +14,11 @@ so that the physics a network is trained with is exactly the physics that
 produced its data.
 """
 
-import inspect
 import numbers
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from sklearn.base import BaseEstimator
 
 from .._backend import namespace
 
@@ -54,15 +54,16 @@ def _check_scheme(scheme):
     return scheme
 
 
-class Plant:
+class Plant(BaseEstimator):
     r"""Base class of a controllable plant :math:`\dot y = f(y, u)`.
 
     A subclass writes only :meth:`rhs` and its metadata (the class
     attributes below and, if the bounds depend on parameters, the
     ``state_bounds``/``input_bounds`` properties). Constructor arguments are
-    the plant's parameters, stored verbatim under their own names, so
-    :meth:`get_params`, :meth:`set_params`, ``repr``, pickling and
-    :func:`sklearn.base.clone` work without extra code.
+    the plant's parameters, stored verbatim under their own names and never
+    used as metadata names, so :class:`sklearn.base.BaseEstimator` provides
+    ``get_params``, ``set_params``, ``repr`` (the parameters that differ from
+    their defaults) and :func:`sklearn.base.clone`, and the plant pickles.
 
     Attributes
     ----------
@@ -72,11 +73,13 @@ class Plant:
         Names and units of the inputs ``u``.
     n_states, n_inputs : int
         Number of states and inputs.
-    state_bounds, input_bounds : ndarray of shape (n, 2)
-        Physically sensible ``[low, high]`` per state and input: the range
-        the plant visits under its data set's excitation. Used to scale
-        integrator tolerances and to detect divergence, and useful to scale
-        a physics residual.
+    state_bounds, input_bounds : ndarray of shape (2, n)
+        Physically sensible ranges of the states and inputs, row 0 the lows
+        and row 1 the highs (the estimators' ``(lo, hi)`` convention:
+        ``lo, hi = plant.input_bounds`` and ``input_range=plant.input_bounds``
+        work directly): the range the plant visits under its data set's
+        excitation. Used to scale integrator tolerances and to detect
+        divergence, and useful to scale a physics residual.
     default_dt : float
         Sampling time of the dissertation's data set, in seconds.
     default_method : str
@@ -99,13 +102,12 @@ class Plant:
     A user's plant as a subclass, here a forced damped pendulum:
 
     >>> import numpy as np
-    >>> from sklearn_piesn._backend import namespace
-    >>> from sklearn_piesn.systems import Plant
+    >>> from sklearn_piesn.systems import Plant, namespace
     >>> class Pendulum(Plant):
     ...     state_names, state_units = ("theta", "omega"), ("rad", "rad/s")
     ...     input_names, input_units = ("torque",), ("N m",)
-    ...     state_bounds = np.array([[-np.pi, np.pi], [-10.0, 10.0]])
-    ...     input_bounds = np.array([[-1.0, 1.0]])
+    ...     state_bounds = np.array([[-np.pi, -10.0], [np.pi, 10.0]])  # lows, highs
+    ...     input_bounds = np.array([[-1.0], [1.0]])
     ...     default_dt = 0.01
     ...     def __init__(self, damping=0.1):
     ...         self.damping = damping
@@ -128,56 +130,10 @@ class Plant:
     state_units = ()
     input_names = ()
     input_units = ()
-    state_bounds = np.empty((0, 2))
-    input_bounds = np.empty((0, 2))
+    state_bounds = np.empty((2, 0))
+    input_bounds = np.empty((2, 0))
     default_dt = None
     default_method = "euler"
-
-    # ------------------------------------------------------------------ params
-    @classmethod
-    def _get_param_names(cls):
-        init = cls.__init__
-        if init is object.__init__:
-            return []
-        sig = inspect.signature(init)
-        return sorted(
-            p.name
-            for p in sig.parameters.values()
-            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-        )
-
-    def _param_value(self, name):
-        return getattr(self, name)
-
-    def _set_param_value(self, name, value):
-        setattr(self, name, value)
-
-    def get_params(self, deep=True):
-        """Return the plant's parameters (constructor arguments) as a dict."""
-        return {name: self._param_value(name) for name in self._get_param_names()}
-
-    def set_params(self, **params):
-        """Set parameters by name; returns self."""
-        valid = self._get_param_names()
-        for name, value in params.items():
-            if name not in valid:
-                raise ValueError(f"Invalid parameter {name!r} for {type(self).__name__}; valid parameters: {valid}.")
-            self._set_param_value(name, value)
-        return self
-
-    def __repr__(self):
-        sig = inspect.signature(type(self).__init__)
-        parts = []
-        for name in self._get_param_names():
-            value = self._param_value(name)
-            default = sig.parameters[name].default
-            try:
-                same = default is not inspect.Parameter.empty and bool(value == default)
-            except Exception:  # arrays and other objects without a plain ==
-                same = False
-            if not same:
-                parts.append(f"{name}={getattr(value, '__name__', None) or repr(value)}")
-        return f"{type(self).__name__}({', '.join(parts)})"
 
     # ---------------------------------------------------------------- metadata
     @property
@@ -283,20 +239,30 @@ class Plant:
             raise ValueError(f"y0 must be finite, got {y0}.")
         return U, y0
 
+    def _checked_bounds(self, name):
+        """``state_bounds`` or ``input_bounds`` as a float (2, n) array, checked."""
+        n = self.n_states if name == "state_bounds" else self.n_inputs
+        bounds = np.asarray(getattr(self, name), dtype=float)
+        if bounds.shape != (2, n) or np.any(bounds[0] > bounds[1]):
+            raise ValueError(
+                f"{type(self).__name__}.{name} must be an array of shape (2, {n}), row 0 the lows and "
+                f"row 1 the highs (low <= high), got {bounds.tolist()!r}."
+            )
+        return bounds
+
     def _state_scale(self, y0):
         """Per-state magnitude, for absolute tolerances and divergence checks."""
-        bounds = np.asarray(self.state_bounds, dtype=float).reshape(self.n_states, 2)
-        scale = np.max(np.abs(bounds), axis=1)
+        scale = np.max(np.abs(self._checked_bounds("state_bounds")), axis=0)
         fallback = np.maximum(np.abs(y0), 1.0)
         return np.where(np.isfinite(scale) & (scale > 0), scale, fallback)
 
     def _check_trajectory(self, Y, method, dt):
         finite = np.all(np.isfinite(Y), axis=1)
-        bounds = np.asarray(self.state_bounds, dtype=float).reshape(self.n_states, 2)
-        span = np.where(np.isfinite(bounds).all(axis=1), bounds[:, 1] - bounds[:, 0], np.inf)
+        lo, hi = self._checked_bounds("state_bounds")
+        span = np.where(np.isfinite(lo) & np.isfinite(hi), hi - lo, np.inf)
         span = np.where(span > 0, span, np.inf)
         with np.errstate(invalid="ignore"):
-            far = (Y < bounds[:, 0] - _DIVERGENCE_SPANS * span) | (Y > bounds[:, 1] + _DIVERGENCE_SPANS * span)
+            far = (Y < lo - _DIVERGENCE_SPANS * span) | (Y > hi + _DIVERGENCE_SPANS * span)
         bad = ~finite | far.any(axis=1)
         if bad.any():
             n = int(np.argmax(bad))
@@ -349,6 +315,7 @@ class Plant:
             fails; the message names the step.
         """
         U, y0 = self._check_U_y0(U, y0)
+        self._checked_bounds("state_bounds")  # a malformed declaration fails before the run
         dt = _check_dt(self.default_dt if dt is None else dt)
         method = self.default_method if method is None else method
         if method not in SIMULATION_METHODS:
@@ -428,25 +395,45 @@ class ODEPlant(Plant):
 
     Parameters
     ----------
-    rhs : callable
-        ``rhs(y, u) -> dy/dt`` with ``y`` of shape (..., n_states) and ``u``
+    func : callable
+        ``func(y, u) -> dy/dt`` with ``y`` of shape (..., n_states) and ``u``
         of shape (..., n_inputs), written with operations valid on numpy
-        arrays and torch tensors (``sklearn_piesn._backend.namespace`` gives
-        ``stack``, ``sqrt``, ``exp`` and friends for both). It must be a
+        arrays and torch tensors (:func:`sklearn_piesn.systems.namespace`
+        gives ``stack``, ``sqrt``, ``exp`` and friends for both). It must be a
         module-level function (not a lambda or closure) for the plant, and
         the estimators holding its residual, to be picklable.
-    n_states, n_inputs : int
-        Dimensions of ``y`` and ``u``.
-    state_names, input_names : sequence of str, default=None
-        None gives ``("y0", "y1", ...)`` and ``("u0", ...)``.
-    state_units, input_units : sequence of str, default=None
-        None gives ``"-"`` for each.
-    state_bounds, input_bounds : array-like of shape (n, 2), default=None
-        Sensible ranges; None means unbounded (``[-inf, inf]``).
+    states : int or sequence of str
+        The state names, or their number (names ``"y0", "y1", ...``).
+    inputs : int or sequence of str
+        The input names, or their number (names ``"u0", ...``).
+    units : dict of str to str, default=None
+        Unit of each named state or input; missing names get ``"-"``.
+    bounds : dict of str to (float, float), default=None
+        Sensible ``(low, high)`` of each named state or input; missing names
+        are unbounded, ``(-inf, inf)``.
     default_dt : float, default=None
         Sampling time used by :meth:`simulate` when ``dt`` is None.
     default_method : str, default="euler"
         Integrator used by :meth:`simulate` when ``method`` is None.
+
+    Attributes
+    ----------
+    state_names, input_names : tuple of str
+        Resolved from ``states`` and ``inputs``.
+    state_units, input_units : tuple of str
+        Resolved from ``units``.
+    state_bounds, input_bounds : ndarray of shape (2, n)
+        Resolved from ``bounds``: row 0 the lows, row 1 the highs.
+
+    Notes
+    -----
+    The constructor arguments are stored unchanged (scikit-learn's
+    convention); the metadata a :class:`Plant` exposes are derived from them
+    on access under other names, so that ``get_params`` returns exactly what
+    was given and :func:`sklearn.base.clone` rebuilds the same plant. Invalid
+    metadata raise a ``ValueError`` naming the argument when first used.
+    Units and bounds are keyed by name, so state and input names must then be
+    distinct.
 
     Examples
     --------
@@ -454,13 +441,18 @@ class ODEPlant(Plant):
     function (in a module; shown here at the prompt):
 
     >>> import numpy as np
-    >>> from sklearn_piesn._backend import namespace
-    >>> from sklearn_piesn.systems import ODEPlant, VanDerPol
+    >>> from sklearn_piesn.systems import ODEPlant, VanDerPol, namespace
     >>> def vdp(y, u):
     ...     xp = namespace(y, u)
     ...     h1, h2 = y[..., 0], y[..., 1]
     ...     return xp.stack([h2, (1 - h1**2) * h2 - h1 + u[..., 0]])
-    >>> plant = ODEPlant(vdp, n_states=2, n_inputs=1, state_names=("h1", "h2"))
+    >>> plant = ODEPlant(vdp, states=("h1", "h2"), inputs=("u",),
+    ...                  bounds={"h1": (-3.0, 3.0), "u": (0.0, 2.0)})
+    >>> plant.state_names, plant.n_inputs
+    (('h1', 'h2'), 1)
+    >>> plant.input_bounds
+    array([[0.],
+           [2.]])
     >>> U = np.full((200, 1), 0.5)
     >>> Y = plant.simulate(U, y0=[2.0, 2.0], dt=0.03)
     >>> bool(np.allclose(Y, VanDerPol().simulate(U, y0=[2.0, 2.0], dt=0.03)))
@@ -470,107 +462,93 @@ class ODEPlant(Plant):
     True
     """
 
-    def __init__(
-        self,
-        rhs,
-        n_states,
-        n_inputs,
-        state_names=None,
-        state_units=None,
-        input_names=None,
-        input_units=None,
-        state_bounds=None,
-        input_bounds=None,
-        default_dt=None,
-        default_method="euler",
-    ):
-        # parameters live under private names: their public names are the
-        # resolved metadata (and `rhs` is the method below)
-        self._rhs = rhs
-        self._n_states = n_states
-        self._n_inputs = n_inputs
-        self._state_names = state_names
-        self._state_units = state_units
-        self._input_names = input_names
-        self._input_units = input_units
-        self._state_bounds = state_bounds
-        self._input_bounds = input_bounds
-        self._default_dt = default_dt
-        self._default_method = default_method
-
-    def _param_value(self, name):
-        return getattr(self, "_" + name)
-
-    def _set_param_value(self, name, value):
-        setattr(self, "_" + name, value)
+    def __init__(self, func, states, inputs, *, units=None, bounds=None, default_dt=None, default_method="euler"):
+        self.func = func
+        self.states = states
+        self.inputs = inputs
+        self.units = units
+        self.bounds = bounds
+        self.default_dt = default_dt
+        self.default_method = default_method
 
     def rhs(self, y, u):
-        """The user's right-hand side ``rhs(y, u)``."""
-        return self._rhs(y, u)
-
-    @property
-    def n_states(self):
-        return _check_count(self._n_states, "n_states")
-
-    @property
-    def n_inputs(self):
-        return _check_count(self._n_inputs, "n_inputs")
+        """The user's right-hand side ``func(y, u)``."""
+        return self.func(y, u)
 
     @property
     def state_names(self):
-        return _check_labels(self._state_names, self.n_states, "y", "state_names")
+        return _signal_names(self.states, "y", "states")
 
     @property
     def input_names(self):
-        return _check_labels(self._input_names, self.n_inputs, "u", "input_names")
+        return _signal_names(self.inputs, "u", "inputs")
 
     @property
     def state_units(self):
-        return _check_labels(self._state_units, self.n_states, None, "state_units")
+        units = self._by_name(self.units, "units")
+        return tuple(str(units.get(name, "-")) for name in self.state_names)
 
     @property
     def input_units(self):
-        return _check_labels(self._input_units, self.n_inputs, None, "input_units")
+        units = self._by_name(self.units, "units")
+        return tuple(str(units.get(name, "-")) for name in self.input_names)
 
     @property
     def state_bounds(self):
-        return _check_bounds(self._state_bounds, self.n_states, "state_bounds")
+        return self._bounds_of(self.state_names)
 
     @property
     def input_bounds(self):
-        return _check_bounds(self._input_bounds, self.n_inputs, "input_bounds")
+        return self._bounds_of(self.input_names)
 
-    @property
-    def default_dt(self):
-        return self._default_dt
+    def _by_name(self, mapping, name):
+        """Check a dict keyed by state and input names; None is empty."""
+        if mapping is None:
+            return {}
+        if not hasattr(mapping, "keys"):
+            raise ValueError(f"{name} must be a dict keyed by state or input names, got {mapping!r}.")
+        known = self.state_names + self.input_names
+        if len(set(known)) < len(known):
+            raise ValueError(
+                f"{name} is keyed by name, so states and inputs need distinct names; got "
+                f"states {self.state_names} and inputs {self.input_names}."
+            )
+        unknown = [key for key in mapping if key not in known]
+        if unknown:
+            raise ValueError(f"{name} has unknown names {unknown}; the states and inputs are {known}.")
+        return mapping
 
-    @property
-    def default_method(self):
-        return self._default_method
+    def _bounds_of(self, names):
+        bounds = self._by_name(self.bounds, "bounds")
+        out = np.tile([[-np.inf], [np.inf]], (1, len(names)))
+        for j, name in enumerate(names):
+            if name in bounds:
+                try:
+                    lo, hi = (float(v) for v in bounds[name])
+                except (TypeError, ValueError):
+                    raise ValueError(f"bounds[{name!r}] must be a pair (low, high), got {bounds[name]!r}.") from None
+                if not lo <= hi:
+                    raise ValueError(f"bounds[{name!r}] must have low <= high, got {bounds[name]!r}.")
+                out[:, j] = lo, hi
+        return out
 
 
-def _check_count(n, name):
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 0:
-        raise ValueError(f"{name} must be a non-negative integer, got {n!r}.")
-    return int(n)
-
-
-def _check_labels(labels, n, prefix, name):
-    if labels is None:
-        return tuple(f"{prefix}{i}" for i in range(n)) if prefix else ("-",) * n
-    labels = (labels,) if isinstance(labels, str) else tuple(str(s) for s in labels)
-    if len(labels) != n:
-        raise ValueError(f"{name} must have {n} entries, got {len(labels)}.")
-    return labels
-
-
-def _check_bounds(bounds, n, name):
-    if bounds is None:
-        return np.tile([-np.inf, np.inf], (n, 1))
-    bounds = np.asarray(bounds, dtype=float)
-    if bounds.shape != (n, 2) or np.any(bounds[:, 0] > bounds[:, 1]):
-        raise ValueError(f"{name} must be an array of shape ({n}, 2) with low <= high, got {bounds!r}.")
-    return bounds
+def _signal_names(spec, prefix, name):
+    """Names from a count or a sequence of names (ODEPlant's states, inputs)."""
+    if isinstance(spec, numbers.Integral) and not isinstance(spec, bool):
+        if spec < 0:
+            raise ValueError(f"{name} must be a non-negative count or a sequence of names, got {spec!r}.")
+        return tuple(f"{prefix}{i}" for i in range(int(spec)))
+    names = (spec,) if isinstance(spec, str) else spec
+    try:
+        names = tuple(names)
+    except TypeError:
+        raise ValueError(f"{name} must be a count or a sequence of names, got {spec!r}.") from None
+    if not all(isinstance(s, str) and s for s in names):
+        raise ValueError(f"{name} must hold non-empty strings, got {spec!r}.")
+    if len(set(names)) < len(names):
+        raise ValueError(f"{name} must hold distinct names, got {spec!r}.")
+    return names
 
 
 class StepResidual:

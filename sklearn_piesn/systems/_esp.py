@@ -104,14 +104,15 @@ class ElectricSubmersiblePump(Plant):
     ----------
     state_names : ("p_bh", "p_wh", "q")
     input_names : ("f", "z")
-    state_bounds : ndarray of shape (3, 2)
-        ``[[60e5, 140e5], [15e5, 110e5], [-0.01, 0.02]]``: the steady states
+    state_bounds : ndarray of shape (2, 3)
+        Lows ``(60e5, 15e5, -0.01)`` and highs ``(140e5, 110e5, 0.02)``
+        (p_bh, p_wh in Pa, q in m^3/s): the steady states
         over the input box (q 3.3e-3..1.49e-2 m^3/s, p_bh 62..112 bar, p_wh
         21..106 bar) and the transients of the dissertation's data set,
         which from its initial state can briefly reverse the flow (q < 0,
         p_bh > p_r) when the first pump frequency is low.
     input_bounds : ndarray of shape (2, 2)
-        ``[[35, 65], [0.1, 1]]``.
+        ``[[35, 0.1], [65, 1]]``: f in 35..65 Hz, z in 0.1..1.
     default_dt : float
         0.01 s (sec. 5.3.1).
     default_method : str
@@ -213,11 +214,11 @@ class ElectricSubmersiblePump(Plant):
 
     @property
     def state_bounds(self):
-        return np.array([[6.0e6, 1.4e7], [1.5e6, 1.1e7], [-0.01, 0.02]])
+        return np.array([[6.0e6, 1.5e6, -0.01], [1.4e7, 1.1e7, 0.02]])
 
     @property
     def input_bounds(self):
-        return np.array([[35.0, 65.0], [0.1, 1.0]])
+        return np.array([[35.0, 0.1], [65.0, 1.0]])
 
     def _friction_coefficients(self):
         """Constants K_i with F_i = K_i sign(q)|q|^(7/4)."""

@@ -58,12 +58,12 @@ class FourTank(Plant):
     ----------
     state_names : ("h1", "h2", "h3", "h4")
     input_names : ("V1", "V2")
-    state_bounds : ndarray of shape (4, 2)
-        ``[0, 1.2 h_ss]`` with ``h_ss`` the steady state at the largest
-        inputs (the process is monotone, so levels started below it stay
-        below it); about 41, 43, 5.4, 3.0 cm with the defaults.
+    state_bounds : ndarray of shape (2, 4)
+        Lows 0 and highs ``1.2 h_ss``, with ``h_ss`` the steady state at the
+        largest inputs (the process is monotone, so levels started below it
+        stay below it); highs about 41, 43, 5.4, 3.0 cm with the defaults.
     input_bounds : ndarray of shape (2, 2)
-        ``[[0, 5], [0, 5]]`` V, the dissertation's APRBS range.
+        ``[[0, 0], [5, 5]]`` V (lows, highs), the dissertation's APRBS range.
     default_dt : float
         1 s (sec. 5.2.1).
     default_method : str
@@ -144,12 +144,12 @@ class FourTank(Plant):
 
     @property
     def input_bounds(self):
-        return np.array([[0.0, 5.0], [0.0, 5.0]])
+        return np.array([[0.0, 0.0], [5.0, 5.0]])
 
     @property
     def state_bounds(self):
-        h_max = self.steady_state(*self.input_bounds[:, 1])
-        return np.column_stack([np.zeros(4), 1.2 * h_max])
+        h_max = self.steady_state(*self.input_bounds[1])
+        return np.stack([np.zeros(4), 1.2 * h_max])
 
     def rhs(self, y, u):
         """Right-hand side of eq. 41, batched, numpy or torch (see :meth:`Plant.rhs`)."""

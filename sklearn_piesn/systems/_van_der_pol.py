@@ -30,10 +30,11 @@ class VanDerPol(Plant):
     state_names : ("h1", "h2")
     input_names : ("u",)
     state_bounds : ndarray of shape (2, 2)
-        ``[[-3, 3], [-4, 4]]``: the limit cycle for mu = 1 (amplitude about
-        2.01 in h1, 2.67 in h2) and the forced transients for u in [0, 2].
-    input_bounds : ndarray of shape (1, 2)
-        ``[[0, 2]]``, the dissertation's APRBS range.
+        ``[[-3, -4], [3, 4]]`` (lows, highs): the limit cycle for mu = 1
+        (amplitude about 2.01 in h1, 2.67 in h2) and the forced transients
+        for u in [0, 2].
+    input_bounds : ndarray of shape (2, 1)
+        ``[[0], [2]]``, the dissertation's APRBS range.
     default_dt : float
         0.03 s, the forced data set (sec. 5.1.2; the unforced one uses 0.05).
     default_method : str
@@ -70,11 +71,11 @@ class VanDerPol(Plant):
 
     @property
     def state_bounds(self):
-        return np.array([[-3.0, 3.0], [-4.0, 4.0]])
+        return np.array([[-3.0, -4.0], [3.0, 4.0]])
 
     @property
     def input_bounds(self):
-        return np.array([[0.0, 2.0]])
+        return np.array([[0.0], [2.0]])
 
     def rhs(self, y, u):
         """Right-hand side of eq. 40, batched, numpy or torch (see :meth:`Plant.rhs`)."""
