@@ -4,7 +4,12 @@ A right-hand side receives either numpy arrays (simulation) or torch tensors
 (physics loss, with autograd). :func:`namespace` returns an object with the
 handful of functions whose spelling differs between the two libraries;
 everything else (``+``, ``*``, ``**``, indexing ``y[..., 0]``, builtin
-``abs``) already works on both.
+``abs``) already works on both. Users import it from the public
+:mod:`sklearn_piesn.systems`.
+
+Importing this module never imports torch: a tensor can only exist once
+someone else has imported torch, so the torch namespace is built on the
+first tensor seen.
 """
 
 import sys
@@ -128,7 +133,7 @@ def namespace(*arrays):
     Examples
     --------
     >>> import numpy as np
-    >>> from sklearn_piesn._backend import namespace
+    >>> from sklearn_piesn.systems import namespace
     >>> xp = namespace(np.zeros(2))
     >>> xp.stack([np.ones(3), 2.0]).shape
     (3, 2)

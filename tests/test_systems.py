@@ -3,6 +3,8 @@
 import copy
 import doctest
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -95,6 +97,41 @@ def test_public_names():
     assert FourTank().state_units == ("cm",) * 4 and FourTank().input_units == ("V", "V")
     assert VanDerPol().default_method == "euler" and FourTank().default_method == "euler"
     assert esp.default_method in ("LSODA", "Radau", "BDF")
+
+
+# Simulating a plant and building a data set must not import torch (a
+# second or more of import time for numpy-only users).
+_SIMULATE = (
+    "import sys; import numpy as np; import sklearn_piesn.systems as s; import sklearn_piesn.datasets as d; "
+    "s.FourTank().simulate(np.ones((50, 2)), [2.0] * 4); s.FourTank().residual(1.0); "
+    "d.make_four_tank(n_train=60, n_val=0, n_colloc=10, n_test=10); "
+    "print(sorted(k for k in sys.modules if k == 'torch' or k.startswith('torch.')))"
+)
+# The top-level package registered as a bare namespace (its __init__ not
+# run): what systems and datasets import themselves, whatever __init__ does.
+_BARE_PARENT = (
+    "import importlib.util, sys, types; spec = importlib.util.find_spec('sklearn_piesn'); "
+    "parent = types.ModuleType('sklearn_piesn'); parent.__path__ = list(spec.submodule_search_locations); "
+    "sys.modules['sklearn_piesn'] = parent; "
+)
+
+
+def _run(script):
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_systems_and_datasets_do_not_import_torch():
+    assert _run(_BARE_PARENT + _SIMULATE) == "[]"
+    # the check can fail: touching a tensor imports torch
+    assert "torch" in _run(_BARE_PARENT + _SIMULATE.replace("print(", "import torch; print("))
+
+
+def test_public_import_of_systems_does_not_import_torch():
+    if _run("import sys, sklearn_piesn; print('torch' in sys.modules)") == "True":
+        pytest.xfail("the top-level sklearn_piesn/__init__.py still imports torch eagerly (via the estimators)")
+    assert _run(_SIMULATE) == "[]"
 
 
 @pytest.mark.parametrize("module", [_backend, _base, _van_der_pol, _four_tank, _esp])
