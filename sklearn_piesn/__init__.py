@@ -17,7 +17,8 @@ The public API:
 
 __version__ = "0.1.0"
 
+from ._envelope import OutputRangeWarning
 from ._esn import ESNRegressor
 from ._piesn import PhysicsInformedESNRegressor
 
-__all__ = ["ESNRegressor", "PhysicsInformedESNRegressor", "__version__"]
+__all__ = ["ESNRegressor", "PhysicsInformedESNRegressor", "OutputRangeWarning", "__version__"]

@@ -10,10 +10,12 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from . import _sequences
+from ._envelope import OutputEnvelope, warn_if_far
+from ._free_run import evaluate_free_run, penalised_score
 from ._readout import readout_features, ridge_penalty, solve_ridge, split_readout
-from ._reservoir import free_run_states, initialize_weights, teacher_forced_states
+from ._reservoir import Reservoir, free_run_states, initialize_weights, teacher_forced_states
 from ._scaling import AffineScaler, check_range
-from ._threads import limit_blas
+from ._teacher_forcing import TeacherForcedSequence, normal_equations
 
 
 class ESNRegressor(RegressorMixin, BaseEstimator):
@@ -59,6 +61,15 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         Fraction of nonzero entries of ``W``; below 1 gives a sparse reservoir.
     ridge : float, default=1e-5
         Tikhonov factor gamma of eq. 23.
+    feedback_noise : float, default=0.0
+        Standard deviation, in scaled output units (min-max scaled outputs
+        span [0, 1]), of Gaussian noise added to the fed-back outputs while
+        teacher forcing during ``fit``:
+        ``x[n] = ... W^{fb} (y[n-1] + nu[n-1])``, ``nu ~ N(0, sigma^2)``.
+        The standard regulariser of output feedback (Jaeger 2002): the readout
+        learns to correct small errors in its own fed-back prediction, which
+        keeps free runs on noisy data from drifting away.  Drawn from
+        ``random_state`` after the reservoir; 0 gives exactly the plain fit.
     washout : int, default=50
         Warm-up steps at the start of every training sequence whose states are
         dropped from the regression.  :meth:`score` uses the same number of rows
@@ -74,12 +85,15 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         Known physical range of each input (actuator limits, e.g. ``(0, 5)``
         V for a pump) or output column: ``lo`` and ``hi`` are scalars or
         arrays with one value per column, so the pair has shape
-        ``(2, n_columns)`` (not one ``(lo, hi)`` pair per column).  With ``scaling="minmax"`` it replaces the training data's
-        minimum and maximum in eq. 28, so that a short training record that
-        visits only a few input levels does not map the rest of the operating
-        range far outside [0, 1].  ``None`` fits the range on the data.
+        ``(2, n_columns)``.  With ``scaling="minmax"`` it replaces the
+        training data's minimum and maximum in eq. 28, so that a short
+        training record that visits only a few input levels does not map the
+        rest of the operating range far outside [0, 1].  ``output_range`` is
+        also the envelope that free runs are checked against (see
+        :attr:`output_envelope_`).  ``None`` fits the range on the data.
     random_state : int, RandomState instance or None, default=None
-        Seeds the reservoir.  An int gives the same network at every fit.
+        Seeds the reservoir and the feedback noise.  An int gives the same
+        network at every fit.
 
     Attributes
     ----------
@@ -96,8 +110,17 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         ``readout_input``), then the intercept (if ``fit_intercept``).
     input_scaler_, output_scaler_ : AffineScaler
         The fitted scaling of inputs and outputs.
+    output_envelope_ : OutputEnvelope
+        The range ``[lo, hi]`` of each output that free runs are checked
+        against: ``output_range`` when given, else the training data's range
+        widened by a quarter of its span on each side.  :meth:`predict` warns
+        (:class:`~sklearn_piesn.OutputRangeWarning`) when a free run leaves
+        it by more than half its span, and :meth:`score` charges a free run
+        that leaves it.
     n_features_in_ : int
         Number of input columns.
+    feature_names_in_ : ndarray of str
+        Input column names, when ``U`` was a DataFrame.
     n_outputs_ : int
         Number of outputs.
 
@@ -111,6 +134,8 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
        Controllable Dynamical Systems", UFSC, 2023, sec. 4.2-4.3.
     .. [2] Jaeger, "The echo state approach to analysing and training recurrent
        neural networks", GMD report 148, 2001.
+    .. [3] Jaeger, "Short term memory in echo state networks", GMD report 152,
+       2002 (noise on the feedback while training).
 
     Examples
     --------
@@ -130,6 +155,13 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
     (400,)
     >>> bool(np.sqrt(np.mean((Y_hat - Y[800:]) ** 2)) < 0.05)
     True
+
+    Several scenarios at once, continuing the same history (one
+    matrix-matrix product per step):
+
+    >>> scenarios = np.stack([U[800:], 1.0 - U[800:]])
+    >>> esn.predict(scenarios, U_past=U[:800], Y_past=Y[:800]).shape
+    (2, 400)
     """
 
     _parameter_constraints = {
@@ -142,6 +174,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         "input_connectivity": [Interval(Real, 0, 1, closed="both")],
         "reservoir_connectivity": [Interval(Real, 0, 1, closed="right")],
         "ridge": [Interval(Real, 0, None, closed="left")],
+        "feedback_noise": [Interval(Real, 0, None, closed="left")],
         "washout": [Interval(Integral, 0, None, closed="left")],
         "readout_input": ["boolean"],
         "fit_intercept": ["boolean"],
@@ -163,6 +196,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         input_connectivity=0.5,
         reservoir_connectivity=1.0,
         ridge=1e-5,
+        feedback_noise=0.0,
         washout=50,
         readout_input=False,
         fit_intercept=False,
@@ -180,6 +214,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         self.input_connectivity = input_connectivity
         self.reservoir_connectivity = reservoir_connectivity
         self.ridge = ridge
+        self.feedback_noise = feedback_noise
         self.washout = washout
         self.readout_input = readout_input
         self.fit_intercept = fit_intercept
@@ -194,9 +229,35 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         tags.target_tags.single_output = True
         return tags
 
-    # ------------------------------------------------------------------ data
+    # ------------------------------------------------------------ fitting
+    def _reset(self):
+        """Forget every fitted attribute, so that a refit starts clean."""
+        for name in [k for k in vars(self) if k.endswith("_") and not k.startswith("__")]:
+            delattr(self, name)
+
+    def _transactional_fit(self, fit, *args):
+        """Run ``fit(*args)``; if it raises, restore the estimator as it was."""
+        before = dict(vars(self))
+        try:
+            self._reset()
+            fit(*args)
+        except BaseException:
+            vars(self).clear()
+            vars(self).update(before)
+            raise
+        return self
+
+    def _check_n_inputs(self, n_columns):
+        if n_columns != self.n_features_in_:
+            raise ValueError(
+                f"U has {n_columns} input columns but the estimator was fitted with "
+                f"{self.n_features_in_} (X has {n_columns} features, but "
+                f"{type(self).__name__} is expecting {self.n_features_in_} features "
+                "as input); pass the inputs in the columns and order used in fit."
+            )
+
     def _validate_training_data(self, U, Y):
-        """Validate and scale training sequences; returns scaled lists."""
+        """Validate the training sequences; returns stacked arrays and lengths."""
         U_seqs, u_many = _sequences.as_sequence_list(U, "U")
         if Y is None:
             Y_seqs, y_many = [None], False
@@ -237,43 +298,21 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                     f"washout={self.washout} leaves no training rows in sequence {i}, "
                     f"which has {n} steps; reduce washout or pass longer sequences."
                 )
-        self.input_scaler_ = AffineScaler(self.scaling).fit(
-            U_cat, check_range(self.input_range, U_cat.shape[1], "input_range", self.scaling))
-        self.output_scaler_ = AffineScaler(self.scaling).fit(
-            Y_cat, check_range(self.output_range, Y_cat.shape[1], "output_range", self.scaling))
-        U_s = _sequences.split(self.input_scaler_.transform(U_cat), lengths)
-        Y_s = _sequences.split(self.output_scaler_.transform(Y_cat), lengths)
-        return U_s, Y_s
+        return U_cat, Y_cat, lengths
 
-    def _validate_inputs(self, U, name="U"):
-        """Validate prediction inputs (a single sequence) and scale them."""
-        U = validate_data(self, U, dtype=np.float64, reset=False)
-        return self.input_scaler_.transform(U)
+    def _fit_scalers(self, U_cat, Y_cat):
+        """Fit the input and output scaling and the output envelope."""
+        input_range = check_range(self.input_range, U_cat.shape[1], "input_range", self.scaling)
+        output_range = check_range(self.output_range, Y_cat.shape[1], "output_range",
+                                   self.scaling)
+        self.input_scaler_ = AffineScaler(self.scaling).fit(U_cat, input_range)
+        self.output_scaler_ = AffineScaler(self.scaling).fit(Y_cat, output_range)
+        self.output_envelope_ = (
+            OutputEnvelope(output_range[0], output_range[1], "output_range")
+            if output_range is not None else OutputEnvelope.from_training(Y_cat))
 
-    def _validate_outputs(self, Y, n_steps, name="Y_past"):
-        Y = np.asarray(Y, dtype=np.float64)
-        if Y.ndim == 1 and self.n_outputs_ == 1:
-            Y = Y[:, None]
-        if Y.ndim != 2 or Y.shape[1] != self.n_outputs_:
-            raise ValueError(
-                f"{name} must have shape ({n_steps}, {self.n_outputs_}); got "
-                f"{Y.shape}."
-            )
-        if Y.shape[0] != n_steps:
-            raise ValueError(
-                f"U_past has {n_steps} steps but {name} has {Y.shape[0]}; pass the "
-                "measured outputs of the same steps as U_past."
-            )
-        if not np.all(np.isfinite(Y)):
-            raise ValueError(f"Input {name} contains NaN or infinity.")
-        return self.output_scaler_.transform(Y)
-
-    # ------------------------------------------------------------- reservoir
-    @property
-    def _weights(self):
-        return self.W_, self.W_in_, self.W_fb_, self.W_b_
-
-    def _init_reservoir(self):
+    def _init_reservoir(self, n_extra_feedback=0):
+        """Draw the reservoir; returns the generator, to draw feedback noise next."""
         rng = check_random_state(self.random_state)
         self.W_, self.W_in_, self.W_fb_, self.W_b_ = initialize_weights(
             rng,
@@ -286,164 +325,330 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             bias_scaling=self.bias_scaling,
             input_connectivity=self.input_connectivity,
             reservoir_connectivity=self.reservoir_connectivity,
+            n_extra_feedback=n_extra_feedback,
         )
+        return rng
+
+    @property
+    def _reservoir(self):
+        return Reservoir(self.W_, self.W_in_, self.W_fb_, self.W_b_, self.leak_rate)
 
     def _features(self, X, U_s):
         return readout_features(X, U_s, self.readout_input, self.fit_intercept)
 
-    def _readout_parts(self, W_out=None):
+    def _readout(self, W_out=None):
         return split_readout(
             self.W_out_ if W_out is None else W_out,
             self.n_reservoir, self.n_features_in_,
             self.readout_input, self.fit_intercept,
         )
 
-    def _teacher_forced(self, U_s, Y_s):
-        """Per sequence: readout features and targets after washout, end state."""
-        zero_x, zero_y = np.zeros(self.n_reservoir), np.zeros(self.n_outputs_)
-        design = []
-        for u, y in zip(U_s, Y_s):
-            X = teacher_forced_states(u, y, self._weights, self.leak_rate, zero_x, zero_y)
-            w = self.washout
-            design.append((self._features(X[w:], u[w:]), y[w:], X[-1], y[-1]))
-        return design
+    def _feedback_noise(self, rng, shape):
+        """Noise on the fed-back outputs (None without ``feedback_noise``)."""
+        if self.feedback_noise == 0:
+            return None
+        return rng.normal(0.0, self.feedback_noise, size=shape)
 
-    def _normal_equations(self, design):
-        """``Phi^T Phi`` and ``Phi^T Y`` summed over sequences (eq. 23)."""
-        n_feat = design[0][0].shape[1]
-        gram = np.zeros((n_feat, n_feat))
-        cross = np.zeros((n_feat, self.n_outputs_))
-        for Phi, T, *_ in design:
-            gram += Phi.T @ Phi
-            cross += Phi.T @ T
-        return gram, cross
+    def _teacher_force(self, U_s, Y_s, rng, x0=None, y0=None, skip=None):
+        """Teacher-force one sequence (scaled) and keep its regression rows.
 
-    def _ridge_readout(self, design, ridge=None):
-        gram, cross = self._normal_equations(design)
+        The first ``skip`` rows (default ``washout``) are dropped from the
+        regression; the sequence starts from ``x0, y0`` (default zero).
+        """
+        x0 = np.zeros(self.n_reservoir) if x0 is None else x0
+        y0 = np.zeros(Y_s.shape[1]) if y0 is None else y0
+        skip = self.washout if skip is None else skip
+        X = teacher_forced_states(U_s, Y_s, self._reservoir, x0, y0,
+                                  self._feedback_noise(rng, Y_s.shape))
+        return TeacherForcedSequence(self._features(X[skip:], U_s[skip:]), Y_s[skip:],
+                                     X[-1], Y_s[-1], X)
+
+    def _ridge_readout(self, sequences, ridge=None):
+        gram, cross = normal_equations(sequences)
         ridge = self.ridge if ridge is None else ridge
         return solve_ridge(gram, cross, ridge_penalty(len(gram), ridge, self.fit_intercept))
 
-    # ------------------------------------------------------------------- api
+    def _fit(self, U, Y):
+        U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
+        self._fit_scalers(U_cat, Y_cat)
+        U_s = _sequences.split(self.input_scaler_.transform(U_cat), lengths)
+        Y_s = _sequences.split(self.output_scaler_.transform(Y_cat), lengths)
+        rng = self._init_reservoir()
+        self.W_out_ = self._ridge_readout(
+            [self._teacher_force(u, y, rng) for u, y in zip(U_s, Y_s)])
+
     @_fit_context(prefer_skip_nested_validation=True)
-    def fit(self, U, y):
+    def fit(self, U, Y):
         """Train the readout by ridge regression with teacher forcing.
 
         Parameters
         ----------
         U : array-like of shape (n_steps, n_inputs), or a list of such arrays
             Input sequence(s); row ``n`` is the input at step ``n``.
-        y : array-like of shape (n_steps,) or (n_steps, n_outputs), or a list
-            Output sequence(s) ``Y``; row ``n`` is the plant output at step ``n``.
+        Y : array-like of shape (n_steps,) or (n_steps, n_outputs), or a list
+            Output sequence(s); row ``n`` is the plant output at step ``n``.
             Each sequence starts from a zero reservoir state and drops its own
             first ``washout`` rows from the regression.
 
         Returns
         -------
         self : ESNRegressor
-            The fitted estimator.
+            The fitted estimator.  A fit that raises leaves the estimator as
+            it was before.
         """
-        with limit_blas(self.n_reservoir):
-            U_s, Y_s = self._validate_training_data(U, y)
-            self._init_reservoir()
-            self.W_out_ = self._ridge_readout(self._teacher_forced(U_s, Y_s))
-        return self
+        return self._transactional_fit(self._fit, U, Y)
 
-    def _history_state(self, U_past, Y_past):
-        """Reservoir state and last scaled output after a measured history."""
-        x0, y_prev = np.zeros(self.n_reservoir), np.zeros(self.n_outputs_)
+    # ---------------------------------------------------------- prediction
+    def _validate_inputs(self, U):
+        """Validate prediction inputs; returns physical (2-D or 3-D) arrays."""
+        if _sequences.is_sequence_collection(U):
+            seqs = [np.asarray(u, dtype=np.float64) for u in U]
+            lengths = {len(u) for u in seqs}
+            if len(lengths) > 1:
+                raise ValueError(
+                    "The scenarios in U have different numbers of steps "
+                    f"({sorted(lengths)}); a batched prediction needs scenarios of "
+                    "equal length: predict them in separate calls or pad them."
+                )
+            batch = np.stack(seqs) if seqs else np.empty((0, 0, self.n_features_in_))
+            self._check_n_inputs(batch.shape[-1])
+            flat = validate_data(self, batch.reshape(-1, batch.shape[-1]),
+                                 dtype=np.float64, reset=False)
+            return flat.reshape(batch.shape)
+        U = np.asarray(U) if not hasattr(U, "columns") else U
+        n_cols = U.shape[1] if getattr(U, "ndim", 0) == 2 else None
+        if n_cols is not None:
+            self._check_n_inputs(n_cols)
+        return validate_data(self, U, dtype=np.float64, reset=False)
+
+    def _validate_outputs(self, Y, n_steps, name="Y_past", u_name="U_past"):
+        """Validate measured outputs (physical, 2-D or 3-D) against ``n_steps``."""
+        Y = np.asarray(Y, dtype=np.float64)
+        n_out = self.n_outputs_
+        if Y.ndim == len(n_steps) and n_out == 1:
+            Y = Y[..., None]
+        if Y.shape[:-1] != n_steps or Y.shape[-1] != n_out:
+            if Y.shape[-1:] == (n_out,) and Y.ndim == len(n_steps) + 1:
+                raise ValueError(
+                    f"{u_name} has {n_steps[-1]} steps but {name} has "
+                    f"{Y.shape[-2]}; pass the measured outputs of the same steps as "
+                    f"{u_name}." if Y.shape[:-2] == n_steps[:-1] else
+                    f"{name} holds {Y.shape[0]} scenarios but {u_name} holds "
+                    f"{n_steps[0]}; give one history per scenario."
+                )
+            raise ValueError(
+                f"{name} must have shape {n_steps + (n_out,)}; got {Y.shape}."
+            )
+        if not np.all(np.isfinite(Y)):
+            raise ValueError(f"Input {name} contains NaN or infinity.")
+        return Y
+
+    def _history(self, U_past, Y_past, n_scenarios, validated=False):
+        """Reservoir state and last fed-back output (scaled) after a history.
+
+        Returns ``(x, y_prev)`` of shapes (N_x,), (N_y,) or, for a batch of
+        ``n_scenarios``, (n_scenarios, N_x), (n_scenarios, N_y).
+        """
         if U_past is None and Y_past is None:
-            return x0, y_prev
-        if U_past is None or Y_past is None:
+            x, y = np.zeros(self.n_reservoir), np.zeros(self._n_network_outputs)
+        elif U_past is None:
+            raise ValueError(
+                "Y_past was given without U_past: pass the inputs of the history "
+                "steps as U_past."
+            )
+        elif Y_past is None:
             raise ValueError(
                 "Pass U_past and Y_past together: the history is driven by teacher "
                 "forcing and needs both the inputs and the measured outputs."
             )
-        U_past_s = self._validate_inputs(U_past, "U_past")
-        Y_past_s = self._validate_outputs(Y_past, U_past_s.shape[0])
-        X = teacher_forced_states(
-            U_past_s, Y_past_s, self._weights, self.leak_rate, x0, y_prev
-        )
-        return X[-1], Y_past_s[-1]
+        else:
+            if not validated:
+                U_past = self._validate_inputs(U_past)
+            if U_past.ndim == 3 and n_scenarios is not None and len(U_past) != n_scenarios:
+                raise ValueError(
+                    f"U_past holds {len(U_past)} scenario histories but U holds "
+                    f"{n_scenarios} scenarios; pass one history per scenario (3-D) or "
+                    "one shared history (2-D)."
+                )
+            if U_past.ndim == 3 and n_scenarios is None:
+                raise ValueError(
+                    "U_past is a batch of histories (3-D) but U is a single "
+                    "sequence; pass a 2-D U_past, or a batch of scenarios as U."
+                )
+            if not validated:
+                Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+            if len(U_past.shape) == 3:  # time first inside the loops
+                U_past, Y_past = U_past.transpose(1, 0, 2), Y_past.transpose(1, 0, 2)
+            x, y = self._history_state(self.input_scaler_.transform(U_past),
+                                       self.output_scaler_.transform(Y_past))
+        if n_scenarios is not None and x.ndim == 1:
+            x = np.broadcast_to(x, (n_scenarios, x.size)).copy()
+            y = np.broadcast_to(y, (n_scenarios, y.size)).copy()
+        return x, y
+
+    @property
+    def _n_network_outputs(self):
+        """Outputs the network predicts and feeds back (all measured here)."""
+        return self.n_outputs_
+
+    def _history_state(self, U_s, Y_s):
+        """State after teacher forcing over a scaled history (time first)."""
+        batch = U_s.shape[1:-1]
+        x0 = np.zeros(batch + (self.n_reservoir,))
+        y0 = np.zeros(batch + (Y_s.shape[-1],))
+        if len(U_s) == 0:
+            return x0, y0
+        X = teacher_forced_states(U_s, Y_s, self._reservoir, x0, y0)
+        return X[-1], Y_s[-1]
 
     def _free_run_scaled(self, U_s, x0, y_prev, W_out=None):
-        """Free run in the scaled space; returns states and scaled outputs."""
+        """Free run in the scaled space (time first); returns states and outputs."""
         W_out = self.W_out_ if W_out is None else W_out
-        X = free_run_states(
-            U_s, self._weights, self.leak_rate, self._readout_parts(W_out), x0, y_prev
-        )
+        X = free_run_states(U_s, self._reservoir, self._readout(W_out), x0, y_prev)
         return X, self._features(X, U_s) @ W_out.T
 
-    def _format_output(self, Y_s):
+    def _predict_network(self, U, U_past, Y_past, validated=False):
+        """Free run of every network output, physical units, no checks of range.
+
+        ``U`` 2-D gives (n_steps, N_y); a batch (3-D or a list) gives
+        (n_scenarios, n_steps, N_y).  ``validated=True`` skips the input
+        checks for arrays that already passed them (the scorers run several
+        free runs over one validated block).
+        """
+        check_is_fitted(self)
+        U = U if validated else self._validate_inputs(U)
+        batched = U.ndim == 3
+        x0, y_prev = self._history(U_past, Y_past, len(U) if batched else None, validated)
+        U_s = self.input_scaler_.transform(U)
+        if batched:
+            U_s = U_s.transpose(1, 0, 2)
+        _, Y_s = self._free_run_scaled(U_s, x0, y_prev)
         Y = self.output_scaler_.inverse_transform(Y_s)
+        if batched:
+            Y = Y.transpose(1, 0, 2)
         if not np.all(np.isfinite(Y)):
             raise FloatingPointError(
                 "The free run produced non-finite outputs; the readout W_out is "
                 "too large for the feedback loop. Increase ridge or reduce "
                 "feedback_scaling."
             )
-        return Y.ravel() if self._y_1d else Y
+        return Y
+
+    def _predict(self, U, U_past=None, Y_past=None, validated=False):
+        """The measured outputs of a free run (2-D or 3-D), without warnings."""
+        return self._predict_network(U, U_past, Y_past, validated)
+
+    def _format_output(self, Y):
+        return Y[..., 0] if self._y_1d else Y
 
     def predict(self, U, *, U_past=None, Y_past=None):
         """Free-run prediction over the inputs ``U``.
 
         Parameters
         ----------
-        U : array-like of shape (n_steps, n_inputs)
-            Future inputs.
+        U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+            Future inputs: one sequence, or several scenarios of equal length
+            (a 3-D array or a list of 2-D arrays), run together with one
+            matrix-matrix product per step.
         U_past, Y_past : array-like, optional
             Measured history that precedes ``U``.  The reservoir is first driven
             through it by teacher forcing and the free run continues from the
             state reached, exactly as if the history preceded ``U`` in one
-            sequence.  Without history the run starts from the zero state.
+            sequence.  For a batch, a 2-D history is shared by every scenario
+            and a 3-D one, of shapes (n_scenarios, n_past, n_inputs) and
+            (n_scenarios, n_past, n_outputs), gives each scenario its own.
+            Without history the run starts from the zero state.
 
         Returns
         -------
-        Y : ndarray of shape (n_steps,) or (n_steps, n_outputs)
+        Y : ndarray of shape (n_steps,) or (n_steps, n_outputs), with a leading n_scenarios axis for a batch
             Predicted outputs in the user's units.
+
+        Warns
+        -----
+        OutputRangeWarning
+            When the free run leaves :attr:`output_envelope_` by more than
+            half its span (see :meth:`output_excursion`).
+        """
+        Y = self._predict(U, U_past, Y_past)
+        warn_if_far(self.output_excursion(Y), "The free run of predict", None)
+        return self._format_output(Y)
+
+    def output_excursion(self, Y):
+        """How far outputs leave the known output range (:attr:`output_envelope_`).
+
+        The excursion of a value ``y`` from ``[lo, hi]`` is
+        ``max(lo - y, y - hi, 0) / (hi - lo)``: 0 inside, 0.5 on the boundary
+        of the range doubled about its centre.
+
+        Parameters
+        ----------
+        Y : array-like of shape (n_steps,) or (n_steps, n_outputs), or with a leading n_scenarios axis
+            Outputs in the user's units, typically a prediction.
+
+        Returns
+        -------
+        excursion : RangeExcursion
+            ``max_excess`` and ``fraction_outside`` per output, the first step
+            more than half a span outside (``first_far_step``, None if none),
+            and the envelope ``lo, hi``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import ESNRegressor
+        >>> U = np.linspace(0, 1, 300)[:, None]
+        >>> est = ESNRegressor(n_reservoir=20, output_range=(0.0, 1.0),
+        ...                    random_state=0).fit(U, U[:, 0])
+        >>> exc = est.output_excursion(np.array([0.5, 1.2, 2.0]))
+        >>> exc.max_excess, exc.far
+        (array([1.]), True)
         """
         check_is_fitted(self)
-        if U_past is None and Y_past is not None:
-            raise ValueError(
-                "Y_past was given without U_past: pass the inputs of the history "
-                "steps as U_past."
-            )
-        with limit_blas(self.n_reservoir):
-            x0, y_prev = self._history_state(U_past, Y_past)
-            U_s = self._validate_inputs(U)
-            _, Y_s = self._free_run_scaled(U_s, x0, y_prev)
-        return self._format_output(Y_s)
+        Y = np.asarray(Y, dtype=float)
+        return self.output_envelope_.excursion(Y.reshape(-1, self.n_outputs_))
 
     def score(self, U, y, sample_weight=None):
-        """R^2 of a free run over the rows after the first ``washout``.
+        """R^2 of a free run after ``washout`` rows of history, stability-checked.
 
-        The first ``washout`` rows are used as measured history (teacher
-        forcing) and the rest is predicted in free run, which makes
-        cross-validation score the closed-loop behaviour honestly.
+        The first ``washout`` rows are measured history (teacher forcing) and
+        the rest is predicted in free run.  The free run then continues over
+        the block's inputs replayed (ten times its length, at most 20,000
+        steps), and wherever it leaves :attr:`output_envelope_` the distance
+        outside is added to the squared error:
+        ``R^2 = 1 - (SSE + sum ||d||^2) / SST``.  A network that stays in
+        range scores its plain free-run R^2; one whose feedback loop diverges
+        after the block scores lower the farther it goes, so cross-validation
+        does not reward a late divergence.
 
         Parameters
         ----------
         U : array-like of shape (n_steps, n_inputs)
+            Inputs of the scored block.
         y : array-like of shape (n_steps,) or (n_steps, n_outputs)
-            The measured outputs ``Y`` of the same steps.
+            The measured outputs ``Y`` of the same steps (named ``y`` because
+            scikit-learn's scorers pass it by that name).
         sample_weight : array-like of shape (n_steps - washout,), optional
+            Weights of the predicted rows.
 
         Returns
         -------
         score : float
-            R^2 (uniform average over outputs).
+            The penalised R^2 (uniform average over outputs).
         """
+        ev = self._evaluate_free_run(U, y)
+        return penalised_score(ev, r2_score, sample_weight=sample_weight)
+
+    def _evaluate_free_run(self, U, Y):
+        """Validate a scored block once and evaluate its free run and probe."""
         check_is_fitted(self)
-        U = validate_data(self, U, dtype=np.float64, reset=False)
-        Y = np.asarray(y, dtype=np.float64)
-        if len(Y) != len(U):
-            raise ValueError(f"U has {len(U)} steps but Y has {len(Y)}.")
-        w = self.washout
-        if len(U) <= w:
+        U = self._validate_inputs(U)
+        if U.ndim != 2:
+            raise ValueError("score takes one sequence U of shape (n_steps, n_inputs).")
+        Y = self._validate_outputs(Y, (len(U),), "y", "U")
+        if len(U) <= self.washout:
             raise ValueError(
-                f"score needs more than washout={w} steps; got {len(U)}."
+                f"Scoring needs more than washout={self.washout} steps of U and Y "
+                f"(the first washout rows are history); got {len(U)}."
             )
-        if w:
-            Y_hat = self.predict(U[w:], U_past=U[:w], Y_past=Y[:w])
-        else:
-            Y_hat = self.predict(U)
-        return r2_score(Y[w:].reshape(Y_hat.shape), Y_hat, sample_weight=sample_weight)
+        return evaluate_free_run(self, U, Y)

@@ -14,8 +14,8 @@ from . import _sequences
 from ._esn import ESNRegressor
 from ._physics import CollocationDesign, PhysicsLoss, solve_trajectory
 from ._reservoir import teacher_forced_states
-from ._threads import limit_blas
 from ._readout import ridge_penalty, solve_ridge
+from ._teacher_forcing import TeacherForcedSequence, normal_equations
 from ._training import DataTerm, TrainingProblem, first_order, gauss_newton
 
 _DTYPES = {"float64": torch.float64, "float32": torch.float32}
@@ -353,7 +353,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         segs = []
         for i, u_f in enumerate(colloc):
             j = i if len(colloc) == len(U_s) else len(U_s) - 1
-            _, _, x_end, y_end = design[j]
+            x_end, y_end = design[j].end_state, design[j].last_output
             segs.append((x_end, y_end, inv(U_s[j][-1]), self.input_scaler_.transform(u_f), u_f))
         if self.collocate_training:
             w = self.washout
@@ -361,7 +361,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                 if w == 0:
                     x0, y0, u0 = np.zeros(self.n_reservoir), np.zeros(self.n_outputs_), None
                 else:
-                    X = teacher_forced_states(u[:w], y[:w], self._weights, self.leak_rate,
+                    X = teacher_forced_states(u[:w], y[:w], self._reservoir,
                                               np.zeros(self.n_reservoir), np.zeros(self.n_outputs_))
                     x0, y0, u0 = X[-1], y[w - 1], inv(u[w - 1])
                 segs.append((x0, y0, u0, u[w:], inv(u[w:])))
@@ -391,7 +391,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
     # ------------------------------------------------------------------- fit
     @_fit_context(prefer_skip_nested_validation=True)
-    def fit(self, U, y, u_colloc=None):
+    def fit(self, U, Y, u_colloc=None):
         """Pretrain by ridge regression, then train with the physics loss.
 
         Parameters
@@ -413,13 +413,15 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         self : PhysicsInformedESNRegressor
             The fitted estimator.
         """
-        with limit_blas(self.n_reservoir):
-            return self._fit(U, y, u_colloc)
+        return self._transactional_fit(self._fit, U, Y, u_colloc)
 
-    def _fit(self, U, y, u_colloc):
-        U_s, Y_s = self._validate_training_data(U, y)
-        self._init_reservoir()
-        design = self._teacher_forced(U_s, Y_s)
+    def _fit(self, U, Y, u_colloc):
+        U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
+        self._fit_scalers(U_cat, Y_cat)
+        U_s = _sequences.split(self.input_scaler_.transform(U_cat), lengths)
+        Y_s = _sequences.split(self.output_scaler_.transform(Y_cat), lengths)
+        rng = self._init_reservoir()
+        design = [self._teacher_force(u, y, rng) for u, y in zip(U_s, Y_s)]
         self.W_out_ridge_ = self._ridge_readout(design)
         self.W_out_ = self.W_out_ridge_.copy()
         self.n_iter_ = 1
@@ -534,7 +536,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                 )
                 return None
             Y_star_s = scaler.transform(Y_star)
-            X = teacher_forced_states(U_s, Y_star_s, self._weights, self.leak_rate, x0, y0)
+            X = teacher_forced_states(U_s, Y_star_s, self._reservoir, x0, y0)
             rows.append(((x0, y0, U_s), X, self._features(X, U_s), Y_star_s))
         return rows
 
@@ -579,11 +581,14 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                for n in lengths]
 
         # Normal equations of the fitted part and of the held-out tail, once.
-        g_fit, c_fit = self._normal_equations(
-            list(design) + [(w * P[:k], w * T[:k]) for (P, T), k in zip(rows, cut)])
+        def part(P, T):
+            return TeacherForcedSequence(w * P, w * T, None, None, None)
+
+        g_fit, c_fit = normal_equations(
+            list(design) + [part(P[:k], T[:k]) for (P, T), k in zip(rows, cut)])
         if any(k < n for k, n in zip(cut, lengths)):
-            g_tail, c_tail = self._normal_equations(
-                [(w * P[k:], w * T[k:]) for (P, T), k in zip(rows, cut) if k < len(T)])
+            g_tail, c_tail = normal_equations(
+                [part(P[k:], T[k:]) for (P, T), k in zip(rows, cut) if k < len(T)])
         else:
             g_tail, c_tail = 0.0, 0.0
 
@@ -631,8 +636,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         return self.W_out_ridge_, scores
 
     def _train_physics(self, U_s, Y_s, design, segments):
-        Phi = np.vstack([d[0] for d in design])
-        T = np.vstack([d[1] for d in design])
+        Phi = np.vstack([d.features for d in design])
+        T = np.vstack([d.targets for d in design])
         n_feat = Phi.shape[1]
         pen = np.ones(n_feat)
         if self.fit_intercept:

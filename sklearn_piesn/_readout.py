@@ -3,26 +3,29 @@
 import numpy as np
 from scipy import linalg
 
+from ._reservoir import Readout
+
 
 def readout_features(X, U, use_input, use_intercept):
     """Features the readout sees: the state, optionally the input and a constant.
 
-    Returns an array of shape (n_steps, N_x [+ N_u] [+ 1]).
+    Returns an array of shape (..., N_x [+ N_u] [+ 1]) for states of shape
+    (..., N_x): one sequence or a batch of scenarios.
     """
     parts = [X]
     if use_input:
         parts.append(U)
     if use_intercept:
-        parts.append(np.ones((X.shape[0], 1)))
-    return np.hstack(parts) if len(parts) > 1 else X
+        parts.append(np.ones(X.shape[:-1] + (1,)))
+    return np.concatenate(parts, axis=-1) if len(parts) > 1 else X
 
 
 def split_readout(W_out, n_reservoir, n_inputs, use_input, use_intercept):
-    """Split ``W_out`` into ``(W_x, W_u, c)`` for the free run."""
+    """Split ``W_out`` into a :class:`Readout` ``(W_x, W_u, c)`` for the free run."""
     W_x = W_out[:, :n_reservoir]
     W_u = W_out[:, n_reservoir:n_reservoir + n_inputs] if use_input else None
     c = W_out[:, -1] if use_intercept else None
-    return W_x, W_u, c
+    return Readout(W_x, W_u, c)
 
 
 def ridge_penalty(n_features, ridge, use_intercept):

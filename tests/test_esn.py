@@ -66,14 +66,14 @@ def test_time_convention_state_n_sees_u_n_and_y_n_minus_1(mimo_data):
     Us = est.input_scaler_.transform(U[:50])
     Ys = est.output_scaler_.transform(Y[:50])
     zero = np.zeros(10), np.zeros(2)
-    base = teacher_forced_states(Us, Ys, est._weights, 1.0, *zero)
+    base = teacher_forced_states(Us, Ys, est._reservoir, *zero)
     assert_allclose(base, X0, atol=1e-12)
     k = 20
     Yp = Ys.copy(); Yp[k] += 0.5
-    moved = np.abs(teacher_forced_states(Us, Yp, est._weights, 1.0, *zero) - base).max(axis=1)
+    moved = np.abs(teacher_forced_states(Us, Yp, est._reservoir, *zero) - base).max(axis=1)
     assert np.all(moved[: k + 1] == 0) and moved[k + 1] > 0
     Up = Us.copy(); Up[k] += 0.5
-    moved = np.abs(teacher_forced_states(Up, Ys, est._weights, 1.0, *zero) - base).max(axis=1)
+    moved = np.abs(teacher_forced_states(Up, Ys, est._reservoir, *zero) - base).max(axis=1)
     assert np.all(moved[:k] == 0) and moved[k] > 0
 
 
@@ -303,32 +303,30 @@ def test_large_reservoir_has_the_requested_spectral_radius(random_state):
     assert abs(np.abs(np.linalg.eigvals(est.W_)).max() - 0.8) < 1e-9
 
 
-def test_overlapping_fits_in_threads_restore_blas_threads():
-    # BLAS's thread count is per process: two fits that overlap in threads must
-    # not leave it at the one thread that each of them sets while it runs.
-    import threading
-    import time
+def test_fits_in_threads_equal_sequential_fits_and_leave_blas_alone():
+    # The estimators set no process-wide state: four fits running at once in
+    # threads give exactly the sequential results, and BLAS keeps its threads.
+    from concurrent.futures import ThreadPoolExecutor
 
     from threadpoolctl import threadpool_info
 
     def blas_threads():
-        return sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+        return {i["filepath"]: i["num_threads"] for i in threadpool_info()
+                if i["user_api"] == "blas"}
 
-    U = np.random.default_rng(0).uniform(size=(4000, 1))
-    ESNRegressor(n_reservoir=300, washout=5, random_state=0).fit(U, U[:, 0])
+    U, Y = nonlinear_plant(3000)
     before = blas_threads()
-    if before == [1]:
-        pytest.skip("BLAS runs on one thread here: nothing to restore")
 
-    def work(delay):
-        # the second fit starts while the first runs and ends after it
-        time.sleep(delay)
-        ESNRegressor(n_reservoir=300, washout=5, random_state=0).fit(U, U[:, 0])
+    def fit_predict(seed):
+        est = ESNRegressor(n_reservoir=300, washout=20, feedback_noise=0.01,
+                           random_state=seed).fit(U[:2500], Y[:2500])
+        seen = blas_threads()
+        return est.predict(U[2500:], U_past=U[:2500], Y_past=Y[:2500]), seen
 
-    for _ in range(3):
-        threads = [threading.Thread(target=work, args=(d,)) for d in (0.0, 0.05)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        assert blas_threads() == before
+    sequential = [fit_predict(seed)[0] for seed in range(4)]
+    with ThreadPoolExecutor(4) as pool:
+        threaded = list(pool.map(fit_predict, range(4)))
+    for seq, (thr, seen) in zip(sequential, threaded):
+        assert_array_equal(seq, thr)
+        assert seen == before
+    assert blas_threads() == before

@@ -372,25 +372,6 @@ def test_grid_search_cannot_slice_u_colloc_by_accident(tank):
     assert search.best_estimator_.history_["j_physics"].size >= 1
 
 
-def test_fit_runs_blas_on_one_thread_and_restores_it(tank):
-    # Small dense solves are faster on one OpenBLAS thread (see _threads); the
-    # limit must hold inside fit only.
-    from threadpoolctl import threadpool_info
-
-    def blas_threads():
-        return {i["filepath"]: i["num_threads"] for i in threadpool_info()
-                if i["user_api"] == "blas"}
-
-    before = blas_threads()
-    seen = []
-    d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
-                                     max_iter=1, callback=lambda h: seen.append(blas_threads()))
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    assert seen and all(set(s.values()) == {1} for s in seen)
-    assert blas_threads() == before
-
-
 @pytest.mark.parametrize("optimizer", ["gauss-newton", "adam"])
 def test_start_and_steps_never_raise_the_free_run_deviation(tank, monkeypatch, optimizer):
     # Make the reference trajectory the ridge readout's own free run, so that

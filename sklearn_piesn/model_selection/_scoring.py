@@ -1,12 +1,13 @@
 """Scorers that score a free run continuing from measured history."""
 
-import numpy as np
 from sklearn.metrics import (
     mean_absolute_error,
     mean_squared_error,
     r2_score,
     root_mean_squared_error,
 )
+
+from .._free_run import penalised_score
 
 __all__ = ["make_free_run_scorer", "resolve_scoring"]
 
@@ -20,20 +21,13 @@ class _FreeRunScorer:
         self._kwargs = kwargs
 
     def __call__(self, estimator, U, y):
-        U = np.asarray(U, dtype=np.float64)
-        Y = np.asarray(y, dtype=np.float64)
-        w = int(getattr(estimator, "washout", 0) or 0)
-        if len(U) <= w:
-            raise ValueError(
-                f"The scored fold has {len(U)} rows but washout={w} of them are "
-                "history; give longer validation folds."
+        if not hasattr(estimator, "_evaluate_free_run"):
+            raise TypeError(
+                f"make_free_run_scorer scores ESNRegressor-like estimators; got "
+                f"{type(estimator).__name__}, which cannot continue a measured history."
             )
-        if w:
-            Y_hat = estimator.predict(U[w:], U_past=U[:w], Y_past=Y[:w])
-        else:
-            Y_hat = estimator.predict(U)
-        value = self._score_func(Y[w:].reshape(Y_hat.shape), Y_hat, **self._kwargs)
-        return self._sign * float(value)
+        ev = estimator._evaluate_free_run(U, y)
+        return self._sign * penalised_score(ev, self._score_func, **self._kwargs)
 
     def __repr__(self):
         name = getattr(self._score_func, "__name__", repr(self._score_func))
@@ -51,7 +45,12 @@ def make_free_run_scorer(score_func, *, greater_is_better=True, **kwargs):
     <sklearn_piesn.ESNRegressor.score>` does with R^2: the first ``washout``
     rows of the fold are measured history (teacher forcing), and
     ``score_func`` compares the free run over the remaining rows with the
-    measurements.
+    measurements.  The free run then continues over the fold's inputs
+    replayed (a stability probe ten times the fold's length), and wherever it
+    leaves the estimator's ``output_envelope_`` the distance outside counts
+    as error (added to the squared or absolute errors of R^2, MSE, RMSE and
+    MAE; appended as rows for other metrics), so a candidate whose feedback
+    loop diverges after the fold ranks below a stable one.
 
     Parameters
     ----------

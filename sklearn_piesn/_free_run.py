@@ -1,0 +1,165 @@
+"""Scoring a free run that continues a measured history, with a stability probe.
+
+One implementation serves :meth:`ESNRegressor.score
+<sklearn_piesn.ESNRegressor.score>` and the scorers of
+:func:`sklearn_piesn.model_selection.make_free_run_scorer`.
+
+The first ``washout`` rows of the scored block are measured history (teacher
+forcing); the rest is predicted in free run and compared with the
+measurements.  A validation block of a few hundred steps cannot show a
+feedback loop that diverges later, so the free run then *continues* for a
+stability probe: the block's inputs are replayed, forwards and backwards in
+turn (so the input is continuous where the passes join), for ``probe_factor``
+times the block's length.  Wherever the probe leaves the estimator's output
+envelope (``output_range``, or the training range widened by a margin; see
+:attr:`ESNRegressor.output_envelope_ <sklearn_piesn.ESNRegressor>`), the
+distance outside, in the outputs' units, is charged as an error:
+
+.. math::
+
+    \\mathrm{SSE}_{pen} = \\sum_{n \\in \\text{block}} \\|y_n - \\hat y_n\\|^2
+    + \\sum_{n \\in \\text{probe}} \\|d(\\hat y_n)\\|^2,
+    \\qquad d(y) = \\max(lo - y,\\; y - hi,\\; 0)
+
+and ``R^2 = 1 - SSE_pen / SST`` (``SST`` over the block), ``MSE = SSE_pen /
+n`` and ``MAE`` likewise with absolute values.  A candidate whose free run
+stays in the envelope scores exactly as without the probe; one that diverges
+late scores worse the farther it goes.  Other metrics see the probe's rows
+outside the envelope appended to the block, with the envelope-clipped value as
+the "truth".
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.metrics import (
+    mean_absolute_error,
+    mean_squared_error,
+    r2_score,
+    root_mean_squared_error,
+)
+
+__all__ = ["FreeRunEvaluation", "evaluate_free_run", "penalised_score", "PROBE_FACTOR"]
+
+#: Length of the stability probe, in multiples of the scored block's length.
+PROBE_FACTOR = 10
+#: Longest stability probe, in steps.
+MAX_PROBE = 20000
+
+
+@dataclass(frozen=True)
+class FreeRunEvaluation:
+    """A free run over a scored block, and its stability probe.
+
+    Attributes
+    ----------
+    Y_true, Y_pred : ndarray of shape (n_steps, n_outputs)
+        Measured and predicted outputs after the history rows.
+    probe_outside : ndarray of shape (n_probe, n_outputs)
+        Distance of the probe's outputs outside the output envelope, in the
+        outputs' units (0 inside).
+    probe_clipped, probe_pred : ndarray of shape (n_probe, n_outputs)
+        The probe's outputs clipped to the envelope, and as predicted.
+    """
+
+    Y_true: np.ndarray
+    Y_pred: np.ndarray
+    probe_outside: np.ndarray
+    probe_clipped: np.ndarray
+    probe_pred: np.ndarray
+
+    @property
+    def unstable(self):
+        """Whether the probe left the envelope at all."""
+        return bool(np.any(self.probe_outside > 0))
+
+
+def _probe_inputs(U, n_probe):
+    """The block's inputs replayed forwards and backwards, ``n_probe`` rows."""
+    if n_probe <= 0 or len(U) == 0:
+        return U[:0]
+    passes = [U[::-1] if k % 2 == 0 else U for k in range(-(-n_probe // len(U)))]
+    return np.concatenate(passes, axis=0)[:n_probe]
+
+
+def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
+    """Free-run an estimator over a block after its history rows, then probe.
+
+    Parameters
+    ----------
+    estimator : ESNRegressor or PhysicsInformedESNRegressor
+        Fitted.
+    U : ndarray of shape (n_steps, n_inputs)
+    Y : ndarray of shape (n_steps, n_outputs)
+        Validated arrays of the same length, longer than ``washout``.
+    probe_factor : float, default=PROBE_FACTOR
+        Length of the stability probe in multiples of the predicted rows
+        (at most :data:`MAX_PROBE` steps); 0 skips it.
+
+    Returns
+    -------
+    FreeRunEvaluation
+    """
+    w = int(estimator.washout)
+    history = (U[:w], Y[:w]) if w else (None, None)
+    Y_pred = estimator._predict(U[w:], *history, validated=True)
+    n_probe = min(int(round(probe_factor * (len(U) - w))), MAX_PROBE)
+    env = estimator.output_envelope_
+    if n_probe > 0:
+        # Continuing the teacher-forced history with the free run's own
+        # outputs reproduces the free run's state at the block's end.
+        Y_cont = np.vstack([Y[:w], Y_pred]) if w else Y_pred
+        probe = estimator._predict(_probe_inputs(U[w:], n_probe), U, Y_cont, validated=True)
+    else:
+        probe = np.empty((0, Y.shape[1]))
+    clipped = np.clip(probe, env.lo, env.hi)
+    outside = env.excess_amount(probe)
+    return FreeRunEvaluation(Y[w:], Y_pred, outside, clipped, probe)
+
+
+_SQUARED = {r2_score, mean_squared_error, root_mean_squared_error}
+
+
+def penalised_score(ev, score_func=r2_score, sample_weight=None, **kwargs):
+    """Score a :class:`FreeRunEvaluation`, charging the probe's excursions.
+
+    Parameters
+    ----------
+    ev : FreeRunEvaluation
+    score_func : callable, default=r2_score
+        ``score_func(y_true, y_pred, **kwargs)``; R^2, MSE, RMSE and MAE get
+        the penalty of the module docstring, other metrics see the probe rows
+        outside the envelope appended to the block.
+    sample_weight : array-like of shape (n_steps,), optional
+        Weights of the block's rows; the probe's rows then count with the
+        mean weight.
+
+    Returns
+    -------
+    float
+        The metric's value (not negated).
+    """
+    Y_true, Y_pred = ev.Y_true, ev.Y_pred
+    if not ev.unstable:
+        return float(score_func(Y_true, Y_pred, sample_weight=sample_weight, **kwargs))
+    w = np.ones(len(Y_true)) if sample_weight is None else np.asarray(sample_weight, float)
+    w_probe = float(np.mean(w)) if len(w) else 1.0
+    if not kwargs and (score_func in _SQUARED or score_func is mean_absolute_error):
+        power = 1 if score_func is mean_absolute_error else 2
+        err = np.abs(Y_true - Y_pred) ** power
+        pen = np.sum(ev.probe_outside ** power, axis=0) * w_probe
+        total = np.sum(err * w[:, None], axis=0) + pen
+        if score_func is r2_score:
+            mean = np.average(Y_true, axis=0, weights=w)
+            sst = np.sum(w[:, None] * (Y_true - mean) ** 2, axis=0)
+            sst = np.where(sst > 0, sst, np.finfo(float).tiny)
+            return float(np.mean(1.0 - total / sst))
+        per_output = total / np.sum(w)
+        if score_func is root_mean_squared_error:
+            per_output = np.sqrt(per_output)
+        return float(np.mean(per_output))
+    rows = np.any(ev.probe_outside > 0, axis=1)
+    Y_t = np.vstack([Y_true, ev.probe_clipped[rows]])
+    Y_p = np.vstack([Y_pred, ev.probe_pred[rows]])
+    sw = None if sample_weight is None else np.concatenate([w, np.full(rows.sum(), w_probe)])
+    return float(score_func(Y_t, Y_p, sample_weight=sw, **kwargs))
