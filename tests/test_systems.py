@@ -19,11 +19,13 @@ from sklearn_piesn.systems import (
     FourTank,
     ODEPlant,
     Plant,
+    PlantResidual,
     StepResidual,
     VanDerPol,
     _base,
     _esp,
     _four_tank,
+    _trainable,
     _van_der_pol,
     namespace,
 )
@@ -100,12 +102,14 @@ def test_public_names():
 
 
 # Simulating a plant and building a data set must not import torch (a
-# second or more of import time for numpy-only users).
+# second or more of import time for numpy-only users); a residual with
+# trainable parameters does (the second line printed: the check can fail).
 _SIMULATE = (
     "import sys; import numpy as np; import sklearn_piesn.systems as s; import sklearn_piesn.datasets as d; "
     "s.FourTank().simulate(np.ones((50, 2)), [2.0] * 4); s.FourTank().residual(1.0); "
     "d.make_four_tank(n_train=60, n_val=0, n_colloc=10, n_test=10); "
-    "print(sorted(k for k in sys.modules if k == 'torch' or k.startswith('torch.')))"
+    "print(sorted(k for k in sys.modules if k == 'torch' or k.startswith('torch.'))); "
+    "s.FourTank().residual(1.0, estimate='a1'); print('torch' in sys.modules)"
 )
 # The top-level package registered as a bare namespace (its __init__ not
 # run): what systems and datasets import themselves, whatever __init__ does.
@@ -119,22 +123,21 @@ _BARE_PARENT = (
 def _run(script):
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    return done.stdout.strip()
+    return done.stdout.split()
 
 
 def test_systems_and_datasets_do_not_import_torch():
-    assert _run(_BARE_PARENT + _SIMULATE) == "[]"
-    # the check can fail: touching a tensor imports torch
-    assert "torch" in _run(_BARE_PARENT + _SIMULATE.replace("print(", "import torch; print("))
+    assert _run(_BARE_PARENT + _SIMULATE) == ["[]", "True"]
 
 
 def test_public_import_of_systems_does_not_import_torch():
-    if _run("import sys, sklearn_piesn; print('torch' in sys.modules)") == "True":
+    parent_imports_torch, *lines = _run("import sys, sklearn_piesn; print('torch' in sys.modules); " + _SIMULATE)
+    if parent_imports_torch == "True":
         pytest.xfail("the top-level sklearn_piesn/__init__.py still imports torch eagerly (via the estimators)")
-    assert _run(_SIMULATE) == "[]"
+    assert lines == ["[]", "True"]
 
 
-@pytest.mark.parametrize("module", [_backend, _base, _van_der_pol, _four_tank, _esp])
+@pytest.mark.parametrize("module", [_backend, _base, _van_der_pol, _four_tank, _esp, _trainable])
 def test_docstring_examples(module):
     result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0
@@ -616,3 +619,225 @@ def test_steady_state_validation():
         ElectricSubmersiblePump().steady_state(0.0, 0.5)
     with pytest.raises(ValueError, match="non-negative"):
         FourTank().steady_state(-1.0, 2.0)
+
+
+# ------------------------------------------------- trainable physical parameters
+
+BUILT_IN = [VanDerPol(), FourTank(), ElectricSubmersiblePump()]
+BUILT_IN_IDS = ["vdp", "four_tank", "esp"]
+# every parameter of every built-in plant is estimated; the valve splits,
+# fractions in (0, 1), through the bounded transform
+SPLIT_BOUNDS = {"gamma1": (0.0, 1.0), "gamma2": (0.0, 1.0)}
+
+
+def estimated_residual(plant, scheme="rk4", dt=None):
+    names = tuple(plant.get_params())
+    bounds = {k: v for k, v in SPLIT_BOUNDS.items() if k in names}
+    return plant.residual(dt or 0.5 * plant.default_dt, scheme, estimate=names, bounds=bounds)
+
+
+def transition_data(plant, n=32, seed=5):
+    rng = np.random.default_rng(seed)
+    y, u = random_states(plant, (n,), rng, beyond=0.0)
+    y_next = y + 1e-3 * span(plant) * rng.standard_normal(y.shape)
+    return y_next, y, u
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("plant", BUILT_IN, ids=BUILT_IN_IDS)
+def test_trainable_residual_at_initial_values_is_the_step_residual(plant, scheme):
+    res = estimated_residual(plant, scheme)
+    assert isinstance(res, PlantResidual) and isinstance(res, torch.nn.Module)
+    assert res.estimate == tuple(plant.get_params()) and len(list(res.parameters())) == len(res.estimate)
+    assert (res.plant, res.dt, res.scheme, res.n_states, res.n_inputs) == (
+        plant, 0.5 * plant.default_dt, scheme, plant.n_states, plant.n_inputs)
+    y_next, y, u = transition_data(plant)
+    expected = plant.residual(res.dt, scheme)(y_next, y, u)
+    got = res(*(torch.tensor(a) for a in (y_next, y, u)))
+    assert got.dtype == torch.float64 and got.requires_grad
+    np.testing.assert_allclose(got.detach().numpy() / span(plant), expected / span(plant), rtol=0, atol=1e-12)
+    # numpy inputs are converted to the parameters' dtype
+    np.testing.assert_array_equal(res(y_next, y, u).detach().numpy(), got.detach().numpy())
+    # the plant given is left with its float parameters
+    assert all(type(v) is float for v in plant.get_params().values())
+
+
+@pytest.mark.parametrize("plant", BUILT_IN, ids=BUILT_IN_IDS)
+def test_trainable_residual_gradients_match_finite_differences(plant):
+    res = estimated_residual(plant, "rk4")
+    y_next, y, u = (torch.tensor(a) for a in transition_data(plant, n=16))
+    weights = torch.tensor(np.random.default_rng(6).standard_normal((16, plant.n_states)) / span(plant))
+
+    def loss():
+        return (res(y_next, y, u) * weights).sum()
+
+    loss().backward()
+    h = 1e-6
+    for name, z in res.unconstrained.items():
+        with torch.no_grad():
+            z += h
+            up = float(loss())
+            z -= 2 * h
+            down = float(loss())
+            z += h
+        fd = (up - down) / (2 * h)
+        scale = max(abs(fd), 1e-6 * max(abs(up), 1e-300))
+        assert abs(float(z.grad) - fd) <= 1e-5 * scale, (name, float(z.grad), fd)
+    assert any(float(z.grad) != 0 for z in res.unconstrained.values())
+
+
+@pytest.mark.parametrize("plant", BUILT_IN, ids=BUILT_IN_IDS)
+def test_trainable_residual_to_plant_uses_the_estimated_physics(plant):
+    res = estimated_residual(plant, "euler")
+    back = res.to_plant()
+    assert type(back) is type(plant) and back is not plant
+    for name, value in plant.get_params().items():
+        assert back.get_params()[name] == pytest.approx(value, rel=1e-14), name
+    # move every parameter; the numpy residual of to_plant() is the module's
+    with torch.no_grad():
+        for z in res.unconstrained.values():
+            z += 0.1
+    moved = res.to_plant()
+    assert all(abs(moved.get_params()[k] / v - 1) > 1e-3 for k, v in plant.get_params().items())
+    assert moved.get_params() == pytest.approx(res.parameter_values(), rel=0)
+    y_next, y, u = transition_data(plant)
+    np.testing.assert_allclose(
+        res(y_next, y, u).detach().numpy() / span(plant),
+        moved.residual(res.dt)(y_next, y, u) / span(plant), rtol=0, atol=1e-12,
+    )
+    physical = res.physical_parameters()
+    assert set(physical) == set(res.estimate) and all(t.ndim == 0 and t.requires_grad for t in physical.values())
+
+
+def test_trainable_parameters_stay_within_bounds():
+    res = FourTank().residual(1.0, estimate=("a1", "gamma1", "gamma2", "k1"),
+                              bounds={"gamma1": (0.0, 1.0), "gamma2": (0.5, 0.9), "k1": (-np.inf, np.inf)})
+    assert res.bounds == {"a1": (0.0, np.inf), "gamma1": (0.0, 1.0), "gamma2": (0.5, 0.9), "k1": (-np.inf, np.inf)}
+    assert res.parameter_values() == pytest.approx({"a1": 0.071, "gamma1": 0.7, "gamma2": 0.6, "k1": 3.33}, rel=1e-14)
+    for raw in (-1e3, -30.0, -1.0, 0.0, 2.5, 30.0, 1e3):
+        with torch.no_grad():
+            for z in res.unconstrained.values():
+                z.fill_(raw)
+        v = res.parameter_values()
+        assert 0.0 <= v["gamma1"] <= 1.0 and 0.5 <= v["gamma2"] <= 0.9
+        assert v["k1"] == raw  # unconstrained: the coordinate is the value
+        if abs(raw) <= 30:
+            assert v["a1"] > 0 and 0.0 < v["gamma1"] < 1.0
+    # half-bounded: lo + exp(z) and hi - exp(z)
+    res = VanDerPol(mu=-0.5).residual(0.03, estimate="mu", bounds={"mu": (-1.0, np.inf)})
+    with torch.no_grad():
+        res.unconstrained["mu"].fill_(-5.0)
+    assert -1.0 < res.parameter_values()["mu"] < -0.99
+    res = VanDerPol(mu=-0.5).residual(0.03, estimate="mu", bounds={"mu": (-np.inf, 0.0)})
+    assert res.parameter_values()["mu"] == pytest.approx(-0.5, rel=1e-15)
+
+
+@pytest.mark.parametrize(
+    "plant, kwargs, match",
+    [
+        (FourTank(), dict(estimate=("a5",)), r"'a5' is not a parameter of FourTank"),
+        (FourTank(), dict(estimate=("a1", "a1")), "each parameter once"),
+        (FourTank(), dict(estimate=(1,)), "1 is not a parameter"),
+        (ODEPlant(vdp_rhs, 2, 1), dict(estimate=("func",)), "parameter 'func' of ODEPlant is not a real number"),
+        (ODEPlant(vdp_rhs, 2, 1), dict(estimate=("default_method",)), "'default_method' .* not a real number"),
+        (VanDerPol(mu=0.0), dict(estimate=("mu",)), r"'mu' = 0.0 is not positive.*bounds=\{'mu'"),
+        (VanDerPol(mu=np.nan), dict(estimate=("mu",)), "'mu' must be finite"),
+        (FourTank(), dict(estimate=("gamma1",), bounds={"gamma1": (0.8, 1.0)}), r"bounds\['gamma1'\].*initial value"),
+        (FourTank(), dict(estimate=("gamma1",), bounds={"gamma1": (0.0, 0.7)}), "strictly inside"),
+        (FourTank(), dict(estimate=("gamma1",), bounds={"gamma1": (1.0, 0.0)}), "lo < hi"),
+        (FourTank(), dict(estimate=("gamma1",), bounds={"gamma1": 0.5}), "must be a pair"),
+        (FourTank(), dict(estimate=("a1",), bounds={"gamma1": (0.0, 1.0)}), r"not estimated: \['gamma1'\]"),
+        (FourTank(), dict(estimate=(), bounds={"gamma1": (0.0, 1.0)}), "estimate names no parameter"),
+        (FourTank(), dict(estimate=("a1",), scheme="midpoint"), "scheme"),
+    ],
+)
+def test_trainable_residual_rejects_bad_requests(plant, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        plant.residual(1.0, **kwargs)
+
+
+def test_residual_without_estimate_is_the_plain_step_residual():
+    for estimate in (None, (), []):
+        r = FourTank().residual(1.0, estimate=estimate)
+        assert type(r) is StepResidual
+    with pytest.raises(TypeError, match="Plant"):
+        PlantResidual(vdp_rhs, 0.1, estimate=("mu",))
+
+
+def test_trainable_residual_copies_pickles_and_freezes():
+    res = FourTank().residual(1.0, "trapezoidal", estimate=("a2", "a4", "gamma1"), bounds={"gamma1": (0, 1)})
+    with torch.no_grad():
+        res.unconstrained["a2"] += 0.2
+    y_next, y, u = (torch.tensor(a) for a in transition_data(FourTank()))
+    expected = res(y_next, y, u).detach()
+    for other in (copy.deepcopy(res), pickle.loads(pickle.dumps(res))):
+        assert type(other) is PlantResidual and other.estimate == res.estimate and other.bounds == res.bounds
+        assert other.parameter_values() == res.parameter_values()
+        torch.testing.assert_close(other(y_next, y, u), expected, rtol=0, atol=0)
+        with torch.no_grad():
+            other.unconstrained["a4"] += 1.0
+        assert other.parameter_values()["a4"] != res.parameter_values()["a4"]
+    assert "estimated: a2=0.0867" in repr(res) and repr(res).startswith("PlantResidual(\n  FourTank(), dt=1.0")
+    # a frozen parameter gets no gradient and keeps its value through an optimizer step
+    res.unconstrained["a4"].requires_grad_(False)
+    opt = torch.optim.SGD([p for p in res.parameters() if p.requires_grad], lr=1e-3)
+    before = res.parameter_values()
+    res(y_next, y, u).pow(2).sum().backward()
+    opt.step()
+    after = res.parameter_values()
+    assert res.unconstrained["a4"].grad is None and after["a4"] == before["a4"]
+    assert after["a2"] != before["a2"] and after["gamma1"] != before["gamma1"]
+
+
+def test_trainable_residual_float32_and_devices():
+    plant = ElectricSubmersiblePump()
+    res = plant.residual(0.01, estimate=("PI", "mu", "c2"))
+    y_next, y, u = transition_data(plant)
+    r64 = res(y_next, y, u).detach().numpy()
+    res32 = copy.deepcopy(res).to(torch.float32)
+    assert all(p.dtype == torch.float32 for p in res32.parameters())
+    r32 = res32(*(torch.tensor(a, dtype=torch.float32) for a in (y_next, y, u)))
+    assert r32.dtype == torch.float32
+    # float32 evaluation of y_next - (y + dt f): rounding of the states' size
+    assert np.all(np.abs(r32.detach().numpy() - r64) <= 1e-6 * np.abs(y).max(axis=0))
+    # float32 data with float64 parameters stay float32 (0-d parameters do not promote)
+    assert res(*(torch.tensor(a, dtype=torch.float32) for a in (y_next, y, u))).dtype == torch.float32
+    devices = ["meta"] + (["cuda"] if torch.cuda.is_available() else [])
+    for device in devices:
+        moved = copy.deepcopy(res).to(device)
+        assert all(p.device.type == device for p in moved.parameters())
+        out = moved(*(torch.tensor(a, device=device) for a in (y_next, y, u)))
+        assert out.device.type == device and out.shape == (32, 3)
+        if device != "meta":
+            np.testing.assert_allclose(out.detach().cpu().numpy(), r64, rtol=1e-12, atol=1e-12 * span(plant))
+
+
+def test_trainable_residual_for_a_user_subclass():
+    class Pendulum(Plant):
+        state_names, input_names = ("theta", "omega"), ("torque",)
+        state_bounds = np.array([[-np.pi, -10.0], [np.pi, 10.0]])
+        input_bounds = np.array([[-1.0], [1.0]])
+
+        def __init__(self, damping=0.1, length=1.0):
+            self.damping = damping
+            self.length = length
+
+        def rhs(self, y, u):
+            xp = namespace(y, u)
+            return xp.stack([y[..., 1], -9.81 / self.length * xp.sin(y[..., 0]) - self.damping * y[..., 1] + u[..., 0]])
+
+    truth = Pendulum(damping=0.3, length=0.5)
+    U = aprbs(400, -1.0, 1.0, 20, 40, random_state=0)
+    Y = truth.simulate(U, [0.5, 0.0], 0.01, method="rk4")
+    res = Pendulum().residual(0.01, "rk4", estimate=("damping", "length"))
+    data = [torch.tensor(a) for a in (Y[1:], Y[:-1], U[:-1])]
+    opt = torch.optim.LBFGS(res.parameters(), max_iter=100, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = res(*data).pow(2).sum() / 1e-8
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    assert res.parameter_values() == pytest.approx({"damping": 0.3, "length": 0.5}, rel=1e-6)

@@ -10,7 +10,15 @@ derived from it.
 - :class:`ElectricSubmersiblePump`: ESP-lifted oil well (eq. 42-44);
 - :class:`ODEPlant`: a plant from a user's right-hand-side function;
 - :class:`StepResidual`: the residual of one Euler (eq. 29), trapezoidal or
-  RK4 step, for any plant.
+  RK4 step, for any plant;
+- :class:`PlantResidual`: the same residual as a ``torch.nn.Module`` whose
+  chosen physical parameters are trainable (``plant.residual(dt,
+  estimate=...)``);
+- :func:`namespace`: numpy or torch functions for writing a right-hand side
+  once.
+
+Importing this package does not import torch: :class:`PlantResidual` is
+loaded on first access.
 """
 
 from .._backend import namespace
@@ -26,7 +34,17 @@ __all__ = [
     "FourTank",
     "ElectricSubmersiblePump",
     "StepResidual",
+    "PlantResidual",
     "SCHEMES",
     "SIMULATION_METHODS",
     "namespace",
 ]
+
+
+def __getattr__(name):
+    # PlantResidual is a torch module; load it (and torch) only when asked for
+    if name == "PlantResidual":
+        from ._trainable import PlantResidual
+
+        return PlantResidual
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -8,7 +8,8 @@ derives from that single definition
 - :meth:`Plant.simulate`, a trajectory for a piecewise-constant input
   (explicit Euler, RK4, or a scipy integrator);
 - :meth:`Plant.residual`, the one-step physics residual used by the PI-ESN
-  loss (:class:`StepResidual`).
+  loss (:class:`StepResidual`, or a :class:`PlantResidual` whose physical
+  parameters are trainable).
 
 so that the physics a network is trained with is exactly the physics that
 produced its data.
@@ -199,7 +200,7 @@ class Plant(BaseEstimator):
         """
         return y
 
-    def residual(self, dt, scheme="euler"):
+    def residual(self, dt, scheme="euler", estimate=None, bounds=None):
         """Return the one-step physics residual of this plant.
 
         Parameters
@@ -207,12 +208,37 @@ class Plant(BaseEstimator):
         dt : float
             Sampling time, > 0.
         scheme : {"euler", "trapezoidal", "rk4"}, default="euler"
+        estimate : str or sequence of str, default=None
+            Parameters to make trainable (names of scalar real constructor
+            arguments, e.g. ``("a1", "a2")``); None or empty: none.
+        bounds : dict of str to (float, float), default=None
+            Ranges of estimated parameters; without bounds an estimated
+            parameter must be positive and stays positive.
 
         Returns
         -------
-        StepResidual
+        StepResidual or PlantResidual
+            A :class:`StepResidual` (numpy and torch; torch is not imported)
+            when nothing is estimated, otherwise a :class:`PlantResidual`, a
+            ``torch.nn.Module`` with the same ``forward(y_next, y, u)``.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import FourTank
+        >>> FourTank().residual(1.0)
+        StepResidual(FourTank(), dt=1.0, scheme='euler')
+        >>> r = FourTank().residual(1.0, estimate=("gamma1",), bounds={"gamma1": (0.0, 1.0)})
+        >>> type(r).__name__, r.parameter_values()
+        ('PlantResidual', {'gamma1': 0.7})
         """
-        return StepResidual(self, dt, scheme)
+        names = () if estimate is None else (estimate,) if isinstance(estimate, str) else tuple(estimate)
+        if not names:
+            if bounds:
+                raise ValueError(f"bounds {bounds!r} given but estimate names no parameter to estimate.")
+            return StepResidual(self, dt, scheme)
+        from ._trainable import PlantResidual  # imports torch, only when needed
+
+        return PlantResidual(self, dt, scheme, estimate=names, bounds=bounds)
 
     # -------------------------------------------------------------- simulation
     def _check_U_y0(self, U, y0):
@@ -551,7 +577,19 @@ def _signal_names(spec, prefix, name):
     return names
 
 
-class StepResidual:
+class _PlantDimensions:
+    """``n_states`` and ``n_inputs`` of a residual, those of its ``plant``."""
+
+    @property
+    def n_states(self):
+        return self.plant.n_states
+
+    @property
+    def n_inputs(self):
+        return self.plant.n_inputs
+
+
+class StepResidual(_PlantDimensions):
     r"""One-step physics residual of a plant, for the PI-ESN physics loss.
 
     For consecutive states ``y = y[n]``, ``y_next = y[n+1]`` and the input
@@ -610,14 +648,6 @@ class StepResidual:
         self.plant = plant
         self.dt = _check_dt(dt)
         self.scheme = _check_scheme(scheme)
-
-    @property
-    def n_states(self):
-        return self.plant.n_states
-
-    @property
-    def n_inputs(self):
-        return self.plant.n_inputs
 
     def __call__(self, y_next, y, u):
         """Evaluate the residual row by row.
