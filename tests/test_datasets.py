@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sklearn_piesn.datasets import aprbs, make_esp, make_four_tank, make_van_der_pol
+from sklearn_piesn.datasets import aprbs, make_esp, make_four_tank, make_van_der_pol, operating_envelope
 from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, VanDerPol
 
 SPLITS = ("train", "validation", "collocation", "test")
@@ -107,6 +107,18 @@ def check_bunch(data, sizes, n_states, n_inputs, washout, dt, y0):
         np.testing.assert_array_equal(data[f"Y_{short}"], data.Y[data.slices[name]])
     assert np.isfinite(data.Y).all()
     assert isinstance(data.DESCR, str) and "dissertation" in data.DESCR
+    # defaults: every state measured, no noise
+    assert data.observed_states == tuple(range(n_states)) and data.noise == 0.0
+    assert data.output_names == data.state_names == data.plant.state_names
+    assert data.output_units == data.state_units == data.plant.state_units
+    np.testing.assert_array_equal(data.noise_std, np.zeros(n_states))
+    for key in ("Y_true", "states"):
+        assert data[key] is not data.Y and data[key].shape == data.Y.shape
+        np.testing.assert_array_equal(data[key], data.Y)
+    assert data.output_range.shape == data.state_range.shape == (2, n_states)
+    np.testing.assert_array_equal(data.output_range, data.state_range)
+    if data.input_range is not None:
+        assert data.input_range.shape == (2, n_inputs)
 
 
 def test_make_van_der_pol_forced_defaults():
@@ -231,8 +243,6 @@ def test_operating_envelope_van_der_pol_contains_limit_cycle():
 
 
 def test_operating_envelope_direct_call_matches_data_set():
-    from sklearn_piesn.datasets import operating_envelope
-
     data = make_van_der_pol()
     lo, hi = operating_envelope(data.plant, (2.0, 2.0), data.dt, 0.0, 2.0)
     np.testing.assert_allclose(lo, data.output_range[0])
@@ -244,8 +254,6 @@ def test_operating_envelope_does_not_depend_on_the_sampling_time():
     # at dt = 0.1 s the four-tank needs ten times the steps to reach the same
     # full-voltage levels, and the unforced Van der Pol cycle (period ~6.6 s)
     # spans 2200 steps at dt = 0.003.
-    from sklearn_piesn.datasets import operating_envelope
-
     tank = FourTank()
     coarse = operating_envelope(tank, (2, 2, 2, 2), 1.0, 0.0, 5.0, method="euler")
     fine = operating_envelope(tank, (2, 2, 2, 2), 0.1, 0.0, 5.0, method="euler")
@@ -255,3 +263,115 @@ def test_operating_envelope_does_not_depend_on_the_sampling_time():
     fine = operating_envelope(vdp, (2, 2), 0.003, 0.0, 0.0, method="rk4")
     np.testing.assert_allclose(fine[0], coarse[0], rtol=0.02)
     np.testing.assert_allclose(fine[1], coarse[1], rtol=0.02)
+
+
+# ------------------------------------------------ measured outputs and noise
+
+SMALL_TANK = dict(n_train=1500, n_val=500, n_colloc=1000, n_test=1000)
+
+
+@pytest.mark.parametrize(
+    "make, kwargs, signal, y0, dt, method, U_sum, Y_sum",
+    [
+        # the sums are those of the data sets before observed/noise existed
+        (make_van_der_pol, {}, (0.0, 2.0, 500, 800, 1), (2.0, 2.0), 0.03, "euler",
+         7367.12356645205, 7485.365570089605),
+        (make_van_der_pol, dict(forced=False), None, (2.0, 2.0), 0.05, "euler", 0.0, 22.228788018119147),
+        (make_four_tank, {}, (0.0, 5.0, 100, 200, 2), (2.0,) * 4, 1.0, "euler",
+         24031.412260696146, 85942.50992085788),
+        (make_esp, dict(n_train=600, n_val=0, n_colloc=200, n_test=200), ((35.0, 0.1), (65.0, 1.0), 500, 800, 2),
+         (70e5, 20e5, 0.01), 0.01, "LSODA", 53517.81901183835, 10184200360.331924),
+    ],
+)
+def test_noise_free_data_sets_are_the_plain_simulation(make, kwargs, signal, y0, dt, method, U_sum, Y_sum):
+    data = make(**kwargs, noise=0.0, observed=None)
+    n = data.U.shape[0]
+    U = np.zeros((n, 1)) if signal is None else aprbs(n, *signal[:4], n_inputs=signal[4], random_state=0)
+    np.testing.assert_array_equal(data.U, U)
+    Y = data.plant.simulate(U, y0, dt, method=method)
+    # bit for bit: also the sign of zeros and every last digit
+    assert data.Y.tobytes() == Y.tobytes() == data.Y_true.tobytes() == data.states.tobytes()
+    np.testing.assert_allclose([data.U.sum(), data.Y.sum()], [U_sum, Y_sum], rtol=1e-12)
+
+
+def test_noise_has_the_requested_std_and_is_reproducible():
+    data = make_four_tank(**SMALL_TANK, noise=0.02)
+    n = data.Y.shape[0]
+    np.testing.assert_array_equal(data.Y_true, data.states)
+    np.testing.assert_allclose(data.noise_std, 0.02 * np.ptp(data.Y_true, axis=0), rtol=1e-15)
+    e = data.Y - data.Y_true
+    # sample std of n Gaussian draws: relative standard error 1 / sqrt(2 n) (0.8%)
+    np.testing.assert_allclose(e.std(axis=0) / data.noise_std, 1.0, atol=5 / np.sqrt(2 * n))
+    assert np.all(np.abs(e.mean(axis=0)) < 5 * data.noise_std / np.sqrt(n))
+    # white: no correlation between consecutive steps or between outputs
+    z = e / data.noise_std
+    assert np.all(np.abs(np.mean(z[1:] * z[:-1], axis=0)) < 5 / np.sqrt(n))
+    assert np.abs(np.corrcoef(z.T) - np.eye(4)).max() < 5 / np.sqrt(n)
+    np.testing.assert_array_equal(data.Y_train, data.Y[data.slices["train"]])
+    np.testing.assert_array_equal(data.Y_colloc, data.Y[data.slices["collocation"]])
+    assert "std of 0.02 times each output's range" in data.DESCR
+    assert "no measurement noise" in make_four_tank(**SMALL_TANK).DESCR
+    # same seed, same noise (an int or an equally seeded generator); another seed, other noise
+    for random_state in (0, np.random.RandomState(0)):
+        again = make_four_tank(**SMALL_TANK, noise=0.02, random_state=random_state)
+        np.testing.assert_array_equal(again.Y, data.Y)
+    other = make_four_tank(**SMALL_TANK, noise=0.02, random_state=1)
+    assert not np.array_equal(other.Y - other.Y_true, e)
+
+
+def test_noise_level_changes_neither_inputs_nor_draws():
+    base = make_four_tank(**SMALL_TANK)
+    low, high = (make_four_tank(**SMALL_TANK, noise=level) for level in (0.01, 0.05))
+    for data in (low, high):
+        np.testing.assert_array_equal(data.U, base.U)
+        np.testing.assert_array_equal(data.Y_true, base.Y)
+        np.testing.assert_array_equal(data.output_range, base.output_range)
+    # one stream of standard normal draws, scaled by the level
+    np.testing.assert_allclose(high.Y - high.Y_true, 5 * (low.Y - low.Y_true), rtol=1e-9, atol=1e-12)
+
+
+def test_observed_states_select_columns():
+    full = make_four_tank(**SMALL_TANK, noise=0.01)
+    for observed in (("h2", "h4"), [1, 3]):
+        data = make_four_tank(**SMALL_TANK, observed=observed, noise=0.01)
+        assert data.observed_states == (1, 3) and data.output_names == ("h2", "h4")
+        assert data.state_names == ("h1", "h2", "h3", "h4") and data.output_units == ("cm", "cm")
+        assert data.Y.shape == data.Y_true.shape == (full.Y.shape[0], 2) and data.states.shape == full.Y.shape
+        np.testing.assert_array_equal(data.Y_true, data.states[:, [1, 3]])
+        np.testing.assert_array_equal(data.states, full.states)
+        np.testing.assert_array_equal(data.output_range, data.state_range[:, [1, 3]])
+        np.testing.assert_array_equal(data.state_range, full.state_range)
+        np.testing.assert_array_equal(data.noise_std, full.noise_std[[1, 3]])
+        # the noise of a state does not depend on which others are measured
+        np.testing.assert_array_equal(data.Y, full.Y[:, [1, 3]])
+        for short in ("train", "val", "colloc", "test"):
+            assert data[f"Y_{short}"].shape[1] == 2
+    # the columns follow the order asked for
+    data = make_four_tank(**SMALL_TANK, observed=["h3", "h1"])
+    np.testing.assert_array_equal(data.Y, full.Y_true[:, [2, 0]])
+    assert data.output_names == ("h3", "h1") and data.observed_states == (2, 0)
+    assert make_esp(n_train=300, n_val=0, n_colloc=50, n_test=50, min_hold=50, max_hold=80,
+                    observed="q").output_names == ("q",)
+    assert make_van_der_pol(forced=False, observed=0).output_names == ("h1",)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(observed=["h5"]), r"observed has unknown state names \['h5'\].*h1"),
+        (dict(observed=["h1", "h1"]), "observed must name each state once"),
+        (dict(observed=[0, 4]), r"observed has indices \[4\] out of range"),
+        (dict(observed=[-1]), r"observed has indices \[-1\] out of range"),
+        (dict(observed=["h1", 2]), "only state names or only integer indices"),
+        (dict(observed=[True]), "only state names or only integer indices"),
+        (dict(observed=[]), "observed must name at least one"),
+        (dict(observed=1.5), "observed must be None or a sequence"),
+        (dict(noise=-0.1), "noise must be a finite number >= 0"),
+        (dict(noise=np.nan), "noise must be a finite number >= 0"),
+        (dict(noise="0.1"), "noise must be a finite number >= 0"),
+        (dict(noise=True), "noise must be a finite number >= 0"),
+    ],
+)
+def test_measurement_arguments_are_checked(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make_four_tank(**kwargs)

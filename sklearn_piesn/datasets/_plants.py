@@ -3,7 +3,7 @@
 import numbers
 
 import numpy as np
-from sklearn.utils import Bunch
+from sklearn.utils import Bunch, check_random_state
 
 from ..systems import ElectricSubmersiblePump, FourTank, VanDerPol
 from ._aprbs import aprbs
@@ -76,7 +76,8 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
 
     Returns
     -------
-    lo, hi : ndarray of shape (n_outputs,)
+    envelope : ndarray of shape (2, n_states)
+        Row 0 the lows, row 1 the highs (``lo, hi = operating_envelope(...)``).
 
     Examples
     --------
@@ -101,49 +102,131 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
         highs.append(hi)
     lo, hi = np.min(lows, axis=0), np.max(highs, axis=0)
     pad = _ENVELOPE_MARGIN * np.where(hi > lo, hi - lo, np.abs(hi) + 1.0)
-    return lo - pad, hi + pad
+    return np.stack([lo - pad, hi + pad])
 
 
-def _build(plant, U, y0, dt, method, sizes, washout, title, input_range):
-    """Simulate and cut into contiguous splits, in the dissertation's order."""
-    Y = plant.simulate(U, y0, dt, method=method)
+def _check_observed(observed, plant):
+    """State indices measured, in the order given (None: all states)."""
+    names = plant.state_names
+    if observed is None:
+        return tuple(range(len(names)))
+    if isinstance(observed, (str, numbers.Integral)):
+        observed = (observed,)
+    try:
+        observed = tuple(observed)
+    except TypeError:
+        raise ValueError(f"observed must be None or a sequence of state names or indices, got {observed!r}.") from None
+    if not observed:
+        raise ValueError(f"observed must name at least one of the states {names}, got {observed!r}.")
+    if all(isinstance(k, str) for k in observed):
+        unknown = [k for k in observed if k not in names]
+        if unknown:
+            raise ValueError(f"observed has unknown state names {unknown}; the states are {names}.")
+        indices = tuple(names.index(k) for k in observed)
+    elif all(isinstance(k, numbers.Integral) and not isinstance(k, bool) for k in observed):
+        bad = [k for k in observed if not 0 <= k < len(names)]
+        if bad:
+            raise ValueError(
+                f"observed has indices {bad} out of range: the {len(names)} states {names} have indices "
+                f"0..{len(names) - 1}."
+            )
+        indices = tuple(int(k) for k in observed)
+    else:
+        raise ValueError(f"observed must hold only state names or only integer indices, got {observed!r}.")
+    if len(set(indices)) < len(indices):
+        raise ValueError(f"observed must name each state once, got {observed!r}.")
+    return indices
+
+
+def _check_noise(noise):
+    if isinstance(noise, bool) or not isinstance(noise, numbers.Real) or not np.isfinite(noise) or noise < 0:
+        raise ValueError(
+            f"noise must be a finite number >= 0 (the standard deviation as a fraction of each "
+            f"output's range), got {noise!r}."
+        )
+    return float(noise)
+
+
+def _measure(states, observed, noise, rng):
+    """Observed columns of ``states`` with Gaussian noise, and the noise std.
+
+    The std of column j is ``noise * (max - min)`` of the noise-free column
+    over the whole record. The noise comes from its own generator, seeded by
+    one draw from ``rng`` (after the input signal was drawn from it), and is
+    drawn for every state before the observed columns are taken, so the noise
+    of a state does not depend on which others are measured.
+    """
+    Y_true = states[:, list(observed)]
+    std = noise * (Y_true.max(axis=0) - Y_true.min(axis=0))
+    if noise == 0:
+        return Y_true, Y_true.copy(), std  # no draw: bit-for-bit the simulation
+    noise_rng = np.random.default_rng(rng.randint(0, 2**32, size=4, dtype=np.uint64))
+    draws = noise_rng.standard_normal(states.shape)[:, list(observed)]
+    return Y_true, Y_true + std * draws, std
+
+
+def _build(plant, U, y0, dt, method, sizes, washout, title, input_range, observed, noise, rng):
+    """Simulate, measure and cut into contiguous splits, in the dissertation's order."""
+    states = plant.simulate(U, y0, dt, method=method)
     method = plant.default_method if method is None else method
+    Y_true, Y, noise_std = _measure(states, observed, noise, rng)
     n_in = U.shape[1]
-    box = tuple(np.broadcast_to(np.asarray(v, dtype=float), (n_in,)).copy() for v in input_range)
-    # A constant input (unforced Van der Pol) has no range to scale by.
-    input_range = box if np.all(box[1] > box[0]) else None
+    box = np.stack([np.broadcast_to(np.asarray(v, dtype=float), (n_in,)) for v in input_range])
+    state_range = operating_envelope(plant, y0, dt, *box, method=method)
     slices, start = {}, 0
     for name, size in zip(_SPLITS, sizes):
         slices[name] = slice(start, start + size)
         start += size
+    cols = list(observed)
     data = Bunch(
         plant=plant,
         dt=dt,
         U=U,
         Y=Y,
+        Y_true=Y_true,
+        states=states,
         t=dt * np.arange(U.shape[0]),
         washout=washout,
         slices=slices,
         method=method,
-        input_range=input_range,
-        output_range=operating_envelope(plant, y0, dt, *box, method=method),
+        observed_states=observed,
+        output_names=tuple(plant.state_names[j] for j in observed),
+        output_units=tuple(plant.state_units[j] for j in observed),
+        state_names=plant.state_names,
+        state_units=plant.state_units,
+        noise=noise,
+        noise_std=noise_std,
+        # a constant input (unforced Van der Pol) has no range to scale by
+        input_range=box if np.all(box[1] > box[0]) else None,
+        output_range=state_range[:, cols],
+        state_range=state_range,
     )
     for name in _SPLITS:
         # the collocation inputs carry the estimator's name for them, u_colloc
         data["u_colloc" if name == "collocation" else f"U_{_SHORT[name]}"] = U[slices[name]]
         data[f"Y_{_SHORT[name]}"] = Y[slices[name]]
     sizes_txt = ", ".join(f"{name} {size}" for name, size in zip(_SPLITS, sizes))
+    measured = ", ".join(data.output_names)
+    noise_txt = (
+        f"Gaussian measurement noise with a std of {noise:g} times each output's range (max - min of the "
+        "noise-free output over the record); Y_true holds the noise-free outputs"
+        if noise > 0
+        else "no measurement noise (Y equals Y_true)"
+    )
     data["DESCR"] = (
         f"{title}\n\nPlant: {plant!r}; dt = {dt} s; simulated with method={method!r}; "
         f"y0 = {np.asarray(y0, float).tolist()}.\n"
+        f"Measured outputs Y: the states {measured} (of {', '.join(plant.state_names)}), "
+        f"with {noise_txt}; states holds the noise-free trajectory of every state.\n"
         f"Contiguous splits in time order: {sizes_txt} steps (total {U.shape[0]}); "
         f"washout {washout} steps at the start of train.\n"
-        "Y_colloc holds the true outputs of the collocation region, for evaluation only: "
+        "Y_colloc holds the measured outputs of the collocation region, for evaluation only: "
         "physics-informed training uses only u_colloc there.\n"
         "Time convention: U[n] is held over [n dt, (n+1) dt) and Y[n+1] follows from Y[n] and U[n].\n"
-        "input_range: the input signal's bounds; output_range: the plant's approximate operating "
-        "envelope (responses to constant inputs over the input box, see operating_envelope), "
-        "prior knowledge to pass as input_range / output_range of the estimators."
+        "Ranges are arrays (lo, hi) of shape (2, n_columns). input_range: the input signal's bounds; "
+        "output_range: the plant's approximate operating envelope of the measured outputs (responses to "
+        "constant inputs over the input box, see operating_envelope), prior knowledge to pass as "
+        "input_range / output_range of the estimators; state_range: the same envelope of every state."
     )
     return data
 
@@ -169,6 +252,28 @@ def _resolve_plant(plant, cls, default_factory):
     return plant
 
 
+def _make(plant, title, sizes, washout, dt, y0, method, signal, observed, noise, random_state):
+    """The data set of a plant, inputs by ``signal`` (an APRBS, or None for u = 0).
+
+    ``signal`` is a dict of :func:`aprbs` arguments (``low``, ``high``,
+    ``min_hold``, ``max_hold``, ``n_inputs``). The arguments are checked
+    before anything is simulated.
+    """
+    observed = _check_observed(observed, plant)
+    noise = _check_noise(noise)
+    rng = check_random_state(random_state)
+    n_steps = sum(sizes)
+    if signal is None:
+        U = np.zeros((n_steps, plant.n_inputs))
+        input_range = (0.0, 0.0)
+    else:
+        # the same draws as aprbs(random_state=random_state): the inputs of a
+        # seed do not depend on the noise, which is drawn after them
+        U = aprbs(n_steps, random_state=rng, **signal)
+        input_range = (signal["low"], signal["high"])
+    return _build(plant, U, y0, dt, method, sizes, washout, title, input_range, observed, noise, rng)
+
+
 def make_van_der_pol(
     forced=True,
     *,
@@ -186,12 +291,14 @@ def make_van_der_pol(
     min_hold=500,
     max_hold=800,
     method="euler",
+    observed=None,
+    noise=0.0,
     random_state=0,
 ):
     """Van der Pol data set of the dissertation (sec. 5.1, eq. 39-40).
 
     Defaults reproduce the dissertation: explicit Euler from y0 = (2, 2)
-    with mu = 1, and
+    with mu = 1, both states measured without noise, and
 
     - ``forced=True`` (sec. 5.1.2): dt = 0.03 s, APRBS input with levels
       U(0, 2) held 500-800 steps; 500 train + 300 validation (washout 50),
@@ -222,20 +329,47 @@ def make_van_der_pol(
         APRBS hold lengths in steps, inclusive (forced only).
     method : str, default="euler"
         Integrator, see :meth:`sklearn_piesn.systems.Plant.simulate`.
+    observed : sequence of str or int, default=None
+        The measured states, by name or index, in the order of the columns of
+        ``Y``; None measures every state.
+    noise : float, default=0.0
+        Measurement noise: Gaussian with a standard deviation of ``noise``
+        times each measured output's range (max - min of the noise-free
+        output over the whole record), independent over time and outputs.
+        It is drawn from its own generator, seeded by one draw from
+        ``random_state``'s generator after the inputs, so the inputs do not
+        change with ``noise`` and the same ``random_state`` gives the same
+        noise; the noise of a state does not depend on which others are
+        observed.
     random_state : int, RandomState instance or None, default=0
-        Seed of the APRBS; the default makes the data set reproducible.
+        Seed of the APRBS and of the noise; the default makes the data set
+        reproducible.
 
     Returns
     -------
     data : sklearn.utils.Bunch
-        ``plant, dt, method, U, Y, t, washout``, ``slices`` (dict "train",
-        "validation", "collocation", "test" -> slice, contiguous and in that
-        time order), the split arrays ``U_train, Y_train, U_val, Y_val,
-        u_colloc, Y_colloc, U_test, Y_test`` (``Y_colloc`` for evaluation
-        only), ``input_range`` and ``output_range`` (the input bounds and
-        the plant's :func:`operating_envelope`, pairs ``(lo, hi)`` to pass to
-        the estimators; ``input_range`` is None for a constant input) and
-        ``DESCR``.
+        - ``plant, dt, method, t, washout``;
+        - ``U`` (n_steps, n_inputs), the inputs;
+        - ``Y`` (n_steps, n_observed), the measured outputs (observed
+          states, with noise), ``Y_true`` the same without noise, and
+          ``states`` (n_steps, n_states) the noise-free trajectory of every
+          state;
+        - ``slices``: dict "train", "validation", "collocation", "test" ->
+          slice, contiguous and in that time order, and the split arrays
+          ``U_train, Y_train, U_val, Y_val, u_colloc, Y_colloc, U_test,
+          Y_test`` of ``U`` and ``Y`` (``Y_colloc`` for evaluation only);
+        - ``observed_states`` (tuple of state indices, the columns of ``Y``
+          in order), ``output_names``, ``output_units`` (of the columns of
+          ``Y``), ``state_names``, ``state_units`` (of all states);
+        - ``noise`` and ``noise_std`` (n_observed,), the noise's standard
+          deviation per output in its units;
+        - ``input_range`` (2, n_inputs), the input bounds, None for a
+          constant input; ``output_range`` (2, n_observed), the plant's
+          :func:`operating_envelope` of the measured outputs, to pass as
+          the estimators' ``input_range`` / ``output_range``;
+          ``state_range`` (2, n_states), the envelope of every state (to
+          scale hidden states); each row 0 the lows, row 1 the highs;
+        - ``DESCR``.
 
     Examples
     --------
@@ -245,6 +379,14 @@ def make_van_der_pol(
     ((5800, 1), (5800, 2), 0.03)
     >>> data.slices["collocation"]
     slice(800, 2800, None)
+
+    Only the position ``h1`` measured, with noise of 1% of its range:
+
+    >>> data = make_van_der_pol(observed=["h1"], noise=0.01)
+    >>> data.Y.shape, data.states.shape, data.output_names
+    ((5800, 1), (5800, 2), ('h1',))
+    >>> float(abs((data.Y - data.Y_true).std() / data.noise_std[0] - 1)) < 0.05
+    True
     """
     if forced:
         defaults = dict(n_train=500, n_val=300, n_colloc=2000, n_test=3000, washout=50, dt=0.03)
@@ -256,15 +398,13 @@ def make_van_der_pol(
     if plant is not None and mu != 1.0:
         raise ValueError("Give either mu or plant, not both.")
     plant = _resolve_plant(plant, VanDerPol, lambda: VanDerPol(mu=mu))
-    n_steps = sum(sizes)
     if forced:
-        U = aprbs(n_steps, input_low, input_high, min_hold, max_hold, n_inputs=1, random_state=random_state)
+        signal = dict(low=input_low, high=input_high, min_hold=min_hold, max_hold=max_hold, n_inputs=1)
         title = "Forced Van der Pol oscillator (dissertation sec. 5.1.2, eq. 40), APRBS input u."
     else:
-        U = np.zeros((n_steps, 1))
+        signal = None
         title = "Unforced Van der Pol oscillator (dissertation sec. 5.1.1, eq. 39), u = 0."
-    bounds = (input_low, input_high) if forced else (0.0, 0.0)
-    return _build(plant, U, y0, p["dt"], method, sizes, washout, title, bounds)
+    return _make(plant, title, sizes, washout, p["dt"], y0, method, signal, observed, noise, random_state)
 
 
 def make_four_tank(
@@ -282,6 +422,8 @@ def make_four_tank(
     min_hold=100,
     max_hold=200,
     method="euler",
+    observed=None,
+    noise=0.0,
     random_state=0,
 ):
     """Four-tank data set of the dissertation (sec. 5.2.1, eq. 41).
@@ -290,7 +432,7 @@ def make_four_tank(
     h = (2, 2, 2, 2) cm, two independent APRBS voltages with levels
     U(0, 5) V held 100-200 steps; 500 train + 300 validation (washout 50),
     2000 collocation, 2000 test steps (its reservoir-size study uses
-    ``n_test=4000``).
+    ``n_test=4000``); all four levels measured without noise.
 
     Parameters
     ----------
@@ -309,6 +451,11 @@ def make_four_tank(
     min_hold, max_hold : int, default=100, 200
         APRBS hold lengths in steps, inclusive.
     method : str, default="euler"
+    observed : sequence of str or int, default=None
+        The measured states; see :func:`make_van_der_pol`.
+    noise : float, default=0.0
+        Measurement noise, a fraction of each output's range; see
+        :func:`make_van_der_pol`.
     random_state : int, RandomState instance or None, default=0
 
     Returns
@@ -322,12 +469,18 @@ def make_four_tank(
     >>> data = make_four_tank()
     >>> data.U_train.shape, data.Y_test.shape
     ((500, 2), (2000, 4))
+
+    Johansson's experiment measures the two lower tanks only:
+
+    >>> data = make_four_tank(observed=("h1", "h2"))
+    >>> data.Y.shape, data.observed_states, data.output_range.shape
+    ((4800, 2), (0, 1), (2, 2))
     """
     sizes, washout = _sizes(n_train, n_val, n_colloc, n_test, washout)
     plant = _resolve_plant(plant, FourTank, FourTank)
-    U = aprbs(sum(sizes), input_low, input_high, min_hold, max_hold, n_inputs=2, random_state=random_state)
+    signal = dict(low=input_low, high=input_high, min_hold=min_hold, max_hold=max_hold, n_inputs=2)
     title = "Four-tank process (dissertation sec. 5.2, eq. 41), APRBS pump voltages V1, V2."
-    return _build(plant, U, y0, dt, method, sizes, washout, title, (input_low, input_high))
+    return _make(plant, title, sizes, washout, dt, y0, method, signal, observed, noise, random_state)
 
 
 def make_esp(
@@ -345,6 +498,8 @@ def make_esp(
     min_hold=500,
     max_hold=800,
     method=None,
+    observed=None,
+    noise=0.0,
     random_state=0,
 ):
     """ESP-lifted well data set of the dissertation (sec. 5.3.1, eq. 42-44).
@@ -353,8 +508,9 @@ def make_esp(
     (the text's 70e6 is a typo, far above the reservoir pressure), p_wh =
     20e5 Pa, q = 0.01 m^3/s; independent APRBS inputs f in [35, 65] Hz and
     z in [0.1, 1] held 500-800 steps; 4000 train + 2000 validation (washout
-    50), 2000 collocation, 4000 test steps. The dissertation simulated the
-    DAE with Gekko; here the plant's accurate default integrator is used.
+    50), 2000 collocation, 4000 test steps; all three states measured
+    without noise. The dissertation simulated the DAE with Gekko; here the
+    plant's accurate default integrator is used.
 
     Parameters
     ----------
@@ -373,6 +529,11 @@ def make_esp(
         APRBS hold lengths in steps, inclusive.
     method : str, default=None
         None uses the plant's default (``"LSODA"``).
+    observed : sequence of str or int, default=None
+        The measured states; see :func:`make_van_der_pol`.
+    noise : float, default=0.0
+        Measurement noise, a fraction of each output's range; see
+        :func:`make_van_der_pol`.
     random_state : int, RandomState instance or None, default=0
 
     Returns
@@ -384,11 +545,12 @@ def make_esp(
     --------
     >>> from sklearn_piesn.datasets import make_esp
     >>> data = make_esp(n_train=600, n_val=0, n_colloc=200, n_test=200)
-    >>> data.Y.shape, data.plant.state_names
+    >>> data.Y.shape, data.output_names
     ((1000, 3), ('p_bh', 'p_wh', 'q'))
     """
     sizes, washout = _sizes(n_train, n_val, n_colloc, n_test, washout)
     plant = _resolve_plant(plant, ElectricSubmersiblePump, ElectricSubmersiblePump)
-    U = aprbs(sum(sizes), input_low, input_high, min_hold, max_hold, n_inputs=2, random_state=random_state)
+    signal = dict(low=input_low, high=input_high, min_hold=min_hold, max_hold=max_hold, n_inputs=2)
     title = "ESP-lifted oil well (dissertation sec. 5.3, eq. 42-44), APRBS pump frequency f and choke opening z."
-    return _build(plant, U, y0, dt, method, sizes, washout, title, (input_low, input_high))
+    return _make(plant, title, sizes, washout, dt, y0, method, signal, observed, noise, random_state)
+
