@@ -451,17 +451,15 @@ def make_four_tank(
     min_hold, max_hold : int, default=100, 200
         APRBS hold lengths in steps, inclusive.
     method : str, default="euler"
-    observed : sequence of str or int, default=None
-        The measured states; see :func:`make_van_der_pol`.
-    noise : float, default=0.0
-        Measurement noise, a fraction of each output's range; see
+    observed, noise, random_state
+        The measured levels (default: all four), their noise as a fraction
+        of each level's range (default 0) and the seed (default 0), as in
         :func:`make_van_der_pol`.
-    random_state : int, RandomState instance or None, default=0
 
     Returns
     -------
     data : sklearn.utils.Bunch
-        As :func:`make_van_der_pol`.
+        The keys of :func:`make_van_der_pol`; levels in cm, voltages in V.
 
     Examples
     --------
@@ -529,17 +527,16 @@ def make_esp(
         APRBS hold lengths in steps, inclusive.
     method : str, default=None
         None uses the plant's default (``"LSODA"``).
-    observed : sequence of str or int, default=None
-        The measured states; see :func:`make_van_der_pol`.
-    noise : float, default=0.0
-        Measurement noise, a fraction of each output's range; see
+    observed, noise, random_state
+        The measured states (default: all three), their noise as a fraction
+        of each state's range (default 0) and the seed (default 0), as in
         :func:`make_van_der_pol`.
-    random_state : int, RandomState instance or None, default=0
 
     Returns
     -------
     data : sklearn.utils.Bunch
-        As :func:`make_van_der_pol`.
+        The keys of :func:`make_van_der_pol`; pressures in Pa, flow in
+        m^3/s, frequency in Hz.
 
     Examples
     --------
