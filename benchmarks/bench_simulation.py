@@ -11,6 +11,12 @@ For each run the table gives the wall time (best of ``--repeat``), steps per
 second, and the maximum deviation from a reference solution (DOP853 at
 rtol = 1e-12), relative to each state's range over the reference trajectory.
 
+A second table times the physics residual that a PI-ESN evaluates at every
+optimizer step (forward and backward on torch tensors, 2,000 transitions):
+the fixed-parameter ``StepResidual`` against the ``PlantResidual`` with a
+few and with all physical parameters trainable, which evaluates the same rhs
+on a copy of the plant whose parameters are tensors.
+
 Usage::
 
     python benchmarks/bench_simulation.py            # full sizes
@@ -21,6 +27,7 @@ import argparse
 import time
 
 import numpy as np
+import torch
 
 from sklearn_piesn.datasets import aprbs, make_four_tank, make_van_der_pol
 from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, VanDerPol
@@ -46,6 +53,37 @@ def bench_case(name, plant, U, y0, dt, methods, repeat):
         seconds, Y = best_time(lambda m=method: plant.simulate(U, y0, dt, method=m), repeat)
         deviation = np.max(np.abs(Y - reference) / state_range)
         rows.append((name, method, len(U), seconds, len(U) / seconds, deviation))
+    return rows
+
+
+# a few parameters one would estimate per plant (the rest stay known)
+FEW = {"VanDerPol": ("mu",), "FourTank": ("a1", "a2", "a3", "a4"), "ElectricSubmersiblePump": ("PI", "mu", "C_c")}
+
+
+def bench_residuals(plants, n_rows, repeat):
+    """Forward + backward time of each residual kind and scheme, in ms."""
+    rows = []
+    rng = np.random.default_rng(0)
+    for plant in plants:
+        lo, hi = plant.state_bounds
+        y = torch.tensor(rng.uniform(lo, hi, (n_rows, plant.n_states)))
+        u = torch.tensor(rng.uniform(*plant.input_bounds, (n_rows, plant.n_inputs)))
+        name = type(plant).__name__
+        for scheme in ("euler", "rk4"):
+            kinds = (
+                ("StepResidual", plant.residual(plant.default_dt, scheme)),
+                (f"Plant, {len(FEW[name])} trainable", plant.residual(plant.default_dt, scheme, estimate=FEW[name])),
+                ("Plant, all trainable", plant.residual(plant.default_dt, scheme, estimate=tuple(plant.get_params()))),
+            )
+            for kind, residual in kinds:
+                y_next = y.clone().requires_grad_(True)
+
+                def step(residual=residual, y_next=y_next):
+                    residual(y_next, y, u).pow(2).sum().backward()
+
+                step()  # warm-up
+                seconds, _ = best_time(lambda: [step() for _ in range(20)], repeat)
+                rows.append((name, scheme, kind, 1e3 * seconds / 20))
     return rows
 
 
@@ -77,6 +115,18 @@ def main(argv=None):
         "\nmax dev / range: max over time and states of |Y - Y_ref| / (range of the state), "
         "Y_ref = DOP853 at rtol=1e-12. Adaptive integrators use rtol=1e-9 and atol = rtol * state magnitude."
     )
+
+    n_rows = 2000
+    rows = bench_residuals((VanDerPol(), FourTank(), ElectricSubmersiblePump()), n_rows, repeat)
+    header = f"\n{'plant':<24} {'scheme':<6} {'residual':<24} {'fwd+bwd [ms]':>12} {'ratio':>6}"
+    print(header)
+    print("-" * (len(header) - 1))
+    base = {}
+    for name, scheme, kind, ms in rows:
+        base.setdefault((name, scheme), ms)
+        print(f"{name:<24} {scheme:<6} {kind:<24} {ms:>12.2f} {ms / base[name, scheme]:>6.1f}")
+    print(f"\nfwd+bwd: one residual evaluation on {n_rows} transitions (float64, CPU) and the backward pass of "
+          "its sum of squares; ratio: against StepResidual of the same plant and scheme.")
 
 
 if __name__ == "__main__":
