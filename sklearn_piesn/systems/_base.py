@@ -93,6 +93,13 @@ class Plant(BaseEstimator):
 
     Notes
     -----
+    Any scalar real parameter can be made trainable
+    (``plant.residual(dt, estimate=("damping",))``, a
+    :class:`PlantResidual`): :meth:`rhs` is then evaluated with that
+    attribute set to a 0-d torch tensor. Write it with arithmetic and
+    ``namespace`` functions on the parameters (``self.g ** 0.5``, not
+    ``np.sqrt(self.g)`` or ``float(self.g)``), as the built-in plants do.
+
     Time convention (discrete time, step ``dt``): ``Y[n]`` is the state at
     ``t = n dt`` and ``U[n]`` is held constant over ``[n dt, (n+1) dt)``, so
     ``Y[n+1]`` is produced from ``Y[n]`` and ``U[n]``; with explicit Euler
