@@ -118,10 +118,7 @@ def run(args):
             t0 = time.perf_counter()
             res = run()
             wall = time.perf_counter() - t0
-            if name == "grid":
-                best, score, params = res.best_estimator_, res.best_score_, res.best_params_
-            else:
-                best, score, params = res.best_estimator, res.best_score, res.best_params
+            best, score, params = res.best_estimator_, res.best_score_, res.best_params_
             shown = ", ".join(f"{k}={v:.3g}" for k, v in sorted(params.items()))
             print(f"{name:<10} | {n_jobs:>6} | {budget:>5} | {score:>12.4f} | "
                   f"{test_mse(best, data):>9.4f} | {wall:>8.1f} | {shown}", flush=True)

@@ -30,7 +30,12 @@ from sklearn_piesn.model_selection import (
     dissertation_grid,
     grid_search,
     make_free_run_scorer,
+    recommended_grid,
+    recommended_space,
 )
+
+from sklearn_piesn.model_selection._common import check_param_names
+from sklearn_piesn.model_selection._grid import check_param_grid
 
 from conftest import first_order_plant
 
@@ -202,8 +207,7 @@ def test_gridsearchcv_pi_estimator_n_jobs_matches_explicit_loop(vdp):
     for params in search.cv_results_["params"]:
         fitted = clone(est).set_params(**params).fit(U[:200], Y[:200], u_colloc=[U_f])
         assert fitted.n_iter_ > 1  # the physics training did run
-        Y_hat = fitted.predict(U[200:], U_past=U[200 - W:200], Y_past=Y[200 - W:200])
-        loop.append(r2_score(Y[200:], Y_hat))
+        loop.append(fitted.score(U[200 - W:], Y[200 - W:]))  # free run after history
     assert_allclose(search.cv_results_["mean_test_score"], loop, rtol=1e-10)
     assert search.best_params_ == search.cv_results_["params"][int(np.argmax(loop))]
     # The helper gives the same search and refits on all 300 rows.
@@ -264,14 +268,78 @@ def test_grid_search_default_cv_is_contiguous(seq):
     assert search.best_estimator_.n_features_in_ == 1
 
 
+# ---------------------------------------------------------- recommended grid
+# feedback_noise is being added to both estimators; until it is there, the tests
+# that need it are expected to fail (strict: they must start passing when it lands).
+HAS_FEEDBACK_NOISE = all("feedback_noise" in cls().get_params()
+                         for cls in (ESNRegressor, PhysicsInformedESNRegressor))
+needs_feedback_noise = pytest.mark.xfail(
+    not HAS_FEEDBACK_NOISE, reason="the estimators have no feedback_noise yet", strict=True
+)
+needs_esn_feedback_noise = pytest.mark.xfail(
+    "feedback_noise" not in ESNRegressor().get_params(),
+    reason="ESNRegressor has no feedback_noise yet", strict=True,
+)
+
+
+def test_recommended_grid_size_and_published_point():
+    grid = recommended_grid()
+    assert 100 <= len(ParameterGrid(grid)) <= 1000  # usable, unlike 2166 x 12
+    assert len(ParameterGrid(grid)) == 576
+    for values in grid.values():
+        assert values == sorted(set(values))
+    # The dissertation's four-tank setting and its plain fit (leak 1, no noise)
+    # are candidates, so the search can only improve on them in validation.
+    published = {"input_scaling": 0.1, "feedback_scaling": 0.2, "ridge": 1e-5,
+                 "leak_rate": 1.0, "feedback_noise": 0.0}
+    assert published in list(ParameterGrid(grid))
+    assert grid["feedback_noise"][0] == 0.0 and 0 < grid["feedback_noise"][1] <= 0.05
+    grid["ridge"].append(1.0)
+    assert len(recommended_grid()["ridge"]) == 3  # a fresh dict each call
+
+
+@needs_feedback_noise
+def test_recommended_grid_and_space_name_both_estimators(vdp):
+    for est in (small_esn(), small_pi(vdp, max_iter=1)):
+        # Each raises naming a parameter the estimator lacks.
+        check_param_grid(est, recommended_grid())
+        check_param_names(est, list(recommended_space()), "recommended_space")
+
+
+@needs_esn_feedback_noise
+def test_recommended_grid_search_runs(seq):
+    U, Y = seq
+    grid = {k: v[:2] for k, v in recommended_grid().items()}
+    search = grid_search(small_esn(), U, Y, param_grid=grid, cv=ContiguousSplit(history=W))
+    assert len(search.cv_results_["params"]) == 32
+    noisy = small_esn(**search.best_params_).set_params(feedback_noise=0.01).fit(U, Y)
+    assert not np.allclose(noisy.W_out_, small_esn(**search.best_params_)
+                           .set_params(feedback_noise=0.0).fit(U, Y).W_out_)
+
+
 # ------------------------------------------------------------------- optuna
 optuna = pytest.importorskip("optuna")
 from optuna.distributions import CategoricalDistribution, FloatDistribution  # noqa: E402
 from optuna_integration import OptunaSearchCV  # noqa: E402
 
 from sklearn_piesn.model_selection import dissertation_space, optuna_search  # noqa: E402
+from sklearn_piesn.model_selection._storage import open_storage  # noqa: E402
 
 RIDGE = {"ridge": FloatDistribution(1e-7, 1e-2, log=True)}
+COMPLETE = optuna.trial.TrialState.COMPLETE
+FAIL = optuna.trial.TrialState.FAIL
+
+
+@pytest.fixture(autouse=True)
+def _optuna_quiet():
+    old = optuna.logging.get_verbosity()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    yield
+    optuna.logging.set_verbosity(old)
+
+
+def n_complete(search):
+    return sum(t.state == COMPLETE for t in search.trials_)
 
 
 @pytest.mark.filterwarnings("ignore:OptunaSearchCV is experimental")
@@ -295,58 +363,58 @@ def test_optunasearchcv_with_estimators(seq, vdp):
     assert search.best_estimator_.n_iter_ > 1
 
 
-def test_optuna_search_refits_best(seq):
+def test_optuna_search_returns_a_fitted_optunasearchcv(seq):
     U, Y = seq
     cv = ContiguousSplit(500, 300, history=W)
-    res = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=6, cv=cv, random_state=0)
-    assert res.n_trials == 6 and len(res.study.trials) == 6
-    assert set(res.best_params) == {"ridge"}
-    manual = small_esn(**res.best_params).fit(U[:500], Y[:500])
-    assert_allclose(res.best_score, manual.score(U[500 - W:], Y[500 - W:]), rtol=1e-12)
-    assert res.best_score == max(t.value for t in res.study.trials)
-    refit = small_esn(**res.best_params).fit(U, Y)
-    assert_allclose(res.best_estimator.W_out_, refit.W_out_)
-    assert "worker" in res.best_trial.user_attrs
-    assert isinstance(res.study.pruner, optuna.pruners.MedianPruner)
-    assert "OptunaSearchResult(best_score=" in repr(res)
+    search = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=6, cv=cv,
+                           random_state=0)
+    assert isinstance(search, OptunaSearchCV)
+    assert search.n_trials_ == 6 == n_complete(search) and search.cv is cv
+    assert set(search.best_params_) == {"ridge"}
+    manual = small_esn(**search.best_params_).fit(U[:500], Y[:500])
+    assert_allclose(search.best_score_, manual.score(U[500 - W:], Y[500 - W:]), rtol=1e-12)
+    assert search.best_score_ == max(t.value for t in search.trials_)
+    refit = small_esn(**search.best_params_).fit(U, Y)
+    assert_allclose(search.best_estimator_.W_out_, refit.W_out_)
+    assert_allclose(search.predict(U[:50]), refit.predict(U[:50]))
+    assert isinstance(search.study_.sampler, optuna.samplers.TPESampler)
 
 
 def test_optuna_search_default_space_and_reproducible(seq):
     U, Y = seq
     a = optuna_search(small_esn(), U, Y, n_trials=3, random_state=1, refit=False)
     b = optuna_search(small_esn(), U, Y, n_trials=3, random_state=1, refit=False)
-    assert set(a.best_params) == set(dissertation_space())
-    assert a.best_params == b.best_params and a.best_estimator is None
+    assert set(a.best_params_) == set(dissertation_space())
+    assert a.best_params_ == b.best_params_ and not hasattr(a, "best_estimator_")
     assert dissertation_space()["ridge"].log
 
 
-def test_optuna_pruning_between_folds_only(seq):
+def test_optuna_search_folds_are_free_runs(seq):
+    """Every trial's value is the mean of the folds' free-run R^2, computed by hand."""
     U, Y = seq
-    always = optuna.pruners.ThresholdPruner(lower=1e9)  # prunes whenever it is asked
-    res_cf = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=3, pruner=always,
-                           cv=ContiguousSplit(history=W), refit=False)
-    assert res_cf.n_trials == 3  # a single split has nothing to prune
     cv = ForwardChainingSplit(n_splits=3, val_size=150, history=W)
-    with pytest.raises(RuntimeError, match="No trial"):
-        optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=3, pruner=always, cv=cv)
-    res = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=8, cv=cv, random_state=0)
-    for t in res.study.trials:
-        if t.state == optuna.trial.TrialState.COMPLETE:
-            assert len(t.intermediate_values) == 3
-            assert_allclose(t.value, np.mean(t.user_attrs["fold_scores"]))
+    search = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=3, cv=cv,
+                           random_state=0, refit=False)
+    trial = search.trials_[1]
+    manual = []
+    for k, v0 in enumerate([350, 500, 650]):
+        est = small_esn(**trial.params).fit(U[:v0], Y[:v0])
+        Y_hat = est.predict(U[v0:v0 + 150], U_past=U[v0 - W:v0], Y_past=Y[v0 - W:v0])
+        manual.append(r2_score(Y[v0:v0 + 150], Y_hat))
+        assert_allclose(trial.user_attrs[f"split{k}_test_score"], manual[-1], rtol=1e-12)
+    assert_allclose(trial.value, np.mean(manual), rtol=1e-12)
 
 
 def test_optuna_search_failed_trials(seq):
     U, Y = seq
     space = {"washout": CategoricalDistribution([W, 900])}  # 900 leaves no training rows
-    res = optuna_search(small_esn(), U, Y, param_space=space, n_trials=6, random_state=0,
-                        cv=ContiguousSplit(history=W), refit=False)
-    failed = [t for t in res.study.trials if t.state == optuna.trial.TrialState.FAIL]
-    assert res.best_params == {"washout": W} and failed
-    assert "no training rows" in failed[0].user_attrs["error"]
-    with pytest.raises(ValueError, match="no training rows"):
-        optuna_search(small_esn(), U, Y, param_space={"washout": [900]}, n_trials=1,
-                      cv=ContiguousSplit(history=W), error_score="raise")
+    search = optuna_search(small_esn(), U, Y, param_space=space, n_trials=6, random_state=0,
+                           cv=ContiguousSplit(history=W), refit=False)
+    states = {t.params["washout"]: t.state for t in search.trials_}
+    assert states == {W: COMPLETE, 900: FAIL} and search.best_params_ == {"washout": W}
+    with pytest.raises(RuntimeError, match="No trial of study .* completed"):
+        optuna_search(small_esn(), U, Y, param_space={"washout": [900]}, n_trials=2,
+                      cv=ContiguousSplit(history=W))
 
 
 @pytest.mark.parametrize(
@@ -362,22 +430,35 @@ def test_optuna_search_failed_trials(seq):
         ({"cv": 3}, "KFold"),
         ({"storage": "study.txt"}, "cannot tell which storage"),
         ({"storage": "/nonexistent-dir/x.db"}, "does not exist"),
-        ({"storage": "sqlite:////nonexistent-dir/x.db"}, "cannot be opened"),
-        ({"storage": "postgresql://me:secret@127.0.0.1:1/db"}, "cannot be opened"),
-        ({"pruner": "hyperband"}, "pruner must be"),
+        ({"storage": "sqlite:////nonexistent-dir/x.db"}, "storage=.* cannot be opened"),
+        ({"storage": "postgresql://me:secret@127.0.0.1:1/db"},
+         r"storage='postgresql://me:\*\*\*@127.0.0.1:1/db' cannot be opened"),
+        ({"storage": 3}, "storage must be"),
+        ({"storage": optuna.storages.InMemoryStorage(), "n_jobs": 2, "n_trials": 2},
+         "in-memory storage"),
+        ({"sampler": "tpe"}, "sampler must be"),
         ({"n_trials": 0}, "n_trials"),
-        ({"error_score": "ignore"}, "error_score"),
+        ({"n_jobs": 0}, "n_jobs"),
+        ({"error_score": "raise"}, "error_score must be a number"),
     ],
 )
 def test_optuna_search_bad_input(seq, kw, match):
     U, Y = seq
     kw = {"param_space": RIDGE, "n_trials": 1, **kw}
     if match is None:
-        assert optuna_search(small_esn(), U, Y, refit=False, **kw).n_trials == 1
+        assert optuna_search(small_esn(), U, Y, refit=False, **kw).n_trials_ == 1
         return
     with pytest.raises(ValueError, match=match) as info:
         optuna_search(small_esn(), U, Y, **kw)
-    assert "secret" not in str(info.value)
+    assert "secret" not in str(info.value) and info.value.__cause__ is None or \
+        "secret" not in str(info.value.__cause__)
+
+
+def test_storage_error_hides_url_encoded_password():
+    with pytest.raises(ValueError) as info:
+        open_storage("postgresql://me:p%40ss@127.0.0.1:1/db")
+    assert "p%40ss" not in str(info.value) and "p@ss" not in str(info.value)
+    assert "***" in str(info.value) and info.value.__cause__ is None
 
 
 def test_optuna_search_sqlite_study_continues(seq, tmp_path):
@@ -385,19 +466,65 @@ def test_optuna_search_sqlite_study_continues(seq, tmp_path):
     db = str(tmp_path / "search.db")
     kw = dict(param_space=RIDGE, storage=db, study_name="esn", refit=False)
     optuna_search(small_esn(), U, Y, n_trials=2, random_state=0, **kw)
-    res = optuna_search(small_esn(), U, Y, n_trials=3, random_state=1, **kw)
-    assert res.n_trials == 5
+    search = optuna_search(small_esn(), U, Y, n_trials=3, random_state=1, **kw)
+    assert search.n_trials_ == 5
     assert len(optuna.load_study(study_name="esn", storage="sqlite:///" + db).trials) == 5
 
 
-def test_optuna_search_n_jobs_processes(seq):
+def test_continued_study_with_foreign_parameters_is_refused(seq, tmp_path):
+    """OptunaSearchCV alone would log its refit error and refit the defaults."""
     U, Y = seq
-    res = optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=5, n_jobs=2,
-                        random_state=0)
-    numbers = [t.number for t in res.study.trials]
-    assert sorted(numbers) == list(range(5)) and res.n_trials == 5
-    assert isinstance(res.study._storage, optuna.storages.InMemoryStorage)
-    assert res.best_estimator is not None
+    storage = str(tmp_path / "search.journal")
+    study = optuna.create_study(study_name="old", storage=open_storage(storage),
+                                direction="maximize")
+    study.add_trial(optuna.trial.create_trial(
+        params={"ridg": 1e-5}, distributions={"ridg": FloatDistribution(1e-7, 1e-2)}, value=1.0))
+    with pytest.raises(ValueError, match=r"study 'old' in the storage names 'ridg' \(did you"):
+        optuna_search(small_esn(), U, Y, param_space=RIDGE, n_trials=1, storage=storage,
+                      study_name="old")
+
+
+def test_optuna_search_n_jobs_grid_equals_sequential(seq):
+    """Two processes share one study through a journal file: a seeded grid gives the
+    same trials, each grid point once, and the same best as one process."""
+    U, Y = seq
+    grid = {"ridge": [1e-7, 1e-5, 1e-3], "input_scaling": [0.1, 0.5]}
+    kw = dict(param_space={k: CategoricalDistribution(v) for k, v in grid.items()},
+              n_trials=6, cv=ContiguousSplit(history=W))
+    serial = optuna_search(small_esn(), U, Y, sampler=optuna.samplers.GridSampler(grid, seed=0),
+                           **kw)
+    parallel = optuna_search(small_esn(), U, Y, n_jobs=2,
+                             sampler=optuna.samplers.GridSampler(grid, seed=0), **kw)
+    assert sorted(t.number for t in parallel.trials_) == list(range(6))  # none lost or twice
+    points = sorted(tuple(sorted(t.params.items())) for t in parallel.trials_)
+    assert points == sorted(tuple(sorted(p.items())) for p in ParameterGrid(grid))
+    by_number = {t.number: (t.params, t.value) for t in serial.trials_}
+    for t in parallel.trials_:
+        assert by_number[t.number][0] == t.params
+        assert_allclose(by_number[t.number][1], t.value, rtol=1e-12)
+    assert parallel.best_params_ == serial.best_params_
+    assert_allclose(parallel.best_estimator_.W_out_, serial.best_estimator_.W_out_)
+    assert isinstance(parallel.study_._storage, optuna.storages.InMemoryStorage)
+    assert parallel.n_trials == 0  # the trials ran in the workers
+
+
+def test_recommended_space():
+    space = recommended_space()
+    published = dissertation_space()
+    for name in ("ridge", "spectral_radius", "leak_rate"):
+        assert space[name].low <= published[name].low and space[name].high >= published[name].high
+    assert space["ridge"].log and space["leak_rate"].log
+    noise = space["feedback_noise"].choices
+    assert noise[0] == 0.0 and list(noise) == sorted(noise) and max(noise) <= 0.05
+
+
+@needs_esn_feedback_noise
+def test_recommended_space_search_runs(seq):
+    U, Y = seq
+    search = optuna_search(small_esn(), U, Y, param_space=recommended_space(), n_trials=4,
+                           random_state=0, cv=ContiguousSplit(history=W))
+    assert n_complete(search) >= 1
+    assert search.best_params_["feedback_noise"] in recommended_space()["feedback_noise"].choices
 
 
 WORKER = textwrap.dedent(
@@ -405,11 +532,13 @@ WORKER = textwrap.dedent(
     import sys
     sys.path.insert(0, {repo!r})
     sys.path.insert(0, {tests!r})
+    import optuna
     from optuna.distributions import FloatDistribution
     from sklearn_piesn import ESNRegressor
     from sklearn_piesn.model_selection import ContiguousSplit, optuna_search
     from conftest import first_order_plant
 
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
     U, Y = first_order_plant(800)
     optuna_search(ESNRegressor(n_reservoir=30, washout={w}, random_state=0), U, Y,
                   param_space={{"ridge": FloatDistribution(1e-7, 1e-2, log=True),
@@ -438,19 +567,21 @@ def test_one_study_from_two_worker_processes(tmp_path, filename):
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         for seed in n
     ]
-    pids = set()
     for p in procs:
         out, err = p.communicate(timeout=120)
         assert p.returncode == 0, err
-        pids.add(p.pid)
-    from sklearn_piesn.model_selection._optuna import open_storage
-
-    study = optuna.load_study(study_name="shared", storage=open_storage(storage))
-    trials = study.trials
-    assert len(trials) == sum(n.values())  # nothing lost
+    trials = optuna.load_study(study_name="shared", storage=open_storage(storage)).trials
+    assert len(trials) == sum(n.values())  # both workers' trials are in the one study
     assert sorted(t.number for t in trials) == list(range(sum(n.values())))  # no duplicate
-    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
-    workers = {int(t.user_attrs["worker"].rsplit(":", 1)[1]) for t in trials}
-    assert workers == pids  # both workers' trials landed in the one study
-    per_worker = [sum(t.user_attrs["worker"].endswith(f":{p.pid}") for t in trials) for p in procs]
-    assert per_worker == [n[0], n[1]]
+    assert all(t.state == COMPLETE for t in trials)
+
+
+@pytest.mark.parametrize("module", ["_split", "_spaces", "_storage", "_grid", "_optuna",
+                                    "_scoring"])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    mod = importlib.import_module(f"sklearn_piesn.model_selection.{module}")
+    result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
+    assert result.failed == 0 and result.attempted > 0

@@ -8,16 +8,22 @@ free run continuing from the measured rows before it.
   as ``cv`` to ``GridSearchCV``, ``cross_validate``, ``OptunaSearchCV`` or the
   helpers below; :func:`check_time_cv` refuses splitters that break time
   order (``KFold``, shuffling, mid-sequence ``PredefinedSplit``).
-- :func:`dissertation_grid` and :func:`grid_search`: the dissertation's grid
-  search, with ``n_jobs`` and ``fit_params`` such as ``u_colloc``.
-- :func:`dissertation_space` and :func:`optuna_search`: Bayesian search with
-  Optuna, in memory, on an SQLite/journal file or on a shared database.
+- :func:`dissertation_grid`, :func:`dissertation_space`: the dissertation's
+  search spaces, as published; :func:`recommended_grid`,
+  :func:`recommended_space`: smaller or wider ones that also cover the leak
+  rate and the feedback noise.
+- :func:`grid_search`: a checked ``GridSearchCV`` (any joblib backend, dask
+  included), with ``n_jobs`` and ``fit_params`` such as ``u_colloc``.
+- :func:`optuna_search`: a checked ``OptunaSearchCV`` whose study lives in
+  memory, in an SQLite or journal file, or in a database server shared by
+  worker processes on many machines.
 - :func:`make_free_run_scorer`: free-run versions of any metric.
 """
 
-from ._grid import dissertation_grid, grid_search
-from ._optuna import OptunaSearchResult, dissertation_space, optuna_search
+from ._grid import grid_search
+from ._optuna import optuna_search
 from ._scoring import make_free_run_scorer
+from ._spaces import dissertation_grid, dissertation_space, recommended_grid, recommended_space
 from ._split import ContiguousSplit, ForwardChainingSplit, check_time_cv
 
 __all__ = [
@@ -25,9 +31,10 @@ __all__ = [
     "ForwardChainingSplit",
     "check_time_cv",
     "dissertation_grid",
-    "grid_search",
     "dissertation_space",
+    "recommended_grid",
+    "recommended_space",
+    "grid_search",
     "optuna_search",
-    "OptunaSearchResult",
     "make_free_run_scorer",
 ]

@@ -1,4 +1,4 @@
-"""The dissertation's grid and a grid search that keeps time order."""
+"""A grid search that keeps time order."""
 
 from collections.abc import Mapping, Sequence
 
@@ -7,42 +7,9 @@ from sklearn.model_selection import GridSearchCV
 
 from ._common import check_param_names, prepare_cv
 from ._scoring import resolve_scoring
+from ._spaces import dissertation_grid
 
-__all__ = ["dissertation_grid", "grid_search"]
-
-
-def dissertation_grid():
-    """The grid of the dissertation's search (sec. 5.1.2.2 and 5.2.2).
-
-    ``input_scaling`` and ``feedback_scaling`` from 0.05 to 0.95 in steps of
-    0.05 (19 values each) and ``ridge`` from 1e-2 to 1e-7, one value per
-    decade (6 values): 2,166 candidates.  The reservoir size, leak rate and
-    spectral radius stay fixed.
-
-    Returns
-    -------
-    param_grid : dict of str to list of float
-        A fresh dict, usable as ``param_grid`` of ``GridSearchCV``.
-
-    See Also
-    --------
-    dissertation_space : the continuous counterpart for Optuna.
-
-    Examples
-    --------
-    >>> from sklearn_piesn.model_selection import dissertation_grid
-    >>> grid = dissertation_grid()
-    >>> grid["input_scaling"][:3], grid["ridge"][:2]
-    ([0.05, 0.1, 0.15], [0.01, 0.001])
-    >>> len(grid["feedback_scaling"]) * len(grid["input_scaling"]) * len(grid["ridge"])
-    2166
-    """
-    scalings = [round(0.05 * k, 2) for k in range(1, 20)]
-    return {
-        "input_scaling": list(scalings),
-        "feedback_scaling": list(scalings),
-        "ridge": [float(10.0 ** -k) for k in range(2, 8)],
-    }
+__all__ = ["grid_search"]
 
 
 def check_param_grid(estimator, param_grid):
@@ -67,21 +34,9 @@ def check_param_grid(estimator, param_grid):
         check_param_names(estimator, list(grid), "param_grid")
 
 
-def grid_search(
-    estimator,
-    U,
-    y,
-    *,
-    param_grid=None,
-    cv=None,
-    scoring=None,
-    n_jobs=None,
-    refit=True,
-    fit_params=None,
-    error_score=np.nan,
-    verbose=0,
-    pre_dispatch="2*n_jobs",
-):
+def grid_search(estimator, U, y, *, param_grid=None, cv=None, scoring=None, n_jobs=None,
+                refit=True, fit_params=None, error_score=np.nan, verbose=0,
+                pre_dispatch="2*n_jobs"):
     """Exhaustive grid search on one sequence, in time order.
 
     A checked front end to :class:`sklearn.model_selection.GridSearchCV`:
@@ -158,15 +113,7 @@ def grid_search(
         param_grid = dissertation_grid()
     check_param_grid(estimator, param_grid)
     cv = prepare_cv(cv, estimator, U)
-    search = GridSearchCV(
-        estimator,
-        param_grid,
-        scoring=resolve_scoring(scoring),
-        n_jobs=n_jobs,
-        refit=refit,
-        cv=cv,
-        verbose=verbose,
-        pre_dispatch=pre_dispatch,
-        error_score=error_score,
-    )
+    search = GridSearchCV(estimator, param_grid, scoring=resolve_scoring(scoring), n_jobs=n_jobs,
+                          refit=refit, cv=cv, verbose=verbose, pre_dispatch=pre_dispatch,
+                          error_score=error_score)
     return search.fit(U, y, **(fit_params or {}))
