@@ -19,7 +19,9 @@ import numpy as np
 
 __all__ = ["plot_prediction", "plot_training_history", "plot_error_vs_size"]
 
-_COLORS = {"truth": "black", "ESN": "tab:red", "PI-ESN": "tab:green", "PI-ESN-a": "tab:blue"}
+_COLORS = {"truth": "black", "ESN": "tab:red", "PI-ESN": "tab:green", "PI-ESN-a": "tab:blue",
+           "physics alone": "tab:gray", "PI-ESN-a, Alg. 1 (L-BFGS)": "tab:purple",
+           "PI-ESN, Alg. 1 (L-BFGS)": "tab:olive", "PI-ESN, Alg. 1 (Adam)": "tab:olive"}
 _CYCLE = ("tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 
 
@@ -37,6 +39,16 @@ def _color(name, i):
     return _COLORS.get(name, _CYCLE[i % len(_CYCLE)])
 
 
+def _boundaries(boundaries):
+    """``{label: time}`` from a mapping or a plain sequence of times."""
+    if isinstance(boundaries, dict):
+        return {str(k): float(v) for k, v in boundaries.items()}
+    times = [float(b) for b in boundaries]
+    if len(times) == 1:
+        return {"region boundary": times[0]}
+    return {f"region boundary {i + 1}": b for i, b in enumerate(times)}
+
+
 def plot_prediction(
     t,
     Y_true,
@@ -45,6 +57,7 @@ def plot_prediction(
     boundaries=(),
     output_names=None,
     output_units=None,
+    time_unit=None,
     error=True,
     title=None,
     axes=None,
@@ -61,14 +74,19 @@ def plot_prediction(
         ``model name -> predicted outputs`` of the same shape as ``Y_true``
         (e.g. ``{"ESN": ..., "PI-ESN-a": ...}``).  ``None`` values are
         skipped (a run that failed).
-    boundaries : sequence of float, default=()
-        Times at which a region ends (e.g. the end of the collocation region),
-        drawn as dashed vertical lines.
+    boundaries : dict of str to float, or sequence of float, default=()
+        Times at which a region ends, drawn as labelled dotted vertical lines
+        (e.g. ``{"colloc | test": 2800.0}`` for the end of the collocation
+        region); a plain sequence gets generic labels.
     output_names, output_units : sequence of str, optional
         Axis labels per output.
+    time_unit : str, optional
+        Unit of ``t`` for the time axis label (``"s"``); without it the axis
+        reads "time step" when ``t`` holds integers, else "time".
     error : bool, default=True
         Draw the absolute error of each model as a shaded area on a secondary
-        axis in the background, as the dissertation's figures do.
+        axis in the background, as the dissertation's figures do; the legend
+        names each shading.
     title : str, optional
         Figure title.
     axes : sequence of matplotlib Axes, optional
@@ -77,15 +95,19 @@ def plot_prediction(
     Returns
     -------
     fig : matplotlib.figure.Figure
+        The figure of the panels (new, or the one ``axes`` belong to).
 
     Examples
     --------
     >>> import numpy as np
     >>> from sklearn_piesn.plotting import plot_prediction
     >>> t = np.arange(100) * 0.1
-    >>> fig = plot_prediction(t, np.sin(t), {"model": np.sin(t) + 0.01}, boundaries=[5.0])
+    >>> fig = plot_prediction(t, np.sin(t), {"model": np.sin(t) + 0.01},
+    ...                       boundaries={"colloc | test": 5.0}, time_unit="s")
     >>> len(fig.axes)  # one panel and its error axis
     2
+    >>> fig.axes[0].get_xlabel()
+    'time [s]'
     """
     t = np.asarray(t, dtype=float)
     Y_true = np.asarray(Y_true, dtype=float)
@@ -102,8 +124,8 @@ def plot_prediction(
         preds[k] = v
     if axes is None:
         plt = _pyplot()
-        fig, axes = plt.subplots(n_out, 1, figsize=(9, 1.9 + 1.6 * n_out), sharex=True,
-                                 squeeze=False)
+        fig, axes = plt.subplots(n_out, 1, figsize=(9, 2.3 + 1.6 * n_out), sharex=True,
+                                 squeeze=False, layout="constrained")
         axes = axes[:, 0]
     else:
         axes = list(np.atleast_1d(axes))
@@ -112,33 +134,67 @@ def plot_prediction(
         fig = axes[0].figure
     names = output_names or [f"y{i}" for i in range(n_out)]
     units = output_units or [""] * n_out
+    marks = _boundaries(boundaries)
+    shading = []
     for j, ax in enumerate(axes):
+        unit = f" [{units[j]}]" if units[j] and units[j] != "-" else ""
         if error and preds:
             ax_err = ax.twinx()
             ax.set_zorder(ax_err.get_zorder() + 1)
             ax.patch.set_visible(False)
-            for i, (k, v) in enumerate(preds.items()):
+            shading = [
                 ax_err.fill_between(t, np.abs(v[:, j] - Y_true[:, j]), color=_color(k, i),
-                                    alpha=0.18, linewidth=0)
-            ax_err.set_ylabel("|error|", fontsize=8, color="0.4")
+                                    alpha=0.18, linewidth=0, label=f"|error| {k}")
+                for i, (k, v) in enumerate(preds.items())
+            ]
+            ax_err.set_ylabel(f"|error|{unit}", fontsize=8, color="0.4")
             ax_err.tick_params(labelsize=7, colors="0.4")
             ax_err.set_ylim(bottom=0)
         ax.plot(t, Y_true[:, j], color="black", lw=1.4, label="truth")
         for i, (k, v) in enumerate(preds.items()):
             ax.plot(t, v[:, j], color=_color(k, i), lw=1.0, ls="--", label=k)
-        for b in boundaries:
-            ax.axvline(b, color="tab:blue", ls=":", lw=1.2)
-        unit = f" [{units[j]}]" if units[j] and units[j] != "-" else ""
+        for i, (label, b) in enumerate(marks.items()):
+            ax.axvline(b, color="0.25", ls=":", lw=1.4, label=label)
+            if j == 0:
+                ax.annotate(label, (b, 1.0), xycoords=("data", "axes fraction"),
+                            xytext=(3, -3), textcoords="offset points", va="top",
+                            fontsize=7, color="0.25")
         ax.set_ylabel(f"{names[j]}{unit}")
-    axes[0].legend(loc="upper right", fontsize=8, ncol=len(preds) + 1)
-    axes[-1].set_xlabel("time")
+    handles, labels = axes[0].get_legend_handles_labels()
+    handles += shading
+    labels += [h.get_label() for h in shading]
+    # above the panels, so that it hides no data
+    axes[0].legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.02, 1.0, 0.1),
+                   mode="expand", ncol=min(len(labels), 4), fontsize=8, borderaxespad=0.0)
+    if time_unit:
+        axes[-1].set_xlabel(f"time [{time_unit}]")
+    else:
+        integer = t.size and np.all(t == np.round(t))
+        axes[-1].set_xlabel("time step" if integer else "time")
     if title:
         fig.suptitle(title)
     return fig
 
 
+def _mark_rejected(ax, it, values, accepted, color):
+    """Crosses at the iterations whose step was rejected."""
+    if accepted is None:
+        return
+    bad = ~accepted
+    if bad.any():
+        ax.plot(it[bad], values[bad], ls="none", marker="x", ms=6, color=color)
+
+
 def plot_training_history(history, *, curves=None, title=None, axes=None):
-    """Loss terms and loss weights during physics-informed training.
+    r"""Loss terms and loss weights during physics-informed training.
+
+    Iteration 0 is the starting readout; a marker per outer iteration shows
+    how many there were, and a cross marks an iteration whose step was
+    rejected (``history_["accepted"]`` false: the readout stayed where it
+    was, so a flat stretch of the curves is a run of rejected steps, not a
+    drawing error).  Each weight is drawn as the factor that multiplies its
+    loss: :math:`\tfrac12 e^{-s}` for the adaptive weighting (eq. 37),
+    :math:`\lambda` for the fixed one (eq. 31).
 
     Parameters
     ----------
@@ -146,17 +202,19 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
         A fitted :class:`~sklearn_piesn.PhysicsInformedESNRegressor`'s
         ``history_`` (keys ``j_data``, ``j_physics`` and ``s_d``, ``s_f``
         for the adaptive weighting or ``lambda_data``, ``lambda_physics``
-        for the fixed one); row 0 is the pretrained ridge readout.
+        for the fixed one; ``accepted`` optional).
     curves : dict of str to array-like, optional
         Extra per-iteration curves (e.g. your own validation MSE) drawn in a
         third panel.
     title : str, optional
+        Figure title (e.g. the model and the plant).
     axes : sequence of matplotlib Axes, optional
         Two axes (three with ``curves``); by default a new figure.
 
     Returns
     -------
     fig : matplotlib.figure.Figure
+        The figure of the loss and weight panels.
 
     Examples
     --------
@@ -164,13 +222,15 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
     >>> h = {"j_data": [1e-3, 5e-4], "j_physics": [1e-2, 1e-4],
     ...      "s_d": [1.0, -3.0], "s_f": [1.0, -2.0]}
     >>> fig = plot_training_history(h)
-    >>> len(fig.axes)
-    2
+    >>> [ax.get_ylabel() for ax in fig.axes]
+    ['loss (scaled units)', 'weight of the loss']
     """
+    from matplotlib.ticker import MaxNLocator
+
     n_panels = 3 if curves else 2
     if axes is None:
         plt = _pyplot()
-        fig, axes = plt.subplots(1, n_panels, figsize=(4.2 * n_panels, 3.2), squeeze=False)
+        fig, axes = plt.subplots(1, n_panels, figsize=(4.4 * n_panels, 3.4), squeeze=False)
         axes = axes[0]
     else:
         axes = list(np.atleast_1d(axes))
@@ -178,34 +238,59 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
             raise ValueError(f"axes must have {n_panels} entries.")
         fig = axes[0].figure
     it = np.arange(len(history["j_data"]))
+    acc = history.get("accepted")
+    acc = None if acc is None else np.asarray(acc, dtype=float) > 0.5
+    if acc is not None and acc.size:
+        acc[0] = True  # the starting readout is no step
+    style = dict(marker="o", ms=3.5)
     ax = axes[0]
-    ax.semilogy(it, np.asarray(history["j_data"], float), label=r"$J_{data}$", color="tab:red")
-    ax.semilogy(it, np.asarray(history["j_physics"], float), label=r"$J_{phy}$",
-                color="tab:blue")
-    ax.set_xlabel("iteration")
+    for key, label, color in (("j_data", r"$J_{data}$", "tab:red"),
+                              ("j_physics", r"$J_{phy}$", "tab:blue")):
+        v = np.asarray(history[key], float)
+        ax.semilogy(it, v, label=label, color=color, **style)
+        _mark_rejected(ax, it, v, acc, color)
     ax.set_title("losses")
-    ax.legend(fontsize=8)
+    ax.set_ylabel("loss (scaled units)")
     ax = axes[1]
     s_d = np.asarray(history.get("s_d", []), float)
     if s_d.size and np.any(np.isfinite(s_d)):
-        ax.plot(it, s_d, label=r"$s_d$", color="tab:red")
-        ax.plot(it, np.asarray(history["s_f"], float), label=r"$s_f$", color="tab:blue")
+        weights = (0.5 * np.exp(-s_d), 0.5 * np.exp(-np.asarray(history["s_f"], float)))
+        labels = (r"$\frac{1}{2}e^{-s_d}$", r"$\frac{1}{2}e^{-s_f}$")
         ax.set_title("adaptive weights (eq. 37)")
     else:
-        ax.plot(it, np.asarray(history.get("lambda_data", np.ones(len(it))), float),
-                label=r"$\lambda_{data}$", color="tab:red")
-        ax.plot(it, np.asarray(history.get("lambda_physics", np.ones(len(it))), float),
-                label=r"$\lambda_{phy}$", color="tab:blue")
+        n = len(it)
+        weights = (np.asarray(history.get("lambda_data", np.ones(n)), float),
+                   np.asarray(history.get("lambda_physics", np.ones(n)), float))
+        labels = (r"$\lambda_{data}$", r"$\lambda_{phy}$")
         ax.set_title("fixed weights (eq. 31)")
-    ax.set_xlabel("iteration")
-    ax.legend(fontsize=8)
+    for w, label, color in zip(weights, labels, ("tab:red", "tab:blue")):
+        ax.plot(it, w, label=label, color=color, **style)
+        _mark_rejected(ax, it, w, acc, color)
+    if all(np.all(w > 0) for w in weights) and max(w.max() for w in weights) > 10 * min(
+            w.min() for w in weights):
+        ax.set_yscale("log")
+    ax.set_ylabel("weight of the loss")
     if curves:
         ax = axes[2]
         for i, (k, v) in enumerate(curves.items()):
             v = np.asarray(v, float)
-            ax.semilogy(np.arange(len(v)), v, label=k, color=_CYCLE[i % len(_CYCLE)])
-        ax.set_xlabel("iteration")
+            ax.semilogy(np.arange(len(v)), v, label=k, color=_CYCLE[i % len(_CYCLE)], **style)
         ax.set_title("MSE")
+        ax.set_ylabel("MSE")
+    for ax in axes:
+        ax.set_xlabel("outer iteration (0 = start)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.grid(alpha=0.3)
+    if acc is not None and (~acc).any():
+        from matplotlib.lines import Line2D
+
+        handles, lbls = axes[0].get_legend_handles_labels()
+        handles.append(Line2D([], [], ls="none", marker="x", color="0.3"))
+        lbls.append(f"rejected step ({int((~acc).sum())} of {len(it) - 1})")
+        axes[0].legend(handles, lbls, fontsize=8)
+    else:
+        axes[0].legend(fontsize=8)
+    for ax in axes[1:]:
         ax.legend(fontsize=8)
     if title:
         fig.suptitle(title)
@@ -213,17 +298,8 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
     return fig
 
 
-def plot_error_vs_size(
-    sizes,
-    results,
-    *,
-    baselines=None,
-    xlabel="size",
-    ylabel="MSE",
-    logy=True,
-    title=None,
-    ax=None,
-):
+def plot_error_vs_size(sizes, results, *, baselines=None, published=None, xlabel="size",
+                       ylabel="MSE", logy=True, title=None, ax=None):
     """Mean error and its spread against a size (or any swept parameter).
 
     Parameters
@@ -235,21 +311,28 @@ def plot_error_vs_size(
     baselines : dict of str to float, optional
         Horizontal reference lines (e.g. the ESN's error in the
         mu-robustness study).
+    published : dict of str to array-like, optional
+        ``label -> value per size`` of published numbers, drawn as hollow
+        markers on dotted lines; NaN entries are skipped.
     xlabel, ylabel : str
+        Axis labels; name the unit (``"test MSE [cm^2]"``).
     logy : bool, default=True
         Logarithmic error axis.
     title : str, optional
+        Axes title.
     ax : matplotlib Axes, optional
+        Where to draw; by default a new figure.
 
     Returns
     -------
     fig : matplotlib.figure.Figure
+        The figure of ``ax`` (or a new one).
 
     Examples
     --------
     >>> from sklearn_piesn.plotting import plot_error_vs_size
     >>> fig = plot_error_vs_size([100, 200], {"ESN": ([1.0, 0.5], [0.2, 0.1])},
-    ...                          xlabel="N_x")
+    ...                          published={"ESN, published": [0.8, 0.4]}, xlabel="N_x")
     >>> fig.axes[0].get_xlabel()
     'N_x'
     """
@@ -262,13 +345,24 @@ def plot_error_vs_size(
     for i, (label, (means, stds)) in enumerate(results.items()):
         m = np.asarray(means, float)
         s = np.asarray(stds, float)
-        ok = np.isfinite(m)
-        ax.errorbar(x[ok], m[ok], yerr=np.nan_to_num(s[ok]), marker="o", ms=4, capsize=3,
-                    label=label, color=_color(label, i))
+        ok = np.isfinite(m) & (m > 0 if logy else True)
+        if ok.any():
+            ax.errorbar(x[ok], m[ok], yerr=np.nan_to_num(s[ok]), marker="o", ms=4, capsize=3,
+                        label=label, color=_color(label, i))
+    for i, (label, values) in enumerate((published or {}).items()):
+        v = np.asarray(values, float)
+        ok = np.isfinite(v)
+        if ok.any():
+            color = _color(label.split(",")[0].strip(), i)
+            ax.plot(x[ok], v[ok], ls=":", marker="o", mfc="none", ms=6, color=color,
+                    label=label)
     for i, (label, value) in enumerate((baselines or {}).items()):
         ax.axhline(value, ls="--", lw=1, color=_CYCLE[(i + 2) % len(_CYCLE)], label=label)
     if logy:
         ax.set_yscale("log")
+    if x.size <= 12:
+        ax.set_xticks(x)
+        ax.set_xticklabels([f"{v:g}" for v in x])
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     if title:

@@ -24,13 +24,28 @@ def test_plot_prediction_panels_errors_and_boundaries():
     t = np.arange(200) * 0.1
     Y = np.column_stack([np.sin(t), np.cos(t)])
     fig = plot_prediction(t, Y, {"ESN": Y + 0.1, "PI-ESN-a": Y + 0.01, "failed": None},
-                          boundaries=[10.0], output_names=["h1", "h2"], output_units=["-", "cm"])
+                          boundaries={"collocation | test": 10.0}, output_names=["h1", "h2"],
+                          output_units=["-", "cm"], time_unit="s")
     assert len(fig.axes) == 4  # two panels, each with its error axis
     ax = fig.axes[0]
     labels = [line.get_label() for line in ax.get_lines()]
     assert labels[:3] == ["truth", "ESN", "PI-ESN-a"]
-    assert any(len(line.get_xdata()) == 2 and np.allclose(line.get_xdata(), 10.0)
-               for line in ax.get_lines())
+    boundary = [line for line in ax.get_lines() if line.get_label() == "collocation | test"]
+    assert boundary and np.allclose(boundary[0].get_xdata(), 10.0)
+    # the legend names the lines, the boundary and each model's error shading
+    legend = [text.get_text() for text in ax.get_legend().get_texts()]
+    assert legend == ["truth", "ESN", "PI-ESN-a", "collocation | test", "|error| ESN",
+                      "|error| PI-ESN-a"]
+    panels, error_axes = fig.axes[:2], fig.axes[2:]
+    assert [a.get_ylabel() for a in panels] == ["h1", "h2 [cm]"]
+    assert [a.get_ylabel() for a in error_axes] == ["|error|", "|error| [cm]"]
+    assert panels[1].get_xlabel() == "time [s]"
+
+
+def test_plot_prediction_time_axis_without_a_unit():
+    fig = plot_prediction(np.arange(10), np.arange(10.0), {"m": np.arange(10.0)}, boundaries=[5])
+    assert fig.axes[0].get_xlabel() == "time step"
+    assert "region boundary" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
 
 
 def test_plot_prediction_without_error_into_given_axes():
@@ -50,16 +65,40 @@ def test_plot_training_history_adaptive_fixed_and_curves():
          "s_d": [1.0, -2.0, -4.0], "s_f": [1.0, -1.0, -3.0]}
     fig = plot_training_history(h)
     assert "adaptive" in fig.axes[1].get_title()
+    # the weights panel shows the factors that multiply the losses: e^{-s} / 2
+    lines = fig.axes[1].get_lines()
+    np.testing.assert_allclose(lines[0].get_ydata(), 0.5 * np.exp(-np.array(h["s_d"])))
+    assert all(ax.get_ylabel() for ax in fig.axes)
     h_fixed = {"j_data": [1e-3, 1e-4], "j_physics": [1e-1, 1e-3], "s_d": [np.nan, np.nan],
                "s_f": [np.nan, np.nan], "lambda_data": [1, 1], "lambda_physics": [1, 1]}
     fig = plot_training_history(h_fixed, curves={"test MSE": [1.0, 0.5]})
     assert len(fig.axes) == 3 and "fixed" in fig.axes[1].get_title()
 
 
-def test_plot_error_vs_size_with_baselines_and_nans():
+def test_plot_training_history_integer_ticks_and_rejected_steps():
+    h = {"j_data": [1e-9, 1e-9, 1e-9], "j_physics": [1e-6, 1e-6, 1e-6],
+         "s_d": [-20.6] * 3, "s_f": [-14.7] * 3, "accepted": [1.0, 0.0, 0.0]}
+    fig = plot_training_history(h)
+    fig.canvas.draw()
+    for ax in fig.axes:
+        ticks = [t for t in ax.get_xticks() if ax.get_xlim()[0] <= t <= ax.get_xlim()[1]]
+        assert ticks and all(float(t).is_integer() for t in ticks)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "rejected step (2 of 2)" in legend
+    crosses = [line for line in fig.axes[0].get_lines() if line.get_marker() == "x"]
+    assert crosses and all(list(line.get_xdata()) == [1, 2] for line in crosses)
+
+
+def test_plot_error_vs_size_with_baselines_published_and_nans():
     fig = plot_error_vs_size([1, 2, 3], {"ESN": ([1.0, np.nan, 0.5], [0.1, 0.1, 0.1])},
-                             baselines={"ref": 0.7}, xlabel="N_t")
+                             baselines={"ref": 0.7}, published={"ESN, published": [0.9, 0.8,
+                                                                                    np.nan]},
+                             xlabel="N_t", ylabel="test MSE [cm^2]")
     ax = fig.axes[0]
     assert ax.get_xlabel() == "N_t" and ax.get_yscale() == "log"
+    assert ax.get_ylabel() == "test MSE [cm^2]"
+    assert list(ax.get_xticks()) == [1, 2, 3]
     assert any(len(line.get_ydata()) == 2 and np.allclose(line.get_ydata(), 0.7)
                for line in ax.get_lines())
+    pub = [line for line in ax.get_lines() if line.get_label() == "ESN, published"]
+    assert pub and list(pub[0].get_ydata()) == [0.9, 0.8]
