@@ -22,8 +22,10 @@ _EPILOG = """experiments:
   esp             ESP-lifted well, a DAE (fig. 41), and runtime against DAE solvers
   all             all of the above, in this order
 
-Each prints its measured figures beside the published ones and writes
-summary.csv, runs.csv, results.json and PNG figures to the output folder.
+Each prints its measured figures beside the published ones, the physics
+alone and Algorithm 1 as published beside the package's default training,
+and a verdict; it writes summary.csv, runs.csv, results.json and PNG figures
+to the output folder, replacing a previous run there in one piece.
 """
 
 
@@ -59,7 +61,8 @@ def build_parser():
     rep.add_argument("--quick", action="store_true",
                      help="reduced version (fewer runs, smaller sizes; about 10-60 s each)")
     rep.add_argument("--n-jobs", type=int, default=1, metavar="N",
-                     help="independent reservoirs in parallel (joblib; -1 = all cores)")
+                     help="independent reservoirs in parallel (joblib; a positive number, or "
+                          "-1 for all cores)")
     rep.add_argument("--seed", type=int, default=0, metavar="S",
                      help="base seed of reservoirs and input signals (default 0)")
     rep.add_argument("--search", action="store_true",
@@ -76,52 +79,84 @@ def build_parser():
     return parser
 
 
+def _error(err, message):
+    err.write(f"sklearn-piesn: error: {message}\n")
+    return 2
+
+
+def _targets(args, names):
+    """The checked output folders: ``{experiment: Target}`` and the root of ``all``."""
+    from ._experiments._output import check_output
+
+    if args.experiment == "all":
+        root = check_output(args.output or os.path.join(os.getcwd(), "piesn-results"), names)
+        return {n: check_output(os.path.join(root.path, n)) for n in names}, root
+    path = args.output or os.path.join(os.getcwd(), "piesn-results", args.experiment)
+    return {args.experiment: check_output(path)}, None
+
+
 def _reproduce(args, out, err):
-    from ._experiments import EXPERIMENT_NAMES, Context, run_experiment
-    from ._experiments._core import write_csv
+    from ._experiments import EXPERIMENT_NAMES
+    from ._experiments._output import OutputError
 
     name = args.experiment
     if name not in EXPERIMENT_NAMES and name != "all":
-        err.write(
-            f"sklearn-piesn: error: unknown experiment {name!r}; choose one of "
-            f"{', '.join(EXPERIMENT_NAMES)}, all\n"
-        )
-        return 2
-    if args.n_jobs == 0:
-        err.write("sklearn-piesn: error: --n-jobs must be a positive number or -1\n")
-        return 2
-    profile = args.profile or ("quick" if args.quick else "full")
+        return _error(err, f"unknown experiment {name!r}; choose one of "
+                           f"{', '.join(EXPERIMENT_NAMES)}, all")
+    if args.n_jobs == 0 or args.n_jobs < -1:
+        return _error(err, f"--n-jobs must be a positive number or -1, got {args.n_jobs}")
     names = list(EXPERIMENT_NAMES) if name == "all" else [name]
-    if name == "all":
-        root = args.output or os.path.join(os.getcwd(), "piesn-results")
-        outputs = {n: os.path.join(root, n) for n in names}
-    else:
-        root = args.output or os.path.join(os.getcwd(), "piesn-results", name)
-        outputs = {name: root}
+    try:  # before computing anything: a bad folder costs seconds, not the whole run
+        targets, root = _targets(args, names)
+    except OutputError as exc:
+        return _error(err, str(exc))
+    for n, target in targets.items():
+        if target.previous:
+            out.write(f"note: {target.path} holds a previous run ({target.previous}); it is "
+                      "replaced once this run has finished.\n")
+    try:
+        return _run_and_save(args, names, targets, root, out, err)
+    except KeyboardInterrupt:
+        err.write("sklearn-piesn: interrupted; folders not yet written were left as they "
+                  "were (no partial results).\n")
+        return 130
+
+
+def _run_and_save(args, names, targets, root, out, err):
+    from ._experiments import Context, run_experiment
+    from ._experiments._core import SUMMARY_COLUMNS, write_csv
+    from ._experiments._output import replace_file, replace_folder
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    profile = args.profile or ("quick" if args.quick else "full")
     ctx = Context(profile=profile, seed=args.seed, n_jobs=args.n_jobs, search=args.search,
                   progress=not args.no_progress, debug=args.debug)
     t0 = time.perf_counter()
     all_rows, n_excluded = [], 0
     for n in names:
         result = run_experiment(n, ctx)
-        files = result.save(outputs[n])
-        for fig in result.figures.values():
-            plt.close(fig)
+        target = targets[n].path
+        try:
+            replaced = replace_folder(target, result.save)
+        finally:
+            for fig in result.figures.values():
+                plt.close(fig)
         out.write(result.report() + "\n")
-        out.write(f"wrote {len(files)} files to {outputs[n]}\n\n")
+        out.write(f"wrote {len(result.files)} files to {target}"
+                  + (f" (replacing the previous run: {replaced})" if replaced else "") + "\n\n")
         out.flush()
         all_rows += [dict(experiment=n, **r) for r in result.rows]
         n_excluded += result.n_excluded
     total = time.perf_counter() - t0
-    if name == "all":
-        os.makedirs(root, exist_ok=True)
-        write_csv(os.path.join(root, "summary.csv"), all_rows)
+    if root is not None:
+        summary = os.path.join(root.path, "summary.csv")
+        if replace_file(summary, lambda p: write_csv(p, all_rows, ("experiment",)
+                                                     + SUMMARY_COLUMNS)):
+            out.write(f"replaced {summary}\n")
     out.write(f"total time {total:.1f} s ({profile} profile, seed {args.seed}, "
               f"n_jobs {args.n_jobs}); excluded runs: {n_excluded}\n")
     if n_excluded:
@@ -143,8 +178,10 @@ def main(argv=None):
     Returns
     -------
     int
-        Exit status: 0 on success, 2 for a usage error (such as an unknown
-        experiment), 3 with ``--strict`` when runs had to be excluded.
+        Exit status: 0 on success, 2 for a usage error (an unknown
+        experiment, a bad ``--n-jobs``, an ``--output`` that is a file, cannot
+        be written or holds foreign files: all checked before computing), 3
+        with ``--strict`` when runs had to be excluded, 130 when interrupted.
     """
     parser = build_parser()
     try:

@@ -1,13 +1,19 @@
-"""The command line: arguments, errors, a tiny run producing its files."""
+"""The command line: arguments, errors, a tiny run producing its files, safe output folders."""
 
+import io
+import json
 import os
+import signal
 import subprocess
 import sys
 
 import pytest
 
+import sklearn_piesn._experiments as experiments
 from sklearn_piesn.__main__ import main
 from sklearn_piesn._cli import build_parser
+from sklearn_piesn._experiments import _output
+from sklearn_piesn._experiments._core import progress_bar
 
 pytest.importorskip("matplotlib")
 
@@ -36,6 +42,166 @@ def test_usage_errors_return_nonzero(capsys):
     capsys.readouterr()
 
 
+@pytest.mark.parametrize("n_jobs", ["-5", "-2"])
+def test_n_jobs_below_minus_one_is_refused(n_jobs, capsys, monkeypatch):
+    monkeypatch.setattr(experiments, "run_experiment", _must_not_run)
+    assert main(["reproduce", "esp", "--n-jobs", n_jobs]) == 2
+    err = capsys.readouterr().err
+    assert "--n-jobs must be a positive number or -1" in err and n_jobs in err
+
+
+def _must_not_run(*args, **kwargs):
+    raise AssertionError("the experiment ran before the arguments were checked")
+
+
+def _bad_outputs(tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("mine")
+    return {"a file": str(a_file), "below a file": str(a_file / "sub"),
+            "unwritable (/proc)": "/proc/sklearn-piesn-results", "/proc itself": "/proc",
+            "a folder of other files": str(foreign)}
+
+
+@pytest.mark.parametrize("kind", ["a file", "below a file", "unwritable (/proc)", "/proc itself",
+                                  "a folder of other files"])
+@pytest.mark.parametrize("experiment", ["four-tank", "all"])
+def test_bad_output_is_a_one_line_error_before_computing(kind, experiment, tmp_path, capsys,
+                                                         monkeypatch):
+    if kind.endswith("(/proc)") and not os.path.isdir("/proc"):
+        pytest.skip("no /proc on this system")
+    path = _bad_outputs(tmp_path)[kind]
+    monkeypatch.setattr(experiments, "run_experiment", _must_not_run)
+    assert main(["reproduce", experiment, "--output", path, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("sklearn-piesn: error: --output ")
+    assert "Traceback" not in err
+    if kind == "a folder of other files":  # nothing of the user's is touched
+        assert os.listdir(path) == ["thesis.tex"]
+
+
+def test_output_naming_a_file_fails_fast_from_the_shell(tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    proc = subprocess.run(
+        [sys.executable, "-m", "sklearn_piesn", "reproduce", "four-tank", "--output",
+         str(a_file)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"sklearn-piesn: error: --output {a_file} is a file, not a folder: name a new or empty "
+        "folder."]
+    assert proc.stdout == "" and a_file.read_text() == "x"
+
+
+def _tiny(experiment, out_dir, *extra):
+    return main(["reproduce", experiment, "--profile", "tiny", "--output", str(out_dir),
+                 "--no-progress", *extra])
+
+
+def _hidden(folder):
+    return [e for e in os.listdir(folder) if e.startswith(".")]
+
+
+def test_a_previous_run_is_replaced_whole_and_the_replacement_is_announced(tmp_path, capsys):
+    out_dir = tmp_path / "res"
+    assert _tiny("vdp-unforced", out_dir) == 0
+    first = set(os.listdir(out_dir))
+    capsys.readouterr()
+    assert _tiny("mu-robustness", out_dir) == 0
+    out = capsys.readouterr().out
+    assert f"{out_dir} holds a previous run (vdp-unforced" in out
+    assert "replacing the previous run: vdp-unforced" in out
+    files = set(os.listdir(out_dir))
+    # no stale files of the first run (its fig. 23) are mixed into the second
+    assert "fig31_mu_robustness.png" in files and "fig23_prediction.png" in first - files
+    assert json.loads((out_dir / "results.json").read_text())["experiment"] == "mu-robustness"
+    assert _hidden(tmp_path) == []
+
+
+def _interrupted(experiment, out_dir):
+    try:
+        return _tiny(experiment, out_dir)
+    except KeyboardInterrupt:
+        pytest.fail("the interrupt escaped main(), with the folder half written")
+
+
+def _interrupt_while_saving(monkeypatch):
+    from matplotlib.figure import Figure
+
+    def savefig(self, *args, **kwargs):  # the CSVs are written, the PNGs not yet
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+
+
+def test_interrupt_while_saving_keeps_the_previous_complete_set(tmp_path, capsys, monkeypatch):
+    out_dir = tmp_path / "res"
+    assert _tiny("vdp-unforced", out_dir) == 0
+    before = {f: (out_dir / f).read_bytes() for f in os.listdir(out_dir)}
+    capsys.readouterr()
+    _interrupt_while_saving(monkeypatch)
+    assert _interrupted("mu-robustness", out_dir) == 130
+    assert "interrupted" in capsys.readouterr().err
+    after = {f: (out_dir / f).read_bytes() for f in os.listdir(out_dir)}
+    assert after == before
+    assert _hidden(tmp_path) == []
+
+
+def test_interrupt_while_saving_a_first_run_leaves_no_folder(tmp_path, capsys, monkeypatch):
+    _interrupt_while_saving(monkeypatch)
+    assert _interrupted("vdp-unforced", tmp_path / "res") == 130
+    capsys.readouterr()
+    assert os.listdir(tmp_path) == []
+
+
+def test_sigint_during_the_swap_is_held_until_the_new_set_is_in_place(tmp_path, monkeypatch):
+    target = tmp_path / "res"
+    target.mkdir()
+    (target / "results.json").write_text('{"experiment": "old"}')
+    (target / "old.png").write_text("old")
+    real_rename = os.rename
+    calls = []
+
+    def rename(src, dst):  # a real SIGINT right after the old set is moved aside
+        real_rename(src, dst)
+        calls.append(dst)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(_output.os, "rename", rename)
+
+    def write(folder):
+        with open(os.path.join(folder, "results.json"), "w") as fh:
+            fh.write('{"experiment": "new"}')
+
+    with pytest.raises(KeyboardInterrupt):
+        _output.replace_folder(str(target), write)
+    assert len(calls) == 2 and os.listdir(target) == ["results.json"]
+    assert json.loads((target / "results.json").read_text())["experiment"] == "new"
+    assert _hidden(tmp_path) == []
+
+
+def test_a_single_step_draws_no_progress_bar(tmp_path, capsys):
+    assert main(["reproduce", "vdp-unforced", "--profile", "tiny", "--output",
+                 str(tmp_path / "r")]) == 0  # one reservoir: one step
+    err = capsys.readouterr().err
+    assert "\r" not in err and "0/1" not in err and "1/1" not in err
+
+
+def test_progress_in_a_log_is_whole_lines():
+    log = io.StringIO()
+    bar = progress_bar(25, "four-tank", stream=log)
+    for _ in range(25):
+        bar.update(1)
+    bar.close()
+    text = log.getvalue()
+    lines = text.splitlines()
+    assert "\r" not in text and 2 <= len(lines) <= 11
+    assert lines[-1].startswith("four-tank: 25/25 runs done")
+
+
 def test_help_and_list(capsys):
     assert main(["reproduce", "--help"]) == 0
     out = capsys.readouterr().out
@@ -50,7 +216,8 @@ def test_tiny_run_prints_table_and_writes_files(tmp_path, capsys):
                  "--no-progress", "--seed", "1"])
     assert code == 0
     out = capsys.readouterr().out
-    assert "measured mean" in out and "published" in out and "excluded runs: 0" in out
+    assert "measured [dimensionless]" in out and "published [dimensionless]" in out
+    assert "excluded runs: 0" in out and "verdict:" in out and "physics alone" in out
     files = set(os.listdir(out_dir))
     assert {"summary.csv", "runs.csv", "results.json", "fig23_prediction.png"} <= files
 
@@ -80,7 +247,7 @@ def test_python_dash_m_entry_point(tmp_path):
         capture_output=True, text=True, timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
-    assert "fig. 35" in proc.stdout
+    assert "fig. 35" in proc.stdout and "MSE [cm^2]" in proc.stdout
 
 
 @pytest.mark.slow

@@ -17,6 +17,16 @@ from sklearn_piesn._experiments import (
     run_experiment,
     summarize,
 )
+from sklearn_piesn._experiments._core import PHYSICS_ALONE, base_model
+from sklearn_piesn._experiments._published import (
+    KNOWN_MISPRINTS,
+    PRINTED_REDUCTIONS,
+    PRINTED_WEIGHTS,
+)
+from sklearn_piesn._experiments._runs import physics_alone
+from sklearn_piesn._experiments._runtime import euler_rollout
+from sklearn_piesn._experiments._search import QUICK_GRID, grid_search_esn
+from sklearn_piesn._experiments._verdict import REDUCTION_POINTS, VALUE_FACTOR, checks, verdict
 
 matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
@@ -73,19 +83,135 @@ def test_summarize_keeps_a_group_whose_runs_all_failed():
     assert all(math.isnan(r["mean"]) for r in failed)
 
 
-def test_format_table_shows_measured_and_published():
+def test_format_table_shows_measured_and_published_with_units():
     rows = summarize([_rec("ESN", 0, 0.5, 1.5), _rec("PI-ESN-a", 0, 0.05, 0.15)],
                      {("t", "c", "ESN", "test"): 1.5485})
+    for r in rows:
+        r["unit"] = "cm^2"
     text = format_table(rows)
-    assert "measured mean" in text and "published" in text
+    assert text.splitlines()[0] == "t, c: MSE [cm^2]"
+    assert "measured [cm^2]" in text and "published [cm^2]" in text
     assert "1.5485" in text and "90%" in text
+    assert "0.97x" in text  # measured / published of the ESN's test MSE
 
 
-def test_published_values_are_the_dissertations():
-    assert PUBLISHED[("table 3", "Nx=100", "PI-ESN-a", "test")] == 0.1912
-    assert PUBLISHED[("table 6", "Nx=800", "ESN", "colloc")] == 0.366
-    assert PUBLISHED[("fig. 41", "Nx=300", "PI-ESN-a", "colloc")] == 0.0004
-    assert PUBLISHED[("runtime", "ESP", "Gekko", "seconds")] == 98.5
+def test_variants_are_compared_with_their_models_published_number():
+    recs = [_rec("ESN", 0, 1.0, 2.0), _rec("PI-ESN-a", 0, 0.1, 0.2),
+            _rec("PI-ESN-a, Alg. 1 (L-BFGS)", 0, 0.5, 1.0), _rec(PHYSICS_ALONE, 0, 0.0, 0.0)]
+    published = {("t", "c", "ESN", "test"): 1.0, ("t", "c", "PI-ESN-a", "test"): 0.25}
+    rows = summarize(recs, published)
+    assert [r["model"] for r in rows if r["region"] == "test"] == [
+        PHYSICS_ALONE, "ESN", "PI-ESN-a", "PI-ESN-a, Alg. 1 (L-BFGS)"]
+    by = {r["model"]: r for r in rows if r["region"] == "test"}
+    assert by["PI-ESN-a, Alg. 1 (L-BFGS)"]["published"] == 0.25
+    assert by["PI-ESN-a, Alg. 1 (L-BFGS)"]["reduction_pct"] == pytest.approx(50.0)
+    assert math.isnan(by[PHYSICS_ALONE]["published"])
+    assert base_model("PI-ESN, Alg. 1 (Adam)") == "PI-ESN"
+
+
+def _row(mean, published, red=math.nan, pub_red=math.nan, quantity="MSE"):
+    return dict(table="t", condition="c", model="PI-ESN-a", region="test", quantity=quantity,
+                unit="cm^2", mean=mean, std=0.0, n_runs=1, n_excluded=0, published=published,
+                reduction_pct=red, published_reduction_pct=pub_red)
+
+
+def test_verdict_tolerance_bands():
+    f = VALUE_FACTOR
+    outcomes = [c.outcome for c in checks([_row(f * 0.1, 0.1), _row(f * 0.1 * 1.01, 0.1),
+                                           _row(0.1 / f / 1.01, 0.1)])]
+    assert outcomes == ["reproduced", "worse", "better"]
+    # a speed-up is better when larger
+    assert checks([_row(3 * f, 3.0, quantity="speed-up")])[0].outcome == "reproduced"
+    assert checks([_row(3 * f * 1.1, 3.0, quantity="speed-up")])[0].outcome == "better"
+    # reductions: within REDUCTION_POINTS percentage points
+    red = [c for c in checks([_row(0.1, math.nan, 80.0, 80.0 + REDUCTION_POINTS),
+                              _row(0.1, math.nan, 50.0, 80.0)]) if c.what == "reduction"]
+    assert [c.outcome for c in red] == ["reproduced", "worse"]
+    # every run excluded: not measured, not silently dropped
+    r = _row(math.nan, 0.1)
+    r["n_runs"] = 0
+    assert checks([r])[0].outcome == "not measured"
+    # wall times in seconds are not compared across machines
+    assert checks([_row(1.0, 3.9, quantity="wall time")]) == []
+
+
+def test_verdict_names_counts_and_the_physics_floor():
+    rows = [_row(0.4, 0.1, 10.0, 83.0)]
+    phys = dict(rows[0], model=PHYSICS_ALONE, mean=0.0, published=math.nan,
+                published_reduction_pct=math.nan)
+    lines = verdict(rows + [phys])
+    assert lines[0].startswith("verdict: 0 of 2 published numbers reproduced")
+    assert "0 better, 2 worse, 0 not measured" in lines[0]
+    assert any("MSE 0.4 against 0.1 cm^2 (4x the published)" in line for line in lines)
+    last = " ".join(lines[-1].split())  # one wrapped line
+    assert last.startswith("physics alone: t c test MSE 0 against 0.4 cm^2")
+    assert last.endswith("the networks do not beat the physics they are given.")
+
+
+def test_published_values_agree_with_the_dissertations_own_relations():
+    # table 6 prints a reduction beside each pair of MSEs: recompute it from the stored MSEs;
+    # a mismatch is either a mistyped MSE here or one of the text's known slips
+    for key, printed in PRINTED_REDUCTIONS.items():
+        table, cond, region = key
+        esn = PUBLISHED[(table, cond, "ESN", region)]
+        pi = PUBLISHED[(table, cond, "PI-ESN-a", region)]
+        matches = round(reduction_pct(esn, pi)) == printed
+        assert matches != (key in KNOWN_MISPRINTS), (key, reduction_pct(esn, pi), printed)
+    # the text derives the data loss's share of the weight from the final s_d, s_f
+    for fig, ((s_d, s_f), share) in PRINTED_WEIGHTS.items():
+        w_d, w_f = math.exp(-s_d), math.exp(-s_f)
+        assert 100 * w_d / (w_d + w_f) == pytest.approx(share, abs=0.1), fig  # 1 decimal
+    # every published table has the ESN and a physics-informed model in both regions
+    tables = {}
+    for (table, cond, model, region) in PUBLISHED:
+        tables.setdefault((table, cond), set()).add((model, region))
+    for (table, cond), entries in tables.items():
+        if table == "runtime":
+            continue
+        assert {("ESN", "colloc"), ("ESN", "test")} <= entries, (table, cond)
+        pis = {m for m, _ in entries} - {"ESN"}
+        assert pis and all({(m, "colloc"), (m, "test")} <= entries for m in pis), (table, cond)
+    # the published speed-up is the ratio of the published times
+    rt = {k[2:]: v for k, v in PUBLISHED.items() if k[0] == "runtime"}
+    assert rt[("Gekko", "speed-up")] == pytest.approx(
+        rt[("Gekko", "seconds")] / rt[("PI-ESN-a free run", "seconds")])
+
+
+def test_physics_alone_is_the_plants_euler_run_and_the_vectorised_rollout_agrees():
+    from sklearn_piesn.datasets import make_four_tank
+    from sklearn_piesn.systems import ElectricSubmersiblePump
+
+    data = make_four_tank(n_train=300, n_val=0, n_colloc=200, n_test=200)
+    pred = physics_alone(data.plant, data.U[300:], U_past=data.U[:300], Y_past=data.Y[:300],
+                         dt=data.dt)
+    # the four-tank data are explicit Euler at dt: the physics alone is exact
+    np.testing.assert_allclose(pred, data.Y[300:], rtol=0, atol=1e-9)
+    # a batched rollout of many scenarios equals one simulate call per scenario
+    plant = ElectricSubmersiblePump()
+    rng = np.random.default_rng(0)
+    U = np.repeat(rng.uniform([35, 0.1], [65, 1.0], (3, 8, 2)), 40, axis=1)
+    y0 = np.array([70e5, 20e5, 0.01])
+    Y = euler_rollout(plant, U, y0, 0.01)
+    for k in range(3):
+        np.testing.assert_allclose(Y[k], plant.simulate(U[k], y0, 0.01, method="euler"),
+                                   rtol=1e-12)
+    with pytest.raises(ValueError, match="full measured state"):
+        physics_alone(data.plant, data.U[300:], U_past=data.U[:300], Y_past=data.Y[:300, :2],
+                      dt=data.dt)
+
+
+def test_search_covers_the_leak_rate_and_keeps_the_experiments_own():
+    from sklearn_piesn.datasets import make_four_tank
+
+    data = make_four_tank(n_train=300, n_val=0, n_colloc=10, n_test=10)
+    params = dict(n_reservoir=20, leak_rate=0.15, washout=20, random_state=0,
+                  input_range=data.input_range, output_range=data.output_range)
+    best, info = grid_search_esn(params, data.U[:300], data.Y[:300], 100, QUICK_GRID)
+    assert "leak_rate" in info["searched"]
+    n_leak = len(set(QUICK_GRID["leak_rate"]) | {0.15})
+    others = np.prod([len(v) for k, v in QUICK_GRID.items() if k != "leak_rate"])
+    assert info["n_candidates"] == n_leak * others
+    assert best["leak_rate"] in set(QUICK_GRID["leak_rate"]) | {0.15}
 
 
 @pytest.mark.parametrize("name", EXPERIMENT_NAMES)
@@ -102,12 +228,32 @@ def test_tiny_run_of_each_experiment_writes_its_files(name, tmp_path):
     assert payload["experiment"] == name and payload["summary"]
     assert result.n_excluded == 0, [r.get("error") for r in result.records if not r["ok"]]
     models = {r["model"] for r in result.rows}
-    assert "ESN" in models and models & {"PI-ESN", "PI-ESN-a"}
+    assert {"ESN", PHYSICS_ALONE} <= models and models & {"PI-ESN", "PI-ESN-a"}
+    assert any(", Alg. 1 (" in m for m in models)
     mse_rows = [r for r in result.rows if r["table"] != "runtime"]
     assert all(np.isfinite(r["mean"]) and r["mean"] >= 0 for r in mse_rows)
+    assert all(r["unit"] in ("dimensionless", "cm^2", "min-max scaled") for r in mse_rows)
+    report = result.report()
+    assert "verdict:" in report and payload["verdict"] == result.verdict
+    assert report.endswith("\n".join(result.verdict))
     if name == "esp":
         speed = [r for r in result.rows if r["region"] == "speed-up" and r["n_runs"]]
         assert speed and all(r["mean"] > 0 for r in speed)
+        for cond in ("1 scenario", "2 scenarios"):
+            timed = {r["model"] for r in result.rows if r["condition"] == cond
+                     and r["region"] == "seconds" and r["n_runs"]}
+            assert {"explicit Euler, vectorised", "scipy LSODA", "scipy Radau"} <= timed
+            assert any(m.endswith("free run") for m in timed)
+
+
+def test_physics_alone_is_exact_on_euler_data_and_not_with_a_wrong_mu():
+    four = run_experiment("four-tank", Context(profile="tiny", seed=0, progress=False))
+    phys = [r for r in four.rows if r["model"] == PHYSICS_ALONE]
+    assert phys and all(r["mean"] < 1e-20 for r in phys)
+    assert "MSE [cm^2]" in four.report()
+    mu = run_experiment("mu-robustness", Context(profile="tiny", seed=0, progress=False))
+    wrong = [r for r in mu.rows if r["model"] == PHYSICS_ALONE and r["region"] == "test"]
+    assert wrong and all(r["mean"] > 1e-12 for r in wrong)
 
 
 def test_seed_fixes_the_numbers():

@@ -18,10 +18,33 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: The order in which models are shown.
-MODEL_ORDER = ("ESN", "PI-ESN", "PI-ESN-a")
+#: The row of the plant's own model, simulated without any network.
+PHYSICS_ALONE = "physics alone"
+#: The order in which models are shown (variants such as "PI-ESN-a, Alg. 1
+#: (L-BFGS)" follow the model they are a variant of).
+MODEL_ORDER = (PHYSICS_ALONE, "ESN", "PI-ESN", "PI-ESN-a")
+#: The columns of ``summary.csv``.
+SUMMARY_COLUMNS = ("table", "condition", "region", "model", "quantity", "unit", "mean", "std",
+                   "n_runs", "n_excluded", "published", "reduction_pct",
+                   "published_reduction_pct")
 #: The order in which regions are shown.
 REGION_ORDER = ("colloc", "test", "total")
+
+
+def base_model(name):
+    """The model a row's name is a variant of: ``"PI-ESN-a, Alg. 1 (L-BFGS)"`` -> ``"PI-ESN-a"``.
+
+    The published numbers are keyed by the base name, so that the package's
+    default training and the dissertation's Algorithm 1 are both compared with
+    the number the dissertation printed for that model.
+    """
+    return name.split(",")[0].strip()
+
+
+def _model_key(name):
+    base = base_model(name)
+    return (MODEL_ORDER.index(base) if base in MODEL_ORDER else len(MODEL_ORDER),
+            name != base, name)
 
 
 # --------------------------------------------------------------------- stats
@@ -77,11 +100,13 @@ def summarize(records, published=None, baseline="ESN"):
     ----------
     records : list of dict
         Each with keys ``table``, ``condition``, ``model``, ``run``, ``ok``
-        (bool) and one ``mse_<region>`` key per region.  Records with
-        ``ok=False`` are counted as excluded and left out of the statistics.
+        (bool), one ``mse_<region>`` key per region and optionally ``unit``
+        (of the MSE, e.g. ``"cm^2"``).  Records with ``ok=False`` are
+        counted as excluded and left out of the statistics.
     published : dict, optional
         ``(table, condition, model, region) -> float``, the dissertation's
-        values.
+        values.  A variant ``"M, ..."`` of model ``M`` is compared with
+        ``M``'s published value (:func:`base_model`).
     baseline : str, default="ESN"
         The model the reductions are computed against (same table, condition
         and region).
@@ -89,19 +114,29 @@ def summarize(records, published=None, baseline="ESN"):
     Returns
     -------
     rows : list of dict
-        Keys ``table, condition, model, region, mean, std, n_runs,
-        n_excluded, published, reduction_pct, published_reduction_pct``.
-        Conditions keep their first-seen order; models and regions follow
-        :data:`MODEL_ORDER` and :data:`REGION_ORDER`.
+        Keys ``table, condition, model, region, quantity, unit, mean, std,
+        n_runs, n_excluded, published, reduction_pct,
+        published_reduction_pct``.  Conditions keep their first-seen order;
+        models and regions follow :data:`MODEL_ORDER` and
+        :data:`REGION_ORDER`.
+
+    Examples
+    --------
+    >>> from sklearn_piesn._experiments import summarize
+    >>> recs = [dict(table="t", condition="c", model=m, run=0, ok=True, mse_test=v)
+    ...         for m, v in [("ESN", 2.0), ("PI-ESN-a", 0.5)]]
+    >>> [round(r["reduction_pct"], 1) for r in summarize(recs) if r["model"] == "PI-ESN-a"]
+    [75.0]
     """
     published = published or {}
     groups = {}
     for rec in records:
         key = (rec["table"], rec["condition"], rec["model"])
         groups.setdefault(key, []).append(rec)
-    seen = {}
+    seen, units = {}, {}
     for rec in records:
         lst = seen.setdefault((rec["table"], rec["condition"]), [])
+        units.setdefault((rec["table"], rec["condition"]), rec.get("unit", ""))
         for k in rec:
             if k.startswith("mse_") and k[4:] not in lst:
                 lst.append(k[4:])
@@ -110,11 +145,13 @@ def summarize(records, published=None, baseline="ESN"):
         lst = seen.get((table, condition), [])
         return [r for r in REGION_ORDER if r in lst] + [r for r in lst if r not in REGION_ORDER]
 
-    order = {m: i for i, m in enumerate(MODEL_ORDER)}
+    def published_of(table, condition, model, region):
+        return published.get((table, condition, base_model(model), region), math.nan)
+
     cond_order = {}
     for rec in records:
         cond_order.setdefault((rec["table"], rec["condition"]), len(cond_order))
-    keys = sorted(groups, key=lambda k: (cond_order[k[:2]], order.get(k[2], 99), k[2]))
+    keys = sorted(groups, key=lambda k: (cond_order[k[:2]], _model_key(k[2])))
     rows = []
     stats = {}
     for table, condition, model in keys:
@@ -131,21 +168,24 @@ def summarize(records, published=None, baseline="ESN"):
                     condition=condition,
                     model=model,
                     region=region,
+                    quantity="MSE",
+                    unit=units[(table, condition)],
                     mean=mean,
                     std=std,
                     n_runs=len(good),
                     n_excluded=len(recs) - len(good),
-                    published=published.get((table, condition, model, region), math.nan),
+                    published=published_of(table, condition, model, region),
                 )
             )
     for row in rows:
-        base = (row["table"], row["condition"], baseline, row["region"])
+        key = (row["table"], row["condition"], baseline, row["region"])
         if row["model"] == baseline:
             row["reduction_pct"] = math.nan
             row["published_reduction_pct"] = math.nan
         else:
-            row["reduction_pct"] = reduction_pct(stats.get(base), row["mean"])
-            row["published_reduction_pct"] = reduction_pct(published.get(base), row["published"])
+            row["reduction_pct"] = reduction_pct(stats.get(key), row["mean"])
+            row["published_reduction_pct"] = reduction_pct(published.get(key),
+                                                           row["published"])
     return rows
 
 
@@ -164,45 +204,88 @@ def _fmt_pct(x):
     return "-" if x is None or not math.isfinite(x) else f"{x:.0f}%"
 
 
+def _fmt_ratio(measured, published):
+    if not (isinstance(measured, float) and isinstance(published, float)):
+        return "-"
+    if not (math.isfinite(measured) and math.isfinite(published)) or published <= 0:
+        return "-"
+    r = measured / published
+    return f"{r:.0f}x" if r >= 10 else f"{r:.2f}x"
+
+
+def block_title(row):
+    """The heading of a row's block: table, condition, quantity and unit."""
+    unit = f" [{row['unit']}]" if row.get("unit") else ""
+    cond = f", {row['condition']}" if row["condition"] else ""
+    return f"{row['table']}{cond}: {row.get('quantity', 'MSE')}{unit}"
+
+
 def format_table(rows):
-    """Render summary rows as a fixed-width text table.
+    """Render summary rows as fixed-width text tables, one per block.
+
+    A block is one table and condition of the dissertation and one quantity;
+    its heading and column headers name the quantity and its unit (MSE in
+    cm^2 for the four-tank, dimensionless for Van der Pol, on min-max scaled
+    outputs for the ESP; wall time in s).
 
     Parameters
     ----------
     rows : list of dict
-        As returned by :func:`summarize`.
+        As returned by :func:`summarize` (``quantity`` and ``unit`` optional).
 
     Returns
     -------
     str
+
+    Examples
+    --------
+    >>> from sklearn_piesn._experiments import format_table, summarize
+    >>> recs = [dict(table="fig. 35", condition="Nx=400", model="ESN", run=0, ok=True,
+    ...              mse_test=0.5, unit="cm^2")]
+    >>> print(format_table(summarize(recs)).splitlines()[0])
+    fig. 35, Nx=400: MSE [cm^2]
     """
-    header = ("table", "condition", "region", "model", "measured mean", "std", "runs",
-              "excl.", "published", "reduction", "publ. red.")
-    lines = []
+    blocks = {}
     for r in rows:
-        lines.append(
-            (
-                r["table"], r["condition"] or "-", r["region"], r["model"],
-                _fmt(r["mean"]), _fmt(r["std"]), str(r["n_runs"]), str(r["n_excluded"]),
-                _fmt(r["published"]), _fmt_pct(r["reduction_pct"]),
-                _fmt_pct(r["published_reduction_pct"]),
-            )
-        )
-    widths = [max(len(h), *(len(line[i]) for line in lines)) if lines else len(h)
-              for i, h in enumerate(header)]
-    right = {4, 5, 6, 7, 8, 9, 10}
+        blocks.setdefault(block_title(r), []).append(r)
+    out = []
+    for title, block in blocks.items():
+        # region by region, each with its models in the order of the rows
+        ranks = {reg: i for i, reg in enumerate(REGION_ORDER)}
+        block = sorted(block, key=lambda r: ranks.get(r["region"], len(ranks)))
+        unit = block[0].get("unit", "")
+        u = f" [{unit}]" if unit else ""
+        is_mse = block[0].get("quantity", "MSE") == "MSE"
+        header = ("region", "model", f"measured{u}", "std", "runs", "excl.", f"published{u}",
+                  "measured/published", "reduction vs ESN", "published reduction")
+        lines = [
+            (r["region"], r["model"], _fmt(r["mean"]), _fmt(r["std"]), str(r["n_runs"]),
+             str(r["n_excluded"]), _fmt(r["published"]),
+             # a wall time is not comparable across machines: no ratio
+             _fmt_ratio(r["mean"], r["published"]) if r.get("quantity") != "wall time" else "-",
+             _fmt_pct(r["reduction_pct"]), _fmt_pct(r["published_reduction_pct"]))
+            for r in block
+        ]
+        # the region and the reductions only mean something for the MSE of the models
+        keep = [i for i in range(len(header)) if is_mse or i not in (0, 8, 9)]
+        header = tuple(header[i] for i in keep)
+        lines = [tuple(line[i] for i in keep) for line in lines]
+        n_left = 2 if is_mse else 1
+        widths = [max(len(h), *(len(line[i]) for line in lines)) for i, h in enumerate(header)]
 
-    def render(cells):
-        return "  ".join(c.rjust(w) if i in right else c.ljust(w)
-                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+        def render(cells):
+            return "  ".join(c.ljust(w) if i < n_left else c.rjust(w)
+                             for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
 
-    out = [render(header), render(tuple("-" * w for w in widths))]
-    prev = None
-    for line in lines:
-        if prev is not None and line[:2] != prev[:2]:
+        if out:
             out.append("")
-        out.append(render(line))
-        prev = line
+        out += [title, render(header), render(tuple("-" * w for w in widths))]
+        prev = None
+        for line in lines:
+            if is_mse and prev is not None and line[0] != prev[0]:
+                out.append("")
+            out.append(render(line))
+            prev = line
     return "\n".join(out)
 
 
@@ -302,12 +385,20 @@ class ExperimentResult:
     def n_excluded(self):
         return int(sum(r.get("n_excluded", 0) for r in self.rows))
 
+    @property
+    def verdict(self):
+        """Lines saying which published numbers were reproduced (see :mod:`._verdict`)."""
+        from ._verdict import verdict
+
+        return verdict(self.rows)
+
     def report(self):
-        """The printed report: title, table and notes."""
+        """The printed report: title, tables, notes and, last, the verdict."""
         title = f"== {self.name}  ({self.wall_time:.1f} s) =="
         parts = [title, format_table(self.rows)]
         if self.notes:
             parts.append("\n".join(f"note: {n}" for n in self.notes))
+        parts.append("\n".join(self.verdict))
         return "\n".join(parts)
 
     def save(self, output):
@@ -315,9 +406,7 @@ class ExperimentResult:
         os.makedirs(output, exist_ok=True)
         files = []
         p = os.path.join(output, "summary.csv")
-        write_csv(p, self.rows, ["table", "condition", "region", "model", "mean", "std", "n_runs",
-                                 "n_excluded", "published", "reduction_pct",
-                                 "published_reduction_pct"])
+        write_csv(p, self.rows, SUMMARY_COLUMNS)
         files.append(p)
         p = os.path.join(output, "runs.csv")
         write_csv(p, self.records)
@@ -329,8 +418,8 @@ class ExperimentResult:
         p = os.path.join(output, "results.json")
         payload = dict(
             experiment=self.name, wall_time_s=self.wall_time, settings=self.settings,
-            notes=self.notes, summary=self.rows, runs=self.records, extra=self.extra,
-            environment=environment(), figures=list(self.figures),
+            notes=self.notes, verdict=self.verdict, summary=self.rows, runs=self.records,
+            extra=self.extra, environment=environment(), figures=list(self.figures),
         )
         with open(p, "w") as fh:
             json.dump(_jsonable(payload), fh, indent=1)
@@ -340,43 +429,68 @@ class ExperimentResult:
 
 
 # ------------------------------------------------------------------ progress
-class _SimpleBar:
-    """Minimal progress bar on stderr for when tqdm is not installed."""
+class _NoBar:
+    """Draws nothing (progress off, or a single step that a bar would not inform on)."""
 
-    def __init__(self, total, desc, disable):
-        self.total, self.desc, self.n = total, desc, 0
-        self.disable = disable
+    def update(self, k=1):
+        pass
+
+    def close(self):
+        pass
+
+
+class _LogLines:
+    """Progress as whole lines, for a log file or pipe (no carriage returns)."""
+
+    def __init__(self, total, desc, stream):
+        self.total, self.desc, self.n, self.stream = total, desc, 0, stream
         self.t0 = time.perf_counter()
-        self._draw()
-
-    def _draw(self):
-        if self.disable:
-            return
-        width = 24
-        done = int(width * self.n / self.total) if self.total else width
-        sys.stderr.write(
-            f"\r{self.desc}: [{'#' * done}{'.' * (width - done)}] {self.n}/{self.total} "
-            f"{time.perf_counter() - self.t0:.0f}s"
-        )
-        sys.stderr.flush()
+        # about ten lines per bar, however many steps
+        self.every = max(1, math.ceil(total / 10))
 
     def update(self, k=1):
         self.n += k
-        self._draw()
+        if self.n % self.every == 0 or self.n == self.total:
+            self.stream.write(f"{self.desc}: {self.n}/{self.total} runs done "
+                              f"({time.perf_counter() - self.t0:.0f} s)\n")
+            self.stream.flush()
 
     def close(self):
-        if not self.disable:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        pass
 
 
-def progress_bar(total, desc, disable=False):
-    """A tqdm bar if tqdm is importable, else a simple text bar (both on stderr)."""
+def progress_bar(total, desc, disable=False, stream=None):
+    """A progress display of ``total`` steps on ``stream`` (default stderr).
+
+    Nothing is drawn when ``disable`` is set or ``total <= 1`` (a bar from 0
+    to 1 says nothing the report does not).  On a terminal it is a tqdm bar
+    (if tqdm is installed); otherwise, for a log file or pipe, a few whole
+    lines ``desc: k/total runs done (t s)``, never carriage returns that
+    would garble the log.
+
+    Parameters
+    ----------
+    total : int
+    desc : str
+    disable : bool, default=False
+    stream : file-like, optional
+
+    Returns
+    -------
+    object
+        With ``update(k=1)`` and ``close()``.
+    """
+    stream = sys.stderr if stream is None else stream
+    if disable or total <= 1:
+        return _NoBar()
+    isatty = getattr(stream, "isatty", None)
+    if not (isatty and isatty()):
+        return _LogLines(total, desc, stream)
     try:
         from tqdm.auto import tqdm
     except ImportError:  # pragma: no cover - depends on the environment
-        return _SimpleBar(total, desc, disable)
-    return tqdm(total=total, desc=desc, disable=disable, leave=False, file=sys.stderr)
+        return _LogLines(total, desc, stream)
+    return tqdm(total=total, desc=desc, leave=False, file=stream)
 
 
 def run_tasks(func, tasks, n_jobs=1, desc="runs", progress=True):

@@ -10,12 +10,9 @@ import math
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
-from ._core import ExperimentResult, run_tasks, summarize
+from ._core import PHYSICS_ALONE, ExperimentResult, base_model, run_tasks, summarize
 from ._published import PUBLISHED, PUBLISHED_EXCLUDED
 from ._runs import run_one
-from ._runtime import gekko_available, gekko_simulate, median_time
 
 PROFILES = ("full", "quick", "tiny")
 
@@ -50,6 +47,19 @@ class Context:
 PI_ESN = dict(loss_weighting="fixed", lambda_data=1.0, lambda_physics=1.0)
 #: PI-ESN-a, self-adaptive weights started at s = [1, 1] (table 3).
 PI_ESN_A = dict(loss_weighting="adaptive", s_init=(1.0, 1.0))
+#: Algorithm 1 as published: the ESN's ridge readout as the start, then the
+#: dissertation's optimizer (L-BFGS in sec. 5.1.2.2, "similarly" for the
+#: four-tank and the ESP; Adam with learning rate 1e-5 in sec. 5.1.1.2).
+ALGORITHM_1 = {
+    "L-BFGS": dict(pretraining="ridge", optimizer="lbfgs", learning_rate=1.0),
+    "Adam": dict(pretraining="ridge", optimizer="adam", learning_rate=1e-5),
+}
+
+
+def algorithm_1(model, optimizer="L-BFGS"):
+    """The row name of ``model`` trained by Algorithm 1 with ``optimizer``."""
+    return f"{model}, Alg. 1 ({optimizer})"
+
 
 VDP_UNFORCED_ESN = dict(n_reservoir=50, spectral_radius=0.4, leak_rate=1.0, input_scaling=0.0,
                         feedback_scaling=0.15, bias_scaling=0.0, ridge=1e-5)
@@ -61,21 +71,30 @@ ESP_ESN = dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15, input_scali
                feedback_scaling=0.1, bias_scaling=0.1, ridge=0.0599)
 
 COMMON_NOTES = [
-    "MSE over all outputs and steps of the region, in physical units, of a free run started "
-    "at the end of the training data; mean and sample std (ddof=1) over random reservoirs.",
-    "ESN and PI models of one run share the reservoir and the scaling (same random_state "
-    "and ranges); the PI readout starts from its physics teacher-forced pretraining when "
-    "that free run strays less from the physics-solved collocation trajectory than the "
-    "ESN's ridge readout does, else from the ridge readout.",
-    "excluded = runs whose fit or free run failed or gave non-finite outputs; they are "
-    "counted, never silently dropped. reduction = 100 (1 - MSE_PI / MSE_ESN) of the means "
-    "(the dissertation prints it with a minus sign).",
-    "scaling (eq. 28): inputs by the input signal's bounds and outputs by the plant's "
-    "operating envelope (data.input_range, data.output_range: constant-input responses over "
-    "the input box), for ESN and PI models alike; min-max over the few input levels that "
-    "800 training steps visit maps the rest of the operating range far outside [0, 1].",
-    "physics loss: explicit-Euler residual (eq. 29) with the package's default optimizer "
-    "and residual normalisation (the dissertation used Adam or L-BFGS).",
+    "how to read: MSE = mean squared error over all outputs and steps of a region, in the "
+    "unit of the table heading. Every model predicts in one free run: it starts at the end "
+    "of the training data and feeds back its own predictions, with no measured output after "
+    "that. colloc = the steps right after the training data (the physics-informed models are "
+    "given their inputs, never their outputs); test = the steps after those.",
+    "models: physics alone = the plant model the physics-informed models are given, stepped "
+    "by explicit Euler at the data's time step (the scheme of their physics loss) from the "
+    "last training row, with no network: the error floor of that physics (zero where the "
+    "data were made by the same Euler steps). ESN = the network's readout by ridge "
+    "regression on the training data. PI-ESN (fixed loss weights, eq. 31) and PI-ESN-a "
+    "(self-adaptive weights, eq. 37) = the package's default training: the readout is first "
+    "fitted to the trajectory the physics gives over the colloc inputs (pretraining="
+    "'physics'), then refined by Gauss-Newton steps. '..., Alg. 1 (L-BFGS)' or '(Adam)' = "
+    "the dissertation's Algorithm 1: start from the ESN's readout (pretraining='ridge') and "
+    "refine it with the dissertation's optimizer.",
+    "published = the dissertation's number for the model of that name; the default and the "
+    "Algorithm 1 row are both compared with it. reduction vs ESN = 100 (1 - MSE / MSE of the "
+    "ESN), of the means: positive when the model beats the ESN (the dissertation prints it "
+    "with a minus sign).",
+    "runs = random reservoirs (and input signals where stated); measured = their mean, std "
+    "= sample standard deviation (ddof=1). excl. = runs whose fit or free run failed or gave "
+    "non-finite outputs: counted, never dropped silently. All models of a run share the "
+    "reservoir and the input/output scaling (min-max, eq. 28, by the input signal's bounds "
+    "and the plant's operating envelope, not by the few levels 800 training steps visit).",
 ]
 
 
@@ -90,10 +109,22 @@ def _task(ctx, plant, esn, sizes, conditions, seed, data_seed, keep=False):
 
 
 def _models(ctx, *names, unforced=False):
+    """``(name, estimator settings)`` of the named models (None: the plain ESN).
+
+    A name ``algorithm_1(model, optimizer)`` gives ``model``'s settings with
+    Algorithm 1's pretraining and optimizer.
+    """
     pi = dict(PI_ESN, lambda_physics=0.01) if unforced else PI_ESN
     table = {"ESN": None, "PI-ESN": dict(pi, **ctx.pi_extra),
              "PI-ESN-a": dict(PI_ESN_A, **ctx.pi_extra)}
-    return [(n, table[n]) for n in names]
+    out = []
+    for name in names:
+        model = base_model(name)
+        params = table[model]
+        if name != model:
+            params = dict(params, **ALGORITHM_1[name[name.index("(") + 1:-1]])
+        out.append((name, params))
+    return out
 
 
 def _collect(results):
@@ -111,58 +142,66 @@ def _settings(ctx, **kw):
     return dict(profile=ctx.profile, seed=ctx.seed, search=ctx.search, n_jobs=ctx.n_jobs, **kw)
 
 
+def _result(ctx, name, records, searches, notes, figures, rows=None, extra=None, **settings):
+    """The :class:`ExperimentResult`: summary rows (unless given), the common notes first."""
+    rows = summarize(records, PUBLISHED) if rows is None else rows
+    return ExperimentResult(name, rows, records, _settings(ctx, **settings),
+                            COMMON_NOTES + notes + _search_notes(ctx, searches), figures,
+                            extra or {})
+
+
 def _search_notes(ctx, searches):
     if not ctx.search:
         return ["hyperparameters: the dissertation's (see settings); --search reruns a grid "
-                "search of delta_in, delta_fb, gamma per run instead."]
+                "search of the input and feedback scalings, the ridge factor and the leak rate "
+                "per run instead."]
     scores = [s["best_score"] for s in searches]
-    return [f"--search: grid search of delta_in, delta_fb, gamma per run on a contiguous "
-            f"fit/validation split ({searches[0]['n_candidates'] if searches else 0} "
-            f"candidates; validation R^2 of the free run {min(scores):.3f}..{max(scores):.3f})."
-            if scores else "--search: no search was run."]
+    if not scores:
+        return ["--search: no search was run."]
+    leaks = sorted({s["best_params"].get("leak_rate") for s in searches} - {None})
+    return [f"--search: grid search of {', '.join(searches[0]['searched'])} per run on a "
+            f"contiguous fit/validation split of the training data ({searches[0]['n_candidates']}"
+            f" candidates; validation R^2 of the free run {min(scores):.3f}..{max(scores):.3f}; "
+            f"leak rates chosen: {', '.join(f'{x:g}' for x in leaks) or '-'})."]
 
 
-def _prediction_figure(kept, title, models):
-    from ..plotting import plot_prediction
+def _figures(kept, prediction, history):
+    """The prediction and training figures of the first run.
 
-    d = kept["data"]
+    ``prediction`` is ``(file, title, models)``, ``history`` is ``(file,
+    model, title)``; a model whose fit failed is left out.
+    """
+    from ..plotting import plot_prediction, plot_training_history
+
+    if not kept:
+        return {}
+    k = kept[0]
+    d = k["data"]
     nt, nf = d["n_train"], d["n_colloc"]
-    t = d["t"][nt:]
-    preds = {m: kept["pred"].get(m) for m in models}
-    fig = plot_prediction(
-        t, d["Y"][nt:], preds, boundaries=[d["t"][nt + nf]],
-        output_names=list(d["state_names"]), output_units=list(d["state_units"]), title=title,
-    )
-    return fig
-
-
-def _history_figure(kept, model, title):
-    from ..plotting import plot_training_history
-
-    h = kept["history"].get(model)
-    if not h:
-        return None
-    return plot_training_history(h, title=title)
+    file, title, models = prediction
+    figs = {file: plot_prediction(
+        d["t"][nt:], d["Y"][nt:], {m: k["pred"].get(m) for m in models},
+        boundaries={"collocation | test": d["t"][nt + nf]},
+        output_names=list(d["state_names"]), output_units=list(d["state_units"]),
+        time_unit="s", title=title,
+    )}
+    file, model, title = history
+    if k["history"].get(model):
+        figs[file] = plot_training_history(k["history"][model], title=title)
+    return figs
 
 
 # ------------------------------------------------------------ experiments
-def _runs_with_figures(ctx, plant, esn, sizes, cond, n_res, figures):
+def _runs_with_figures(ctx, plant, esn, sizes, cond, n_res, prediction, history):
     """Run ``n_res`` reservoirs of one condition on the ``--seed`` data set.
 
-    ``figures`` is ``(prediction file, title, models, history file, history
-    model, history title)``; both figures show the first run.
+    ``prediction`` and ``history`` describe the figures of the first run
+    (see :func:`_figures`).
     """
     tasks = [_task(ctx, plant, esn, sizes, [cond], ctx.seed + k, ctx.seed, keep=k == 0)
              for k in range(n_res)]
     records, kept, searches = _collect(run_tasks(run_one, tasks, ctx.n_jobs, plant, ctx.progress))
-    figs = {}
-    if kept:
-        pred_file, title, models, hist_file, hist_model, hist_title = figures
-        figs[pred_file] = _prediction_figure(kept[0], title, models)
-        h = _history_figure(kept[0], hist_model, hist_title)
-        if h is not None:
-            figs[hist_file] = h
-    return records, kept, searches, figs
+    return records, kept, searches, _figures(kept, prediction, history)
 
 
 def vdp_unforced(ctx):
@@ -171,22 +210,25 @@ def vdp_unforced(ctx):
     sizes = dict(n_train=90, n_colloc=ctx.pick(1000, 1000, 200), n_test=ctx.pick(1000, 1000, 200),
                  washout=5)
     n_res = ctx.pick(10, 3, 1)
-    cond = dict(table="fig. 23", condition="Nx=50",
-                models=_models(ctx, "ESN", "PI-ESN", unforced=True))
+    models = ("ESN", "PI-ESN", algorithm_1("PI-ESN", "Adam"))
+    cond = dict(table="fig. 23", condition="Nx=50", models=_models(ctx, *models, unforced=True))
     records, kept, searches, figs = _runs_with_figures(
         ctx, "vdp-unforced", esn, sizes, cond, n_res,
         ("fig23_prediction.png", "Unforced Van der Pol: ESN vs PI-ESN (fig. 23)",
-         ["ESN", "PI-ESN"], "fig22_training.png", "PI-ESN", "PI-ESN training (fig. 22)"))
-    notes = COMMON_NOTES + [
+         ["ESN", "PI-ESN"]),
+        ("fig22_training.png", "PI-ESN", "PI-ESN training (fig. 22)"))
+    notes = [
         "u = 0 (the plant's single input held at zero) and input_scaling = 0: no input weights.",
-        "PI-ESN with fixed weights lambda_data = 1, lambda_phy = 0.01 as in the dissertation.",
+        "PI-ESN with fixed weights lambda_data = 1, lambda_phy = 0.01 as in the dissertation; "
+        "Alg. 1 (Adam) uses its learning rate 1e-5 (sec. 5.1.1.2), which moves the readout "
+        "little in the package's max_iter x inner_iter = 10 x 50 steps (the dissertation does "
+        "not state its number of epochs).",
         f"test region: the {sizes['n_test']} steps after the {sizes['n_colloc']} collocation "
         "steps (the dissertation does not state its test length). The published figures are "
         "one run; measured ones are over several reservoirs on the same data.",
-    ] + _search_notes(ctx, searches)
-    return ExperimentResult("vdp-unforced", summarize(records, PUBLISHED), records,
-                            _settings(ctx, esn_params=esn, sizes=sizes, n_reservoirs=n_res),
-                            notes, figs)
+    ]
+    return _result(ctx, "vdp-unforced", records, searches, notes, figs, esn_params=esn,
+                   sizes=sizes, n_reservoirs=n_res)
 
 
 def vdp_forced(ctx):
@@ -196,9 +238,11 @@ def vdp_forced(ctx):
     nx29, nx3 = ctx.pick(200, 200, 30), ctx.pick(100, 100, 20)
     n29, n3 = ctx.pick(5, 1, 1), ctx.pick(5, 2, 1)
     esn29, esn3 = _with_n(VDP_FORCED_ESN, nx29), _with_n(VDP_FORCED_ESN, nx3)
-    c29 = dict(table="fig. 29", condition=f"Nx={nx29}", models=_models(ctx, "ESN", "PI-ESN-a"))
+    c29 = dict(table="fig. 29", condition=f"Nx={nx29}",
+               models=_models(ctx, "ESN", "PI-ESN-a", algorithm_1("PI-ESN-a")))
     c3 = dict(table="table 3", condition=f"Nx={nx3}",
-              models=_models(ctx, "ESN", "PI-ESN", "PI-ESN-a"))
+              models=_models(ctx, "ESN", "PI-ESN", "PI-ESN-a", algorithm_1("PI-ESN"),
+                             algorithm_1("PI-ESN-a")))
     tasks = [_task(ctx, "vdp-forced", esn29, sizes, [c29], ctx.seed + k, ctx.seed, keep=k == 0)
              for k in range(n29)]
     # table 3: "five different randomly generated ESNs and input values"
@@ -206,14 +250,10 @@ def vdp_forced(ctx):
               for k in range(n3)]
     records, kept, searches = _collect(run_tasks(run_one, tasks, ctx.n_jobs, "vdp-forced",
                                                  ctx.progress))
-    figs = {}
-    if kept:
-        figs["fig29_prediction.png"] = _prediction_figure(
-            kept[0], "Forced Van der Pol: ESN vs PI-ESN-a (fig. 29)", ["ESN", "PI-ESN-a"])
-        h = _history_figure(kept[0], "PI-ESN-a", "PI-ESN-a training (fig. 28)")
-        if h is not None:
-            figs["fig28_training.png"] = h
-    notes = COMMON_NOTES + [
+    figs = _figures(kept, ("fig29_prediction.png", "Forced Van der Pol: ESN vs PI-ESN-a (fig. 29)",
+                           ["ESN", "PI-ESN-a"]),
+                    ("fig28_training.png", "PI-ESN-a", "PI-ESN-a training (fig. 28)"))
+    notes = [
         "delta_in = 0.1, delta_b = 0 (table 2), delta_fb = 1 and gamma = 1e-4: table 2 lost the "
         "exponent of gamma and the 500/300 validation split cannot choose the scalings (its 800 "
         "steps visit one or two input levels; every gamma of the dissertation's grid gives a "
@@ -224,22 +264,29 @@ def vdp_forced(ctx):
         "for that.",
         "fig. 29: several reservoirs on the dissertation's data set (data seed = --seed); "
         "table 3: run k uses reservoir seed and input seed --seed + k.",
-    ] + _search_notes(ctx, searches)
-    settings = _settings(ctx, esn_params_fig29=esn29, esn_params_table3=esn3, sizes=sizes,
-                         n_reservoirs_fig29=n29, n_runs_table3=n3)
-    return ExperimentResult("vdp-forced", summarize(records, PUBLISHED), records, settings,
-                            notes, figs)
+    ]
+    return _result(ctx, "vdp-forced", records, searches, notes, figs, esn_params_fig29=esn29,
+                   esn_params_table3=esn3, sizes=sizes, n_reservoirs_fig29=n29, n_runs_table3=n3)
+
+
+#: The models of the sweeps: the package default and Algorithm 1 beside the ESN.
+SWEEP_MODELS = ("ESN", "PI-ESN-a", algorithm_1("PI-ESN-a"))
 
 
 def _size_sweep(ctx, plant, table, esn, sizes, nxs, n_res, n_inputs):
     tasks = []
     for nx in nxs:
-        cond = dict(table=table, condition=f"Nx={nx}", models=_models(ctx, "ESN", "PI-ESN-a"))
+        cond = dict(table=table, condition=f"Nx={nx}", models=_models(ctx, *SWEEP_MODELS))
         for k in range(n_res):
             for j in range(n_inputs):
                 tasks.append(_task(ctx, plant, _with_n(esn, nx), sizes, [cond], ctx.seed + k,
                                    ctx.seed + j))
     return tasks
+
+
+def _mse_label(rows, table, region="test"):
+    unit = next((r["unit"] for r in rows if r["table"] == table and r.get("unit")), "")
+    return f"{region} MSE [{unit}]" if unit else f"{region} MSE"
 
 
 def reservoir_size(ctx):
@@ -265,25 +312,29 @@ def reservoir_size(ctx):
     for ax, table, nxs, name in ((axes[0], "table 4", vdp_nx, "forced Van der Pol (table 4)"),
                                  (axes[1], "table 6", ft_nx, "four-tank (table 6)")):
         res = {}
-        for model in ("ESN", "PI-ESN-a"):
+        for model in SWEEP_MODELS:
             m = [_row(rows, table, f"Nx={nx}", model, "test") for nx in nxs]
             res[model] = ([r["mean"] for r in m], [r["std"] for r in m])
-        plot_error_vs_size(nxs, res, xlabel="reservoir size $N_x$", ylabel="test MSE",
-                           title=name, ax=ax)
+        published = {
+            f"{model}, published": [PUBLISHED.get((table, f"Nx={nx}", model, "test"), math.nan)
+                                    for nx in nxs]
+            for model in ("ESN", "PI-ESN-a")
+        }
+        plot_error_vs_size(nxs, res, published=published, xlabel="reservoir size $N_x$",
+                           ylabel=_mse_label(rows, table), title=name, ax=ax)
     fig.tight_layout()
-    notes = COMMON_NOTES + [
+    notes = [
         f"table 4: {vdp_rep[0]} reservoirs x {vdp_rep[1]} input signals per N_x "
         f"(dissertation: 5 x 6 = 30, of which 22 of 120 runs excluded); table 6: "
         f"{ft_rep[0]} x {ft_rep[1]} per N_x (dissertation 5 x 4 = 20, 6 of 60 excluded); "
         f"four-tank test length {ft_sizes['n_test']} steps.",
         "settings of fig. 29 (Van der Pol) and fig. 35 (four-tank) except N_x.",
-    ] + _search_notes(ctx, searches)
-    settings = _settings(ctx, vdp_esn=VDP_FORCED_ESN, four_tank_esn=FOUR_TANK_ESN,
-                         vdp_sizes=vdp_sizes, four_tank_sizes=ft_sizes, vdp_nx=vdp_nx,
-                         four_tank_nx=ft_nx, vdp_runs=vdp_rep, four_tank_runs=ft_rep,
-                         published_excluded=PUBLISHED_EXCLUDED)
-    return ExperimentResult("reservoir-size", rows, records, settings, notes,
-                            {"table4_table6_error_vs_nx.png": fig})
+    ]
+    return _result(ctx, "reservoir-size", records, searches, notes,
+                   {"table4_table6_error_vs_nx.png": fig}, rows, vdp_esn=VDP_FORCED_ESN,
+                   four_tank_esn=FOUR_TANK_ESN, vdp_sizes=vdp_sizes, four_tank_sizes=ft_sizes,
+                   vdp_nx=vdp_nx, four_tank_nx=ft_nx, vdp_runs=vdp_rep, four_tank_runs=ft_rep,
+                   published_excluded=PUBLISHED_EXCLUDED)
 
 
 def _row(rows, table, condition, model, region):
@@ -312,7 +363,7 @@ def data_size(ctx):
     for s in specs:
         for nt in s["nts"]:
             conds = [dict(table=s["table"], condition=f"Nt={nt} Nf={nf}", n_colloc=nf,
-                          models=_models(ctx, "ESN", "PI-ESN-a")) for nf in s["nfs"]]
+                          models=_models(ctx, *SWEEP_MODELS)) for nf in s["nfs"]]
             sizes = dict(n_train=nt, n_colloc=max(s["nfs"]), n_test=s["n_test"], washout=50)
             for k in range(s["n_res"]):
                 tasks.append(_task(ctx, s["plant"], s["esn"], sizes, conds, ctx.seed + k, ctx.seed))
@@ -324,27 +375,33 @@ def data_size(ctx):
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     for ax, s in zip(axes, specs):
         nf0 = s["nfs"][0]
-        esn_rows = [_row(rows, s["table"], f"Nt={nt} Nf={nf0}", "ESN", "test") for nt in s["nts"]]
-        res = {"ESN": ([r["mean"] for r in esn_rows], [r["std"] for r in esn_rows])}
-        for nf in s["nfs"]:
-            rr = [_row(rows, s["table"], f"Nt={nt} Nf={nf}", "PI-ESN-a", "test") for nt in s["nts"]]
-            res[f"PI-ESN-a, N_f={nf}"] = ([r["mean"] for r in rr], [r["std"] for r in rr])
-        plot_error_vs_size(s["nts"], res, xlabel="training steps $N_t$", ylabel="test MSE",
+        res = {}
+        for model in ("ESN", PHYSICS_ALONE):
+            rr = [_row(rows, s["table"], f"Nt={nt} Nf={nf0}", model, "test") for nt in s["nts"]]
+            res[model] = ([r["mean"] for r in rr], [r["std"] for r in rr])
+        for model in SWEEP_MODELS[1:]:
+            for nf in s["nfs"]:
+                rr = [_row(rows, s["table"], f"Nt={nt} Nf={nf}", model, "test")
+                      for nt in s["nts"]]
+                res[f"{model}, N_f={nf}"] = ([r["mean"] for r in rr], [r["std"] for r in rr])
+        plot_error_vs_size(s["nts"], res, xlabel="training steps $N_t$",
+                           ylabel=_mse_label(rows, s["table"]),
                            title=f"{'forced Van der Pol' if s['plant'] == 'vdp-forced' else 'four-tank'}"
                                  f" ({s['table']})", ax=ax)
     fig.tight_layout()
-    notes = COMMON_NOTES + [
+    notes = [
         "training on the first N_t steps, collocation on the next N_f steps, test on a fixed "
         "window after the largest N_f (Van der Pol 2100 steps, four-tank 4000 steps in the "
         "full profile), so that all N_f share one test window; the ESN does not depend on N_f "
         "and is repeated per N_f.",
         "reservoir seeds vary (--seed + k), the input signal is fixed (data seed --seed), as "
         "in the dissertation; its N_t grid for fig. 30 is not stated (chosen here).",
-        "the dissertation published these as plots only: no published column.",
-    ] + _search_notes(ctx, searches)
-    settings = _settings(ctx, specs=specs)
-    return ExperimentResult("data-size", rows, records, settings, notes,
-                            {"fig30_fig36_error_vs_training_size.png": fig})
+        "the dissertation published these as plots only: no published column. The physics "
+        "alone is zero on both plants (their data are made by the same Euler steps), so it "
+        "does not show on the logarithmic plot.",
+    ]
+    return _result(ctx, "data-size", records, searches, notes,
+                   {"fig30_fig36_error_vs_training_size.png": fig}, rows, specs=specs)
 
 
 def mu_robustness(ctx):
@@ -357,29 +414,42 @@ def mu_robustness(ctx):
                  washout=50)
     n_res = ctx.pick(5, 1, 1)
     conds = [dict(table="fig. 31", condition=f"mu={mu:g}", residual_params={"mu": mu}, total=True,
-                  models=_models(ctx, "ESN", "PI-ESN-a")) for mu in mus]
+                  models=_models(ctx, *SWEEP_MODELS)) for mu in mus]
     tasks = [_task(ctx, "vdp-forced", esn, sizes, conds, ctx.seed + k, ctx.seed)
              for k in range(n_res)]
     records, _, searches = _collect(run_tasks(run_one, tasks, ctx.n_jobs, "mu-robustness",
                                               ctx.progress))
     rows = summarize(records, PUBLISHED)
     res, base = {}, {}
-    for region in ("colloc", "test", "total"):
+    for model in (PHYSICS_ALONE,) + SWEEP_MODELS[1:]:
+        rr = [_row(rows, "fig. 31", f"mu={mu:g}", model, "total") for mu in mus]
+        res[f"{model}, total"] = ([r["mean"] for r in rr], [r["std"] for r in rr])
+    for region in ("colloc", "test"):
         rr = [_row(rows, "fig. 31", f"mu={mu:g}", "PI-ESN-a", region) for mu in mus]
-        res[f"PI-ESN-a {region}"] = ([r["mean"] for r in rr], [r["std"] for r in rr])
-        e = _row(rows, "fig. 31", f"mu={mus[0]:g}", "ESN", region)
-        if region != "total":
-            base[f"ESN {region}"] = e["mean"]
+        res[f"PI-ESN-a, {region}"] = ([r["mean"] for r in rr], [r["std"] for r in rr])
+        base[f"ESN, {region}"] = _row(rows, "fig. 31", f"mu={mus[0]:g}", "ESN", region)["mean"]
     fig = plot_error_vs_size(mus, res, baselines=base, xlabel=r"$\mu$ in the physics loss",
-                             ylabel="MSE", title="forced Van der Pol, robustness to mu (fig. 31)")
-    notes = COMMON_NOTES + [
-        "data simulated with mu = 1; only the physics loss uses the perturbed mu. total = "
-        "collocation + test steps. Settings of fig. 29 (N_x 200).",
+                             ylabel=f"MSE [{rows[0]['unit']}]" if rows else "MSE",
+                             title="forced Van der Pol, robustness to mu (fig. 31)")
+    notes = [
+        "data simulated with mu = 1; only the physics (the physics loss, and the physics alone "
+        "row) uses the perturbed mu. total = collocation + test steps. Settings of fig. 29 "
+        "(N_x 200).",
         "the dissertation published a plot only: PI-ESN-a beats the ESN for mu in [0.95, 1.1].",
-    ] + _search_notes(ctx, searches)
-    return ExperimentResult("mu-robustness", rows, records,
-                            _settings(ctx, esn_params=esn, sizes=sizes, mus=mus, n_reservoirs=n_res),
-                            notes, {"fig31_mu_robustness.png": fig})
+    ]
+    return _result(ctx, "mu-robustness", records, searches, notes,
+                   {"fig31_mu_robustness.png": fig}, rows, esn_params=esn, sizes=sizes, mus=mus,
+                   n_reservoirs=n_res)
+
+
+def _one_setting(ctx, plant, name, esn, sizes, n_res, fig):
+    """The sweep models on one setting published as fig. ``fig`` (training curves: ``fig - 1``)."""
+    cond = dict(table=f"fig. {fig}", condition=f"Nx={esn['n_reservoir']}",
+                models=_models(ctx, *SWEEP_MODELS))
+    return _runs_with_figures(
+        ctx, plant, esn, sizes, cond, n_res,
+        (f"fig{fig}_prediction.png", f"{name}: ESN vs PI-ESN-a (fig. {fig})", ["ESN", "PI-ESN-a"]),
+        (f"fig{fig - 1}_training.png", "PI-ESN-a", f"PI-ESN-a training (fig. {fig - 1})"))
 
 
 def four_tank(ctx):
@@ -387,19 +457,14 @@ def four_tank(ctx):
     esn = _with_n(FOUR_TANK_ESN, ctx.pick(400, 400, 30))
     sizes = dict(n_train=800, n_colloc=ctx.pick(2000, 2000, 300), n_test=ctx.pick(2000, 2000, 300),
                  washout=50)
-    n_res = ctx.pick(5, 1, 1)
-    cond = dict(table="fig. 35", condition=f"Nx={esn['n_reservoir']}", models=_models(ctx, "ESN", "PI-ESN-a"))
-    records, kept, searches, figs = _runs_with_figures(
-        ctx, "four-tank", esn, sizes, cond, n_res,
-        ("fig35_prediction.png", "Four-tank: ESN vs PI-ESN-a (fig. 35)", ["ESN", "PI-ESN-a"],
-         "fig34_training.png", "PI-ESN-a", "PI-ESN-a training (fig. 34)"))
-    notes = COMMON_NOTES + [
+    records, kept, searches, figs = _one_setting(ctx, "four-tank", "Four-tank", esn, sizes,
+                                                 ctx.pick(5, 1, 1), 35)
+    notes = [
         "four-tank with a2 = a4 = 0.071 cm^2 and k1, k2 = 3.33, 3.35 (the dissertation lost "
         "k; Johansson's minimum-phase values). Published figures are one run.",
-    ] + _search_notes(ctx, searches)
-    return ExperimentResult("four-tank", summarize(records, PUBLISHED), records,
-                            _settings(ctx, esn_params=esn, sizes=sizes, n_reservoirs=n_res),
-                            notes, figs)
+    ]
+    return _result(ctx, "four-tank", records, searches, notes, figs, esn_params=esn,
+                   sizes=sizes, n_reservoirs=ctx.pick(5, 1, 1))
 
 
 def esp(ctx):
@@ -408,81 +473,31 @@ def esp(ctx):
     sizes = dict(n_train=ctx.pick(6000, 6000, 1000), n_colloc=ctx.pick(2000, 2000, 300),
                  n_test=ctx.pick(4000, 4000, 500), washout=50)
     n_res = ctx.pick(3, 1, 1)
-    cond = dict(table="fig. 41", condition=f"Nx={esn['n_reservoir']}", models=_models(ctx, "ESN", "PI-ESN-a"))
-    records, kept, searches, figs = _runs_with_figures(
-        ctx, "esp", esn, sizes, cond, n_res,
-        ("fig41_prediction.png", "ESP: ESN vs PI-ESN-a (fig. 41)", ["ESN", "PI-ESN-a"],
-         "fig40_training.png", "PI-ESN-a", "PI-ESN-a training (fig. 40)"))
+    records, kept, searches, figs = _one_setting(ctx, "esp", "ESP", esn, sizes, n_res, 41)
     rows = summarize(records, PUBLISHED)
     extra = {}
-    notes = COMMON_NOTES + [
+    notes = [
         "ESP MSE on min-max scaled outputs (each output divided by its training range), as "
         "the dissertation evidently did: raw pressures in Pa would give MSE ~1e10.",
         "ESP parameters with the corrected typos (L2 = 1200 m, PI = 2.32e-9, p_bh(0) = 70e5 Pa);"
-        " data from the plant's accurate integrator (LSODA), not Gekko.",
-    ] + _search_notes(ctx, searches)
+        " data from the plant's accurate integrator (LSODA), not Gekko; the physics alone "
+        "(explicit Euler at dt = 0.01 s) therefore has a small error of its own.",
+    ]
     if kept:
         k0 = kept[0]
         ests = k0.get("estimators", {})
         label = "PI-ESN-a" if "PI-ESN-a" in ests else "ESN"
         if label in ests:  # the PI-ESN-a, or the plain ESN (same cost) if its fit failed
-            rt_rows, extra["runtime"] = _esp_runtime(ctx, k0, ests[label], label)
-            rows += rt_rows
-            notes.append(extra["runtime"]["note"])
-    return ExperimentResult("esp", rows, records,
-                            _settings(ctx, esn_params=esn, sizes=sizes, n_reservoirs=n_res),
-                            notes, figs, extra)
+            from ._runtime import esp_runtime
 
-
-def _esp_runtime(ctx, kept, est, label="PI-ESN-a"):
-    """Time the network's free run over the test inputs against DAE solvers."""
-    from ..systems import ElectricSubmersiblePump
-
-    d = kept["data"]
-    start = d["n_train"] + d["n_colloc"]
-    U, Y, dt = d["U"], d["Y"], d["dt"]
-    U_test, y0 = U[start:], Y[start]
-    w = est.washout
-    repeats = ctx.pick(5, 3, 1)
-    plant = ElectricSubmersiblePump()
-    timings = {}
-    t_net, s_net, _ = median_time(
-        lambda: est.predict(U_test, U_past=U[start - w:start], Y_past=Y[start - w:start]), repeats)
-    timings[f"{label} free run"] = (t_net, s_net, repeats)
-    for method in ("Radau", "LSODA"):
-        t, s, _ = median_time(lambda: plant.simulate(U_test, y0, dt, method=method), repeats)
-        timings[f"scipy {method}"] = (t, s, repeats)
-    gekko_msg = "Gekko not installed (pip install 'sklearn-piesn[gekko]'): not timed."
-    if gekko_available():
-        try:
-            t, s, Yg = median_time(lambda: gekko_simulate(plant, U_test, y0, dt), 1)
-            ref = plant.simulate(U_test, y0, dt, method="Radau")
-            dev = float(np.max(np.abs(Yg - ref) / (ref.max(0) - ref.min(0) + 1e-30)))
-            timings["Gekko"] = (t, s, 1)
-            gekko_msg = f"Gekko (local, IMODE 4): max deviation from Radau {dev:.2e} of range."
-        except Exception as exc:  # pragma: no cover - depends on gekko's solver binaries
-            gekko_msg = f"Gekko failed: {type(exc).__name__}: {exc}"
-    if "Gekko" not in timings:  # keep the published row visible
-        timings["Gekko"] = (math.nan, math.nan, 0)
-    rows = []
-    for name, (t, s, n) in timings.items():
-        rows.append(dict(table="runtime", condition="ESP", model=name, region="seconds", mean=t,
-                         std=s, n_runs=n, n_excluded=0,
-                         published=PUBLISHED.get(("runtime", "ESP", name, "seconds"), math.nan),
-                         reduction_pct=math.nan, published_reduction_pct=math.nan))
-    for name, (t, s, n) in timings.items():
-        if name.endswith("free run"):
-            continue
-        rows.append(dict(table="runtime", condition="ESP", model=name, region="speed-up",
-                         mean=t / t_net, std=math.nan, n_runs=n, n_excluded=0,
-                         published=PUBLISHED.get(("runtime", "ESP", name, "speed-up"), math.nan),
-                         reduction_pct=math.nan, published_reduction_pct=math.nan))
-    note = (f"runtime: {len(U_test)} test steps ({len(U_test) * dt:g} s of plant time); the "
-            f"network free-runs after a {w}-step measured history, the solvers start from the "
-            f"measured state; median of {repeats} in this process; speed-up = solver time / "
-            f"network time. {gekko_msg} Published: PI-ESN 3.9 s vs Gekko 98.5 s (i7-9750H).")
-    return rows, dict(note=note, timings={k: list(v) for k, v in timings.items()},
-                      n_steps=len(U_test))
+            runtime = esp_runtime(k0, ests[label], label, seed=ctx.seed,
+                                  scenarios=ctx.pick((1, 100), (1, 20), (1, 2)),
+                                  repeats=ctx.pick(5, 3, 1))
+            rows += runtime.rows
+            notes.append(runtime.note)
+            extra["runtime"] = runtime.extra
+    return _result(ctx, "esp", records, searches, notes, figs, rows, extra, esn_params=esn,
+                   sizes=sizes, n_reservoirs=n_res)
 
 
 EXPERIMENTS = {

@@ -38,10 +38,34 @@ _put("fig. 35", "Nx=400", "PI-ESN-a", 0.0016, 0.0221)
 # sec. 5.3.2, fig. 41: ESP, one run (min-max scaled outputs)
 _put("fig. 41", "Nx=300", "ESN", 0.0026, 0.0084)
 _put("fig. 41", "Nx=300", "PI-ESN-a", 0.0004, 0.0011)
-# sec. 5.3.2: execution time, PI-ESN 3.9 s against Gekko 98.5 s (mean of 10, i7-9750H)
-PUBLISHED[("runtime", "ESP", "PI-ESN-a free run", "seconds")] = 3.9
-PUBLISHED[("runtime", "ESP", "Gekko", "seconds")] = 98.5
-PUBLISHED[("runtime", "ESP", "Gekko", "speed-up")] = 98.5 / 3.9
+# sec. 5.3.2: execution time over the ESP data set (one scenario), PI-ESN 3.9 s against
+# Gekko 98.5 s (mean of 10 runs, i7-9750H)
+PUBLISHED[("runtime", "1 scenario", "PI-ESN-a free run", "seconds")] = 3.9
+PUBLISHED[("runtime", "1 scenario", "Gekko", "seconds")] = 98.5
+PUBLISHED[("runtime", "1 scenario", "Gekko", "speed-up")] = 98.5 / 3.9
 
 #: Runs the dissertation excluded as unstable, and how many it ran.
 PUBLISHED_EXCLUDED = {"table 4": (22, 120), "table 6": (6, 60)}
+
+#: The reductions table 6 prints beside its MSEs, in percent (as reductions:
+#: the text's "(-92%)" is 92 here), by ``(condition, region)``.
+PRINTED_REDUCTIONS = {
+    ("table 6", "Nx=200", "colloc"): 92, ("table 6", "Nx=200", "test"): 87,
+    ("table 6", "Nx=400", "colloc"): 90, ("table 6", "Nx=400", "test"): 91,
+    ("table 6", "Nx=800", "colloc"): 72, ("table 6", "Nx=800", "test"): 80,
+}
+
+#: Printed reductions that the printed MSEs beside them do not give (the text's own
+#: slips), with the reduction the MSEs give; kept so that the check stays honest.
+KNOWN_MISPRINTS = {
+    ("table 6", "Nx=200", "test"): "printed (-87%), but 0.504 -> 0.057 is a reduction of 88.7%",
+}
+
+#: Final adaptive weights ``(s_d, s_f)`` of the published PI-ESN-a trainings and
+#: the share of the data loss in the total weight that the text derives from
+#: them, ``e^{-s_d} / (e^{-s_d} + e^{-s_f})`` in percent (figs. 28, 34, 40).
+PRINTED_WEIGHTS = {
+    "fig. 28": ((-13.75, -13.61), 53.5),
+    "fig. 34": ((-14.97, -14.07), 71.1),
+    "fig. 40": ((-15.67, 15.66), 99.9),
+}

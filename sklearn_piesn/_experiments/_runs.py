@@ -17,7 +17,8 @@ import numpy as np
 from .._esn import ESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
-from ._search import QUICK_GRID, FULL_GRID, grid_search_esn
+from ._core import PHYSICS_ALONE
+from ._search import FULL_GRID, QUICK_GRID, grid_search_esn
 
 #: Output scaling of the reported MSE per plant: None for physical units,
 #: "minmax" for the min-max scaled outputs (the ESP; see notes).
@@ -47,6 +48,30 @@ def make_data(plant, data_seed, n_train, n_colloc, n_test, washout, plant_params
     raise ValueError(f"unknown plant {plant!r}")
 
 
+def mse_unit(plant, scaled=False):
+    """The unit of an MSE over all outputs of ``plant``.
+
+    ``"cm^2"`` when every output is in cm, ``"dimensionless"`` for
+    dimensionless outputs, ``"min-max scaled"`` when each output was divided
+    by its range (``scaled``), and ``"mixed units"`` otherwise.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.systems import FourTank, VanDerPol
+    >>> from sklearn_piesn._experiments._runs import mse_unit
+    >>> mse_unit(FourTank()), mse_unit(VanDerPol())
+    ('cm^2', 'dimensionless')
+    """
+    if scaled:
+        return "min-max scaled"
+    units = set(plant.state_units)
+    if units <= {"", "-"}:
+        return "dimensionless"
+    if len(units) == 1:
+        return f"{units.pop()}^2"
+    return "mixed units"
+
+
 def mse(Y_hat, Y, scale=None):
     """Mean squared error over all steps and outputs (optionally scaled outputs)."""
     d = np.asarray(Y_hat, float) - np.asarray(Y, float)
@@ -55,11 +80,71 @@ def mse(Y_hat, Y, scale=None):
     return float(np.mean(d ** 2))
 
 
-def _residual(data, params):
+def physics_plant(data, params=None):
+    """The plant model the physics-informed models are given: the data's, with ``params`` changed.
+
+    ``params`` perturbs the physics only (fig. 31's wrong mu); the data keep
+    the true plant.
+    """
     plant = data.plant
     if params:
         plant = type(plant)(**{**plant.get_params(), **params})
-    return plant.residual(data.dt, scheme="euler")
+    return plant
+
+
+def physics_alone(plant, U, *, U_past, Y_past, dt):
+    r"""Free run of the plant's own model over ``U``, from the last measured state.
+
+    The baseline that needs no network: explicit Euler at the data's time
+    step, the scheme of the physics residual (eq. 29),
+
+    .. math::
+
+        \hat y[n+1] = \hat y[n] + \Delta t\, f(\hat y[n], u[n]), \qquad
+        \hat y[n_0] = y[n_0],
+
+    started from the last measured row ``y[n_0] = Y_past[-1]`` with its
+    input ``U_past[-1]``, so that row ``i`` of the result predicts the step
+    after the history, as :meth:`~sklearn_piesn.ESNRegressor.predict` does.
+    With exact physics its error is zero wherever the data were made by the
+    same Euler steps (the four-tank), and the integration error of one Euler
+    step per sample otherwise: the error floor of the physics the
+    physics-informed models are given.
+
+    Parameters
+    ----------
+    plant : Plant
+    U : ndarray of shape (n_steps, n_inputs)
+        Future inputs.
+    U_past, Y_past : ndarray of shape (n_past, n_inputs), (n_past, n_states)
+        Measured history; only its last row is used.  ``Y_past`` must hold
+        the full state.
+    dt : float
+
+    Returns
+    -------
+    Y : ndarray of shape (n_steps, n_states)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn.systems import FourTank
+    >>> from sklearn_piesn._experiments._runs import physics_alone
+    >>> plant = FourTank()
+    >>> U = np.full((101, 2), 2.5)
+    >>> Y = plant.simulate(U, np.full(4, 2.0), 1.0, method="euler")
+    >>> Y_hat = physics_alone(plant, U[60:], U_past=U[:60], Y_past=Y[:60], dt=1.0)
+    >>> float(np.abs(Y_hat - Y[60:]).max())
+    0.0
+    """
+    Y_past = np.asarray(Y_past, dtype=float)
+    if Y_past.ndim != 2 or Y_past.shape[1] != plant.n_states:
+        raise ValueError(
+            f"physics_alone needs the full measured state: Y_past has shape {Y_past.shape}, "
+            f"the plant has {plant.n_states} states."
+        )
+    U_all = np.vstack([np.asarray(U_past, dtype=float)[-1:], np.asarray(U, dtype=float)])
+    return plant.simulate(U_all, Y_past[-1], dt, method="euler")[1:]
 
 
 def run_one(task):
@@ -100,10 +185,11 @@ def run_one(task):
             params, U_tr, Y_tr, n_val, QUICK_GRID if task.get("quick") else FULL_GRID
         )
     base = dict(plant=task["plant"], run=task["seed"], data_seed=task["data_seed"],
-                n_train=nt)
+                n_train=nt, unit=mse_unit(data.plant, scaled=scale is not None))
     if search_info:
         base.update(input_scaling=params["input_scaling"],
-                    feedback_scaling=params["feedback_scaling"], ridge=params["ridge"])
+                    feedback_scaling=params["feedback_scaling"], ridge=params["ridge"],
+                    leak_rate=params["leak_rate"])
     Y_rest = Y[nt:]
     n_colloc_region = task["n_colloc"]
 
@@ -132,11 +218,25 @@ def run_one(task):
     if task.get("keep"):
         kept["data"] = dict(t=data.t, U=U, Y=Y, n_train=nt, n_colloc=n_colloc_region,
                             dt=data.dt, state_names=data.plant.state_names,
-                            state_units=data.plant.state_units, scale=scale)
+                            state_units=data.plant.state_units, scale=scale,
+                            plant=data.plant, input_range=data.input_range)
         kept["pred"] = {"ESN": esn_pred}
         kept["estimators"] = {"ESN": esn} if esn_err is None else {}
         kept["history"] = {}
     for cond in task["conditions"]:
+        plant = physics_plant(data, cond.get("residual_params"))
+        rec = dict(base, table=cond["table"], condition=cond["condition"], model=PHYSICS_ALONE)
+        t0 = time.perf_counter()
+        try:
+            pred = physics_alone(plant, U[nt:], U_past=U_tr, Y_past=Y_tr, dt=data.dt)
+            rec.update(ok=True, error="", fit_time_s=time.perf_counter() - t0, n_iter=0)
+            rec.update(evaluate(pred, cond))
+            if task.get("keep") and not cond.get("residual_params"):
+                kept["pred"][PHYSICS_ALONE] = pred
+        except Exception as exc:  # an Euler run that diverges: recorded, never dropped
+            rec.update(ok=False, error=f"{type(exc).__name__}: {exc}",
+                       fit_time_s=time.perf_counter() - t0, n_iter=0)
+        records.append(rec)
         for name, pi in cond["models"]:
             rec = dict(base, table=cond["table"], condition=cond["condition"], model=name)
             if pi is None:
@@ -149,7 +249,7 @@ def run_one(task):
             try:
                 nf = cond.get("n_colloc", n_colloc_region)
                 est = PhysicsInformedESNRegressor(
-                    **params, residual=_residual(data, cond.get("residual_params")), **pi
+                    **params, residual=plant.residual(data.dt, scheme="euler"), **pi
                 ).fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]])
                 fit_time = time.perf_counter() - t0
                 pred = est.predict(U[nt:], U_past=U_tr, Y_past=Y_tr)
