@@ -1,24 +1,19 @@
 """The search on real engines: a PostgreSQL server and a dask cluster, no mocks.
 
-The PostgreSQL tests start a throw-away server (initdb, pg_ctl) on a free
-local port; as root they run it as an unprivileged user, since PostgreSQL
-refuses to run as root.  The dask tests start a LocalCluster, and the
+The PostgreSQL tests start a throw-away server on a free local port
+(``postgres_server.py``).  The dask tests start a LocalCluster, and the
 scheduler and workers of the user guide's commands.  The commands and
 scripts of the user guide's "Many machines" sections are read from the page
 and run as they are (with fewer trials), so the page cannot drift.
 """
 
 import ast
-import glob
 import os
-import pwd
 import re
 import shlex
-import shutil
 import socket
 import subprocess
 import sys
-import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -33,23 +28,17 @@ from sklearn_piesn.model_selection import ContiguousSplit, grid_search, optuna_s
 from sklearn_piesn.model_selection._storage import open_storage
 
 from conftest import first_order_plant
+from postgres_server import PASSWORD, free_port, postgres_url  # noqa: F401 (a fixture)
 
 optuna = pytest.importorskip("optuna")
 
 GUIDE = Path(__file__).resolve().parents[1] / "docs" / "user_guide" / "model_selection.rst"
 BIN = Path(sys.executable).parent  # the optuna and dask commands of this environment
 W = 20
-PG_USER, PG_PASSWORD, PG_DATABASE = "piesn", "pw-not-in-errors", "piesn_search"
 
 
 def small_esn():
     return ESNRegressor(n_reservoir=30, washout=W, random_state=0)
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def documented_blocks():
@@ -99,73 +88,6 @@ def run(argv, **kw):
 
 
 # ---------------------------------------------------------------- PostgreSQL
-def _pg_program(name):
-    found = shutil.which(name) or (sorted(glob.glob(f"/usr/lib/postgresql/*/bin/{name}"))
-                                   or [None])[-1]
-    if found is None:
-        pytest.fail(f"PostgreSQL's {name} is neither on PATH nor in /usr/lib/postgresql/*/bin: "
-                    "install the PostgreSQL server (15 or later) to run the engine tests.")
-    return found
-
-
-def _server_account():
-    """None when not root; else an unprivileged account to run the server as."""
-    if os.geteuid() != 0:
-        return None
-    for name in ("postgres", "nobody"):
-        try:
-            return pwd.getpwnam(name)
-        except KeyError:
-            continue
-    pytest.fail("Running as root, and neither a 'postgres' nor a 'nobody' account exists to "
-                "run the PostgreSQL test server as (PostgreSQL refuses to run as root).")
-
-
-@pytest.fixture(scope="session")
-def postgres_url():
-    """A running PostgreSQL server with an empty database; its URL, password included."""
-    account = _server_account()
-    as_server = [] if account is None else ["runuser", "-u", account.pw_name, "--"]
-    base = Path(tempfile.mkdtemp(prefix="piesn-pg-"))
-    data, log, pwfile = base / "data", base / "server.log", base / "pw"
-    pwfile.write_text(PG_PASSWORD + "\n")
-    if account is not None:
-        for path in (base, pwfile):
-            os.chown(path, account.pw_uid, account.pw_gid)
-    port = free_port()
-    env = {**os.environ, "LC_ALL": "C", "LANG": "C"}
-    steps = [
-        [_pg_program("initdb"), "-D", str(data), "-U", PG_USER, f"--pwfile={pwfile}",
-         "--auth-local=trust", "--auth-host=scram-sha-256", "-E", "UTF8", "--locale=C",
-         "--no-sync"],
-        [_pg_program("pg_ctl"), "-D", str(data), "-l", str(log), "-w", "-t", "60", "-o",
-         f"-p {port} -k {base} -c listen_addresses=127.0.0.1 -c fsync=off", "start"],
-    ]
-    try:
-        for argv in steps:
-            done = subprocess.run(as_server + argv, capture_output=True, text=True, env=env,
-                                  timeout=120)
-            if done.returncode != 0:
-                server_log = log.read_text() if log.exists() else ""
-                pytest.fail(f"The PostgreSQL test server could not start: {shlex.join(argv)} "
-                            f"exited with {done.returncode}:\n{done.stdout}{done.stderr}"
-                            f"{server_log}")
-        import psycopg2
-
-        connection = psycopg2.connect(host="127.0.0.1", port=port, user=PG_USER,
-                                      password=PG_PASSWORD, dbname="postgres")
-        connection.autocommit = True
-        with connection.cursor() as cursor:
-            cursor.execute(f"CREATE DATABASE {PG_DATABASE}")
-        connection.close()
-        yield f"postgresql+psycopg2://{PG_USER}:{PG_PASSWORD}@127.0.0.1:{port}/{PG_DATABASE}"
-    finally:
-        if (data / "postmaster.pid").exists():
-            subprocess.run(as_server + [_pg_program("pg_ctl"), "-D", str(data), "-m", "fast",
-                                        "-w", "stop"], capture_output=True, env=env, timeout=60)
-        shutil.rmtree(base, ignore_errors=True)
-
-
 def stored_trials(url, study_name):
     """Trial numbers of a study, read from the server's tables directly."""
     import psycopg2
@@ -204,7 +126,7 @@ def test_postgres_two_worker_processes_share_one_study(postgres_url):
 
 @pytest.mark.postgres
 def test_postgres_errors_name_storage_and_hide_password(postgres_url):
-    wrong = postgres_url.replace(PG_PASSWORD, "wrong-pw-xyz")
+    wrong = postgres_url.replace(PASSWORD, "wrong-pw-xyz")
     with pytest.raises(ValueError, match="password authentication failed") as info:
         open_storage(wrong)
     assert "wrong-pw-xyz" not in str(info.value) and "storage='postgresql+psycopg2://piesn:***@" in \
@@ -212,7 +134,7 @@ def test_postgres_errors_name_storage_and_hide_password(postgres_url):
     missing = postgres_url.rsplit("/", 1)[0] + "/no_such_db"
     with pytest.raises(ValueError, match=r"(?s)does not exist.*createdb") as info:
         open_storage(missing)
-    assert PG_PASSWORD not in str(info.value) and info.value.__cause__ is None
+    assert PASSWORD not in str(info.value) and info.value.__cause__ is None
 
 
 @pytest.mark.postgres
