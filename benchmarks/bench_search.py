@@ -1,4 +1,4 @@
-"""Grid search against Optuna on the four-tank, with the same budget of fits.
+"""Grid search against Optuna on the four-tank, and the recommended spaces.
 
 The dissertation's set-up (sec. 5.2.2): ``make_four_tank()`` gives 500
 training and 300 validation steps (then collocation and test regions);
@@ -10,16 +10,18 @@ candidate is refit on all 800 steps and run freely over the test region,
 continuing from the measured history before it; the table gives its test MSE
 (cm^2, mean over the four levels).
 
-Methods, all with the same number of fits:
+Methods, the first four with the same number of fits:
 
 - grid: a sub-grid of the dissertation's grid (``input_scaling`` and
   ``feedback_scaling`` every ``--step`` from 0.05, ``ridge`` 1e-2..1e-7 per
   decade), with ``GridSearchCV``;
 - optuna-3d: TPE over the same three parameters, continuous (log ``ridge``);
 - optuna-5d: TPE over ``dissertation_space()`` (adds ``spectral_radius`` and
-  ``leak_rate``).
+  ``leak_rate``);
+- optuna-rec: TPE over ``recommended_space()`` (adds ``feedback_noise``);
+- rec-grid: ``recommended_grid()``, all of its 576 candidates.
 
-Run: ``python benchmarks/bench_search.py`` (about 3 minutes on 2 cores);
+Run: ``python benchmarks/bench_search.py`` (about 8 minutes on 2 cores);
 ``--step 0.05`` is the full 2,166-candidate grid of the dissertation.  The
 process's BLAS is limited to one thread (``--blas-threads``): a free run is a
 loop of small matrix-vector products, which multi-threaded BLAS slows down
@@ -32,6 +34,7 @@ import os
 import time
 
 import numpy as np
+import optuna
 from optuna.distributions import FloatDistribution
 from threadpoolctl import threadpool_limits
 
@@ -43,6 +46,8 @@ from sklearn_piesn.model_selection import (
     dissertation_space,
     grid_search,
     optuna_search,
+    recommended_grid,
+    recommended_space,
 )
 
 
@@ -72,6 +77,7 @@ def main(argv=None):
                         help="BLAS threads of this process (joblib workers get "
                              "cpu_count // n_jobs); 1 makes n_jobs=1 use one core")
     args = parser.parse_args(argv)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # not a line per trial
     with threadpool_limits(args.blas_threads):
         run(args)
 
@@ -97,7 +103,7 @@ def run(args):
 
     print(f"four-tank: {len(U)} search steps (500 train + 300 validation), "
           f"test {len(data.U_test)} steps; n_reservoir=400, washout=50; "
-          f"budget {budget} fits per search; {os.cpu_count()} CPUs, "
+          f"budget {budget} fits per search but rec-grid; {os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.1f} at start")
     print(f"reference (dissertation's d_in=0.1, d_fb=0.2, ridge=1e-5): "
           f"val R^2 {ref_val:.4f}, test MSE {ref_test:.4f}")
@@ -113,14 +119,20 @@ def run(args):
             ("optuna-5d", lambda: optuna_search(est, U, Y, param_space=dissertation_space(),
                                                 n_trials=budget, cv=cv, n_jobs=n_jobs,
                                                 random_state=args.seed)),
+            ("optuna-rec", lambda: optuna_search(est, U, Y, param_space=recommended_space(),
+                                                 n_trials=budget, cv=cv, n_jobs=n_jobs,
+                                                 random_state=args.seed)),
+            ("rec-grid", lambda: grid_search(est, U, Y, param_grid=recommended_grid(), cv=cv,
+                                             n_jobs=n_jobs)),
         ]
         for name, run in runs:
             t0 = time.perf_counter()
             res = run()
             wall = time.perf_counter() - t0
             best, score, params = res.best_estimator_, res.best_score_, res.best_params_
+            fits = len(res.trials_) if hasattr(res, "trials_") else len(res.cv_results_["params"])
             shown = ", ".join(f"{k}={v:.3g}" for k, v in sorted(params.items()))
-            print(f"{name:<10} | {n_jobs:>6} | {budget:>5} | {score:>12.4f} | "
+            print(f"{name:<10} | {n_jobs:>6} | {fits:>5} | {score:>12.4f} | "
                   f"{test_mse(best, data):>9.4f} | {wall:>8.1f} | {shown}", flush=True)
     print(f"load average {os.getloadavg()[0]:.1f} at the end (timings are only comparable "
           "on an otherwise idle machine)")

@@ -92,7 +92,8 @@ def stored_trials(url, study_name):
     """Trial numbers of a study, read from the server's tables directly."""
     import psycopg2
 
-    with psycopg2.connect(url.replace("+psycopg2", "")) as connection, connection.cursor() as cursor:
+    connection = psycopg2.connect(url.replace("+psycopg2", ""))
+    with connection, connection.cursor() as cursor:
         cursor.execute("SELECT t.number FROM trials t JOIN studies s ON t.study_id = s.study_id"
                        " WHERE s.study_name = %s ORDER BY t.number", (study_name,))
         return [row[0] for row in cursor.fetchall()]
@@ -112,7 +113,9 @@ def test_postgres_two_worker_processes_share_one_study(postgres_url):
     shared = optuna_search(small_esn(), U, Y, n_jobs=2, storage=postgres_url,
                            study_name="two-workers",
                            sampler=optuna.samplers.GridSampler(grid, seed=0), **kw)
-    assert stored_trials(postgres_url, "two-workers") == list(range(9))  # each once, none lost
+    # Nine trials, each number once: none lost, none twice.  The workers' shares
+    # (5 and 4) add up to nine only if both ran all of theirs.
+    assert stored_trials(postgres_url, "two-workers") == list(range(9))
     points = sorted(tuple(sorted(t.params.items())) for t in shared.trials_)
     assert points == sorted(tuple(sorted(p.items())) for p in ParameterGrid(grid))
     serial_by_number = {t.number: t for t in serial.trials_}
@@ -129,8 +132,8 @@ def test_postgres_errors_name_storage_and_hide_password(postgres_url):
     wrong = postgres_url.replace(PASSWORD, "wrong-pw-xyz")
     with pytest.raises(ValueError, match="password authentication failed") as info:
         open_storage(wrong)
-    assert "wrong-pw-xyz" not in str(info.value) and "storage='postgresql+psycopg2://piesn:***@" in \
-        str(info.value)
+    assert "wrong-pw-xyz" not in str(info.value)
+    assert "storage='postgresql+psycopg2://piesn:***@" in str(info.value)
     missing = postgres_url.rsplit("/", 1)[0] + "/no_such_db"
     with pytest.raises(ValueError, match=r"(?s)does not exist.*createdb") as info:
         open_storage(missing)
@@ -223,6 +226,7 @@ def _wait_for_port(port, process, seconds=60):
 @pytest.mark.dask
 def test_dask_documented_commands(tmp_path):
     """The user guide's scheduler, worker and search commands, run as written."""
+    from dask.system import CPU_COUNT
     from distributed import Client
 
     blocks = documented_blocks()
@@ -243,7 +247,7 @@ def test_dask_documented_commands(tmp_path):
         started.append(subprocess.Popen(worker, cwd=tmp_path, stdout=subprocess.DEVNULL,
                                         stderr=subprocess.DEVNULL))
         with Client(f"tcp://127.0.0.1:{port}", timeout=60) as client:
-            client.wait_for_workers(os.cpu_count(), timeout=90)  # --nworkers -1: one a core
+            client.wait_for_workers(CPU_COUNT, timeout=90)  # --nworkers -1: one a core
         out = run(search, cwd=tmp_path)
     finally:
         for process in reversed(started):

@@ -450,8 +450,8 @@ def test_optuna_search_bad_input(seq, kw, match):
         return
     with pytest.raises(ValueError, match=match) as info:
         optuna_search(small_esn(), U, Y, **kw)
-    assert "secret" not in str(info.value) and info.value.__cause__ is None or \
-        "secret" not in str(info.value.__cause__)
+    assert "secret" not in str(info.value)
+    assert "secret" not in str(info.value.__cause__)  # a traceback shows the cause too
 
 
 def test_storage_error_hides_url_encoded_password():
@@ -511,8 +511,11 @@ def test_optuna_search_n_jobs_grid_equals_sequential(seq):
 def test_recommended_space():
     space = recommended_space()
     published = dissertation_space()
-    for name in ("ridge", "spectral_radius", "leak_rate"):
+    for name in ("ridge", "input_scaling", "feedback_scaling", "spectral_radius"):
         assert space[name].low <= published[name].low and space[name].high >= published[name].high
+    grid = recommended_grid()
+    for name in ("input_scaling", "feedback_scaling", "ridge", "leak_rate"):
+        assert space[name].low <= min(grid[name]) and max(grid[name]) <= space[name].high
     assert space["ridge"].log and space["leak_rate"].log
     noise = space["feedback_noise"].choices
     assert noise[0] == 0.0 and list(noise) == sorted(noise) and max(noise) <= 0.05

@@ -175,7 +175,8 @@ def optuna_search(estimator, U, y, *, param_space=None, n_trials=50, cv=None, sc
         an SQLite file.  A path ending in ``.log``/``.journal``/``.jsonl``: an
         Optuna journal file (safe for many local processes, no server).  A
         URL such as ``"postgresql+psycopg2://user:password@host:5432/db"``: a
-        database server (``psycopg2-binary`` is in the ``engines`` extra).  Or any ``optuna.storages.BaseStorage``.
+        database server (``psycopg2-binary`` is in the ``engines`` extra).
+        Or any ``optuna.storages.BaseStorage``.
     study_name : str or None, default=None
         Name of the study in the storage; an existing study of that name is
         continued.  Needed for separately started workers to share one study.
