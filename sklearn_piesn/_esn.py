@@ -12,8 +12,9 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from . import _sequences
 from ._envelope import OutputEnvelope, warn_if_far
 from ._free_run import evaluate_free_run, penalised_score
+from ._network import Network
 from ._readout import readout_features, ridge_penalty, solve_ridge, split_readout
-from ._reservoir import Reservoir, free_run_states, initialize_weights, teacher_forced_states
+from ._reservoir import Reservoir, initialize_weights, teacher_forced_states
 from ._scaling import AffineScaler, check_range
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
 
@@ -311,7 +312,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             OutputEnvelope(output_range[0], output_range[1], "output_range")
             if output_range is not None else OutputEnvelope.from_training(Y_cat))
 
-    def _init_reservoir(self, n_extra_feedback=0):
+    def _init_reservoir(self):
         """Draw the reservoir; returns the generator, to draw feedback noise next."""
         rng = check_random_state(self.random_state)
         self.W_, self.W_in_, self.W_fb_, self.W_b_ = initialize_weights(
@@ -325,7 +326,6 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             bias_scaling=self.bias_scaling,
             input_connectivity=self.input_connectivity,
             reservoir_connectivity=self.reservoir_connectivity,
-            n_extra_feedback=n_extra_feedback,
         )
         return rng
 
@@ -477,6 +477,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                 )
             if not validated:
                 Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+            Y_past = self._embed(Y_past)
             if len(U_past.shape) == 3:  # time first inside the loops
                 U_past, Y_past = U_past.transpose(1, 0, 2), Y_past.transpose(1, 0, 2)
             x, y = self._history_state(self.input_scaler_.transform(U_past),
@@ -491,21 +492,31 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         """Outputs the network predicts and feeds back (all measured here)."""
         return self.n_outputs_
 
+    @property
+    def _measured_outputs(self):
+        """Which network outputs the columns of Y measure (all of them here)."""
+        return np.ones(self.n_outputs_, dtype=bool)
+
+    def _embed(self, Y):
+        """Measured outputs as network outputs (the same here)."""
+        return Y
+
+    def _network(self):
+        """The fitted network as plain data (see :class:`~sklearn_piesn._network.Network`)."""
+        check_is_fitted(self)
+        return Network(self._reservoir, self.readout_input, self.fit_intercept,
+                       self.n_features_in_, self._measured_outputs,
+                       self.input_scaler_.offset_, self.input_scaler_.scale_,
+                       self.output_scaler_.offset_, self.output_scaler_.scale_)
+
     def _history_state(self, U_s, Y_s):
-        """State after teacher forcing over a scaled history (time first)."""
-        batch = U_s.shape[1:-1]
-        x0 = np.zeros(batch + (self.n_reservoir,))
-        y0 = np.zeros(batch + (Y_s.shape[-1],))
-        if len(U_s) == 0:
-            return x0, y0
-        X = teacher_forced_states(U_s, Y_s, self._reservoir, x0, y0)
-        return X[-1], Y_s[-1]
+        """State after a scaled history (time first); see :meth:`Network.warm_up`."""
+        return self._network().warm_up(U_s, Y_s, self.W_out_)
 
     def _free_run_scaled(self, U_s, x0, y_prev, W_out=None):
         """Free run in the scaled space (time first); returns states and outputs."""
-        W_out = self.W_out_ if W_out is None else W_out
-        X = free_run_states(U_s, self._reservoir, self._readout(W_out), x0, y_prev)
-        return X, self._features(X, U_s) @ W_out.T
+        return self._network().free_run(U_s, x0, y_prev,
+                                        self.W_out_ if W_out is None else W_out)
 
     def _predict_network(self, U, U_past, Y_past, validated=False):
         """Free run of every network output, physical units, no checks of range.
@@ -612,11 +623,13 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         """R^2 of a free run after ``washout`` rows of history, stability-checked.
 
         The first ``washout`` rows are measured history (teacher forcing) and
-        the rest is predicted in free run.  The free run then continues over
-        the block's inputs replayed (ten times its length, at most 20,000
-        steps), and wherever it leaves :attr:`output_envelope_` the distance
-        outside is added to the squared error:
-        ``R^2 = 1 - (SSE + sum ||d||^2) / SST``.  A network that stays in
+        the rest is predicted in free run.  The free run then continues for a
+        stability probe (ten times the block's length, 4,000 to 20,000 steps:
+        the block's inputs replayed, then steps across the input range), and
+        every probe step outside :attr:`output_envelope_` is charged as error,
+        its distance outside plus the block's variance:
+        ``R^2 = 1 - (SSE + sum (d^2 + sigma^2)) / SST``
+        (see :mod:`sklearn_piesn._free_run`).  A network that stays in
         range scores its plain free-run R^2; one whose feedback loop diverges
         after the block scores lower the farther it goes, so cross-validation
         does not reward a late divergence.

@@ -8,21 +8,27 @@ The first ``washout`` rows of the scored block are measured history (teacher
 forcing); the rest is predicted in free run and compared with the
 measurements.  A validation block of a few hundred steps cannot show a
 feedback loop that diverges later, so the free run then *continues* for a
-stability probe: the block's inputs are replayed, forwards and backwards in
-turn (so the input is continuous where the passes join), for ``probe_factor``
-times the block's length.  Wherever the probe leaves the estimator's output
+stability probe of ``probe_factor`` times the block's length (4,000 to
+20,000 steps): first the
+block's inputs replayed, forwards and backwards in turn (so the input is
+continuous where the passes join), then steps to levels drawn across the
+input range (the estimator's input scaling: ``input_range``, or the training
+inputs' range), held as long as the block's inputs typically are.  Wherever the probe leaves the estimator's output
 envelope (``output_range``, or the training range widened by a margin; see
 :attr:`ESNRegressor.output_envelope_ <sklearn_piesn.ESNRegressor>`), the
-distance outside, in the outputs' units, is charged as an error:
+step is charged as an error: the distance outside, in the outputs' units,
+plus the block's variance (an output outside the plant's range is no better a
+prediction than the block's mean):
 
 .. math::
 
-    \\mathrm{SSE}_{pen} = \\sum_{n \\in \\text{block}} \\|y_n - \\hat y_n\\|^2
-    + \\sum_{n \\in \\text{probe}} \\|d(\\hat y_n)\\|^2,
+    \\mathrm{SSE}_{pen,j} = \\sum_{n \\in \\text{block}} (y_{nj} - \\hat y_{nj})^2
+    + \\sum_{n \\in \\text{probe},\\, d_{nj} > 0} \\big(d_{nj}^2 + \\sigma_j^2\\big),
     \\qquad d(y) = \\max(lo - y,\\; y - hi,\\; 0)
 
-and ``R^2 = 1 - SSE_pen / SST`` (``SST`` over the block), ``MSE = SSE_pen /
-n`` and ``MAE`` likewise with absolute values.  A candidate whose free run
+with ``sigma_j^2`` the variance of output ``j`` over the block, and
+``R^2 = 1 - SSE_pen / SST`` (``SST`` over the block), ``MSE = SSE_pen / n``;
+``MAE`` likewise with absolute values and the mean absolute deviation.  A candidate whose free run
 stays in the envelope scores exactly as without the probe; one that diverges
 late scores worse the farther it goes.  Other metrics see the probe's rows
 outside the envelope appended to the block, with the envelope-clipped value as
@@ -43,8 +49,8 @@ __all__ = ["FreeRunEvaluation", "evaluate_free_run", "penalised_score", "PROBE_F
 
 #: Length of the stability probe, in multiples of the scored block's length.
 PROBE_FACTOR = 10
-#: Longest stability probe, in steps.
-MAX_PROBE = 20000
+#: Shortest and longest stability probe, in steps.
+MIN_PROBE, MAX_PROBE = 4000, 20000
 
 
 @dataclass(frozen=True)
@@ -74,12 +80,33 @@ class FreeRunEvaluation:
         return bool(np.any(self.probe_outside > 0))
 
 
-def _probe_inputs(U, n_probe):
-    """The block's inputs replayed forwards and backwards, ``n_probe`` rows."""
+def _hold_length(U):
+    """Typical number of steps an input stays constant in ``U`` (at least 10)."""
+    changes = np.flatnonzero(np.any(np.diff(U, axis=0) != 0, axis=1))
+    runs = np.diff(np.concatenate([[-1], changes, [len(U) - 1]]))
+    return int(max(10, np.median(runs))) if len(runs) else 10
+
+
+def _probe_inputs(U, n_probe, lo, hi):
+    """Stability-probe inputs: the block replayed, then steps across the input box.
+
+    The first half replays the block's inputs forwards and backwards in turn
+    (continuous where the passes join); the second holds levels drawn
+    uniformly from the input range ``[lo, hi]`` (a fixed seed, so scores are
+    reproducible) for the block's typical hold length: a feedback loop that is
+    unstable only for some inputs is probed across the whole actuator range.
+    """
     if n_probe <= 0 or len(U) == 0:
         return U[:0]
-    passes = [U[::-1] if k % 2 == 0 else U for k in range(-(-n_probe // len(U)))]
-    return np.concatenate(passes, axis=0)[:n_probe]
+    half = n_probe // 2
+    passes = [U[::-1] if k % 2 == 0 else U for k in range(-(-half // len(U)))]
+    replay = np.concatenate(passes, axis=0)[:half] if half else U[:0]
+    rng = np.random.default_rng(0)
+    hold = _hold_length(U)
+    n_levels = -(-(n_probe - half) // hold)
+    levels = lo + (hi - lo) * rng.uniform(size=(n_levels, U.shape[1]))
+    steps = np.repeat(levels, hold, axis=0)[:n_probe - half]
+    return np.concatenate([replay, steps], axis=0)
 
 
 def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
@@ -94,7 +121,7 @@ def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
         Validated arrays of the same length, longer than ``washout``.
     probe_factor : float, default=PROBE_FACTOR
         Length of the stability probe in multiples of the predicted rows
-        (at most :data:`MAX_PROBE` steps); 0 skips it.
+        (between :data:`MIN_PROBE` and :data:`MAX_PROBE` steps); 0 skips it.
 
     Returns
     -------
@@ -103,13 +130,16 @@ def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
     w = int(estimator.washout)
     history = (U[:w], Y[:w]) if w else (None, None)
     Y_pred = estimator._predict(U[w:], *history, validated=True)
-    n_probe = min(int(round(probe_factor * (len(U) - w))), MAX_PROBE)
+    n_probe = (min(max(int(round(probe_factor * (len(U) - w))), MIN_PROBE), MAX_PROBE)
+               if probe_factor > 0 else 0)
     env = estimator.output_envelope_
     if n_probe > 0:
         # Continuing the teacher-forced history with the free run's own
         # outputs reproduces the free run's state at the block's end.
         Y_cont = np.vstack([Y[:w], Y_pred]) if w else Y_pred
-        probe = estimator._predict(_probe_inputs(U[w:], n_probe), U, Y_cont, validated=True)
+        sc = estimator.input_scaler_
+        U_probe = _probe_inputs(U[w:], n_probe, sc.offset_, sc.offset_ + sc.scale_)
+        probe = estimator._predict(U_probe, U, Y_cont, validated=True)
     else:
         probe = np.empty((0, Y.shape[1]))
     clipped = np.clip(probe, env.lo, env.hi)
@@ -147,7 +177,9 @@ def penalised_score(ev, score_func=r2_score, sample_weight=None, **kwargs):
     if not kwargs and (score_func in _SQUARED or score_func is mean_absolute_error):
         power = 1 if score_func is mean_absolute_error else 2
         err = np.abs(Y_true - Y_pred) ** power
-        pen = np.sum(ev.probe_outside ** power, axis=0) * w_probe
+        spread = np.mean(np.abs(Y_true - np.average(Y_true, axis=0, weights=w)) ** power, axis=0)
+        outside = ev.probe_outside > 0
+        pen = np.sum(ev.probe_outside ** power + outside * spread, axis=0) * w_probe
         total = np.sum(err * w[:, None], axis=0) + pen
         if score_func is r2_score:
             mean = np.average(Y_true, axis=0, weights=w)

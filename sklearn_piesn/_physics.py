@@ -15,15 +15,49 @@ normalised units as the data loss.  The first transition of a collocation
 segment starts from the last *measured* output, so it does not depend on
 ``W_out``.  ``J_phy`` is the mean of :math:`r^2` (eq. 30).
 
-This module holds the frozen collocation design, evaluates residuals with torch
-(so any differentiable residual works), and returns the per-row Jacobians that
-the Gauss-Newton optimizer needs.
+This module holds the collocation segments and the frozen collocation design,
+evaluates residuals with torch (so any differentiable residual works), and
+returns the per-row Jacobians that the Gauss-Newton step needs.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 import torch
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Where a collocation free run starts, and its inputs.
+
+    Attributes
+    ----------
+    x0 : ndarray of shape (N_x,)
+        Reservoir state before the first step.
+    y0 : ndarray of shape (n_outputs,)
+        Scaled output fed back at the first step (the measured or
+        reconstructed state before the segment).
+    start : ndarray of shape (n_outputs,)
+        The same state in physical units, from which the physics is solved.
+    u_before : ndarray of shape (n_inputs,) or None
+        Physical input that drives the first transition (from ``start``),
+        None when the segment has no measured predecessor.
+    U_s, U_phys : ndarray of shape (n_steps, n_inputs)
+        The segment's inputs, scaled and physical.
+    """
+
+    x0: np.ndarray
+    y0: np.ndarray
+    start: np.ndarray
+    u_before: object
+    U_s: np.ndarray
+    U_phys: np.ndarray
+
+    @property
+    def drive(self):
+        """The physical input of each transition: ``u_before``, then ``U_phys[:-1]``."""
+        first = self.u_before if self.u_before is not None else self.U_phys[0]
+        return np.vstack([first[None, :], self.U_phys[:-1]])
 
 
 @dataclass
@@ -167,115 +201,3 @@ class PhysicsLoss:
             self._t(design.u),
             torch.as_tensor(design.mask, device=self.device),
         )
-
-
-def _call_numpy(residual, y_next, y, u):
-    """Evaluate a residual on numpy arrays when it supports them, else via torch."""
-    try:
-        r = residual(y_next, y, u)
-        if isinstance(r, np.ndarray):
-            return r
-    except Exception:  # noqa: BLE001 - a torch-only residual may fail on numpy input
-        pass
-    with torch.no_grad():
-        t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
-        return residual(t(y_next), t(y), t(u)).cpu().numpy()
-
-
-def _jacobian_next(residual, y_next, y, u, r, h):
-    """Finite-difference ``dr/dy_next`` of one row."""
-    cols = []
-    for i in range(y_next.shape[1]):
-        e = y_next.copy()
-        e[0, i] += h[i]
-        cols.append((_call_numpy(residual, e, y, u) - r)[0] / h[i])
-    return np.column_stack(cols)
-
-
-def _newton_step(residual, y, u, A_inv, h, y_scale, tol, max_newton):
-    """Solve one row ``residual(y_next, y, u) = 0`` by Newton from ``y``."""
-    guess = y.copy()
-    r = _call_numpy(residual, guess, y, u)
-    for _ in range(max_newton):
-        if np.all(np.abs(r[0]) <= tol * (np.abs(guess[0]) + y_scale)):
-            return guess, A_inv
-        A_inv = np.linalg.inv(_jacobian_next(residual, guess, y, u, r, h))
-        guess = guess - r @ A_inv.T
-        r = _call_numpy(residual, guess, y, u)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(guess))):
-            break
-    raise FloatingPointError("the residual's forward solve did not converge")
-
-
-def solve_trajectory(residual, y0, U_drive, y_scale, *, tol=1e-9, max_newton=20):
-    """The trajectory with zero residual, solved forward from a measured state.
-
-    ``y[0] = y0`` and ``y[n+1]`` solves ``residual(y[n+1], y[n], U_drive[n]) = 0``.
-    Each step takes one chord-Newton update with a finite-difference
-    ``dr/dy_next`` taken at the first step (exact for explicit schemes such as
-    Euler and RK4, whose residual is ``y_next`` minus a function of ``y``); the
-    whole trajectory is then checked in one batched residual evaluation, and
-    the steps from the first one off by more than ``tol`` are redone with full
-    Newton iterations.  This is the output sequence on which the physics loss
-    (eq. 30) vanishes; the PI-ESN uses it to teacher-force its collocation
-    states.
-
-    Parameters
-    ----------
-    residual : callable
-        One-step residual in physical units, one component per output.
-    y0 : ndarray (n_outputs,)
-    U_drive : ndarray (n_steps, n_inputs)
-        ``U_drive[n]`` drives the transition ``y[n] -> y[n+1]``.
-    y_scale : ndarray (n_outputs,)
-        Typical magnitude of each output (tolerances, finite-difference steps).
-
-    Returns
-    -------
-    Y : ndarray (n_steps, n_outputs)
-        ``y[1], ..., y[n_steps]``.
-
-    Raises
-    ------
-    FloatingPointError
-        If a step does not converge or leaves the finite numbers.
-    ValueError
-        If the residual does not have one component per output.
-    """
-    n_out = y0.shape[0]
-    n_steps = len(U_drive)
-    h = 1e-7 * y_scale
-    y = np.asarray(y0, dtype=float)[None, :]
-    u = U_drive[:1]
-    r = _call_numpy(residual, y, y, u)
-    if r.shape != (1, n_out):
-        raise ValueError(
-            f"residual returned shape {r.shape} for one row; solving the physics "
-            "trajectory needs one component per output."
-        )
-    A_inv = np.linalg.inv(_jacobian_next(residual, y.copy(), y, u, r, h))
-    Y = np.empty((n_steps, n_out))
-    for n in range(n_steps):
-        u = U_drive[n:n + 1]
-        y = y - _call_numpy(residual, y, y, u) @ A_inv.T
-        Y[n] = y[0]
-    start = 0
-    for _ in range(3):
-        prev = np.vstack([np.asarray(y0, dtype=float)[None, :], Y[:-1]])
-        r = _call_numpy(residual, Y, prev, U_drive)
-        bad = ~np.all(np.abs(r) <= tol * (np.abs(Y) + y_scale), axis=1)
-        bad[:start] = False
-        if not bad.any():
-            return Y
-        start = int(np.argmax(bad))
-        y = prev[start:start + 1].copy()
-        for n in range(start, n_steps):
-            try:
-                y, A_inv = _newton_step(residual, y, U_drive[n:n + 1], A_inv, h,
-                                        y_scale, tol, max_newton)
-            except FloatingPointError as exc:
-                raise FloatingPointError(f"{exc} at step {n}") from None
-            Y[n] = y[0]
-    if not np.all(np.isfinite(Y)):
-        raise FloatingPointError("the residual's forward solve left the finite numbers")
-    return Y

@@ -1,36 +1,72 @@
 """PhysicsInformedESNRegressor: PI-ESN and PI-ESN-a with control inputs."""
 
+import copy
+import warnings
+from dataclasses import dataclass
 from numbers import Integral, Real
 
-import warnings
-
 import numpy as np
-import torch
+import scipy.sparse as sp
 from sklearn.base import _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from . import _sequences
+from ._envelope import OutputEnvelope, TRAINING_MARGIN
 from ._esn import ESNRegressor
-from ._physics import CollocationDesign, PhysicsLoss, solve_trajectory
-from ._reservoir import teacher_forced_states
-from ._readout import ridge_penalty, solve_ridge
-from ._teacher_forcing import TeacherForcedSequence, normal_equations
-from ._training import DataTerm, TrainingProblem, first_order, gauss_newton
+from ._readout import ridge_penalty
+from ._scaling import AffineScaler, check_range
 
-_DTYPES = {"float64": torch.float64, "float32": torch.float32}
+_DTYPES = ("float64", "float32")
+#: Fewest held-out steps for a trust decision, and fewest steps before them.
+_MIN_HELD_OUT = 20
+
+
+@dataclass(frozen=True)
+class _ResidualSpec:
+    """What the residual covers: its states, which are measured, what is trained."""
+
+    n_states: int
+    observed: np.ndarray
+    hidden: np.ndarray
+    estimate: bool
+
+    @property
+    def fully_observed(self):
+        return len(self.hidden) == 0
 
 
 class PhysicsInformedESNRegressor(ESNRegressor):
-    r"""Echo state network whose readout is refined by a physics loss.
+    r"""Echo state network whose readout is trained with the plant's physics.
 
     Implements the dissertation's PI-ESN with external inputs and its
-    self-adaptive variant PI-ESN-a (sec. 4.5-4.6, Algorithm 1).  The readout
-    ``W_out`` is first the ridge solution of :class:`ESNRegressor`; then outer
-    iterations regenerate the collocation states ``X_f`` by a free run over the
-    collocation inputs ``u_colloc`` (inputs with no measured output, following
-    the training data in time) and improve ``W_out`` with ``X_f`` frozen, to
-    minimise
+    self-adaptive variant PI-ESN-a (sec. 4.5-4.6, Algorithm 1), for physics
+    that may be wrong or partly unknown and plants whose states are partly
+    unmeasured.  A fit runs four stages:
+
+    1. **Estimation** (when the residual has trainable parameters or some
+       states are unmeasured): the residual's trainable ``nn.Parameter``\ s and
+       the full state trajectory are estimated from the measured record by
+       multiple shooting (output error, robust to measurement noise); the
+       fitted copy is :attr:`residual_`, the values :attr:`physics_params_`.
+       :attr:`physics_check_` then says how well the physics explains the
+       record, one step ahead and solved forward; a poor fit warns.
+    2. **Physics teacher forcing** (``pretraining="physics"``): the residual
+       is solved forward from the last measured state over the collocation
+       inputs ``u_colloc`` (inputs with no measured output), the reservoir is
+       driven along that trajectory, and readouts are fitted on measured and
+       physics-solved rows for a grid of physics weights ``w``
+       (:data:`~sklearn_piesn._pretraining.PHYSICS_WEIGHTS`) and ridge factors.
+    3. **Trust**: the last ``validation_fraction`` of the training record is
+       held out; the plain ESN readout and each candidate, fitted without it,
+       free-run over it from the history before it and on through the
+       collocation inputs.  Only a candidate whose held-out error (charged for
+       leaving the plant's envelope, :attr:`state_envelope_`) is no worse than
+       the ESN's is used, refitted on the whole record; otherwise ``fit``
+       keeps the plain ESN readout and says so in a warning.
+    4. **Refinement** (Algorithm 1, ``max_iter > 0``): outer iterations
+       regenerate the collocation free run and improve ``W_out`` with it frozen,
+       to minimise
 
     .. math::
 
@@ -39,67 +75,83 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         L = \lambda_{data} J_{data} + \lambda_{phy} J_{phy}
         \quad \text{(fixed, eq. 31)}
 
-    with ``J_data`` the ridge-regularised mean squared error on the training
-    rows (eq. 22-23) and ``J_phy`` the mean squared normalised residual of the
-    plant over the collocation free run (eq. 29-30).  All parameters of
+    with ``J_data`` the mean squared error of the measured outputs on the
+    training rows (eq. 22-23) and ``J_phy`` the mean squared normalised
+    residual over the collocation free run (eq. 29-30); a step is kept only if
+    it lowers the loss without raising ``J_phy``, the free run's deviation from
+    the physics-solved trajectory, or its error on the held-out stretch.
+
+    ``pretraining="ridge"`` skips stages 2-3 and starts Algorithm 1 from the
+    ridge readout, as the dissertation does.  All parameters of
     :class:`ESNRegressor` have the same meaning here.
 
     Parameters
     ----------
     n_reservoir, spectral_radius, leak_rate, input_scaling, feedback_scaling
         As in :class:`ESNRegressor`.
-    bias_scaling, input_connectivity, reservoir_connectivity, ridge, washout
+    bias_scaling, input_connectivity, reservoir_connectivity, ridge : float
         As in :class:`ESNRegressor`.
-    readout_input, fit_intercept, scaling, input_range, output_range
-        As in :class:`ESNRegressor`.
-    random_state
-        As in :class:`ESNRegressor`.
-    residual : callable or None, default=None
-        The plant's one-step residual ``r = residual(y_next, y, u)`` on torch
-        tensors of shapes (n, n_outputs), (n, n_outputs), (n, n_inputs) in the
-        user's physical units, returning (n, k); row ``n`` may depend only on
-        row ``n`` of its arguments.  For example
-        ``FourTank().residual(dt=1.0, scheme="euler")``, or a module-level
-        function (so that the estimator pickles).  ``None`` gives a plain ESN.
+    feedback_noise, washout, readout_input, fit_intercept, scaling
+        As in :class:`ESNRegressor`; ``feedback_noise`` also applies to the
+        physics-solved rows.
+    input_range, output_range, random_state
+        As in :class:`ESNRegressor`; ``output_range`` is the range of the
+        measured outputs (the columns of ``Y``).
+    residual : callable, torch.nn.Module or None, default=None
+        The plant's one-step residual ``r = residual(x_next, x, u)`` over the
+        full state vector, on torch tensors of shapes (n, n_states),
+        (n, n_states), (n, n_inputs) in physical units, returning (n, k); row
+        ``n`` may depend only on row ``n`` of its arguments.  For example
+        ``FourTank().residual(dt=1.0)``, or a module-level function (so that
+        the estimator pickles).  A ``torch.nn.Module`` may hold trainable
+        ``nn.Parameter``\ s (e.g. ``FourTank().residual(1.0, estimate=("a1",
+        "a2"))``): they are estimated in ``fit`` (see ``estimate_parameters``);
+        the module passed is never changed.  ``None`` gives a plain ESN.
+    observed_states : sequence of int or None, default=None
+        The state index (in the residual's state vector) that each column of
+        ``Y`` measures.  The network predicts every state; the data loss
+        covers the measured ones and the physics all of them.  ``None``: the
+        columns of ``Y`` are all the states, in order.  Needs a residual that
+        knows its state count (an ``n_states`` attribute, as plant residuals
+        have).
+    state_range : pair (lo, hi) or None, default=None
+        Known range of every state (shape (2, n_states)), for the scaling of
+        the unmeasured states and the envelope; default: the measured
+        outputs' ranges, and for unmeasured states the range of their
+        reconstruction and of the physics-solved trajectory.
+    estimate_parameters : {"auto", True, False}, default="auto"
+        Whether to estimate the residual's trainable parameters: "auto" when it
+        has any; True requires some (an error otherwise); False keeps them at
+        their values (the physics frozen).
+    validation_fraction : float in [0, 0.5), default=0.2
+        Fraction of the last training sequence held out for the trust
+        decision (at least 20 steps; with less data, or 0, the physics is not
+        validated and the fit keeps the ESN readout with a warning, unless
+        ``validation_fraction=0``, which trusts the physics without check).
     loss_weighting : {"adaptive", "fixed"}, default="adaptive"
-        Self-adaptive balance (PI-ESN-a, eq. 37) or fixed weights (eq. 31).
+        Self-adaptive balance (PI-ESN-a, eq. 37) or fixed weights (eq. 31) of
+        the refinement loss.
     lambda_data, lambda_physics : float, default=1.0
-        Weights of the fixed weighting.
+        Weights of the fixed weighting.  ``lambda_physics=0`` gives the plain
+        ESN; ``lambda_data`` must be positive (the readout is a model of the
+        data).
     s_init : tuple of two floats, default=(1.0, 1.0)
-        Initial ``(s_d, s_f)`` of the adaptive weights (sec. 5.1.2.3); used by
-        the gradient optimizers ("adam", "lbfgs").  The Gauss-Newton optimizer
-        sets them to their closed-form optimum at every step.
+        Initial ``(s_d, s_f)`` of the adaptive weights (sec. 5.1.2.3), trained
+        by the gradient optimizers ("adam", "lbfgs").  The Gauss-Newton step
+        keeps them at their closed-form optimum, so it does not read them.
     pretraining : {"physics", "ridge"}, default="physics"
-        Starting readout of the outer iterations.  "ridge" is Algorithm 1's
-        ridge pretraining on the data alone.  "physics" adds *physics teacher
-        forcing*: the residual is solved forward from the last measured output
-        over the collocation inputs, giving the output sequence on which
-        ``J_phy`` vanishes; the reservoir is driven by it (as teacher forcing
-        drives it by measured outputs) and the readout is the ridge solution
-        over training and collocation rows, weighted as the two losses are.
-        It is kept only if its collocation free run strays less from the
-        physics-solved trajectory than the ridge readout's, and every later
-        step must not raise that deviation (``history_["deviation"]``): a
-        multi-step physics error that, unlike the one-step ``J_phy``, also
-        sees phase drift.  Needs a residual with one component per output
-        that can be solved for ``y_next``; otherwise it falls back to "ridge"
-        with a warning.
-    physics_holdout : float in [0, 1), default=0.25
-        Fraction at the end of each collocation sequence held out when
-        ``pretraining="physics"`` ranks its ridge factors (by the deviation of
-        the free run from the physics-solved trajectory there, which no fitted
-        row has seen); the best three are then tried, refitted on all rows,
-        against the ridge readout on the whole collocation free run.  0 scores
-        on the whole collocation region.
+        "physics": stages 2-3 above; needs a residual with one component per
+        state that can be solved for ``x_next`` (otherwise it falls back to
+        "ridge" with a warning).  "ridge": Algorithm 1 from the ridge readout.
     optimizer : {"gauss-newton", "lbfgs", "adam"}, default="gauss-newton"
-        "gauss-newton" is a Levenberg-Marquardt method that exploits the
-        least-squares form of both losses (matrix-free, preconditioned
-        conjugate gradients); "lbfgs" and "adam" are the dissertation's.
+        Refinement step: a Levenberg-Marquardt step exploiting the
+        least-squares form of both losses (reads ``damping``), or the
+        dissertation's L-BFGS / Adam (read ``learning_rate``, ``inner_iter``,
+        ``s_init``).
     max_iter : int, default=10
-        Maximum number of outer iterations (free-run regenerations of ``X_f``).
+        Outer iterations of the refinement (0 skips it).
     inner_iter : int, default=50
-        Optimizer steps per outer iteration for "adam" and "lbfgs" (M2 of
-        Algorithm 1).  Gauss-Newton takes one damped step per regeneration.
+        Optimizer steps per outer iteration for "adam" and "lbfgs".
     learning_rate : float, default=1e-3
         Learning rate of "adam" and initial step of "lbfgs" (use 1.0).
     damping : float, default=1e-3
@@ -108,69 +160,92 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         Stop when an accepted step lowers the loss by less than
         ``tol * max(1, |loss|)``.
     n_iter_no_change : int, default=2
-        Stop after this many consecutive rejected outer iterations (steps
-        that made the regenerated free run's physics or total loss, or its
-        deviation from the physics-solved trajectory, worse).
+        Stop after this many consecutive rejected outer iterations.
     residual_scale : "auto", array-like of shape (k,) or None, default="auto"
         Divides each residual component before it enters ``J_phy``.  "auto"
-        uses the output ranges when ``k == n_outputs`` (the residual then lives
+        uses the state ranges when ``k == n_states`` (the residual then lives
         in the same normalised units as the data loss) and otherwise the RMS of
-        each component on the pretrained network's free run.  ``None`` keeps
+        each component on the ridge readout's free run.  ``None`` keeps
         physical units (the dissertation's ESP setting, which fails to balance).
     collocate_training : bool, default=False
-        Also evaluate the physics loss on a free run over the training inputs
-        (after the washout), so a physics prior acts even without
-        ``u_colloc``.
+        Also use the physics over the training inputs (after the washout), so
+        a physics prior acts even without ``u_colloc``.
     device : str or torch.device, default="cpu"
-        Where the residual and its derivatives are evaluated.
+        Where the residual and its derivatives are evaluated in refinement.
     dtype : {"float64", "float32"}, default="float64"
-        Precision of the physics computations.
+        Precision of the refinement's physics computations.
     verbose : bool, default=False
-        Print one line per outer iteration.
+        Print one line per refinement iteration.
     callback : callable or None, default=None
-        Called as ``callback(history)`` once the pretrained readout is
-        recorded and after every outer iteration; return True to stop training
-        (e.g. early stopping on your own validation data).
+        Called as ``callback(history)`` with the refinement history after its
+        first row and every iteration; return True to stop.
 
     Attributes
     ----------
-    W_out_ridge_ : ndarray of shape (n_outputs, n_readout_features)
-        The pretrained ridge readout.
-    W_out_ : ndarray of shape (n_outputs, n_readout_features)
-        The final (best) physics-informed readout.
+    W_out_ridge_ : ndarray of shape (n_states, n_readout_features)
+        The plain ESN readout on the whole record (rows of unmeasured states:
+        their reconstruction, for :meth:`predict_states`).
+    W_out_ : ndarray of shape (n_states, n_readout_features)
+        The fitted readout.
+    n_states_ : int
+        States the network predicts (the residual's state count).
+    observed_states_ : ndarray of int
+        The state of each column of ``Y``.
+    residual_ : callable
+        The residual used: a fitted copy of a module with estimated
+        parameters, else the residual passed.
+    physics_params_ : dict of str to ParameterEstimate
+        Each estimated parameter's ``value``, ``std_error`` (NaN where the
+        data do not determine it) and ``initial`` value; empty when nothing
+        was estimated.
+    physics_check_ : PhysicsCheck
+        ``one_step_error``, ``simulation_error`` and ``noise_level`` of each
+        measured output (fractions of its span): how well :attr:`residual_`
+        explains the training record.
+    physics_weight_ : float
+        Weight ``w`` of the physics-solved rows in the chosen readout; 0 when
+        the plain ESN readout was kept.
+    validation_scores_ : dict of str to float
+        Held-out error of the ESN (key ``"ESN"``) and of each physics
+        candidate (``inf`` when ruled out without a probe).
+    state_envelope_ : OutputEnvelope
+        The range of every state that free runs are checked against.
+    output_envelope_ : OutputEnvelope
+        The same for the measured outputs, as in :class:`ESNRegressor`.
     s_d_, s_f_ : float
-        Final adaptive weights (only with ``loss_weighting="adaptive"``).
+        Final adaptive weights (``loss_weighting="adaptive"`` with refinement).
     residual_scale_ : ndarray of shape (k,)
         The residual normalisation used.
-    pretraining_scores_ : dict
-        With ``pretraining="physics"``: for every candidate starting readout
-        (the ridge readout and the physics teacher-forced ones), the mean
-        squared deviation of its free run from the physics-solved trajectory
-        over the held-out collocation steps.  Training starts from the best
-        physics candidate (of the three best scores) whose free run from the
-        end of the training data strays less from that trajectory than the
-        ridge readout's, else from the ridge readout; so the fitted network's
-        collocation free run never strays more than its ESN's.
     n_iter_ : int
-        Iterations of Algorithm 1 run, the ridge pretraining counting as the
-        first (so a fit without physics has ``n_iter_ == 1``).
-    history_ : dict of lists
-        Per iteration (row 0 is the pretrained readout): ``j_data`` (eq. 22),
-        ``j_data_penalised``, ``j_physics`` (eq. 30, on the regenerated free
-        run), ``loss``, ``lambda_data``, ``lambda_physics``, ``s_d``, ``s_f``,
-        ``accepted``, ``damping``, ``deviation`` (with ``pretraining="physics"``:
-        mean squared deviation, in scaled outputs, of the collocation free run
-        from the physics-solved trajectory; a step that raises it is rejected;
-        NaN when there is no such trajectory, i.e. with ``pretraining="ridge"``
-        or after the fall-back to it)
-        and cumulative wall ``time`` in seconds.
-    W_, W_in_, W_fb_, W_b_, input_scaler_, output_scaler_, n_features_in_, n_outputs_
+        Refinement iterations run, plus one for the starting readout.
+    history_ : dict of ndarray
+        One entry per refinement iteration (entry 0: the starting readout),
+        under the keys ``iteration``, ``j_data`` (eq. 22, measured outputs),
+        ``j_physics`` (eq. 30, on the regenerated free run), ``penalty`` (the
+        ridge prior), ``loss`` (eq. 31 or 37), ``lambda_data`` and
+        ``lambda_physics`` (the effective weights), ``s_d`` and ``s_f`` (NaN
+        with fixed weights), ``accepted``, ``step_control`` (the damping of
+        "gauss-newton", the learning rate of "adam" and "lbfgs"),
+        ``deviation`` (mean squared deviation, scaled, of the collocation free
+        run from the physics-solved trajectory; NaN without one),
+        ``held_out_error`` (the held-out check of the refinement; NaN without
+        one), ``time`` (cumulative seconds), and the physics check of the
+        residual used, ``physics_one_step_error`` and
+        ``physics_simulation_error`` (worst measured output).  Empty when no
+        refinement ran.
+    W_, W_in_, W_fb_, W_b_, input_scaler_, output_scaler_ : ndarray or AffineScaler
+        As in :class:`ESNRegressor`; ``W_fb_`` and ``output_scaler_`` cover
+        the ``n_states_`` network outputs.  When the plain ESN readout is kept,
+        the columns of ``W_fb_`` of unmeasured states are zero (the ESN does
+        not feed them back).
+    n_features_in_, n_outputs_, feature_names_in_ : int or ndarray
         As in :class:`ESNRegressor`.
 
     See Also
     --------
     ESNRegressor : the purely data-driven network.
-    sklearn_piesn.systems.Plant.residual : built-in residuals.
+    sklearn_piesn.systems.Plant.residual : built-in residuals, with trainable
+        parameters.
 
     References
     ----------
@@ -180,6 +255,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
        chaotic systems forecasting", ICCS 2019.
     .. [3] Xiang et al., "Self-adaptive loss balanced physics-informed neural
        networks", Neurocomputing 2022.
+    .. [4] Bock, Plitt, "A multiple shooting algorithm for direct solution of
+       optimal control problems", IFAC 1984.
 
     Examples
     --------
@@ -198,20 +275,23 @@ class PhysicsInformedESNRegressor(ESNRegressor):
     ...     Y[n + 1] = Y[n] + 0.1 * (-Y[n] + U[n])
     >>> est = PhysicsInformedESNRegressor(n_reservoir=50, residual=residual,
     ...                                   washout=20, random_state=0)
-    >>> est = est.fit(U[:200], Y[:200], u_colloc=U[200:600])
-    >>> bool(est.history_["j_physics"][-1] < est.history_["j_physics"][0])
+    >>> est = est.fit(U[:200], Y[:200], u_colloc=[U[200:600]])
+    >>> est.physics_weight_ > 0
     True
     """
 
     _parameter_constraints = {
         **ESNRegressor._parameter_constraints,
         "residual": [callable, None],
+        "observed_states": ["array-like", None],
+        "state_range": ["array-like", None],
+        "estimate_parameters": [StrOptions({"auto"}), "boolean"],
+        "validation_fraction": [Interval(Real, 0, 0.5, closed="left")],
         "loss_weighting": [StrOptions({"adaptive", "fixed"})],
-        "lambda_data": [Interval(Real, 0, None, closed="left")],
+        "lambda_data": [Interval(Real, 0, None, closed="neither")],
         "lambda_physics": [Interval(Real, 0, None, closed="left")],
         "s_init": [tuple, list],
         "pretraining": [StrOptions({"physics", "ridge"})],
-        "physics_holdout": [Interval(Real, 0, 1, closed="left")],
         "optimizer": [StrOptions({"gauss-newton", "lbfgs", "adam"})],
         "max_iter": [Interval(Integral, 0, None, closed="left")],
         "inner_iter": [Interval(Integral, 1, None, closed="left")],
@@ -221,7 +301,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         "n_iter_no_change": [Interval(Integral, 1, None, closed="left")],
         "residual_scale": [StrOptions({"auto"}), "array-like", None],
         "collocate_training": ["boolean"],
-        "device": [str, torch.device],
+        "device": "no_validation",
         "dtype": [StrOptions(set(_DTYPES))],
         "verbose": ["verbose"],
         "callback": [callable, None],
@@ -239,6 +319,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         input_connectivity=0.5,
         reservoir_connectivity=1.0,
         ridge=1e-5,
+        feedback_noise=0.0,
         washout=50,
         readout_input=False,
         fit_intercept=False,
@@ -247,12 +328,15 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         output_range=None,
         random_state=None,
         residual=None,
+        observed_states=None,
+        state_range=None,
+        estimate_parameters="auto",
+        validation_fraction=0.2,
         loss_weighting="adaptive",
         lambda_data=1.0,
         lambda_physics=1.0,
         s_init=(1.0, 1.0),
         pretraining="physics",
-        physics_holdout=0.25,
         optimizer="gauss-newton",
         max_iter=10,
         inner_iter=50,
@@ -277,6 +361,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             input_connectivity=input_connectivity,
             reservoir_connectivity=reservoir_connectivity,
             ridge=ridge,
+            feedback_noise=feedback_noise,
             washout=washout,
             readout_input=readout_input,
             fit_intercept=fit_intercept,
@@ -286,12 +371,15 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             random_state=random_state,
         )
         self.residual = residual
+        self.observed_states = observed_states
+        self.state_range = state_range
+        self.estimate_parameters = estimate_parameters
+        self.validation_fraction = validation_fraction
         self.loss_weighting = loss_weighting
         self.lambda_data = lambda_data
         self.lambda_physics = lambda_physics
         self.s_init = s_init
         self.pretraining = pretraining
-        self.physics_holdout = physics_holdout
         self.optimizer = optimizer
         self.max_iter = max_iter
         self.inner_iter = inner_iter
@@ -306,14 +394,161 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         self.verbose = verbose
         self.callback = callback
 
-    # ------------------------------------------------------------ colloc
-    def _validate_colloc(self, u_colloc, n_train_seqs, train_lengths):
+    # ------------------------------------------------------------ network
+    @property
+    def _n_network_outputs(self):
+        return self.n_states_
+
+    @property
+    def _measured_outputs(self):
+        m = np.zeros(self.n_states_, dtype=bool)
+        m[self.observed_states_] = True
+        return m
+
+    def _embed(self, Y):
+        """Measured outputs (..., n_outputs) as network outputs (..., n_states)."""
+        out = np.zeros(Y.shape[:-1] + (self.n_states_,))
+        out[..., self.observed_states_] = Y
+        return out
+
+    def _predict(self, U, U_past=None, Y_past=None, validated=False):
+        return self._predict_network(U, U_past, Y_past, validated)[..., self.observed_states_]
+
+    def predict_states(self, U, *, U_past=None, Y_past=None):
+        """Free-run prediction of every state, measured or not.
+
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+            Future inputs, as in :meth:`predict`.
+        U_past, Y_past : array-like, optional
+            Measured history (``Y_past`` holds the measured columns, like
+            ``Y``).  Its unmeasured states are the network's own predictions
+            while the measured ones are teacher-forced, so no initial values
+            of hidden states are needed.
+
+        Returns
+        -------
+        X : ndarray of shape (n_steps, n_states_), with a leading n_scenarios axis for a batch
+            Every state in physical units; the columns ``observed_states_``
+            equal :meth:`predict`.
+        """
+        return self._predict_network(U, U_past, Y_past)
+
+    # ------------------------------------------------------------ checks
+    def _residual_spec(self, Y_cat):
+        """Check the residual against the data: states, measured columns, output."""
+        n_obs = Y_cat.shape[1]
+        res = self.residual
+        if self.observed_states is None:
+            n_states = n_obs
+            observed = np.arange(n_obs)
+        else:
+            n_states = getattr(res, "n_states", None)
+            if not isinstance(n_states, Integral):
+                raise ValueError(
+                    "observed_states needs the number of states the residual covers: "
+                    "give the residual an integer attribute n_states (plant residuals "
+                    "have one), or set observed_states=None when Y holds every state."
+                )
+            observed = np.asarray(self.observed_states)
+            if observed.ndim != 1 or observed.size == 0 or not np.issubdtype(observed.dtype, np.integer):
+                raise ValueError(
+                    f"observed_states must be a non-empty sequence of state indices; got "
+                    f"{self.observed_states!r}."
+                )
+            if np.any(observed < 0) or np.any(observed >= n_states):
+                raise ValueError(
+                    f"observed_states={list(self.observed_states)} has indices outside "
+                    f"0..{n_states - 1}: the residual covers {n_states} states."
+                )
+            if len(set(observed.tolist())) != len(observed):
+                raise ValueError(
+                    f"observed_states={list(self.observed_states)} repeats a state; each "
+                    "column of Y measures a different state."
+                )
+            if len(observed) != n_obs:
+                raise ValueError(
+                    f"Y has {n_obs} columns but observed_states lists {len(observed)} "
+                    "states; give one state index per column of Y, in column order."
+                )
+        trainable = _trainable(res)
+        if self.estimate_parameters is True and not trainable:
+            raise ValueError(
+                "estimate_parameters=True but the residual has no trainable parameters; "
+                "pass a torch.nn.Module with nn.Parameters that require gradients (e.g. "
+                "plant.residual(dt, estimate=('a1',))), or set estimate_parameters='auto'."
+            )
+        estimate = bool(trainable) and self.estimate_parameters is not False
+        hidden = np.setdiff1d(np.arange(n_states), observed)
+        return _ResidualSpec(int(n_states), observed, hidden, estimate)
+
+    def _check_residual_output(self, spec, U_cat, Y_cat):
+        """One evaluation on measured rows: shape, finiteness, differentiability."""
+        import torch
+
+        n = min(len(Y_cat), 8)
+        x = np.zeros((n, spec.n_states))
+        x[:, spec.observed] = Y_cat[:n]
+        dtype = getattr(torch, self.dtype)
+        xn_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
+        x_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
+        u_t = torch.as_tensor(U_cat[:n], dtype=dtype)
+        r = self.residual(xn_t, x_t, u_t)
+        if not isinstance(r, torch.Tensor):
+            raise TypeError(
+                "residual must return a torch tensor computed from its torch "
+                f"arguments (got {type(r).__name__}); write it with torch "
+                "operations so that it can be differentiated."
+            )
+        if r.ndim == 1 and n > 1:
+            r = r[:, None]
+        if r.ndim != 2 or r.shape[0] != n:
+            raise ValueError(
+                f"residual returned shape {tuple(r.shape)} for {n} rows; it must return "
+                f"one row per transition, shape ({n}, k), working row-wise on inputs of "
+                f"shape (n, n_states={spec.n_states}), (n, n_states), (n, n_inputs)."
+            )
+        if self.observed_states is not None and r.shape[1] != spec.n_states:
+            raise ValueError(
+                f"residual returned {r.shape[1]} components per row but covers "
+                f"n_states={spec.n_states} states; with observed_states the residual "
+                "needs one component per state."
+            )
+        if not torch.all(torch.isfinite(r)):
+            raise FloatingPointError(
+                "residual returned NaN or infinity on the measured training data; "
+                "check its domain guards (e.g. square roots of levels) and the units "
+                "of its arguments (physical units, not scaled)."
+            )
+        grads = (torch.autograd.grad(r.sum(), (xn_t, x_t), allow_unused=True)
+                 if r.requires_grad else (None, None))
+        if all(g is None or not torch.any(g != 0) for g in grads):
+            raise ValueError(
+                "residual does not depend differentiably on its state arguments: its "
+                "output carries no gradient with respect to x_next or x (constants, "
+                ".detach(), .numpy() or float() inside break the graph). Write it with "
+                "torch operations on its tensor arguments."
+            )
+        return int(r.shape[1])
+
+    def _validate_colloc(self, u_colloc, lengths):
         if u_colloc is None:
             return []
+        if sp.issparse(u_colloc):
+            raise ValueError("u_colloc is a sparse matrix; pass dense arrays (a list of them).")
+        if isinstance(u_colloc, (list, tuple)) and self.n_features_in_ == 1 and all(
+                np.ndim(s) == 1 and not sp.issparse(s) for s in u_colloc) and u_colloc:
+            # one-input collocation sequences may come as 1-D arrays
+            u_colloc = [np.asarray(s)[:, None] for s in u_colloc]
+        if isinstance(u_colloc, (list, tuple)):
+            for i, s in enumerate(u_colloc):
+                if sp.issparse(s):
+                    raise ValueError(f"u_colloc[{i}] is a sparse matrix; pass a dense array.")
         seqs, many = _sequences.as_sequence_list(u_colloc, "u_colloc")
-        if not many and len(train_lengths) == 1 and np.shape(seqs[0])[:1] == (train_lengths[0],):
+        if not many and len(lengths) == 1 and np.shape(seqs[0])[:1] == (lengths[0],):
             raise ValueError(
-                f"u_colloc has as many rows ({train_lengths[0]}) as the training "
+                f"u_colloc has as many rows ({lengths[0]}) as the training "
                 "inputs U. That is what scikit-learn's cross-validation produces when "
                 "it slices a fit parameter of the same length as U by the CV indices, "
                 "so it is refused: pass the collocation inputs as a list of arrays, "
@@ -321,86 +556,42 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             )
         out = []
         for i, s in enumerate(seqs):
+            where = f"u_colloc[{i}]" if many else "u_colloc"
+            if hasattr(s, "columns"):
+                s = validate_data(self, s, dtype=np.float64, reset=False)
             s = np.asarray(s, dtype=np.float64)
             if s.ndim == 1 and self.n_features_in_ == 1:
                 s = s[:, None]
             if s.ndim != 2 or s.shape[1] != self.n_features_in_:
                 raise ValueError(
-                    f"u_colloc{'[%d]' % i if many else ''} has shape {s.shape}; it "
-                    f"needs {self.n_features_in_} input columns like U."
+                    f"{where} has shape {s.shape}; it needs {self.n_features_in_} input "
+                    "columns like U."
                 )
             if len(s) == 0:
-                raise ValueError("u_colloc contains an empty sequence.")
+                raise ValueError(f"{where} is an empty sequence.")
             if not np.all(np.isfinite(s)):
-                raise ValueError("Input u_colloc contains NaN or infinity.")
+                raise ValueError(f"Input {where} contains NaN or infinity.")
             out.append(s)
-        if len(out) != n_train_seqs and n_train_seqs != 1:
+        if len(out) != len(lengths) and len(lengths) != 1:
             raise ValueError(
-                f"Got {len(out)} collocation sequences for {n_train_seqs} training "
+                f"Got {len(out)} collocation sequences for {len(lengths)} training "
                 "sequences: pass one per training sequence (each follows its own "
                 "training sequence) or train on a single sequence."
             )
         return out
 
-    def _segments(self, U_s, Y_s, design, colloc):
-        """Starting points of the collocation free runs.
-
-        Each segment is (x0, y_prev_scaled, u_prev_physical or None,
-        U_scaled, U_physical); the first transition of a segment goes from the
-        measured ``y_prev`` under ``u_prev``.
-        """
-        inv = self.input_scaler_.inverse_transform
-        segs = []
-        for i, u_f in enumerate(colloc):
-            j = i if len(colloc) == len(U_s) else len(U_s) - 1
-            x_end, y_end = design[j].end_state, design[j].last_output
-            segs.append((x_end, y_end, inv(U_s[j][-1]), self.input_scaler_.transform(u_f), u_f))
-        if self.collocate_training:
-            w = self.washout
-            for u, y in zip(U_s, Y_s):
-                if w == 0:
-                    x0, y0, u0 = np.zeros(self.n_reservoir), np.zeros(self.n_outputs_), None
-                else:
-                    X = teacher_forced_states(u[:w], y[:w], self._reservoir,
-                                              np.zeros(self.n_reservoir), np.zeros(self.n_outputs_))
-                    x0, y0, u0 = X[-1], y[w - 1], inv(u[w - 1])
-                segs.append((x0, y0, u0, u[w:], inv(u[w:])))
-        return segs
-
-    def _collocation_design(self, segments, W_out):
-        Phis, prevs, ymeas, us, masks = [], [], [], [], []
-        offset = 0
-        for x0, y0, u0, U_s, U_phys in segments:
-            X, _ = self._free_run_scaled(U_s, x0, y0, W_out)
-            n = len(U_s)
-            Phis.append(self._features(X, U_s))
-            prev = np.arange(offset - 1, offset + n - 1)
-            prev[0] = -1
-            prevs.append(prev)
-            ym = np.zeros((n, self.n_outputs_))
-            ym[0] = y0
-            ymeas.append(ym)
-            u_drive = np.vstack([(u0 if u0 is not None else U_phys[0])[None, :], U_phys[:-1]])
-            us.append(u_drive)
-            m = np.ones(n, dtype=bool)
-            m[0] = u0 is not None
-            masks.append(m)
-            offset += n
-        return CollocationDesign(np.vstack(Phis), np.concatenate(prevs), np.vstack(ymeas),
-                                 np.vstack(us), np.concatenate(masks))
-
-    # ------------------------------------------------------------------- fit
+    # --------------------------------------------------------------- fit
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, U, Y, u_colloc=None):
-        """Pretrain by ridge regression, then train with the physics loss.
+        """Estimate the physics, train the readout with it, and check it on data.
 
         Parameters
         ----------
         U : array-like of shape (n_steps, n_inputs), or a list of such arrays
             Training inputs.
-        y : array-like of shape (n_steps,) or (n_steps, n_outputs), or a list
-            Measured training outputs ``Y``.
-        u_colloc : array-like of shape (n_colloc, n_inputs), or a list, optional
+        Y : array-like of shape (n_steps,) or (n_steps, n_outputs), or a list
+            Measured training outputs (the states ``observed_states``).
+        u_colloc : list of array-like of shape (n_colloc, n_inputs), optional
             Collocation inputs: inputs that follow ``U`` in time, with no
             measured output.  Their free run starts from the reservoir state at
             the end of the training data.  A list gives several collocation
@@ -411,277 +602,87 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         Returns
         -------
         self : PhysicsInformedESNRegressor
-            The fitted estimator.
+            The fitted estimator.  A fit that raises leaves the estimator as
+            it was before.
         """
         return self._transactional_fit(self._fit, U, Y, u_colloc)
 
     def _fit(self, U, Y, u_colloc):
-        U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
-        self._fit_scalers(U_cat, Y_cat)
-        U_s = _sequences.split(self.input_scaler_.transform(U_cat), lengths)
-        Y_s = _sequences.split(self.output_scaler_.transform(Y_cat), lengths)
-        rng = self._init_reservoir()
-        design = [self._teacher_force(u, y, rng) for u, y in zip(U_s, Y_s)]
-        self.W_out_ridge_ = self._ridge_readout(design)
-        self.W_out_ = self.W_out_ridge_.copy()
-        self.n_iter_ = 1
-        self.history_ = {}
-        if self.residual is None:
-            return self
-        colloc = self._validate_colloc(u_colloc, len(U_s), [len(u) for u in U_s])
-        if not colloc and not self.collocate_training:
+        from ._piesn_fit import fit_physics_informed
+
+        if self.residual is None and self.observed_states is not None:
             raise ValueError(
-                "residual is set but u_colloc is missing: pass the collocation "
-                "inputs with fit(U, y, u_colloc=U_f), set collocate_training=True to "
-                "apply the physics on the training inputs, or set residual=None for "
-                "a plain ESN."
+                "observed_states needs a residual: without physics the network has "
+                "no equations for the unmeasured states."
             )
+        if self.residual is None or (self.loss_weighting == "fixed" and self.lambda_physics == 0):
+            super()._fit(U, Y)
+            self._finish_plain()
+            return
         if len(self.s_init) != 2:
             raise ValueError(f"s_init must be a pair (s_d, s_f); got {self.s_init!r}.")
-        segments = self._segments(U_s, Y_s, design, colloc)
-        self._train_physics(U_s, Y_s, design, segments)
-        return self
+        fit_physics_informed(self, U, Y, u_colloc)
 
-    def _make_physics(self, scale):
-        return PhysicsLoss(
-            self.residual, self.output_scaler_.offset_, self.output_scaler_.scale_,
-            scale, torch.device(self.device), _DTYPES[self.dtype],
-        )
+    def _finish_plain(self):
+        """Attributes of a fit that uses no physics (a plain ESN)."""
+        self.n_states_ = self.n_outputs_
+        self.observed_states_ = np.arange(self.n_outputs_)
+        self.W_out_ridge_ = self.W_out_.copy()
+        self.residual_ = self.residual
+        self.physics_params_ = {}
+        self.physics_weight_ = 0.0
+        self.validation_scores_ = {}
+        self.state_envelope_ = self.output_envelope_
+        self.physics_check_ = None
+        self.residual_scale_ = None
+        self.n_iter_ = 1
+        self.history_ = {}
 
-    def _calibrate_residual_scale(self, segments, last_sequence):
-        """Fix ``residual_scale_`` and check the residual's contract once."""
-        probe = self._make_physics(None)
-        # The measured training transitions check the residual's contract
-        # (shape, finiteness) without a free run.
-        U_s, Y_s = last_sequence
-        U_meas = self.input_scaler_.inverse_transform(U_s)
-        t = probe._t
-        with torch.no_grad():
-            r = probe.raw(t(Y_s[1:]), t(Y_s[:-1]), t(U_meas[:-1])).cpu().numpy()
-        if not np.all(np.isfinite(r)):
-            raise FloatingPointError(
-                "residual returned NaN or infinity on the measured training data; "
-                "check its domain guards (e.g. square roots of levels) and the units "
-                "of its arguments (physical units, not scaled)."
-            )
-        k = r.shape[1]
-        if isinstance(self.residual_scale, str):
-            if k == self.n_outputs_:
-                scale = self.output_scaler_.scale_.copy()
-            else:
-                # The data may satisfy the physics exactly: calibrate on the
-                # pretrained network's free run instead.
-                first = self._collocation_design(segments, self.W_out_ridge_)
-                r = probe.evaluate(first, self.W_out_ridge_)
-                scale = np.sqrt(np.mean(r ** 2, axis=0)) if r.size else np.ones(k)
-                scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
-        elif self.residual_scale is None:
-            scale = np.ones(k)
-        else:
-            scale = np.asarray(self.residual_scale, dtype=float).reshape(-1)
-            if scale.shape != (k,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
-                raise ValueError(
-                    f"residual_scale must hold {k} positive finite numbers (one per "
-                    f"residual component); got {self.residual_scale!r}."
-                )
-        self.residual_scale_ = scale
+    # ---------------------------------------------------------- physics
+    def predict_physics(self, U, *, U_past, Y_past, estimated=True):
+        """The physics alone, solved forward from the end of a measured history.
 
-    #: Multiples of ``ridge`` tried for the physics teacher-forced readout:
-    #: two decades below the user's ridge, which was tuned on fewer rows.  A
-    #: third decade (x0.001) wins on the collocation region but extrapolates
-    #: worse beyond it (forced Van der Pol, 10 runs: test MSE reduction 67%
-    #: against 87% with x0.01 at the bottom).
-    _PHYSICS_RIDGE_FACTORS = (10.0, 3.0, 1.0, 0.3, 0.1, 0.03, 0.01)
-    #: Physics candidates (best held-out scores first) tried against the ridge
-    #: readout on the free run from the end of the training data.
-    _PHYSICS_TRIES = 3
+        The baseline of every PI-ESN result: the plant's own model simulated
+        from the last measured state over the same inputs.  Unmeasured states
+        at the end of the history are reconstructed from it by the physics
+        (multiple shooting over the history).
 
-    @staticmethod
-    def _reference(segments, rows):
-        """Row mask and scaled outputs of the physics-solved trajectories,
-        aligned with the rows of the collocation design (or None)."""
-        if not rows:
-            return None
-        solved = iter(rows)
-        mask, Y_ref = [], []
-        for seg in segments:
-            n = len(seg[3])
-            if seg[2] is None:
-                mask.append(np.zeros(n, dtype=bool))
-            else:
-                mask.append(np.ones(n, dtype=bool))
-                Y_ref.append(next(solved)[3])
-        return np.concatenate(mask), np.vstack(Y_ref)
-
-    def _physics_rows(self, segments):
-        """Teacher-forced features and targets on the physics-solved trajectories.
-
-        Returns a list (one per segment with a measured start) of
-        ``(segment, X, Phi, Y_star_scaled)``, or None when the residual cannot
-        be solved.
-        """
-        rows = []
-        scaler = self.output_scaler_
-        for x0, y0, u0, U_s, U_phys in segments:
-            if u0 is None:
-                continue
-            drive = np.vstack([u0[None, :], U_phys[:-1]])
-            y0_phys = scaler.inverse_transform(y0)
-            try:
-                Y_star = solve_trajectory(self.residual, y0_phys, drive, scaler.scale_)
-            except (FloatingPointError, ValueError) as exc:
-                warnings.warn(
-                    f"pretraining='physics' fell back to 'ridge': {exc}. Set "
-                    "pretraining='ridge' to silence this warning.", RuntimeWarning,
-                )
-                return None
-            Y_star_s = scaler.transform(Y_star)
-            X = teacher_forced_states(U_s, Y_star_s, self._reservoir, x0, y0)
-            rows.append(((x0, y0, U_s), X, self._features(X, U_s), Y_star_s))
-        return rows
-
-    def _physics_pretraining(self, design, rows, full_deviation):
-        """Physics teacher forcing, its ridge chosen on held-out collocation inputs.
-
-        The readout is the ridge solution over the training rows and the
-        teacher-forced rows of the physics-solved collocation trajectories.  The
-        ridge factor is chosen by how far the network's free run strays from
-        the physics-solved trajectory over the last ``physics_holdout`` fraction
-        of each collocation sequence, fitted without those rows and started
-        from the physics teacher-forced state where they begin (a multi-step
-        physics error: unlike the one-step residual it also sees phase drift);
-        the data-only ridge readout is scored too, for the record.  The best
-        candidates are refitted on all rows, in order, until one whose free run
-        from the end of the training data (``full_deviation``) strays less from
-        the physics-solved trajectory than the ridge readout's; if none of the
-        first ``_PHYSICS_TRIES`` does, the ridge readout is the start.  No
-        measured output of the collocation region is used at any point.
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs)
+            Future inputs.
+        U_past, Y_past : array-like
+            Measured history (needed: the physics starts from its last state).
+        estimated : bool, default=True
+            Use the fitted residual :attr:`residual_` (estimated parameters);
+            False uses the residual as passed.
 
         Returns
         -------
-        W_out : ndarray
-        scores : dict
-            Held-out mean squared deviation (scaled outputs) of each candidate.
+        Y : ndarray of shape (n_steps, n_outputs)
+            The measured outputs of the physics' trajectory; row ``n`` is the
+            state after the inputs ``U_past[-1], U[0], ..., U[n-1]``.
         """
-        if self.loss_weighting == "fixed":
-            if self.lambda_physics == 0:
-                return self.W_out_ridge_, {}
-            ratio = self.lambda_physics / max(self.lambda_data, np.finfo(float).tiny)
+        from ._estimation import estimate_physics
+        from ._rollout import solve_forward
+
+        check_is_fitted(self)
+        if self.residual is None:
+            raise ValueError("This estimator has no residual; set residual=... to use it.")
+        U = self._validate_inputs(U)
+        U_past = self._validate_inputs(U_past)
+        Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+        residual = self.residual_ if estimated else self.residual
+        scale = self.output_scaler_.scale_
+        if len(np.setdiff1d(np.arange(self.n_states_), self.observed_states_)):
+            est = estimate_physics(residual, [(U_past, Y_past)], self.observed_states_,
+                                   self.n_states_, scale, estimate=False)
+            x_end = est.states[0][-1]
         else:
-            ratio = float(np.exp(self.s_init[0] - self.s_init[1]))
-        if not rows:
-            return self.W_out_ridge_, {}
-        # Physics-solved rows count as much as measured rows (each transition
-        # is one sample of either kind), times the balance of the two losses.
-        w = np.sqrt(ratio)
-        segs = [(seg, X) for seg, X, _, _ in rows]
-        rows = [(P, T) for _, _, P, T in rows]
-        lengths = [len(T) for _, T in rows]
-        cut = [n - max(1, int(round(self.physics_holdout * n))) if self.physics_holdout > 0 else n
-               for n in lengths]
-
-        # Normal equations of the fitted part and of the held-out tail, once.
-        def part(P, T):
-            return TeacherForcedSequence(w * P, w * T, None, None, None)
-
-        g_fit, c_fit = normal_equations(
-            list(design) + [part(P[:k], T[:k]) for (P, T), k in zip(rows, cut)])
-        if any(k < n for k, n in zip(cut, lengths)):
-            g_tail, c_tail = normal_equations(
-                [part(P[k:], T[k:]) for (P, T), k in zip(rows, cut) if k < len(T)])
-        else:
-            g_tail, c_tail = 0.0, 0.0
-
-        def fit(factor, with_tail=False):
-            gram, cross = (g_fit + g_tail, c_fit + c_tail) if with_tail else (g_fit, c_fit)
-            penalty = ridge_penalty(len(gram), factor * self.ridge, self.fit_intercept)
-            return solve_ridge(gram, cross, penalty)
-
-        candidates = [("ridge", None, self.W_out_ridge_)]
-        for factor in self._PHYSICS_RIDGE_FACTORS:
-            try:
-                candidates.append((f"physics, ridge x{factor:g}", factor, fit(factor)))
-            except FloatingPointError:
-                continue
-        held_out = self.physics_holdout > 0 and any(k < n for k, n in zip(cut, lengths))
-        first = [k if held_out else 0 for k in cut]
-
-        def deviation(W):
-            # Free run over the held-out steps from the physics teacher-forced
-            # state where they begin: a test of extrapolation to unseen inputs.
-            errs = []
-            for ((x0, y0, U_s), X), (_, T), k in zip(segs, rows, first):
-                if k > 0:
-                    x0, y0 = X[k - 1], T[k - 1]
-                _, Y_s = self._free_run_scaled(U_s[k:], x0, y0, W)
-                errs.append((Y_s - T[k:]) ** 2)
-            e = float(np.mean(np.concatenate(errs)))
-            return e if np.isfinite(e) else np.inf
-
-        scores = {label: deviation(W) for label, _, W in candidates}
-        # Best held-out scores first; the free run from the end of the training
-        # data (which the held-out score does not test: it starts from
-        # teacher-forced states) must stray less from the physics-solved
-        # trajectory than the ridge readout's, else the next one is tried.
-        ranked = sorted((c for c in candidates if c[1] is not None),
-                        key=lambda c: scores[c[0]])[:self._PHYSICS_TRIES]
-        d_ridge = full_deviation(self.W_out_ridge_)
-        for label, factor, W in ranked:
-            if not np.isfinite(scores[label]):
-                break
-            if held_out:
-                W = fit(factor, with_tail=True)
-            if full_deviation(W) < d_ridge:
-                return W, scores
-        return self.W_out_ridge_, scores
-
-    def _train_physics(self, U_s, Y_s, design, segments):
-        Phi = np.vstack([d.features for d in design])
-        T = np.vstack([d.targets for d in design])
-        n_feat = Phi.shape[1]
-        pen = np.ones(n_feat)
-        if self.fit_intercept:
-            pen[-1] = 0.0
-        self._calibrate_residual_scale(segments, (U_s[-1], Y_s[-1]))
-        physics = self._make_physics(self.residual_scale_)
-
-        def regenerate(W_out):
-            return self._collocation_design(segments, W_out)
-
-        data = DataTerm(Phi, T, self.ridge, pen)
-        problem = TrainingProblem(
-            data, physics, regenerate, self.loss_weighting, self.lambda_data,
-            self.lambda_physics, tuple(float(v) for v in self.s_init),
-            data_floor=data.mse(self.W_out_ridge_),
-        )
-        W_start, self.pretraining_scores_ = self.W_out_ridge_, {}
-        if self.pretraining == "physics":
-            rows = self._physics_rows(segments)
-            problem.reference = self._reference(segments, rows)
-            W_start, self.pretraining_scores_ = self._physics_pretraining(
-                design, rows, problem.deviation)
-        if self.optimizer == "gauss-newton":
-            W, s, history, n_iter = gauss_newton(
-                problem, W_start, max_iter=self.max_iter, tol=self.tol,
-                damping=self.damping, n_iter_no_change=self.n_iter_no_change,
-                verbose=self.verbose, callback=self.callback,
-            )
-        else:
-            W, s, history, n_iter = first_order(
-                problem, W_start, optimizer=self.optimizer,
-                max_iter=self.max_iter, inner_iter=self.inner_iter,
-                learning_rate=self.learning_rate, tol=self.tol,
-                n_iter_no_change=self.n_iter_no_change,
-                verbose=self.verbose, callback=self.callback,
-            )
-        self.W_out_ = W
-        self.history_ = {k: np.asarray(v) for k, v in history.items()}
-        self.n_iter_ = 1 + n_iter
-        if self.loss_weighting == "adaptive":
-            # Gauss-Newton keeps s at its closed-form optimum (recorded in the
-            # history); the gradient optimizers return the s they trained.
-            s_d, s_f = (self.history_["s_d"][-1], self.history_["s_f"][-1]) if s is None else s
-            self.s_d_, self.s_f_ = float(s_d), float(s_f)
+            x_end = self._embed(Y_past[-1])
+        drive = np.vstack([U_past[-1:], U[:-1]])
+        X = solve_forward(residual, x_end, drive, scale)
+        return self._format_output(X[:, self.observed_states_])
 
     def physics_residual(self, U, Y_pred=None, *, U_past=None, Y_past=None):
         """Residual of the plant along a free run (physical units).
@@ -689,24 +690,32 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         Parameters
         ----------
         U : array-like of shape (n_steps, n_inputs)
-        Y_pred : array-like, optional
-            Outputs to check; by default the free-run prediction over ``U``.
+            Inputs of the run.
+        Y_pred : array-like of shape (n_steps, n_states), optional
+            States to check; by default the free run's :meth:`predict_states`.
         U_past, Y_past : array-like, optional
             Measured history, as in :meth:`predict`.
 
         Returns
         -------
         r : ndarray of shape (n_steps - 1, k)
-            ``residual(Y[n+1], Y[n], U[n])`` for consecutive predicted rows.
+            ``residual_(X[n+1], X[n], U[n])`` for consecutive rows.
         """
+        import torch
+
         check_is_fitted(self)
         if self.residual is None:
             raise ValueError("This estimator has no residual; set residual=... to use it.")
         if Y_pred is None:
-            Y_pred = self.predict(U, U_past=U_past, Y_past=Y_past)
+            Y_pred = self.predict_states(U, U_past=U_past, Y_past=Y_past)
         U = np.asarray(U, dtype=float)
-        Y = np.asarray(Y_pred, dtype=float).reshape(len(U), -1)
-        t = lambda a: torch.as_tensor(a, dtype=_DTYPES[self.dtype])  # noqa: E731
+        X = np.asarray(Y_pred, dtype=float).reshape(len(U), -1)
+        t = lambda a: torch.as_tensor(a, dtype=getattr(torch, self.dtype))  # noqa: E731
         with torch.no_grad():
-            r = self.residual(t(Y[1:]), t(Y[:-1]), t(U[:-1]))
+            r = self.residual_(t(X[1:]), t(X[:-1]), t(U[:-1]))
         return r.cpu().numpy()
+
+
+def _trainable(residual):
+    named = getattr(residual, "named_parameters", None)
+    return [] if named is None else [n for n, p in named() if p.requires_grad]

@@ -118,7 +118,6 @@ def initialize_weights(
     bias_scaling,
     input_connectivity,
     reservoir_connectivity,
-    n_extra_feedback=0,
 ):
     """Draw the fixed matrices of dissertation sec. 4.3.
 
@@ -130,15 +129,10 @@ def initialize_weights(
     - ``W_fb`` uniform in [-delta_fb, delta_fb];
     - ``W_b`` uniform in [-delta_b, delta_b].
 
-    ``n_extra_feedback`` more feedback columns (the unmeasured states of a
-    physics-informed network) are drawn after everything else, so the
-    matrices of the measured outputs are those of the plain ESN with the same
-    seed.
-
     Returns
     -------
     W, W_in, W_fb, W_b : ndarray
-        Shapes (N_x, N_x), (N_x, N_u), (N_x, N_y + n_extra_feedback), (N_x,).
+        Shapes (N_x, N_x), (N_x, N_u), (N_x, N_y), (N_x,).
     """
     N = n_reservoir
     W = rng.uniform(-1.0, 1.0, size=(N, N))
@@ -158,9 +152,6 @@ def initialize_weights(
     W_in = np.where(draw < input_connectivity, sign * input_scaling, 0.0)
     W_fb = rng.uniform(-feedback_scaling, feedback_scaling, size=(N, n_outputs))
     W_b = rng.uniform(-bias_scaling, bias_scaling, size=N)
-    if n_extra_feedback:
-        extra = rng.uniform(-feedback_scaling, feedback_scaling, size=(N, n_extra_feedback))
-        W_fb = np.hstack([W_fb, extra])
     return W, W_in, W_fb, W_b
 
 

@@ -44,6 +44,14 @@ class AffineScaler:
         self.scale_ = scale
         return self
 
+    @classmethod
+    def from_parts(cls, method, offset, scale):
+        """A fitted scaler with the given per-column ``offset`` and ``scale``."""
+        scaler = cls(method)
+        scaler.offset_ = np.asarray(offset, dtype=float)
+        scaler.scale_ = np.asarray(scale, dtype=float)
+        return scaler
+
     def transform(self, V):
         return (V - self.offset_) / self.scale_
 

@@ -1,6 +1,7 @@
 """Behaviour of ESNRegressor: equations, time convention, continuation, errors."""
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -330,3 +331,153 @@ def test_fits_in_threads_equal_sequential_fits_and_leave_blas_alone():
         assert_array_equal(seq, thr)
         assert seen == before
     assert blas_threads() == before
+
+
+# ------------------------------------------------- feedback noise (issue 15)
+def test_zero_feedback_noise_is_the_plain_fit_bit_for_bit():
+    # W_out_ of this fit, computed by the code before feedback_noise existed
+    # (commit 2bc8460): the parameter's default must not change a single bit
+    # beyond rounding.
+    U, Y = nonlinear_plant(1500)
+    est = ESNRegressor(n_reservoir=60, leak_rate=0.7, washout=20, readout_input=True,
+                       fit_intercept=True, random_state=3).fit(U[:1000], Y[:1000])
+    assert float(est.W_out_.sum()) == pytest.approx(-51.019620673138455, rel=1e-12)
+    assert float(np.abs(est.W_out_).sum()) == pytest.approx(316.38989591431914, rel=1e-12)
+
+
+def test_feedback_noise_is_seeded_and_changes_the_fit():
+    U, Y = nonlinear_plant(1500)
+    kw = dict(n_reservoir=60, washout=20, feedback_noise=0.02)
+    a = ESNRegressor(**kw, random_state=5).fit(U[:1000], Y[:1000])
+    b = ESNRegressor(**kw, random_state=5).fit(U[:1000], Y[:1000])
+    c = ESNRegressor(**kw, random_state=6).fit(U[:1000], Y[:1000])
+    plain = ESNRegressor(n_reservoir=60, washout=20, random_state=5).fit(U[:1000], Y[:1000])
+    assert_array_equal(a.W_out_, b.W_out_)
+    assert not np.allclose(a.W_out_, c.W_out_)
+    # Same reservoir, different readout: the noise acts only on the readout.
+    assert_array_equal(a.W_, plain.W_)
+    assert np.abs(a.W_out_ - plain.W_out_).max() > 1e-3
+
+
+def test_feedback_noise_is_the_teacher_forcing_of_noisy_feedback():
+    # The readout equals the ridge solution over states driven by the
+    # measured outputs plus Gaussian noise of the stated std, drawn after the
+    # reservoir from the same generator.
+    U, Y = nonlinear_plant(400)
+    est = ESNRegressor(n_reservoir=25, washout=10, ridge=1e-6, feedback_noise=0.05,
+                       random_state=0).fit(U, Y)
+    rng = np.random.RandomState(0)
+    rng.uniform(-1, 1, size=(25, 25))          # W
+    rng.uniform(size=(25, 2))                  # W_in's draw
+    rng.uniform(-0.1, 0.1, size=(25, 2))       # W_fb
+    rng.uniform(-0.0, 0.0, size=25)            # W_b
+    noise = rng.normal(0.0, 0.05, size=(400, 2))
+    Us, Ys = est.input_scaler_.transform(U), est.output_scaler_.transform(Y)
+    x, states = np.zeros(25), []
+    fed = np.vstack([np.zeros(2), Ys[:-1]]) + noise
+    for n in range(400):
+        x = np.tanh(est.W_in_ @ Us[n] + est.W_ @ x + est.W_fb_ @ fed[n])
+        states.append(x)
+    X = np.array(states)[10:]
+    expected = np.linalg.solve(X.T @ X + 1e-6 * np.eye(25), X.T @ Ys[10:]).T
+    assert_allclose(est.W_out_, expected, rtol=1e-7, atol=1e-10)
+
+
+# ------------------------------------------------ range and stability checks
+def _late_divergence():
+    """Two ESNs on noisy data: one whose free run diverges only after ~700 steps.
+
+    With ridge 1e-9 and strong feedback the free run over a 100-step block
+    looks fine (it even scores better there) but leaves the output range
+    later; feedback noise during training keeps the same reservoir stable.
+    """
+    U, Y = nonlinear_plant(4000)
+    Yn = Y + np.random.default_rng(0).normal(0, 0.03, Y.shape)
+    kw = dict(n_reservoir=100, washout=20, ridge=1e-9, feedback_scaling=2.0,
+              spectral_radius=0.9, random_state=9,
+              output_range=(Y.min(0) - 0.05, Y.max(0) + 0.05))
+    late = ESNRegressor(**kw).fit(U[:800], Yn[:800])
+    stable = ESNRegressor(**kw, feedback_noise=0.05).fit(U[:800], Yn[:800])
+    return U, Yn, late, stable
+
+
+def test_range_warning_fires_on_an_unstable_readout_only():
+    from sklearn_piesn import OutputRangeWarning
+
+    U, Y, late, stable = _late_divergence()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", OutputRangeWarning)
+        P_stable = stable.predict(U[820:3820], U_past=U[800:820], Y_past=Y[800:820])
+    with pytest.warns(OutputRangeWarning, match="ridge.*feedback_scaling.*feedback_noise"):
+        P = late.predict(U[820:3820], U_past=U[800:820], Y_past=Y[800:820])
+    assert late.output_excursion(P).far
+    assert late.output_excursion(P).first_far_step > 100
+    assert not stable.output_excursion(P_stable).far
+
+
+def test_scorer_ranks_a_late_divergence_below_a_stable_run():
+    from sklearn.metrics import mean_squared_error, r2_score
+
+    from sklearn_piesn.model_selection import make_free_run_scorer
+
+    U, Y, late, stable = _late_divergence()
+    block_U, block_Y = U[800:900], Y[800:900]
+    # Over the block alone the late-diverging network looks better...
+    plain = {e: r2_score(block_Y[20:], e.predict(block_U[20:], U_past=block_U[:20],
+                                                  Y_past=block_Y[:20]))
+             for e in (late, stable)}
+    assert plain[late] > plain[stable]
+    # ...but the stability probe sees it leave the range, and it ranks below.
+    assert stable.score(block_U, block_Y) > late.score(block_U, block_Y)
+    scorer = make_free_run_scorer(mean_squared_error, greater_is_better=False)
+    assert scorer(stable, block_U, block_Y) > scorer(late, block_U, block_Y)
+    # A run that stays in range scores exactly its plain free-run metric.
+    assert stable.score(block_U, block_Y) == pytest.approx(plain[stable], rel=1e-12)
+
+
+def test_output_excursion_in_spans_of_the_envelope():
+    U, Y = first_order_plant(300)
+    est = ESNRegressor(n_reservoir=20, washout=10, output_range=(0.0, 2.0),
+                       random_state=0).fit(U, Y)
+    exc = est.output_excursion(np.array([1.0, -1.0, 2.5, 7.0]))
+    assert_allclose(exc.max_excess, [2.5])          # (7 - 2) / 2
+    assert exc.fraction_outside[0] == pytest.approx(0.75)
+    assert exc.first_far_step == 3                   # 0.25 at step 2 is not far
+    free = ESNRegressor(n_reservoir=20, washout=10, random_state=0).fit(U, Y)
+    env = free.output_envelope_
+    span = Y.max() - Y.min()
+    assert env.source == "training range"
+    assert_allclose([env.lo[0], env.hi[0]], [Y.min() - 0.25 * span, Y.max() + 0.25 * span])
+
+
+# ------------------------------------------------------- batched prediction
+def test_batched_prediction_equals_single_scenarios(mimo_data):
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=50, washout=20, leak_rate=0.6, readout_input=True,
+                       fit_intercept=True, random_state=0).fit(U[:1000], Y[:1000])
+    rng = np.random.default_rng(1)
+    scen = rng.uniform(0, 1, size=(5, 120, 2))
+    shared = est.predict(scen, U_past=U[:1000], Y_past=Y[:1000])
+    assert shared.shape == (5, 120, 2)
+    for k in range(5):
+        single = est.predict(scen[k], U_past=U[:1000], Y_past=Y[:1000])
+        assert_allclose(shared[k], single, rtol=0, atol=1e-10)
+    # One history per scenario (3-D) and a list of 2-D scenarios.
+    hist_U = np.stack([U[100 * k:100 * k + 300] for k in range(5)])
+    hist_Y = np.stack([Y[100 * k:100 * k + 300] for k in range(5)])
+    own = est.predict(list(scen), U_past=hist_U, Y_past=hist_Y)
+    for k in range(5):
+        assert_allclose(own[k], est.predict(scen[k], U_past=hist_U[k], Y_past=hist_Y[k]),
+                        rtol=0, atol=1e-10)
+
+
+def test_batched_prediction_errors(mimo_data):
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=20, washout=20, random_state=0).fit(U[:500], Y[:500])
+    with pytest.raises(ValueError, match="different numbers of steps"):
+        est.predict([U[:10], U[:12]])
+    with pytest.raises(ValueError, match="3 scenario histories but U holds 2"):
+        est.predict(np.stack([U[:10], U[10:20]]), U_past=np.stack([U[:50]] * 3),
+                    Y_past=np.stack([Y[:50]] * 3))
+    with pytest.raises(ValueError, match="X has 3 features, but ESNRegressor is expecting 2"):
+        est.predict(np.zeros((2, 10, 3)))

@@ -206,7 +206,7 @@ def test_gridsearchcv_pi_estimator_n_jobs_matches_explicit_loop(vdp):
     loop = []
     for params in search.cv_results_["params"]:
         fitted = clone(est).set_params(**params).fit(U[:200], Y[:200], u_colloc=[U_f])
-        assert fitted.n_iter_ > 1  # the physics training did run
+        assert fitted.validation_scores_  # the physics candidates were checked
         loop.append(fitted.score(U[200 - W:], Y[200 - W:]))  # free run after history
     assert_allclose(search.cv_results_["mean_test_score"], loop, rtol=1e-10)
     assert search.best_params_ == search.cv_results_["params"][int(np.argmax(loop))]

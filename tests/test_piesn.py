@@ -1,16 +1,22 @@
-"""PhysicsInformedESNRegressor: physics loss, optimizers, stability, errors."""
+"""PhysicsInformedESNRegressor: physics loss, refinement, trust, defects and errors."""
 
 import pickle
+import re
+import warnings
 
 import numpy as np
 import pytest
 import torch
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
+from sklearn.base import clone
 from sklearn.model_selection import GridSearchCV, TimeSeriesSplit
 
 from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
-from sklearn_piesn._physics import CollocationDesign, PhysicsLoss, solve_trajectory
-from sklearn_piesn._training import adaptive_loss, optimal_log_variances
+from sklearn_piesn._physics import CollocationDesign, PhysicsLoss
+from sklearn_piesn._physics_check import PhysicsMismatchWarning
+from sklearn_piesn._piesn_fit import PhysicsNotUsedWarning
+from sklearn_piesn._refinement import HISTORY_KEYS, adaptive_loss, optimal_log_variances
+from sklearn_piesn._rollout import solve_forward
 from sklearn_piesn.datasets import make_four_tank
 from sklearn_piesn.systems import FourTank
 
@@ -20,6 +26,11 @@ DT = 0.1
 def first_order_residual(y_next, y, u):
     """Euler residual of dy/dt = -y + u (module level, so it pickles)."""
     return y_next - y - DT * (-y + u)
+
+
+def wrong_first_order_residual(y_next, y, u):
+    """Euler residual of dy/dt = -y + 2 u: twice the plant's gain."""
+    return y_next - y - DT * (-y + 2.0 * u)
 
 
 def first_order_data(n_steps=900, seed=0):
@@ -33,12 +44,13 @@ def first_order_data(n_steps=900, seed=0):
 
 @pytest.fixture(scope="module")
 def tank():
-    d = make_four_tank(n_train=350, n_val=0, n_colloc=500, n_test=400, random_state=2)
-    return d
+    return make_four_tank(n_train=350, n_val=0, n_colloc=500, n_test=400, random_state=2)
 
 
-def tank_kwargs(**kw):
+def tank_kwargs(d=None, **kw):
     base = dict(n_reservoir=80, feedback_scaling=0.2, ridge=1e-5, washout=50, random_state=0)
+    if d is not None:
+        base.update(input_range=d.input_range, output_range=d.output_range)
     base.update(kw)
     return base
 
@@ -64,51 +76,51 @@ def test_physics_loss_of_hand_computed_case():
     expected = (y - y_prev - DT * (-y_prev + u)) / 4.0
     r = loss.evaluate(design, W)
     assert_allclose(r[:, 0], expected, rtol=1e-12)
-    design_t = loss.to_torch(design)
-    j = loss.torch_loss(design_t, torch.as_tensor(W))
+    j = loss.torch_loss(loss.to_torch(design), torch.as_tensor(W))
     assert float(j) == pytest.approx(np.mean(expected ** 2), rel=1e-12)
 
 
-def test_gradients_match_finite_differences(tank):
-    d = tank
-    est = PhysicsInformedESNRegressor(**tank_kwargs(n_reservoir=20), residual=d.plant.residual(d.dt),
-                                      max_iter=0)
-    from sklearn_piesn._training import _gn_system
-    captured = {}
-    # Capture the training problem the estimator builds.
-    import sklearn_piesn._piesn as mod
-    orig = mod.gauss_newton
+def _captured_problem(d, monkeypatch, **kw):
+    """Fit and return the refinement problem the estimator built."""
+    import sklearn_piesn._refinement as ref
 
-    def spy(problem, W0, **kw):
+    captured = {}
+    orig = ref.refine
+
+    def spy(problem, W0, step, **kws):
         captured["problem"] = problem
-        return orig(problem, W0, **kw)
-    mod.gauss_newton = spy
-    try:
-        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    finally:
-        mod.gauss_newton = orig
-    problem = captured["problem"]
+        return orig(problem, W0, step, **kws)
+
+    monkeypatch.setattr(ref, "refine", spy)
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=20),
+                                      residual=d.plant.residual(d.dt), **kw)
+    est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    return est, captured["problem"]
+
+
+def test_gauss_newton_gradient_matches_finite_differences(tank, monkeypatch):
+    from sklearn_piesn._refinement import _gn_system
+
+    est, problem = _captured_problem(tank, monkeypatch, pretraining="ridge", max_iter=1)
     W = est.W_out_ + 0.01 * np.random.default_rng(0).normal(size=est.W_out_.shape)
-    design = problem.regenerate(W)
+    design = problem.collocation.design(W)
     w_d, w_p = 0.7, 1.3
 
     def frozen_loss(Wv):
         r = problem.physics.evaluate(design, Wv)
-        n = max(r.size, 1)
         return (w_d * problem.data.mse(Wv) + problem.data.penalty(Wv)
-                + w_p * np.sum(r ** 2) / n)
+                + w_p * np.sum(r ** 2) / max(r.size, 1))
 
-    grad, hess, _, _ = _gn_system(problem, design, W, w_d, w_p)
-    fd = np.zeros_like(W)
+    grad, _, _, _ = _gn_system(problem, design, W, w_d, w_p)
     h = 1e-6
     for idx in [(0, 0), (1, 3), (2, 7), (3, 19)]:
         Wp, Wm = W.copy(), W.copy()
         Wp[idx] += h
         Wm[idx] -= h
-        fd[idx] = (frozen_loss(Wp) - frozen_loss(Wm)) / (2 * h)
+        fd = (frozen_loss(Wp) - frozen_loss(Wm)) / (2 * h)
         # _gn_system returns half the gradient (least-squares convention).
-        assert grad[idx] == pytest.approx(fd[idx] / 2, rel=1e-4, abs=1e-9)
-    # Autograd of the torch loss agrees with the same finite differences.
+        assert grad[idx] == pytest.approx(fd / 2, rel=1e-4, abs=1e-9)
+    # Autograd of the torch loss agrees with finite differences too.
     W_t = torch.as_tensor(W).clone().requires_grad_(True)
     problem.physics.torch_loss(problem.physics.to_torch(design), W_t).backward()
 
@@ -139,11 +151,10 @@ def test_adaptive_weights_reach_closed_form_optimum():
 
 def test_gauss_newton_records_closed_form_adaptive_weights(tank):
     d = tank
-    est = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
                                       pretraining="ridge", max_iter=3)
     est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     h = est.history_
-    # The data variance is bounded below by the ridge readout's J_data (row 0).
     var_d = np.maximum(h["j_data"], h["j_data"][0])
     assert_allclose(h["s_d"], np.log(var_d / 2))
     assert_allclose(h["s_f"], np.log(h["j_physics"] / 2))
@@ -152,68 +163,21 @@ def test_gauss_newton_records_closed_form_adaptive_weights(tank):
     assert est.s_d_ == pytest.approx(h["s_d"][-1])
 
 
+def test_s_init_does_not_change_the_gauss_newton_result(tank):
+    d = tank
+    fits = [PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                        s_init=s, max_iter=3).fit(
+        d.U_train, d.Y_train, u_colloc=[d.u_colloc]) for s in [(1.0, 1.0), (5.0, -3.0)]]
+    assert_array_equal(fits[0].W_out_, fits[1].W_out_)
+
+
 def test_data_variance_floor_is_the_closed_form_of_the_bounded_problem():
-    """Under the bound, s_d sits on it; above it, the unbounded optimum."""
     floor = 1e-6
     assert optimal_log_variances(1e-8, 1e-4, floor)[0] == pytest.approx(np.log(floor / 2))
     assert optimal_log_variances(1e-5, 1e-4, floor)[0] == pytest.approx(np.log(1e-5 / 2))
-    # The bounded minimiser beats any other feasible s_d.
     s_star = optimal_log_variances(1e-8, 1e-4, floor)[0]
     for s_d in s_star + np.array([0.1, 1.0, 3.0]):
         assert adaptive_loss(1e-8, 1e-4, s_star, 0.0) < adaptive_loss(1e-8, 1e-4, s_d, 0.0)
-
-
-# --------------------------------------------------------------- behaviour
-@pytest.mark.parametrize("optimizer", ["gauss-newton", "lbfgs", "adam"])
-def test_zero_physics_weight_equals_plain_esn(tank, optimizer):
-    d = tank
-    esn = ESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train)
-    pi = PhysicsInformedESNRegressor(
-        **tank_kwargs(), residual=d.plant.residual(d.dt), loss_weighting="fixed",
-        lambda_physics=0.0, optimizer=optimizer, max_iter=3, inner_iter=5,
-        learning_rate=1e-6,
-    ).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    assert_allclose(pi.W_out_ridge_, esn.W_out_, rtol=1e-10, atol=1e-12)
-    assert_allclose(pi.W_out_, esn.W_out_, rtol=1e-6, atol=1e-8)
-
-
-@pytest.mark.parametrize("pretraining", ["physics", "ridge"])
-def test_piesn_a_lowers_collocation_mse_of_its_esn(tank, pretraining):
-    d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
-                                     pretraining=pretraining, max_iter=5)
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    esn = ESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train)
-    P = pi.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train)
-    E = esn.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train)
-    assert mse(P, d.Y_colloc) < mse(E, d.Y_colloc)
-    assert pi.history_["j_physics"][-1] <= pi.history_["j_physics"][0]
-    if pretraining == "physics":
-        assert mse(P, d.Y_colloc) < 0.2 * mse(E, d.Y_colloc)
-
-
-def test_deviation_is_the_collocation_free_run_error_and_never_rises():
-    # On Euler-simulated data the physics-solved trajectory is the true
-    # collocation output, so the recorded deviation must equal the scaled MSE
-    # of the estimator's own free run over the collocation inputs.
-    U, Y = first_order_data(900, seed=3)
-    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=1,
-                                     residual=first_order_residual, max_iter=6)
-    pi.fit(U[:200], Y[:200], u_colloc=[U[200:700]])
-    h = pi.history_
-    scale = pi.output_scaler_.scale_
-
-    def deviation(W):
-        est = pickle.loads(pickle.dumps(pi))
-        est.W_out_ = W
-        P = est.predict(U[200:700], U_past=U[:200], Y_past=Y[:200]).reshape(-1, 1)
-        return mse(P / scale, Y[200:700] / scale)
-
-    assert_allclose(h["deviation"][-1], deviation(pi.W_out_), rtol=1e-8)
-    kept = h["deviation"][h["accepted"].astype(bool)]
-    assert np.all(np.diff(kept) <= 1e-12 * kept[:-1])
-    # the start is kept only if its free run beats the ridge readout's
-    assert h["deviation"][0] <= deviation(pi.W_out_ridge_)
 
 
 def test_physics_trajectory_solves_the_residual():
@@ -221,94 +185,188 @@ def test_physics_trajectory_solves_the_residual():
     U = np.full((50, 2), 3.0)
     y0 = np.array([5.0, 6.0, 2.0, 3.0])
     res = plant.residual(1.0, scheme="trapezoidal")
-    Y = solve_trajectory(res, y0, U, np.ones(4) * 10)
+    Y = solve_forward(res, y0, U, np.ones(4) * 10)
     prev = np.vstack([y0, Y[:-1]])
-    assert np.abs(res(Y, prev, U)).max() < 1e-8
-    euler = solve_trajectory(plant.residual(1.0), y0, U, np.ones(4) * 10)
+    # solved to the solver's tolerance, |F| <= 1e-9 (|x| + scale), at every step
+    assert np.all(np.abs(res(Y, prev, U)) <= 1e-9 * (np.abs(Y) + 10))
+    euler = solve_forward(plant.residual(1.0), y0, U, np.ones(4) * 10)
     assert_allclose(euler, plant.simulate(np.vstack([U, U[:1]]), y0, 1.0, method="euler")[1:],
                     rtol=1e-10)
+    # a batch of scenarios equals the scenarios one by one
+    y0s = np.array([y0, y0 * 0.5])
+    Us = np.stack([U, U * 0.7], axis=1)
+    batch = solve_forward(plant.residual(1.0), y0s, Us, np.ones(4) * 10)
+    assert_allclose(batch[:, 1], solve_forward(plant.residual(1.0), y0s[1], Us[:, 1],
+                                               np.ones(4) * 10), rtol=1e-12)
 
 
-def test_history_and_attributes(tank):
+# --------------------------------------------------------------- behaviour
+def test_exact_physics_beats_the_esn_and_is_trusted(tank):
+    d = tank
+    kw = tank_kwargs(d)
+    esn = ESNRegressor(**kw).fit(d.U_train, d.Y_train)
+    pi = PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt))
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    P = pi.predict(np.vstack([d.u_colloc, d.U_test]), U_past=d.U_train, Y_past=d.Y_train)
+    E = esn.predict(np.vstack([d.u_colloc, d.U_test]), U_past=d.U_train, Y_past=d.Y_train)
+    truth = np.vstack([d.Y_colloc, d.Y_test])
+    assert pi.physics_weight_ > 0
+    assert mse(P, truth) < 0.2 * mse(E, truth)
+    # the ESN inside the PI model is the plain ESN, exactly
+    assert_array_equal(pi.W_out_ridge_, esn.W_out_)
+    assert pi.validation_scores_["ESN"] > 0
+    # exact physics on Euler data: the physics check is at the noise floor
+    assert np.all(pi.physics_check_.simulation_error < 1e-6)
+
+
+def test_wrong_physics_is_never_worse_than_the_esn_on_held_out_data():
+    U, Y = first_order_data(1200, seed=4)
+    kw = dict(n_reservoir=40, washout=20, random_state=0, input_range=(0, 1),
+              output_range=(0, 1))
+    esn = ESNRegressor(**kw).fit(U[:400], Y[:400])
+    with pytest.warns(PhysicsMismatchWarning):
+        pi = PhysicsInformedESNRegressor(**kw, residual=wrong_first_order_residual)
+        with pytest.warns(PhysicsNotUsedWarning):
+            pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
+    assert pi.physics_weight_ == 0.0
+    # the fallback is the plain ESN, bit for bit
+    assert_array_equal(pi.predict(U[400:], U_past=U[:400], Y_past=Y[:400]),
+                       esn.predict(U[400:], U_past=U[:400], Y_past=Y[:400]))
+    # and every candidate it did not take scored worse than the ESN on the stretch
+    esn_score = pi.validation_scores_["ESN"]
+    assert all(v > esn_score for k, v in pi.validation_scores_.items()
+               if k != "ESN" and "probed" not in k)
+
+
+def test_no_warning_when_the_physics_is_right():
+    U, Y = first_order_data(1200, seed=4)
+    kw = dict(n_reservoir=40, washout=20, random_state=0, input_range=(0, 1),
+              output_range=(0, 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PhysicsMismatchWarning)
+        warnings.simplefilter("error", PhysicsNotUsedWarning)
+        pi = PhysicsInformedESNRegressor(**kw, residual=first_order_residual)
+        pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
+    assert pi.physics_weight_ > 0
+
+
+def test_zero_physics_weight_is_the_plain_esn(tank):
+    d = tank
+    esn = ESNRegressor(**tank_kwargs(d)).fit(d.U_train, d.Y_train)
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                     loss_weighting="fixed", lambda_physics=0.0)
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    assert_array_equal(pi.W_out_, esn.W_out_)
+
+
+def test_algorithm_1_steps_never_worsen_the_held_out_run(tank):
+    d = tank
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                     pretraining="ridge", max_iter=6)
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    h = pi.history_
+    kept = h["accepted"].astype(bool)
+    for key in ("held_out_error", "j_physics", "loss"):
+        assert np.all(np.diff(h[key][kept]) <= 1e-12 * np.abs(h[key][kept][:-1]))
+    assert np.all(np.isnan(h["deviation"]))  # ridge pretraining: no physics trajectory
+
+
+def test_history_keys_are_the_documented_ones(tank):
     d = tank
     calls = []
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
                                      pretraining="ridge", max_iter=4,
                                      callback=lambda h: calls.append(len(h["loss"])))
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    h = pi.history_
-    n_rows = len(h["loss"])
-    assert pi.n_iter_ == n_rows  # row 0 is the pretrained readout
-    for key in ("j_data", "j_physics", "loss", "lambda_data", "lambda_physics",
-                "s_d", "s_f", "time", "accepted"):
-        assert len(h[key]) == n_rows
-    assert np.all(np.diff(h["time"]) >= 0)
-    assert calls == list(range(1, n_rows + 1))  # after the pretraining row, then each iteration
-    assert np.all(np.isfinite(pi.W_out_))
+    doc = PhysicsInformedESNRegressor.__doc__
+    para = doc[doc.index("    history_ :"):doc.index("    W_, W_in_")]
+    documented = set(re.findall(r"``(\w+)``", para))
+    assert documented == set(pi.history_)
+    assert set(HISTORY_KEYS) <= documented
+    n_rows = len(pi.history_["loss"])
+    assert pi.n_iter_ == n_rows
+    assert all(len(v) == n_rows for v in pi.history_.values())
+    assert calls == list(range(1, n_rows + 1))
 
 
 def test_callback_stops_training(tank):
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt),
-                                     max_iter=10, callback=lambda h: True)
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                     pretraining="ridge", max_iter=10, callback=lambda h: True)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    assert pi.n_iter_ == 2
+    assert pi.n_iter_ == 1
 
 
 def test_no_physics_is_plain_esn(tank):
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    pi = PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train,
+                                                          u_colloc=[d.u_colloc])
     esn = ESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train)
-    assert_allclose(pi.W_out_, esn.W_out_)
-    assert pi.n_iter_ == 1
+    assert_array_equal(pi.W_out_, esn.W_out_)
+    assert pi.n_iter_ == 1 and pi.history_ == {}
 
 
-def test_several_collocation_sequences(tank):
+def test_a_second_collocation_sequence_teaches_its_region(tank):
+    # Collocation inputs over a second input region improve the free run
+    # there only when they are passed: the rows of both sequences are used.
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.residual(d.dt), max_iter=2)
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc[:250], d.u_colloc[250:]])
-    assert np.all(np.isfinite(pi.W_out_))
-    assert len(pi.pretraining_scores_) > 1
+    rng = np.random.default_rng(5)
+    U_b = np.repeat(rng.uniform(3.5, 5.0, (6, 2)), 80, axis=0)
+    kw = dict(tank_kwargs(d), residual=d.plant.residual(d.dt), validation_fraction=0.0,
+              max_iter=0)
+    one = PhysicsInformedESNRegressor(**kw).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    two = PhysicsInformedESNRegressor(**kw).fit(d.U_train, d.Y_train,
+                                                u_colloc=[d.u_colloc, U_b])
+    truth = solve_forward(d.plant.residual(d.dt), d.Y_train[-1],
+                          np.vstack([d.U_train[-1:], U_b[:-1]]), np.ones(4) * 10)
+    err = [mse(e.predict(U_b, U_past=d.U_train, Y_past=d.Y_train), truth) for e in (one, two)]
+    assert err[1] < 0.5 * err[0]
 
 
 def test_pickle_round_trip_with_builtin_and_user_residuals(tank):
     d = tank
-    for residual in (d.plant.residual(d.dt, scheme="rk4"), first_order_residual):
-        if residual is first_order_residual:
-            U, Y = first_order_data()
-            pi = PhysicsInformedESNRegressor(n_reservoir=30, residual=residual, washout=10,
-                                             random_state=0, max_iter=2)
-            pi.fit(U[:300], Y[:300], u_colloc=[U[300:600]])
-            Ut = U[600:]
-        else:
-            pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=residual, max_iter=2)
-            pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-            Ut = d.U_test
+    U, Y = first_order_data()
+    cases = [
+        (PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt, "rk4"),
+                                     max_iter=2), d.U_train, d.Y_train, d.u_colloc, d.U_test),
+        (PhysicsInformedESNRegressor(n_reservoir=30, residual=first_order_residual, washout=10,
+                                     random_state=0, max_iter=2), U[:300], Y[:300],
+         U[300:600], U[600:]),
+    ]
+    for pi, Ut, Yt, Uf, Up in cases:
+        pi.fit(Ut, Yt, u_colloc=[Uf])
         again = pickle.loads(pickle.dumps(pi))
-        assert_allclose(again.predict(Ut), pi.predict(Ut))
-
-
-def test_out_of_domain_predictions_never_give_nan_weights(tank):
-    """A residual that is NaN outside a box: steps there are rejected."""
-    d = tank
-
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(), residual=BoxedResidual(d.plant.residual(d.dt)),
-                                     pretraining="ridge", damping=1e-9, max_iter=6)
-    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    assert np.all(np.isfinite(pi.W_out_))
-    assert np.all(np.isfinite(pi.predict(d.U_test)))
+        assert_array_equal(again.predict(Up, U_past=Ut, Y_past=Yt),
+                           pi.predict(Up, U_past=Ut, Y_past=Yt))
 
 
 class BoxedResidual:
-    """The four-tank residual, NaN wherever a level exceeds 45 cm."""
+    """The four-tank residual, NaN wherever a level exceeds ``limit``."""
 
-    def __init__(self, inner):
-        self.inner = inner
+    def __init__(self, inner, limit):
+        self.inner, self.limit = inner, limit
 
     def __call__(self, y_next, y, u):
         r = self.inner(y_next, y, u)
-        bad = (y_next > 45).any(dim=1, keepdim=True) if isinstance(r, torch.Tensor) else None
-        return torch.where(bad, torch.nan, r) if bad is not None else r
+        if not isinstance(r, torch.Tensor):
+            return r
+        bad = (y_next > self.limit).any(dim=1, keepdim=True)
+        return torch.where(bad, torch.nan, r)
+
+
+def test_steps_into_a_nan_region_are_rejected(tank):
+    # The box is just above the ridge readout's collocation free run, so that
+    # Gauss-Newton steps with almost no damping do step into it.
+    d = tank
+    esn = ESNRegressor(**tank_kwargs(d)).fit(d.U_train, d.Y_train)
+    top = esn.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train).max() + 0.05
+    residual = BoxedResidual(d.plant.residual(d.dt), top)
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=residual,
+                                     pretraining="ridge", damping=1e-12, max_iter=6)
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    assert not np.all(pi.history_["accepted"][1:])       # some step was rejected
+    assert np.all(np.isfinite(pi.W_out_))
+    assert np.all(np.isfinite(pi.history_["j_physics"]))
 
 
 def test_four_tank_negative_levels_have_finite_gradients():
@@ -318,6 +376,123 @@ def test_four_tank_negative_levels_have_finite_gradients():
     r = res(y_next, y, torch.tensor([[1.0, 2.0]], dtype=torch.float64))
     (r ** 2).sum().backward()
     assert torch.isfinite(y.grad).all() and torch.isfinite(y_next.grad).all()
+
+
+def test_batched_prediction_equals_single_scenarios(tank):
+    d = tank
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt))
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    scen = np.stack([d.U_test[:100], d.U_test[100:200], d.U_test[200:300]])
+    batch = pi.predict(scen, U_past=d.U_train, Y_past=d.Y_train)
+    states = pi.predict_states(scen, U_past=d.U_train, Y_past=d.Y_train)
+    for k in range(3):
+        assert_allclose(batch[k], pi.predict(scen[k], U_past=d.U_train, Y_past=d.Y_train),
+                        rtol=0, atol=1e-10)
+    assert_allclose(states, batch, rtol=0, atol=0)
+
+
+def test_predict_physics_is_the_physics_alone(tank):
+    d = tank
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt))
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    P = pi.predict_physics(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(P, d.Y_colloc, rtol=1e-9, atol=1e-9)
+
+
+# ------------------------------------------------------------- defects (13)
+def detached_residual(y_next, y, u):
+    return (y_next - y).detach() - DT * (-y.detach() + u)
+
+
+def constant_residual(y_next, y, u):
+    return torch.zeros_like(y_next)
+
+
+@pytest.mark.parametrize("residual", [detached_residual, constant_residual])
+def test_non_differentiable_residual_is_refused(residual):
+    U, Y = first_order_data(600)
+    for optimizer in ("gauss-newton", "adam", "lbfgs"):
+        with pytest.raises(ValueError, match="does not depend differentiably"):
+            PhysicsInformedESNRegressor(n_reservoir=20, washout=10, residual=residual,
+                                        optimizer=optimizer).fit(U[:300], Y[:300],
+                                                                 u_colloc=[U[300:]])
+
+
+def test_failed_fit_leaves_the_estimator_as_it_was():
+    U, Y = first_order_data(600)
+    est = PhysicsInformedESNRegressor(n_reservoir=20, washout=10, random_state=0,
+                                      residual=first_order_residual)
+    est.fit(U[:300], Y[:300], u_colloc=[U[300:]])
+    before = {k: v for k, v in vars(est).items()}
+    W = est.W_out_.copy()
+    est.set_params(residual=detached_residual)
+    with pytest.raises(ValueError):
+        est.fit(U[:300], Y[:300], u_colloc=[U[300:]])
+    assert_array_equal(est.W_out_, W)
+    assert set(vars(est)) == set(before)
+    fresh = PhysicsInformedESNRegressor(residual=detached_residual)
+    with pytest.raises(ValueError):
+        fresh.fit(U[:300], Y[:300], u_colloc=[U[300:]])
+    assert not hasattr(fresh, "W_out_")
+
+
+def test_refit_resets_every_fitted_attribute(tank):
+    d = tank
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                     pretraining="ridge", max_iter=2)
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    assert hasattr(pi, "s_d_") and pi.history_
+    pi.set_params(loss_weighting="fixed").fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    assert not hasattr(pi, "s_d_") and not hasattr(pi, "s_f_")
+    pi.set_params(residual=None).fit(d.U_train, d.Y_train)
+    assert pi.history_ == {} and pi.residual_scale_ is None and pi.physics_params_ == {}
+
+
+def test_lambda_data_zero_is_refused(tank):
+    d = tank
+    with pytest.raises(ValueError, match="lambda_data"):
+        PhysicsInformedESNRegressor(residual=d.plant.residual(d.dt), loss_weighting="fixed",
+                                    lambda_data=0.0).fit(d.U_train, d.Y_train,
+                                                         u_colloc=[d.u_colloc])
+
+
+def test_pandas_inputs():
+    pd = pytest.importorskip("pandas")
+    U, Y = first_order_data(600)
+    Uf = pd.DataFrame(np.hstack([U, 1 - U]), columns=["valve", "pump"])
+    Yf = pd.Series(Y[:, 0], name="level")
+    est = PhysicsInformedESNRegressor(n_reservoir=20, washout=10, random_state=0)
+    est.fit(Uf[:300], Yf[:300])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        est.score(Uf[300:], Yf[300:])
+    res = PhysicsInformedESNRegressor(n_reservoir=20, washout=10, random_state=0,
+                                      residual=two_input_residual)
+    with pytest.raises(ValueError, match="feature names"):
+        res.fit(Uf[:300], Yf[:300], u_colloc=[Uf[["pump", "valve"]][300:]])
+
+
+def two_input_residual(y_next, y, u):
+    return y_next - y - DT * (-y + u[:, :1])
+
+
+def test_collocation_input_forms():
+    U, Y = first_order_data(600)
+    est = PhysicsInformedESNRegressor(n_reservoir=20, washout=10, random_state=0,
+                                      residual=first_order_residual, max_iter=0)
+    a = est.fit(U[:300], Y[:300], u_colloc=[U[300:, 0]]).W_out_     # 1-D, one input
+    b = clone(est).fit(U[:300], Y[:300], u_colloc=[U[300:]]).W_out_
+    assert_array_equal(a, b)
+    import scipy.sparse as sp
+    with pytest.raises(ValueError, match=r"u_colloc\[0\] is a sparse matrix"):
+        est.fit(U[:300], Y[:300], u_colloc=[sp.csr_matrix(U[300:])])
+
+
+def test_score_names_y():
+    U, Y = first_order_data(600)
+    est = ESNRegressor(n_reservoir=20, washout=10).fit(U, Y)
+    with pytest.raises(ValueError, match="but y has 99"):
+        est.score(U[:100], Y[:99])
 
 
 # --------------------------------------------------------------- bad input
@@ -348,55 +523,28 @@ def test_bad_inputs(tank):
             d.U_train, d.Y_train, u_colloc=d.u_colloc[:350])
     Ub = d.u_colloc.copy()
     Ub[3, 1] = np.inf
-    with pytest.raises(ValueError, match="u_colloc contains NaN"):
+    with pytest.raises(ValueError, match=r"u_colloc\[0\] contains NaN"):
         PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(
             d.U_train, d.Y_train, u_colloc=[Ub])
     with pytest.raises(ValueError, match="loss_weighting"):
         PhysicsInformedESNRegressor(loss_weighting="magic").fit(d.U_train, d.Y_train)
+    with pytest.raises(ValueError, match="device"):
+        PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt), pretraining="ridge",
+                                    device="no-such-device").fit(
+            d.U_train, d.Y_train, u_colloc=[d.u_colloc])
 
 
 def test_grid_search_cannot_slice_u_colloc_by_accident(tank):
     d = tank
     U = np.vstack([d.U_train, d.u_colloc])[:700]
     Y = np.vstack([d.Y_train, d.Y_colloc])[:700]
-    est = PhysicsInformedESNRegressor(**tank_kwargs(n_reservoir=30), residual=d.plant.residual(d.dt),
-                                      max_iter=1)
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=30),
+                                      residual=d.plant.residual(d.dt), max_iter=1)
     grid = {"ridge": [1e-5, 1e-3]}
     U_f_same_length = np.vstack([d.u_colloc, d.U_test])[:700]
     search = GridSearchCV(est, grid, cv=TimeSeriesSplit(2), error_score="raise")
     with pytest.raises(ValueError, match="as many rows"):
         search.fit(U, Y, u_colloc=U_f_same_length)
-    # Wrapped in a list, the collocation inputs pass through untouched.
     search.fit(U, Y, u_colloc=[U_f_same_length])
     assert search.best_params_["ridge"] in grid["ridge"]
-    assert search.best_estimator_.history_["j_physics"].size >= 1
-
-
-@pytest.mark.parametrize("optimizer", ["gauss-newton", "adam"])
-def test_start_and_steps_never_raise_the_free_run_deviation(tank, monkeypatch, optimizer):
-    # Make the reference trajectory the ridge readout's own free run, so that
-    # its deviation is exactly 0: no physics start can beat it and every step
-    # that changes the readout raises it, so the fit must return the ridge
-    # readout.  The control shows that without a reference the same optimizer
-    # does move the readout (its steps lower the loss and J_phy).
-    d = tank
-    kw = dict(tank_kwargs(), residual=d.plant.residual(d.dt), max_iter=4, optimizer=optimizer,
-              learning_rate=1e-3)
-    est = PhysicsInformedESNRegressor(**kw)
-
-    def own_free_run(segments, rows):
-        Y = [est._free_run_scaled(seg[3], seg[0], seg[1], est.W_out_ridge_)[1]
-             for seg in segments]
-        return np.ones(sum(len(y) for y in Y), dtype=bool), np.vstack(Y)
-
-    monkeypatch.setattr(est, "_reference", own_free_run)
-    est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    assert len(est.pretraining_scores_) > 1        # physics candidates were tried
-    assert est.history_["deviation"][0] == 0.0
-    assert_allclose(est.W_out_, est.W_out_ridge_, rtol=0, atol=0)
-    assert not any(est.history_["accepted"][1:])
-
-    control = PhysicsInformedESNRegressor(**kw, pretraining="ridge")
-    control.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-    assert any(control.history_["accepted"][1:])
-    assert np.all(np.isnan(control.history_["deviation"]))
+    assert search.best_estimator_.physics_weight_ >= 0

@@ -1,0 +1,684 @@
+"""Physical parameters and unmeasured states estimated from the measured record.
+
+Grey-box identification by **multiple shooting** (Bock and Plitt 1984): the
+training record is cut into windows of ``L`` steps; each window ``k`` starts
+from its own full state ``s_k`` (measured and unmeasured components) and is
+solved forward with the physics (:mod:`sklearn_piesn._rollout`).  The unknowns
+``z = (theta, s_1, ..., s_K)`` (the residual's trainable parameters in their
+unconstrained coordinates, and the window states) minimise
+
+.. math::
+
+    \\sum_k \\sum_{t} \\Big\\| \\frac{C x_k(t; s_k, \\theta) - y(a_k + t)}
+                            {\\sigma_y} \\Big\\|^2
+    + \\sum_k \\Big\\| \\frac{x_k(L; s_k, \\theta) - s_{k+1}}{\\sigma_c} \\Big\\|^2
+
+where ``C`` picks the measured states, ``sigma_y`` is the measurement noise
+(estimated from the data, per output) and ``sigma_c`` a tighter tolerance on
+the continuity of consecutive windows.  Why this method:
+
+- it is an *output-error* fit: the measurement noise enters only the first
+  sum, so noisy data do not bias the parameters as they bias a one-step
+  (equation-error) fit, whose regressors are noisy too;
+- short windows keep the problem well conditioned where a single shooting
+  over the whole record is not (an oscillator's phase drifts, an unstable
+  mode grows);
+- the window states reconstruct the unmeasured states along the record, so
+  parameters are estimated together with the hidden states, the classic
+  grey-box problem (the hidden states need no initial values from the user);
+- Levenberg-Marquardt on a few dozen unknowns converges in a few iterations.
+
+When every state is measured, a one-step equation-error fit (one batched
+residual evaluation per iteration) gives the starting parameters.
+
+The Jacobian comes from forward-mode differentiation of the batched rollout:
+one pass with every window's states perturbed at once (the windows are
+independent, so window ``k``'s trajectory depends only on ``s_k``), and one
+pass per parameter.  At the optimum, ``sigma^2 (J^T J)^{-1}`` gives the
+parameters' standard errors, and a near-singular ``J`` names the parameters
+the data cannot determine.
+"""
+
+import copy
+import warnings
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from ._rollout import chord_matrix, numpy_backend
+
+__all__ = ["ParameterEstimate", "PhysicsEstimate", "IdentifiabilityWarning",
+           "trainable_parameters", "estimate_physics", "noise_level"]
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The measured data cannot determine a physical parameter."""
+
+
+class ParameterEstimate(NamedTuple):
+    """A fitted physical parameter.
+
+    Attributes
+    ----------
+    value : float or ndarray
+        The estimate, in physical units.
+    std_error : float or ndarray
+        Its standard error from the Gauss-Newton covariance at the optimum
+        (NaN when the data do not determine it).
+    initial : float or ndarray
+        The value the residual started from.
+    """
+
+    value: object
+    std_error: object
+    initial: object
+
+
+@dataclass
+class PhysicsEstimate:
+    """What the estimation found.
+
+    Attributes
+    ----------
+    residual : callable
+        The residual with the estimated parameters (a fitted copy of a module;
+        the residual itself when nothing was estimated).
+    parameters : dict of str to ParameterEstimate
+    states : list of ndarray of shape (n_steps, n_states)
+        The reconstructed full state along each training sequence (physical
+        units): the window trajectories, measured components included
+        (smoothed by the physics).
+    noise_std : ndarray of shape (n_observed,)
+        Estimated measurement noise of each measured output.
+    n_iter : int
+        Levenberg-Marquardt iterations.
+    unidentified : tuple of str
+        Parameters the data do not determine.
+    """
+
+    residual: object
+    parameters: dict
+    states: list
+    noise_std: np.ndarray
+    n_iter: int = 0
+    unidentified: tuple = field(default_factory=tuple)
+
+
+def trainable_parameters(residual):
+    """``[(name, parameter)]`` of a module residual that require gradients."""
+    named = getattr(residual, "named_parameters", None)
+    if named is None:
+        return []
+    return [(n, p) for n, p in named() if p.requires_grad]
+
+
+def noise_level(Y, span):
+    """Measurement noise per column from second differences, floored.
+
+    For a signal smooth on the sampling scale, ``y[n+1] - 2 y[n] + y[n-1]``
+    is dominated by white noise of variance ``6 sigma^2``; a robust scale (the
+    median absolute deviation) ignores the input steps.  The floor,
+    ``1e-3`` of the span, stands for the physics' own discretisation error
+    on noise-free data.
+    """
+    floor = 1e-3 * span
+    if len(Y) < 5:
+        return floor
+    d2 = Y[2:] - 2 * Y[1:-1] + Y[:-2]
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0) * 1.4826
+    return np.maximum(mad / np.sqrt(6.0), floor)
+
+
+def _windows(lengths, window):
+    """(sequence, start, n_valid_states, is_last) of every window."""
+    out = []
+    for i, T in enumerate(lengths):
+        starts = list(range(0, max(T - 1, 1), window))
+        for j, a in enumerate(starts):
+            last = j == len(starts) - 1
+            out.append((i, a, min(window + 1, T - a), last))
+    return out
+
+
+class _Problem:
+    """The multiple-shooting least-squares problem (numpy, difference Jacobians).
+
+    Forward-mode automatic differentiation would give exact sensitivities,
+    but on the CPU it costs some fifty plain evaluations per operation, so
+    the Jacobian is taken by forward differences of plain batched rollouts:
+    one rollout with every window's start perturbed in each state component
+    at once (``(1 + n) K`` rows), and one per parameter.
+    """
+
+    def __init__(self, residual, sequences, observed, n_states, scale, params, window,
+                 noise, dtype, device):
+        self.residual = residual
+        self.params = params  # [(name, parameter)] trainable
+        self.shapes = [tuple(p.shape) for _, p in params]
+        self.sizes = [int(np.prod(s)) for s in self.shapes]
+        self.n_theta = int(sum(self.sizes))
+        self.n = n_states
+        self.observed = np.asarray(observed)
+        self.scale = np.asarray(scale, float)
+        self.L = window
+        self.dtype, self.device = dtype, device
+        lengths = [len(U) for U, _ in sequences]
+        self.windows = _windows(lengths, window)
+        K = len(self.windows)
+        self.K = K
+        m = sequences[0][0].shape[1]
+        U_w = np.empty((window, K, m))
+        Y_w = np.zeros((window + 1, K, len(self.observed)))
+        mask = np.zeros((window + 1, K), dtype=bool)
+        for k, (i, a, n_valid, last) in enumerate(self.windows):
+            U, Y = sequences[i]
+            idx = np.minimum(np.arange(a, a + window), len(U) - 1)
+            U_w[:, k] = U[idx]
+            Y_w[:n_valid, k] = Y[a:a + n_valid]
+            mask[:n_valid, k] = True
+            if not last:
+                mask[window, k] = False  # the next window's start measures it
+        self.mask = mask
+        self.Y_w = Y_w
+        self.U_w = U_w
+        self.sig_y = noise  # (n_obs,), physical
+        # continuity of consecutive windows, three times tighter than the noise
+        sig_c = np.full(n_states, 1.0) * np.median(noise / self.scale[self.observed])
+        self.sig_c = np.maximum(sig_c / 3.0, 1e-6) * self.scale
+        self.links = [k for k, w in enumerate(self.windows)
+                      if not w[3] and k + 1 < K and self.windows[k + 1][0] == w[0]]
+        self.next_of_links = [k + 1 for k in self.links]
+        self.A_inv, self.updates = None, 1
+        self.t_idx, self.k_idx = np.nonzero(mask)
+        self._module = copy.deepcopy(residual) if params else None
+        self._fast = _numpy_view(residual) is not None
+
+    # -- the residual at given parameters, as a numpy function
+    def function(self, theta):
+        """``F(x_next, x, u)`` on numpy arrays with the parameters ``theta``."""
+        if not self.params:
+            backend = getattr(self, "_backend", None)
+            if backend is None:
+                x = np.zeros((1, self.n))
+                backend = self._backend = numpy_backend(self.residual, x, self.U_w[0, :1])
+            return _as_numpy(self.residual, backend, self.dtype, self.device)
+        import torch
+
+        with torch.no_grad():
+            start = 0
+            for (name, _), size, shape in zip(self.params, self.sizes, self.shapes):
+                p = self._module.get_parameter(name)
+                p.copy_(torch.as_tensor(theta[start:start + size], dtype=p.dtype).reshape(shape))
+                start += size
+        fast = _numpy_view(self._module) if self._fast else None
+        if fast is not None:
+            return fast
+        return _as_numpy(copy.deepcopy(self._module), "torch", self.dtype, self.device)
+
+    def prepare(self, theta, S):
+        """Chord matrix and updates per step at the current point."""
+        f = self.function(theta)
+        x = S[:1].copy()
+        u = self.U_w[0, :1]
+        self.A_inv = chord_matrix(f, x, u, self.scale, "numpy")
+        # an explicit scheme is solved exactly by one update
+        x1 = x - f(x, x, u) @ self.A_inv.T
+        r1 = f(x1, x, u)
+        self.updates = 1 if np.all(np.abs(r1) <= 1e-10 * (np.abs(x1) + self.scale)) else 4
+
+    def simulate(self, f, S, U_w=None):
+        """Rollouts of every window from the rows of ``S``: (L + 1, rows, n)."""
+        U_w = self.U_w if U_w is None else U_w
+        X = np.empty((self.L + 1,) + S.shape)
+        X[0] = x = S
+        A_t = self.A_inv.T
+        with np.errstate(all="ignore"):
+            for t in range(self.L):
+                prev = x
+                for _ in range(self.updates):
+                    x = x - f(x, prev, U_w[t]) @ A_t
+                X[t + 1] = x
+        return X
+
+    def split(self, z):
+        theta = z[:self.n_theta]
+        S = z[self.n_theta:].reshape(self.K, self.n) * self.scale
+        return theta, S
+
+    def errors(self, X, S):
+        """Weighted residual vector from window rollouts ``X`` (L + 1, K, n)."""
+        meas = (X[:, :, self.observed] - self.Y_w) / self.sig_y
+        parts = [meas[self.t_idx, self.k_idx].reshape(-1)]
+        if self.links:
+            parts.append(((X[self.L, self.links] - S[self.next_of_links]) / self.sig_c).reshape(-1))
+        return np.concatenate(parts)
+
+    def residual_vector(self, z):
+        theta, S = self.split(z)
+        return self.errors(self.simulate(self.function(theta), S), S)
+
+    def jacobian(self, z):
+        """Residual vector and its Jacobian with respect to ``z`` (differences)."""
+        theta, S = self.split(z)
+        n, K = self.n, self.K
+        f = self.function(theta)
+        h = 1e-6  # in the normalised state coordinates
+        S_rep = np.concatenate([S] + [S + h * self.scale[i] * np.eye(n)[i] for i in range(n)])
+        U_rep = np.concatenate([self.U_w] * (n + 1), axis=1)
+        X_all = self.simulate(f, S_rep, U_rep)
+        X = X_all[:, :K]
+        e = self.errors(X, S)
+        dX = (X_all[:, K:].reshape(self.L + 1, n, K, n) - X[:, None]) / h  # (t, i, k, state)
+        cols = []
+        for j in range(self.n_theta):
+            step = 1e-6 * max(1.0, abs(theta[j]))
+            th = theta.copy()
+            th[j] += step
+            Xj = self.simulate(self.function(th), S)
+            cols.append(self._error_derivative((Xj - X) / step))
+        state_cols = self._state_jacobian(dX)
+        J = np.column_stack(cols + [state_cols]) if cols else state_cols
+        return e, J
+
+    def _error_derivative(self, dX):
+        """Derivative of the residual vector for parameter rollout derivatives ``dX``."""
+        meas = dX[:, :, self.observed] / self.sig_y
+        parts = [meas[self.t_idx, self.k_idx].reshape(-1)]
+        if self.links:
+            parts.append((dX[self.L, self.links] / self.sig_c).reshape(-1))
+        return np.concatenate(parts)
+
+    def _state_jacobian(self, dX):
+        """Columns of the window states: dense (rows, K * n)."""
+        n = self.n
+        obs = self.observed
+        t_idx, k_idx = self.t_idx, self.k_idx
+        m_rows = len(t_idx) * len(obs) + len(self.links) * n
+        J = np.zeros((m_rows, self.K * n))
+        block = dX[t_idx, :, k_idx][:, :, obs] / self.sig_y  # (rows_tk, i, j)
+        rows = np.arange(len(t_idx))[:, None] * len(obs) + np.arange(len(obs))[None, :]
+        for i in range(n):
+            J[rows, (k_idx * n + i)[:, None]] = block[:, i, :]
+        base = len(t_idx) * len(obs)
+        diag = np.diag(self.scale / self.sig_c)
+        for r, k in enumerate(self.links):
+            rows_r = slice(base + r * n, base + (r + 1) * n)
+            J[rows_r, k * n:(k + 1) * n] = dX[self.L, :, k].T / self.sig_c[:, None]
+            J[rows_r, (k + 1) * n:(k + 2) * n] -= diag
+        return J
+
+
+def _as_numpy(residual, backend, dtype, device):
+    """A residual as a function of numpy arrays (through torch if it needs it)."""
+    if backend == "numpy":
+        return residual
+    import torch
+
+    def f(xn, x, u):
+        with torch.no_grad():
+            t = lambda a: torch.as_tensor(a, dtype=dtype, device=device)  # noqa: E731
+            return residual(t(xn), t(x), t(u)).cpu().numpy().astype(float)
+    return f
+
+
+def _numpy_view(residual):
+    """The numpy residual of a plant residual at its current parameter values.
+
+    A :class:`~sklearn_piesn.systems.PlantResidual` is the plant's own
+    residual with some parameters as tensors; at fixed values it is the
+    plain :class:`~sklearn_piesn.systems.StepResidual` of the plant with those
+    values, which evaluates in numpy several times faster.  Other residuals
+    have no such view (None).
+    """
+    to_plant = getattr(residual, "to_plant", None)
+    if to_plant is None or not hasattr(residual, "scheme") or not hasattr(residual, "dt"):
+        return None
+    from .systems import StepResidual
+
+    return StepResidual(to_plant(), residual.dt, residual.scheme)
+
+
+def _equation_error_start(problem, sequences, theta0, max_iter=20):
+    """Gauss-Newton on the one-step residual over measured transitions."""
+    Xn = np.vstack([Y[1:] for _, Y in sequences])
+    X = np.vstack([Y[:-1] for _, Y in sequences])
+    U = np.vstack([U[:-1] for U, _ in sequences])
+    w = 1.0 / problem.scale
+    theta = theta0.copy()
+
+    def evaluate(th, jac):
+        with np.errstate(all="ignore"):
+            r = (problem.function(th)(Xn, X, U) * w).reshape(-1)
+            if not jac:
+                return r, None
+            cols = []
+            for j in range(len(th)):
+                step = 1e-6 * max(1.0, abs(th[j]))
+                t = th.copy()
+                t[j] += step
+                cols.append(((problem.function(t)(Xn, X, U) * w).reshape(-1) - r) / step)
+        return r, np.column_stack(cols)
+
+    r, J = evaluate(theta, True)
+    _check_dependence(problem, J)
+    cost, mu = float(r @ r), 1e-3
+    for _ in range(max_iter):
+        H = J.T @ J
+        D = np.diag(np.maximum(np.diag(H), 1e-12 * max(np.diag(H).max(), 1e-300)))
+        step = np.linalg.solve(H + mu * D, -J.T @ r)
+        r_new, _ = evaluate(theta + step, False)
+        c_new = float(r_new @ r_new) if np.all(np.isfinite(r_new)) else np.inf
+        if c_new < cost:
+            small = cost - c_new <= 1e-10 * cost or np.linalg.norm(step) <= 1e-10 * (
+                1 + np.linalg.norm(theta))
+            theta, cost, mu = theta + step, c_new, mu / 3
+            r, J = evaluate(theta, True)
+            if small:
+                break
+        else:
+            mu *= 4
+            if mu > 1e8:
+                break
+    return theta
+
+
+def _check_dependence(problem, J):
+    """A parameter with an all-zero Jacobian column is not used by the residual."""
+    if J.shape[1] == 0:
+        return
+    norms = np.linalg.norm(J[:, :problem.n_theta], axis=0)
+    start = 0
+    for (name, _), size in zip(problem.params, problem.sizes):
+        if np.all(norms[start:start + size] == 0):
+            raise ValueError(
+                f"The residual does not depend on its trainable parameter {name!r}: its "
+                "derivative is zero on the training data. Freeze it "
+                f"(residual.get_parameter({name!r}).requires_grad_(False)) or use it in "
+                "the residual's equations."
+            )
+        start += size
+
+
+def _parameter_report(residual, params, theta, cov_theta, initial):
+    """Physical values and standard errors (delta method) of the parameters."""
+    import torch
+
+    fitted = copy.deepcopy(residual)
+    if not params:
+        return fitted, {}
+    start = 0
+    with torch.no_grad():
+        for name, _ in params:
+            p = fitted.get_parameter(name)
+            size = p.numel()
+            p.copy_(torch.as_tensor(theta[start:start + size], dtype=p.dtype).reshape(p.shape))
+            start += size
+    physical = getattr(fitted, "physical_parameters", None)
+    fitted_params = [fitted.get_parameter(n) for n, _ in params]
+    if physical is None:
+        report, start = {}, 0
+        for (name, p), init in zip(params, initial):
+            size = p.numel()
+            value = theta[start:start + size]
+            se = np.sqrt(np.maximum(np.diag(cov_theta)[start:start + size], 0.0))
+            shape = tuple(p.shape)
+            report[name] = ParameterEstimate(
+                float(value[0]) if shape == () else value.reshape(shape),
+                float(se[0]) if shape == () else se.reshape(shape), init)
+            start += size
+        return fitted, report
+    values = physical()
+    init_values = initial_physical = getattr(residual, "physical_parameters")()
+    report = {}
+    for name, v in values.items():
+        grads = torch.autograd.grad(v.sum(), fitted_params, allow_unused=True)
+        g = np.concatenate([np.zeros(p.numel()) if gr is None else gr.reshape(-1).cpu().numpy()
+                            for gr, p in zip(grads, fitted_params)])
+        var = float(g @ cov_theta @ g)
+        val = v.detach().cpu().numpy()
+        report[name] = ParameterEstimate(
+            float(val) if val.ndim == 0 else val,
+            float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else np.nan,
+            float(init_values[name].detach()) if initial_physical[name].ndim == 0
+            else init_values[name].detach().cpu().numpy())
+    return fitted, report
+
+
+def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate=True,
+                     window=None, start=None, max_iter=30, dtype=None, device=None):
+    """Estimate a residual's trainable parameters and the full state trajectory.
+
+    Parameters
+    ----------
+    residual : callable or torch.nn.Module
+        The physics, ``F(x_next, x, u)`` in physical units over the full state.
+    sequences : list of (U, Y)
+        Physical inputs (n_steps, n_inputs) and measured outputs
+        (n_steps, n_observed) of each training sequence.
+    observed : array-like of int
+        The state index of each column of ``Y``.
+    n_states : int
+    scale : ndarray of shape (n_states,)
+        Typical span of each state (normalisation; hidden spans may be rough).
+    estimate : bool, default=True
+        Estimate the module's trainable parameters; False keeps them.
+    window : int, optional
+        Window length in steps; default ``clip(n_steps / 16, 10, 50)``.
+    start : PhysicsEstimate, optional
+        A previous estimate to start from (its parameters, and its states
+        where the sequences agree).
+    max_iter : int, default=30
+        Levenberg-Marquardt iterations.
+
+    Returns
+    -------
+    PhysicsEstimate
+    """
+    import torch
+
+    dtype = torch.float64 if dtype is None else dtype
+    device = torch.device("cpu") if device is None else device
+    observed = np.asarray(observed, dtype=int)
+    params = trainable_parameters(residual) if estimate else []
+    if not estimate and trainable_parameters(residual):
+        residual = _frozen_copy(residual)
+    lengths = [len(U) for U, _ in sequences]
+    if window is None:
+        window = int(np.clip(sum(lengths) // 16, 10, 50))
+    window = max(1, min(window, max(lengths) - 1))
+    Y_all = np.vstack([Y for _, Y in sequences])
+    span_obs = np.asarray(scale, float)[observed]
+    noise = noise_level(Y_all, span_obs)
+    problem = _Problem(residual, sequences, observed, n_states, scale, params, window,
+                       noise, dtype, device)
+    theta0 = (np.concatenate([p.detach().cpu().numpy().reshape(-1) for _, p in params])
+              if params else np.zeros(0))
+    initial = [p.detach().cpu().numpy().copy() if p.ndim else float(p.detach())
+               for _, p in params]
+    if not np.all(np.isfinite(theta0)):
+        bad = [n for n, p in params if not torch.all(torch.isfinite(p))]
+        raise ValueError(f"The residual's trainable parameter {bad[0]!r} is NaN or infinite; "
+                         "give it a finite initial value.")
+    theta = theta0 if start is None or not start.parameters else _theta_of(start, params)
+    full = len(observed) == n_states and np.array_equal(np.sort(observed), np.arange(n_states))
+    if params and full and start is None:
+        theta = _equation_error_start(problem, sequences, theta)
+    first = np.zeros((1, n_states))
+    first[0, observed] = sequences[0][1][0]
+    problem.prepare(theta, first)
+    S0 = _initial_states(problem, sequences, theta, start)
+    z = np.concatenate([theta, (S0 / problem.scale).reshape(-1)])
+    z, n_iter, cost, J = _levenberg_marquardt(problem, z, max_iter)
+    theta, S = problem.split(z)
+    dof = max(J.shape[0] - J.shape[1], 1)
+    info = _parameter_information(J, problem.n_theta)
+    try:
+        cov = (cost / dof) * np.linalg.inv(info) if info.size else info
+    except np.linalg.LinAlgError:
+        cov = np.full(info.shape, np.inf)
+    unidentified = _unidentified(problem, info, cov)
+    fitted, report = _parameter_report(residual, params, theta, cov, initial)
+    states = _stitch(problem, sequences, theta, S)
+    return PhysicsEstimate(fitted, report, states, noise, n_iter, unidentified)
+
+
+def _frozen_copy(residual):
+    frozen = copy.deepcopy(residual)
+    for p in frozen.parameters():
+        p.requires_grad_(False)
+    return frozen
+
+
+def _theta_of(start, params):
+    import torch
+
+    out = []
+    for name, p in params:
+        q = start.residual.get_parameter(name)
+        out.append(q.detach().cpu().numpy().reshape(-1) if isinstance(q, torch.Tensor) else
+                   np.asarray(q).reshape(-1))
+    return np.concatenate(out)
+
+
+def _initial_states(problem, sequences, theta, start):
+    """Window start states: measured components from the data, the others from
+    the physics run with the measured states fed in (or a previous estimate)."""
+    S = np.zeros((problem.K, problem.n))
+    hidden = np.setdiff1d(np.arange(problem.n), problem.observed)
+    guesses = []
+    for i, (U, Y) in enumerate(sequences):
+        if start is not None and i < len(start.states) and len(start.states[i]) == len(U):
+            guesses.append(start.states[i])
+            continue
+        guesses.append(_clamped_physics(problem, U, Y, theta, hidden))
+    for k, (i, a, _, _) in enumerate(problem.windows):
+        S[k] = guesses[i][a]
+        S[k, problem.observed] = sequences[i][1][a]
+    return S
+
+
+def _clamped_physics(problem, U, Y, theta, hidden):
+    """The physics run over a sequence with the measured states reset to the data.
+
+    A rough first guess of the unmeasured states, which start at zero; where
+    the guess diverges (an unstable hidden mode) it is reset to zero.
+    """
+    x = np.zeros((len(U), problem.n))
+    x[:, problem.observed] = Y
+    if len(hidden) == 0:
+        return x
+    f = problem.function(theta)
+    A_t = problem.A_inv.T
+    limit = 10.0 * problem.scale
+    cur = x[:1].copy()
+    with np.errstate(all="ignore"):
+        for n in range(len(U) - 1):
+            nxt = cur
+            for _ in range(problem.updates):
+                nxt = nxt - f(nxt, cur, U[n:n + 1]) @ A_t
+            bad = ~np.isfinite(nxt) | (np.abs(nxt) > limit)
+            nxt = np.where(bad, 0.0, nxt)
+            nxt[0, problem.observed] = Y[n + 1]
+            x[n + 1] = nxt[0]
+            cur = nxt
+    return x
+
+
+def _levenberg_marquardt(problem, z, max_iter):
+    e, J = problem.jacobian(z)
+    if problem.n_theta:
+        _check_dependence(problem, J)
+    cost = float(e @ e)
+    if not np.isfinite(cost):
+        raise FloatingPointError(
+            "The physics gives non-finite values on the training data at the starting "
+            "parameters; check the residual's domain guards and initial parameter values.")
+    mu, n_iter = 1e-3, 0
+    for n_iter in range(1, max_iter + 1):
+        H = J.T @ J
+        g = J.T @ e
+        d = np.maximum(np.diag(H), 1e-12 * max(np.diag(H).max(), 1e-300))
+        try:
+            step = np.linalg.solve(H + mu * np.diag(d), -g)
+        except np.linalg.LinAlgError:
+            mu *= 10
+            continue
+        e_new = problem.residual_vector(z + step)
+        c_new = float(e_new @ e_new) if np.all(np.isfinite(e_new)) else np.inf
+        if c_new < cost:
+            # converged: no relative progress, a negligible step, or a fit far
+            # below the noise (each row is one noise standard deviation)
+            small = (cost - c_new <= 1e-8 * cost
+                     or np.linalg.norm(step) <= 1e-9 * (1 + np.linalg.norm(z))
+                     or c_new <= 1e-10 * len(e_new))
+            z, cost, mu = z + step, c_new, max(mu / 3, 1e-12)
+            if small:
+                _, J = problem.jacobian(z)
+                break
+            e, J = problem.jacobian(z)
+        else:
+            mu *= 4
+            if mu > 1e10:
+                break
+    return z, n_iter, cost, J
+
+
+def _parameter_information(J, p):
+    """The parameters' information with the window states profiled out.
+
+    ``S = H_tt - H_ts H_ss^+ H_st`` (Schur complement of the states' block of
+    ``H = J^T J``): what the data say about the parameters once the states
+    are free to adjust.
+    """
+    H = J.T @ J
+    if p == 0:
+        return np.zeros((0, 0))
+    H_ss = H[p:, p:]
+    if H_ss.size:
+        return H[:p, :p] - H[:p, p:] @ np.linalg.pinv(H_ss, rcond=1e-12, hermitian=True) @ H[p:, :p]
+    return H[:p, :p]
+
+
+def _unidentified(problem, info, cov):
+    """Parameters the data cannot determine (a flat direction); warns about them.
+
+    In the unconstrained coordinate (log of a positive constant) a standard
+    error of 1 is an uncertainty by a factor e, so such a parameter is not
+    determined; a zero eigenvalue of the profiled information is a flat
+    direction outright.
+    """
+    p = problem.n_theta
+    if p == 0:
+        return ()
+    scale = max(float(np.max(np.abs(np.diag(info)))), 1e-300)
+    w, V = np.linalg.eigh(info)
+    flat = np.zeros(p, dtype=bool)
+    for k in np.nonzero(w <= 1e-12 * scale)[0]:
+        flat |= np.abs(V[:, k]) > 0.1
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    names, start = [], 0
+    for (name, _), size in zip(problem.params, problem.sizes):
+        sl = slice(start, start + size)
+        if np.any(flat[sl]) or np.any(~np.isfinite(se[sl])) or np.any(se[sl] > 1.0):
+            names.append(name)
+        start += size
+    if names:
+        warnings.warn(
+            "The measured data cannot determine the physical parameter(s) "
+            f"{', '.join(repr(n) for n in names)}: their standard errors exceed their "
+            "scale or they lie along a flat direction of the Gauss-Newton Jacobian. "
+            "Freeze them at a known value (requires_grad_(False), or leave them out of "
+            "estimate=), measure more states, or excite the plant more.",
+            IdentifiabilityWarning, stacklevel=4,
+        )
+    return tuple(names)
+
+
+def _stitch(problem, sequences, theta, S):
+    """The window trajectories joined into one state sequence per training sequence."""
+    X = problem.simulate(problem.function(theta), S)  # (L+1, K, n)
+    out = [np.zeros((len(U), problem.n)) for U, _ in sequences]
+    for k, (i, a, n_valid, _) in enumerate(problem.windows):
+        out[i][a:a + n_valid] = X[:n_valid, k]
+    return out

@@ -1,0 +1,112 @@
+"""How well the (estimated) physics explains the measured training record.
+
+Two figures per measured output, as a fraction of the output's span
+(normalised RMS errors):
+
+- **one step ahead**: the physics solved for one step from the reconstructed
+  state at every step, against the next measurement;
+- **solved forward**: the physics alone over the whole training record from
+  its first (reconstructed) state, against the measurements.
+
+On exact physics and noise-free data both are near zero; measurement noise
+sets a floor on the first (about the noise level, relative to the span).  A
+large second figure says the physics contradicts the data, and the PI-ESN
+warns (:class:`PhysicsMismatchWarning`): its candidates will then lose on
+held-out data and the fit falls back to the ESN.
+"""
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._rollout import solve_forward
+
+__all__ = ["PhysicsCheck", "PhysicsMismatchWarning", "check_physics", "MISMATCH"]
+
+#: Normalised RMS error of the solved-forward physics above which it is
+#: considered to contradict the data.
+MISMATCH = 0.2
+
+
+class PhysicsMismatchWarning(UserWarning):
+    """The physics explains the measured training record poorly."""
+
+
+@dataclass(frozen=True)
+class PhysicsCheck:
+    """The physics against the measured training record.
+
+    Attributes
+    ----------
+    one_step_error : ndarray of shape (n_outputs,)
+        Normalised RMS error of one-step physics predictions.
+    simulation_error : ndarray of shape (n_outputs,)
+        Normalised RMS error of the physics solved forward over the record.
+    noise_level : ndarray of shape (n_outputs,)
+        Estimated measurement noise, relative to each output's span.
+    """
+
+    one_step_error: np.ndarray
+    simulation_error: np.ndarray
+    noise_level: np.ndarray
+
+    @property
+    def contradicts_data(self):
+        return bool(np.any(self.simulation_error > MISMATCH))
+
+
+def check_physics(residual, sequences, states, observed, span, scale, noise):
+    """Compute the :class:`PhysicsCheck` of ``residual`` on the training record.
+
+    Parameters
+    ----------
+    residual : callable
+        The (estimated) residual.
+    sequences : list of (U, Y)
+        Physical inputs and measured outputs.
+    states : list of ndarray
+        The reconstructed full states (the measurements when all are measured).
+    observed : ndarray of int
+    span : ndarray of shape (n_outputs,)
+        Span of each measured output.
+    scale : ndarray of shape (n_states,)
+        Typical magnitude of each state (solver tolerances).
+    noise : ndarray of shape (n_outputs,)
+        Estimated noise standard deviation.
+    """
+    one, sim, weight = [], [], []
+    for (U, Y), X in zip(sequences, states):
+        if len(U) < 2:
+            continue
+        with np.errstate(all="ignore"):
+            nxt = solve_forward(residual, X[:-1], U[:-1][None], scale)[0]
+            one.append(np.mean((nxt[:, observed] - Y[1:]) ** 2, axis=0))
+            try:
+                run = solve_forward(residual, X[0], U[:-1], scale)
+                sim.append(np.mean((run[:, observed] - Y[1:]) ** 2, axis=0))
+            except FloatingPointError:
+                sim.append(np.full(len(observed), np.inf))
+        weight.append(len(U) - 1)
+    w = np.asarray(weight, float) / max(sum(weight), 1)
+    rms = lambda parts: np.sqrt(np.sum(w[:, None] * np.asarray(parts), axis=0)) / span  # noqa: E731
+    out = PhysicsCheck(rms(one), rms(sim), noise / span)
+    return out
+
+
+def warn_if_mismatch(check, names):
+    """Warn with :class:`PhysicsMismatchWarning` when the physics contradicts the data."""
+    if not check.contradicts_data:
+        return
+    j = int(np.argmax(check.simulation_error))
+    name = names[j] if names is not None and j < len(names) else f"output {j}"
+    warnings.warn(
+        "The physics explains the measured training record poorly: solved forward "
+        f"over the training inputs it misses {name} by {check.simulation_error[j]:.0%} "
+        f"of its range (RMS; one step ahead {check.one_step_error[j]:.1%}, measurement "
+        f"noise about {check.noise_level[j]:.1%}). Check the residual's units and "
+        "equations, let the fit estimate its uncertain parameters (e.g. "
+        "plant.residual(dt, estimate=(...)) ), or expect the fit to keep the plain "
+        "ESN readout where held-out data show the physics does not help.",
+        PhysicsMismatchWarning, stacklevel=4,
+    )

@@ -1,0 +1,615 @@
+"""The stages of a physics-informed fit, in order (see PhysicsInformedESNRegressor).
+
+:func:`fit_physics_informed` runs them on the estimator's validated data:
+
+1. estimation (:mod:`~sklearn_piesn._estimation`) and the physics check
+   (:mod:`~sklearn_piesn._physics_check`);
+2. the physics solved forward over the collocation inputs
+   (:mod:`~sklearn_piesn._rollout`), the scaling of every state and the
+   envelope;
+3. the reservoir and the teacher-forced rows, measured and physics-solved
+   (:mod:`~sklearn_piesn._pretraining`);
+4. the trust decision on the held-out end of the record
+   (:mod:`~sklearn_piesn._selection`), and the refit of the chosen readout;
+5. Algorithm 1's refinement (:mod:`~sklearn_piesn._refinement`).
+
+Each stage receives data and returns data; the estimator only reads its
+parameters here and receives its fitted attributes at the end.
+"""
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _sequences
+from ._envelope import OutputEnvelope, TRAINING_MARGIN
+from ._estimation import estimate_physics, noise_level
+from ._physics_check import check_physics, warn_if_mismatch
+from ._pretraining import candidate_readouts, physics_rows, refit, stack_targets
+from ._readout import ridge_penalty, solve_ridge
+from ._reservoir import teacher_forced_states
+from ._rollout import PhysicsSolveError, solve_forward
+from ._scaling import AffineScaler, check_range
+from ._selection import ExtrapolationCheck, select
+from ._teacher_forcing import TeacherForcedSequence, normal_equations
+
+__all__ = ["fit_physics_informed", "PhysicsNotUsedWarning"]
+
+#: Fewest held-out steps for a trust decision, and fewest steps before them.
+MIN_HELD_OUT = 20
+#: Largest excursion (in spans) outside the envelope that a chosen readout's
+#: collocation free run may reach.
+ENVELOPE_TOLERANCE = 0.25
+
+
+class PhysicsNotUsedWarning(UserWarning):
+    """The fit kept the plain ESN readout: the physics did not earn its place."""
+
+
+@dataclass
+class _Record:
+    """The training record, physical and scaled, per sequence."""
+
+    U: list          # physical inputs
+    Y: list          # measured outputs (observed columns)
+    states: list     # full states: measured, or reconstructed
+    U_s: list = None
+    X_s: list = None  # scaled full states
+
+
+def _span(lo, hi):
+    return np.where(hi > lo, hi - lo, np.maximum(np.abs(hi), 1.0))
+
+
+def fit_physics_informed(est, U, Y, u_colloc):
+    """Fit ``est`` (a PhysicsInformedESNRegressor) with its physics; sets attributes."""
+    U_cat, Y_cat, lengths = est._validate_training_data(U, Y)
+    spec = est._residual_spec(Y_cat)
+    n_components = est._check_residual_output(spec, U_cat, Y_cat)
+    colloc = est._validate_colloc(u_colloc, lengths)
+    if not colloc and not est.collocate_training:
+        raise ValueError(
+            "residual is set but u_colloc is missing: pass the collocation "
+            "inputs with fit(U, Y, u_colloc=[U_f]), set collocate_training=True to "
+            "apply the physics on the training inputs, or set residual=None for "
+            "a plain ESN."
+        )
+    U_seq = _sequences.split(U_cat, lengths)
+    Y_seq = _sequences.split(Y_cat, lengths)
+    n_obs, n = Y_cat.shape[1], spec.n_states
+    obs, hid = spec.observed, spec.hidden
+
+    # ---- held-out end of the last sequence
+    n_last = lengths[-1]
+    n_held = int(round(est.validation_fraction * n_last))
+    validate = est.validation_fraction > 0
+    if validate and (n_held < MIN_HELD_OUT or n_last - n_held <= est.washout + MIN_HELD_OUT):
+        validate = False
+        if est.pretraining == "ridge":
+            n_held = 0  # Algorithm 1 runs without its held-out acceptance test
+        else:
+            _warn_too_short(est, n_last, n_held)
+            return _assign_plain(est, U_cat, Y_cat, lengths, spec, n_components)
+    n_head = n_last - n_held if validate else n_last
+
+
+    # ---- 1. estimation and the physics check
+    obs_range = check_range(est.output_range, n_obs, "output_range", est.scaling)
+    state_range = check_range(est.state_range, n, "state_range", est.scaling)
+    obs_span = (_span(*obs_range) if obs_range is not None
+                else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
+    scale, hidden_known = _state_scale(est, spec, obs_span, state_range)
+    residual = est.residual
+    estimate = spec.estimate or not spec.fully_observed
+    params = {}
+    if estimate:
+        seqs = list(zip(U_seq, Y_seq))
+        full = estimate_physics(residual, seqs, obs, n, scale, estimate=spec.estimate)
+        if not hidden_known:
+            scale = _rescale_hidden(scale, hid, full.states)
+            full = estimate_physics(residual, seqs, obs, n, scale, estimate=spec.estimate,
+                                    start=full)
+        residual, params, states_full, noise = full.residual, full.parameters, full.states, full.noise_std
+        if validate:
+            head_seqs = seqs[:-1] + [(U_seq[-1][:n_head], Y_seq[-1][:n_head])]
+            with warnings.catch_warnings(record=True):
+                head = estimate_physics(est.residual, head_seqs, obs, n, scale,
+                                        estimate=spec.estimate, start=full)
+            states_head = head.states
+            residual_head = head.residual
+        else:
+            states_head, residual_head = states_full, residual
+    else:
+        states_full = [_embed(Y, obs, n) for Y in Y_seq]
+        noise = noise_level(Y_cat, obs_span)
+        states_head = states_full[:-1] + [states_full[-1][:n_head]]
+        residual_head = residual
+    check = check_physics(residual, list(zip(U_seq, Y_seq)), states_full, obs, obs_span,
+                          scale, noise)
+    warn_if_mismatch(check, None)
+
+    # ---- 2. the physics solved forward over the collocation inputs
+    solvable = est.pretraining == "physics" and n_components == n
+    if est.pretraining == "physics" and not solvable:
+        warnings.warn(
+            f"pretraining='physics' fell back to 'ridge': the residual has {n_components} "
+            f"components for {n} states, and solving it forward needs one per state. "
+            "Set pretraining='ridge' to silence this warning.", RuntimeWarning, stacklevel=4)
+    plans = _segment_plans(est, U_seq, colloc, n_head if validate else None)
+    traj_final, traj_val = None, None
+    if solvable:
+        try:
+            traj_final = [solve_forward(residual, states_full[p.seq][p.start_row], p.drive, scale)
+                          for p in plans.final]
+            if validate:
+                p = plans.validation
+                traj_val = solve_forward(residual_head, states_head[p.seq][p.start_row],
+                                         p.drive, scale)
+        except (PhysicsSolveError, ValueError) as exc:
+            warnings.warn(f"pretraining='physics' fell back to 'ridge': {exc}. Set "
+                          "pretraining='ridge' to silence this warning.", RuntimeWarning,
+                          stacklevel=4)
+            solvable, traj_final, traj_val = False, None, None
+
+    # ---- scaling of every state, and the envelope
+    extra = [t for t in (traj_final or [])] + ([traj_val] if traj_val is not None else [])
+    _fit_state_scalers(est, U_cat, Y_cat, spec, obs_range, state_range, states_full, extra)
+    est.n_states_ = n
+    est.observed_states_ = obs.copy()
+    est.state_envelope_ = _state_envelope(est, spec, Y_cat, obs_range, state_range,
+                                          states_full, extra)
+    lo_s = est.output_scaler_.transform(est.state_envelope_.lo)
+    hi_s = est.output_scaler_.transform(est.state_envelope_.hi)
+
+    # ---- 3. reservoir and teacher-forced rows
+    rng = est._init_reservoir()
+    sc = est.output_scaler_
+    U_s = [est.input_scaler_.transform(u) for u in U_seq]
+    X_full_s = [sc.transform(x) for x in _with_measured(states_full, Y_seq, obs)]
+    X_head_s = [sc.transform(x) for x in
+                _with_measured(states_head, Y_seq[:-1] + [Y_seq[-1][:n_head]], obs)]
+    w = est.washout
+    # The plain ESN's rows (measured outputs fed back), drawn exactly as
+    # ESNRegressor draws them, before anything else uses the generator.
+    esn_res = est._reservoir
+    esn_rows = [_teacher_force(est, esn_res, u, x[:, obs], rng) for u, x in zip(U_s, X_full_s)]
+    # Feedback of the unmeasured states: more columns, drawn after.
+    W_fb = np.empty((est.n_reservoir, n))
+    W_fb[:, obs] = est.W_fb_
+    W_fb[:, hid] = rng.uniform(-est.feedback_scaling, est.feedback_scaling,
+                               size=(est.n_reservoir, len(hid)))
+    est.W_fb_ = W_fb
+    res, net = est._reservoir, est._network()
+    esn_net = _esn_network(net, hid)
+    if spec.fully_observed:
+        pi_rows = [stack_targets(r, x[w:]) for r, x in zip(esn_rows, X_full_s)]
+    else:
+        pi_rows = [_teacher_force(est, res, u, x, rng) for u, x in zip(U_s, X_full_s)]
+    W_esn = _ridge(est, [stack_targets(r, x[w:]) for r, x in zip(esn_rows, X_full_s)])
+
+    # ---- 4. trust on held-out measurements, and the refit
+    segs_final = [_segment(p, pi_rows, X_full_s, est) for p in plans.final]
+    phys_final = ([physics_rows(net, s, sc.transform(t), est._feedback_noise(rng, t.shape))
+                   for s, t in zip(segs_final, traj_final)] if solvable else [])
+    selection, chosen, W_start = None, None, W_esn
+    if solvable:
+        if validate:
+            last = len(U_seq) - 1
+            esn_head = _prefix(esn_rows, n_head, w, X_head_s)
+            pi_head = (_prefix(pi_rows, n_head, w, X_head_s) if spec.fully_observed else
+                       pi_rows[:-1] + [_teacher_force(est, res, U_s[-1][:n_head],
+                                                      X_head_s[-1], rng)])
+            W_esn_head = _ridge(est, esn_head)
+            seg_val = _segment(plans.validation, pi_head, X_head_s, est)
+            traj_val_s = sc.transform(traj_val)
+            rows_val = physics_rows(net, seg_val, traj_val_s,
+                                    est._feedback_noise(rng, traj_val.shape))
+            # the last quarter of the collocation rows is held out of the fit
+            n_tail = n_last - n_head
+            cut = n_tail + int(round(0.75 * (len(traj_val) - n_tail)))
+            extrapolation = None
+            if cut < len(traj_val):
+                extrapolation = ExtrapolationCheck(net, rows_val.states[cut - 1],
+                                                   traj_val_s[cut - 1], seg_val.U_s[cut:],
+                                                   traj_val_s[cut:])
+            phys_val = [_first_rows(rows_val, cut)]
+            phys_val += [r for p, r in zip(plans.final, phys_final) if p.seq != last]
+            cands = candidate_readouts(pi_head, phys_val, est.ridge, est.fit_intercept)
+            pi_check, esn_check = _held_out_checks(net, esn_net, U_s[-1], X_head_s[-1],
+                                                   X_full_s[-1], n_head, plans, est,
+                                                   lo_s, hi_s, sc.transform(traj_val))
+            selection = select(cands, W_esn_head, esn_check, pi_check, extrapolation)
+            for cand in selection.ranking:
+                probed = pi_check.error(cand.W_out)
+                selection.scores[cand.label + " (probed)"] = probed
+                if probed > selection.esn_score:
+                    continue
+                final = refit(cand, pi_rows, phys_final, est.ridge, est.fit_intercept)
+                if _stays_in_envelope(net, segs_final, final.W_out, lo_s, hi_s):
+                    chosen = final
+                    break
+        else:
+            cands = candidate_readouts(pi_rows, phys_final, est.ridge, est.fit_intercept)
+            chosen = _best_by_physics(net, segs_final, cands, traj_final, sc, lo_s, hi_s)
+        if chosen is None:
+            warnings.warn(
+                "The physics did not improve the free run over the held-out end of the "
+                "training data (or left the plant's envelope), so the fit keeps the plain "
+                "ESN readout (physics_weight_ = 0). See validation_scores_ and "
+                "physics_check_; estimating the residual's uncertain parameters, more "
+                "collocation inputs covering the operating range, or pretraining='ridge' "
+                "may help.", PhysicsNotUsedWarning, stacklevel=4)
+        else:
+            W_start = chosen.W_out
+    elif est.pretraining == "ridge" and not spec.fully_observed:
+        W_start = _ridge(est, pi_rows)
+    physics_network = chosen is not None or est.pretraining == "ridge" or not solvable
+
+    # ---- 5. refinement
+    history, n_iter, s_pair = {}, 0, None
+    residual_scale = _residual_scale(est, n_components)
+    if est.max_iter > 0 and physics_network:
+        held = (U_s[-1], X_full_s[-1], n_head) if validate else None
+        W_start, history, n_iter, s_pair, residual_scale = _refine(
+            est, net, residual, pi_rows, segs_final, traj_final, W_start, residual_scale,
+            held, plans, lo_s, hi_s)
+    if not physics_network:
+        est.W_fb_ = esn_net.reservoir.W_fb.copy()
+
+    # ---- attributes
+    est.W_out_ridge_ = W_esn
+    est.W_out_ = W_start
+    est.residual_ = residual
+    est.physics_params_ = params
+    est.physics_check_ = check
+    est.physics_weight_ = float(chosen.weight) if chosen is not None else 0.0
+    est.validation_scores_ = ({} if selection is None else
+                              {"ESN": selection.esn_score, **selection.scores})
+    est.residual_scale_ = residual_scale
+    est.n_iter_ = 1 + n_iter
+    if history:
+        rows = len(history["iteration"])
+        history["physics_one_step_error"] = [float(np.max(check.one_step_error))] * rows
+        history["physics_simulation_error"] = [float(np.max(check.simulation_error))] * rows
+    est.history_ = {k: np.asarray(v) for k, v in history.items()}
+    if s_pair is not None:
+        est.s_d_, est.s_f_ = float(s_pair[0]), float(s_pair[1])
+
+
+# ------------------------------------------------------------------ helpers
+def _warn_too_short(est, n_last, n_held):
+    warnings.warn(
+        f"Too little data to check the physics on held-out measurements (the last "
+        f"training sequence has {n_last} steps; validation_fraction="
+        f"{est.validation_fraction} holds out {n_held}, and at least {MIN_HELD_OUT} "
+        f"held-out steps after washout + {MIN_HELD_OUT} are needed). Keeping the plain "
+        "ESN readout; pass more data, or validation_fraction=0 to trust the physics "
+        "without a check.", PhysicsNotUsedWarning, stacklevel=5)
+
+
+def _embed(Y, observed, n):
+    out = np.zeros((len(Y), n))
+    out[:, observed] = Y
+    return out
+
+
+def _with_measured(states, Y_seq, observed):
+    """Full states with the measured components as measured (not smoothed)."""
+    out = []
+    for X, Y in zip(states, Y_seq):
+        X = np.array(X[:len(Y)], copy=True)
+        X[:, observed] = Y
+        out.append(X)
+    return out
+
+
+def _state_scale(est, spec, obs_span, state_range):
+    """Typical magnitude of every state; whether the unmeasured ones are known."""
+    scale = np.ones(spec.n_states)
+    scale[spec.observed] = obs_span
+    if spec.fully_observed:
+        return scale, True
+    if state_range is not None:
+        scale[spec.hidden] = _span(*state_range)[spec.hidden]
+        return scale, True
+    plant = getattr(est.residual, "plant", None)
+    bounds = getattr(plant, "state_bounds", None)
+    if bounds is not None:
+        b = np.asarray(bounds, dtype=float)
+        if b.shape == (2, spec.n_states) and np.all(np.isfinite(b[:, spec.hidden])):
+            scale[spec.hidden] = _span(b[0], b[1])[spec.hidden]
+            return scale, True
+    return scale, False
+
+
+def _rescale_hidden(scale, hidden, states):
+    X = np.vstack(states)
+    out = scale.copy()
+    out[hidden] = _span(X[:, hidden].min(axis=0), X[:, hidden].max(axis=0))
+    return out
+
+
+def _fit_state_scalers(est, U_cat, Y_cat, spec, obs_range, state_range, states, extra):
+    """The input scaler and one output scaler over every state.
+
+    Measured states are scaled exactly as :class:`ESNRegressor` scales ``Y``
+    (so the ESN inside the PI model is the plain ESN); unmeasured ones by
+    ``state_range`` or by their reconstruction and physics-solved ranges.
+    """
+    est._fit_scalers(U_cat, Y_cat)
+    obs_scaler = est.output_scaler_
+    offset = np.zeros(spec.n_states)
+    scale = np.ones(spec.n_states)
+    offset[spec.observed] = obs_scaler.offset_
+    scale[spec.observed] = obs_scaler.scale_
+    if len(spec.hidden):
+        H = np.vstack([X[:, spec.hidden] for X in list(states) + list(extra)])
+        bounds = None
+        if state_range is not None:
+            bounds = (state_range[0][spec.hidden], state_range[1][spec.hidden])
+        hs = AffineScaler(est.scaling).fit(H, bounds)
+        offset[spec.hidden] = hs.offset_
+        scale[spec.hidden] = hs.scale_
+    est.output_scaler_ = AffineScaler.from_parts(est.scaling, offset, scale)
+
+
+def _state_envelope(est, spec, Y_cat, obs_range, state_range, states, extra):
+    """The range of every state: known ranges, else the record and the physics widened.
+
+    Measured states span their measurements, unmeasured ones their
+    reconstruction; both are widened to the physics-solved collocation
+    trajectories and then by a quarter of the span on each side.
+    """
+    n = spec.n_states
+    lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
+    lo[spec.observed], hi[spec.observed] = Y_cat.min(axis=0), Y_cat.max(axis=0)
+    for X in states:
+        lo[spec.hidden] = np.minimum(lo[spec.hidden], X[:, spec.hidden].min(axis=0))
+        hi[spec.hidden] = np.maximum(hi[spec.hidden], X[:, spec.hidden].max(axis=0))
+    for X in extra:
+        lo, hi = np.minimum(lo, X.min(axis=0)), np.maximum(hi, X.max(axis=0))
+    span = _span(lo, hi)
+    lo, hi = lo - TRAINING_MARGIN * span, hi + TRAINING_MARGIN * span
+    source = "training record and physics"
+    if obs_range is not None:
+        lo[spec.observed], hi[spec.observed] = obs_range
+        source = "output_range"
+    if state_range is not None:
+        lo, hi = state_range[0].copy(), state_range[1].copy()
+        source = "state_range"
+    return OutputEnvelope(lo, hi, source)
+
+
+def _esn_network(net, hidden):
+    """The network with the unmeasured states' feedback cut: the plain ESN."""
+    if len(hidden) == 0:
+        return net
+    from dataclasses import replace
+
+    W_fb = net.reservoir.W_fb.copy()
+    W_fb[:, hidden] = 0.0
+    return replace(net, reservoir=replace(net.reservoir, W_fb=W_fb))
+
+
+def _teacher_force(est, reservoir, U_s, X_s, rng, x0=None, y0=None, skip=None):
+    """Teacher-force scaled rows on ``reservoir`` with the estimator's feedback noise."""
+    x0 = np.zeros(est.n_reservoir) if x0 is None else x0
+    y0 = np.zeros(X_s.shape[1]) if y0 is None else y0
+    skip = est.washout if skip is None else skip
+    X = teacher_forced_states(U_s, X_s, reservoir, x0, y0, est._feedback_noise(rng, X_s.shape))
+    return TeacherForcedSequence(est._features(X[skip:], U_s[skip:]), X_s[skip:], X[-1],
+                                 X_s[-1], X)
+
+
+def _ridge(est, rows):
+    """The ridge readout of teacher-forced rows (eq. 23) with the user's ridge."""
+    gram, cross = normal_equations(rows)
+    return solve_ridge(gram, cross, ridge_penalty(len(gram), est.ridge, est.fit_intercept))
+
+
+def _first_rows(rows, k):
+    """The first ``k`` regression rows of a sequence (no washout: physics rows)."""
+    return TeacherForcedSequence(rows.features[:k], rows.targets[:k], rows.states[k - 1],
+                                 rows.targets[k - 1], rows.states[:k])
+
+
+def _prefix(rows, n_head, washout, X_head_s):
+    """The rows without the held-out end of the last sequence.
+
+    The fed-back values of the kept steps are those of the full sequence, so
+    their teacher-forced states are the full sequence's (causality): the
+    prefix, with the targets of the head's states.
+    """
+    last = rows[-1]
+    k = n_head - washout
+    head = TeacherForcedSequence(last.features[:k], X_head_s[-1][washout:n_head],
+                                 last.states[n_head - 1], last.targets[k - 1],
+                                 last.states[:n_head])
+    return list(rows[:-1]) + [head]
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Where a physics segment starts (sequence, row) and its physical inputs."""
+
+    seq: int
+    start_row: int
+    u_before: object
+    U_phys: np.ndarray
+
+    @property
+    def drive(self):
+        first = self.u_before if self.u_before is not None else self.U_phys[0]
+        return np.vstack([first[None, :], self.U_phys[:-1]])
+
+
+@dataclass(frozen=True)
+class _Plans:
+    final: list
+    validation: object
+
+
+def _segment_plans(est, U_seq, colloc, n_head):
+    """The physics segments of the final fit and of the validation."""
+    last = len(U_seq) - 1
+    final = []
+    for i, u_f in enumerate(colloc):
+        j = i if len(colloc) == len(U_seq) else last
+        final.append(_Plan(j, len(U_seq[j]) - 1, U_seq[j][-1], u_f))
+    if est.collocate_training:
+        w = est.washout
+        for j, u in enumerate(U_seq):
+            if w == 0:
+                final.append(_Plan(j, 0, None, u))
+            else:
+                final.append(_Plan(j, w - 1, u[w - 1], u[w:]))
+    validation = None
+    if n_head is not None:
+        after = [u_f for i, u_f in enumerate(colloc)
+                 if (i if len(colloc) == len(U_seq) else last) == last]
+        U_val = np.concatenate([U_seq[last][n_head:]] + after[:1])
+        validation = _Plan(last, n_head - 1, U_seq[last][n_head - 1], U_val)
+    return _Plans(final, validation)
+
+
+def _segment(plan, rows, X_s, est):
+    """A :class:`Segment` of a plan: reservoir state and fed-back state at its start."""
+    from ._physics import Segment
+
+    x0 = rows[plan.seq].states[plan.start_row]
+    y0 = X_s[plan.seq][plan.start_row]
+    if plan.u_before is None:
+        x0, y0 = np.zeros_like(x0), np.zeros_like(y0)
+    return Segment(x0, y0, None, plan.u_before, est.input_scaler_.transform(plan.U_phys),
+                   plan.U_phys)
+
+
+def _held_out_checks(net, esn_net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_s,
+                     reference):
+    """Held-out checks of the PI network and of the plain ESN's network.
+
+    The history is the head of the last sequence; the held-out stretch its
+    end (measured outputs; unmeasured columns are not scored); the probe the
+    collocation inputs that follow, forwards and backwards.
+    """
+    from ._refinement import HeldOutCheck
+
+    tail_U, tail_X = U_s[n_head:], X_full_s[n_head:]
+    probe = est.input_scaler_.transform(plans.validation.U_phys[len(tail_U):])
+    if len(probe) == 0:
+        probe = tail_U[::-1]
+    probe = np.concatenate([probe, probe[::-1]])
+    hist_U, hist_X = U_s[:n_head], X_head_s[:n_head]
+    return (HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, reference),
+            HeldOutCheck(esn_net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s))
+
+
+def _stays_in_envelope(net, segments, W_out, lo_s, hi_s):
+    """Whether the collocation free runs (and a reversed replay) stay in the envelope."""
+    for seg in segments:
+        U = np.concatenate([seg.U_s, seg.U_s[::-1]])
+        _, Y = net.free_run(U, seg.x0, seg.y0, W_out)
+        e = np.maximum(np.maximum(lo_s - Y, Y - hi_s), 0.0) / (hi_s - lo_s)
+        if not np.all(np.isfinite(e)) or e.max() > ENVELOPE_TOLERANCE:
+            return False
+    return True
+
+
+def _best_by_physics(net, segments, candidates, trajectories, scaler, lo_s, hi_s):
+    """Without held-out data: the candidate whose free run follows the physics best."""
+    best, best_dev = None, np.inf
+    for cand in candidates:
+        if not _stays_in_envelope(net, segments, cand.W_out, lo_s, hi_s):
+            continue
+        dev = np.mean(np.concatenate([
+            ((net.free_run(s.U_s, s.x0, s.y0, cand.W_out)[1] - scaler.transform(t)) ** 2).ravel()
+            for s, t in zip(segments, trajectories)]))
+        if dev < best_dev:
+            best, best_dev = cand, dev
+    return best
+
+
+def _residual_scale(est, k):
+    """``residual_scale_`` when it does not need a free run."""
+    if isinstance(est.residual_scale, str):
+        return est.output_scaler_.scale_.copy() if k == est.n_states_ else None
+    if est.residual_scale is None:
+        return np.ones(k)
+    scale = np.asarray(est.residual_scale, dtype=float).reshape(-1)
+    if scale.shape != (k,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
+        raise ValueError(
+            f"residual_scale must hold {k} positive finite numbers (one per "
+            f"residual component); got {est.residual_scale!r}."
+        )
+    return scale
+
+
+def _assign_plain(est, U_cat, Y_cat, lengths, spec, k):
+    """Attributes of a fit that keeps the plain ESN (no trust decision possible)."""
+    if not spec.fully_observed:
+        raise ValueError(
+            "observed_states leaves states unmeasured, but the training data are too "
+            "short to fit their physics (see the warning); pass longer sequences."
+        )
+    est._fit_scalers(U_cat, Y_cat)
+    U_s = _sequences.split(est.input_scaler_.transform(U_cat), lengths)
+    Y_s = _sequences.split(est.output_scaler_.transform(Y_cat), lengths)
+    rng = est._init_reservoir()
+    est.W_out_ = est._ridge_readout([est._teacher_force(u, y, rng) for u, y in zip(U_s, Y_s)])
+    est._finish_plain()
+    est.residual_scale_ = _residual_scale(est, k) if k is not None else None
+
+
+def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_scale, held,
+            plans, lo_s, hi_s):
+    """Algorithm 1's refinement from ``W_start``; returns it and its record."""
+    import torch
+
+    from ._physics import PhysicsLoss
+    from ._refinement import (CollocationRunner, DataTerm, GaussNewtonStep, GradientStep,
+                              HeldOutCheck, TrainingProblem, refine)
+
+    sc = est.output_scaler_
+    Phi = np.vstack([r.features for r in rows])
+    T = np.vstack([r.targets for r in rows])
+    pen = np.ones(Phi.shape[1])
+    if est.fit_intercept:
+        pen[-1] = 0.0
+    try:
+        device = torch.device(est.device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"device={est.device!r} is not a torch device: {exc}") from None
+    dtype = getattr(torch, est.dtype)
+    runner = CollocationRunner(net, segments)
+    if residual_scale is None:
+        probe = PhysicsLoss(residual, sc.offset_, sc.scale_, None, device, dtype)
+        r = probe.evaluate(runner.design(W_start), W_start)
+        scale = np.sqrt(np.mean(r ** 2, axis=0)) if r.size else np.ones(r.shape[1])
+        residual_scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    physics = PhysicsLoss(residual, sc.offset_, sc.scale_, residual_scale, device, dtype)
+    data = DataTerm(Phi, T, est.ridge, pen, net.measured)
+    reference = (np.vstack([sc.transform(t) for t in trajectories])
+                 if trajectories is not None else None)
+    held_out = None
+    if held is not None:
+        U_last, X_last, n_head = held
+        probe_U = np.concatenate([s.U_s for s in segments]) if segments else U_last[n_head:][::-1]
+        held_out = HeldOutCheck(net, U_last[:n_head], X_last[:n_head], U_last[n_head:],
+                                X_last[n_head:], probe_U, lo_s, hi_s)
+    problem = TrainingProblem(data, physics, runner, est.loss_weighting, est.lambda_data,
+                              est.lambda_physics, tuple(float(v) for v in est.s_init),
+                              data_floor=data.mse(W_start), reference=reference,
+                              held_out=held_out)
+    if est.optimizer == "gauss-newton":
+        step = GaussNewtonStep(est.damping)
+    else:
+        step = GradientStep(est.optimizer, est.learning_rate, est.inner_iter,
+                            est.loss_weighting == "adaptive")
+    out = refine(problem, W_start, step, max_iter=est.max_iter, tol=est.tol,
+                 n_iter_no_change=est.n_iter_no_change, verbose=est.verbose,
+                 callback=est.callback)
+    s_pair = None
+    if est.loss_weighting == "adaptive":
+        s_pair = out.s if out.s is not None else (out.history["s_d"][-1], out.history["s_f"][-1])
+    return out.W, out.history, out.n_iter, s_pair, residual_scale

@@ -1,0 +1,250 @@
+"""The physics solved forward: the trajectory on which a residual vanishes.
+
+A PI-ESN's physics is a one-step residual ``r = F(x[n+1], x[n], u[n])`` in
+physical units (eq. 29 for explicit Euler).  Solving ``F(x[n+1], x[n], u[n]) =
+0`` for ``x[n+1]`` step after step gives the trajectory of the physics alone:
+the baseline "the user's physics, simulated from the last measured state", the
+teacher of the physics pretraining, and the model that parameter estimation
+fits to the data.  This module is the one implementation of that solve.
+
+Each step takes chord-Newton updates ``x <- x - A^{-1} F(x, x[n], u[n])``
+from the guess ``x = x[n]``, with ``A = dF/dx_next`` taken once at the start.
+An explicit scheme (Euler, RK4) has ``F = x_next - G(x[n], u[n])``, so ``A =
+I`` and one update is exact; an implicit one (trapezoidal) needs a few.  The
+number of updates is found on the first steps and the whole trajectory is
+checked in one batched evaluation at the end, the steps from the first one
+off by more than the tolerance being redone with full Newton iterations.
+
+Everything runs on a batch of trajectories at once (rows of ``x`` are
+independent), in numpy when the residual accepts numpy arrays (the built-in
+plants' :class:`~sklearn_piesn.systems.StepResidual` does) and in torch
+otherwise; :func:`rollout_torch` keeps the torch graph, so forward-mode
+derivatives of the trajectory with respect to the initial states and the
+residual's parameters come out of it.
+"""
+
+import numpy as np
+
+__all__ = ["solve_forward", "rollout_torch", "chord_matrix", "PhysicsSolveError"]
+
+#: Relative tolerance of a solved step, ``|F| <= tol (|x| + scale)``.
+TOLERANCE = 1e-9
+#: Most chord updates per step before full Newton takes over.
+MAX_CHORD = 8
+
+
+class PhysicsSolveError(FloatingPointError):
+    """The residual could not be solved forward (non-finite or no convergence)."""
+
+
+def _torch():
+    import torch
+
+    return torch
+
+
+def call_residual(residual, x_next, x, u, backend):
+    """Evaluate a residual on arrays of ``backend`` ("numpy" or "torch")."""
+    if backend == "numpy":
+        return residual(x_next, x, u)
+    torch = _torch()
+    with torch.no_grad():
+        t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
+        return residual(t(x_next), t(x), t(u)).cpu().numpy()
+
+
+def numpy_backend(residual, x, u):
+    """"numpy" if the residual evaluates numpy arrays to a numpy array, else "torch"."""
+    try:
+        r = residual(x, x, u)
+        if isinstance(r, np.ndarray) and r.shape[0] == x.shape[0]:
+            return "numpy"
+    except Exception:  # noqa: BLE001 - a torch-only residual may fail on numpy input
+        pass
+    return "torch"
+
+
+def chord_matrix(residual, x, u, scale, backend):
+    """Inverse of ``A = dF/dx_next`` at ``(x, x, u)`` for one row.
+
+    Central differences with a step of ``1e-4`` of each state's scale: exact
+    up to rounding for the explicit schemes, whose residual is linear in
+    ``x_next`` (``A = I``), and second-order accurate otherwise.
+    """
+    r = call_residual(residual, x, x, u, backend)
+    n = x.shape[1]
+    if r.shape != (1, n):
+        raise ValueError(
+            f"the residual returned shape {r.shape} for one row of {n} states; "
+            f"solving the physics forward needs one component per state ({n})."
+        )
+    h = 1e-4 * scale
+    cols = []
+    for i in range(n):
+        up, down = x.copy(), x.copy()
+        up[0, i] += h[i]
+        down[0, i] -= h[i]
+        cols.append((call_residual(residual, up, x, u, backend)
+                     - call_residual(residual, down, x, u, backend))[0] / (2 * h[i]))
+    A = np.column_stack(cols)
+    try:
+        A_inv = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            "the residual does not determine the next state: dF/dx_next is "
+            "singular, so F(x_next, x, u) = 0 cannot be solved for x_next. Check "
+            "that the residual depends on its first argument (x_next)."
+        ) from None
+    if not np.all(np.isfinite(A_inv)):
+        raise ValueError("dF/dx_next of the residual is not finite at the starting state.")
+    return A_inv
+
+
+def _converged(r, x, scale):
+    return np.all(np.abs(r) <= TOLERANCE * (np.abs(x) + scale), axis=-1)
+
+
+def solve_forward(residual, x0, U_drive, scale):
+    """Solve the residual forward from ``x0`` under the inputs ``U_drive``.
+
+    Parameters
+    ----------
+    residual : callable
+        ``F(x_next, x, u)`` in physical units, one component per state,
+        row-wise on arrays of shape (n, n_states), (n, n_states), (n, n_inputs).
+    x0 : ndarray of shape (n_states,) or (n_scenarios, n_states)
+        The state before the first step.
+    U_drive : ndarray of shape (n_steps, n_inputs) or (n_steps, n_scenarios, n_inputs)
+        ``U_drive[n]`` drives the transition to the state at step ``n``
+        (time first for a batch).
+    scale : ndarray of shape (n_states,)
+        Typical magnitude of each state (tolerances, difference steps).
+
+    Returns
+    -------
+    X : ndarray of shape (n_steps, n_states) or (n_steps, n_scenarios, n_states)
+        The states after each input row.
+
+    Raises
+    ------
+    PhysicsSolveError
+        When a step does not converge or leaves the finite numbers.
+    ValueError
+        When the residual does not have one component per state or does not
+        determine the next state.
+
+    Examples
+    --------
+    Explicit Euler of ``dx/dt = -x + u`` at ``dt = 0.1``:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn._rollout import solve_forward
+    >>> def residual(x_next, x, u):
+    ...     return x_next - x - 0.1 * (-x + u)
+    >>> X = solve_forward(residual, np.array([0.0]), np.ones((3, 1)), np.ones(1))
+    >>> X.ravel().round(4)
+    array([0.1  , 0.19 , 0.271])
+    """
+    single = np.ndim(x0) == 1
+    x = np.atleast_2d(np.asarray(x0, dtype=float))
+    U = np.asarray(U_drive, dtype=float)
+    if single:
+        U = U[:, None, :]
+    n_steps, n_states = U.shape[0], x.shape[1]
+    X = np.empty((n_steps,) + x.shape)
+    if n_steps == 0:
+        return X[:, 0] if single else X
+    scale = np.asarray(scale, dtype=float)
+    backend = numpy_backend(residual, x[:1], U[0, :1])
+    A_inv = chord_matrix(residual, x[:1].copy(), U[0, :1], scale, backend)
+    updates = 1
+    with np.errstate(all="ignore"):
+        for n in range(n_steps):
+            prev = x
+            if n == 0:
+                for k in range(MAX_CHORD + 1):
+                    r = call_residual(residual, x, prev, U[n], backend)
+                    if k > 0 and np.all(_converged(r, x, scale)):
+                        break
+                    x = x - r @ A_inv.T
+                updates = max(k, 1)  # the updates the first step needed
+            elif updates == 1:  # explicit: one update is exact
+                x = x - call_residual(residual, x, prev, U[n], backend) @ A_inv.T
+            else:  # implicit: update until converged
+                for k in range(MAX_CHORD):
+                    r = call_residual(residual, x, prev, U[n], backend)
+                    if np.all(_converged(r, x, scale)):
+                        break
+                    if k == 3:  # slow contraction: the chord matrix is stale here
+                        A_inv = chord_matrix(residual, x[:1].copy(), U[n, :1], scale, backend)
+                    x = x - r @ A_inv.T
+            X[n] = x
+        X = _verify(residual, X, x0_rows=np.atleast_2d(np.asarray(x0, float)), U=U,
+                    A_inv=A_inv, scale=scale, backend=backend)
+    return X[:, 0] if single else X
+
+
+def _verify(residual, X, x0_rows, U, A_inv, scale, backend):
+    """Check every step at once; redo the steps from the first bad one until solved."""
+    n_steps = X.shape[0]
+    for _ in range(3):
+        prev = np.concatenate([x0_rows[None], X[:-1]], axis=0)
+        flat = lambda a: a.reshape(-1, a.shape[-1])  # noqa: E731
+        r = call_residual(residual, flat(X), flat(prev), flat(U), backend).reshape(X.shape)
+        bad = ~_converged(r, X, scale)
+        if not bad.any():
+            return X
+        start = int(np.argmax(bad.any(axis=1)))
+        x = prev[start].copy()
+        for n in range(start, n_steps):
+            x, A_inv = _solve_step(residual, x, U[n], A_inv, scale, backend, n)
+            X[n] = x
+    if not np.all(np.isfinite(X)):
+        raise PhysicsSolveError("the residual's forward solve left the finite numbers")
+    return X
+
+
+def _solve_step(residual, prev, u, A_inv, scale, backend, step):
+    """One step solved to the tolerance: chord updates, then a fresh chord matrix."""
+    x = prev.copy()
+    for attempt in range(3):
+        for _ in range(MAX_CHORD):
+            r = call_residual(residual, x, prev, u, backend)
+            if np.all(_converged(r, x, scale)):
+                return x, A_inv
+            x = x - r @ A_inv.T
+            if not np.all(np.isfinite(x)):
+                raise PhysicsSolveError(
+                    f"the residual's forward solve left the finite numbers at step {step}")
+        A_inv = chord_matrix(residual, x[:1].copy(), u[:1], scale, backend)
+    raise PhysicsSolveError(f"the residual's forward solve did not converge at step {step}")
+
+
+def rollout_torch(residual, x0, U_drive, A_inv, updates=1):
+    """Differentiable batched rollout in torch (for parameter estimation).
+
+    Parameters
+    ----------
+    residual : callable
+        Torch residual (possibly ``torch.func.functional_call`` of a module).
+    x0 : torch.Tensor of shape (n_scenarios, n_states)
+    U_drive : torch.Tensor of shape (n_steps, n_scenarios, n_inputs)
+    A_inv : torch.Tensor of shape (n_states, n_states)
+        The chord matrix (constant: not differentiated).
+    updates : int, default=1
+        Chord updates per step (1 is exact for explicit schemes).
+
+    Returns
+    -------
+    X : torch.Tensor of shape (n_steps + 1, n_scenarios, n_states)
+        ``x0`` followed by the state after each input row.
+    """
+    torch = _torch()
+    states = [x0]
+    x = x0
+    for n in range(U_drive.shape[0]):
+        prev = x
+        for _ in range(updates):
+            x = x - residual(x, prev, U_drive[n]) @ A_inv.T
+        states.append(x)
+    return torch.stack(states)
