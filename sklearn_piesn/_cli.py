@@ -182,6 +182,20 @@ def main(argv=None):
         experiment, a bad ``--n-jobs``, an ``--output`` that is a file, cannot
         be written or holds foreign files: all checked before computing), 3
         with ``--strict`` when runs had to be excluded, 130 when interrupted.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.__main__ import main
+    >>> main(["list"])
+    vdp-unforced
+    vdp-forced
+    reservoir-size
+    data-size
+    mu-robustness
+    four-tank
+    esp
+    all
+    0
     """
     parser = build_parser()
     try:

@@ -62,7 +62,7 @@ def plot_prediction(
     title=None,
     axes=None,
 ):
-    """Predictions against the truth, one panel per output, errors behind.
+    """Plot predictions against the truth, one panel per output, errors behind.
 
     Parameters
     ----------
@@ -186,7 +186,7 @@ def _mark_rejected(ax, it, values, accepted, color):
 
 
 def plot_training_history(history, *, curves=None, title=None, axes=None):
-    r"""Loss terms and loss weights during physics-informed training.
+    r"""Plot the loss terms and loss weights during physics-informed training.
 
     Iteration 0 is the starting readout; a marker per outer iteration shows
     how many there were, and a cross marks an iteration whose step was
@@ -300,7 +300,7 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
 
 def plot_error_vs_size(sizes, results, *, baselines=None, published=None, xlabel="size",
                        ylabel="MSE", logy=True, title=None, ax=None):
-    """Mean error and its spread against a size (or any swept parameter).
+    """Plot the mean error and its spread against a size (or any swept parameter).
 
     Parameters
     ----------

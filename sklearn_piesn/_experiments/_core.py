@@ -210,7 +210,9 @@ def _fmt_ratio(measured, published):
     if not (math.isfinite(measured) and math.isfinite(published)) or published <= 0:
         return "-"
     r = measured / published
-    return f"{r:.0f}x" if r >= 10 else f"{r:.2f}x"
+    if r >= 10:
+        return f"{r:.0f}x"
+    return f"{r:.2f}x" if r >= 0.1 else f"{r:.2g}x"
 
 
 def block_title(row):

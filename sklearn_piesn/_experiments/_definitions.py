@@ -146,8 +146,20 @@ def _result(ctx, name, records, searches, notes, figures, rows=None, extra=None,
     """The :class:`ExperimentResult`: summary rows (unless given), the common notes first."""
     rows = summarize(records, PUBLISHED) if rows is None else rows
     return ExperimentResult(name, rows, records, _settings(ctx, **settings),
-                            COMMON_NOTES + notes + _search_notes(ctx, searches), figures,
-                            extra or {})
+                            COMMON_NOTES + notes + _search_notes(ctx, searches)
+                            + _range_notes(records), figures, extra or {})
+
+
+def _range_notes(records):
+    """How many free runs left the known output range by far (OutputRangeWarning)."""
+    runs = [r for r in records if "left_output_range" in r]
+    out = [r for r in runs if r["left_output_range"]]
+    if not out:
+        return []
+    models = sorted({r["model"] for r in out})
+    return [f"{len(out)} of {len(runs)} network free runs left the known output range by far "
+            f"(the estimator's OutputRangeWarning; models: {' | '.join(models)}; column "
+            "left_output_range of runs.csv): an unstable feedback loop, counted in the MSE."]
 
 
 def _search_notes(ctx, searches):

@@ -44,6 +44,13 @@ PUBLISHED[("runtime", "1 scenario", "PI-ESN-a free run", "seconds")] = 3.9
 PUBLISHED[("runtime", "1 scenario", "Gekko", "seconds")] = 98.5
 PUBLISHED[("runtime", "1 scenario", "Gekko", "speed-up")] = 98.5 / 3.9
 
+#: The unit of each published table's numbers (MSE, except the runtime's seconds).
+PUBLISHED_UNITS = {
+    "fig. 23": "dimensionless", "fig. 29": "dimensionless", "table 3": "dimensionless",
+    "table 4": "dimensionless", "fig. 35": "cm^2", "table 6": "cm^2",
+    "fig. 41": "min-max scaled", "runtime": "s",
+}
+
 #: Runs the dissertation excluded as unstable, and how many it ran.
 PUBLISHED_EXCLUDED = {"table 4": (22, 120), "table 6": (6, 60)}
 

@@ -11,9 +11,11 @@ it to a worker process.
 
 import time
 import traceback
+import warnings
 
 import numpy as np
 
+from .._envelope import OutputRangeWarning
 from .._esn import ESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
@@ -147,6 +149,22 @@ def physics_alone(plant, U, *, U_past, Y_past, dt):
     return plant.simulate(U_all, Y_past[-1], dt, method="euler")[1:]
 
 
+def free_run(est, U, U_past, Y_past):
+    """``est.predict`` from the history, and whether it left the output range by far.
+
+    The estimator's :class:`~sklearn_piesn.OutputRangeWarning` is recorded
+    with the run (column ``left_output_range`` of ``runs.csv``) instead of
+    being printed once per run among the tables.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", OutputRangeWarning)
+        pred = est.predict(U, U_past=U_past, Y_past=Y_past)
+    for w in caught:
+        if not issubclass(w.category, OutputRangeWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return pred, any(issubclass(w.category, OutputRangeWarning) for w in caught)
+
+
 def run_one(task):
     """Fit and evaluate the models of one run.
 
@@ -206,11 +224,11 @@ def run_one(task):
     records, kept = [], {}
     # the plain ESN: fitted once, evaluated for every condition
     t0 = time.perf_counter()
-    esn_pred, esn_err = None, None
+    esn_pred, esn_err, esn_range = None, None, False
     try:
         esn = ESNRegressor(**params).fit(U_tr, Y_tr)
         esn_fit = time.perf_counter() - t0
-        esn_pred = esn.predict(U[nt:], U_past=U_tr, Y_past=Y_tr)
+        esn_pred, esn_range = free_run(esn, U[nt:], U_tr, Y_tr)
         if not np.all(np.isfinite(esn_pred)):
             raise FloatingPointError("non-finite prediction")
     except Exception as exc:  # recorded as an excluded run
@@ -240,7 +258,8 @@ def run_one(task):
         for name, pi in cond["models"]:
             rec = dict(base, table=cond["table"], condition=cond["condition"], model=name)
             if pi is None:
-                rec.update(ok=esn_err is None, error=esn_err or "", fit_time_s=esn_fit, n_iter=1)
+                rec.update(ok=esn_err is None, error=esn_err or "", fit_time_s=esn_fit, n_iter=1,
+                           left_output_range=esn_range)
                 if esn_err is None:
                     rec.update(evaluate(esn_pred, cond))
                 records.append(rec)
@@ -252,10 +271,11 @@ def run_one(task):
                     **params, residual=plant.residual(data.dt, scheme="euler"), **pi
                 ).fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]])
                 fit_time = time.perf_counter() - t0
-                pred = est.predict(U[nt:], U_past=U_tr, Y_past=Y_tr)
+                pred, left_range = free_run(est, U[nt:], U_tr, Y_tr)
                 if not np.all(np.isfinite(pred)):
                     raise FloatingPointError("non-finite prediction")
-                rec.update(ok=True, error="", fit_time_s=fit_time, n_iter=int(est.n_iter_))
+                rec.update(ok=True, error="", fit_time_s=fit_time, n_iter=int(est.n_iter_),
+                           left_output_range=left_range)
                 rec.update(evaluate(pred, cond))
                 if task.get("keep"):
                     kept["pred"][name] = pred
