@@ -9,6 +9,7 @@ The public API:
 - :mod:`sklearn_piesn.datasets`, input signals and the dissertation's data sets;
 - :mod:`sklearn_piesn.model_selection`, time-respecting splitters, grid search
   and Optuna helpers;
+- :mod:`sklearn_piesn.exceptions`, the warnings the estimators emit;
 - :mod:`sklearn_piesn.plotting`, figures of predictions, training curves and
   error studies (needs matplotlib);
 - ``python -m sklearn_piesn reproduce EXPERIMENT``, the dissertation's
@@ -17,8 +18,8 @@ The public API:
 
 __version__ = "0.1.0"
 
-from ._envelope import OutputRangeWarning
 from ._esn import ESNRegressor
 from ._piesn import PhysicsInformedESNRegressor
+from .exceptions import OutputRangeWarning
 
 __all__ = ["ESNRegressor", "PhysicsInformedESNRegressor", "OutputRangeWarning", "__version__"]

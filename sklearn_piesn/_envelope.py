@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .exceptions import OutputRangeWarning
+
 __all__ = ["OutputEnvelope", "RangeExcursion", "OutputRangeWarning", "FAR_OUTSIDE",
            "TRAINING_MARGIN"]
 
@@ -34,17 +36,6 @@ FAR_OUTSIDE = 0.5
 #: Margin added on each side of the training range when no ``output_range``
 #: is known, as a fraction of the training span.
 TRAINING_MARGIN = 0.25
-
-
-class OutputRangeWarning(UserWarning):
-    """A free run left the known range of the plant's outputs by far.
-
-    Raised by ``predict`` when the prediction leaves the output envelope by
-    more than half its span on some output (outside the envelope doubled
-    about its centre).  Filter it like any warning::
-
-        warnings.simplefilter("ignore", OutputRangeWarning)
-    """
 
 
 @dataclass(frozen=True)

@@ -47,13 +47,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ._rollout import chord_matrix, numpy_backend
+from .exceptions import IdentifiabilityWarning
 
 __all__ = ["ParameterEstimate", "PhysicsEstimate", "IdentifiabilityWarning",
            "trainable_parameters", "estimate_physics", "noise_level"]
-
-
-class IdentifiabilityWarning(UserWarning):
-    """The measured data cannot determine a physical parameter."""
 
 
 class ParameterEstimate(NamedTuple):

@@ -21,16 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._rollout import solve_forward
+from .exceptions import PhysicsMismatchWarning
 
 __all__ = ["PhysicsCheck", "PhysicsMismatchWarning", "check_physics", "MISMATCH"]
 
 #: Normalised RMS error of the solved-forward physics above which it is
 #: considered to contradict the data.
 MISMATCH = 0.2
-
-
-class PhysicsMismatchWarning(UserWarning):
-    """The physics explains the measured training record poorly."""
 
 
 @dataclass(frozen=True)

@@ -110,7 +110,10 @@ class PhysicsInformedESNRegressor(ESNRegressor):
     observed_states : sequence of int or None, default=None
         The state index (in the residual's state vector) that each column of
         ``Y`` measures.  The network predicts every state; the data loss
-        covers the measured ones and the physics all of them.  ``None``: the
+        covers the measured ones and the physics all of them.  The
+        unmeasured states along the training record are reconstructed by
+        multiple shooting (no initial values needed) and are the readout's
+        targets there; only measured outputs are fed back (see ``W_fb_``).  ``None``: the
         columns of ``Y`` are all the states, in order.  Needs a residual that
         knows its state count (an ``n_states`` attribute, as plant residuals
         have).
@@ -194,6 +197,10 @@ class PhysicsInformedESNRegressor(ESNRegressor):
     residual_ : callable
         The residual used: a fitted copy of a module with estimated
         parameters, else the residual passed.
+    reconstructed_states_ : ndarray of shape (n_steps, n_states_), or a list of them
+        Every state along the training record (one array per training
+        sequence): the multiple-shooting reconstruction when some states are
+        unmeasured or parameters were estimated, else the measurements.
     physics_params_ : dict of str to ParameterEstimate
         Each estimated parameter's ``value``, ``std_error`` (NaN where the
         data do not determine it) and ``initial`` value; empty when nothing
@@ -235,9 +242,12 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         refinement ran.
     W_, W_in_, W_fb_, W_b_, input_scaler_, output_scaler_ : ndarray or AffineScaler
         As in :class:`ESNRegressor`; ``W_fb_`` and ``output_scaler_`` cover
-        the ``n_states_`` network outputs.  When the plain ESN readout is kept,
-        the columns of ``W_fb_`` of unmeasured states are zero (the ESN does
-        not feed them back).
+        the ``n_states_`` network outputs.  Only measured outputs are fed
+        back (the columns of ``W_fb_`` of unmeasured states are zero): the
+        reservoir observes the measured history and the unmeasured states are
+        read out of it, so teacher forcing, a warm-up over ``U_past, Y_past``
+        and the collocation free runs need no values of them, and the
+        reservoir is the plain ESN's.
     n_features_in_, n_outputs_, feature_names_in_ : int or ndarray
         As in :class:`ESNRegressor`.
 
@@ -629,6 +639,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         self.observed_states_ = np.arange(self.n_outputs_)
         self.W_out_ridge_ = self.W_out_.copy()
         self.residual_ = self.residual
+        self.reconstructed_states_ = None
         self.physics_params_ = {}
         self.physics_weight_ = 0.0
         self.validation_scores_ = {}

@@ -33,6 +33,7 @@ from ._rollout import PhysicsSolveError, solve_forward
 from ._scaling import AffineScaler, check_range
 from ._selection import ExtrapolationCheck, select
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
+from .exceptions import PhysicsNotUsedWarning
 
 __all__ = ["fit_physics_informed", "PhysicsNotUsedWarning"]
 
@@ -41,21 +42,6 @@ MIN_HELD_OUT = 20
 #: Largest excursion (in spans) outside the envelope that a chosen readout's
 #: collocation free run may reach.
 ENVELOPE_TOLERANCE = 0.25
-
-
-class PhysicsNotUsedWarning(UserWarning):
-    """The fit kept the plain ESN readout: the physics did not earn its place."""
-
-
-@dataclass
-class _Record:
-    """The training record, physical and scaled, per sequence."""
-
-    U: list          # physical inputs
-    Y: list          # measured outputs (observed columns)
-    states: list     # full states: measured, or reconstructed
-    U_s: list = None
-    X_s: list = None  # scaled full states
 
 
 def _span(lo, hi):
@@ -170,23 +156,19 @@ def fit_physics_informed(est, U, Y, u_colloc):
     X_head_s = [sc.transform(x) for x in
                 _with_measured(states_head, Y_seq[:-1] + [Y_seq[-1][:n_head]], obs)]
     w = est.washout
-    # The plain ESN's rows (measured outputs fed back), drawn exactly as
-    # ESNRegressor draws them, before anything else uses the generator.
-    esn_res = est._reservoir
-    esn_rows = [_teacher_force(est, esn_res, u, x[:, obs], rng) for u, x in zip(U_s, X_full_s)]
-    # Feedback of the unmeasured states: more columns, drawn after.
-    W_fb = np.empty((est.n_reservoir, n))
+    # Only measured outputs are fed back (the columns of W_fb of unmeasured
+    # states are zero): the reservoir is an observer of the measured history
+    # and the unmeasured states are read out of it, so neither teacher forcing
+    # nor a warm-up over a history needs values of them.  The rows are the
+    # plain ESN's, drawn exactly as ESNRegressor draws them.
+    esn_rows = [_teacher_force(est, est._reservoir, u, x[:, obs], rng)
+                for u, x in zip(U_s, X_full_s)]
+    W_fb = np.zeros((est.n_reservoir, n))
     W_fb[:, obs] = est.W_fb_
-    W_fb[:, hid] = rng.uniform(-est.feedback_scaling, est.feedback_scaling,
-                               size=(est.n_reservoir, len(hid)))
     est.W_fb_ = W_fb
-    res, net = est._reservoir, est._network()
-    esn_net = _esn_network(net, hid)
-    if spec.fully_observed:
-        pi_rows = [stack_targets(r, x[w:]) for r, x in zip(esn_rows, X_full_s)]
-    else:
-        pi_rows = [_teacher_force(est, res, u, x, rng) for u, x in zip(U_s, X_full_s)]
-    W_esn = _ridge(est, [stack_targets(r, x[w:]) for r, x in zip(esn_rows, X_full_s)])
+    net = est._network()
+    pi_rows = [stack_targets(r, x[w:]) for r, x in zip(esn_rows, X_full_s)]
+    W_esn = _ridge(est, pi_rows)
 
     # ---- 4. trust on held-out measurements, and the refit
     segs_final = [_segment(p, pi_rows, X_full_s, est) for p in plans.final]
@@ -196,11 +178,8 @@ def fit_physics_informed(est, U, Y, u_colloc):
     if solvable:
         if validate:
             last = len(U_seq) - 1
-            esn_head = _prefix(esn_rows, n_head, w, X_head_s)
-            pi_head = (_prefix(pi_rows, n_head, w, X_head_s) if spec.fully_observed else
-                       pi_rows[:-1] + [_teacher_force(est, res, U_s[-1][:n_head],
-                                                      X_head_s[-1], rng)])
-            W_esn_head = _ridge(est, esn_head)
+            pi_head = _prefix(pi_rows, n_head, w, X_head_s)
+            W_esn_head = _ridge(est, pi_head)
             seg_val = _segment(plans.validation, pi_head, X_head_s, est)
             traj_val_s = sc.transform(traj_val)
             rows_val = physics_rows(net, seg_val, traj_val_s,
@@ -216,9 +195,9 @@ def fit_physics_informed(est, U, Y, u_colloc):
             phys_val = [_first_rows(rows_val, cut)]
             phys_val += [r for p, r in zip(plans.final, phys_final) if p.seq != last]
             cands = candidate_readouts(pi_head, phys_val, est.ridge, est.fit_intercept)
-            pi_check, esn_check = _held_out_checks(net, esn_net, U_s[-1], X_head_s[-1],
-                                                   X_full_s[-1], n_head, plans, est,
-                                                   lo_s, hi_s, sc.transform(traj_val))
+            pi_check, esn_check = _held_out_checks(net, U_s[-1], X_head_s[-1], X_full_s[-1],
+                                                   n_head, plans, est, lo_s, hi_s,
+                                                   sc.transform(traj_val))
             selection = select(cands, W_esn_head, esn_check, pi_check, extrapolation)
             for cand in selection.ranking:
                 probed = pi_check.error(cand.W_out)
@@ -242,8 +221,6 @@ def fit_physics_informed(est, U, Y, u_colloc):
                 "may help.", PhysicsNotUsedWarning, stacklevel=4)
         else:
             W_start = chosen.W_out
-    elif est.pretraining == "ridge" and not spec.fully_observed:
-        W_start = _ridge(est, pi_rows)
     physics_network = chosen is not None or est.pretraining == "ridge" or not solvable
 
     # ---- 5. refinement
@@ -254,13 +231,11 @@ def fit_physics_informed(est, U, Y, u_colloc):
         W_start, history, n_iter, s_pair, residual_scale = _refine(
             est, net, residual, pi_rows, segs_final, traj_final, W_start, residual_scale,
             held, plans, lo_s, hi_s)
-    if not physics_network:
-        est.W_fb_ = esn_net.reservoir.W_fb.copy()
-
     # ---- attributes
     est.W_out_ridge_ = W_esn
     est.W_out_ = W_start
     est.residual_ = residual
+    est.reconstructed_states_ = states_full[0] if len(states_full) == 1 else states_full
     est.physics_params_ = params
     est.physics_check_ = check
     est.physics_weight_ = float(chosen.weight) if chosen is not None else 0.0
@@ -381,17 +356,6 @@ def _state_envelope(est, spec, Y_cat, obs_range, state_range, states, extra):
     return OutputEnvelope(lo, hi, source)
 
 
-def _esn_network(net, hidden):
-    """The network with the unmeasured states' feedback cut: the plain ESN."""
-    if len(hidden) == 0:
-        return net
-    from dataclasses import replace
-
-    W_fb = net.reservoir.W_fb.copy()
-    W_fb[:, hidden] = 0.0
-    return replace(net, reservoir=replace(net.reservoir, W_fb=W_fb))
-
-
 def _teacher_force(est, reservoir, U_s, X_s, rng, x0=None, y0=None, skip=None):
     """Teacher-force scaled rows on ``reservoir`` with the estimator's feedback noise."""
     x0 = np.zeros(est.n_reservoir) if x0 is None else x0
@@ -485,9 +449,8 @@ def _segment(plan, rows, X_s, est):
                    plan.U_phys)
 
 
-def _held_out_checks(net, esn_net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_s,
-                     reference):
-    """Held-out checks of the PI network and of the plain ESN's network.
+def _held_out_checks(net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_s, reference):
+    """Held-out checks of the physics candidates and of the plain ESN.
 
     The history is the head of the last sequence; the held-out stretch its
     end (measured outputs; unmeasured columns are not scored); the probe the
@@ -502,7 +465,7 @@ def _held_out_checks(net, esn_net, U_s, X_head_s, X_full_s, n_head, plans, est, 
     probe = np.concatenate([probe, probe[::-1]])
     hist_U, hist_X = U_s[:n_head], X_head_s[:n_head]
     return (HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, reference),
-            HeldOutCheck(esn_net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s))
+            HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s))
 
 
 def _stays_in_envelope(net, segments, W_out, lo_s, hi_s):

@@ -13,8 +13,7 @@ from sklearn.model_selection import GridSearchCV, TimeSeriesSplit
 
 from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn._physics import CollocationDesign, PhysicsLoss
-from sklearn_piesn._physics_check import PhysicsMismatchWarning
-from sklearn_piesn._piesn_fit import PhysicsNotUsedWarning
+from sklearn_piesn.exceptions import PhysicsMismatchWarning, PhysicsNotUsedWarning
 from sklearn_piesn._refinement import HISTORY_KEYS, adaptive_loss, optimal_log_variances
 from sklearn_piesn._rollout import solve_forward
 from sklearn_piesn.datasets import make_four_tank

@@ -1,0 +1,267 @@
+"""Imperfect physics and hidden states: estimation, reconstruction, trust, errors."""
+
+import copy
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from numpy.testing import assert_allclose, assert_array_equal
+from sklearn.base import clone
+from sklearn.model_selection import GridSearchCV
+
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn._estimation import estimate_physics
+from sklearn_piesn.datasets import aprbs, make_four_tank
+from sklearn_piesn.exceptions import IdentifiabilityWarning
+from sklearn_piesn.model_selection import ContiguousSplit
+from sklearn_piesn.systems import FourTank, ODEPlant, namespace
+
+DT = 0.1
+
+
+def cascade(y, u):
+    """Two first-order tanks in series: the lower level x1 is measured."""
+    xp = namespace(y, u)
+    x1, x2 = y[..., 0], y[..., 1]
+    return xp.stack([-0.5 * x1 + 0.5 * x2, -0.3 * x2 + 0.3 * u[..., 0]])
+
+
+CASCADE = ODEPlant(cascade, ("x1", "x2"), ("u",), default_dt=DT)
+
+
+def cascade_data(n=1500, seed=0):
+    U = aprbs(n, 0.0, 1.0, 40, 80, random_state=seed)
+    X = CASCADE.simulate(U, y0=[0.2, 0.4], dt=DT, method="euler")
+    return U, X
+
+
+@pytest.fixture(scope="module")
+def tank():
+    return make_four_tank(n_train=600, n_val=0, n_colloc=600, n_test=400, random_state=1)
+
+
+def tank_kwargs(d, **kw):
+    base = dict(n_reservoir=80, feedback_scaling=0.2, ridge=1e-5, washout=50, random_state=0,
+                input_range=d.input_range)
+    base.update(kw)
+    return base
+
+
+# ---------------------------------------------------------------- estimation
+def test_estimation_recovers_exact_parameters_on_noise_free_euler_data():
+    # Pumps never below 1 V: no tank runs dry, so the simulator never clips a
+    # level at zero and the data are exactly explicit Euler.
+    d = make_four_tank(n_train=600, n_val=0, n_colloc=600, n_test=400, input_low=1.0,
+                       y0=(10.0, 10.0, 3.0, 3.0), random_state=1)
+    assert d.states.min() > 0.1
+    wrong = FourTank(a1=0.071 * 1.15, a2=0.071 * 0.85)
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d, output_range=d.output_range),
+                                      residual=wrong.residual(d.dt, estimate=("a1", "a2")))
+    est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    for name in ("a1", "a2"):
+        p = est.physics_params_[name]
+        assert p.value == pytest.approx(0.071, rel=1e-6)
+        assert p.std_error < 1e-3 * 0.071
+    assert est.physics_params_["a1"].initial == pytest.approx(0.071 * 1.15)
+    # the estimated physics alone now predicts the collocation region exactly
+    P = est.predict_physics(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(P, d.Y_colloc, rtol=1e-5, atol=1e-5)
+    assert est.physics_weight_ > 0
+
+
+def test_passed_module_is_unchanged_and_the_fitted_copy_is_residual_(tank):
+    d = tank
+    residual = FourTank(a1=0.08).residual(d.dt, estimate=("a1",))
+    before = copy.deepcopy(residual.state_dict())
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=residual)
+    est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    for k, v in residual.state_dict().items():
+        assert torch.equal(v, before[k])
+    assert est.residual_ is not residual
+    assert est.residual_.parameter_values()["a1"] == pytest.approx(0.071, rel=1e-5)
+
+
+def test_frozen_module_fits_like_the_plain_function(tank):
+    d = tank
+    plain = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt))
+    module = d.plant.residual(d.dt, estimate=("a1", "a2"))
+    for p in module.parameters():
+        p.requires_grad_(False)
+    frozen = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=module)
+    switched = PhysicsInformedESNRegressor(**tank_kwargs(d),
+                                           residual=d.plant.residual(d.dt, estimate=("a1",)),
+                                           estimate_parameters=False)
+    preds = []
+    for est in (plain, frozen, switched):
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+        preds.append(est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train))
+        assert est.physics_params_ == {}
+    # the same fit up to the rounding of torch against numpy arithmetic
+    span = np.ptp(d.Y_test, axis=0)
+    assert np.all(np.abs(preds[1] - preds[0]) <= 1e-5 * span)
+    assert np.all(np.abs(preds[2] - preds[0]) <= 1e-5 * span)
+
+
+def test_clone_pickle_and_grid_search_with_a_module_residual(tank):
+    d = tank
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=40), max_iter=0,
+                                      residual=FourTank(a1=0.08).residual(d.dt, estimate=("a1",)))
+    twin = clone(est)
+    assert twin.residual is not est.residual
+    est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    again = pickle.loads(pickle.dumps(est))
+    assert_array_equal(again.predict(d.U_test), est.predict(d.U_test))
+    search = GridSearchCV(est, {"ridge": [1e-5, 1e-4]}, cv=ContiguousSplit(400, 200, history=50))
+    search.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    assert search.best_estimator_.physics_params_["a1"].value == pytest.approx(0.071, rel=1e-4)
+
+
+class ProductResidual(torch.nn.Module):
+    """dy/dt = -k c y + u: only the product k c can be estimated."""
+
+    def __init__(self):
+        super().__init__()
+        self.k = torch.nn.Parameter(torch.tensor(1.0, dtype=torch.float64))
+        self.c = torch.nn.Parameter(torch.tensor(1.5, dtype=torch.float64))
+        self.unused = torch.nn.Parameter(torch.tensor(2.0, dtype=torch.float64),
+                                         requires_grad=False)
+
+    def forward(self, y_next, y, u):
+        return y_next - y - DT * (-self.k * self.c * y + u)
+
+
+class UnusedParameterResidual(ProductResidual):
+    def forward(self, y_next, y, u):
+        return y_next - y - DT * (-self.k * y + u)
+
+
+def first_order_data(n_steps=900, seed=0, gain=1.0):
+    rng = np.random.default_rng(seed)
+    U = np.repeat(rng.uniform(0, 1, n_steps // 30 + 1), 30)[:n_steps, None]
+    Y = np.zeros((n_steps, 1))
+    for n in range(n_steps - 1):
+        Y[n + 1] = Y[n] + DT * (-gain * Y[n] + U[n])
+    return U, Y
+
+
+def test_a_flat_direction_warns_and_names_the_parameters():
+    U, Y = first_order_data()
+    est = PhysicsInformedESNRegressor(n_reservoir=30, washout=20, random_state=0,
+                                      residual=ProductResidual())
+    with pytest.warns(IdentifiabilityWarning, match="'k'.*'c'|'c'.*'k'"):
+        est.fit(U[:500], Y[:500], u_colloc=[U[500:]])
+    # the product is determined even though the factors are not
+    kc = est.physics_params_["k"].value * est.physics_params_["c"].value
+    assert kc == pytest.approx(1.0, rel=1e-6)
+
+
+def test_bad_parameter_input():
+    U, Y = first_order_data()
+    with pytest.raises(ValueError, match="does not depend on its trainable parameter 'c'"):
+        PhysicsInformedESNRegressor(n_reservoir=20, washout=20,
+                                    residual=UnusedParameterResidual()).fit(
+            U[:500], Y[:500], u_colloc=[U[500:]])
+    bad = ProductResidual()
+    with torch.no_grad():
+        bad.c.fill_(float("nan"))
+    with pytest.raises((ValueError, FloatingPointError), match="NaN"):
+        PhysicsInformedESNRegressor(n_reservoir=20, washout=20, residual=bad).fit(
+            U[:500], Y[:500], u_colloc=[U[500:]])
+    with pytest.raises(ValueError, match="no trainable parameters"):
+        PhysicsInformedESNRegressor(n_reservoir=20, washout=20, estimate_parameters=True,
+                                    residual=FourTank().residual(1.0)).fit(
+            np.ones((300, 2)), np.ones((300, 4)), u_colloc=[np.ones((100, 2))])
+    with pytest.raises(ValueError, match="must contain the initial value"):
+        FourTank().residual(1.0, estimate=("gamma1",), bounds={"gamma1": (0.0, 0.5)})
+
+
+# ------------------------------------------------------------- hidden states
+def test_hidden_state_of_an_observable_linear_plant_is_reconstructed():
+    U, X = cascade_data()
+    span = np.ptp(X, axis=0)
+    est = PhysicsInformedESNRegressor(n_reservoir=60, washout=30, random_state=0,
+                                      residual=CASCADE.residual(DT), observed_states=[0],
+                                      input_range=(0, 1))
+    est.fit(U[:600], X[:600, :1], u_colloc=[U[600:1100]])
+    R = est.reconstructed_states_
+    assert R.shape == (600, 2)
+    assert np.max(np.abs(R[:, 1] - X[:600, 1])) < 1e-3 * span[1]
+    # the network's free run carries the hidden state on past the record
+    S = est.predict_states(U[600:], U_past=U[:600], Y_past=X[:600, :1])
+    assert np.sqrt(np.mean((S[500:, 1] - X[1100:, 1]) ** 2)) < 0.05 * span[1]
+    P = est.predict(U[600:], U_past=U[:600], Y_past=X[:600, :1])
+    assert_array_equal(P, S[:, [0]])
+    assert est.n_states_ == 2 and list(est.observed_states_) == [0]
+
+
+def test_observed_states_none_is_every_state_in_order(tank):
+    d = tank
+    kw = tank_kwargs(d, output_range=d.output_range)
+    a = PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt))
+    b = PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt),
+                                    observed_states=[0, 1, 2, 3])
+    for est in (a, b):
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    assert_array_equal(a.W_out_, b.W_out_)
+    assert_array_equal(a.predict(d.U_test), b.predict(d.U_test))
+
+
+def test_clone_pickle_grid_search_with_observed_states():
+    U, X = cascade_data()
+    est = PhysicsInformedESNRegressor(n_reservoir=30, washout=30, random_state=0, max_iter=0,
+                                      residual=CASCADE.residual(DT), observed_states=[0])
+    assert clone(est).get_params()["observed_states"] == [0]
+    est.fit(U[:600], X[:600, :1], u_colloc=[U[600:1100]])
+    again = pickle.loads(pickle.dumps(est))
+    assert_array_equal(again.predict_states(U[1100:]), est.predict_states(U[1100:]))
+    search = GridSearchCV(est, {"ridge": [1e-6, 1e-4]}, cv=ContiguousSplit(400, 200, history=30))
+    search.fit(U[:600], X[:600, :1], u_colloc=[U[600:1100]])
+    assert search.best_estimator_.n_states_ == 2
+
+
+def short_residual(y_next, y, u):
+    return (y_next - y)[:, :1]
+
+
+short_residual.n_states = 2
+
+
+@pytest.mark.parametrize("kwargs, Y_cols, match", [
+    (dict(observed_states=[0, 2]), 2, "outside 0..1"),
+    (dict(observed_states=[0, 0]), 2, "repeats a state"),
+    (dict(observed_states=[0]), 2, "Y has 2 columns but observed_states lists 1"),
+    (dict(observed_states=[1], residual=short_residual), 1, "1 components per row but covers"),
+])
+def test_observed_states_errors(kwargs, Y_cols, match):
+    U, X = cascade_data(400)
+    kw = dict(residual=CASCADE.residual(DT), n_reservoir=20, washout=20)
+    kw.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        PhysicsInformedESNRegressor(**kw).fit(U, X[:, :Y_cols], u_colloc=[U[:100]])
+
+
+def test_observed_states_is_not_a_parameter_of_the_plain_esn():
+    with pytest.raises(TypeError, match="observed_states"):
+        ESNRegressor(observed_states=[0])
+    with pytest.raises(ValueError, match="Invalid parameter 'observed_states'"):
+        ESNRegressor().set_params(observed_states=[0])
+    U, X = cascade_data(400)
+    with pytest.raises(ValueError, match="observed_states needs a residual"):
+        PhysicsInformedESNRegressor(observed_states=[0]).fit(U, X[:, :1])
+
+
+def test_estimate_physics_with_noise_recovers_parameters_and_hidden_states(tank):
+    d = tank
+    rng = np.random.default_rng(0)
+    Y = d.states[:600] + rng.normal(0, 0.01 * np.ptp(d.states[:600], axis=0), (600, 4))
+    residual = FourTank(a1=0.08, a2=0.062).residual(d.dt, estimate=("a1", "a2"))
+    scale = np.ptp(d.states, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IdentifiabilityWarning)
+        est = estimate_physics(residual, [(d.U[:600], Y[:, :2])], [0, 1], 4, scale)
+    for name in ("a1", "a2"):
+        assert est.parameters[name].value == pytest.approx(0.071, rel=0.02)
+    rmse = np.sqrt(np.mean((est.states[0] - d.states[:600]) ** 2, axis=0)) / scale
+    assert np.all(rmse[2:] < 0.02)
