@@ -125,7 +125,7 @@ def recommended_grid():
     dissertation's published four-tank setting (``input_scaling=0.1``,
     ``feedback_scaling=0.2``, ``ridge=1e-5``, ``leak_rate=1``, no noise) is
     a point of the grid, so the search can only improve on it in validation.
-    The 576 candidates took 146 s on one core (``benchmarks/bench_search.py``,
+    The 576 candidates took about 150 s on one core (``benchmarks/bench_search.py``,
     where the best of them, validation R^2 0.90, ran the 2000 test steps
     with MSE 2.1 against the published setting's 5.3); the dissertation's
     grid over the same five parameters would have 2166 x 12 = 25,992.
