@@ -269,19 +269,6 @@ def test_grid_search_default_cv_is_contiguous(seq):
 
 
 # ---------------------------------------------------------- recommended grid
-# feedback_noise is being added to both estimators; until it is there, the tests
-# that need it are expected to fail (strict: they must start passing when it lands).
-HAS_FEEDBACK_NOISE = all("feedback_noise" in cls().get_params()
-                         for cls in (ESNRegressor, PhysicsInformedESNRegressor))
-needs_feedback_noise = pytest.mark.xfail(
-    not HAS_FEEDBACK_NOISE, reason="the estimators have no feedback_noise yet", strict=True
-)
-needs_esn_feedback_noise = pytest.mark.xfail(
-    "feedback_noise" not in ESNRegressor().get_params(),
-    reason="ESNRegressor has no feedback_noise yet", strict=True,
-)
-
-
 def test_recommended_grid_size_and_published_point():
     grid = recommended_grid()
     assert 100 <= len(ParameterGrid(grid)) <= 1000  # usable, unlike 2166 x 12
@@ -298,7 +285,6 @@ def test_recommended_grid_size_and_published_point():
     assert len(recommended_grid()["ridge"]) == 3  # a fresh dict each call
 
 
-@needs_feedback_noise
 def test_recommended_grid_and_space_name_both_estimators(vdp):
     for est in (small_esn(), small_pi(vdp, max_iter=1)):
         # Each raises naming a parameter the estimator lacks.
@@ -306,7 +292,6 @@ def test_recommended_grid_and_space_name_both_estimators(vdp):
         check_param_names(est, list(recommended_space()), "recommended_space")
 
 
-@needs_esn_feedback_noise
 def test_recommended_grid_search_runs(seq):
     U, Y = seq
     grid = {k: v[:2] for k, v in recommended_grid().items()}
@@ -521,7 +506,6 @@ def test_recommended_space():
     assert noise[0] == 0.0 and list(noise) == sorted(noise) and max(noise) <= 0.05
 
 
-@needs_esn_feedback_noise
 def test_recommended_space_search_runs(seq):
     U, Y = seq
     search = optuna_search(small_esn(), U, Y, param_space=recommended_space(), n_trials=4,
