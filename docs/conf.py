@@ -40,6 +40,9 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
+    # MathJax served from the built site (_static/mathjax), not a CDN: equations
+    # render offline too
+    "sphinx-mathjax-offline",
     "sphinx.ext.viewcode",
     "numpydoc",
 ]
@@ -71,6 +74,8 @@ if WITH_GALLERY:
         "abort_on_example_error": True,
         "show_memory": False,
         "plot_gallery": "True",
+        # results are printed; an estimator's HTML repr after fit() is noise
+        "capture_repr": (),
     }
 
 autosummary_generate = True
@@ -97,12 +102,23 @@ suppress_warnings = []
 
 html_theme = "pydata_sphinx_theme"
 html_title = f"sklearn-piesn {release}"
-html_static_path = []
+html_static_path = ["_static"]
+# long API titles and signatures wrap instead of widening the page
+html_css_files = ["piesn.css"]
 html_theme_options = {
     "navigation_with_keys": False,
     "show_toc_level": 2,
     "navbar_align": "left",
+    # the page's own table of contents where it helps; the gallery pages give
+    # their width to the code cells instead
+    "secondary_sidebar_items": {
+        **{page: ["page-toc"] for page in ("api", "install", "results", "cli",
+                                             "generated/*", "user_guide/*")},
+        "index": [], "auto_examples/*": [],
+    },
 }
+# top-level pages without sub-pages need no section navigation
+html_sidebars = {page: [] for page in ("index", "install", "results", "cli")}
 html_show_sourcelink = False
 
 
@@ -129,39 +145,63 @@ def _fmt(x):
     return f"{x:.3g}" if abs(x) < 1e-3 or abs(x) >= 1e3 else f"{x:.4f}"
 
 
-def _results_tables():
-    """List tables of the published numbers, with measured ones if PIESN_RESULTS is set."""
-    from sklearn_piesn._experiments._published import PUBLISHED
-
-    measured = {}
+def _measured_rows():
+    """The rows of ``summary.csv`` under ``PIESN_RESULTS`` (empty when unset)."""
     src = os.environ.get("PIESN_RESULTS")
-    if src:
-        p = Path(src)
-        p = p / "summary.csv" if p.is_dir() else p
-        with open(p, newline="") as fh:
-            for r in csv.DictReader(fh):
-                key = (r["table"], r["condition"], r["model"], r["region"])
-                if r["mean"]:
-                    measured[key] = (float(r["mean"]), float(r["std"] or "nan"),
-                                     r["n_runs"], r["n_excluded"])
-    groups = {}
-    for key, value in PUBLISHED.items():
-        groups.setdefault(key[0], []).append((key, value))
+    if not src:
+        return []
+    p = Path(src)
+    p = p / "summary.csv" if p.is_dir() else p
+    with open(p, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _results_tables():
+    """List tables of the published numbers, with every measured row if PIESN_RESULTS is set.
+
+    Measured rows include the physics alone and Algorithm 1 beside the
+    package's default; each table's header names the unit.
+    """
+    from sklearn_piesn._experiments._core import REGION_ORDER, _model_key, base_model
+    from sklearn_piesn._experiments._published import PUBLISHED, PUBLISHED_UNITS
+
+    measured = _measured_rows()
+    rows = {}
+    for (table, cond, model, region), pub in PUBLISHED.items():
+        rows.setdefault(table, {})[(cond, region, model)] = dict(published=pub)
+    for r in measured:
+        key = (r["condition"], r["region"], r["model"])
+        entry = rows.setdefault(r["table"], {}).setdefault(key, {})
+        pub = PUBLISHED.get((r["table"], r["condition"], base_model(r["model"]), r["region"]))
+        entry.update(published=pub, unit=r.get("unit", ""), mean=float(r["mean"] or "nan"),
+                     std=float(r["std"] or "nan"), runs=f"{r['n_runs']} / {r['n_excluded']}")
     out = []
     if not measured:
         out.append(".. note::\n\n   The measured column is empty in this build: run "
                    "``python -m sklearn_piesn reproduce all --output DIR`` and build the docs "
                    "with ``PIESN_RESULTS=DIR`` to fill it.\n")
-    for table, items in groups.items():
-        out.append(f".. list-table:: {table}\n   :header-rows: 1\n   :widths: 14 12 22 12 26 10\n")
-        out.append("   * - condition\n     - region\n     - model\n     - published\n"
-                   "     - measured (mean ± std)\n     - runs / excl.")
-        for (tab, cond, model, region), pub in items:
-            m = measured.get((tab, cond, model, region))
-            meas = f"{_fmt(m[0])} ± {_fmt(m[1])}" if m else ""
-            runs = f"{m[2]} / {m[3]}" if m else ""
-            out.append(f"   * - {cond}\n     - {region}\n     - {model}\n     - {_fmt(pub)}\n"
-                       f"     - {meas}\n     - {runs}")
+    for table, entries in rows.items():
+        if not any("published" in e and e["published"] is not None for e in entries.values()):
+            continue  # plots only: see the reproduce output
+        units = {e.get("unit") for e in entries.values() if e.get("unit")}
+        unit = units.pop() if len(units) == 1 else PUBLISHED_UNITS.get(table, "")
+        u = f" [{unit}]" if unit else ""
+        out.append(f".. list-table:: {table}{u}\n   :header-rows: 1\n"
+                   "   :widths: 14 10 28 12 24 10\n")
+        out.append(f"   * - condition\n     - region\n     - model\n     - published{u}\n"
+                   f"     - measured{u} (mean ± std)\n     - runs / excl.")
+        conds = list(dict.fromkeys(k[0] for k in entries))
+
+        def order(key):
+            cond, region, model = key
+            rank = REGION_ORDER.index(region) if region in REGION_ORDER else len(REGION_ORDER)
+            return conds.index(cond), rank, _model_key(model)
+
+        for (cond, region, model), e in sorted(entries.items(), key=lambda kv: order(kv[0])):
+            meas = f"{_fmt(e['mean'])} ± {_fmt(e['std'])}" if "mean" in e else ""
+            out.append(f"   * - {cond}\n     - {region}\n     - {model}\n"
+                       f"     - {_fmt(e.get('published'))}\n     - {meas}\n"
+                       f"     - {e.get('runs', '')}")
         out.append("")
     _write_if_changed(HERE / "generated" / "results_tables.inc", "\n".join(out) + "\n")
 

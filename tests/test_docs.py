@@ -1,0 +1,72 @@
+"""The code the README and the docs show: the same snippet, history = training data, and it runs."""
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _markdown_blocks(path):
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def _rst_blocks(path):
+    blocks, lines = [], path.read_text().splitlines()
+    for i, line in enumerate(lines):
+        if line.strip() == ".. code-block:: python":
+            body = []
+            for nxt in lines[i + 1:]:
+                if nxt.strip() and not nxt.startswith(" "):
+                    break
+                body.append(nxt)
+            indent = min(len(x) - len(x.lstrip()) for x in body if x.strip())
+            blocks.append("\n".join(x[indent:] for x in body).strip() + "\n")
+    return blocks
+
+
+SNIPPETS = {
+    "README.md": _markdown_blocks(ROOT / "README.md"),
+    "docs/index.rst": _rst_blocks(ROOT / "docs" / "index.rst"),
+    "docs/install.rst": _rst_blocks(ROOT / "docs" / "install.rst"),
+}
+
+
+def test_every_page_has_its_snippet():
+    assert all(len(blocks) == 1 for blocks in SNIPPETS.values()), {
+        k: len(v) for k, v in SNIPPETS.items()}
+
+
+def test_readme_and_index_show_the_same_code():
+    def code(src):  # the same statements, whatever the comments and layout
+        return ast.dump(ast.parse(src))
+
+    assert code(SNIPPETS["README.md"][0]) == code(SNIPPETS["docs/index.rst"][0])
+
+
+def _calls(tree, attr):
+    return [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+            and isinstance(n.func, ast.Attribute) and n.func.attr == attr]
+
+
+@pytest.mark.parametrize("page", list(SNIPPETS))
+def test_the_free_run_continues_from_the_training_data_only(page):
+    # the measured history passed to predict must be what fit was trained on:
+    # anything longer feeds in the collocation outputs the method never sees
+    tree = ast.parse(SNIPPETS[page][0])
+    fits = {(ast.dump(c.args[0]), ast.dump(c.args[1])) for c in _calls(tree, "fit")}
+    predicts = _calls(tree, "predict")
+    assert fits and predicts
+    for call in predicts:
+        history = {k.arg: ast.dump(k.value) for k in call.keywords}
+        assert (history["U_past"], history["Y_past"]) in fits, ast.unparse(call)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("page", ["README.md", "docs/install.rst"])
+def test_the_snippet_runs(page):
+    namespace = {}
+    exec(compile(SNIPPETS[page][0], page, "exec"), namespace)  # noqa: S102
+    assert namespace["Y_hat"].shape == namespace["data"].Y[800:].shape
