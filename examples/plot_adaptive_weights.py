@@ -12,7 +12,8 @@ PI-ESN-a balances the data loss and the physics loss with two learned weights
 At the optimum :math:`e^{s} = J/2`, so each loss is divided by (about) its
 own size.  The PI-ESN with fixed weights :math:`\\lambda_{data} =
 \\lambda_{phy} = 1` is its simpler sibling.  ``history_`` records every
-iteration, starting from the ridge readout.
+iteration, starting from the ridge readout.  The numbers printed below are
+computed when the page is built.
 """
 
 import os
@@ -39,7 +40,8 @@ residual = data.plant.residual(data.dt)
 models = {}
 for name, weighting in [("PI-ESN-a", "adaptive"), ("PI-ESN", "fixed")]:
     models[name] = PhysicsInformedESNRegressor(
-        **params, residual=residual, loss_weighting=weighting).fit(U, Y, u_colloc=[data.u_colloc])
+        **params, residual=residual, loss_weighting=weighting)
+    models[name].fit(U, Y, u_colloc=[data.u_colloc])
 
 # %%
 # The adaptive run: both losses and the weights s_d, s_f
@@ -58,6 +60,12 @@ plt.show()
 # %%
 # Both on the test region
 test = slice(n + len(data.u_colloc), None)
+mse = {}
 for name, m in models.items():
     P = m.predict(data.U[n:], U_past=U, Y_past=Y)
-    print(f"{name:9s} test MSE {np.mean((P[len(data.u_colloc):] - data.Y[test]) ** 2):.4f}")
+    mse[name] = np.mean((P[len(data.u_colloc):] - data.Y[test]) ** 2)
+    print(f"{name:9s} test MSE {mse[name]:.4g}")
+a, f = mse["PI-ESN-a"], mse["PI-ESN"]
+print("In this build the two weightings give "
+      + ("the same test MSE (to 1%)." if abs(a - f) <= 0.01 * max(a, f)
+         else f"a {'lower' if a < f else 'higher'} test MSE with the adaptive weights."))

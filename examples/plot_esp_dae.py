@@ -9,14 +9,18 @@ algebraic variables are explicit functions of the states and inputs, so the
 DAE is an ODE after substitution, and its one-step residual is the physics
 loss.  The residual must be *scaled*: in raw units the physics loss is ~1e15
 times the data loss, which is what broke the dissertation's adaptive weights.
+
+Every number on this page is computed when the page is built; the sentences
+printed after the table say what these numbers show.
 """
 
 import os
+import time
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sklearn_piesn import PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn.datasets import make_esp
 from sklearn_piesn.plotting import plot_prediction
 
@@ -24,12 +28,13 @@ FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
 
 # %%
 # Data: APRBS on the pump frequency (35-65 Hz) and the choke opening (0.1-1)
-sizes = dict(n_train=2000, n_val=0, n_colloc=500, n_test=1000) if FAST else {}
+sizes = dict(n_train=4000, n_val=0, n_colloc=2000, n_test=2000) if FAST else {}
 data = make_esp(**sizes)
 n = len(data.U_train) + len(data.U_val)
 U, Y = data.U[:n], data.Y[:n]
 alg = data.plant.algebraic(data.Y[:3], data.U[:3])
-print("algebraic variables at the first steps:", {k: np.round(v, 5) for k, v in alg.items()})
+print("algebraic variables at the first steps:",
+      {k: np.round(v, 5) for k, v in alg.items()})
 
 # %%
 # The residual in raw and scaled units
@@ -45,23 +50,42 @@ print("RMS residual, scaled:", np.sqrt(np.mean((r / span) ** 2, axis=0)))
 
 # %%
 # PI-ESN-a with the dissertation's Bayesian-search hyperparameters
-params = dict(n_reservoir=100 if FAST else 300, spectral_radius=0.8, leak_rate=0.15,
+# ----------------------------------------------------------------
+# Beside it, the plain ESN (same reservoir) and the physics alone: the DAE
+# stepped by explicit Euler at the data's 0.01 s from the last measured state.
+params = dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15,
               input_scaling=0.1, feedback_scaling=0.1, bias_scaling=0.1, ridge=0.0599,
               washout=50,
               # known ranges: the input bounds and the plant's operating envelope
               input_range=data.input_range, output_range=data.output_range,
               random_state=0)
 pi = PhysicsInformedESNRegressor(**params, residual=residual, residual_scale="auto")
-pi.fit(U, Y, u_colloc=[data.u_colloc], )
+pi.fit(U, Y, u_colloc=[data.u_colloc])
+esn = ESNRegressor(**params).fit(U, Y)
+t0 = time.perf_counter()
 P = pi.predict(data.U[n:], U_past=U, Y_past=Y)
-esn = PhysicsInformedESNRegressor(**params).fit(U, Y)  # residual=None: the plain ESN
+t_net = time.perf_counter() - t0
 E = esn.predict(data.U[n:], U_past=U, Y_past=Y)
-for name, pred in [("ESN", E), ("PI-ESN-a", P)]:
-    print(f"{name:9s} test MSE (min-max scaled outputs):",
-          np.mean(((pred - data.Y[n:]) / span) ** 2).round(5))
+t0 = time.perf_counter()
+F = data.plant.simulate(np.vstack([U[-1:], data.U[n:]]), Y[-1], data.dt,
+                        method="euler")[1:]
+t_euler = time.perf_counter() - t0
+mse = {name: np.mean(((pred - data.Y[n:]) / span) ** 2)
+       for name, pred in [("physics alone", F), ("ESN", E), ("PI-ESN-a", P)]}
+for name, value in mse.items():
+    print(f"{name:13s} MSE over collocation + test (min-max scaled outputs): {value:.3g}")
+if mse["PI-ESN-a"] < mse["ESN"]:
+    print(f"In this build the physics lowers the network's MSE by "
+          f"{100 * (1 - mse['PI-ESN-a'] / mse['ESN']):.0f}%.")
+else:
+    print("In this build the physics does NOT lower the network's MSE "
+          f"({mse['PI-ESN-a']:.3g} against {mse['ESN']:.3g}).")
+print(f"The physics alone ({mse['physics alone']:.2g}) needs no network and took "
+      f"{t_euler:.2f} s against the network's {t_net:.2f} s free run for the same "
+      f"{len(F)} steps.")
 
 plot_prediction(data.t[n:], data.Y[n:], {"ESN": E, "PI-ESN-a": P},
-                boundaries=[data.t[n + len(data.u_colloc)]],
+                boundaries={"collocation | test": data.t[n + len(data.u_colloc)]},
                 output_names=data.plant.state_names, output_units=data.plant.state_units,
-                title="ESP: free runs after the training data")
+                time_unit="s", title="ESP: free runs after the training data")
 plt.show()

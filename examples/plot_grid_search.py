@@ -6,7 +6,8 @@ The dissertation chose the input and feedback scalings and the ridge factor by
 grid search on a contiguous split: the first 500 measured steps train, the
 next 300 validate, scored as a free run.  :mod:`sklearn_piesn.model_selection`
 does this with scikit-learn's machinery; shuffled or interleaved folds would
-leak the future into the past.
+leak the future into the past.  The numbers printed below are computed when
+the page is built.
 """
 
 import os
@@ -56,9 +57,16 @@ plt.show()
 # %%
 # The best network (refit on all 800 steps), then physics on top of it
 best = search.best_estimator_
-pi = PhysicsInformedESNRegressor(**best.get_params(), residual=data.plant.residual(data.dt))
+residual = data.plant.residual(data.dt, scheme="euler")
+pi = PhysicsInformedESNRegressor(**best.get_params(), residual=residual)
 pi.fit(U, Y, u_colloc=[data.u_colloc])
 test = slice(n + len(data.u_colloc), None)
+mse = {}
 for name, m in [("ESN (searched)", best), ("PI-ESN-a", pi)]:
     P = m.predict(data.U[n:], U_past=U, Y_past=Y)
-    print(f"{name:15s} test MSE {np.mean((P[len(data.u_colloc):] - data.Y[test]) ** 2):.4f}")
+    mse[name] = np.mean((P[len(data.u_colloc):] - data.Y[test]) ** 2)
+    print(f"{name:15s} test MSE {mse[name]:.4g}")
+print("In this build the physics "
+      + (f"lowers the searched ESN's test MSE by "
+         f"{100 * (1 - mse['PI-ESN-a'] / mse['ESN (searched)']):.0f}%."
+         if mse["PI-ESN-a"] < mse["ESN (searched)"] else "does NOT lower the test MSE."))
