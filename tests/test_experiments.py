@@ -244,6 +244,9 @@ def test_tiny_run_of_each_experiment_writes_its_files(name, tmp_path):
                      and r["region"] == "seconds" and r["n_runs"]}
             assert {"explicit Euler, vectorised", "scipy LSODA", "scipy Radau"} <= timed
             assert any(m.endswith("free run") for m in timed)
+        # the published Gekko speed-up is checked (not measured without gekko)
+        gekko = [c for c in checks(result.rows) if c.what == "speed-up"]
+        assert len(gekko) == 1 and gekko[0].published == pytest.approx(98.5 / 3.9)
 
 
 def test_physics_alone_is_exact_on_euler_data_and_not_with_a_wrong_mu():

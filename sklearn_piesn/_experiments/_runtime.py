@@ -277,7 +277,7 @@ def esp_runtime(kept, est, label, *, seed, repeats=3, scenarios=(1, 100)):
             rows.append(_row(cond, name, "seconds", "wall time", "s", sec, std, n, PUBLISHED))
         for name, (sec, _, _, n) in t.items():
             if name != network:
-                rows.append(_row(cond, name, "speed-up", "speed-up of the network", "x",
+                rows.append(_row(cond, name, "speed-up", "speed-up", "x",
                                  sec / t_net, math.nan, n, PUBLISHED))
     n_steps = U_all.shape[1]
     note = (f"runtime: {n_steps} test steps ({n_steps * dt:g} s of plant time) per scenario, "
