@@ -233,8 +233,8 @@ def optuna_search(estimator, U, y, *, param_space=None, n_trials=50, cv=None, sc
 
     See Also
     --------
-    grid_search : exhaustive search over :func:`dissertation_grid`.
-    recommended_space : a space that also covers the feedback noise.
+    grid_search : Exhaustive search over :func:`dissertation_grid`.
+    recommended_space : A space that also covers the feedback noise.
 
     Examples
     --------

@@ -30,8 +30,8 @@ def dissertation_grid():
 
     See Also
     --------
-    dissertation_space : the continuous counterpart for Optuna.
-    recommended_grid : a smaller grid that also covers the leak rate and
+    dissertation_space : The continuous counterpart for Optuna.
+    recommended_grid : A smaller grid that also covers the leak rate and
         feedback noise.
 
     Examples
@@ -69,8 +69,8 @@ def dissertation_space():
 
     See Also
     --------
-    dissertation_grid : the discrete grid of the dissertation's grid search.
-    recommended_space : wider ranges, log scales, and feedback noise.
+    dissertation_grid : The discrete grid of the dissertation's grid search.
+    recommended_space : Wider ranges, log scales, and feedback noise.
 
     Examples
     --------
@@ -139,8 +139,8 @@ def recommended_grid():
 
     See Also
     --------
-    recommended_space : the continuous counterpart for Optuna.
-    dissertation_grid : the dissertation's grid, as published.
+    recommended_space : The continuous counterpart for Optuna.
+    dissertation_grid : The dissertation's grid, as published.
 
     Examples
     --------
@@ -201,8 +201,8 @@ def recommended_space():
 
     See Also
     --------
-    recommended_grid : the discrete counterpart for ``GridSearchCV``.
-    dissertation_space : the dissertation's space, as published.
+    recommended_grid : The discrete counterpart for ``GridSearchCV``.
+    dissertation_space : The dissertation's space, as published.
 
     Examples
     --------

@@ -79,6 +79,14 @@ class _TimeSplitter(BaseCrossValidator):
         test : ndarray of int
             ``history`` measured rows immediately before the validation block,
             followed by the validation block itself.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn.model_selection import ForwardChainingSplit
+        >>> cv = ForwardChainingSplit(n_splits=2, val_size=100, history=10)
+        >>> [(int(tr[-1]), int(te[0]), int(te[-1])) for tr, te in cv.split(np.zeros((300, 1)))]
+        [(99, 90, 199), (199, 190, 299)]
         """
         n_samples = _num_samples(X)
         history = _check_history(self.history)
@@ -101,6 +109,13 @@ class _TimeSplitter(BaseCrossValidator):
         Returns
         -------
         n_splits : int
+            How many (train, test) pairs :meth:`split` yields.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.model_selection import ContiguousSplit, ForwardChainingSplit
+        >>> ContiguousSplit().get_n_splits(), ForwardChainingSplit(n_splits=4).get_n_splits()
+        (1, 4)
         """
         return self._n_splits()
 
@@ -131,8 +146,8 @@ class ContiguousSplit(_TimeSplitter):
 
     See Also
     --------
-    ForwardChainingSplit : several folds with expanding training windows.
-    check_time_cv : checks that any ``cv`` keeps time order.
+    ForwardChainingSplit : Several folds with expanding training windows.
+    check_time_cv : Checks that any ``cv`` keeps time order.
 
     Examples
     --------
@@ -201,8 +216,8 @@ class ForwardChainingSplit(_TimeSplitter):
 
     See Also
     --------
-    ContiguousSplit : the dissertation's single split.
-    sklearn.model_selection.TimeSeriesSplit : the same folds without history.
+    ContiguousSplit : The dissertation's single split.
+    sklearn.model_selection.TimeSeriesSplit : The same folds without history.
 
     Examples
     --------
