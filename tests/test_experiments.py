@@ -23,7 +23,7 @@ from sklearn_piesn._experiments._published import (
     PRINTED_REDUCTIONS,
     PRINTED_WEIGHTS,
 )
-from sklearn_piesn._experiments._runs import physics_alone
+from sklearn_piesn._experiments._runs import physics_alone, recording
 from sklearn_piesn._experiments._runtime import euler_rollout
 from sklearn_piesn._experiments._search import QUICK_GRID, grid_search_esn
 from sklearn_piesn._experiments._verdict import REDUCTION_POINTS, VALUE_FACTOR, checks, verdict
@@ -198,6 +198,23 @@ def test_physics_alone_is_the_plants_euler_run_and_the_vectorised_rollout_agrees
     with pytest.raises(ValueError, match="full measured state"):
         physics_alone(data.plant, data.U[300:], U_past=data.U[:300], Y_past=data.Y[:300, :2],
                       dt=data.dt)
+
+
+def test_the_estimators_warnings_become_run_columns_and_others_pass_on():
+    import warnings
+
+    from sklearn_piesn.exceptions import OutputRangeWarning
+
+    def call():
+        warnings.warn("far outside", OutputRangeWarning)
+        warnings.warn("something else", RuntimeWarning)
+        return 3
+
+    with pytest.warns(RuntimeWarning, match="something else"):
+        result, flags = recording(call)
+    assert result == 3
+    assert flags == {"left_output_range": True, "physics_not_used": False,
+                     "physics_mismatch": False}
 
 
 def test_search_covers_the_leak_rate_and_keeps_the_experiments_own():

@@ -29,6 +29,7 @@ PUBLIC_MODULES = (
     "sklearn_piesn.datasets",
     "sklearn_piesn.model_selection",
     "sklearn_piesn.plotting",
+    "sklearn_piesn.exceptions",
     "sklearn_piesn.__main__",
 )
 

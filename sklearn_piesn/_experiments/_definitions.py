@@ -150,16 +150,29 @@ def _result(ctx, name, records, searches, notes, figures, rows=None, extra=None,
                             + _range_notes(records), figures, extra or {})
 
 
+#: What each recorded warning means, for the notes.
+_WARNING_NOTES = {
+    "left_output_range": "network free runs left the known output range by far "
+                         "(OutputRangeWarning: an unstable feedback loop, counted in the MSE)",
+    "physics_not_used": "physics-informed fits kept the plain ESN readout "
+                        "(PhysicsNotUsedWarning: the physics did not earn its place on held-out "
+                        "measurements)",
+    "physics_mismatch": "physics-informed fits found that the physics explains the training "
+                        "record poorly (PhysicsMismatchWarning)",
+}
+
+
 def _range_notes(records):
-    """How many free runs left the known output range by far (OutputRangeWarning)."""
-    runs = [r for r in records if "left_output_range" in r]
-    out = [r for r in runs if r["left_output_range"]]
-    if not out:
-        return []
-    models = sorted({r["model"] for r in out})
-    return [f"{len(out)} of {len(runs)} network free runs left the known output range by far "
-            f"(the estimator's OutputRangeWarning; models: {' | '.join(models)}; column "
-            "left_output_range of runs.csv): an unstable feedback loop, counted in the MSE."]
+    """How many runs raised each of the estimators' recorded warnings, and in which models."""
+    out = []
+    for column, text in _WARNING_NOTES.items():
+        runs = [r for r in records if column in r]
+        hit = [r for r in runs if r[column]]
+        if hit:
+            models = sorted({r["model"] for r in hit})
+            out.append(f"{len(hit)} of {len(runs)} {text}; models: {' | '.join(models)} "
+                       f"(column {column} of runs.csv).")
+    return out
 
 
 def _search_notes(ctx, searches):

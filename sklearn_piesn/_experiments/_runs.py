@@ -15,7 +15,7 @@ import warnings
 
 import numpy as np
 
-from .._envelope import OutputRangeWarning
+from ..exceptions import OutputRangeWarning, PhysicsMismatchWarning, PhysicsNotUsedWarning
 from .._esn import ESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
@@ -149,20 +149,40 @@ def physics_alone(plant, U, *, U_past, Y_past, dt):
     return plant.simulate(U_all, Y_past[-1], dt, method="euler")[1:]
 
 
-def free_run(est, U, U_past, Y_past):
-    """``est.predict`` from the history, and whether it left the output range by far.
+#: The estimators' warnings recorded with each run instead of printed once per run
+#: among the tables: ``runs.csv`` column -> warning class.
+RECORDED_WARNINGS = {
+    "left_output_range": OutputRangeWarning,
+    "physics_not_used": PhysicsNotUsedWarning,
+    "physics_mismatch": PhysicsMismatchWarning,
+}
 
-    The estimator's :class:`~sklearn_piesn.OutputRangeWarning` is recorded
-    with the run (column ``left_output_range`` of ``runs.csv``) instead of
-    being printed once per run among the tables.
+
+def recording(call):
+    """``call()``, and which of :data:`RECORDED_WARNINGS` it raised.
+
+    Other warnings are passed on unchanged.
+
+    Returns
+    -------
+    result : object
+        What ``call()`` returned.
+    flags : dict of str to bool
+        One entry per column of :data:`RECORDED_WARNINGS`.
     """
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", OutputRangeWarning)
-        pred = est.predict(U, U_past=U_past, Y_past=Y_past)
+        warnings.simplefilter("always")
+        result = call()
+    recorded = tuple(RECORDED_WARNINGS.values())
     for w in caught:
-        if not issubclass(w.category, OutputRangeWarning):
+        if not issubclass(w.category, recorded):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    return pred, any(issubclass(w.category, OutputRangeWarning) for w in caught)
+    return result, {col: any(issubclass(w.category, cls) for w in caught)
+                    for col, cls in RECORDED_WARNINGS.items()}
+
+
+def _free_run(est, U, U_past, Y_past):
+    return est.predict(U, U_past=U_past, Y_past=Y_past)
 
 
 def run_one(task):
@@ -224,11 +244,11 @@ def run_one(task):
     records, kept = [], {}
     # the plain ESN: fitted once, evaluated for every condition
     t0 = time.perf_counter()
-    esn_pred, esn_err, esn_range = None, None, False
+    esn_pred, esn_err, esn_flags = None, None, {}
     try:
         esn = ESNRegressor(**params).fit(U_tr, Y_tr)
         esn_fit = time.perf_counter() - t0
-        esn_pred, esn_range = free_run(esn, U[nt:], U_tr, Y_tr)
+        esn_pred, esn_flags = recording(lambda: _free_run(esn, U[nt:], U_tr, Y_tr))
         if not np.all(np.isfinite(esn_pred)):
             raise FloatingPointError("non-finite prediction")
     except Exception as exc:  # recorded as an excluded run
@@ -259,7 +279,7 @@ def run_one(task):
             rec = dict(base, table=cond["table"], condition=cond["condition"], model=name)
             if pi is None:
                 rec.update(ok=esn_err is None, error=esn_err or "", fit_time_s=esn_fit, n_iter=1,
-                           left_output_range=esn_range)
+                           **esn_flags)
                 if esn_err is None:
                     rec.update(evaluate(esn_pred, cond))
                 records.append(rec)
@@ -268,14 +288,14 @@ def run_one(task):
             try:
                 nf = cond.get("n_colloc", n_colloc_region)
                 est = PhysicsInformedESNRegressor(
-                    **params, residual=plant.residual(data.dt, scheme="euler"), **pi
-                ).fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]])
+                    **params, residual=plant.residual(data.dt, scheme="euler"), **pi)
+                _, fit_flags = recording(lambda: est.fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]]))
                 fit_time = time.perf_counter() - t0
-                pred, left_range = free_run(est, U[nt:], U_tr, Y_tr)
+                pred, flags = recording(lambda: _free_run(est, U[nt:], U_tr, Y_tr))
                 if not np.all(np.isfinite(pred)):
                     raise FloatingPointError("non-finite prediction")
                 rec.update(ok=True, error="", fit_time_s=fit_time, n_iter=int(est.n_iter_),
-                           left_output_range=left_range)
+                           **{k: v or fit_flags[k] for k, v in flags.items()})
                 rec.update(evaluate(pred, cond))
                 if task.get("keep"):
                     kept["pred"][name] = pred
