@@ -35,8 +35,14 @@ def _pyplot():
     return plt
 
 
+_LINESTYLES = ("-", "--", "-.", ":")
+_MARKERS = ("o", "s", "^", "D", "v")
+
+
 def _color(name, i):
-    return _COLORS.get(name, _CYCLE[i % len(_CYCLE)])
+    """The colour of a model, or of a label that starts with a model's name ("ESN, test")."""
+    known = [k for k in _COLORS if name == k or name.startswith(k + ",")]
+    return _COLORS[max(known, key=len)] if known else _CYCLE[i % len(_CYCLE)]
 
 
 def _boundaries(boundaries):
@@ -342,22 +348,25 @@ def plot_error_vs_size(sizes, results, *, baselines=None, published=None, xlabel
     else:
         fig = ax.figure
     x = np.asarray(sizes, dtype=float)
+    # a line style and marker per curve, so that curves that coincide (a variant
+    # that ends where its start was) stay visible
     for i, (label, (means, stds)) in enumerate(results.items()):
         m = np.asarray(means, float)
         s = np.asarray(stds, float)
         ok = np.isfinite(m) & (m > 0 if logy else True)
         if ok.any():
-            ax.errorbar(x[ok], m[ok], yerr=np.nan_to_num(s[ok]), marker="o", ms=4, capsize=3,
-                        label=label, color=_color(label, i))
+            ax.errorbar(x[ok], m[ok], yerr=np.nan_to_num(s[ok]), capsize=3, label=label,
+                        color=_color(label, i), ls=_LINESTYLES[i % len(_LINESTYLES)],
+                        marker=_MARKERS[i % len(_MARKERS)], ms=4 + (i % 3))
     for i, (label, values) in enumerate((published or {}).items()):
         v = np.asarray(values, float)
         ok = np.isfinite(v)
         if ok.any():
-            color = _color(label.split(",")[0].strip(), i)
-            ax.plot(x[ok], v[ok], ls=":", marker="o", mfc="none", ms=6, color=color,
-                    label=label)
+            ax.plot(x[ok], v[ok], ls=":", marker="o", mfc="none", ms=7,
+                    color=_color(label, i), label=label)
     for i, (label, value) in enumerate((baselines or {}).items()):
-        ax.axhline(value, ls="--", lw=1, color=_CYCLE[(i + 2) % len(_CYCLE)], label=label)
+        ax.axhline(value, ls=_LINESTYLES[(i + 1) % len(_LINESTYLES)], lw=1,
+                   color=_color(label, i + 2), label=label)
     if logy:
         ax.set_yscale("log")
     if x.size <= 12:
