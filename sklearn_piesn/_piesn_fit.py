@@ -31,7 +31,7 @@ from ._readout import ridge_penalty, solve_ridge
 from ._reservoir import teacher_forced_states
 from ._rollout import PhysicsSolveError, solve_forward
 from ._scaling import AffineScaler, check_range
-from ._selection import ExtrapolationCheck, select
+from ._selection import select
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
 from .exceptions import PhysicsNotUsedWarning
 
@@ -122,6 +122,7 @@ def fit_physics_informed(est, U, Y, u_colloc):
             f"pretraining='physics' fell back to 'ridge': the residual has {n_components} "
             f"components for {n} states, and solving it forward needs one per state. "
             "Set pretraining='ridge' to silence this warning.", RuntimeWarning, stacklevel=4)
+    est._fit_scalers(U_cat, Y_cat)  # the input scaling places the probes' inputs
     plans = _segment_plans(est, U_seq, colloc, n_head if validate else None)
     traj_final, traj_val = None, None
     if solvable:
@@ -184,25 +185,24 @@ def fit_physics_informed(est, U, Y, u_colloc):
             traj_val_s = sc.transform(traj_val)
             rows_val = physics_rows(net, seg_val, traj_val_s,
                                     est._feedback_noise(rng, traj_val.shape))
-            # the last quarter of the collocation rows is held out of the fit
+            # the probe's physics-solved rows are held out of the fit: they
+            # test how each candidate extrapolates across the input range
             n_tail = n_last - n_head
-            cut = n_tail + int(round(0.75 * (len(traj_val) - n_tail)))
-            extrapolation = None
-            if cut < len(traj_val):
-                extrapolation = ExtrapolationCheck(net, rows_val.states[cut - 1],
-                                                   traj_val_s[cut - 1], seg_val.U_s[cut:],
-                                                   traj_val_s[cut:])
+            cut = plans.validation.n_fit
             phys_val = [_first_rows(rows_val, cut)]
             phys_val += [r for p, r in zip(plans.final, phys_final) if p.seq != last]
             cands = candidate_readouts(pi_head, phys_val, est.ridge, est.fit_intercept)
             pi_check, esn_check = _held_out_checks(net, U_s[-1], X_head_s[-1], X_full_s[-1],
                                                    n_head, plans, est, lo_s, hi_s,
                                                    sc.transform(traj_val))
-            selection = select(cands, W_esn_head, esn_check, pi_check, extrapolation)
+            # the physics alone over the held-out stretch, from the state before it
+            m = net.measured
+            phys_err = float(np.mean((traj_val_s[:n_tail, m] - X_full_s[-1][n_head:, m]) ** 2))
+            selection = select(cands, W_esn_head, esn_check, pi_check, phys_err)
             for cand in selection.ranking:
                 probed = pi_check.error(cand.W_out)
                 selection.scores[cand.label + " (probed)"] = probed
-                if probed > selection.esn_score:
+                if probed > selection.bar:
                     continue
                 final = refit(cand, pi_rows, phys_final, est.ridge, est.fit_intercept)
                 if _stays_in_envelope(net, segs_final, final.W_out, lo_s, hi_s):
@@ -395,12 +395,17 @@ def _prefix(rows, n_head, washout, X_head_s):
 
 @dataclass(frozen=True)
 class _Plan:
-    """Where a physics segment starts (sequence, row) and its physical inputs."""
+    """Where a physics segment starts (sequence, row) and its physical inputs.
+
+    ``n_fit`` of them are fitted (all when None); the rest is held out as a
+    test of extrapolation.
+    """
 
     seq: int
     start_row: int
     u_before: object
     U_phys: np.ndarray
+    n_fit: object = None
 
     @property
     def drive(self):
@@ -430,10 +435,15 @@ def _segment_plans(est, U_seq, colloc, n_head):
                 final.append(_Plan(j, w - 1, u[w - 1], u[w:]))
     validation = None
     if n_head is not None:
+        # the held-out stretch, the collocation inputs after it (fitted), and
+        # a stability probe across the input range (held out of the fit)
         after = [u_f for i, u_f in enumerate(colloc)
                  if (i if len(colloc) == len(U_seq) else last) == last]
-        U_val = np.concatenate([U_seq[last][n_head:]] + after[:1])
-        validation = _Plan(last, n_head - 1, U_seq[last][n_head - 1], U_val)
+        fitted = np.concatenate([U_seq[last][n_head:]] + after[:1])
+        sc = est.input_scaler_
+        probe = sc.inverse_transform(_probe(sc.transform(after[0] if after else fitted)))
+        validation = _Plan(last, n_head - 1, U_seq[last][n_head - 1],
+                           np.concatenate([fitted, probe]), n_fit=len(fitted))
     return _Plans(final, validation)
 
 
@@ -460,18 +470,25 @@ def _held_out_checks(net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_
 
     tail_U, tail_X = U_s[n_head:], X_full_s[n_head:]
     probe = est.input_scaler_.transform(plans.validation.U_phys[len(tail_U):])
-    if len(probe) == 0:
-        probe = tail_U[::-1]
-    probe = np.concatenate([probe, probe[::-1]])
     hist_U, hist_X = U_s[:n_head], X_head_s[:n_head]
     return (HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, reference),
             HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s))
 
 
+def _probe(U_s):
+    """Scaled inputs of a stability probe after a segment: the segment's inputs
+    replayed forwards and backwards, then steps across the whole input range
+    (scaled [0, 1]), as the scorers' probe (:func:`sklearn_piesn._free_run._probe_inputs`)."""
+    from ._free_run import _probe_inputs
+
+    n = U_s.shape[1]
+    return _probe_inputs(U_s, len(U_s), np.zeros(n), np.ones(n))
+
+
 def _stays_in_envelope(net, segments, W_out, lo_s, hi_s):
-    """Whether the collocation free runs (and a reversed replay) stay in the envelope."""
+    """Whether the collocation free runs and their stability probes stay in the envelope."""
     for seg in segments:
-        U = np.concatenate([seg.U_s, seg.U_s[::-1]])
+        U = np.concatenate([seg.U_s, _probe(seg.U_s)])
         _, Y = net.free_run(U, seg.x0, seg.y0, W_out)
         e = np.maximum(np.maximum(lo_s - Y, Y - hi_s), 0.0) / (hi_s - lo_s)
         if not np.all(np.isfinite(e)) or e.max() > ENVELOPE_TOLERANCE:

@@ -22,48 +22,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Selection", "ExtrapolationCheck", "select"]
+__all__ = ["Selection", "select", "TRUST_MARGIN"]
 
 
-@dataclass(frozen=True)
-class ExtrapolationCheck:
-    """The physics-solved end of the collocation inputs, held out of the fit.
-
-    The candidates are fitted without the last physics-solved rows; their
-    free run over those inputs, from the physics teacher-forced state where
-    they begin, is compared with the physics-solved trajectory.  This tests
-    how a readout extrapolates to inputs whose rows it has not seen, which the
-    fit's own rows cannot show (a weakly regularised readout fits them best
-    and extrapolates worst).
-
-    Attributes
-    ----------
-    network : Network
-    x0, y0 : ndarray
-        Reservoir state and scaled state where the held-out rows begin.
-    U_s : ndarray
-        Their scaled inputs.
-    reference : ndarray
-        The scaled physics-solved trajectory over them.
-    """
-
-    network: object
-    x0: np.ndarray
-    y0: np.ndarray
-    U_s: np.ndarray
-    reference: np.ndarray
-
-    def deviation(self, W_out):
-        _, Y = self.network.free_run(self.U_s, self.x0, self.y0, W_out)
-        with np.errstate(all="ignore"):
-            d = float(np.mean((Y - self.reference) ** 2))
-        return d if np.isfinite(d) else np.inf
-
-
-#: Candidates that keep at least this fraction of the best candidate's
-#: held-out improvement over the ESN are tied on the measured data.
-TIE_FRACTION = 0.9
-
+#: A candidate must halve the ESN's held-out error to be trusted: a smaller
+#: gain over a stretch of a few hundred steps is within what chance and the
+#: stretch's particular inputs give, and a partly wrong physics (parameters
+#: 10% off) reaches it there while losing several-fold further out.
+TRUST_MARGIN = 0.5
 
 @dataclass
 class Selection:
@@ -72,57 +38,88 @@ class Selection:
     Attributes
     ----------
     esn_score : float
-        Held-out error of the plain ESN readout (with its probe).
+        Error of the plain ESN readout over the held-out stretch.
+    physics_error : float
+        Error of the physics alone over the held-out stretch.
+    bar : float
+        The held-out error a candidate must reach to be trusted,
+        ``TRUST_MARGIN * esn_score``.
     scores : dict of str to float
         Held-out error of every candidate over the stretch alone (``inf`` when
         not finite).
     ranking : list of Candidate
         The candidates the measured data confirm, in the order to try.
     deviations : dict of str to float
-        Extrapolation deviation of the tied candidates.
+        With validated physics: each confirmed candidate's mean squared
+        deviation (scaled) from the physics-solved trajectory along its free
+        run.
+    physics_validated : bool
+        Whether the physics alone predicted the held-out stretch as well as
+        the best confirmed candidate.
     """
 
     esn_score: float
+    physics_error: float = np.inf
+    bar: float = 0.0
     scores: dict = field(default_factory=dict)
     ranking: list = field(default_factory=list)
     deviations: dict = field(default_factory=dict)
+    physics_validated: bool = False
 
 
-def select(candidates, esn_W, esn_check, check, extrapolation=None):
+def select(candidates, esn_W, esn_check, check, physics_error=np.inf):
     """Order the ``candidates`` the measured data confirm, against the ESN ``esn_W``.
 
-    ``esn_check`` runs the plain ESN's network (which does not feed back
-    unmeasured states), ``check`` the physics-informed one; both hold out the
-    same stretch.  A candidate is confirmed by the measured data when its
-    error over the held-out stretch is no worse than the ESN's held-out error
-    (the ESN's charged for leaving the envelope along its probe).  Confirmed
-    candidates that keep at least :data:`TIE_FRACTION` of the best one's
-    improvement over the ESN cannot be told apart by the data; among them the
-    physics decides: the one that extrapolates best to physics-solved rows it
-    has not seen (``extrapolation``, an :class:`ExtrapolationCheck`) comes
-    first, then the other confirmed candidates by their held-out error.
+    ``esn_check`` runs the plain ESN, ``check`` the candidates; both hold out
+    the same stretch, and the candidates' free run continues over the
+    collocation inputs and a stability probe across the input range
+    (:class:`~sklearn_piesn._refinement.HeldOutCheck`).  Two levels of
+    evidence, both on measured data the candidates have not seen:
+
+    1. the physics itself: solved forward from the last state before the
+       stretch (``physics_error``), it must predict the stretch with at most
+       :data:`TRUST_MARGIN` times the ESN's error.  Otherwise the physics does
+       not earn trust and no candidate is confirmed (a network taught by it
+       follows it beyond the data, where it is wrong);
+    2. each candidate: its error over the stretch must be at most the same
+       bar.
+
+    When the physics alone predicts the stretch at least as well as the best
+    confirmed candidate, it is *validated*, and the confirmed candidates are
+    ranked by how closely their whole free run, over the stretch, the
+    collocation inputs and the probe (whose physics-solved rows none of them
+    was fitted on), follows the physics-solved trajectory: the accuracy of a
+    long free run is what the stretch, a few hundred steps, cannot show.
+    Otherwise the physics is only a rough prior, its trajectory no guide
+    beyond the data, and the candidates are ranked by their error over the
+    stretch.
 
     The caller takes the first candidate of :attr:`Selection.ranking` whose
-    probed held-out error (:meth:`HeldOutCheck.error`, with the probe) is
-    still no worse than :attr:`Selection.esn_score`, which is what makes the
-    choice never worse than the ESN on the held-out stretch.
+    probed held-out error (:meth:`HeldOutCheck.error`, charged for leaving the
+    envelope along the probe) is still within :attr:`Selection.bar`: stable,
+    and never worse than the ESN on the held-out stretch (at most half as
+    bad).
     """
-    esn_score = esn_check.error(esn_W)
+    esn_run = esn_check.run(esn_W, with_probe=False)
+    esn_score = esn_run.stretch_error
     sel = Selection(esn_score)
     quick = {c.label: check.error(c.W_out, with_probe=False) for c in candidates}
     sel.scores = dict(quick)
-    confirmed = [c for c in candidates if np.isfinite(quick[c.label])
-                 and quick[c.label] <= esn_score]
+    bar = TRUST_MARGIN * esn_score
+    sel.bar = bar
+    sel.physics_error = physics_error
+    if not physics_error <= bar:
+        return sel  # the physics alone does not earn trust on the held-out data
+    confirmed = [c for c in candidates if np.isfinite(quick[c.label]) and quick[c.label] <= bar]
     if not confirmed:
         return sel
-    best = min(quick[c.label] for c in confirmed)
-    band = best + (1.0 - TIE_FRACTION) * (esn_score - best)
-    tied = [c for c in confirmed if quick[c.label] <= band]
-    if extrapolation is not None:
-        sel.deviations = {c.label: extrapolation.deviation(c.W_out) for c in tied}
-        tied.sort(key=lambda c: sel.deviations[c.label])
+    sel.physics_validated = bool(physics_error <= min(quick[c.label] for c in confirmed))
+    if sel.physics_validated:
+        runs = {c.label: check.run(c.W_out) for c in confirmed}
+        sel.deviations = {k: r.deviation for k, r in runs.items()}
+        confirmed.sort(key=lambda c: (sel.deviations[c.label]
+                                      if np.isfinite(sel.deviations[c.label]) else np.inf))
     else:
-        tied.sort(key=lambda c: quick[c.label])
-    rest = sorted((c for c in confirmed if c not in tied), key=lambda c: quick[c.label])
-    sel.ranking = tied + rest
+        confirmed.sort(key=lambda c: quick[c.label])
+    sel.ranking = confirmed
     return sel
