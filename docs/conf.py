@@ -131,7 +131,7 @@ def _write_if_changed(path, text):
 
 def _user_guide_toc():
     """The user guide's toctree; includes model_selection.rst once it exists."""
-    pages = ["model", "residuals", "hyperparameters", "when_physics_helps"]
+    pages = ["model", "residuals", "hyperparameters", "noisy_data", "when_physics_helps"]
     if (HERE / "user_guide" / "model_selection.rst").exists():
         pages.insert(3, "model_selection")
     body = "\n".join(f"   {p}" for p in pages)
@@ -184,7 +184,8 @@ def _results_tables():
         if not any("published" in e and e["published"] is not None for e in entries.values()):
             continue  # plots only: see the reproduce output
         units = {e.get("unit") for e in entries.values() if e.get("unit")}
-        unit = units.pop() if len(units) == 1 else PUBLISHED_UNITS.get(table, "")
+        mixed = len(units) > 1  # the runtime: seconds and speed-ups
+        unit = "" if mixed else (units.pop() if units else PUBLISHED_UNITS.get(table, ""))
         u = f" [{unit}]" if unit else ""
         out.append(f".. list-table:: {table}{u}\n   :header-rows: 1\n"
                    "   :widths: 14 10 28 12 24 10\n")
@@ -198,9 +199,13 @@ def _results_tables():
             return conds.index(cond), rank, _model_key(model)
 
         for (cond, region, model), e in sorted(entries.items(), key=lambda kv: order(kv[0])):
-            meas = f"{_fmt(e['mean'])} ± {_fmt(e['std'])}" if "mean" in e else ""
+            mean, std = e.get("mean", math.nan), e.get("std", math.nan)
+            meas = _fmt(mean) + (f" ± {_fmt(std)}" if math.isfinite(std) else "")
+            cell_unit = f" {e.get('unit', '')}" if mixed else ""
+            pub = _fmt(e.get("published"))
             out.append(f"   * - {cond}\n     - {region}\n     - {model}\n"
-                       f"     - {_fmt(e.get('published'))}\n     - {meas}\n"
+                       f"     - {pub}{cell_unit if pub else ''}\n"
+                       f"     - {meas}{cell_unit if meas else ''}\n"
                        f"     - {e.get('runs', '')}")
         out.append("")
     _write_if_changed(HERE / "generated" / "results_tables.inc", "\n".join(out) + "\n")
