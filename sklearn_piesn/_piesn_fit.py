@@ -198,7 +198,8 @@ def fit_physics_informed(est, U, Y, u_colloc):
             # the physics alone over the held-out stretch, from the state before it
             m = net.measured
             phys_err = float(np.mean((traj_val_s[:n_tail, m] - X_full_s[-1][n_head:, m]) ** 2))
-            selection = select(cands, W_esn_head, esn_check, pi_check, phys_err)
+            noise_floor = float(np.mean((noise / sc.scale_[obs]) ** 2))
+            selection = select(cands, W_esn_head, esn_check, pi_check, phys_err, noise_floor)
             for cand in selection.ranking:
                 probed = pi_check.error(cand.W_out)
                 selection.scores[cand.label + " (probed)"] = probed

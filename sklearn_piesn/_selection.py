@@ -41,9 +41,11 @@ class Selection:
         Error of the plain ESN readout over the held-out stretch.
     physics_error : float
         Error of the physics alone over the held-out stretch.
+    noise_floor : float
+        The measurement noise's variance in the same units.
     bar : float
-        The held-out error a candidate must reach to be trusted,
-        ``TRUST_MARGIN * esn_score``.
+        The held-out error a candidate must reach to be trusted:
+        ``noise_floor + TRUST_MARGIN * (esn_score - noise_floor)``.
     scores : dict of str to float
         Held-out error of every candidate over the stretch alone (``inf`` when
         not finite).
@@ -60,6 +62,7 @@ class Selection:
 
     esn_score: float
     physics_error: float = np.inf
+    noise_floor: float = 0.0
     bar: float = 0.0
     scores: dict = field(default_factory=dict)
     ranking: list = field(default_factory=list)
@@ -67,7 +70,7 @@ class Selection:
     physics_validated: bool = False
 
 
-def select(candidates, esn_W, esn_check, check, physics_error=np.inf):
+def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floor=0.0):
     """Order the ``candidates`` the measured data confirm, against the ESN ``esn_W``.
 
     ``esn_check`` runs the plain ESN, ``check`` the candidates; both hold out
@@ -94,6 +97,11 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf):
     beyond the data, and the candidates are ranked by their error over the
     stretch.
 
+    All errors are compared in excess of ``noise_floor``, the measurement
+    noise's variance (scaled, mean over the measured outputs): on noisy data
+    every model's error over the measured stretch contains it, and a margin
+    on the raw errors would ask the physics to beat the noise.
+
     The caller takes the first candidate of :attr:`Selection.ranking` whose
     probed held-out error (:meth:`HeldOutCheck.error`, charged for leaving the
     envelope along the probe) is still within :attr:`Selection.bar`: stable,
@@ -105,15 +113,20 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf):
     sel = Selection(esn_score)
     quick = {c.label: check.error(c.W_out, with_probe=False) for c in candidates}
     sel.scores = dict(quick)
-    bar = TRUST_MARGIN * esn_score
+    # the bar on raw errors: the noise floor plus a fraction of the ESN's excess
+    bar = noise_floor + TRUST_MARGIN * max(esn_score - noise_floor, 0.0)
     sel.bar = bar
+    sel.noise_floor = noise_floor
     sel.physics_error = physics_error
     if not physics_error <= bar:
         return sel  # the physics alone does not earn trust on the held-out data
     confirmed = [c for c in candidates if np.isfinite(quick[c.label]) and quick[c.label] <= bar]
     if not confirmed:
         return sel
-    sel.physics_validated = bool(physics_error <= min(quick[c.label] for c in confirmed))
+    best = min(quick[c.label] for c in confirmed)
+    # validated: the physics alone within the noise of the best candidate
+    sel.physics_validated = bool(physics_error - noise_floor
+                                 <= max(best - noise_floor, 0.0) + 0.1 * noise_floor)
     if sel.physics_validated:
         runs = {c.label: check.run(c.W_out) for c in confirmed}
         sel.deviations = {k: r.deviation for k, r in runs.items()}

@@ -1,0 +1,281 @@
+"""Grey-box studies beyond the dissertation: imperfect physics and hidden states.
+
+Two experiments of ``python -m sklearn_piesn reproduce``, also run by
+``benchmarks/bench_mismatch.py`` and ``benchmarks/bench_hidden.py``:
+
+- ``mismatch``: for every built-in plant, scenarios (a) exact physics, (b)
+  parameters 10-30% off, (c) a term missing from the user's physics and (d)
+  measurement noise of 1% and 5% of each output's range (on top of (b)).  Side
+  by side on the same test data: the ESN, the user's physics alone, the
+  physics with estimated parameters alone (both solved forward from the last
+  measured state), the PI-ESN-a with the user's parameters frozen, and the
+  PI-ESN-a estimating them.
+- ``hidden-states``: the four-tank with h3 and h4 unmeasured, the ESP with
+  its flow q unmeasured and forced Van der Pol with only the position
+  measured, at noise 0 and 2%: an ESN trained on the measured columns against
+  the PI-ESN-a with ``observed_states``; errors on the measured outputs
+  against the noise-free truth, and the reconstruction of every hidden state
+  over the test region (RMS error as a fraction of the state's range).
+
+The "true" plants of scenario (c) extend the built-in ones by one term, written
+once in their ``rhs`` (numpy and torch alike), so the data and the study's
+own baselines come from the same equations.
+"""
+
+import time
+import warnings
+
+import numpy as np
+
+from .._esn import ESNRegressor
+from .._piesn import PhysicsInformedESNRegressor
+from ..datasets import make_esp, make_four_tank, make_van_der_pol
+from ..exceptions import (IdentifiabilityWarning, OutputRangeWarning, PhysicsMismatchWarning,
+                          PhysicsNotUsedWarning)
+from ..systems import ElectricSubmersiblePump, FourTank, VanDerPol, namespace
+
+__all__ = ["FourTankWithLeaks", "VanDerPolWithFriction", "ESPWithChokeOffset",
+           "MISMATCH_PLANTS", "mismatch_run", "hidden_run", "SCENARIOS"]
+
+
+class FourTankWithLeaks(FourTank):
+    """The four-tank with a linear leak from the two lower tanks (``-leak h``, 1/s)."""
+
+    def __init__(self, leak=0.003):
+        super().__init__()
+        self.leak = leak
+
+    def rhs(self, y, u):
+        xp = namespace(y, u)
+        y, u = xp.cast(y, u)
+        zero = 0.0 * y[..., 0]
+        return super().rhs(y, u) - xp.stack([self.leak * y[..., 0], self.leak * y[..., 1],
+                                             zero, zero])
+
+
+class VanDerPolWithFriction(VanDerPol):
+    """Forced Van der Pol with an extra linear friction ``-friction h2``."""
+
+    def __init__(self, mu=1.0, friction=0.3):
+        super().__init__(mu=mu)
+        self.friction = friction
+
+    def rhs(self, y, u):
+        xp = namespace(y, u)
+        y, u = xp.cast(y, u)
+        return super().rhs(y, u) - xp.stack([0.0 * y[..., 1], self.friction * y[..., 1]])
+
+
+class ESPWithChokeOffset(ElectricSubmersiblePump):
+    """The ESP whose choke passes more than its opening says: ``z + choke_offset``."""
+
+    def __init__(self, choke_offset=0.08):
+        super().__init__()
+        self.choke_offset = choke_offset
+
+    def _algebraic(self, p_bh, p_wh, q, f, z):
+        return super()._algebraic(p_bh, p_wh, q, f, z + self.choke_offset)
+
+
+#: Per plant: data set, ESN settings (the dissertation's), the parameters
+#: made wrong in scenario (b) and estimated, the true plant of scenario (c)
+#: and what is estimated there, the measured states of the hidden-state
+#: study, and the MSE's scaling (None: physical units).
+MISMATCH_PLANTS = {
+    "four-tank": dict(
+        make=make_four_tank, sizes=dict(n_train=800, n_val=0, n_colloc=2000, n_test=2000),
+        esn=dict(n_reservoir=400, spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1,
+                 feedback_scaling=0.2, bias_scaling=0.0, ridge=1e-5, washout=50),
+        plant=FourTank, wrong=dict(a1=1.15, a2=1.2, k1=0.9, k2=0.85),
+        missing=lambda: FourTankWithLeaks(), missing_estimate=("a1", "a2"),
+        observed=("h1", "h2"), scaled=False),
+    "vdp-forced": dict(
+        make=lambda **kw: make_van_der_pol(forced=True, **kw),
+        sizes=dict(n_train=800, n_val=0, n_colloc=2000, n_test=3000),
+        esn=dict(n_reservoir=200, spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1,
+                 feedback_scaling=1.0, bias_scaling=0.0, ridge=1e-4, washout=50),
+        plant=VanDerPol, wrong=dict(mu=1.3),
+        missing=lambda: VanDerPolWithFriction(), missing_estimate=("mu",),
+        observed=("h1",), scaled=False),
+    "esp": dict(
+        make=make_esp, sizes=dict(n_train=6000, n_val=0, n_colloc=2000, n_test=4000),
+        esn=dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15, input_scaling=0.1,
+                 feedback_scaling=0.1, bias_scaling=0.1, ridge=0.0599, washout=50),
+        plant=ElectricSubmersiblePump, wrong=dict(PI=1.25, M=0.75),
+        missing=lambda: ESPWithChokeOffset(), missing_estimate=("C_c", "PI"),
+        observed=("p_bh", "p_wh"), scaled=True),
+}
+
+#: Scenario name -> (wrong parameters, missing term, noise).
+SCENARIOS = {
+    "(a) exact": (False, False, 0.0),
+    "(b) parameters off": (True, False, 0.0),
+    "(c) term missing": (False, True, 0.0),
+    "(d) params off, noise 1%": (True, False, 0.01),
+    "(d) params off, noise 5%": (True, False, 0.05),
+}
+
+
+def _scale_of(Y_train, scaled):
+    if not scaled:
+        return None
+    lo, hi = Y_train.min(axis=0), Y_train.max(axis=0)
+    return np.where(hi > lo, hi - lo, 1.0)
+
+
+def _mse(P, T, scale):
+    d = (np.asarray(P, float) - np.asarray(T, float))
+    if scale is not None:
+        d = d / scale
+    return float(np.mean(d ** 2))
+
+
+def _quiet_fit(est, *args, **kwargs):
+    """Fit, recording which of the estimators' warnings it raised."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est.fit(*args, **kwargs)
+    kinds = {w.category for w in caught}
+    return dict(physics_not_used=PhysicsNotUsedWarning in kinds,
+                physics_mismatch=PhysicsMismatchWarning in kinds,
+                unidentified=IdentifiabilityWarning in kinds)
+
+
+def _predict(est, U, U_past, Y_past):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", OutputRangeWarning)
+        P = est.predict(U, U_past=U_past, Y_past=Y_past)
+    return P, any(w.category is OutputRangeWarning for w in caught)
+
+
+def mismatch_run(task):
+    """One reservoir of one scenario of one plant (a picklable joblib task).
+
+    ``task``: ``plant, scenario, seed, profile`` (``"full"``, ``"quick"`` or
+    ``"tiny"``).  Returns ``dict(records=[...])``, one record per model.
+    """
+    cfg = MISMATCH_PLANTS[task["plant"]]
+    wrong, missing, noise = SCENARIOS[task["scenario"]]
+    sizes = _sizes(cfg, task["profile"])
+    seed = int(task["seed"])
+    true_plant = cfg["missing"]() if missing else cfg["plant"]()
+    data = cfg["make"](plant=true_plant, random_state=seed, noise=noise, **sizes)
+    nt = sizes["n_train"]
+    nf = sizes["n_colloc"]
+    U, Y = data.U, data.Y
+    U_tr, Y_tr = U[:nt], Y[:nt]
+    truth = data.Y_true[nt + nf:]
+    scale = _scale_of(data.Y_true[:nt], cfg["scaled"])
+    user = cfg["plant"]()  # the user's physics: the plant without the missing term
+    if wrong:
+        base = cfg["plant"]().get_params()
+        user = cfg["plant"](**{k: base[k] * f for k, f in cfg["wrong"].items()})
+    estimate = tuple(cfg["wrong"]) if not missing else cfg["missing_estimate"]
+    esn_kw = dict(cfg["esn"], input_range=data.input_range, output_range=data.output_range,
+                  random_state=seed)
+    if task["profile"] == "tiny":
+        esn_kw["n_reservoir"] = min(esn_kw["n_reservoir"], 60)
+    base = dict(table=task["plant"], condition=task["scenario"], run=seed)
+    records = []
+
+    def record(model, P=None, fit_time=np.nan, flags=None, extra=None):
+        rec = dict(base, model=model, ok=P is not None, fit_time_s=fit_time)
+        if P is not None:
+            rec["mse_test"] = _mse(P[nf:], truth, scale)
+        rec.update(flags or {})
+        rec.update(extra or {})
+        records.append(rec)
+
+    t0 = time.perf_counter()
+    esn = ESNRegressor(**esn_kw).fit(U_tr, Y_tr)
+    P, far = _predict(esn, U[nt:], U_tr, Y_tr)
+    record("ESN", P, time.perf_counter() - t0, dict(left_output_range=far))
+    # the user's physics alone, from the last measured state
+    pi_frozen = PhysicsInformedESNRegressor(**esn_kw, residual=user.residual(data.dt))
+    t0 = time.perf_counter()
+    flags = _quiet_fit(pi_frozen, U_tr, Y_tr, u_colloc=[data.u_colloc])
+    t_frozen = time.perf_counter() - t0
+    record("physics (user's)", pi_frozen.predict_physics(U[nt:], U_past=U_tr, Y_past=Y_tr))
+    P, far = _predict(pi_frozen, U[nt:], U_tr, Y_tr)
+    record("PI-ESN-a (frozen)", P, t_frozen, dict(flags, left_output_range=far,
+                                                   physics_weight=pi_frozen.physics_weight_))
+    pi_est = PhysicsInformedESNRegressor(
+        **esn_kw, residual=user.residual(data.dt, estimate=estimate))
+    t0 = time.perf_counter()
+    flags = _quiet_fit(pi_est, U_tr, Y_tr, u_colloc=[data.u_colloc])
+    t_est = time.perf_counter() - t0
+    true_params = cfg["plant"]().get_params()  # a missing term keeps the defaults
+    errors = {f"error_{k}": abs(v.value / true_params[k] - 1.0)
+              for k, v in pi_est.physics_params_.items()}
+    record("physics (estimated)", pi_est.predict_physics(U[nt:], U_past=U_tr, Y_past=Y_tr),
+           extra=errors)
+    P, far = _predict(pi_est, U[nt:], U_tr, Y_tr)
+    record("PI-ESN-a (estimated)", P, t_est,
+           dict(flags, left_output_range=far, physics_weight=pi_est.physics_weight_,
+                max_param_error=max(errors.values()) if errors else np.nan, **errors))
+    return dict(records=records)
+
+
+def _sizes(cfg, profile):
+    sizes = dict(cfg["sizes"])
+    if profile == "quick":
+        sizes.update(n_colloc=min(sizes["n_colloc"], 1000), n_test=min(sizes["n_test"], 1000))
+    elif profile == "tiny":
+        sizes.update(n_train=min(sizes["n_train"], 400), n_colloc=200, n_test=200)
+    return sizes
+
+
+def hidden_run(task):
+    """One reservoir of the hidden-state study (``plant, noise, seed, profile``).
+
+    Records the ESN on the measured columns, the PI-ESN-a with
+    ``observed_states`` (test MSE of the measured outputs against the
+    noise-free truth; per hidden state the test-region RMS error of
+    ``predict_states`` over its range; fit time), and the fully measured
+    PI-ESN-a's fit time for the ratio.
+    """
+    cfg = MISMATCH_PLANTS[task["plant"]]
+    sizes = _sizes(cfg, task["profile"])
+    seed, noise = int(task["seed"]), float(task["noise"])
+    data = cfg["make"](observed=cfg["observed"], noise=noise, random_state=seed, **sizes)
+    nt, nf = sizes["n_train"], sizes["n_colloc"]
+    U, Y = data.U, data.Y
+    U_tr, Y_tr = U[:nt], Y[:nt]
+    scale = _scale_of(data.Y_true[:nt], cfg["scaled"])
+    kw = dict(cfg["esn"], input_range=data.input_range, random_state=seed)
+    if task["profile"] == "tiny":
+        kw["n_reservoir"] = min(kw["n_reservoir"], 60)
+    base = dict(table=task["plant"], condition=f"noise {noise:.0%}", run=seed)
+    records = []
+    t0 = time.perf_counter()
+    esn = ESNRegressor(**kw, output_range=data.output_range).fit(U_tr, Y_tr)
+    P, far = _predict(esn, U[nt:], U_tr, Y_tr)
+    records.append(dict(base, model="ESN", ok=True, fit_time_s=time.perf_counter() - t0,
+                        mse_test=_mse(P[nf:], data.Y_true[nt + nf:], scale),
+                        left_output_range=far))
+    pi = PhysicsInformedESNRegressor(**kw, output_range=data.output_range,
+                                     residual=data.plant.residual(data.dt),
+                                     observed_states=list(data.observed_states))
+    t0 = time.perf_counter()
+    flags = _quiet_fit(pi, U_tr, Y_tr, u_colloc=[data.u_colloc])
+    fit_time = time.perf_counter() - t0
+    P, far = _predict(pi, U[nt:], U_tr, Y_tr)
+    S = pi.predict_states(U[nt:], U_past=U_tr, Y_past=Y_tr)
+    hidden = [i for i in range(data.states.shape[1]) if i not in data.observed_states]
+    span = np.ptp(data.states, axis=0)
+    rec = dict(base, model="PI-ESN-a", ok=True, fit_time_s=fit_time,
+               mse_test=_mse(P[nf:], data.Y_true[nt + nf:], scale), left_output_range=far,
+               physics_weight=pi.physics_weight_, **flags)
+    for i in hidden:
+        err = S[nf:, i] - data.states[nt + nf:, i]
+        rec[f"hidden_rmse_{data.state_names[i]}"] = float(np.sqrt(np.mean(err ** 2)) / span[i])
+    records.append(rec)
+    full = cfg["make"](noise=noise, random_state=seed, **sizes)
+    t0 = time.perf_counter()
+    _quiet_fit(PhysicsInformedESNRegressor(**kw, output_range=full.output_range,
+                                           residual=full.plant.residual(full.dt)),
+               full.U[:nt], full.Y[:nt], u_colloc=[full.u_colloc])
+    records.append(dict(base, model="PI-ESN-a (all measured)", ok=True,
+                        fit_time_s=time.perf_counter() - t0))
+    return dict(records=records, kept=dict(data=data, pred=P, states=S, esn=esn)
+                if task.get("keep") else {})
