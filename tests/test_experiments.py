@@ -231,6 +231,11 @@ def test_search_covers_the_leak_rate_and_keeps_the_experiments_own():
     assert best["leak_rate"] in set(QUICK_GRID["leak_rate"]) | {0.15}
 
 
+#: The experiments of the dissertation's chapter 5 (the others are the package's own studies).
+DISSERTATION_EXPERIMENTS = ("vdp-unforced", "vdp-forced", "reservoir-size", "data-size",
+                            "mu-robustness", "four-tank", "esp")
+
+
 @pytest.mark.parametrize("name", EXPERIMENT_NAMES)
 def test_tiny_run_of_each_experiment_writes_its_files(name, tmp_path):
     ctx = Context(profile="tiny", seed=0, progress=False)
@@ -246,7 +251,8 @@ def test_tiny_run_of_each_experiment_writes_its_files(name, tmp_path):
     assert result.n_excluded == 0, [r.get("error") for r in result.records if not r["ok"]]
     models = {r["model"] for r in result.rows}
     assert {"ESN", PHYSICS_ALONE} <= models and models & {"PI-ESN", "PI-ESN-a"}
-    assert any(", Alg. 1 (" in m for m in models)
+    if name in DISSERTATION_EXPERIMENTS:  # Algorithm 1 as published beside the default
+        assert any(", Alg. 1 (" in m for m in models)
     mse_rows = [r for r in result.rows if r["table"] != "runtime"]
     assert all(np.isfinite(r["mean"]) and r["mean"] >= 0 for r in mse_rows)
     assert all(r["unit"] in ("dimensionless", "cm^2", "min-max scaled") for r in mse_rows)
