@@ -130,10 +130,10 @@ def _write_if_changed(path, text):
 
 
 def _user_guide_toc():
-    """The user guide's toctree; includes model_selection.rst once it exists."""
-    pages = ["model", "residuals", "hyperparameters", "noisy_data", "when_physics_helps"]
-    if (HERE / "user_guide" / "model_selection.rst").exists():
-        pages.insert(3, "model_selection")
+    """The user guide's toctree, of the pages that exist (others add theirs as they land)."""
+    pages = ["model", "residuals", "hyperparameters", "model_selection", "noisy_data",
+             "when_physics_helps"]
+    pages = [p for p in pages if (HERE / "user_guide" / f"{p}.rst").exists()]
     body = "\n".join(f"   {p}" for p in pages)
     _write_if_changed(HERE / "generated" / "user_guide_toc.inc",
                       f".. toctree::\n   :maxdepth: 2\n\n{body}\n")
