@@ -197,7 +197,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
     residual_ : callable
         The residual used: a fitted copy of a module with estimated
         parameters, else the residual passed.
-    reconstructed_states_ : ndarray of shape (n_steps, n_states_), or a list of them
+    reconstructed_states_ : ndarray of shape (n_steps, n_states), or a list of them
         Every state along the training record (one array per training
         sequence): the multiple-shooting reconstruction when some states are
         unmeasured or parameters were estimated, else the measurements.
@@ -439,7 +439,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
         Returns
         -------
-        X : ndarray of shape (n_steps, n_states_), with a leading n_scenarios axis for a batch
+        X : ndarray of shape (n_steps, n_states), with a leading n_scenarios axis for a batch
             Every state in physical units; the columns ``observed_states_``
             equal :meth:`predict`.
         """

@@ -113,7 +113,11 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floo
     sel = Selection(esn_score)
     quick = {c.label: check.error(c.W_out, with_probe=False) for c in candidates}
     sel.scores = dict(quick)
-    # the bar on raw errors: the noise floor plus a fraction of the ESN's excess
+    # the bar on raw errors: the noise floor plus a fraction of the ESN's
+    # excess; a floor estimated above the ESN's own error is no floor (the
+    # noise estimate took the signal for noise), and the bar never exceeds
+    # the ESN's error
+    noise_floor = min(noise_floor, esn_score)
     bar = noise_floor + TRUST_MARGIN * max(esn_score - noise_floor, 0.0)
     sel.bar = bar
     sel.noise_floor = noise_floor

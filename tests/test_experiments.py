@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from sklearn_piesn._experiments import (
+    DISSERTATION_EXPERIMENTS,
     EXPERIMENT_NAMES,
     PUBLISHED,
     Context,
@@ -236,7 +237,7 @@ DISSERTATION_EXPERIMENTS = ("vdp-unforced", "vdp-forced", "reservoir-size", "dat
                             "mu-robustness", "four-tank", "esp")
 
 
-@pytest.mark.parametrize("name", EXPERIMENT_NAMES)
+@pytest.mark.parametrize("name", DISSERTATION_EXPERIMENTS)
 def test_tiny_run_of_each_experiment_writes_its_files(name, tmp_path):
     ctx = Context(profile="tiny", seed=0, progress=False)
     result = run_experiment(name, ctx)

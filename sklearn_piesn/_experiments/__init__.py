@@ -12,11 +12,18 @@ from ._published import PUBLISHED
 
 #: The experiments, in the order of ``reproduce all``.
 EXPERIMENT_NAMES = tuple(EXPERIMENTS)
+#: The studies beyond the dissertation (imperfect physics, hidden states):
+#: no published numbers, targets of their own.
+STUDY_NAMES = ("mismatch", "hidden-states")
+#: The dissertation's experiments.
+DISSERTATION_EXPERIMENTS = tuple(n for n in EXPERIMENT_NAMES if n not in STUDY_NAMES)
 
 __all__ = [
     "Context",
     "EXPERIMENTS",
     "EXPERIMENT_NAMES",
+    "DISSERTATION_EXPERIMENTS",
+    "STUDY_NAMES",
     "ExperimentResult",
     "PROFILES",
     "PUBLISHED",

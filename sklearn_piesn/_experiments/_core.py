@@ -371,6 +371,11 @@ class ExperimentResult:
         Anything else to store in the JSON (runtimes, histories).
     wall_time : float
         Seconds the experiment took.
+    files : list of str
+        The files :meth:`save` wrote.
+    targets : list of str
+        For a study beyond the dissertation: its targets, each line ending
+        in met or MISSED.
     """
 
     name: str
@@ -382,6 +387,7 @@ class ExperimentResult:
     extra: dict = field(default_factory=dict)
     wall_time: float = 0.0
     files: list = field(default_factory=list)
+    targets: list = field(default_factory=list)
 
     @property
     def n_excluded(self):
@@ -389,9 +395,18 @@ class ExperimentResult:
 
     @property
     def verdict(self):
-        """Lines saying which published numbers were reproduced (see :mod:`._verdict`)."""
+        """Lines saying which published numbers were reproduced (see :mod:`._verdict`).
+
+        A study beyond the dissertation has no published numbers; its verdict
+        lists its ``targets`` instead, each met or missed.
+        """
         from ._verdict import verdict
 
+        if self.targets:
+            missed = sum("MISSED" in t for t in self.targets)
+            return ([f"verdict: {len(self.targets) - missed} of {len(self.targets)} targets met "
+                     "(no published numbers: a study beyond the dissertation)."]
+                    + [f"  {t}" for t in self.targets])
         return verdict(self.rows)
 
     def report(self):

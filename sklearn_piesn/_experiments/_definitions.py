@@ -525,6 +525,8 @@ def esp(ctx):
                    sizes=sizes, n_reservoirs=n_res)
 
 
+from ._greybox import hidden_states, mismatch  # noqa: E402  (registered below)
+
 EXPERIMENTS = {
     "vdp-unforced": vdp_unforced,
     "vdp-forced": vdp_forced,
@@ -533,6 +535,8 @@ EXPERIMENTS = {
     "mu-robustness": mu_robustness,
     "four-tank": four_tank,
     "esp": esp,
+    "mismatch": mismatch,
+    "hidden-states": hidden_states,
 }
 
 

@@ -106,6 +106,9 @@ MISMATCH_PLANTS = {
         observed=("p_bh", "p_wh"), scaled=True),
 }
 
+#: The unit of each plant's test MSE.
+_UNITS = {"four-tank": "cm^2", "vdp-forced": "dimensionless", "esp": "min-max scaled"}
+
 #: Scenario name -> (wrong parameters, missing term, noise).
 SCENARIOS = {
     "(a) exact": (False, False, 0.0),
@@ -175,7 +178,8 @@ def mismatch_run(task):
                   random_state=seed)
     if task["profile"] == "tiny":
         esn_kw["n_reservoir"] = min(esn_kw["n_reservoir"], 60)
-    base = dict(table=task["plant"], condition=task["scenario"], run=seed)
+    base = dict(table=task["plant"], condition=task["scenario"], run=seed,
+                unit=_UNITS[task["plant"]])
     records = []
 
     def record(model, P=None, fit_time=np.nan, flags=None, extra=None):
@@ -245,7 +249,8 @@ def hidden_run(task):
     kw = dict(cfg["esn"], input_range=data.input_range, random_state=seed)
     if task["profile"] == "tiny":
         kw["n_reservoir"] = min(kw["n_reservoir"], 60)
-    base = dict(table=task["plant"], condition=f"noise {noise:.0%}", run=seed)
+    base = dict(table=task["plant"], condition=f"noise {noise:.0%}", run=seed,
+                unit=_UNITS[task["plant"]])
     records = []
     t0 = time.perf_counter()
     esn = ESNRegressor(**kw, output_range=data.output_range).fit(U_tr, Y_tr)
@@ -279,3 +284,202 @@ def hidden_run(task):
                         fit_time_s=time.perf_counter() - t0))
     return dict(records=records, kept=dict(data=data, pred=P, states=S, esn=esn)
                 if task.get("keep") else {})
+
+
+# ---------------------------------------------------------------- experiments
+MISMATCH_MODELS = ("ESN", "physics (user's)", "physics (estimated)", "PI-ESN-a (frozen)",
+                   "PI-ESN-a (estimated)")
+
+
+def _mean(records, plant, scenario, model, key="mse_test"):
+    vals = [r[key] for r in records if r["table"] == plant and r["condition"] == scenario
+            and r["model"] == model and r.get("ok") and key in r]
+    return float(np.mean(vals)) if vals else np.nan
+
+
+def _pct(a, b):
+    return 100.0 * (1.0 - a / b) if b and np.isfinite(a) and np.isfinite(b) else np.nan
+
+
+def mismatch_targets(records):
+    """The issue's targets on a list of mismatch records: lines of text, one per check."""
+    lines = []
+    plants = sorted({r["table"] for r in records})
+    for plant in plants:
+        for sc in SCENARIOS:
+            e = _mean(records, plant, sc, "ESN")
+            if not np.isfinite(e):
+                continue
+            best = np.nanmin([e, _mean(records, plant, sc, "physics (user's)")])
+            est = _mean(records, plant, sc, "PI-ESN-a (estimated)")
+            ok = est <= best * (1 + 1e-9)
+            line = (f"{plant} {sc}: PI-ESN-a (estimated) mean test MSE {est:.4g} against the "
+                    f"better of ESN and user's physics {best:.4g}: {'met' if ok else 'MISSED'}")
+            if sc.startswith("(b)") or sc.startswith("(c)"):
+                red = _pct(est, e)
+                line += (f"; {red:.0f}% below the ESN (target >= 50%: "
+                         f"{'met' if red >= 50 else 'MISSED'})")
+            lines.append(line)
+            frozen = [(r["run"], r["mse_test"]) for r in records
+                      if r["table"] == plant and r["condition"] == sc
+                      and r["model"] == "PI-ESN-a (frozen)" and r.get("ok")]
+            esn = {r["run"]: r["mse_test"] for r in records if r["table"] == plant
+                   and r["condition"] == sc and r["model"] == "ESN" and r.get("ok")}
+            worse = [run for run, v in frozen if v > 1.1 * esn.get(run, np.inf)]
+            lines.append(f"{plant} {sc}: frozen runs more than 10% worse than their ESN: "
+                         f"{len(worse)} of {len(frozen)} "
+                         f"({'met' if not worse else 'MISSED: runs ' + str(worse)})")
+            if sc in ("(b) parameters off", "(d) params off, noise 1%"):
+                errs = [r["max_param_error"] for r in records if r["table"] == plant
+                        and r["condition"] == sc and r["model"] == "PI-ESN-a (estimated)"
+                        and np.isfinite(r.get("max_param_error", np.nan))]
+                if errs:
+                    w = max(errs)
+                    lines.append(f"{plant} {sc}: worst parameter error {w:.2%} (target <= 2%: "
+                                 f"{'met' if w <= 0.02 else 'MISSED'})")
+    return lines
+
+
+def mismatch(ctx):
+    """Imperfect physics (issue 10): scenarios (a)-(d) on every built-in plant."""
+    from ._core import ExperimentResult, run_tasks, summarize
+
+    n_runs = ctx.pick(10, 3, 1)
+    plants = ctx.pick(tuple(MISMATCH_PLANTS), tuple(MISMATCH_PLANTS), ("four-tank",))
+    scenarios = ctx.pick(tuple(SCENARIOS), tuple(SCENARIOS), ("(a) exact", "(b) parameters off"))
+    tasks = [dict(plant=p, scenario=s, seed=ctx.seed + k, profile=ctx.profile)
+             for p in plants for s in scenarios for k in range(n_runs)]
+    results = run_tasks(mismatch_run, tasks, ctx.n_jobs, "mismatch", ctx.progress)
+    records = [r for out in results for r in out["records"]]
+    rows = summarize(records, {})
+    fits = [r["fit_time_s"] for r in records if r["model"] == "PI-ESN-a (estimated)"
+            and r["table"] == "four-tank" and np.isfinite(r.get("fit_time_s", np.nan))]
+    notes = [
+        "test MSE over the test region (after the collocation inputs) of a free run from the "
+        "end of the training data, against the noise-free truth; four-tank in cm^2, Van der Pol "
+        "dimensionless, ESP on min-max scaled outputs. Mean over reservoirs (and data seeds).",
+        "models: ESN = plain ESNRegressor; physics (user's) = the user's residual solved forward "
+        "from the last measured state; physics (estimated) = the same with the parameters the "
+        "PI-ESN-a estimated; PI-ESN-a (frozen) = the user's parameters kept; PI-ESN-a "
+        "(estimated) = residual=plant.residual(dt, estimate=...).",
+        "scenarios: (b) four-tank a1 x1.15, a2 x1.2, k1 x0.9, k2 x0.85; Van der Pol mu 1.3 "
+        "(its only parameter); ESP PI x1.25, M x0.75. (c) the true plant has a term the "
+        "user's physics lacks: four-tank a linear leak 0.003 h from tanks 1 and 2; Van der Pol "
+        "an extra friction 0.3 h2; ESP a choke opening offset +0.08; the PI-ESN-a estimates "
+        "(a1, a2), mu, and (C_c, PI) there. (d) = (b) with Gaussian measurement noise.",
+    ]
+    if fits:
+        notes.append(f"four-tank PI-ESN-a fit with estimated parameters (Nx 400, 2000 "
+                     f"collocation steps): median {np.median(fits):.2f} s over {len(fits)} fits "
+                     "(target: at most 2 s).")
+    figures = {"mismatch.png": _mismatch_figure(records, plants, scenarios)}
+    return ExperimentResult("mismatch", rows, records, dict(profile=ctx.profile, seed=ctx.seed,
+                                                            n_runs=n_runs), notes, figures,
+                            targets=mismatch_targets(records))
+
+
+def _mismatch_figure(records, plants, scenarios):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(plants), figsize=(5.2 * len(plants), 4.2), squeeze=False)
+    width = 0.8 / len(MISMATCH_MODELS)
+    for ax, plant in zip(axes[0], plants):
+        x = np.arange(len(scenarios))
+        for j, model in enumerate(MISMATCH_MODELS):
+            vals = [_mean(records, plant, s, model) for s in scenarios]
+            ax.bar(x + (j - 2) * width, vals, width, label=model)
+        ax.set_yscale("log")
+        ax.set_xticks(x)
+        ax.set_xticklabels([s.split(")")[0] + ")" + s.split(")")[1][:14] for s in scenarios],
+                           rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel(f"mean test MSE [{_UNITS[plant]}]")
+        ax.set_title(plant)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="upper left")
+    fig.suptitle("Imperfect physics: ESN, physics alone and PI-ESN-a on the same test data")
+    fig.tight_layout()
+    return fig
+
+
+def hidden_states(ctx):
+    """Hidden states and noise (issue 11): four-tank, ESP and Van der Pol."""
+    from ._core import ExperimentResult, run_tasks, summarize
+
+    n_runs = ctx.pick(10, 3, 1)
+    plants = ctx.pick(tuple(MISMATCH_PLANTS), tuple(MISMATCH_PLANTS), ("four-tank",))
+    noises = (0.0, 0.02)
+    tasks = [dict(plant=p, noise=z, seed=ctx.seed + k, profile=ctx.profile,
+                  keep=p == "four-tank" and z == 0.0 and k == 0)
+             for p in plants for z in noises for k in range(n_runs)]
+    results = run_tasks(hidden_run, tasks, ctx.n_jobs, "hidden states", ctx.progress)
+    records = [r for out in results for r in out["records"]]
+    rows = summarize([r for r in records if "mse_test" in r], {})
+    notes = [
+        "measured: four-tank h1, h2 (h3, h4 hidden); ESP p_bh, p_wh (q hidden); Van der Pol "
+        "h1 (h2 hidden). ESN = ESNRegressor on the measured columns; PI-ESN-a = "
+        "observed_states with the plant's exact residual. test MSE of the measured outputs "
+        "against the noise-free truth (units as in 'mismatch').",
+    ]
+    figures = {}
+    kept = [out["kept"] for out in results if out.get("kept")]
+    if kept:
+        figures["hidden_four_tank.png"] = _hidden_figure(kept[0])
+    return ExperimentResult("hidden-states", rows, records,
+                            dict(profile=ctx.profile, seed=ctx.seed, n_runs=n_runs),
+                            notes, figures, targets=hidden_targets(records))
+
+
+def hidden_targets(records):
+    lines = []
+    for plant in sorted({r["table"] for r in records}):
+        for cond in sorted({r["condition"] for r in records if r["table"] == plant}):
+            e = _mean(records, plant, cond, "ESN")
+            p = _mean(records, plant, cond, "PI-ESN-a")
+            red = _pct(p, e)
+            lines.append(f"{plant} {cond}: PI-ESN-a test MSE {p:.4g} against the ESN's {e:.4g}, "
+                         f"{red:.0f}% below (target >= 50%: {'met' if red >= 50 else 'MISSED'})")
+            keys = sorted({k for r in records for k in r if k.startswith("hidden_rmse_")
+                           and r["table"] == plant})
+            limit = 0.05 if cond == "noise 0%" else 0.10
+            for k in keys:
+                v = _mean(records, plant, cond, "PI-ESN-a", k)
+                lines.append(f"{plant} {cond}: hidden {k[12:]} RMS error {v:.1%} of its range "
+                             f"(target <= {limit:.0%}: {'met' if v <= limit else 'MISSED'})")
+            t_h = _mean(records, plant, cond, "PI-ESN-a", "fit_time_s")
+            t_f = _mean(records, plant, cond, "PI-ESN-a (all measured)", "fit_time_s")
+            if np.isfinite(t_h) and np.isfinite(t_f) and t_f > 0:
+                lines.append(f"{plant} {cond}: fit {t_h:.2f} s against {t_f:.2f} s fully "
+                             f"measured, x{t_h / t_f:.1f} (target <= x3: "
+                             f"{'met' if t_h <= 3 * t_f else 'MISSED'})")
+    return lines
+
+
+def _hidden_figure(kept):
+    import matplotlib.pyplot as plt
+
+    data, S, P = kept["data"], kept["states"], kept["pred"]
+    nt = len(data.U_train)
+    t = data.t[nt:]
+    E = kept["esn"].predict(data.U[nt:], U_past=data.U[:nt], Y_past=data.Y[:nt])
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    observed = list(data.observed_states)
+    for i, ax in enumerate(axes):
+        name, unit = data.state_names[i], data.state_units[i]
+        ax.plot(t, data.states[nt:, i], color="k", lw=1.2, label="truth")
+        if i in observed:
+            j = observed.index(i)
+            ax.plot(t, data.Y[nt:, j], color="0.6", lw=0.5, label="measured")
+            ax.plot(t, E[:, j], color="tab:orange", lw=1, label="ESN")
+            ax.plot(t, P[:, j], color="tab:blue", lw=1, ls="--", label="PI-ESN-a")
+        else:
+            ax.plot(t, S[:, i], color="tab:blue", lw=1, ls="--",
+                    label="PI-ESN-a reconstruction (unmeasured)")
+        ax.axvline(t[len(data.u_colloc)], color="0.3", ls=":", lw=1)
+        ax.text(t[len(data.u_colloc)], ax.get_ylim()[1], " collocation | test", va="top",
+                fontsize=7)
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle("Four-tank with h3, h4 unmeasured: free run from the end of the training data")
+    fig.tight_layout()
+    return fig
