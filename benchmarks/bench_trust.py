@@ -8,7 +8,8 @@ Three tables:
    and the PI-ESN-a, how many runs end more than 10% worse than their ESN
    (target: none), the mean reduction (target: at least 80%), how often the
    physics was kept (``physics_weight_ > 0``) and how many Algorithm-1
-   refinement steps were accepted.
+   refinement steps were accepted (run with ``max_iter=10``; the default
+   skips the refinement after the physics pretraining).
 2. **Speed**: the PI-ESN-a fit on the four-tank at Nx 400 with 2000
    collocation steps, the physics' four parameters (a1, a2, k1, k2, from 10-20%
    off) estimated (target: median at most 2 s), beside the same fit with the
@@ -56,7 +57,9 @@ def exact_run(task):
                   output_range=d.output_range, random_state=seed)
         esn = ESNRegressor(**kw).fit(U, Y)
         t0 = time.perf_counter()
-        pi = PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt))
+        # max_iter=10 runs Algorithm 1's refinement after the physics
+        # pretraining (the default skips it) to count the steps it accepts
+        pi = PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt), max_iter=10)
         pi.fit(U, Y, u_colloc=[d.u_colloc])
         fit = time.perf_counter() - t0
         test = slice(2000, None)

@@ -64,7 +64,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
        leaving the plant's envelope, :attr:`state_envelope_`) is no worse than
        the ESN's is used, refitted on the whole record; otherwise ``fit``
        keeps the plain ESN readout and says so in a warning.
-    4. **Refinement** (Algorithm 1, ``max_iter > 0``): outer iterations
+    4. **Refinement** (Algorithm 1; by default only after ridge pretraining,
+       see ``max_iter``): outer iterations
        regenerate the collocation free run and improve ``W_out`` with it frozen,
        to minimise
 
@@ -151,8 +152,14 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         least-squares form of both losses (reads ``damping``), or the
         dissertation's L-BFGS / Adam (read ``learning_rate``, ``inner_iter``,
         ``s_init``).
-    max_iter : int, default=10
-        Outer iterations of the refinement (0 skips it).
+    max_iter : int or "auto", default="auto"
+        Outer iterations of the refinement (0 skips it).  "auto": 10 with
+        ``pretraining="ridge"`` (Algorithm 1 as published) and 0 after the
+        physics pretraining, where refinement steps did not earn their
+        place: over 80 four-tank fits (exact physics, Nx 200 and 400) and the
+        grey-box studies, no Gauss-Newton, L-BFGS or Adam step after physics
+        teacher forcing passed the acceptance rule (``benchmarks/bench_trust.py``
+        counts them).  An explicit number runs them anyway.
     inner_iter : int, default=50
         Optimizer steps per outer iteration for "adam" and "lbfgs".
     learning_rate : float, default=1e-3
@@ -303,7 +310,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         "s_init": [tuple, list],
         "pretraining": [StrOptions({"physics", "ridge"})],
         "optimizer": [StrOptions({"gauss-newton", "lbfgs", "adam"})],
-        "max_iter": [Interval(Integral, 0, None, closed="left")],
+        "max_iter": [Interval(Integral, 0, None, closed="left"), StrOptions({"auto"})],
         "inner_iter": [Interval(Integral, 1, None, closed="left")],
         "learning_rate": [Interval(Real, 0, None, closed="neither")],
         "damping": [Interval(Real, 0, None, closed="neither")],
@@ -348,7 +355,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         s_init=(1.0, 1.0),
         pretraining="physics",
         optimizer="gauss-newton",
-        max_iter=10,
+        max_iter="auto",
         inner_iter=50,
         learning_rate=1e-3,
         damping=1e-3,

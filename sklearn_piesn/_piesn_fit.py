@@ -227,11 +227,14 @@ def fit_physics_informed(est, U, Y, u_colloc):
     # ---- 5. refinement
     history, n_iter, s_pair = {}, 0, None
     residual_scale = _residual_scale(est, n_components)
-    if est.max_iter > 0 and physics_network:
+    max_iter = est.max_iter
+    if max_iter == "auto":
+        max_iter = 10 if est.pretraining == "ridge" or not solvable else 0
+    if max_iter > 0 and physics_network:
         held = (U_s[-1], X_full_s[-1], n_head) if validate else None
         W_start, history, n_iter, s_pair, residual_scale = _refine(
             est, net, residual, pi_rows, segs_final, traj_final, W_start, residual_scale,
-            held, plans, lo_s, hi_s)
+            held, plans, lo_s, hi_s, max_iter)
     # ---- attributes
     est.W_out_ridge_ = W_esn
     est.W_out_ = W_start
@@ -543,7 +546,7 @@ def _assign_plain(est, U_cat, Y_cat, lengths, spec, k):
 
 
 def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_scale, held,
-            plans, lo_s, hi_s):
+            plans, lo_s, hi_s, max_iter):
     """Algorithm 1's refinement from ``W_start``; returns it and its record."""
     import torch
 
@@ -587,7 +590,7 @@ def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_
     else:
         step = GradientStep(est.optimizer, est.learning_rate, est.inner_iter,
                             est.loss_weighting == "adaptive")
-    out = refine(problem, W_start, step, max_iter=est.max_iter, tol=est.tol,
+    out = refine(problem, W_start, step, max_iter=max_iter, tol=est.tol,
                  n_iter_no_change=est.n_iter_no_change, verbose=est.verbose,
                  callback=est.callback)
     s_pair = None
