@@ -1,0 +1,105 @@
+"""
+Four-tank with two level sensors: reconstructing the upper tanks
+=================================================================
+
+Johansson's rig measures the two lower tanks only.  The upper levels h3 and
+h4 feed the lower tanks through their outlets, so they leave a trace in the
+measurements: with the physics over all four states, the physics-informed
+network reconstructs them, and predicts the measured levels better than an
+echo state network trained on the same two columns.  The measurements carry
+noise of 1% of each level's range.
+
+Every number on this page is computed when the page is built; the sentences
+printed at the end say what they show.
+"""
+
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn.datasets import make_four_tank
+
+FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
+
+# %%
+# Data with h1 and h2 measured
+# ----------------------------
+# ``observed`` picks the measured states, ``noise`` adds Gaussian measurement
+# noise; ``data.states`` keeps the noise-free truth of every state, to score
+# against.
+data = make_four_tank(observed=("h1", "h2"), noise=0.01, n_colloc=1000 if FAST else 2000,
+                      n_test=1000 if FAST else 2000, random_state=0)
+n = 800
+U, Y = data.U[:n], data.Y[:n]
+print("measured:", data.output_names, " hidden:",
+      [s for s in data.state_names if s not in data.output_names])
+
+# %%
+# An ESN on the measured columns and the PI-ESN-a over all four states
+# -------------------------------------------------------------------
+# ``observed_states=[0, 1]`` says which states the columns of ``Y`` measure.
+# Only measured outputs are fed back, so the network inside is the ESN on the
+# same reservoir; the unmeasured states are reconstructed along the training
+# record by multiple shooting and read out of the reservoir.
+params = dict(n_reservoir=200 if FAST else 400, feedback_scaling=0.2, ridge=1e-5,
+              washout=50, input_range=data.input_range, output_range=data.output_range,
+              random_state=0)
+esn = ESNRegressor(**params).fit(U, Y)
+pi = PhysicsInformedESNRegressor(**params, residual=data.plant.residual(data.dt),
+                                 observed_states=[0, 1])
+pi.fit(U, Y, u_colloc=[data.u_colloc])
+print("physics weight of the chosen readout:", pi.physics_weight_)
+
+# %%
+# Free runs after the measured data
+# ---------------------------------
+E = esn.predict(data.U[n:], U_past=U, Y_past=Y)
+S = pi.predict_states(data.U[n:], U_past=U, Y_past=Y)
+nf = len(data.u_colloc)
+truth = data.states[n:]
+test = slice(nf, None)
+mse = lambda P, T: float(np.mean((P - T) ** 2))  # noqa: E731
+esn_mse = mse(E[test], data.Y_true[n:][test])
+pi_mse = mse(S[test][:, :2], data.Y_true[n:][test])
+span = np.ptp(data.states, axis=0)
+hidden_rmse = np.sqrt(np.mean((S[test][:, 2:] - truth[test][:, 2:]) ** 2, axis=0)) / span[2:]
+print(f"test MSE of h1, h2 [cm^2]: ESN {esn_mse:.4f}, PI-ESN-a {pi_mse:.4f}")
+print(f"test RMS error of the reconstruction: h3 {hidden_rmse[0]:.1%}, h4 {hidden_rmse[1]:.1%} "
+      "of their ranges")
+
+# %%
+# Measured, hidden truth, reconstruction and ESN
+# ----------------------------------------------
+t = data.t[n:]
+fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+for i, ax in enumerate(axes):
+    name = data.state_names[i]
+    ax.plot(t, truth[:, i], color="k", lw=1.2, label="truth (noise-free)")
+    if i < 2:
+        ax.plot(t, data.Y[n:, i], color="0.65", lw=0.5, label="measured (1% noise)")
+        ax.plot(t, E[:, i], color="tab:orange", lw=1, label="ESN")
+        ax.plot(t, S[:, i], color="tab:blue", lw=1, ls="--", label="PI-ESN-a")
+    else:
+        ax.plot(t, S[:, i], color="tab:blue", lw=1, ls="--",
+                label="PI-ESN-a reconstruction (not measured)")
+    ax.axvline(t[nf], color="0.3", ls=":", lw=1, label="collocation | test")
+    ax.set_ylabel(f"{name} [cm]")
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+axes[-1].set_xlabel("time [s]")
+fig.suptitle("Four-tank, h3 and h4 unmeasured: free runs from the end of the 800 measured steps")
+fig.tight_layout()
+plt.show()
+
+# %%
+# What this build shows
+# ---------------------
+better = pi_mse <= 0.5 * esn_mse
+print(("The PI-ESN-a predicts the measured levels with at most half the ESN's test error"
+       if better else
+       "In this build the PI-ESN-a does NOT halve the ESN's test error on the measured levels")
+      + f" ({pi_mse:.4f} against {esn_mse:.4f} cm^2).")
+print(("and reconstructs both hidden levels within 5% of their ranges."
+       if np.all(hidden_rmse <= 0.05) else
+       f"Its reconstruction of the hidden levels misses 5% of their ranges: {hidden_rmse}."))
