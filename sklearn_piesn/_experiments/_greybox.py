@@ -1,7 +1,7 @@
 """Grey-box studies beyond the dissertation: imperfect physics and hidden states.
 
 Two experiments of ``python -m sklearn_piesn reproduce``, also run by
-``benchmarks/bench_mismatch.py`` and ``benchmarks/bench_hidden.py``:
+``benchmarks/bench_greybox.py``:
 
 - ``mismatch``: for every built-in plant, scenarios (a) exact physics, (b)
   parameters 10-30% off, (c) a term missing from the user's physics and (d)
