@@ -97,6 +97,30 @@ class CollocationDesign:
         return Y, Y_prev
 
 
+def residual_rows(r, n):
+    """Check a residual's output for ``n`` rows and return it as (n, k).
+
+    Raises a TypeError for a non-tensor (the residual must be written with
+    torch operations to be differentiated) and a ValueError for a shape that
+    is not one row per transition.
+    """
+    if not isinstance(r, torch.Tensor):
+        raise TypeError(
+            "residual must return a torch tensor computed from its torch "
+            f"arguments (got {type(r).__name__}); write it with torch "
+            "operations so that it can be differentiated."
+        )
+    if r.ndim == 1 and n != 1:
+        r = r[:, None]
+    if r.ndim != 2 or r.shape[0] != n:
+        raise ValueError(
+            f"residual returned shape {tuple(r.shape)} for {n} rows; it must return one "
+            f"row per transition, shape ({n}, k), working row-wise on inputs of shape "
+            "(n, n_states), (n, n_states), (n, n_inputs)."
+        )
+    return r
+
+
 class PhysicsLoss:
     """Evaluate the normalised residual and its Jacobians in torch.
 
@@ -126,24 +150,7 @@ class PhysicsLoss:
         """Residual in physical units for scaled outputs (torch in, torch out)."""
         y_next = self.y_offset + self.y_scale * y_next_s
         y = self.y_offset + self.y_scale * y_s
-        r = self.residual(y_next, y, u)
-        if not isinstance(r, torch.Tensor):
-            raise TypeError(
-                "residual must return a torch tensor computed from its torch "
-                f"arguments (got {type(r).__name__}); write it with torch "
-                "operations so that it can be differentiated."
-            )
-        n = y_s.shape[0]
-        if r.ndim == 1 and n != 1:
-            r = r[:, None]
-        if r.ndim != 2 or r.shape[0] != n:
-            raise ValueError(
-                f"residual returned shape {tuple(r.shape)} for {n} collocation rows; "
-                f"it must return one row per transition, shape ({n}, k). Check that "
-                "it works row-wise on inputs of shape (n, n_outputs), (n, n_outputs), "
-                "(n, n_inputs)."
-            )
-        return r
+        return residual_rows(self.residual(y_next, y, u), y_s.shape[0])
 
     def scaled(self, y_next_s, y_s, u):
         r = self.raw(y_next_s, y_s, u)

@@ -504,6 +504,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         """One evaluation on measured rows: shape, finiteness, differentiability."""
         import torch
 
+        from ._physics import residual_rows
+
         n = min(len(Y_cat), 8)
         x = np.zeros((n, spec.n_states))
         x[:, spec.observed] = Y_cat[:n]
@@ -511,21 +513,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         xn_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
         x_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
         u_t = torch.as_tensor(U_cat[:n], dtype=dtype)
-        r = self.residual(xn_t, x_t, u_t)
-        if not isinstance(r, torch.Tensor):
-            raise TypeError(
-                "residual must return a torch tensor computed from its torch "
-                f"arguments (got {type(r).__name__}); write it with torch "
-                "operations so that it can be differentiated."
-            )
-        if r.ndim == 1 and n > 1:
-            r = r[:, None]
-        if r.ndim != 2 or r.shape[0] != n:
-            raise ValueError(
-                f"residual returned shape {tuple(r.shape)} for {n} rows; it must return "
-                f"one row per transition, shape ({n}, k), working row-wise on inputs of "
-                f"shape (n, n_states={spec.n_states}), (n, n_states), (n, n_inputs)."
-            )
+        r = residual_rows(self.residual(xn_t, x_t, u_t), n)
         if self.observed_states is not None and r.shape[1] != spec.n_states:
             raise ValueError(
                 f"residual returned {r.shape[1]} components per row but covers "
