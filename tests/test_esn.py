@@ -182,12 +182,22 @@ def test_score_uses_washout_rows_as_history(mimo_data):
     assert est.score(U[600:900], Y[600:900]) == pytest.approx(r2_score(Y[630:900], Y_hat))
 
 
-def test_free_run_stays_finite_under_feedback_instability():
+def test_free_run_outputs_obey_the_bound_of_a_tanh_reservoir():
+    # Whatever the feedback does, a state of tanh units lies in [-1, 1]^N (a
+    # convex combination for leak rates below 1), so each scaled output is
+    # bounded by the absolute row sum of W_out: a state update that leaks
+    # outside the hypercube (a wrong leak formula, a missing tanh) breaks it.
     U, Y = first_order_plant(600)
     est = ESNRegressor(n_reservoir=40, feedback_scaling=5.0, spectral_radius=1.5,
-                       ridge=0.0, washout=0, random_state=0).fit(U[:300], Y[:300])
-    Y_hat = est.predict(U[300:])
-    assert np.all(np.isfinite(Y_hat))
+                       leak_rate=0.7, ridge=0.0, washout=0, random_state=0).fit(U[:300], Y[:300])
+    X, Y_s = est._free_run_scaled(est.input_scaler_.transform(U[300:]),
+                                  np.zeros(40), np.zeros(1))
+    assert np.abs(X).max() <= 1.0
+    bound = np.abs(est.W_out_).sum(axis=1)
+    assert np.all(np.abs(Y_s) <= bound + 1e-12)
+    # the strong feedback drives units into saturation: the bound is tested
+    # where it binds
+    assert np.abs(X).max() > 0.99
 
 
 def test_pipeline_cross_validate_and_clone(mimo_data):
