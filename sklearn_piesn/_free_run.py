@@ -13,7 +13,7 @@ stability probe of ``probe_factor`` times the block's length (4,000 to
 block's inputs replayed, forwards and backwards in turn (so the input is
 continuous where the passes join), then steps to levels drawn across the
 input range (the estimator's input scaling: ``input_range``, or the training
-inputs' range), held as long as the block's inputs typically are.  Wherever the probe leaves the estimator's output
+inputs' range), each input held as long as it typically is in the block.  Wherever the probe leaves the estimator's output
 envelope (``output_range``, or the training range widened by a margin; see
 :attr:`ESNRegressor.output_envelope_ <sklearn_piesn.ESNRegressor>`), the
 step is charged as an error: the distance outside, in the outputs' units,
@@ -80,11 +80,18 @@ class FreeRunEvaluation:
         return bool(np.any(self.probe_outside > 0))
 
 
-def _hold_length(U):
-    """Typical number of steps an input stays constant in ``U`` (at least 10)."""
-    changes = np.flatnonzero(np.any(np.diff(U, axis=0) != 0, axis=1))
-    runs = np.diff(np.concatenate([[-1], changes, [len(U) - 1]]))
-    return int(max(10, np.median(runs))) if len(runs) else 10
+def _hold_lengths(U):
+    """How long each input column typically stays constant in ``U`` (at least 10 steps).
+
+    Per column: inputs switched independently (two pumps) each hold longer
+    than the time between any two switches.
+    """
+    holds = []
+    for col in np.asarray(U).T:
+        changes = np.flatnonzero(np.diff(col) != 0)
+        runs = np.diff(np.concatenate([[-1], changes, [len(col) - 1]]))
+        holds.append(int(max(10, np.median(runs))) if len(runs) else 10)
+    return holds
 
 
 def _probe_inputs(U, n_probe, lo, hi):
@@ -92,9 +99,11 @@ def _probe_inputs(U, n_probe, lo, hi):
 
     The first half replays the block's inputs forwards and backwards in turn
     (continuous where the passes join); the second holds levels drawn
-    uniformly from the input range ``[lo, hi]`` (a fixed seed, so scores are
-    reproducible) for the block's typical hold length: a feedback loop that is
-    unstable only for some inputs is probed across the whole actuator range.
+    uniformly from the input range ``[lo, hi]``, each input on its own, for
+    that input's typical hold length in the block (a fixed seed, so scores
+    are reproducible): a feedback loop that is unstable only for some inputs,
+    or only after a slow plant has settled at a high level, is probed across
+    the whole actuator range.
     """
     if n_probe <= 0 or len(U) == 0:
         return U[:0]
@@ -102,11 +111,12 @@ def _probe_inputs(U, n_probe, lo, hi):
     passes = [U[::-1] if k % 2 == 0 else U for k in range(-(-half // len(U)))]
     replay = np.concatenate(passes, axis=0)[:half] if half else U[:0]
     rng = np.random.default_rng(0)
-    hold = _hold_length(U)
-    n_levels = -(-(n_probe - half) // hold)
-    levels = lo + (hi - lo) * rng.uniform(size=(n_levels, U.shape[1]))
-    steps = np.repeat(levels, hold, axis=0)[:n_probe - half]
-    return np.concatenate([replay, steps], axis=0)
+    n_steps = n_probe - half
+    columns = []
+    for j, hold in enumerate(_hold_lengths(U)):
+        levels = lo[j] + (hi[j] - lo[j]) * rng.uniform(size=-(-n_steps // hold))
+        columns.append(np.repeat(levels, hold)[:n_steps])
+    return np.concatenate([replay, np.column_stack(columns)], axis=0)
 
 
 def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):

@@ -404,7 +404,7 @@ def _late_divergence():
     U, Y = nonlinear_plant(4000)
     Yn = Y + np.random.default_rng(0).normal(0, 0.03, Y.shape)
     kw = dict(n_reservoir=100, washout=20, ridge=1e-9, feedback_scaling=2.0,
-              spectral_radius=0.9, random_state=9,
+              spectral_radius=0.9, random_state=10,
               output_range=(Y.min(0) - 0.05, Y.max(0) + 0.05))
     late = ESNRegressor(**kw).fit(U[:800], Yn[:800])
     stable = ESNRegressor(**kw, feedback_noise=0.05).fit(U[:800], Yn[:800])

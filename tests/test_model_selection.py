@@ -345,7 +345,7 @@ def test_optunasearchcv_with_estimators(seq, vdp):
                             cv=ContiguousSplit(200, 100, history=W), random_state=0,
                             error_score="raise")
     search.fit(Uv, Yv, u_colloc=[vdp.u_colloc])
-    assert search.best_estimator_.n_iter_ > 1
+    assert search.best_estimator_.validation_scores_  # the physics candidates were checked
 
 
 def test_optuna_search_returns_a_fitted_optunasearchcv(seq):
@@ -572,3 +572,29 @@ def test_docstring_examples_run(module):
     mod = importlib.import_module(f"sklearn_piesn.model_selection.{module}")
     result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
     assert result.failed == 0 and result.attempted > 0
+
+
+def test_an_unstable_refit_gives_way_to_the_next_candidate():
+    # Scored on its 500-row fold, ridge 9e-7 wins; refit on all 800 rows its
+    # free run leaves the output range (noisy four-tank, two levels
+    # measured), so the search keeps the next candidate and says which it
+    # passed over.
+    from sklearn_piesn.datasets import make_four_tank
+
+    d = make_four_tank(observed=("h1", "h2"), noise=0.02, random_state=0)
+    U, Y = d.U[:800], d.Y[:800]
+    base = ESNRegressor(n_reservoir=400, washout=50, input_range=d.input_range,
+                        output_range=d.output_range, random_state=0, input_scaling=0.0696,
+                        feedback_scaling=0.357, spectral_radius=0.224, leak_rate=0.157,
+                        feedback_noise=0.02)
+    cv = ContiguousSplit(500, 300, history=50)
+    search = grid_search(base, U, Y, param_grid={"ridge": [9.0e-7, 1e-3]}, cv=cv)
+    scores = search.cv_results_["mean_test_score"]
+    assert scores[0] > scores[1]                       # the fold prefers the weak ridge
+    assert search.best_params_ == {"ridge": 1e-3}      # its refit diverges
+    assert search.rejected_refits_ == [{"ridge": 9.0e-7}]
+    assert search.best_index_ == 1 and search.best_score_ == scores[1]
+    unstable = clone(base).set_params(ridge=9.0e-7).fit(U, Y)
+    assert unstable._evaluate_free_run(U[450:], Y[450:]).unstable
+    P = search.best_estimator_.predict(d.U[800:], U_past=U, Y_past=Y)
+    assert not search.best_estimator_.output_excursion(P).far

@@ -2,6 +2,8 @@
 
 import difflib
 
+import numpy as np
+
 from sklearn.utils.validation import _num_samples
 
 from ._split import ContiguousSplit, check_time_cv
@@ -35,3 +37,64 @@ def prepare_cv(cv, estimator, U):
         washout = estimator.get_params().get("washout", 0)
         cv = ContiguousSplit(history=washout)
     return check_time_cv(cv, n_samples, estimator=estimator)
+
+
+#: Candidates tried, best first, when the refit of the best one is unstable.
+REFIT_TRIES = 5
+
+
+def probed_refit(estimator, U, y, cv, ranked, fit_params, first=None):
+    """Refit the best-ranked candidate whose free run on all the data stays stable.
+
+    The search scored each candidate on its CV folds, but the model it
+    returns is a refit on all of ``U, y``: another readout, whose feedback
+    loop may diverge where the folds' did not.  Each refit, in rank order, is
+    probed as the scorers probe a fold (a free run over the last validation
+    block, continued by the stability probe of
+    :mod:`sklearn_piesn._free_run`); the first that stays in its output
+    envelope is returned.
+
+    Parameters
+    ----------
+    estimator : estimator
+        The unfitted template.
+    U, y : array-like
+        All the search's data.
+    cv : splitter
+        The search's (time-ordered) splitter; its last validation block is
+        probed.
+    ranked : list of (key, dict)
+        Candidates (an index or trial, and its parameters), best first.
+    fit_params : dict
+    first : estimator, optional
+        The search's own refit of ``ranked[0]``, to reuse.
+
+    Returns
+    -------
+    est, key, params, rejected
+        The stable refit (the best one when none of the first
+        :data:`REFIT_TRIES` is stable), its key and parameters, and the
+        parameters of the unstable refits passed over.
+    """
+    from sklearn.base import clone
+
+    if not hasattr(estimator, "_evaluate_free_run") or not ranked:
+        return first, ranked[0][0] if ranked else None, ranked[0][1] if ranked else None, []
+    U_arr, y_arr = np.asarray(U), np.asarray(y)
+    block = list(cv.split(U_arr))[-1][1]
+    rejected, fallback = [], None
+    for k, (key, params) in enumerate(ranked[:REFIT_TRIES]):
+        if k == 0 and first is not None:
+            est = first
+        else:
+            est = clone(estimator).set_params(**params).fit(U, y, **(fit_params or {}))
+        if fallback is None:
+            fallback = (est, key, params)
+        try:
+            unstable = est._evaluate_free_run(U_arr[block], y_arr[block]).unstable
+        except (ValueError, FloatingPointError):
+            unstable = True
+        if not unstable:
+            return est, key, params, rejected
+        rejected.append(params)
+    return (*fallback, rejected)

@@ -5,7 +5,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from sklearn.model_selection import GridSearchCV
 
-from ._common import check_param_names, prepare_cv
+from ._common import check_param_names, prepare_cv, probed_refit
 from ._scoring import resolve_scoring
 from ._spaces import dissertation_grid
 
@@ -87,7 +87,12 @@ def grid_search(estimator, U, y, *, param_grid=None, cv=None, scoring=None, n_jo
     -------
     search : sklearn.model_selection.GridSearchCV
         The fitted search: ``best_params_``, ``best_score_``, ``cv_results_``
-        and (with ``refit``) ``best_estimator_``.
+        and (with ``refit``) ``best_estimator_``.  The refit on all of ``U,
+        y`` is a new readout whose free run may diverge where the folds' did
+        not, so it is probed (:func:`~sklearn_piesn.model_selection._common.probed_refit`):
+        when it leaves its output envelope the next-ranked candidate is refit
+        instead, and ``best_*`` name the one kept; ``rejected_refits_`` lists
+        the parameters passed over.
 
     See Also
     --------
@@ -116,4 +121,17 @@ def grid_search(estimator, U, y, *, param_grid=None, cv=None, scoring=None, n_jo
     search = GridSearchCV(estimator, param_grid, scoring=resolve_scoring(scoring), n_jobs=n_jobs,
                           refit=refit, cv=cv, verbose=verbose, pre_dispatch=pre_dispatch,
                           error_score=error_score)
-    return search.fit(U, y, **(fit_params or {}))
+    search.fit(U, y, **(fit_params or {}))
+    search.rejected_refits_ = []
+    if refit:
+        scores = np.asarray(search.cv_results_["mean_test_score"], dtype=float)
+        order = [int(i) for i in np.argsort(-np.where(np.isfinite(scores), scores, -np.inf),
+                                             kind="stable")]
+        ranked = [(i, search.cv_results_["params"][i]) for i in order]
+        est, i, params, rejected = probed_refit(estimator, U, y, cv, ranked, fit_params,
+                                                first=search.best_estimator_)
+        if est is not search.best_estimator_:
+            search.best_estimator_, search.best_index_ = est, i
+            search.best_params_, search.best_score_ = params, float(scores[i])
+        search.rejected_refits_ = rejected
+    return search

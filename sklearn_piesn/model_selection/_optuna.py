@@ -19,7 +19,7 @@ import numpy as np
 from sklearn.base import clone
 from sklearn.utils import check_random_state
 
-from ._common import check_param_names, prepare_cv
+from ._common import check_param_names, prepare_cv, probed_refit
 from ._scoring import resolve_scoring
 from ._spaces import dissertation_space
 from ._storage import import_optuna, open_storage
@@ -77,10 +77,10 @@ def _known_warnings():
 
 def _search(estimator, space, *, cv, scoring, n_trials, timeout, refit, error_score,
             study, verbose):
-    from optuna_integration import OptunaSearchCV
+    from ._optuna_cv import ProbedOptunaSearchCV
 
     with _known_warnings():
-        return OptunaSearchCV(
+        return ProbedOptunaSearchCV(
             estimator, space, cv=cv, scoring=scoring, n_trials=n_trials, timeout=timeout,
             refit=refit, error_score=error_score, study=study, n_jobs=1, verbose=verbose,
         )
@@ -326,7 +326,12 @@ def optuna_search(estimator, U, y, *, param_space=None, n_trials=50, cv=None, sc
 
 
 def _fit_or_explain(search, study, U, y, fit_params):
-    """Fit ``search``; when no trial completed, say so instead of Optuna's refit error."""
+    """Fit ``search``; when no trial completed, say so instead of Optuna's refit error.
+
+    The refit of the best trial is then probed; an unstable one gives way to
+    the next-best trial whose refit stays in its output envelope
+    (:func:`~sklearn_piesn.model_selection._common.probed_refit`).
+    """
     with _known_warnings():
         try:
             search.fit(U, y, **fit_params)
@@ -334,4 +339,18 @@ def _fit_or_explain(search, study, U, y, fit_params):
             _raise_if_nothing_completed(study)
             raise
     _raise_if_nothing_completed(study)
+    search.rejected_refits_ = []
+    if search.refit:
+        optuna = import_optuna()
+        done = [t for t in search.study_.trials if t.state == optuna.trial.TrialState.COMPLETE
+                and t.value is not None and np.isfinite(t.value)]
+        sign = -1.0 if search.study_.direction == optuna.study.StudyDirection.MAXIMIZE else 1.0
+        ranked = [(t, t.params) for t in sorted(done, key=lambda t: sign * t.value)]
+        best = search.best_estimator_
+        est, trial, _, rejected = probed_refit(search.estimator, U, y, search.cv, ranked,
+                                               fit_params, first=best)
+        if est is not best:
+            search.best_estimator_ = est
+            search.chosen_trial_ = trial
+        search.rejected_refits_ = rejected
     return search
