@@ -1,4 +1,4 @@
-"""sklearn-piesn: physics-informed echo state networks for controllable plants.
+"""Physics-informed echo state networks for controllable plants (sklearn-piesn).
 
 The public API:
 

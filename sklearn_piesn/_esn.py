@@ -51,11 +51,13 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
     leak_rate : float in (0, 1], default=1.0
         Leak rate alpha; 1 is a non-leaky reservoir, small values slow it down.
     input_scaling : float, default=0.1
-        delta_in: nonzero entries of ``W_in`` are +delta_in or -delta_in.
+        The scale delta_in of the input weights: nonzero entries of ``W_in``
+        are +delta_in or -delta_in.
     feedback_scaling : float, default=0.1
-        delta_fb: ``W_fb`` is uniform in [-delta_fb, delta_fb].
+        The scale delta_fb of the feedback weights: ``W_fb`` is uniform in
+        [-delta_fb, delta_fb].
     bias_scaling : float, default=0.0
-        delta_b: ``W_b`` is uniform in [-delta_b, delta_b].
+        The scale delta_b of the bias: ``W_b`` is uniform in [-delta_b, delta_b].
     input_connectivity : float in [0, 1], default=0.5
         Fraction of nonzero entries of ``W_in`` (the dissertation's 0.5).
     reservoir_connectivity : float in (0, 1], default=1.0
@@ -127,7 +129,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
 
     See Also
     --------
-    PhysicsInformedESNRegressor : the same network with a physics-informed readout.
+    PhysicsInformedESNRegressor : The same network with a physics-informed readout.
 
     References
     ----------
@@ -395,6 +397,15 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         self : ESNRegressor
             The fitted estimator.  A fit that raises leaves the estimator as
             it was before.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import ESNRegressor
+        >>> U = np.linspace(0, 1, 300)[:, None]
+        >>> est = ESNRegressor(n_reservoir=30, random_state=0).fit(U, np.sin(3 * U[:, 0]))
+        >>> est.W_out_.shape
+        (1, 30)
         """
         return self._transactional_fit(self._fit, U, Y)
 
@@ -580,6 +591,16 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         OutputRangeWarning
             When the free run leaves :attr:`output_envelope_` by more than
             half its span (see :meth:`output_excursion`).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import ESNRegressor
+        >>> U = np.repeat(np.random.default_rng(0).uniform(0, 1, 30), 20)[:, None]
+        >>> Y = np.convolve(U[:, 0], np.full(10, 0.1))[:len(U)]   # a moving average
+        >>> est = ESNRegressor(n_reservoir=50, random_state=0).fit(U[:400], Y[:400])
+        >>> est.predict(U[400:], U_past=U[:400], Y_past=Y[:400]).shape
+        (200,)
         """
         Y = self._predict(U, U_past, Y_past)
         warn_if_far(self.output_excursion(Y), "The free run of predict", None)
@@ -648,6 +669,16 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         -------
         score : float
             The penalised R^2 (uniform average over outputs).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import ESNRegressor
+        >>> U = np.repeat(np.random.default_rng(0).uniform(0, 1, 30), 20)[:, None]
+        >>> Y = np.convolve(U[:, 0], np.full(10, 0.1))[:len(U)]
+        >>> est = ESNRegressor(n_reservoir=50, random_state=0).fit(U[:400], Y[:400])
+        >>> bool(est.score(U[400:], Y[400:]) > 0.9)
+        True
         """
         ev = self._evaluate_free_run(U, y)
         return penalised_score(ev, r2_score, sample_weight=sample_weight)
@@ -665,3 +696,61 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                 f"(the first washout rows are history); got {len(U)}."
             )
         return evaluate_free_run(self, U, Y)
+
+    # ------------------------------------------------------------ control
+    # (exports for control; torch and casadi are imported only when called)
+    def to_torch(self, dtype="float64", device="cpu"):
+        """The fitted network as a differentiable ``torch.nn.Module``.
+
+        See :class:`sklearn_piesn.control.NetworkModule`: ``rollout(U,
+        U_past, Y_past)`` equals :meth:`predict` on tensors of shape (B, T,
+        n_inputs) and is differentiable with respect to ``U``; ``step(u,
+        state)`` carries the state for receding-horizon use.
+
+        Parameters
+        ----------
+        dtype : {"float64", "float32"}, default="float64"
+        device : str or torch.device, default="cpu"
+
+        Returns
+        -------
+        module : sklearn_piesn.control.NetworkModule
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import ESNRegressor
+        >>> U = np.linspace(0, 1, 300)[:, None]
+        >>> est = ESNRegressor(n_reservoir=20, random_state=0).fit(U, U[:, 0] ** 2)
+        >>> est.to_torch().rollout(U[None, :5]).shape
+        torch.Size([1, 5, 1])
+        """
+        from .control._torch_export import NetworkModule
+
+        return NetworkModule(self, dtype=dtype, device=device)
+
+    def to_casadi(self):
+        """One step of the fitted network as a CasADi ``Function``, for do-mpc or any NLP.
+
+        ``(state, u) -> (next_state, y)`` with ``state = [x; y_fed_back]``
+        (physical units); see :func:`sklearn_piesn.control.casadi_step`, and
+        :func:`sklearn_piesn.control.network_state` for the state after a
+        measured history.  Needs casadi (``pip install
+        "sklearn-piesn[control]"``).
+
+        Returns
+        -------
+        step : casadi.Function
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import ESNRegressor
+        >>> U = np.linspace(0, 1, 300)[:, None]
+        >>> est = ESNRegressor(n_reservoir=20, random_state=0).fit(U, U[:, 0] ** 2)
+        >>> est.to_casadi().name_in()
+        ['state', 'u']
+        """
+        from .control._casadi_export import casadi_step
+
+        return casadi_step(self)

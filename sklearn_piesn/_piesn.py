@@ -88,16 +88,25 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
     Parameters
     ----------
-    n_reservoir, spectral_radius, leak_rate, input_scaling, feedback_scaling
+    n_reservoir : int, default=200
         As in :class:`ESNRegressor`.
+    spectral_radius, leak_rate, input_scaling, feedback_scaling : float
+        As in :class:`ESNRegressor` (same defaults).
     bias_scaling, input_connectivity, reservoir_connectivity, ridge : float
+        As in :class:`ESNRegressor` (same defaults).
+    feedback_noise : float, default=0.0
+        As in :class:`ESNRegressor`; it also applies to the physics-solved rows.
+    washout : int, default=50
         As in :class:`ESNRegressor`.
-    feedback_noise, washout, readout_input, fit_intercept, scaling
-        As in :class:`ESNRegressor`; ``feedback_noise`` also applies to the
-        physics-solved rows.
-    input_range, output_range, random_state
+    readout_input, fit_intercept : bool, default=False
+        As in :class:`ESNRegressor`.
+    scaling : {"minmax", "standard"} or None, default="minmax"
+        As in :class:`ESNRegressor`.
+    input_range, output_range : pair (lo, hi) or None, default=None
         As in :class:`ESNRegressor`; ``output_range`` is the range of the
         measured outputs (the columns of ``Y``).
+    random_state : int, RandomState instance or None, default=None
+        As in :class:`ESNRegressor`.
     residual : callable, torch.nn.Module or None, default=None
         The plant's one-step residual ``r = residual(x_next, x, u)`` over the
         full state vector, on torch tensors of shapes (n, n_states),
@@ -260,8 +269,8 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
     See Also
     --------
-    ESNRegressor : the purely data-driven network.
-    sklearn_piesn.systems.Plant.residual : built-in residuals, with trainable
+    ESNRegressor : The purely data-driven network.
+    sklearn_piesn.systems.Plant.residual : Built-in residuals, with trainable
         parameters.
 
     References
@@ -449,6 +458,22 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         X : ndarray of shape (n_steps, n_states), with a leading n_scenarios axis for a batch
             Every state in physical units; the columns ``observed_states_``
             equal :meth:`predict`.
+
+        Examples
+        --------
+        The four-tank with only the lower levels measured (h3, h4 hidden):
+
+        >>> import numpy as np
+        >>> from sklearn_piesn import PhysicsInformedESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(observed=("h1", "h2"), n_train=400, n_val=0,
+        ...                    n_colloc=400, n_test=100)
+        >>> est = PhysicsInformedESNRegressor(
+        ...     60, feedback_scaling=0.2, input_range=d.input_range,
+        ...     residual=d.plant.residual(d.dt), observed_states=[0, 1],
+        ...     random_state=0).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+        >>> est.predict_states(d.U_test, U_past=d.U_train, Y_past=d.Y_train).shape
+        (100, 4)
         """
         return self._predict_network(U, U_past, Y_past)
 
@@ -609,6 +634,19 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         self : PhysicsInformedESNRegressor
             The fitted estimator.  A fit that raises leaves the estimator as
             it was before.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import PhysicsInformedESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=400, n_test=100)
+        >>> est = PhysicsInformedESNRegressor(
+        ...     60, feedback_scaling=0.2, input_range=d.input_range,
+        ...     output_range=d.output_range, residual=d.plant.residual(d.dt),
+        ...     random_state=0).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+        >>> bool(est.physics_weight_ > 0)   # the held-out data confirmed the physics
+        True
         """
         return self._transactional_fit(self._fit, U, Y, u_colloc)
 
@@ -668,6 +706,21 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         Y : ndarray of shape (n_steps, n_outputs)
             The measured outputs of the physics' trajectory; row ``n`` is the
             state after the inputs ``U_past[-1], U[0], ..., U[n-1]``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import PhysicsInformedESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=400, n_test=100)
+        >>> est = PhysicsInformedESNRegressor(
+        ...     60, feedback_scaling=0.2, input_range=d.input_range,
+        ...     output_range=d.output_range, residual=d.plant.residual(d.dt),
+        ...     random_state=0).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+        >>> P = est.predict_physics(d.U_test, U_past=np.vstack([d.U_train, d.u_colloc]),
+        ...                         Y_past=np.vstack([d.Y_train, d.Y_colloc]))
+        >>> bool(np.allclose(P, d.Y_test))   # exact physics on Euler data
+        True
         """
         from ._estimation import estimate_physics
         from ._rollout import solve_forward
@@ -706,6 +759,20 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         -------
         r : ndarray of shape (n_steps - 1, k)
             ``residual_(X[n+1], X[n], U[n])`` for consecutive rows.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import PhysicsInformedESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=400, n_test=100)
+        >>> est = PhysicsInformedESNRegressor(
+        ...     60, feedback_scaling=0.2, input_range=d.input_range,
+        ...     output_range=d.output_range, residual=d.plant.residual(d.dt),
+        ...     random_state=0).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+        >>> r = est.physics_residual(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+        >>> r.shape
+        (99, 4)
         """
         import torch
 

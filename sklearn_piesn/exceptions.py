@@ -29,6 +29,13 @@ class OutputRangeWarning(UserWarning):
     Raised by ``predict`` when the prediction leaves the output envelope by
     more than half its span on some output (outside the envelope doubled
     about its centre).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from sklearn_piesn.exceptions import OutputRangeWarning
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore", OutputRangeWarning)
     """
 
 
@@ -38,6 +45,12 @@ class PhysicsMismatchWarning(UserWarning):
     Raised by ``PhysicsInformedESNRegressor.fit`` when the (estimated)
     physics, solved forward over the training inputs, misses a measured output
     by more than 20% of its range (see ``physics_check_``).
+
+    Examples
+    --------
+    >>> from sklearn_piesn.exceptions import PhysicsMismatchWarning
+    >>> issubclass(PhysicsMismatchWarning, UserWarning)
+    True
     """
 
 
@@ -47,8 +60,25 @@ class PhysicsNotUsedWarning(UserWarning):
     Raised when no physics-informed candidate was at least as good as the
     plain ESN on the held-out end of the training record, or when the record
     is too short to check.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.exceptions import PhysicsNotUsedWarning
+    >>> issubclass(PhysicsNotUsedWarning, UserWarning)
+    True
     """
 
 
 class IdentifiabilityWarning(UserWarning):
-    """The measured data cannot determine a physical parameter to be estimated."""
+    """The measured data cannot determine a physical parameter to be estimated.
+
+    Raised by ``PhysicsInformedESNRegressor.fit`` when an estimated parameter
+    lies along a flat direction of the Gauss-Newton Jacobian or its standard
+    error exceeds its scale.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.exceptions import IdentifiabilityWarning
+    >>> issubclass(IdentifiabilityWarning, UserWarning)
+    True
+    """
