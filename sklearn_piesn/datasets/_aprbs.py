@@ -40,6 +40,8 @@ def aprbs(n_steps, low, high, min_hold, max_hold, n_inputs=1, random_state=None)
     Returns
     -------
     U : ndarray of shape (n_steps, n_inputs)
+        The signal, column j the input channel j; ``U[n]`` is the level held
+        at step n.
 
     Examples
     --------

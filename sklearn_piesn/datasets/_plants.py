@@ -1,6 +1,7 @@
 """The dissertation's data sets: simulated plants split in time."""
 
 import numbers
+from typing import NamedTuple
 
 import numpy as np
 from sklearn.utils import Bunch, check_random_state
@@ -65,6 +66,7 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     Parameters
     ----------
     plant : Plant
+        The plant, simulated with :meth:`~sklearn_piesn.systems.Plant.simulate`.
     y0 : array-like of shape (n_states,)
         Initial state of every response.
     dt : float
@@ -165,8 +167,9 @@ def _measure(states, observed, noise, rng):
     return Y_true, Y_true + std * draws, std
 
 
-def _build(plant, U, y0, dt, method, sizes, washout, title, input_range, observed, noise, rng):
+def _build(plant, U, y0, dt, method, splits, title, input_range, observed, noise, rng):
     """Simulate, measure and cut into contiguous splits, in the dissertation's order."""
+    sizes, washout = splits
     states = plant.simulate(U, y0, dt, method=method)
     method = plant.default_method if method is None else method
     Y_true, Y, noise_std = _measure(states, observed, noise, rng)
@@ -231,47 +234,66 @@ def _build(plant, U, y0, dt, method, sizes, washout, title, input_range, observe
     return data
 
 
-def _sizes(n_train, n_val, n_colloc, n_test, washout):
-    sizes = (
-        _check_size(n_train, "n_train", 1),
-        _check_size(n_val, "n_val"),
-        _check_size(n_colloc, "n_colloc"),
-        _check_size(n_test, "n_test"),
-    )
-    washout = _check_size(washout, "washout")
-    if washout >= sizes[0]:
-        raise ValueError(f"washout must be smaller than n_train, got washout={washout}, n_train={sizes[0]}.")
-    return sizes, washout
+class _Splits(NamedTuple):
+    """Checked sizes of the contiguous splits (train, validation, collocation, test) and the washout."""
+
+    sizes: tuple
+    washout: int
+
+    @classmethod
+    def checked(cls, n_train, n_val, n_colloc, n_test, washout):
+        """The splits, each size and the washout checked (the washout shorter than train)."""
+        sizes = (
+            _check_size(n_train, "n_train", 1),
+            _check_size(n_val, "n_val"),
+            _check_size(n_colloc, "n_colloc"),
+            _check_size(n_test, "n_test"),
+        )
+        washout = _check_size(washout, "washout")
+        if washout >= sizes[0]:
+            raise ValueError(f"washout must be smaller than n_train, got washout={washout}, n_train={sizes[0]}.")
+        return cls(sizes, washout)
 
 
-def _resolve_plant(plant, cls, default_factory):
+class _APRBS(NamedTuple):
+    """The :func:`aprbs` arguments of a data set's input signal, but its length and seed."""
+
+    low: object
+    high: object
+    min_hold: int
+    max_hold: int
+    n_inputs: int
+
+
+def _resolve_plant(plant, default):
+    """``plant`` if it is of the class of ``default``; ``default`` if it is None."""
     if plant is None:
-        return default_factory()
-    if not isinstance(plant, cls):
-        raise ValueError(f"plant must be a {cls.__name__} instance, got {type(plant).__name__}.")
+        return default
+    if not isinstance(plant, type(default)):
+        raise ValueError(f"plant must be a {type(default).__name__} instance, got {type(plant).__name__}.")
     return plant
 
 
-def _make(plant, title, sizes, washout, dt, y0, method, signal, observed, noise, random_state):
-    """The data set of a plant, inputs by ``signal`` (an APRBS, or None for u = 0).
+def _make(title, plant, default_plant, splits, signal, dt, y0, method, observed, noise, random_state):
+    """The data set of a plant (``plant``, or ``default_plant`` when None), inputs by ``signal``.
 
-    ``signal`` is a dict of :func:`aprbs` arguments (``low``, ``high``,
-    ``min_hold``, ``max_hold``, ``n_inputs``). The arguments are checked
-    before anything is simulated.
+    ``signal`` is an :class:`_APRBS`, or None for u = 0. The arguments are
+    checked before anything is simulated.
     """
+    plant = _resolve_plant(plant, default_plant)
     observed = _check_observed(observed, plant)
     noise = _check_noise(noise)
     rng = check_random_state(random_state)
-    n_steps = sum(sizes)
+    n_steps = sum(splits.sizes)
     if signal is None:
         U = np.zeros((n_steps, plant.n_inputs))
         input_range = (0.0, 0.0)
     else:
         # the same draws as aprbs(random_state=random_state): the inputs of a
         # seed do not depend on the noise, which is drawn after them
-        U = aprbs(n_steps, random_state=rng, **signal)
-        input_range = (signal["low"], signal["high"])
-    return _build(plant, U, y0, dt, method, sizes, washout, title, input_range, observed, noise, rng)
+        U = aprbs(n_steps, random_state=rng, **signal._asdict())
+        input_range = (signal.low, signal.high)
+    return _build(plant, U, y0, dt, method, splits, title, input_range, observed, noise, rng)
 
 
 def make_van_der_pol(
@@ -319,6 +341,7 @@ def make_van_der_pol(
     dt : float, default=None
         Sampling time, s; None: 0.03 forced, 0.05 unforced.
     y0 : array-like of shape (2,), default=(2.0, 2.0)
+        Initial state ``(h1, h2)``.
     mu : float, default=1.0
         Damping parameter, used when ``plant`` is None.
     plant : VanDerPol, default=None
@@ -394,17 +417,16 @@ def make_van_der_pol(
         defaults = dict(n_train=90, n_val=0, n_colloc=1000, n_test=1000, washout=5, dt=0.05)
     given = dict(n_train=n_train, n_val=n_val, n_colloc=n_colloc, n_test=n_test, washout=washout, dt=dt)
     p = {k: defaults[k] if v is None else v for k, v in given.items()}
-    sizes, washout = _sizes(p["n_train"], p["n_val"], p["n_colloc"], p["n_test"], p["washout"])
+    splits = _Splits.checked(p["n_train"], p["n_val"], p["n_colloc"], p["n_test"], p["washout"])
     if plant is not None and mu != 1.0:
         raise ValueError("Give either mu or plant, not both.")
-    plant = _resolve_plant(plant, VanDerPol, lambda: VanDerPol(mu=mu))
     if forced:
-        signal = dict(low=input_low, high=input_high, min_hold=min_hold, max_hold=max_hold, n_inputs=1)
+        signal = _APRBS(input_low, input_high, min_hold, max_hold, n_inputs=1)
         title = "Forced Van der Pol oscillator (dissertation sec. 5.1.2, eq. 40), APRBS input u."
     else:
         signal = None
         title = "Unforced Van der Pol oscillator (dissertation sec. 5.1.1, eq. 39), u = 0."
-    return _make(plant, title, sizes, washout, p["dt"], y0, method, signal, observed, noise, random_state)
+    return _make(title, plant, VanDerPol(mu=mu), splits, signal, p["dt"], y0, method, observed, noise, random_state)
 
 
 def make_four_tank(
@@ -439,6 +461,7 @@ def make_four_tank(
     n_train, n_val, n_colloc, n_test : int, default=500, 300, 2000, 2000
         Split sizes in steps.
     washout : int, default=50
+        Initial train steps a reservoir should discard.
     dt : float, default=1.0
         Sampling time, s.
     y0 : array-like of shape (4,), default=(2, 2, 2, 2)
@@ -451,10 +474,18 @@ def make_four_tank(
     min_hold, max_hold : int, default=100, 200
         APRBS hold lengths in steps, inclusive.
     method : str, default="euler"
-    observed, noise, random_state
-        The measured levels (default: all four), their noise as a fraction
-        of each level's range (default 0) and the seed (default 0), as in
-        :func:`make_van_der_pol`.
+        Integrator, see :meth:`sklearn_piesn.systems.Plant.simulate`; explicit
+        Euler as in the dissertation.
+    observed : sequence of str or int, default=None
+        The measured levels, by name (``"h1"`` to ``"h4"``) or index, in the
+        order of the columns of ``Y``; None measures all four (Johansson's
+        experiment measures ``("h1", "h2")``).
+    noise : float, default=0.0
+        Gaussian measurement noise on each measured level, its standard
+        deviation a fraction ``noise`` of that level's range in cm (drawn
+        as described in :func:`make_van_der_pol`).
+    random_state : int, RandomState instance or None, default=0
+        Seed of the two pump voltages and of the noise.
 
     Returns
     -------
@@ -474,11 +505,10 @@ def make_four_tank(
     >>> data.Y.shape, data.observed_states, data.output_range.shape
     ((4800, 2), (0, 1), (2, 2))
     """
-    sizes, washout = _sizes(n_train, n_val, n_colloc, n_test, washout)
-    plant = _resolve_plant(plant, FourTank, FourTank)
-    signal = dict(low=input_low, high=input_high, min_hold=min_hold, max_hold=max_hold, n_inputs=2)
+    splits = _Splits.checked(n_train, n_val, n_colloc, n_test, washout)
+    signal = _APRBS(input_low, input_high, min_hold, max_hold, n_inputs=2)
     title = "Four-tank process (dissertation sec. 5.2, eq. 41), APRBS pump voltages V1, V2."
-    return _make(plant, title, sizes, washout, dt, y0, method, signal, observed, noise, random_state)
+    return _make(title, plant, FourTank(), splits, signal, dt, y0, method, observed, noise, random_state)
 
 
 def make_esp(
@@ -515,6 +545,7 @@ def make_esp(
     n_train, n_val, n_colloc, n_test : int, default=4000, 2000, 2000, 4000
         Split sizes in steps.
     washout : int, default=50
+        Initial train steps a reservoir should discard (0.5 s).
     dt : float, default=0.01
         Sampling time, s.
     y0 : array-like of shape (3,), default=(70e5, 20e5, 0.01)
@@ -527,10 +558,15 @@ def make_esp(
         APRBS hold lengths in steps, inclusive.
     method : str, default=None
         None uses the plant's default (``"LSODA"``).
-    observed, noise, random_state
-        The measured states (default: all three), their noise as a fraction
-        of each state's range (default 0) and the seed (default 0), as in
+    observed : sequence of str or int, default=None
+        Which of ``"p_bh"``, ``"p_wh"`` and ``"q"`` (or indices 0-2) are
+        measured, in the order of the columns of ``Y``; None: all three.
+    noise : float, default=0.0
+        Standard deviation of the Gaussian measurement noise relative to each
+        measured state's range (max - min over the noise-free record); see
         :func:`make_van_der_pol`.
+    random_state : int, RandomState instance or None, default=0
+        Seed of the APRBS pump frequency and choke opening, then of the noise.
 
     Returns
     -------
@@ -545,9 +581,8 @@ def make_esp(
     >>> data.Y.shape, data.output_names
     ((1000, 3), ('p_bh', 'p_wh', 'q'))
     """
-    sizes, washout = _sizes(n_train, n_val, n_colloc, n_test, washout)
-    plant = _resolve_plant(plant, ElectricSubmersiblePump, ElectricSubmersiblePump)
-    signal = dict(low=input_low, high=input_high, min_hold=min_hold, max_hold=max_hold, n_inputs=2)
+    splits = _Splits.checked(n_train, n_val, n_colloc, n_test, washout)
+    signal = _APRBS(input_low, input_high, min_hold, max_hold, n_inputs=2)
     title = "ESP-lifted oil well (dissertation sec. 5.3, eq. 42-44), APRBS pump frequency f and choke opening z."
-    return _make(plant, title, sizes, washout, dt, y0, method, signal, observed, noise, random_state)
+    return _make(title, plant, ElectricSubmersiblePump(), splits, signal, dt, y0, method, observed, noise, random_state)
 
