@@ -1,0 +1,318 @@
+r"""Set-point tracking MPC over a differentiable internal model, and its closed loop.
+
+At every step ``k`` the controller solves
+
+.. math::
+
+    \min_{u[k..k+H-1] \in [u_{lo}, u_{hi}]}\;
+    \sum_{j=1}^{H} \lVert \hat y_c[k+j] - r[k] \rVert^2_{Q}
+    + \sum_{j=0}^{H-1} \lVert u[k+j] - u[k+j-1] \rVert^2_{R}
+
+(single shooting: the predictions ``hat y`` are a differentiable function of
+the inputs, from a :class:`~sklearn_piesn.control.NetworkPredictor` or
+:class:`~sklearn_piesn.control.PhysicsPredictor`), applies ``u[k]`` and
+starts again at ``k + 1`` from the new measurement (receding horizon).  The
+box-constrained problem is solved by scipy's L-BFGS-B with the gradient from
+torch's reverse mode, warm-started from the previous plan shifted by one step.
+"""
+
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
+
+__all__ = ["TrackingMPC", "ClosedLoopResult", "closed_loop"]
+
+
+def _weights(value, n, name):
+    w = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"{name} must be non-negative and finite (one value or one per "
+                         f"column, {n}); got {value!r}.")
+    return w
+
+
+class TrackingMPC:
+    r"""Receding-horizon set-point tracking with input bounds and a move penalty.
+
+    Parameters
+    ----------
+    model : NetworkPredictor or PhysicsPredictor
+        The internal model.
+    input_bounds : array-like of shape (2, n_inputs)
+        Lows and highs of the inputs (e.g. ``plant.input_bounds``); every
+        planned and applied input lies inside.
+    horizon : int, default=20
+        Prediction horizon ``H`` in steps (every step a free move).
+    controlled : sequence of int, default=(0,)
+        The model outputs that track the set points.
+    output_weight : float or array-like of shape (n_controlled,), default=1.0
+        ``Q``: weight of the squared tracking error, per (output unit)^2.
+    move_weight : float or array-like of shape (n_inputs,), default=1.0
+        ``R``: weight of the squared input move, per (input unit)^2.
+    max_iter : int, default=100
+        Most L-BFGS-B iterations per step.
+    tol : float, default=1e-9
+        L-BFGS-B's ``ftol`` (relative decrease of the cost to stop at).
+
+    Attributes
+    ----------
+    plan_ : ndarray of shape (horizon, n_inputs)
+        The inputs planned at the last step.
+    n_iter_ : int
+        Iterations of the last solve.
+    iterations_ : list of int
+        Iterations of every solve since :meth:`reset`.
+
+    Examples
+    --------
+    Hold a level of the four-tank with the true physics as the model:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn.systems import FourTank
+    >>> from sklearn_piesn.control import PhysicsPredictor, TrackingMPC, closed_loop
+    >>> plant = FourTank()
+    >>> U0 = np.full((5, 2), 2.0)
+    >>> Y0 = plant.simulate(U0, y0=plant.steady_state(2.0, 2.0), dt=1.0)
+    >>> mpc = TrackingMPC(PhysicsPredictor(plant, 1.0), plant.input_bounds,
+    ...                   horizon=10, controlled=(0, 1))
+    >>> target = plant.steady_state(3.0, 2.5)[:2]
+    >>> res = closed_loop(plant, mpc, np.tile(target, (300, 1)), U0, Y0, dt=1.0)
+    >>> bool(np.all(np.abs(res.Y[-1, :2] - target) < 0.1))
+    True
+    """
+
+    def __init__(self, model, input_bounds, horizon=20, controlled=(0,), output_weight=1.0,
+                 move_weight=1.0, max_iter=100, tol=1e-9):
+        self.model = model
+        self.input_bounds = input_bounds
+        self.horizon = horizon
+        self.controlled = controlled
+        self.output_weight = output_weight
+        self.move_weight = move_weight
+        self.max_iter = max_iter
+        self.tol = tol
+
+    def _check(self):
+        n_in = self.model.n_inputs
+        bounds = np.asarray(self.input_bounds, dtype=float)
+        if bounds.shape != (2, n_in) or not np.all(bounds[1] >= bounds[0]):
+            raise ValueError(f"input_bounds must be (lows, highs) of shape (2, {n_in}) with "
+                             f"highs >= lows; got {self.input_bounds!r}.")
+        if int(self.horizon) != self.horizon or self.horizon < 1:
+            raise ValueError(f"horizon must be a positive integer; got {self.horizon!r}.")
+        controlled = np.asarray(self.controlled, dtype=int).reshape(-1)
+        if controlled.size == 0 or np.any(controlled < 0) or np.any(
+                controlled >= self.model.n_outputs):
+            raise ValueError(f"controlled must name outputs 0..{self.model.n_outputs - 1} of "
+                             f"the model; got {self.controlled!r}.")
+        return (bounds, int(self.horizon), controlled,
+                _weights(self.output_weight, controlled.size, "output_weight"),
+                _weights(self.move_weight, n_in, "move_weight"))
+
+    def reset(self, U_past, Y_past):
+        """Start from a measured history; the last input is the reference of the first move."""
+        self._bounds, H, self._controlled, self._q, self._r = self._check()
+        self.model.reset(U_past, Y_past)
+        self._u_prev = np.asarray(U_past, dtype=float).reshape(-1, self.model.n_inputs)[-1]
+        self.plan_ = np.tile(np.clip(self._u_prev, *self._bounds), (H, 1))
+        self.n_iter_ = 0
+        self.iterations_ = []
+        return self
+
+    def cost(self, U_h, y_now, set_point):
+        """The cost (a 0-d tensor) of the plan ``U_h`` (tensor (H, n_inputs))."""
+        q = torch.as_tensor(self._q, dtype=U_h.dtype)
+        r = torch.as_tensor(self._r, dtype=U_h.dtype)
+        Y_hat = self.model.predict(U_h, y_now)[:, self._controlled]
+        e = Y_hat - torch.as_tensor(set_point, dtype=U_h.dtype)
+        moves = torch.diff(U_h, dim=0, prepend=torch.as_tensor(self._u_prev,
+                                                               dtype=U_h.dtype)[None])
+        return (q * e * e).sum() + (r * moves * moves).sum()
+
+    def control(self, y_now, set_point):
+        """The input to apply now, ``u[k]``, given the measurement ``y[k]`` and the set point.
+
+        Parameters
+        ----------
+        y_now : array-like of shape (n_outputs,)
+        set_point : array-like of shape (n_controlled,)
+
+        Returns
+        -------
+        u : ndarray of shape (n_inputs,)
+            Inside ``input_bounds``.  The row ``(u, y_now)`` joins the model's
+            history.
+        """
+        y_now = np.asarray(y_now, dtype=float)
+        set_point = np.asarray(set_point, dtype=float)
+        H, n_in = self.plan_.shape
+
+        def fun(z):
+            U_h = torch.tensor(z.reshape(H, n_in), dtype=torch.float64, requires_grad=True)
+            J = self.cost(U_h, y_now, set_point)
+            (grad,) = torch.autograd.grad(J, U_h)
+            return float(J.detach()), grad.numpy().ravel()
+
+        start = np.vstack([self.plan_[1:], self.plan_[-1:]])
+        lo, hi = self._bounds
+        res = minimize(fun, start.ravel(), jac=True, method="L-BFGS-B",
+                       bounds=list(zip(np.tile(lo, H), np.tile(hi, H))),
+                       options=dict(maxiter=self.max_iter, ftol=self.tol, gtol=1e-10))
+        # L-BFGS-B keeps its iterates in the box; the clip only guards round-off
+        self.plan_ = np.clip(res.x.reshape(H, n_in), lo, hi)
+        self.n_iter_ = int(res.nit)
+        self.iterations_.append(self.n_iter_)
+        u = self.plan_[0].copy()
+        self.model.advance(u, y_now)
+        self._u_prev = u
+        return u
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """A closed-loop run: the plant's measurements, the inputs applied, the set points.
+
+    Attributes
+    ----------
+    t : ndarray of shape (n_steps + 1,)
+        Time of each measurement (0 at the start of the loop).
+    Y : ndarray of shape (n_steps + 1, n_outputs)
+        Measured plant outputs; ``Y[0]`` before the first move.
+    U : ndarray of shape (n_steps, n_inputs)
+        Inputs applied; ``U[k]`` acts over ``[t[k], t[k+1])``.
+    set_points : ndarray of shape (n_steps + 1, n_controlled)
+        ``set_points[k]`` is the target of ``Y[k, controlled]``.
+    controlled : tuple of int
+    input_bounds, output_bounds : ndarray of shape (2, n)
+    cpu_time, wall_time : ndarray of shape (n_steps,)
+        Process CPU time and wall-clock time of each control step (the solve
+        and the model update; not the plant).
+    dt : float
+    """
+
+    t: np.ndarray
+    Y: np.ndarray
+    U: np.ndarray
+    set_points: np.ndarray
+    controlled: tuple
+    input_bounds: np.ndarray
+    output_bounds: np.ndarray
+    cpu_time: np.ndarray
+    wall_time: np.ndarray
+    dt: float
+
+    def iae(self):
+        r"""Integral of the absolute tracking error of each controlled output.
+
+        :math:`\mathrm{IAE}_c = \Delta t \sum_{k=1}^{n} |y_c[k] - r_c[k]|`,
+        over the measurements after the first move (output unit times time
+        unit, e.g. cm s).
+
+        Returns
+        -------
+        ndarray of shape (n_controlled,)
+        """
+        e = self.Y[1:, list(self.controlled)] - self.set_points[1:]
+        return self.dt * np.abs(e).sum(axis=0)
+
+    def input_violations(self, tol=1e-9):
+        """Number of applied input values outside ``input_bounds`` (by more than ``tol``)."""
+        lo, hi = self.input_bounds
+        return int(np.sum((self.U < lo - tol) | (self.U > hi + tol)))
+
+    def output_violations(self, tol=0.0):
+        """Number of measured output values outside ``output_bounds``."""
+        lo, hi = self.output_bounds
+        return int(np.sum((self.Y < lo - tol) | (self.Y > hi + tol)))
+
+
+@contextmanager
+def _threads(n):
+    """torch's, BLAS's and OpenMP's threads limited to ``n`` in the block, restored after.
+
+    ``None`` leaves them as they are.
+    """
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        with threadpool_limits(limits=int(n)):
+            yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def closed_loop(plant, controller, set_points, U_past, Y_past, dt=None, method=None,
+                output_bounds=None, n_threads=1):
+    """Run a controller against a plant's simulator.
+
+    The plant continues its history ``U_past, Y_past`` (rows ``(u[n], y[n])``
+    as in ``predict``; ``u[n]`` acts over ``[n, n+1)``): the first measurement
+    of the loop is the step after the last row, and the history warms up the
+    controller's model.  At every step the controller sees the measurement
+    and the set point, its input is held over one sampling period of
+    :meth:`~sklearn_piesn.systems.Plant.simulate`, and the next measurement
+    follows.
+
+    Parameters
+    ----------
+    plant : Plant
+        Plays the real plant; every state is measured.
+    controller : TrackingMPC
+    set_points : array-like of shape (n_steps, n_controlled)
+        Target of the controlled outputs at each control step.
+    U_past, Y_past : array-like of shape (n_past, n_inputs), (n_past, n_states)
+        The plant's history before the loop; ``U_past[-1]`` is also the
+        reference of the first move.
+    dt : float, optional
+        Sampling time (default ``plant.default_dt``).
+    method : str, optional
+        The simulator's integrator (default the plant's).
+    output_bounds : array-like of shape (2, n_states), optional
+        Range the outputs must stay in (default ``plant.state_bounds``).
+    n_threads : int or None, default=1
+        Threads of torch, BLAS and OpenMP while the loop runs (restored
+        afterwards; None leaves them).  A solve is many small products on one
+        scenario, for which threads cost more than they give: on a shared
+        2-core machine a step of the 400-unit ESN's MPC took 3x the CPU time
+        with the default 2 threads (benchmarks/bench_mpc.py).
+
+    Returns
+    -------
+    ClosedLoopResult
+    """
+    dt = plant.default_dt if dt is None else dt
+    set_points = np.asarray(set_points, dtype=float)
+    set_points = set_points.reshape(len(set_points), -1)
+    U_past = np.asarray(U_past, dtype=float)
+    Y_past = np.asarray(Y_past, dtype=float)
+    n = len(set_points)
+    controller.reset(U_past, Y_past)
+
+    def advance(y, u):
+        return plant.simulate(np.vstack([u, u]), y, dt, method=method)[1]
+
+    Y = np.empty((n + 1, plant.n_states))
+    U = np.empty((n, plant.n_inputs))
+    cpu, wall = np.empty(n), np.empty(n)
+    Y[0] = advance(Y_past[-1], U_past[-1])
+    with _threads(n_threads):
+        for k in range(n):
+            c0, w0 = time.process_time(), time.perf_counter()
+            U[k] = controller.control(Y[k], set_points[k])
+            cpu[k], wall[k] = time.process_time() - c0, time.perf_counter() - w0
+            Y[k + 1] = advance(Y[k], U[k])
+    bounds = plant.state_bounds if output_bounds is None else output_bounds
+    return ClosedLoopResult(
+        t=dt * np.arange(n + 1), Y=Y, U=U,
+        set_points=np.vstack([set_points, set_points[-1:]]),
+        controlled=tuple(int(c) for c in controller.controlled),
+        input_bounds=np.asarray(controller.input_bounds, dtype=float),
+        output_bounds=np.asarray(bounds, dtype=float), cpu_time=cpu, wall_time=wall, dt=dt)
