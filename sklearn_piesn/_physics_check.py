@@ -9,10 +9,13 @@ Two figures per measured output, as a fraction of the output's span
   its first (reconstructed) state, against the measurements.
 
 On exact physics and noise-free data both are near zero; measurement noise
-sets a floor on the first (about the noise level, relative to the span).  A
-large second figure says the physics contradicts the data, and the PI-ESN
-warns (:class:`PhysicsMismatchWarning`): its candidates will then lose on
-held-out data and the fit falls back to the ESN.
+sets a floor (about the noise level, relative to the span).  Beyond the noise,
+a solved-forward error above :data:`TRUSTED` (1% of the range), and above
+the error of the plain ESN's own free run over the same record, means the
+physics is not accurate enough to teach the network where there are no data,
+and the fit keeps the plain ESN readout; above :data:`MISMATCH` (20%) the
+physics contradicts the data and the PI-ESN warns
+(:class:`~sklearn_piesn.exceptions.PhysicsMismatchWarning`).
 """
 
 import warnings
@@ -28,6 +31,13 @@ __all__ = ["PhysicsCheck", "PhysicsMismatchWarning", "check_physics", "MISMATCH"
 #: Normalised RMS error of the solved-forward physics above which it is
 #: considered to contradict the data.
 MISMATCH = 0.2
+#: Largest solved-forward error beyond the measurement noise (fraction of the
+#: range) of a physics trusted to teach the network where no data are: in the
+#: mismatch study, parameters 10-30% off give 1.5-24% (Van der Pol's mu 30% off:
+#: 1.5-2% on one data set, whose ESN then beat the physics-taught network
+#: 47-fold), exact or estimated physics below 1% (the four-tank's missing leak
+#: term, its outlets estimated: 0.3-0.6%).
+TRUSTED = 0.01
 
 
 @dataclass(frozen=True)
@@ -50,7 +60,18 @@ class PhysicsCheck:
 
     @property
     def contradicts_data(self):
+        """Whether the solved-forward physics misses some output by more than 20%."""
         return bool(np.any(self.simulation_error > MISMATCH))
+
+    @property
+    def excess_error(self):
+        """The solved-forward error beyond the measurement noise, per output."""
+        return np.sqrt(np.maximum(self.simulation_error ** 2 - self.noise_level ** 2, 0.0))
+
+    @property
+    def consistent(self):
+        """Whether the physics explains the record within :data:`TRUSTED` beyond the noise."""
+        return bool(np.all(self.excess_error <= TRUSTED))
 
 
 def check_physics(residual, sequences, states, observed, span, scale, noise):

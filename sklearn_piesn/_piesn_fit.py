@@ -176,7 +176,21 @@ def fit_physics_informed(est, U, Y, u_colloc):
     phys_final = ([physics_rows(net, s, sc.transform(t), est._feedback_noise(rng, t.shape))
                    for s, t in zip(segs_final, traj_final)] if solvable else [])
     selection, chosen, W_start = None, None, W_esn
-    if solvable:
+    # the physics earns trust by explaining the record within 1% of the range
+    # beyond the noise, or at least as well as the ESN's own free run does
+    esn_error = _record_error(net, W_esn, U_s, X_full_s, obs, obs_span / sc.scale_[obs], w)
+    trusted = check.consistent or np.max(check.excess_error) <= np.max(esn_error)
+    if solvable and not trusted:
+        warnings.warn(
+            "The physics is not accurate enough to trust: solved forward over the "
+            "training inputs it misses the measurements by up to "
+            f"{np.max(check.excess_error):.1%} of the range beyond the measurement noise "
+            f"(physics_check_), more than 1% and more than the ESN's own free run "
+            f"({np.max(esn_error):.1%}). The fit keeps the plain ESN readout "
+            "(physics_weight_ = 0); estimate the residual's uncertain parameters "
+            "(e.g. plant.residual(dt, estimate=(...))) to let the physics in.",
+            PhysicsNotUsedWarning, stacklevel=4)
+    elif solvable:
         if validate:
             last = len(U_seq) - 1
             pi_head = _prefix(pi_rows, n_head, w, X_head_s)
@@ -257,6 +271,24 @@ def fit_physics_informed(est, U, Y, u_colloc):
 
 
 # ------------------------------------------------------------------ helpers
+def _record_error(net, W_out, U_s, X_s, observed, span_s, washout):
+    """Normalised RMS error of a readout's free run over the training record.
+
+    Per measured output, over every sequence after its washout (warmed up by
+    teacher forcing over the washout), as a fraction of the output's span.
+    """
+    sq, n = 0.0, 0
+    for u, x in zip(U_s, X_s):
+        h = max(washout, 1)
+        x0, y0 = net.warm_up(u[:h], x[:h], W_out)
+        _, Y = net.free_run(u[h:], x0, y0, W_out)
+        with np.errstate(all="ignore"):
+            sq = sq + np.sum((Y[:, observed] - x[h:, observed]) ** 2, axis=0)
+        n += len(u) - h
+    err = np.sqrt(sq / max(n, 1)) / span_s
+    return np.where(np.isfinite(err), err, np.inf)
+
+
 def _warn_too_short(est, n_last, n_held):
     warnings.warn(
         f"Too little data to check the physics on held-out measurements (the last "

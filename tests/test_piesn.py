@@ -231,10 +231,10 @@ def test_wrong_physics_is_never_worse_than_the_esn_on_held_out_data():
     # the fallback is the plain ESN, bit for bit
     assert_array_equal(pi.predict(U[400:], U_past=U[:400], Y_past=Y[:400]),
                        esn.predict(U[400:], U_past=U[:400], Y_past=Y[:400]))
-    # and every candidate it did not take scored worse than the ESN on the stretch
-    esn_score = pi.validation_scores_["ESN"]
-    assert all(v > esn_score for k, v in pi.validation_scores_.items()
-               if k != "ESN" and "probed" not in k)
+    # the physics check says why: solved forward it misses the record by far
+    # more than the 1% a trusted physics may
+    assert not pi.physics_check_.consistent
+    assert np.max(pi.physics_check_.excess_error) > 0.01
 
 
 def test_no_warning_when_the_physics_is_right():
