@@ -408,25 +408,79 @@ def hidden_states(ctx):
     n_runs = ctx.pick(10, 3, 1)
     plants = ctx.pick(tuple(MISMATCH_PLANTS), tuple(MISMATCH_PLANTS), ("four-tank",))
     noises = (0.0, 0.02)
+    # the four-tank also at more noise levels, for the figure of error against noise
+    sweep = ctx.pick(NOISE_SWEEP, NOISE_SWEEP, (0.0, 0.02))
     tasks = [dict(plant=p, noise=z, seed=ctx.seed + k, profile=ctx.profile,
                   keep=p == "four-tank" and z == 0.0 and k == 0)
-             for p in plants for z in noises for k in range(n_runs)]
+             for p in plants for z in (sweep if p == "four-tank" else noises)
+             for k in range(n_runs)]
     results = run_tasks(hidden_run, tasks, ctx.n_jobs, "hidden states", ctx.progress)
     records = [r for out in results for r in out["records"]]
-    rows = summarize([r for r in records if "mse_test" in r], {})
+    main = [r for r in records if r["table"] != "four-tank"
+            or r["condition"] in (f"noise {z:.0%}" for z in noises)]
+    rows = summarize([r for r in main if "mse_test" in r], {})
     notes = [
         "measured: four-tank h1, h2 (h3, h4 hidden); ESP p_bh, p_wh (q hidden); Van der Pol "
         "h1 (h2 hidden). ESN = ESNRegressor on the measured columns; PI-ESN-a = "
         "observed_states with the plant's exact residual. test MSE of the measured outputs "
         "against the noise-free truth (units as in 'mismatch').",
     ]
-    figures = {}
+    figures = {"noise_four_tank.png": _noise_figure(records)}
     kept = [out["kept"] for out in results if out.get("kept")]
     if kept:
         figures["hidden_four_tank.png"] = _hidden_figure(kept[0])
+    targets = hidden_targets(main) + noise_targets(records)
     return ExperimentResult("hidden-states", rows, records,
                             dict(profile=ctx.profile, seed=ctx.seed, n_runs=n_runs),
-                            notes, figures, targets=hidden_targets(records))
+                            notes, figures, targets=targets)
+
+
+#: Noise levels of the four-tank's error-against-noise figure.
+NOISE_SWEEP = (0.0, 0.01, 0.02, 0.05, 0.1)
+
+
+def _sweep(records, model):
+    levels = sorted({float(r["condition"].split()[1].rstrip("%")) / 100 for r in records
+                     if r["table"] == "four-tank" and "mse_test" in r})
+    out = []
+    for z in levels:
+        vals = [r["mse_test"] for r in records if r["table"] == "four-tank"
+                and r["model"] == model and r["condition"] == f"noise {z:.0%}"
+                and "mse_test" in r]
+        out.append((z, vals))
+    return out
+
+
+def noise_targets(records):
+    """Whether the PI-ESN-a's error grows more slowly with noise than the ESN's."""
+    esn, pi = _sweep(records, "ESN"), _sweep(records, "PI-ESN-a")
+    if len(esn) < 2:
+        return []
+    growth = lambda s: np.median(s[-1][1]) / max(np.median(s[0][1]), 1e-300)  # noqa: E731
+    ge, gp = growth(esn), growth(pi)
+    return [f"four-tank, noise {esn[0][0]:.0%} to {esn[-1][0]:.0%}: median test MSE grows "
+            f"x{ge:.3g} for the ESN and x{gp:.3g} for the PI-ESN-a (the physics as a "
+            f"denoiser: {'met' if gp < ge else 'MISSED'})"]
+
+
+def _noise_figure(records):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for model, color in (("ESN", "tab:orange"), ("PI-ESN-a", "tab:blue")):
+        sweep = _sweep(records, model)
+        for z, vals in sweep:
+            ax.plot([100 * z] * len(vals), vals, "o", color=color, alpha=0.35, ms=4)
+        ax.plot([100 * z for z, _ in sweep], [np.median(v) for _, v in sweep], "-",
+                color=color, lw=2, label=f"{model} (median; points: runs)")
+    ax.set_yscale("log")
+    ax.set_xlabel("measurement noise [% of each level's range]")
+    ax.set_ylabel("test MSE of h1, h2 against the truth [cm^2]")
+    ax.set_title("Four-tank, h3 and h4 unmeasured: error against noise")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
 
 
 def hidden_targets(records):

@@ -1,0 +1,68 @@
+"""The grey-box studies (reproduce mismatch, hidden-states): tiny runs and their targets."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from sklearn_piesn._experiments import Context, run_experiment
+from sklearn_piesn._experiments._greybox import (ESPWithChokeOffset, FourTankWithLeaks,
+                                                 VanDerPolWithFriction, mismatch_targets)
+from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, VanDerPol
+
+
+@pytest.mark.parametrize("name", ["mismatch", "hidden-states"])
+def test_tiny_study_writes_files_and_checks_its_targets(name, tmp_path):
+    result = run_experiment(name, Context(profile="tiny", seed=0, progress=False))
+    names = {os.path.basename(f) for f in result.save(str(tmp_path))}
+    assert {"summary.csv", "runs.csv", "results.json"} <= names
+    assert any(n.endswith(".png") for n in names)
+    payload = json.loads((tmp_path / "results.json").read_text())
+    assert payload["verdict"] == result.verdict
+    assert result.verdict[0].startswith("verdict: ")
+    assert result.targets and all(t.rstrip(")").endswith(("met", "MISSED"))
+                                  or "MISSED" in t or "met" in t for t in result.targets)
+    assert result.n_excluded == 0
+    models = {r["model"] for r in result.records}
+    if name == "mismatch":
+        assert {"ESN", "physics (user's)", "physics (estimated)", "PI-ESN-a (frozen)",
+                "PI-ESN-a (estimated)"} <= models
+        # exact physics: the user's physics alone is the plant's own Euler run
+        exact = [r for r in result.records if r["condition"] == "(a) exact"
+                 and r["model"] == "physics (user's)"]
+        assert all(r["mse_test"] < 1e-12 for r in exact)
+    else:
+        pi = [r for r in result.records if r["model"] == "PI-ESN-a"]
+        assert all(k in r for r in pi for k in ("hidden_rmse_h3", "hidden_rmse_h4"))
+
+
+def test_targets_count_runs_worse_than_their_esn():
+    recs = []
+    for run, (esn, frozen) in enumerate([(1.0, 1.05), (1.0, 1.2)]):
+        base = dict(table="p", condition="(a) exact", run=run, ok=True)
+        recs += [dict(base, model="ESN", mse_test=esn),
+                 dict(base, model="physics (user's)", mse_test=0.5),
+                 dict(base, model="PI-ESN-a (frozen)", mse_test=frozen),
+                 dict(base, model="PI-ESN-a (estimated)", mse_test=0.4)]
+    lines = mismatch_targets(recs)
+    assert any("1 of 2" in line and "MISSED: runs [1]" in line for line in lines)
+    assert any("0.4 against the better of ESN and user's physics 0.5: met" in line
+               for line in lines)
+
+
+@pytest.mark.parametrize("true, base, extra", [
+    (FourTankWithLeaks(leak=0.01), FourTank(), np.array([-0.01 * 5.0, -0.01 * 6.0, 0, 0])),
+    (VanDerPolWithFriction(friction=0.3), VanDerPol(), np.array([0.0, -0.3 * 0.5])),
+])
+def test_missing_terms_are_one_term_on_the_plant(true, base, extra):
+    y = np.array([5.0, 6.0, 2.0, 1.0]) if isinstance(base, FourTank) else np.array([1.0, 0.5])
+    u = np.array([2.0, 3.0]) if isinstance(base, FourTank) else np.array([0.7])
+    np.testing.assert_allclose(true.rhs(y, u) - base.rhs(y, u), extra, atol=1e-12)
+
+
+def test_the_choke_offset_opens_the_choke():
+    y, u = np.array([8e6, 3e6, 0.01]), np.array([50.0, 0.5])
+    shifted = ElectricSubmersiblePump().algebraic(y, u + np.array([0.0, 0.08]))
+    assert ESPWithChokeOffset(choke_offset=0.08).algebraic(y, u).q_c == pytest.approx(
+        shifted.q_c, rel=1e-12)
