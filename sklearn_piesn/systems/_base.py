@@ -88,8 +88,8 @@ class Plant(BaseEstimator):
 
     See Also
     --------
-    ODEPlant : a plant from a bare right-hand-side function.
-    StepResidual : the one-step physics residual.
+    ODEPlant : A plant from a bare right-hand-side function.
+    StepResidual : The one-step physics residual.
 
     Notes
     -----
@@ -146,28 +146,62 @@ class Plant(BaseEstimator):
     # ---------------------------------------------------------------- metadata
     @property
     def n_states(self):
-        """Number of states."""
+        """Number of states, ``len(state_names)``.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, VanDerPol
+        >>> [plant.n_states for plant in (VanDerPol(), FourTank(), ElectricSubmersiblePump())]
+        [2, 4, 3]
+        """
         return len(self.state_names)
 
     @property
     def n_inputs(self):
-        """Number of inputs."""
+        """Number of inputs, ``len(input_names)``: the columns of ``U``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import FourTank
+        >>> plant = FourTank()
+        >>> U = np.full((5, plant.n_inputs), 3.0)  # both pumps at 3 V
+        >>> plant.simulate(U, y0=[2, 2, 2, 2]).shape
+        (5, 4)
+        """
         return len(self.input_names)
 
     # --------------------------------------------------------------- equations
     def rhs(self, y, u):
-        """Right-hand side dy/dt = f(y, u).
+        r"""Right-hand side :math:`\dot y = f(y, u)` of the plant's equations.
+
+        A subclass writes it once, with operations valid on numpy arrays and
+        torch tensors alike (:func:`~sklearn_piesn.systems.namespace`);
+        simulation and the physics residual both call it.
 
         Parameters
         ----------
         y : ndarray or torch.Tensor of shape (..., n_states)
+            States, in the units of :attr:`state_units`.
         u : ndarray or torch.Tensor of shape (..., n_inputs)
+            Inputs, in the units of :attr:`input_units`.
 
         Returns
         -------
         dydt : same type as the inputs, shape (..., n_states)
-            numpy in, numpy out; torch in, torch out (same dtype and device,
-            differentiable). Leading dimensions broadcast.
+            The time derivative of each state, per second. Numpy in, numpy
+            out; torch in, torch out (same dtype and device, differentiable).
+            Leading dimensions broadcast.
+
+        Examples
+        --------
+        The Van der Pol oscillator at rest under a unit input,
+        :math:`f((0, 0), 1) = (0, 1)`:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import VanDerPol
+        >>> VanDerPol().rhs(np.zeros(2), np.ones(1))
+        array([0., 1.])
         """
         raise NotImplementedError(f"{type(self).__name__} must implement rhs(y, u).")
 
@@ -177,15 +211,29 @@ class Plant(BaseEstimator):
         Parameters
         ----------
         y : ndarray or torch.Tensor of shape (..., n_states)
+            State at the start of the step.
         u : ndarray or torch.Tensor of shape (..., n_inputs)
+            Input, held over the step.
         dt : float
-        scheme : {"euler", "rk4"}
+            Step length, s.
+        scheme : {"euler", "rk4"}, default="euler"
             ``"euler"``: :math:`y + \Delta t f(y, u)`; ``"rk4"``: the
             classical fourth-order Runge-Kutta step.
 
         Returns
         -------
         y_next : same type and shape as ``y``
+            The state after ``dt``, as the scheme approximates it.
+
+        Examples
+        --------
+        An Euler step of the unforced Van der Pol oscillator from (2, 0),
+        :math:`(2, 0) + 0.1\, f((2, 0), 0) = (2, 0) + 0.1\, (0, -2)`:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import VanDerPol
+        >>> VanDerPol().step(np.array([2.0, 0.0]), np.zeros(1), dt=0.1)
+        array([ 2. , -0.2])
         """
         f = self.rhs
         if scheme == "euler":
@@ -204,6 +252,23 @@ class Plant(BaseEstimator):
         Applied by :meth:`simulate` after every step (and every integrator
         segment). The default is the identity; a plant with a hard physical
         limit (tank levels cannot be negative) overrides it and documents it.
+
+        Parameters
+        ----------
+        y : ndarray of shape (..., n_states)
+            States just simulated.
+
+        Returns
+        -------
+        y : ndarray of shape (..., n_states)
+            The states within the plant's domain; here ``y`` itself.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import VanDerPol
+        >>> VanDerPol().project(np.array([-2.5, 1.0]))  # no hard limit
+        array([-2.5,  1. ])
         """
         return y
 
@@ -308,7 +373,7 @@ class Plant(BaseEstimator):
             )
 
     def simulate(self, U, y0, dt=None, method=None, *, rtol=1e-9, atol=None):
-        """Simulate the plant for a piecewise-constant input sequence.
+        r"""Simulate the plant for a piecewise-constant input sequence.
 
         Parameters
         ----------
@@ -346,6 +411,23 @@ class Plant(BaseEstimator):
         RuntimeError
             The trajectory becomes non-finite or diverges, or the integrator
             fails; the message names the step.
+
+        Examples
+        --------
+        Explicit Euler, :math:`Y_{n+1} = Y_n + \Delta t\, f(Y_n, U_n)`, has
+        a global error of order :math:`\Delta t`; halving ``dt`` about halves
+        its distance to an accurate solution:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import VanDerPol
+        >>> plant = VanDerPol()
+        >>> def euler_error(dt):
+        ...     U = np.ones((round(2.0 / dt) + 1, 1))
+        ...     Y = plant.simulate(U, y0=[2.0, 0.0], dt=dt, method="euler")
+        ...     Y_ref = plant.simulate(U, y0=[2.0, 0.0], dt=dt, method="LSODA")
+        ...     return np.abs(Y - Y_ref).max()
+        >>> round(float(euler_error(0.02) / euler_error(0.01)), 1)
+        2.0
         """
         U, y0 = self._check_U_y0(U, y0)
         self._checked_bounds("state_bounds")  # a malformed declaration fails before the run
@@ -505,33 +587,117 @@ class ODEPlant(Plant):
         self.default_method = default_method
 
     def rhs(self, y, u):
-        """The user's right-hand side ``func(y, u)``."""
+        r"""The user's right-hand side, :math:`\dot y = f(y, u)` = ``func(y, u)``.
+
+        Parameters
+        ----------
+        y : ndarray or torch.Tensor of shape (..., n_states)
+            ``func``'s first argument: the states, ordered as
+            :attr:`state_names`.
+        u : ndarray or torch.Tensor of shape (..., n_inputs)
+            ``func``'s second argument, the inputs (:attr:`input_names`).
+
+        Returns
+        -------
+        dydt : same type as the inputs, shape (..., n_states)
+            What ``func`` returns, unchanged.
+
+        Examples
+        --------
+        A tank draining through an orifice, :math:`\dot h = q - \sqrt{h}`:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import ODEPlant
+        >>> def tank(y, u):
+        ...     return u - y**0.5
+        >>> ODEPlant(tank, states=["h"], inputs=["q"]).rhs(np.array([4.0]), np.array([1.0]))
+        array([-1.])
+        """
         return self.func(y, u)
 
     @property
     def state_names(self):
+        """Names of the states: ``states``, or ``("y0", "y1", ...)`` for a count.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ODEPlant, VanDerPol
+        >>> ODEPlant(VanDerPol().rhs, states=2, inputs=1).state_names
+        ('y0', 'y1')
+        """
         return _signal_names(self.states, "y", "states")
 
     @property
     def input_names(self):
+        """Names of the inputs: ``inputs`` (one name may be a bare string), or ``("u0", ...)``.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ODEPlant, VanDerPol
+        >>> plant = ODEPlant(VanDerPol().rhs, states=("h1", "h2"), inputs="u")
+        >>> plant.input_names, plant.n_inputs
+        (('u',), 1)
+        """
         return _signal_names(self.inputs, "u", "inputs")
 
     @property
     def state_units(self):
-        units = self._by_name(self.units, "units")
-        return tuple(str(units.get(name, "-")) for name in self.state_names)
+        r"""Unit of each state, from ``units``; ``"-"`` for a state it does not name.
+
+        Examples
+        --------
+        A point mass pushed by a force, :math:`\dot x = v`, :math:`\dot v = F`
+        (unit mass):
+
+        >>> from sklearn_piesn.systems import ODEPlant, namespace
+        >>> def mass(y, u):
+        ...     return namespace(y, u).stack([y[..., 1], u[..., 0]])
+        >>> ODEPlant(mass, ("x", "v"), ("F",), units={"x": "m", "F": "N"}).state_units
+        ('m', '-')
+        """
+        return self._units_of(self.state_names)
 
     @property
     def input_units(self):
-        units = self._by_name(self.units, "units")
-        return tuple(str(units.get(name, "-")) for name in self.input_names)
+        """Unit of each input, from ``units``; ``"-"`` for an input it does not name.
+
+        Examples
+        --------
+        The four-tank equations wrapped, the unit of only ``V1`` given:
+
+        >>> from sklearn_piesn.systems import FourTank, ODEPlant
+        >>> plant = ODEPlant(FourTank().rhs, states=4, inputs=("V1", "V2"), units={"V1": "V"})
+        >>> dict(zip(plant.input_names, plant.input_units))
+        {'V1': 'V', 'V2': '-'}
+        """
+        return self._units_of(self.input_names)
 
     @property
     def state_bounds(self):
+        """``(low, high)`` of each state from ``bounds`` as columns; ``(-inf, inf)`` if not named.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ODEPlant, VanDerPol
+        >>> ODEPlant(VanDerPol().rhs, ("h1", "h2"), ("u",), bounds={"h1": (-3, 3)}).state_bounds
+        array([[ -3., -inf],
+               [  3.,  inf]])
+        """
         return self._bounds_of(self.state_names)
 
     @property
     def input_bounds(self):
+        """``(low, high)`` of each input from ``bounds`` as columns; ``(-inf, inf)`` if not named.
+
+        Examples
+        --------
+        The inputs' lows and highs, unpacked as the estimators' ``input_range``:
+
+        >>> from sklearn_piesn.systems import ODEPlant, VanDerPol
+        >>> lo, hi = ODEPlant(VanDerPol().rhs, 2, 1, bounds={"u0": (0, 2)}).input_bounds
+        >>> float(lo[0]), float(hi[0])
+        (0.0, 2.0)
+        """
         return self._bounds_of(self.input_names)
 
     def _by_name(self, mapping, name):
@@ -550,6 +716,10 @@ class ODEPlant(Plant):
         if unknown:
             raise ValueError(f"{name} has unknown names {unknown}; the states and inputs are {known}.")
         return mapping
+
+    def _units_of(self, names):
+        units = self._by_name(self.units, "units")
+        return tuple(str(units.get(name, "-")) for name in names)
 
     def _bounds_of(self, names):
         bounds = self._by_name(self.bounds, "bounds")
@@ -589,10 +759,27 @@ class _PlantDimensions:
 
     @property
     def n_states(self):
+        """Number of states of :attr:`plant`: the columns of ``y``, ``y_next`` and the residual.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import FourTank
+        >>> FourTank().residual(dt=1.0).n_states
+        4
+        """
         return self.plant.n_states
 
     @property
     def n_inputs(self):
+        """Number of inputs of :attr:`plant`, the columns of ``u``.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ElectricSubmersiblePump
+        >>> r = ElectricSubmersiblePump().residual(dt=0.01, scheme="rk4")
+        >>> r.n_inputs, r.plant.input_names
+        (2, ('f', 'z'))
+        """
         return self.plant.n_inputs
 
 
