@@ -214,10 +214,28 @@ class ElectricSubmersiblePump(Plant):
 
     @property
     def state_bounds(self):
+        """Lows and highs of ``(p_bh, p_wh, q)``: 60-140 bar, 15-110 bar, -0.01-0.02 m^3/s.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ElectricSubmersiblePump
+        >>> lo, hi = ElectricSubmersiblePump().state_bounds
+        >>> (lo[:2] / 1e5).tolist(), (hi[:2] / 1e5).tolist()  # the pressures in bar
+        ([60.0, 15.0], [140.0, 110.0])
+        """
         return np.array([[6.0e6, 1.5e6, -0.01], [1.4e7, 1.1e7, 0.02]])
 
     @property
     def input_bounds(self):
+        """``[[35, 0.1], [65, 1]]``: pump frequency 35-65 Hz, choke opening 0.1-1.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ElectricSubmersiblePump
+        >>> ElectricSubmersiblePump().input_bounds
+        array([[35. ,  0.1],
+               [65. ,  1. ]])
+        """
         return np.array([[35.0, 0.1], [65.0, 1.0]])
 
     def _friction_coefficients(self):
@@ -252,7 +270,9 @@ class ElectricSubmersiblePump(Plant):
         Parameters
         ----------
         y : ndarray or torch.Tensor of shape (..., 3)
+            States ``(p_bh, p_wh, q)`` in Pa, Pa, m^3/s.
         u : ndarray or torch.Tensor of shape (..., 2)
+            Inputs ``(f, z)``: pump frequency in Hz, choke opening.
 
         Returns
         -------
@@ -260,6 +280,21 @@ class ElectricSubmersiblePump(Plant):
             ``q_r`` (reservoir inflow, m^3/s), ``q_c`` (choke flow, m^3/s),
             ``F1``, ``F2`` (friction pressure drops below and above the pump,
             Pa) and ``H`` (pump head, m), each of shape (...).
+
+        Examples
+        --------
+        In equilibrium the reservoir inflow, the average flow and the
+        choke flow are one, :math:`q_r = q = q_c`:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import ElectricSubmersiblePump
+        >>> esp = ElectricSubmersiblePump()
+        >>> y_ss = esp.steady_state(50.0, 0.5)
+        >>> a = esp.algebraic(y_ss, [50.0, 0.5])
+        >>> bool(np.isclose(a.q_r, y_ss[2]) and np.isclose(a.q_c, y_ss[2]))
+        True
+        >>> round(float(a.F1 + a.F2) / 1e5, 1)  # friction, bar
+        15.2
         """
         xp = namespace(y, u)
         y, u = xp.cast(y, u)
@@ -267,7 +302,34 @@ class ElectricSubmersiblePump(Plant):
         return Bunch(q_r=q_r, q_c=q_c, F1=F1, F2=F2, H=H)
 
     def rhs(self, y, u):
-        """Right-hand side of eq. 42, batched, numpy or torch (see :meth:`Plant.rhs`)."""
+        """Right-hand side of eq. 42, batched, numpy or torch (see :meth:`Plant.rhs`).
+
+        Parameters
+        ----------
+        y : ndarray or torch.Tensor of shape (..., 3)
+            Bottom-hole and wellhead pressures (Pa) and the average flow
+            (m^3/s), ``(p_bh, p_wh, q)``.
+        u : ndarray or torch.Tensor of shape (..., 2)
+            Pump frequency ``f`` (Hz) and choke opening ``z``.
+
+        Returns
+        -------
+        dydt : same type as the inputs, shape (..., 3)
+            ``(dp_bh/dt, dp_wh/dt)`` in Pa/s and ``dq/dt`` in m^3/s^2.
+
+        Examples
+        --------
+        From the data set's initial state at f = 50 Hz, z = 0.5 both
+        pressures build up while the flow slows down:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import ElectricSubmersiblePump
+        >>> dydt = ElectricSubmersiblePump().rhs(np.array([70e5, 20e5, 0.01]), np.array([50.0, 0.5]))
+        >>> (dydt[:2] / 1e5).round(1)  # bar/s
+        array([11.1, 15.4])
+        >>> bool(dydt[2] < 0)
+        True
+        """
         xp = namespace(y, u)
         y, u = xp.cast(y, u)
         p_bh, p_wh, q = y[..., 0], y[..., 1], y[..., 2]
@@ -300,6 +362,13 @@ class ElectricSubmersiblePump(Plant):
         -------
         y : ndarray of shape (3,)
             ``(p_bh, p_wh, q)`` in Pa, Pa, m^3/s.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import ElectricSubmersiblePump
+        >>> p_bh, p_wh, q = ElectricSubmersiblePump().steady_state(50.0, 0.5).tolist()
+        >>> round(p_bh / 1e5, 1), round(p_wh / 1e5, 1), round(q * 3600, 1)  # bar, bar, m^3/h
+        (83.1, 29.9, 35.8)
         """
         f, z = float(f), float(z)
         if not (np.isfinite(f) and np.isfinite(z) and f > 0 and z > 0):

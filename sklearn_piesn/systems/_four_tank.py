@@ -61,7 +61,7 @@ class FourTank(Plant):
     state_bounds : ndarray of shape (2, 4)
         Lows 0 and highs ``1.2 h_ss``, with ``h_ss`` the steady state at the
         largest inputs (the process is monotone, so levels started below it
-        stay below it); highs about 41, 43, 5.4, 3.0 cm with the defaults.
+        stay below it); highs about 41, 27, 5.4, 3.0 cm with the defaults.
     input_bounds : ndarray of shape (2, 2)
         ``[[0, 0], [5, 5]]`` V (lows, highs), the dissertation's APRBS range.
     default_dt : float
@@ -136,23 +136,90 @@ class FourTank(Plant):
 
     @classmethod
     def johansson(cls, **params):
-        """The plant with Johansson's (2000) outlets a2 = a4 = 0.057 cm^2.
+        """Make the plant with Johansson's (2000) outlets a2 = a4 = 0.057 cm^2.
 
-        Other parameters may be overridden by keyword.
+        Parameters
+        ----------
+        **params : float
+            Other parameters of :class:`FourTank` (``a2`` and ``a4`` too),
+            overriding the defaults.
+
+        Returns
+        -------
+        FourTank
+            The plant, ``a2 = a4 = 0.057`` unless given.
+
+        Examples
+        --------
+        The smaller outlets raise the level of tank 2 at full voltage from
+        22.9 cm to 35.5 cm:
+
+        >>> from sklearn_piesn.systems import FourTank
+        >>> round(float(FourTank.johansson().steady_state(5.0, 5.0)[1]), 1)
+        35.5
+        >>> FourTank.johansson(gamma1=0.43, gamma2=0.34)  # gamma1 + gamma2 < 1: non-minimum phase
+        FourTank(a2=0.057, a4=0.057, gamma1=0.43, gamma2=0.34)
         """
         return cls(**{"a2": 0.057, "a4": 0.057, **params})
 
     @property
     def input_bounds(self):
+        """``[[0, 0], [5, 5]]``: both pump voltages from 0 V to 5 V.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import FourTank
+        >>> lo, hi = FourTank().input_bounds
+        >>> lo.tolist(), hi.tolist()
+        ([0.0, 0.0], [5.0, 5.0])
+        """
         return np.array([[0.0, 0.0], [5.0, 5.0]])
 
     @property
     def state_bounds(self):
+        """Lows 0 cm and highs 1.2 times the levels in equilibrium with 5 V on both pumps.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import FourTank
+        >>> FourTank().state_bounds[1].round(1)  # highs, cm
+        array([40.9, 27.5,  5.4,  3. ])
+        """
         h_max = self.steady_state(*self.input_bounds[1])
         return np.stack([np.zeros(4), 1.2 * h_max])
 
     def rhs(self, y, u):
-        """Right-hand side of eq. 41, batched, numpy or torch (see :meth:`Plant.rhs`)."""
+        """Right-hand side of eq. 41, batched, numpy or torch (see :meth:`Plant.rhs`).
+
+        Parameters
+        ----------
+        y : ndarray or torch.Tensor of shape (..., 4)
+            Levels ``h1..h4``, cm; a negative level drains nothing.
+        u : ndarray or torch.Tensor of shape (..., 2)
+            Pump voltages ``V1, V2``, V.
+
+        Returns
+        -------
+        dydt : same type as the inputs, shape (..., 4)
+            Rates of change of the levels, cm/s.
+
+        Examples
+        --------
+        The levels in equilibrium do not change; at empty tanks the torch
+        gradient is finite (the guarded square root):
+
+        >>> import numpy as np
+        >>> import torch
+        >>> from sklearn_piesn.systems import FourTank
+        >>> plant = FourTank()
+        >>> h_ss = plant.steady_state(3.0, 3.0)
+        >>> float(np.abs(plant.rhs(h_ss, np.array([3.0, 3.0]))).max()) < 1e-12
+        True
+        >>> h = torch.zeros(4, dtype=torch.float64, requires_grad=True)
+        >>> plant.rhs(h, torch.tensor([1.0, 1.0], dtype=torch.float64)).sum().backward()
+        >>> bool(torch.isfinite(h.grad).all())
+        True
+        """
         xp = namespace(y, u)
         y, u = xp.cast(y, u)
         r = (2.0 * self.g) ** 0.5
@@ -170,11 +237,29 @@ class FourTank(Plant):
         )
 
     def project(self, y):
-        """Clip simulated levels at 0 (a tank cannot hold a negative level)."""
+        r"""Clip simulated levels at 0 (a tank cannot hold a negative level).
+
+        Parameters
+        ----------
+        y : ndarray of shape (..., 4)
+            Levels just simulated, cm.
+
+        Returns
+        -------
+        y : ndarray of shape (..., 4)
+            :math:`\max(h_i, 0)` for each level.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import FourTank
+        >>> FourTank().project(np.array([-0.01, 3.0, 0.0, 1.5]))
+        array([0. , 3. , 0. , 1.5])
+        """
         return np.maximum(y, 0.0)
 
     def steady_state(self, V1, V2):
-        r"""Levels in equilibrium with constant voltages (closed form).
+        r"""Compute the levels in equilibrium with constant voltages (closed form).
 
         Each outflow equals the tank's inflow, e.g.
         :math:`h_3 = ((1-\gamma_2) k_2 V_2 / (a_3 \sqrt{2g}))^2` and
@@ -189,6 +274,14 @@ class FourTank(Plant):
         -------
         h : ndarray of shape (4,)
             Levels in cm.
+
+        Examples
+        --------
+        Both pumps at 5 V (the levels quoted for the dissertation's plant):
+
+        >>> from sklearn_piesn.systems import FourTank
+        >>> FourTank().steady_state(5.0, 5.0).round(1)
+        array([34.1, 22.9,  4.5,  2.5])
         """
         V1, V2 = float(V1), float(V2)
         if V1 < 0 or V2 < 0:
