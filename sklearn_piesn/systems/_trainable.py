@@ -162,8 +162,8 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
 
     See Also
     --------
-    StepResidual : the residual with fixed parameters.
-    Plant.residual : makes either.
+    StepResidual : The residual with fixed parameters.
+    Plant.residual : Makes either.
 
     Notes
     -----
@@ -219,12 +219,24 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         )
 
     def physical_parameters(self):
-        """The estimated parameters in physical units.
+        r"""The estimated parameters in physical units, :math:`\theta(z)` of each.
 
         Returns
         -------
         dict of str to torch.Tensor
             0-d tensors, differentiable with respect to :attr:`unconstrained`.
+
+        Examples
+        --------
+        Within bounds ``(0, 1)``, :math:`\gamma = \sigma(z)`, whose derivative
+        at :math:`\gamma = 0.7` is :math:`\gamma (1 - \gamma) = 0.21`:
+
+        >>> from sklearn_piesn.systems import FourTank
+        >>> residual = FourTank().residual(1.0, estimate="gamma1", bounds={"gamma1": (0.0, 1.0)})
+        >>> gamma1 = residual.physical_parameters()["gamma1"]
+        >>> gamma1.backward()
+        >>> round(float(residual.unconstrained["gamma1"].grad), 4)
+        0.21
         """
         return {name: _to_physical(z, *self.bounds[name]) for name, z in self.unconstrained.items()}
 
@@ -234,6 +246,13 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         Returns
         -------
         dict of str to float
+            Each estimated parameter's value, in the order of :attr:`estimate`.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import VanDerPol
+        >>> VanDerPol(mu=0.5).residual(0.03, estimate="mu").parameter_values()
+        {'mu': 0.5}
         """
         return {name: float(value.detach()) for name, value in self.physical_parameters().items()}
 
@@ -245,6 +264,20 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         Returns
         -------
         Plant
+            A clone of :attr:`plant` with the estimated parameters set to
+            :meth:`parameter_values`; the other parameters as given.
+
+        Examples
+        --------
+        >>> import math
+        >>> import torch
+        >>> from sklearn_piesn.systems import FourTank
+        >>> residual = FourTank(k1=3.0).residual(1.0, estimate=("a2", "a4"))
+        >>> with torch.no_grad():  # as if trained to a2 = 0.06 (a2 = exp(z))
+        ...     _ = residual.unconstrained["a2"].fill_(math.log(0.06))
+        >>> plant = residual.to_plant()
+        >>> type(plant).__name__, round(plant.a2, 6), round(plant.a4, 6), plant.k1
+        ('FourTank', 0.06, 0.071, 3.0)
         """
         return clone(self.plant).set_params(**self.parameter_values())
 
@@ -260,13 +293,30 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
 
         Parameters
         ----------
-        y_next, y : torch.Tensor or ndarray of shape (n, n_states)
+        y_next : torch.Tensor or ndarray of shape (n, n_states)
+            States one step later, ``y[n+1]``.
+        y : torch.Tensor or ndarray of shape (n, n_states)
+            States ``y[n]``.
         u : torch.Tensor or ndarray of shape (n, n_inputs)
+            Inputs ``u[n]``, held over the step.
 
         Returns
         -------
         r : torch.Tensor of shape (n, n_states)
             Differentiable with respect to the inputs and the parameters.
+
+        Examples
+        --------
+        With the parameters at their initial values it is the plant's
+        :class:`StepResidual`, here zero on the plant's own Euler steps:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import VanDerPol
+        >>> U = np.ones((20, 1))
+        >>> Y = VanDerPol().simulate(U, y0=[2.0, 2.0], dt=0.03)
+        >>> r = VanDerPol().residual(0.03, estimate="mu")(Y[1:], Y[:-1], U[:-1])
+        >>> tuple(r.shape), float(r.detach().abs().max())
+        ((19, 2), 0.0)
         """
         if not any(is_tensor(a) for a in (y_next, y, u)):
             ref = next(iter(self.unconstrained.values()), None)
@@ -275,5 +325,18 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         return StepResidual(self._plant_with_tensors(), self.dt, self.scheme)(y_next, y, u)
 
     def extra_repr(self):
+        """Describe the module in its ``repr``: the plant, ``dt``, ``scheme`` and the current estimates.
+
+        Returns
+        -------
+        str
+            What :class:`torch.nn.Module` puts between the parentheses.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.systems import FourTank
+        >>> FourTank().residual(1.0, estimate="a2").extra_repr()
+        "FourTank(), dt=1.0, scheme='euler', estimated: a2=0.071"
+        """
         values = ", ".join(f"{name}={value:.6g}" for name, value in self.parameter_values().items())
         return f"{self.plant!r}, dt={self.dt!r}, scheme={self.scheme!r}, estimated: {values}"
