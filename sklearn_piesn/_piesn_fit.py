@@ -214,13 +214,16 @@ def fit_physics_informed(est, U, Y, u_colloc):
             phys_err = float(np.mean((traj_val_s[:n_tail, m] - X_full_s[-1][n_head:, m]) ** 2))
             noise_floor = float(np.mean((noise / sc.scale_[obs]) ** 2))
             selection = select(cands, W_esn_head, esn_check, pi_check, phys_err, noise_floor)
+            # the final readout may leave the envelope no more than the ESN does
+            tolerance = max(ENVELOPE_TOLERANCE, _envelope_excess(net, segs_final, W_esn,
+                                                                 lo_s, hi_s))
             for cand in selection.ranking:
-                probed = pi_check.error(cand.W_out)
-                selection.scores[cand.label + " (probed)"] = probed
-                if probed > selection.bar:
+                run = pi_check.run(cand.W_out)
+                selection.scores[cand.label + " (probed)"] = run.error
+                if not selection.accepts(run):
                     continue
                 final = refit(cand, pi_rows, phys_final, est.ridge, est.fit_intercept)
-                if _stays_in_envelope(net, segs_final, final.W_out, lo_s, hi_s):
+                if _envelope_excess(net, segs_final, final.W_out, lo_s, hi_s) <= tolerance:
                     chosen = final
                     break
         else:
@@ -521,15 +524,23 @@ def _probe(U_s):
     return _probe_inputs(U_s, len(U_s), np.zeros(n), np.ones(n))
 
 
-def _stays_in_envelope(net, segments, W_out, lo_s, hi_s):
-    """Whether the collocation free runs and their stability probes stay in the envelope."""
+def _envelope_excess(net, segments, W_out, lo_s, hi_s):
+    """Largest excursion (in spans) of the collocation free runs and their probes."""
+    worst = 0.0
     for seg in segments:
         U = np.concatenate([seg.U_s, _probe(seg.U_s)])
         _, Y = net.free_run(U, seg.x0, seg.y0, W_out)
-        e = np.maximum(np.maximum(lo_s - Y, Y - hi_s), 0.0) / (hi_s - lo_s)
-        if not np.all(np.isfinite(e)) or e.max() > ENVELOPE_TOLERANCE:
-            return False
-    return True
+        with np.errstate(all="ignore"):
+            e = np.maximum(np.maximum(lo_s - Y, Y - hi_s), 0.0) / (hi_s - lo_s)
+        if not np.all(np.isfinite(e)):
+            return np.inf
+        worst = max(worst, float(e.max()))
+    return worst
+
+
+def _stays_in_envelope(net, segments, W_out, lo_s, hi_s):
+    """Whether the collocation free runs and their probes stay within the tolerance."""
+    return _envelope_excess(net, segments, W_out, lo_s, hi_s) <= ENVELOPE_TOLERANCE
 
 
 def _best_by_physics(net, segments, candidates, trajectories, scaler, lo_s, hi_s):

@@ -39,6 +39,9 @@ class Selection:
     ----------
     esn_score : float
         Error of the plain ESN readout over the held-out stretch.
+    esn_penalty : float
+        What the ESN's probe charges it for leaving the envelope (0 when it
+        stays in); a candidate may be charged no more.
     physics_error : float
         Error of the physics alone over the held-out stretch.
     noise_floor : float
@@ -61,6 +64,7 @@ class Selection:
     """
 
     esn_score: float
+    esn_penalty: float = 0.0
     physics_error: float = np.inf
     noise_floor: float = 0.0
     bar: float = 0.0
@@ -68,6 +72,16 @@ class Selection:
     ranking: list = field(default_factory=list)
     deviations: dict = field(default_factory=dict)
     physics_validated: bool = False
+
+    def accepts(self, run):
+        """Whether a candidate's :class:`HeldOutRun` (with its probe) passes.
+
+        Its error over the stretch within :attr:`bar`, and its probe's
+        charge for leaving the envelope no more than the ESN's.
+        """
+        penalty = max(run.error - run.stretch_error, 0.0)
+        return bool(run.stretch_error <= self.bar
+                    and penalty <= self.esn_penalty * (1 + 1e-9) + 1e-300)
 
 
 def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floor=0.0):
@@ -102,15 +116,17 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floo
     every model's error over the measured stretch contains it, and a margin
     on the raw errors would ask the physics to beat the noise.
 
-    The caller takes the first candidate of :attr:`Selection.ranking` whose
-    probed held-out error (:meth:`HeldOutCheck.error`, charged for leaving the
-    envelope along the probe) is still within :attr:`Selection.bar`: stable,
-    and never worse than the ESN on the held-out stretch (at most half as
-    bad).
+    The caller takes the first candidate of :attr:`Selection.ranking` that
+    :meth:`Selection.accepts`: its probe charges it no more for leaving the
+    envelope than the ESN's charges the ESN, so it is at least as stable, and
+    on the held-out stretch it is never worse than the ESN (at most half as
+    bad beyond the noise).
     """
-    esn_run = esn_check.run(esn_W, with_probe=False)
+    esn_run = esn_check.run(esn_W)
     esn_score = esn_run.stretch_error
     sel = Selection(esn_score)
+    # what the ESN's own probe charges it for leaving the envelope
+    sel.esn_penalty = max(esn_run.error - esn_run.stretch_error, 0.0)
     quick = {c.label: check.error(c.W_out, with_probe=False) for c in candidates}
     sel.scores = dict(quick)
     # the bar on raw errors: the noise floor plus a fraction of the ESN's
