@@ -18,7 +18,10 @@ Three tables:
    input and feedback scaling (0.05-0.4) and ridge (1e-7..1e-3) chosen by
    ``grid_search`` on the measured 500/300 split, then the PI-ESN-a with the
    same hyperparameters and exact physics (target: test MSE at least 50% below
-   the ESN's).
+   the ESN's); beside it, the PI-ESN-a with its own hyperparameters (the same
+   grid, feedback scaling up to 1) chosen by ``grid_search`` with
+   ``make_physics_scorer`` on the same split: scored by how its free run
+   follows the physics from the validation block's measured history.
 
 Run: ``python benchmarks/bench_trust.py`` (``--runs 40`` for the issue's
 count; about 25 minutes on 2 quiet cores), ``--quick`` for a look.  BLAS runs
@@ -37,13 +40,14 @@ from threadpoolctl import threadpool_limits
 from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn._experiments._core import run_tasks
 from sklearn_piesn.datasets import make_four_tank, make_van_der_pol
-from sklearn_piesn.model_selection import ContiguousSplit, grid_search
+from sklearn_piesn.model_selection import ContiguousSplit, grid_search, make_physics_scorer
 from sklearn_piesn.systems import FourTank
 
 FOUR_TANK = dict(spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1, feedback_scaling=0.2,
                  bias_scaling=0.0, ridge=1e-5, washout=50)
 VDP_GRID = {"input_scaling": [0.05, 0.1, 0.2, 0.4], "feedback_scaling": [0.05, 0.1, 0.2, 0.4],
             "ridge": [1e-7, 1e-5, 1e-3]}
+VDP_PI_GRID = dict(VDP_GRID, feedback_scaling=[0.05, 0.1, 0.2, 0.4, 1.0])
 
 
 def exact_run(task):
@@ -137,11 +141,19 @@ def vdp_run(task):
                                          output_range=d.output_range, random_state=seed,
                                          residual=d.plant.residual(d.dt), **search.best_params_)
         pi.fit(U, Y, u_colloc=[d.u_colloc])
+        own = grid_search(PhysicsInformedESNRegressor(
+            200, washout=50, input_range=d.input_range, output_range=d.output_range,
+            random_state=seed, residual=d.plant.residual(d.dt)), U, Y, param_grid=VDP_PI_GRID,
+            cv=ContiguousSplit(500, 300, history=50), scoring=make_physics_scorer(),
+            fit_params={"u_colloc": [d.u_colloc]})
         test = slice(2000, None)
-        e = np.mean((esn.predict(d.U[800:], U_past=U, Y_past=Y)[test] - d.Y[2800:]) ** 2)
-        p = np.mean((pi.predict(d.U[800:], U_past=U, Y_past=Y)[test] - d.Y[2800:]) ** 2)
-    return dict(seed=seed, esn=float(e), pi=float(p), weight=pi.physics_weight_,
-                params=search.best_params_)
+
+        def mse(est):
+            P = est.predict(d.U[800:], U_past=U, Y_past=Y)
+            return float(np.mean((P[test] - d.Y[2800:]) ** 2))
+    return dict(seed=seed, esn=mse(esn), pi=mse(pi), weight=pi.physics_weight_,
+                params=search.best_params_, own=mse(own.best_estimator_),
+                own_params=own.best_params_)
 
 
 def table_vdp(runs, n_jobs):
@@ -149,14 +161,20 @@ def table_vdp(runs, n_jobs):
     print(f"\n3. Forced Van der Pol, hyperparameters chosen by grid_search on measured "
           f"validation data, {runs} runs (test MSE, dimensionless)")
     for r in out:
-        p = r["params"]
-        print(f"  seed {r['seed']}: ESN {r['esn']:.4g}  PI-ESN-a {r['pi']:.4g}  "
-              f"({100 * (1 - r['pi'] / r['esn']):+.0f}%)  physics weight {r['weight']:g}  "
+        p, q = r["params"], r["own_params"]
+        print(f"  seed {r['seed']}: ESN {r['esn']:.4g}  PI-ESN-a {r['pi']:.4g} "
+              f"({100 * (1 - r['pi'] / r['esn']):+.0f}%, physics weight {r['weight']:g})  "
               f"[input {p['input_scaling']}, feedback {p['feedback_scaling']}, "
-              f"ridge {p['ridge']:g}]")
-    e, p = np.mean([r["esn"] for r in out]), np.mean([r["pi"] for r in out])
-    print(f"  mean: ESN {e:.4g}, PI-ESN-a {p:.4g}, reduction {100 * (1 - p / e):.1f}% "
-          "(target >= 50%)")
+              f"ridge {p['ridge']:g}]  | own search: {r['own']:.4g} "
+              f"({100 * (1 - r['own'] / r['esn']):+.0f}%) [input {q['input_scaling']}, "
+              f"feedback {q['feedback_scaling']}, ridge {q['ridge']:g}]")
+    e = np.mean([r["esn"] for r in out])
+    p, o = np.mean([r["pi"] for r in out]), np.mean([r["own"] for r in out])
+    worse = sum(r["pi"] > 1.1 * r["esn"] for r in out)
+    print(f"  mean: ESN {e:.4g}; PI-ESN-a with the ESN's hyperparameters {p:.4g} "
+          f"(reduction {100 * (1 - p / e):.1f}%, target >= 50%; {worse} of {len(out)} runs "
+          f"more than 10% worse); with its own, searched by make_physics_scorer, {o:.4g} "
+          f"(reduction {100 * (1 - o / e):.1f}%)")
 
 
 def main(argv=None):

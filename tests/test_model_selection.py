@@ -598,3 +598,29 @@ def test_an_unstable_refit_gives_way_to_the_next_candidate():
     assert unstable._evaluate_free_run(U[450:], Y[450:]).unstable
     P = search.best_estimator_.predict(d.U[800:], U_past=U, Y_past=Y)
     assert not search.best_estimator_.output_excursion(P).far
+
+
+def test_physics_scorer_rewards_following_the_physics():
+    # Exact Euler physics of dy/dt = -y + u: a PI-ESN that uses it follows
+    # the physics over the scored block better than the same network with
+    # the plain ESN readout, and the score is minus that deviation.
+    from sklearn_piesn.model_selection import make_physics_scorer
+    from test_piesn import first_order_data, first_order_residual
+
+    U, Y = first_order_data(1500, seed=2)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
+                                     input_range=(0, 1), output_range=(0, 1),
+                                     residual=first_order_residual)
+    pi.fit(U[:400], Y[:400], u_colloc=[U[400:1000]])
+    assert pi.physics_weight_ > 0
+    scorer = make_physics_scorer()
+    block_U, block_Y = U[1000:1300], Y[1000:1300]
+    good = scorer(pi, block_U, block_Y)
+    esn_like = clone(pi)
+    esn_like.__dict__.update(pi.__dict__)
+    esn_like.W_out_ = pi.W_out_ridge_.copy()
+    assert scorer(esn_like, block_U, block_Y) < good <= 0
+    # the measured outputs after the history are not used
+    assert scorer(pi, block_U, block_Y + np.r_[np.zeros(20), np.ones(280)][:, None]) == good
+    with pytest.raises(TypeError, match="make_physics_scorer"):
+        scorer(ESNRegressor(n_reservoir=10, washout=5).fit(U[:200], Y[:200]), block_U, block_Y)

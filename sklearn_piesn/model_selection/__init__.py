@@ -17,12 +17,14 @@ free run continuing from the measured rows before it.
 - :func:`optuna_search`: a checked ``OptunaSearchCV`` whose study lives in
   memory, in an SQLite or journal file, or in a database server shared by
   worker processes on many machines.
-- :func:`make_free_run_scorer`: free-run versions of any metric.
+- :func:`make_free_run_scorer`: free-run versions of any metric;
+  :func:`make_physics_scorer`: how closely a PI-ESN's free run follows the
+  physics, for choosing its hyperparameters without more measured data.
 """
 
 from ._grid import grid_search
 from ._optuna import optuna_search
-from ._scoring import make_free_run_scorer
+from ._scoring import make_free_run_scorer, make_physics_scorer
 from ._spaces import dissertation_grid, dissertation_space, recommended_grid, recommended_space
 from ._split import ContiguousSplit, ForwardChainingSplit, check_time_cv
 
@@ -37,4 +39,5 @@ __all__ = [
     "grid_search",
     "optuna_search",
     "make_free_run_scorer",
+    "make_physics_scorer",
 ]

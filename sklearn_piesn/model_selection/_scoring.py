@@ -9,7 +9,7 @@ from sklearn.metrics import (
 
 from .._free_run import penalised_score
 
-__all__ = ["make_free_run_scorer", "resolve_scoring"]
+__all__ = ["make_free_run_scorer", "make_physics_scorer", "resolve_scoring"]
 
 
 class _FreeRunScorer:
@@ -81,6 +81,91 @@ def make_free_run_scorer(score_func, *, greater_is_better=True, **kwargs):
     if not callable(score_func):
         raise ValueError(f"score_func must be callable, got {score_func!r}.")
     return _FreeRunScorer(score_func, 1.0 if greater_is_better else -1.0, kwargs)
+
+
+class _PhysicsScorer:
+    """Picklable scorer: the free run's agreement with the physics, not the data."""
+
+    def __call__(self, estimator, U, y):
+        if getattr(estimator, "residual", None) is None or not hasattr(
+                estimator, "predict_physics"):
+            raise TypeError(
+                "make_physics_scorer scores a PhysicsInformedESNRegressor with a residual; "
+                f"got {type(estimator).__name__}."
+            )
+        import numpy as np
+
+        U = np.asarray(U, dtype=float)
+        Y = np.asarray(y, dtype=float).reshape(len(U), -1)
+        w = int(estimator.washout)
+        if len(U) <= max(w, 1):
+            raise ValueError(
+                f"The scored fold has {len(U)} rows but washout={w} of them are history; "
+                "give longer validation folds."
+            )
+        h = max(w, 1)
+        phys = estimator.predict_physics(U[h:], U_past=U[:h], Y_past=Y[:h])
+        target = np.vstack([Y[:h], np.asarray(phys).reshape(len(U) - h, -1)])
+        ev = estimator._evaluate_free_run(U, target)
+        scale = estimator.output_envelope_.span
+        return -float(penalised_score(ev, _scaled_mse(scale)))
+
+    def __repr__(self):
+        return "make_physics_scorer()"
+
+
+class _scaled_mse:
+    """MSE of outputs divided by ``scale`` (picklable)."""
+
+    def __init__(self, scale):
+        self.scale = scale
+
+    def __call__(self, y_true, y_pred, sample_weight=None):
+        import numpy as np
+
+        d = (np.asarray(y_true) - np.asarray(y_pred)) / self.scale
+        return float(np.average(np.mean(d ** 2, axis=1), weights=sample_weight))
+
+
+def make_physics_scorer():
+    """Make a scorer that rates a PI-ESN by how well its free run follows the physics.
+
+    The first ``washout`` rows of the fold are history; the physics alone
+    (:meth:`PhysicsInformedESNRegressor.predict_physics`, with the estimated
+    parameters) is solved forward from their last state over the rest of the
+    fold, and the score is minus the mean squared deviation of the network's
+    free run from it, on outputs divided by the span of the output envelope,
+    with the stability probe's excursions charged as in
+    :func:`make_free_run_scorer`:
+
+    .. math::
+
+        \text{score} = -\frac{1}{n}\sum_n \Big\|
+        \frac{\hat y[n] - y^{phys}[n]}{hi - lo}\Big\|^2 - \text{probe penalty}
+
+    Only the fold's inputs and its first ``washout`` measured rows are used,
+    so hyperparameters can be chosen for the physics-informed network on
+    inputs whose outputs were never measured (e.g. collocation inputs with a
+    short measured history), and the long-horizon comparison is against the
+    physics rather than against a few hundred noisy measurements.  Use it for
+    a physics you trust (exact, or with estimated parameters that
+    ``physics_check_`` confirms): it rewards following the physics, right or
+    wrong.
+
+    Returns
+    -------
+    scorer : callable
+        ``scorer(estimator, U, y) -> float`` (greater is better), for
+        ``scoring=`` of :func:`grid_search`, :func:`optuna_search` or
+        ``GridSearchCV``.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.model_selection import make_physics_scorer
+    >>> make_physics_scorer()
+    make_physics_scorer()
+    """
+    return _PhysicsScorer()
 
 
 _NAMED = {
