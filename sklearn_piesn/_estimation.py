@@ -46,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._rollout import chord_matrix, numpy_backend
+from ._rollout import chord_matrix, numpy_backend, numpy_view as _numpy_view
 from .exceptions import IdentifiabilityWarning
 
 __all__ = ["ParameterEstimate", "PhysicsEstimate", "IdentifiabilityWarning",
@@ -317,23 +317,6 @@ def _as_numpy(residual, backend, dtype, device):
             t = lambda a: torch.as_tensor(a, dtype=dtype, device=device)  # noqa: E731
             return residual(t(xn), t(x), t(u)).cpu().numpy().astype(float)
     return f
-
-
-def _numpy_view(residual):
-    """The numpy residual of a plant residual at its current parameter values.
-
-    A :class:`~sklearn_piesn.systems.PlantResidual` is the plant's own
-    residual with some parameters as tensors; at fixed values it is the
-    plain :class:`~sklearn_piesn.systems.StepResidual` of the plant with those
-    values, which evaluates in numpy several times faster.  Other residuals
-    have no such view (None).
-    """
-    to_plant = getattr(residual, "to_plant", None)
-    if to_plant is None or not hasattr(residual, "scheme") or not hasattr(residual, "dt"):
-        return None
-    from .systems import StepResidual
-
-    return StepResidual(to_plant(), residual.dt, residual.scheme)
 
 
 def _equation_error_start(problem, sequences, theta0, max_iter=20):

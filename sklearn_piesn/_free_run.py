@@ -94,7 +94,7 @@ def _hold_lengths(U):
     return holds
 
 
-def _probe_inputs(U, n_probe, lo, hi):
+def _probe_inputs(U, n_probe, lo, hi, replay=True):
     """Stability-probe inputs: the block replayed, then steps across the input box.
 
     The first half replays the block's inputs forwards and backwards in turn
@@ -103,11 +103,11 @@ def _probe_inputs(U, n_probe, lo, hi):
     that input's typical hold length in the block (a fixed seed, so scores
     are reproducible): a feedback loop that is unstable only for some inputs,
     or only after a slow plant has settled at a high level, is probed across
-    the whole actuator range.
+    the whole actuator range.  ``replay=False`` gives the steps alone.
     """
     if n_probe <= 0 or len(U) == 0:
         return U[:0]
-    half = n_probe // 2
+    half = n_probe // 2 if replay else 0
     passes = [U[::-1] if k % 2 == 0 else U for k in range(-(-half // len(U)))]
     replay = np.concatenate(passes, axis=0)[:half] if half else U[:0]
     rng = np.random.default_rng(0)

@@ -723,7 +723,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         True
         """
         from ._estimation import estimate_physics
-        from ._rollout import solve_forward
+        from ._rollout import for_solving, solve_forward
 
         check_is_fitted(self)
         if self.residual is None:
@@ -740,7 +740,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         else:
             x_end = self._embed(Y_past[-1])
         drive = np.vstack([U_past[-1:], U[:-1]])
-        X = solve_forward(residual, x_end, drive, scale)
+        X = solve_forward(for_solving(residual), x_end, drive, scale)
         return self._format_output(X[:, self.observed_states_])
 
     def physics_residual(self, U, Y_pred=None, *, U_past=None, Y_past=None):

@@ -29,7 +29,7 @@ from ._physics_check import check_physics, warn_if_mismatch
 from ._pretraining import candidate_readouts, physics_rows, refit, stack_targets
 from ._readout import ridge_penalty, solve_ridge
 from ._reservoir import teacher_forced_states
-from ._rollout import PhysicsSolveError, solve_forward
+from ._rollout import PhysicsSolveError, for_solving, solve_forward
 from ._scaling import AffineScaler, check_range
 from ._selection import select
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
@@ -111,7 +111,9 @@ def fit_physics_informed(est, U, Y, u_colloc):
         noise = noise_level(Y_cat, obs_span)
         states_head = states_full[:-1] + [states_full[-1][:n_head]]
         residual_head = residual
-    check = check_physics(residual, list(zip(U_seq, Y_seq)), states_full, obs, obs_span,
+    # solving forward needs no gradients: a plant residual's numpy view is faster
+    solver, solver_head = for_solving(residual), for_solving(residual_head)
+    check = check_physics(solver, list(zip(U_seq, Y_seq)), states_full, obs, obs_span,
                           scale, noise)
     warn_if_mismatch(check, None)
 
@@ -127,11 +129,11 @@ def fit_physics_informed(est, U, Y, u_colloc):
     traj_final, traj_val = None, None
     if solvable:
         try:
-            traj_final = [solve_forward(residual, states_full[p.seq][p.start_row], p.drive, scale)
+            traj_final = [solve_forward(solver, states_full[p.seq][p.start_row], p.drive, scale)
                           for p in plans.final]
             if validate:
                 p = plans.validation
-                traj_val = solve_forward(residual_head, states_head[p.seq][p.start_row],
+                traj_val = solve_forward(solver_head, states_head[p.seq][p.start_row],
                                          p.drive, scale)
         except (PhysicsSolveError, ValueError) as exc:
             warnings.warn(f"pretraining='physics' fell back to 'ridge': {exc}. Set "
@@ -515,13 +517,14 @@ def _held_out_checks(net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_
 
 
 def _probe(U_s):
-    """Scaled inputs of a stability probe after a segment: the segment's inputs
-    replayed forwards and backwards, then steps across the whole input range
-    (scaled [0, 1]), as the scorers' probe (:func:`sklearn_piesn._free_run._probe_inputs`)."""
+    """Scaled inputs of a stability probe after a segment: 1000 steps across the
+    whole input range (scaled [0, 1]), each input held for its typical hold in
+    the segment, as the second half of the scorers' probe
+    (:func:`sklearn_piesn._free_run._probe_inputs`)."""
     from ._free_run import _probe_inputs
 
     n = U_s.shape[1]
-    return _probe_inputs(U_s, len(U_s), np.zeros(n), np.ones(n))
+    return _probe_inputs(U_s, 1000, np.zeros(n), np.ones(n), replay=False)
 
 
 def _envelope_excess(net, segments, W_out, lo_s, hi_s):

@@ -25,7 +25,7 @@ residual's parameters come out of it.
 
 import numpy as np
 
-__all__ = ["solve_forward", "rollout_torch", "chord_matrix", "PhysicsSolveError"]
+__all__ = ["solve_forward", "rollout_torch", "chord_matrix", "numpy_view", "PhysicsSolveError"]
 
 #: Relative tolerance of a solved step, ``|F| <= tol (|x| + scale)``.
 TOLERANCE = 1e-9
@@ -41,6 +41,29 @@ def _torch():
     import torch
 
     return torch
+
+
+def numpy_view(residual):
+    """The numpy residual of a plant residual at its current parameter values.
+
+    A :class:`~sklearn_piesn.systems.PlantResidual` is the plant's own
+    residual with some parameters as tensors; at fixed values it is the
+    plain :class:`~sklearn_piesn.systems.StepResidual` of the plant with those
+    values, which evaluates in numpy several times faster.  Other residuals
+    have no such view (None).
+    """
+    to_plant = getattr(residual, "to_plant", None)
+    if to_plant is None or not hasattr(residual, "scheme") or not hasattr(residual, "dt"):
+        return None
+    from .systems import StepResidual
+
+    return StepResidual(to_plant(), residual.dt, residual.scheme)
+
+
+def for_solving(residual):
+    """The fastest equivalent of ``residual`` at fixed parameters, to solve forward."""
+    view = numpy_view(residual)
+    return residual if view is None else view
 
 
 def call_residual(residual, x_next, x, u, backend):
