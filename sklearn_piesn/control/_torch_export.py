@@ -206,10 +206,10 @@ class NetworkModule(torch.nn.Module):
         drive = drive + fed
         a = self.leak_rate
         states = []
-        for n in range(U_s.shape[1]):
-            pre = drive[:, n] + x @ (self.W_T if n == 0 else self.W_free_T)
-            act = torch.tanh(pre)
-            x = act if a == 1.0 else (1.0 - a) * x + a * act
+        # unbind once (one backward node) and fuse the product with the add
+        for n, d_n in enumerate(drive.unbind(1)):
+            act = torch.tanh(torch.addmm(d_n, x, self.W_T if n == 0 else self.W_free_T))
+            x = act if a == 1.0 else torch.lerp(x, act, a)
             states.append(x)
         return torch.stack(states, dim=1) @ self.W_x_T + affine
 
