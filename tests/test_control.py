@@ -303,3 +303,25 @@ def test_mpc_bad_settings_name_the_parameter(esn):
                       (dict(input_bounds=[[0.0], [1.0]], move_weight=-1.0), "move_weight")]:
         with pytest.raises(ValueError, match=match):
             TrackingMPC(model, **kw).reset(U, Y)
+
+
+# ------------------------------------------------------- the reproduce experiment
+def test_reproduce_mpc_tiny_run_reports_what_its_loops_did(tmp_path):
+    from sklearn_piesn._experiments import Context, run_experiment
+
+    pytest.importorskip("matplotlib").use("Agg")
+    result = run_experiment("mpc", Context(profile="tiny", seed=0, progress=False))
+    files = {f.rsplit("/", 1)[-1] for f in result.save(str(tmp_path))}
+    assert {"summary.csv", "runs.csv", "results.json", "mpc_tracking.png"} <= files
+    models = {r["model"] for r in result.records}
+    assert {"true physics", "ESN", "PI-ESN-a"} <= models
+    # the IAE rows are the stored closed loops' own |h - r| (two paths agree)
+    loops = result.extra["closed_loops"]["model predictions"]
+    for rec in result.records:
+        loop = loops[rec["model"]]
+        err = np.abs(loop["Y"][1:, :2] - loop["set_points"][1:])
+        assert_allclose([rec["iae_h1"], rec["iae_h2"]], err.sum(axis=0))
+        assert rec["violations"] == 0
+        assert np.all((loop["U"] >= 0) & (loop["U"] <= 5))
+    assert result.targets and all(t.endswith("met") or "MISSED" in t for t in result.targets)
+    assert result.verdict[0].startswith("verdict:") and "targets met" in result.verdict[0]

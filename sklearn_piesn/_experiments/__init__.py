@@ -14,7 +14,7 @@ from ._published import PUBLISHED
 EXPERIMENT_NAMES = tuple(EXPERIMENTS)
 #: The studies beyond the dissertation (imperfect physics, hidden states):
 #: no published numbers, targets of their own.
-STUDY_NAMES = ("mismatch", "hidden-states")
+STUDY_NAMES = ("mismatch", "hidden-states", "mpc")
 #: The dissertation's experiments.
 DISSERTATION_EXPERIMENTS = tuple(n for n in EXPERIMENT_NAMES if n not in STUDY_NAMES)
 

@@ -526,6 +526,7 @@ def esp(ctx):
 
 
 from ._greybox import hidden_states, mismatch  # noqa: E402  (registered below)
+from ._mpc import mpc  # noqa: E402  (registered below)
 
 EXPERIMENTS = {
     "vdp-unforced": vdp_unforced,
@@ -537,6 +538,7 @@ EXPERIMENTS = {
     "esp": esp,
     "mismatch": mismatch,
     "hidden-states": hidden_states,
+    "mpc": mpc,
 }
 
 
