@@ -482,13 +482,10 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
                          "give it a finite initial value.")
     theta = theta0 if start is None or not start.parameters else _theta_of(start, params)
     full = len(observed) == n_states and np.array_equal(np.sort(observed), np.arange(n_states))
+    candidates = [theta]
     if params and full and start is None:
-        theta = _equation_error_start(problem, sequences, theta)
-    first = np.zeros((1, n_states))
-    first[0, observed] = sequences[0][1][0]
-    problem.prepare(theta, first)
-    S0 = _initial_states(problem, sequences, theta, start)
-    z = np.concatenate([theta, (S0 / problem.scale).reshape(-1)])
+        candidates.insert(0, _equation_error_start(problem, sequences, theta))
+    z = _best_start(problem, sequences, candidates, start)
     z, n_iter, cost, J = _levenberg_marquardt(problem, z, max_iter)
     theta, S = problem.split(z)
     dof = max(J.shape[0] - J.shape[1], 1)
@@ -519,6 +516,39 @@ def _theta_of(start, params):
         out.append(q.detach().cpu().numpy().reshape(-1) if isinstance(q, torch.Tensor) else
                    np.asarray(q).reshape(-1))
     return np.concatenate(out)
+
+
+_NON_FINITE_START = (
+    "The physics gives non-finite values on the training data at the starting parameters; "
+    "check the residual's domain guards and initial parameter values.")
+
+
+def _best_start(problem, sequences, candidates, start):
+    """The starting point (parameters and window states) of lowest finite cost.
+
+    The equation-error parameters are biased when the measurements are noisy
+    (errors in the variables) and may put the simulation where it diverges;
+    the user's values are then the better start.
+    """
+    first = np.zeros((1, problem.n))
+    first[0, problem.observed] = sequences[0][1][0]
+    best, best_cost = None, np.inf
+    for theta in candidates:
+        try:
+            with np.errstate(all="ignore"):
+                problem.prepare(theta, first)
+                S0 = _initial_states(problem, sequences, theta, start)
+                z = np.concatenate([theta, (S0 / problem.scale).reshape(-1)])
+                e = problem.residual_vector(z)
+        except (ValueError, FloatingPointError):  # no chord matrix there
+            continue
+        cost = float(e @ e) if np.all(np.isfinite(e)) else np.inf
+        if best is None or cost < best_cost:
+            best, best_cost, best_theta = z, cost, theta
+    if best is None:
+        raise FloatingPointError(_NON_FINITE_START)
+    problem.prepare(best_theta, first)
+    return best
 
 
 def _initial_states(problem, sequences, theta, start):
@@ -571,9 +601,7 @@ def _levenberg_marquardt(problem, z, max_iter):
         _check_dependence(problem, J)
     cost = float(e @ e)
     if not np.isfinite(cost):
-        raise FloatingPointError(
-            "The physics gives non-finite values on the training data at the starting "
-            "parameters; check the residual's domain guards and initial parameter values.")
+        raise FloatingPointError(_NON_FINITE_START)
     mu, n_iter = 1e-3, 0
     for n_iter in range(1, max_iter + 1):
         H = J.T @ J

@@ -71,6 +71,31 @@ def test_estimation_recovers_exact_parameters_on_noise_free_euler_data():
     assert est.physics_weight_ > 0
 
 
+def test_start_of_lowest_finite_cost_is_taken(tank):
+    # Noisy data bias the equation-error start (errors in the variables); on
+    # the ESP at 5 % noise it once started the simulation where it diverged.
+    # The start must then fall back to the user's values: never a non-finite
+    # one, and of two finite ones the cheaper.
+    from sklearn_piesn._estimation import _best_start, _Problem, trainable_parameters
+
+    d = tank
+    residual = FourTank(a1=0.08).residual(d.dt, estimate=("a1",))
+    params = trainable_parameters(residual)
+    seqs = [(d.U_train, d.Y_train)]
+    scale = d.Y_train.max(0) - d.Y_train.min(0)
+    problem = _Problem(residual, seqs, np.arange(4), 4, scale, params, 30, np.full(4, 1e-3),
+                       torch.float64, torch.device("cpu"))
+    wrong = np.array([float(params[0][1].detach())])
+    true = np.array([np.log(0.071)])
+    assert np.isclose(np.exp(wrong[0]), 0.08)  # the parameter is log-scaled
+    z = _best_start(problem, seqs, [np.array([np.nan]), wrong], None)
+    assert_array_equal(z[:1], wrong)
+    z = _best_start(problem, seqs, [wrong, true], None)
+    assert_array_equal(z[:1], true)
+    e = problem.residual_vector(z)  # prepared at the chosen start
+    assert np.all(np.isfinite(e))
+
+
 def test_passed_module_is_unchanged_and_the_fitted_copy_is_residual_(tank):
     d = tank
     residual = FourTank(a1=0.08).residual(d.dt, estimate=("a1",))

@@ -128,7 +128,7 @@ class _scaled_mse:
 
 
 def make_physics_scorer():
-    """Make a scorer that rates a PI-ESN by how well its free run follows the physics.
+    r"""Make a scorer that rates a PI-ESN by how well its free run follows the physics.
 
     The first ``washout`` rows of the fold are history; the physics alone
     (:meth:`PhysicsInformedESNRegressor.predict_physics`, with the estimated
