@@ -192,7 +192,9 @@ def _time_methods(est, plant, U, y0, dt, history, repeats, with_gekko):
         return lambda: [fn(u) for u in U]
 
     methods = {
-        "network": each(lambda u: est.predict(u, U_past=U_past, Y_past=Y_past)),
+        # one batched call: every scenario's free run advances in one matrix
+        # product per step, as the Euler rollout advances them in one array op
+        "network": lambda: list(est.predict(U, U_past=U_past, Y_past=Y_past)),
         EULER: lambda: euler_rollout(plant, U, y0, dt),
         "scipy LSODA": each(lambda u: plant.simulate(u, y0, dt, method="LSODA")),
         "scipy Radau": each(lambda u: plant.simulate(u, y0, dt, method="Radau")),
@@ -211,9 +213,9 @@ def esp_runtime(kept, est, label, *, seed, repeats=3, scenarios=(1, 100)):
 
     Every method runs the same input scenarios from the same measured state
     (the first step of the test region); the network free-runs after the
-    measured history before it, one ``predict`` call per scenario (the
-    estimator has no batched free run), explicit Euler advances all
-    scenarios in one array operation per step (:func:`euler_rollout`), the
+    measured history before it, all scenarios in one batched ``predict``
+    call, explicit Euler advances all scenarios in one array operation per
+    step (:func:`euler_rollout`), the
     scipy solvers and Gekko (one scenario only) solve one scenario after the
     other.
 
@@ -283,8 +285,8 @@ def esp_runtime(kept, est, label, *, seed, repeats=3, scenarios=(1, 100)):
     note = (f"runtime: {n_steps} test steps ({n_steps * dt:g} s of plant time) per scenario, "
             f"from the measured state at the start of the test region; scenario 1 is the test "
             f"inputs, the others APRBS inputs over the same input box (seed --seed + k). The "
-            f"network free-runs after a {w}-step measured history, one predict call per "
-            f"scenario; explicit Euler at dt = {dt:g} s advances all scenarios at once "
+            f"network free-runs after a {w}-step measured history, all scenarios in one "
+            f"batched predict call; explicit Euler at dt = {dt:g} s advances all scenarios at once "
             f"(max deviation from LSODA {euler_dev:.1e} of each output's range); LSODA, Radau "
             f"and Gekko solve one scenario after the other. Median of {repeats} at one "
             f"scenario, one timing at more; speed-up = method time / network time (above 1: "
