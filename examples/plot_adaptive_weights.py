@@ -11,9 +11,13 @@ PI-ESN-a balances the data loss and the physics loss with two learned weights
 
 At the optimum :math:`e^{s} = J/2`, so each loss is divided by (about) its
 own size.  The PI-ESN with fixed weights :math:`\\lambda_{data} =
-\\lambda_{phy} = 1` is its simpler sibling.  ``history_`` records every
-iteration, starting from the ridge readout.  The numbers printed below are
-computed when the page is built.
+\\lambda_{phy} = 1` is its simpler sibling.  The weights are learned by the
+refinement iterations of Algorithm 1, which run by default only after ridge
+pretraining (``pretraining="ridge"``, the dissertation's method); after the
+package's default physics teacher forcing no refinement runs and
+``history_`` is empty.  So this page fits Algorithm 1 as published, and
+``history_`` records every iteration, starting from the ridge readout.  The
+numbers printed below are computed when the page is built.
 """
 
 import os
@@ -40,7 +44,7 @@ residual = data.plant.residual(data.dt)
 models = {}
 for name, weighting in [("PI-ESN-a", "adaptive"), ("PI-ESN", "fixed")]:
     models[name] = PhysicsInformedESNRegressor(
-        **params, residual=residual, loss_weighting=weighting)
+        **params, residual=residual, loss_weighting=weighting, pretraining="ridge")
     models[name].fit(U, Y, u_colloc=[data.u_colloc])
 
 # %%

@@ -20,7 +20,7 @@ import numpy as np
 
 from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn.datasets import make_four_tank
-from sklearn_piesn.plotting import plot_prediction, plot_training_history
+from sklearn_piesn.plotting import plot_prediction
 
 # %%
 # The data set
@@ -87,9 +87,13 @@ plot_prediction(data.t[n:], truth, preds,
 plt.show()
 
 # %%
-# How the physics training went
-# -----------------------------
-# ``history_`` holds both losses and the adaptive weights per iteration; a
-# cross marks a step the training rejected (the readout stayed put).
-plot_training_history(pi.history_, title="PI-ESN-a training")
-plt.show()
+# How the physics earned its place
+# --------------------------------
+# The fit tried readouts taught by the physics-solved trajectory with several
+# weights and kept one only if its free run beat the ESN's on a held-out
+# stretch of the measured record (``validation_scores_``, scaled MSE; ``inf``
+# marks a candidate ruled out before its probe).  ``physics_weight_`` is the
+# weight kept, 0 when the plain ESN readout won.
+for name, score in pi.validation_scores_.items():
+    print(f"  {str(name):36s} held-out error {score:.3g}")
+print(f"weight of the physics-solved rows kept: {pi.physics_weight_:g}")

@@ -38,7 +38,7 @@ print("measured:", data.output_names, " hidden:",
 
 # %%
 # An ESN on the measured columns and the PI-ESN-a over all four states
-# -------------------------------------------------------------------
+# --------------------------------------------------------------------
 # ``observed_states=[0, 1]`` says which states the columns of ``Y`` measure.
 # Only measured outputs are fed back, so the network inside is the ESN on the
 # same reservoir; the unmeasured states are reconstructed along the training

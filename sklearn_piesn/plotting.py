@@ -243,6 +243,11 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
         if len(axes) != n_panels:
             raise ValueError(f"axes must have {n_panels} entries.")
         fig = axes[0].figure
+    if len(history.get("j_data", ())) == 0:
+        raise ValueError(
+            "history has no refinement iterations to draw: the fit ran none (after "
+            "pretraining='physics' max_iter='auto' runs none); fit with "
+            "pretraining='ridge' or max_iter > 0 to record them.")
     it = np.arange(len(history["j_data"]))
     acc = history.get("accepted")
     acc = None if acc is None else np.asarray(acc, dtype=float) > 0.5

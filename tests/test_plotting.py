@@ -102,3 +102,8 @@ def test_plot_error_vs_size_with_baselines_published_and_nans():
                for line in ax.get_lines())
     pub = [line for line in ax.get_lines() if line.get_label() == "ESN, published"]
     assert pub and list(pub[0].get_ydata()) == [0.9, 0.8]
+
+
+def test_plot_training_history_of_a_fit_without_refinement_names_the_fix():
+    with pytest.raises(ValueError, match="pretraining='ridge'"):
+        plot_training_history({})
