@@ -194,6 +194,9 @@ def main(argv=None):
     mu-robustness
     four-tank
     esp
+    mismatch
+    hidden-states
+    mpc
     all
     0
     """

@@ -710,11 +710,15 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         Parameters
         ----------
         dtype : {"float64", "float32"}, default="float64"
+            Floating-point type of the module's buffers and of its rollouts.
         device : str or torch.device, default="cpu"
+            Where the buffers live (e.g. ``"cuda"``); inputs must be there too.
 
         Returns
         -------
         module : sklearn_piesn.control.NetworkModule
+            A copy of the fitted arrays as buffers; later fits of this
+            estimator do not change it.
 
         Examples
         --------
@@ -741,6 +745,9 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         Returns
         -------
         step : casadi.Function
+            ``(state, u) -> (next_state, y)`` of length ``n_reservoir +
+            n_outputs`` (PI-ESN: ``n_states_``) state and ``n_features_in_``
+            inputs, the fitted arrays as constants.
 
         Examples
         --------
