@@ -48,9 +48,26 @@ class PhysicsMismatchWarning(UserWarning):
 
     Examples
     --------
+    Valve splits far from the plant's (0.3 instead of 0.7 and 0.6) send the
+    pumped water to the wrong tanks:
+
+    >>> import warnings
+    >>> from sklearn_piesn import PhysicsInformedESNRegressor
+    >>> from sklearn_piesn.datasets import make_four_tank
     >>> from sklearn_piesn.exceptions import PhysicsMismatchWarning
-    >>> issubclass(PhysicsMismatchWarning, UserWarning)
+    >>> from sklearn_piesn.systems import FourTank
+    >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=400, n_test=0)
+    >>> wrong = FourTank(gamma1=0.3, gamma2=0.3).residual(d.dt)
+    >>> est = PhysicsInformedESNRegressor(50, input_range=d.input_range,
+    ...                                   output_range=d.output_range, residual=wrong,
+    ...                                   random_state=0)
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     est = est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    >>> any(issubclass(w.category, PhysicsMismatchWarning) for w in caught)
     True
+    >>> est.physics_check_.contradicts_data, est.physics_weight_
+    (True, 0.0)
     """
 
 
@@ -63,9 +80,24 @@ class PhysicsNotUsedWarning(UserWarning):
 
     Examples
     --------
+    Van der Pol physics with twice the plant's damping stays within 20% of
+    the measurements (no mismatch) but is not accurate enough to teach the
+    network; made an error, the warning stops the fit:
+
+    >>> import warnings
+    >>> from sklearn_piesn import PhysicsInformedESNRegressor
+    >>> from sklearn_piesn.datasets import make_van_der_pol
     >>> from sklearn_piesn.exceptions import PhysicsNotUsedWarning
-    >>> issubclass(PhysicsNotUsedWarning, UserWarning)
-    True
+    >>> from sklearn_piesn.systems import VanDerPol
+    >>> d = make_van_der_pol(n_train=400, n_val=0, n_colloc=400, n_test=0, washout=20)
+    >>> est = PhysicsInformedESNRegressor(50, washout=20, random_state=0,
+    ...                                   residual=VanDerPol(mu=2.0).residual(d.dt))
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("error", PhysicsNotUsedWarning)
+    ...     est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sklearn_piesn.exceptions.PhysicsNotUsedWarning: The physics is not accurate enough to trust: ...
     """
 
 
