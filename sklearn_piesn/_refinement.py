@@ -406,52 +406,48 @@ class GaussNewtonStep:
     """Levenberg-Marquardt proposals on ``W_out`` with frozen ``X_f``.
 
     ``s`` follows its closed-form optimum, so ``s_init`` plays no part.
+    ``control`` is the relative damping (recorded in the history): divided
+    by 3 after an accepted step, multiplied by 4 after a rejected one.
     """
 
     adaptive_s = False
 
     def __init__(self, damping):
-        self.mu_rel = damping
+        self.control = damping
         self._system = None
-
-    @property
-    def control(self):
-        """The relative damping, recorded in the history."""
-        return self.mu_rel
 
     def propose(self, problem, W, s, ev):
         if self._system is None:
             w_d, w_p = problem.weights(ev.j_data, ev.j_phy)
             self._system = _gn_system(problem, ev.design, W, w_d, w_p)
         grad, hess, make_precond, scale = self._system
-        mu = self.mu_rel * scale
+        mu = self.control * scale
         return W + _pcg(lambda V: hess(V, mu), -grad, make_precond(mu)), s
 
     def accepted(self):
-        self.mu_rel = max(self.mu_rel / 3.0, 1e-9)
+        self.control = max(self.control / 3.0, 1e-9)
         self._system = None
 
     def rejected(self):
-        self.mu_rel *= 4.0
+        self.control *= 4.0
 
     @property
     def exhausted(self):
-        return self.mu_rel > 1e8
+        return self.control > 1e8
 
 
 class GradientStep:
-    """Adam or L-BFGS on the frozen-state loss, as in the dissertation."""
+    """Adam or L-BFGS on the frozen-state loss, as in the dissertation.
+
+    ``control`` is the learning rate (recorded in the history), halved after
+    a rejected step.
+    """
 
     def __init__(self, optimizer, learning_rate, inner_iter, adaptive):
         self.optimizer = optimizer
-        self.lr0 = self.lr = learning_rate
+        self.lr0 = self.control = learning_rate
         self.inner_iter = inner_iter
         self.adaptive_s = adaptive
-
-    @property
-    def control(self):
-        """The learning rate, recorded in the history."""
-        return self.lr
 
     def propose(self, problem, W, s, ev):
         import torch
@@ -476,13 +472,13 @@ class GradientStep:
             return problem.lambda_data * j_d + problem.lambda_physics * j_p + pen
 
         if self.optimizer == "adam":
-            opt = torch.optim.Adam(params, lr=self.lr)
+            opt = torch.optim.Adam(params, lr=self.control)
             for _ in range(self.inner_iter):
                 opt.zero_grad()
                 total().backward()
                 opt.step()
         else:
-            opt = torch.optim.LBFGS(params, lr=self.lr, max_iter=self.inner_iter,
+            opt = torch.optim.LBFGS(params, lr=self.control, max_iter=self.inner_iter,
                                     line_search_fn="strong_wolfe",
                                     tolerance_grad=1e-12, tolerance_change=1e-14)
 
@@ -498,11 +494,11 @@ class GradientStep:
         pass
 
     def rejected(self):
-        self.lr *= 0.5
+        self.control *= 0.5
 
     @property
     def exhausted(self):
-        return self.lr < self.lr0 * 1e-6
+        return self.control < self.lr0 * 1e-6
 
 
 #: Keys of the refinement history, every one recorded at every iteration.
