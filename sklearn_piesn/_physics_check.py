@@ -42,7 +42,20 @@ TRUSTED = 0.01
 
 @dataclass(frozen=True)
 class PhysicsCheck:
-    """The physics against the measured training record.
+    r"""The physics against the measured training record.
+
+    Each error is a normalised RMS error over the ``N`` steps of the record,
+    for measured output ``j`` of span ``d_j``:
+
+    .. math::
+
+        e_j = \frac{1}{d_j} \sqrt{\frac{1}{N} \sum_n \big(\hat y_j[n+1] - y_j[n+1]\big)^2},
+        \qquad e^{excess}_j = \sqrt{\max(e_j^2 - \sigma_j^2,\; 0)}
+
+    with :math:`\hat y[n+1]` the physics solved one step from the
+    reconstructed state at step ``n`` (``one_step_error``) or solved forward
+    from the first state (``simulation_error``), and :math:`\sigma_j` the
+    relative noise level (:attr:`excess_error`).
 
     Attributes
     ----------
@@ -52,6 +65,18 @@ class PhysicsCheck:
         Normalised RMS error of the physics solved forward over the record.
     noise_level : ndarray of shape (n_outputs,)
         Estimated measurement noise, relative to each output's span.
+
+    Examples
+    --------
+    A physics 5% off, 4% of it beyond 3% noise: not contradicting the data,
+    but not trusted either:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn._physics_check import PhysicsCheck
+    >>> check = PhysicsCheck(one_step_error=np.array([0.004]),
+    ...                      simulation_error=np.array([0.05]), noise_level=np.array([0.03]))
+    >>> check.excess_error, check.contradicts_data, check.consistent
+    (array([0.04]), False, False)
     """
 
     one_step_error: np.ndarray
