@@ -4,6 +4,7 @@ import numpy as np
 from scipy.optimize import brentq
 from sklearn.utils import Bunch
 
+from .._arguments import store_arguments
 from .._backend import namespace
 from ._base import Plant
 
@@ -187,30 +188,7 @@ class ElectricSubmersiblePump(Plant):
         c1=7.4959e3,
         c2=1.2454e6,
     ):
-        self.g = g
-        self.C_c = C_c
-        self.A1 = A1
-        self.A2 = A2
-        self.D1 = D1
-        self.D2 = D2
-        self.h1 = h1
-        self.h2 = h2
-        self.L1 = L1
-        self.L2 = L2
-        self.V1 = V1
-        self.V2 = V2
-        self.beta1 = beta1
-        self.beta2 = beta2
-        self.M = M
-        self.rho = rho
-        self.p_r = p_r
-        self.PI = PI
-        self.mu = mu
-        self.p_m = p_m
-        self.f0 = f0
-        self.c0 = c0
-        self.c1 = c1
-        self.c2 = c2
+        store_arguments(self, locals())
 
     @property
     def state_bounds(self):

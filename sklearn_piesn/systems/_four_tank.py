@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from .._arguments import store_arguments
 from .._backend import namespace
 from ._base import Plant
 
@@ -120,19 +121,7 @@ class FourTank(Plant):
         gamma1=0.7,
         gamma2=0.6,
     ):
-        self.A1 = A1
-        self.A2 = A2
-        self.A3 = A3
-        self.A4 = A4
-        self.a1 = a1
-        self.a2 = a2
-        self.a3 = a3
-        self.a4 = a4
-        self.g = g
-        self.k1 = k1
-        self.k2 = k2
-        self.gamma1 = gamma1
-        self.gamma2 = gamma2
+        store_arguments(self, locals())
 
     @classmethod
     def johansson(cls, **params):
