@@ -537,7 +537,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         dtype = getattr(torch, self.dtype)
         xn_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
         x_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
-        u_t = torch.as_tensor(U_cat[:n], dtype=dtype)
+        u_t = torch.tensor(U_cat[:n], dtype=dtype)  # a copy: U may be a read-only memmap
         r = residual_rows(self.residual(xn_t, x_t, u_t), n)
         if self.observed_states is not None and r.shape[1] != spec.n_states:
             raise ValueError(
