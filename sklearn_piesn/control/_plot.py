@@ -90,9 +90,13 @@ def plot_closed_loop(results, output_names=None, output_units=None, input_names=
         for ax in axes:
             if idx > 0:
                 ax.axvline(t[idx], color="0.3", ls=":", lw=1.0)
+        units = {output_units[c] for c in controlled}
+        shared = f" {units.pop()}" if len(units) == 1 and "" not in units else ""
         target = ", ".join(
-            f"{output_names[c]}={first.set_points[idx, i]:.3g}" for i, c in enumerate(controlled))
-        axes[0].annotate(f"set point {k + 1}: {target}", xy=(t[idx], 1.0),
+            f"{output_names[c]} {first.set_points[idx, i]:.3g}"
+            + ("" if shared else f" {output_units[c]}".rstrip())
+            for i, c in enumerate(controlled)) + shared
+        axes[0].annotate(f"set point {k + 1}\n{target}", xy=(t[idx], 1.0),
                          xycoords=("data", "axes fraction"), xytext=(3, 3),
                          textcoords="offset points", fontsize=7, va="bottom")
     axes[-1].set_xlabel(f"time [{time_unit}]")
@@ -102,9 +106,10 @@ def plot_closed_loop(results, output_names=None, output_units=None, input_names=
             if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8,
-               frameon=False)
+    ncol = min(len(labels), 4)
+    rows = -(-len(labels) // ncol)
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.06 + 0.01 * (len(labels) > 4), 1, 0.97 if title else 1))
+    fig.tight_layout(rect=(0, 0.012 + 0.022 * rows, 1, 0.97 if title else 1))
     return fig
