@@ -18,18 +18,30 @@ import torch
 __all__ = ["NetworkPredictor", "PhysicsPredictor"]
 
 
-def _rows(U_past, Y_past, n_inputs, n_outputs):
-    U = np.asarray(U_past, dtype=float).reshape(-1, n_inputs)
-    Y = np.asarray(Y_past, dtype=float).reshape(-1, n_outputs)
-    if len(U) != len(Y) or len(U) == 0:
-        raise ValueError(
-            f"U_past and Y_past must hold the same positive number of steps (the inputs and "
-            f"the measured outputs of the history); got {len(U)} and {len(Y)}."
-        )
-    return U, Y
+class _Predictor:
+    """What both internal models share: sizes, disturbance switch, history check.
+
+    The sizes are read from the wrapped plant or network when the predictor
+    is made.
+    """
+
+    def __init__(self, n_inputs, n_outputs, disturbance):
+        self.n_inputs = n_inputs
+        self.n_outputs = n_outputs
+        self.disturbance = disturbance
+
+    def _history(self, U_past, Y_past):
+        U = np.asarray(U_past, dtype=float).reshape(-1, self.n_inputs)
+        Y = np.asarray(Y_past, dtype=float).reshape(-1, self.n_outputs)
+        if len(U) != len(Y) or len(U) == 0:
+            raise ValueError(
+                f"U_past and Y_past must hold the same positive number of steps (the inputs and "
+                f"the measured outputs of the history); got {len(U)} and {len(Y)}."
+            )
+        return U, Y
 
 
-class PhysicsPredictor:
+class PhysicsPredictor(_Predictor):
     r"""Predicts with a plant's right-hand side from the measured state.
 
     .. math::
@@ -54,6 +66,11 @@ class PhysicsPredictor:
     disturbance : bool, default=False
         Add the constant disturbance estimate ``d``.
 
+    Attributes
+    ----------
+    n_inputs, n_outputs : int
+        The plant's inputs and states (every state is an output).
+
     Examples
     --------
     >>> import numpy as np, torch
@@ -70,25 +87,17 @@ class PhysicsPredictor:
     """
 
     def __init__(self, plant, dt, scheme="euler", disturbance=False):
+        super().__init__(plant.n_inputs, plant.n_states, disturbance)
         self.plant = plant
         self.dt = dt
         self.scheme = scheme
-        self.disturbance = disturbance
-
-    @property
-    def n_inputs(self):
-        return self.plant.n_inputs
-
-    @property
-    def n_outputs(self):
-        return self.plant.n_states
 
     def _step(self, y, u):
         return self.plant.step(y, u, self.dt, self.scheme)
 
     def reset(self, U_past, Y_past):
         """Start from a measured history (its last row sets the first disturbance estimate)."""
-        U, Y = _rows(U_past, Y_past, self.n_inputs, self.n_outputs)
+        U, Y = self._history(U_past, Y_past)
         self._last = (U[-1], Y[-1])
 
     def advance(self, u, y):
@@ -112,7 +121,7 @@ class PhysicsPredictor:
         return torch.stack(out)
 
 
-class NetworkPredictor:
+class NetworkPredictor(_Predictor):
     r"""Predicts with a fitted network, its reservoir teacher-forced by the measurements.
 
     The reservoir follows the plant through the measured history (the state
@@ -139,37 +148,34 @@ class NetworkPredictor:
         ``est.to_torch()`` of a fitted estimator (float64 recommended).
     disturbance : bool, default=False
 
+    Attributes
+    ----------
+    n_inputs, n_outputs : int
+        The network's inputs and measured outputs.
+
     Examples
     --------
+    An ESN of the four-tank levels, its history ending at step ``k = 400``:
+
     >>> import numpy as np, torch
     >>> from sklearn_piesn import ESNRegressor
     >>> from sklearn_piesn.control import NetworkPredictor
-    >>> rng = np.random.default_rng(0)
-    >>> U = np.repeat(rng.uniform(0, 1, 30), 20)[:, None]
-    >>> Y = np.zeros(len(U))
-    >>> for n in range(len(U) - 1):
-    ...     Y[n + 1] = 0.9 * Y[n] + 0.1 * U[n, 0]
-    >>> est = ESNRegressor(n_reservoir=50, random_state=0).fit(U[:400], Y[:400])
+    >>> from sklearn_piesn.datasets import make_four_tank
+    >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=20)
+    >>> est = ESNRegressor(n_reservoir=50, random_state=0).fit(d.U_train, d.Y_train)
     >>> model = NetworkPredictor(est.to_torch())
-    >>> model.reset(U[:400], Y[:400])
-    >>> U_h = torch.tensor(np.vstack([U[400:410], U[409:410]]))
-    >>> Y_hat = model.predict(U_h[:10], Y[400])       # y[401..410]
-    >>> ref = est.predict(U_h[1:].numpy(), U_past=U[:401], Y_past=Y[:401])
-    >>> bool(np.allclose(Y_hat[:, 0].numpy(), ref))
+    >>> model.reset(d.U_train, d.Y_train)                 # steps 0..k-1
+    >>> plan = torch.tensor(d.U_test[:10])                # u[k..k+9]
+    >>> Y_hat = model.predict(plan, d.Y_test[0])          # y[k+1..k+10] after y[k]
+    >>> U_next = np.vstack([d.U_test[1:10], d.U_test[9]])  # u[k+1..k+10], the last held
+    >>> ref = est.predict(U_next, U_past=d.U[:401], Y_past=d.Y[:401])
+    >>> bool(np.allclose(Y_hat.numpy(), ref))
     True
     """
 
     def __init__(self, module, disturbance=False):
+        super().__init__(module.n_inputs, module.n_outputs, disturbance)
         self.module = module
-        self.disturbance = disturbance
-
-    @property
-    def n_inputs(self):
-        return self.module.n_inputs
-
-    @property
-    def n_outputs(self):
-        return self.module.n_outputs
 
     def _tensor(self, v):
         return torch.as_tensor(np.asarray(v, dtype=float).reshape(1, -1),
@@ -177,7 +183,7 @@ class NetworkPredictor:
 
     def reset(self, U_past, Y_past):
         """Teacher-force the reservoir through a measured history."""
-        U, Y = _rows(U_past, Y_past, self.n_inputs, self.n_outputs)
+        U, Y = self._history(U_past, Y_past)
         with torch.no_grad():
             self._state = self.module.initial_state(U, Y)
         self._u_prev = U[-1]
