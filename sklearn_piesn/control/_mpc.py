@@ -25,6 +25,8 @@ import torch
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
+from .._arguments import store_arguments
+
 __all__ = ["TrackingMPC", "ClosedLoopResult", "closed_loop"]
 
 
@@ -91,14 +93,7 @@ class TrackingMPC:
 
     def __init__(self, model, input_bounds, horizon=20, controlled=(0,), output_weight=1.0,
                  move_weight=1.0, max_iter=100, tol=1e-6):
-        self.model = model
-        self.input_bounds = input_bounds
-        self.horizon = horizon
-        self.controlled = controlled
-        self.output_weight = output_weight
-        self.move_weight = move_weight
-        self.max_iter = max_iter
-        self.tol = tol
+        store_arguments(self, locals())
 
     def _check(self):
         n_in = self.model.n_inputs
