@@ -70,3 +70,24 @@ def test_the_snippet_runs(page):
     namespace = {}
     exec(compile(SNIPPETS[page][0], page, "exec"), namespace)  # noqa: S102
     assert namespace["Y_hat"].shape == namespace["data"].Y[800:].shape
+
+
+@pytest.mark.parametrize("module", ["sklearn_piesn", "sklearn_piesn.systems",
+                                    "sklearn_piesn.datasets", "sklearn_piesn.model_selection",
+                                    "sklearn_piesn.plotting", "sklearn_piesn.exceptions",
+                                    "sklearn_piesn.control"])
+def test_every_public_name_has_its_api_entry(module):
+    import importlib
+    import inspect
+
+    api = (ROOT / "docs" / "api.rst").read_text()
+    sections = re.split(r"\.\. currentmodule:: ", api)
+    listed = {s.split("\n", 1)[0].strip(): set(re.findall(r"^   (\w+)$", s, flags=re.M))
+              for s in sections[1:]}
+    documented = {id(getattr(importlib.import_module(m), n)) for m, names in listed.items()
+                  for n in names}
+    mod = importlib.import_module(module)
+    missing = [n for n in mod.__all__ if (inspect.isclass(getattr(mod, n))
+                                          or inspect.isfunction(getattr(mod, n)))
+               and id(getattr(mod, n)) not in documented]
+    assert not missing, f"docs/api.rst lacks {missing} (public in {module})"
