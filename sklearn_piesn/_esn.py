@@ -751,12 +751,15 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
 
         Examples
         --------
+        A network of two outputs: its state holds the reservoir, then both.
+
         >>> import numpy as np
         >>> from sklearn_piesn import ESNRegressor
         >>> U = np.linspace(0, 1, 300)[:, None]
-        >>> est = ESNRegressor(n_reservoir=20, random_state=0).fit(U, U[:, 0] ** 2)
-        >>> est.to_casadi().name_in()
-        ['state', 'u']
+        >>> est = ESNRegressor(n_reservoir=20, random_state=0).fit(U, np.hstack([U, U ** 2]))
+        >>> step = est.to_casadi()
+        >>> step.name_in(), step.size1_in("state")
+        (['state', 'u'], 22)
         """
         from .control._casadi_export import casadi_step
 

@@ -58,14 +58,15 @@ def casadi_step(estimator):
 
     Examples
     --------
+    A first-order plant ``y[n+1] = 0.9 y[n] + 0.1 u[n]``, stepped in CasADi
+    from the state after its measured history:
+
     >>> import numpy as np
+    >>> from scipy.signal import lfilter
     >>> from sklearn_piesn import ESNRegressor
     >>> from sklearn_piesn.control import network_state
-    >>> rng = np.random.default_rng(0)
-    >>> U = np.repeat(rng.uniform(0, 1, 30), 20)[:, None]
-    >>> Y = np.zeros(len(U))
-    >>> for n in range(len(U) - 1):
-    ...     Y[n + 1] = 0.9 * Y[n] + 0.1 * U[n, 0]
+    >>> U = np.repeat(np.random.default_rng(0).uniform(0, 1, 30), 20)[:, None]
+    >>> Y = lfilter([0.0, 0.1], [1.0, -0.9], U[:, 0])
     >>> est = ESNRegressor(n_reservoir=50, random_state=0).fit(U[:400], Y[:400])
     >>> step = est.to_casadi()
     >>> step.size1_in(0), step.name_out()

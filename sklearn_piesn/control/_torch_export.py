@@ -90,30 +90,32 @@ class NetworkModule(torch.nn.Module):
 
     Examples
     --------
+    An ESN of the forced Van der Pol oscillator; its rollout equals
+    :meth:`~sklearn_piesn.ESNRegressor.predict` and is differentiable with
+    respect to the inputs:
+
     >>> import numpy as np, torch
     >>> from sklearn_piesn import ESNRegressor
-    >>> rng = np.random.default_rng(0)
-    >>> U = np.repeat(rng.uniform(0, 1, 30), 20)[:, None]
-    >>> Y = np.zeros(len(U))
-    >>> for n in range(len(U) - 1):
-    ...     Y[n + 1] = 0.9 * Y[n] + 0.1 * U[n, 0]
-    >>> est = ESNRegressor(n_reservoir=50, random_state=0).fit(U[:400], Y[:400])
+    >>> from sklearn_piesn.datasets import make_van_der_pol
+    >>> d = make_van_der_pol(n_train=400, n_val=0, n_colloc=0, n_test=100, washout=20,
+    ...                      min_hold=50, max_hold=100)
+    >>> est = ESNRegressor(n_reservoir=50, washout=20, random_state=0).fit(d.U_train, d.Y_train)
     >>> net = est.to_torch()
-    >>> U_future = torch.tensor(U[400:], requires_grad=True)
-    >>> Y_hat = net.rollout(U_future[None], U[:400], Y[:400])   # (1, 200, 1)
-    >>> bool(np.allclose(Y_hat[0, :, 0].detach(), est.predict(U[400:], U_past=U[:400],
-    ...                                                       Y_past=Y[:400]), atol=1e-8))
+    >>> U_future = torch.tensor(d.U_test, requires_grad=True)
+    >>> Y_hat = net.rollout(U_future[None], d.U_train, d.Y_train)   # (1, 100, 2)
+    >>> expected = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    >>> bool(np.allclose(Y_hat[0].detach(), expected, atol=1e-8))
     True
-    >>> Y_hat.sum().backward()        # d(sum of outputs) / d(inputs)
+    >>> Y_hat[..., 0].sum().backward()        # d(sum of h1) / d(inputs)
     >>> U_future.grad.shape
-    torch.Size([200, 1])
+    torch.Size([100, 1])
 
     Receding-horizon use, one step at a time:
 
-    >>> state = net.initial_state(U[:400], Y[:400])
-    >>> y, state = net.step(torch.tensor([[0.5]], dtype=torch.float64), state)
+    >>> state = net.initial_state(d.U_train, d.Y_train)
+    >>> y, state = net.step(torch.tensor([[1.0]], dtype=torch.float64), state)
     >>> y.shape, state.reservoir.shape
-    (torch.Size([1, 1]), torch.Size([1, 50]))
+    (torch.Size([1, 2]), torch.Size([1, 50]))
     """
 
     def __init__(self, estimator, dtype="float64", device="cpu"):
