@@ -343,6 +343,41 @@ def test_fits_in_threads_equal_sequential_fits_and_leave_blas_alone():
     assert blas_threads() == before
 
 
+# A plain ESN is numpy and scikit-learn only: torch (a second or more of import
+# time) is loaded where physics runs.  The script's last line fits a PI-ESN with
+# a residual, which must import torch: the probe sees an import when there is one.
+_PLAIN_ESN_RUN = """
+import sys
+import numpy as np
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+rng = np.random.default_rng(0)
+U = np.repeat(rng.uniform(0, 1, 30), 20)[:, None]
+Y = np.convolve(U[:, 0], np.full(10, 0.1))[:len(U)]
+est = ESNRegressor(n_reservoir=30, washout=10, random_state=0).fit(U[:400], Y[:400])
+est.predict(U[400:])
+P = est.predict(U[400:], U_past=U[:400], Y_past=Y[:400])
+est.predict(np.stack([U[400:]] * 3), U_past=U[:400], Y_past=Y[:400])
+est.score(U[400:], Y[400:])
+est.output_excursion(P)
+PhysicsInformedESNRegressor(n_reservoir=30, washout=10).fit(U[:400], Y[:400]).predict(U[400:])
+print(sorted(m for m in sys.modules if m == "torch" or m.startswith("torch.")))
+PhysicsInformedESNRegressor(n_reservoir=30, washout=10, max_iter=1,
+                            residual=lambda y_next, y, u: y_next - y).fit(
+    U[:400], Y[:400], u_colloc=[U[400:]])
+print("torch" in sys.modules)
+"""
+
+
+def test_plain_esn_fit_and_predict_do_not_import_torch():
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _PLAIN_ESN_RUN], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["[]", "True"]
+
+
 # ------------------------------------------------- feedback noise (issue 15)
 def test_zero_feedback_noise_is_the_plain_fit_bit_for_bit():
     # W_out_ of this fit, computed by the code before feedback_noise existed

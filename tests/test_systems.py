@@ -131,10 +131,9 @@ def test_systems_and_datasets_do_not_import_torch():
 
 
 def test_public_import_of_systems_does_not_import_torch():
-    parent_imports_torch, *lines = _run("import sys, sklearn_piesn; print('torch' in sys.modules); " + _SIMULATE)
-    if parent_imports_torch == "True":
-        pytest.xfail("the top-level sklearn_piesn/__init__.py still imports torch eagerly (via the estimators)")
-    assert lines == ["[]", "True"]
+    # the top-level package imports no torch either (it did once, via the estimators)
+    assert _run("import sys, sklearn_piesn; print('torch' in sys.modules); " + _SIMULATE) == [
+        "False", "[]", "True"]
 
 
 @pytest.mark.parametrize("module", [_backend, _base, _van_der_pol, _four_tank, _esp, _trainable])
