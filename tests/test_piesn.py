@@ -469,6 +469,16 @@ def test_pandas_inputs():
                                       residual=two_input_residual)
     with pytest.raises(ValueError, match="feature names"):
         res.fit(Uf[:300], Yf[:300], u_colloc=[Uf[["pump", "valve"]][300:]])
+    # pandas' copy-on-write arrays are read-only: handed to torch as they are,
+    # they give torch's "not writable" warning (once a process, unless warn_always)
+    warn_always = torch.is_warn_always_enabled()
+    torch.set_warn_always(True)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", message=".*not writable")
+            res.set_params(max_iter=1).fit(Uf[:300], Yf[:300], u_colloc=[Uf[300:]])
+    finally:
+        torch.set_warn_always(warn_always)
 
 
 def two_input_residual(y_next, y, u):
