@@ -709,18 +709,23 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
         Examples
         --------
+        Only the position ``h1`` of the Van der Pol oscillator measured: the
+        physics reconstructs the velocity ``h2`` along the history and,
+        exact on Euler data, reproduces the test record:
+
         >>> import numpy as np
         >>> from sklearn_piesn import PhysicsInformedESNRegressor
-        >>> from sklearn_piesn.datasets import make_four_tank
-        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=400, n_test=100)
-        >>> est = PhysicsInformedESNRegressor(
-        ...     60, feedback_scaling=0.2, input_range=d.input_range,
-        ...     output_range=d.output_range, residual=d.plant.residual(d.dt),
-        ...     random_state=0).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-        >>> P = est.predict_physics(d.U_test, U_past=np.vstack([d.U_train, d.u_colloc]),
-        ...                         Y_past=np.vstack([d.Y_train, d.Y_colloc]))
-        >>> bool(np.allclose(P, d.Y_test))   # exact physics on Euler data
-        True
+        >>> from sklearn_piesn.datasets import make_van_der_pol
+        >>> d = make_van_der_pol(observed=["h1"], n_train=400, n_val=0, n_colloc=400,
+        ...                      n_test=100, washout=20)
+        >>> est = PhysicsInformedESNRegressor(40, washout=20, observed_states=[0],
+        ...                                   input_range=d.input_range,
+        ...                                   output_range=d.output_range,
+        ...                                   residual=d.plant.residual(d.dt), random_state=0)
+        >>> est = est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+        >>> P = est.predict_physics(d.U_test, U_past=d.U[:800], Y_past=d.Y[:800])
+        >>> P.shape, bool(np.allclose(P, d.Y_test))
+        ((100, 1), True)
         """
         from ._estimation import estimate_physics
         from ._rollout import for_solving, solve_forward
@@ -762,17 +767,20 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
         Examples
         --------
+        Along the free run over the collocation inputs, and along the
+        Euler-simulated measurements, which obey the physics exactly:
+
         >>> import numpy as np
         >>> from sklearn_piesn import PhysicsInformedESNRegressor
-        >>> from sklearn_piesn.datasets import make_four_tank
-        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=400, n_test=100)
-        >>> est = PhysicsInformedESNRegressor(
-        ...     60, feedback_scaling=0.2, input_range=d.input_range,
-        ...     output_range=d.output_range, residual=d.plant.residual(d.dt),
-        ...     random_state=0).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
-        >>> r = est.physics_residual(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
-        >>> r.shape
-        (99, 4)
+        >>> from sklearn_piesn.datasets import make_van_der_pol
+        >>> d = make_van_der_pol(n_train=300, n_val=0, n_colloc=300, n_test=0, washout=20)
+        >>> residual = d.plant.residual(d.dt)
+        >>> est = PhysicsInformedESNRegressor(40, washout=20, residual=residual, random_state=0)
+        >>> est = est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+        >>> est.physics_residual(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train).shape
+        (299, 2)
+        >>> float(np.abs(est.physics_residual(d.u_colloc, d.Y_colloc)).max()) < 1e-12
+        True
         """
         import torch
 
