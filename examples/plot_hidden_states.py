@@ -20,6 +20,7 @@ import numpy as np
 
 from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn.datasets import make_four_tank
+from sklearn_piesn.plotting import plot_prediction
 
 FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
 
@@ -72,24 +73,21 @@ print(f"test RMS error of the reconstruction: h3 {hidden_rmse[0]:.1%}, h4 {hidde
 # %%
 # Measured, hidden truth, reconstruction and ESN
 # ----------------------------------------------
+# :func:`~sklearn_piesn.plotting.plot_prediction` draws the noise-free truth,
+# the free runs and their errors: the measured levels h1, h2 with their noisy
+# measurements, then the hidden h3, h4, which only the PI-ESN-a predicts.
 t = data.t[n:]
-fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
-for i, ax in enumerate(axes):
-    name = data.state_names[i]
-    ax.plot(t, truth[:, i], color="k", lw=1.2, label="truth (noise-free)")
-    if i < 2:
-        ax.plot(t, data.Y[n:, i], color="0.65", lw=0.5, label="measured (1% noise)")
-        ax.plot(t, E[:, i], color="tab:orange", lw=1, label="ESN")
-        ax.plot(t, S[:, i], color="tab:blue", lw=1, ls="--", label="PI-ESN-a")
-    else:
-        ax.plot(t, S[:, i], color="tab:blue", lw=1, ls="--",
-                label="PI-ESN-a reconstruction (not measured)")
-    ax.axvline(t[nf], color="0.3", ls=":", lw=1, label="collocation | test")
-    ax.set_ylabel(f"{name} [cm]")
-    ax.legend(fontsize=7, loc="upper right", ncol=2)
-axes[-1].set_xlabel("time [s]")
+fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True, layout="constrained")
+for j in range(2):
+    axes[j].plot(t, data.Y[n:, j], color="0.65", lw=0.5, label="measured (1% noise)")
+panels = dict(boundaries={"collocation | test": t[nf]}, time_unit="s")
+plot_prediction(t, truth[:, :2], {"ESN": E, "PI-ESN-a": S[:, :2]}, axes=axes[:2],
+                output_names=data.state_names[:2], output_units=data.state_units[:2], **panels)
+plot_prediction(t, truth[:, 2:], {"PI-ESN-a reconstruction": S[:, 2:]},
+                axes=axes[2:], output_names=data.state_names[2:],
+                output_units=data.state_units[2:], **panels)
+axes[1].set_xlabel("")  # the panels share the time axis at the bottom
 fig.suptitle("Four-tank, h3 and h4 unmeasured: free runs from the end of the 800 measured steps")
-fig.tight_layout()
 plt.show()
 
 # %%
