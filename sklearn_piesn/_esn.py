@@ -3,6 +3,7 @@
 from numbers import Integral, Real
 
 import numpy as np
+import scipy.sparse as sp
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.metrics import r2_score
 from sklearn.utils import check_random_state
@@ -17,6 +18,20 @@ from ._readout import readout_features, ridge_penalty, solve_ridge, split_readou
 from ._reservoir import Reservoir, initialize_weights, teacher_forced_states
 from ._scaling import AffineScaler, check_range
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
+
+
+def _check_dense_finite(A, name):
+    """Refuse a sparse or non-finite ``A`` with a message naming the argument.
+
+    scikit-learn's own checks name every input ``X`` or ``y``; here the caller
+    passed ``U``, ``Y`` or ``U_past``.  Returns ``np.asarray(A).shape``.
+    """
+    if sp.issparse(A):
+        raise TypeError(f"{name} is a sparse matrix; pass a dense array ({name}.toarray()).")
+    a = np.asarray(A)
+    if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+        raise ValueError(f"Input {name} contains NaN or infinity.")
+    return a.shape
 
 
 class ESNRegressor(RegressorMixin, BaseEstimator):
@@ -250,10 +265,10 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             raise
         return self
 
-    def _check_n_inputs(self, n_columns):
+    def _check_n_inputs(self, n_columns, name="U"):
         if n_columns != self.n_features_in_:
             raise ValueError(
-                f"U has {n_columns} input columns but the estimator was fitted with "
+                f"{name} has {n_columns} input columns but the estimator was fitted with "
                 f"{self.n_features_in_} (X has {n_columns} features, but "
                 f"{type(self).__name__} is expecting {self.n_features_in_} features "
                 "as input); pass the inputs in the columns and order used in fit."
@@ -277,7 +292,9 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                     f"{len(Y_seqs)} output sequence(s)."
                 )
             for i, (u, y) in enumerate(zip(U_seqs, Y_seqs)):
-                if len(u) != len(y):
+                n_u = _check_dense_finite(u, f"U[{i}]")[:1]
+                n_y = _check_dense_finite(y, f"Y[{i}]")[:1]
+                if n_u != n_y:
                     raise ValueError(
                         f"Sequence {i}: U has {len(u)} steps but Y has {len(y)}; "
                         "each input sequence needs one output row per step."
@@ -286,6 +303,14 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             Y_cat, _ = _sequences.concatenate(Y_seqs)
         else:
             U_cat, Y_cat, lengths = U_seqs[0], Y_seqs[0], None
+            n_u = _check_dense_finite(U_cat, "U")[:1]
+            if Y_cat is not None:
+                n_y = _check_dense_finite(Y_cat, "Y")[:1]
+                if n_u and n_y and n_u != n_y:
+                    raise ValueError(
+                        f"U has {n_u[0]} steps but Y has {n_y[0]}; pass one output row per "
+                        "input step."
+                    )
         U_cat, Y_cat = validate_data(
             self, U_cat, Y_cat, multi_output=True, y_numeric=True,
             dtype=np.float64, reset=True,
@@ -410,26 +435,32 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         return self._transactional_fit(self._fit, U, Y)
 
     # ---------------------------------------------------------- prediction
-    def _validate_inputs(self, U):
-        """Validate prediction inputs; returns physical (2-D or 3-D) arrays."""
+    def _validate_inputs(self, U, name="U"):
+        """Validate prediction inputs; returns physical (2-D or 3-D) arrays.
+
+        ``name`` is the argument's name in error messages (``U``, ``U_past``).
+        """
         if _sequences.is_sequence_collection(U):
+            for i, u in enumerate(U):
+                _check_dense_finite(u, f"{name}[{i}]")
             seqs = [np.asarray(u, dtype=np.float64) for u in U]
             lengths = {len(u) for u in seqs}
             if len(lengths) > 1:
                 raise ValueError(
-                    "The scenarios in U have different numbers of steps "
+                    f"The scenarios in {name} have different numbers of steps "
                     f"({sorted(lengths)}); a batched prediction needs scenarios of "
                     "equal length: predict them in separate calls or pad them."
                 )
             batch = np.stack(seqs) if seqs else np.empty((0, 0, self.n_features_in_))
-            self._check_n_inputs(batch.shape[-1])
+            self._check_n_inputs(batch.shape[-1], name)
             flat = validate_data(self, batch.reshape(-1, batch.shape[-1]),
                                  dtype=np.float64, reset=False)
             return flat.reshape(batch.shape)
+        _check_dense_finite(U, name)
         U = np.asarray(U) if not hasattr(U, "columns") else U
         n_cols = U.shape[1] if getattr(U, "ndim", 0) == 2 else None
         if n_cols is not None:
-            self._check_n_inputs(n_cols)
+            self._check_n_inputs(n_cols, name)
         return validate_data(self, U, dtype=np.float64, reset=False)
 
     def _validate_outputs(self, Y, n_steps, name="Y_past", u_name="U_past"):
@@ -474,7 +505,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             )
         else:
             if not validated:
-                U_past = self._validate_inputs(U_past)
+                U_past = self._validate_inputs(U_past, "U_past")
             if U_past.ndim == 3 and n_scenarios is not None and len(U_past) != n_scenarios:
                 raise ValueError(
                     f"U_past holds {len(U_past)} scenario histories but U holds "

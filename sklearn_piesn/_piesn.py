@@ -575,6 +575,14 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             for i, s in enumerate(u_colloc):
                 if sp.issparse(s):
                     raise ValueError(f"u_colloc[{i}] is a sparse matrix; pass a dense array.")
+                if (np.ndim(s) == 1 and not isinstance(s, (list, tuple))
+                        and len(s) != self.n_features_in_):
+                    # an array, not a row given as a list: a 1-D sequence of a multi-input model
+                    raise ValueError(
+                        f"u_colloc[{i}] is a 1-D array of {len(s)} values, but the model has "
+                        f"{self.n_features_in_} inputs: pass each collocation sequence as a "
+                        f"2-D array of shape (n_steps, {self.n_features_in_}), like U."
+                    )
         seqs, many = _sequences.as_sequence_list(u_colloc, "u_colloc")
         if not many and len(lengths) == 1 and np.shape(seqs[0])[:1] == (lengths[0],):
             raise ValueError(
@@ -588,7 +596,9 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         for i, s in enumerate(seqs):
             where = f"u_colloc[{i}]" if many else "u_colloc"
             if hasattr(s, "columns"):
-                s = validate_data(self, s, dtype=np.float64, reset=False)
+                # non-finite values are refused below, naming u_colloc
+                s = validate_data(self, s, dtype=np.float64, reset=False,
+                                  ensure_all_finite=False)
             s = np.asarray(s, dtype=np.float64)
             if s.ndim == 1 and self.n_features_in_ == 1:
                 s = s[:, None]
@@ -734,7 +744,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         if self.residual is None:
             raise ValueError("This estimator has no residual; set residual=... to use it.")
         U = self._validate_inputs(U)
-        U_past = self._validate_inputs(U_past)
+        U_past = self._validate_inputs(U_past, "U_past")
         Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
         residual = self.residual_ if estimated else self.residual
         scale = self.output_scaler_.scale_

@@ -272,6 +272,37 @@ def test_bad_inputs(linear_data, mimo_data):
         est.predict(U[500:], U_past=U[:500], Y_past=Yp)
 
 
+def test_errors_name_the_argument_passed(linear_data, mimo_data):
+    # scikit-learn's own messages say X and y; the caller passed U, Y or U_past
+    import scipy.sparse as sp
+
+    U, Y = mimo_data
+    Ub = U.copy(); Ub[5, 1] = np.nan
+    Yb = Y.copy(); Yb[7, 0] = np.inf
+    with pytest.raises(ValueError, match=r"^Input U contains NaN"):
+        ESNRegressor().fit(Ub, Y)
+    with pytest.raises(ValueError, match=r"^Input Y contains NaN or infinity"):
+        ESNRegressor().fit(U, Yb)
+    with pytest.raises(ValueError, match=r"^Input Y\[1\] contains NaN"):
+        ESNRegressor(washout=5).fit([U[:100], U[100:200]], [Y[:100], Yb[:100]])
+    with pytest.raises(TypeError, match=r"^U is a sparse matrix"):
+        ESNRegressor().fit(sp.csr_matrix(U), Y)
+    with pytest.raises(ValueError, match="U has 1500 steps but Y has 1499"):
+        ESNRegressor().fit(U, Y[:-1])
+    est = ESNRegressor(n_reservoir=20, washout=20, random_state=0).fit(U[:500], Y[:500])
+    with pytest.raises(ValueError, match=r"^Input U contains NaN"):
+        est.predict(Ub)
+    with pytest.raises(ValueError, match=r"^Input U contains NaN"):
+        est.score(Ub[:100], Y[:100])
+    with pytest.raises(TypeError, match=r"^U is a sparse matrix"):
+        est.predict(sp.csr_matrix(U))
+    with pytest.raises(ValueError, match=r"^Input U_past contains NaN"):
+        est.predict(U[500:], U_past=Ub[:500], Y_past=Y[:500])
+    with pytest.raises(ValueError, match=r"^U_past has 1 input columns"):
+        est.predict(U[500:], U_past=U[:500, :1], Y_past=Y[:500])
+    with pytest.raises(ValueError, match=r"^Input U_past\[1\] contains NaN"):
+        est.predict(np.stack([U[:10]] * 2), U_past=[U[:50], Ub[:50]], Y_past=[Y[:50]] * 2)
+
 def test_known_ranges_fix_the_minmax_scaling():
     rng = np.random.default_rng(0)
     U = np.repeat(rng.uniform(1.0, 2.0, (12, 2)), 25, axis=0)

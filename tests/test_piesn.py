@@ -495,6 +495,21 @@ def test_collocation_input_forms():
     import scipy.sparse as sp
     with pytest.raises(ValueError, match=r"u_colloc\[0\] is a sparse matrix"):
         est.fit(U[:300], Y[:300], u_colloc=[sp.csr_matrix(U[300:])])
+    # two inputs: a 1-D array is named as such, not read as one row of 300 columns
+    U2 = np.hstack([U, 1 - U])
+    two = clone(est).set_params(residual=two_input_residual)
+    with pytest.raises(ValueError, match=r"u_colloc\[0\] is a 1-D array of 300 values, but "
+                                         r"the model has 2 inputs"):
+        two.fit(U2[:300], Y[:300], u_colloc=[U2[300:, 0]])
+    pd = pytest.importorskip("pandas")
+    frame = pd.DataFrame(U2, columns=["valve", "pump"])
+    bad = frame[300:].copy()
+    bad.iloc[4, 1] = np.nan
+    with pytest.raises(ValueError, match=r"^Input u_colloc\[0\] contains NaN"):
+        two.fit(frame[:300], Y[:300], u_colloc=[bad])
+    two.fit(U2[:300], Y[:300], u_colloc=[U2[300:]])
+    with pytest.raises(ValueError, match=r"^U_past has 1 input columns"):
+        two.predict_physics(U2[300:], U_past=U2[:300, :1], Y_past=Y[:300])
 
 
 def test_score_names_y():
