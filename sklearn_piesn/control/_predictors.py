@@ -42,7 +42,7 @@ class _Predictor:
 
 
 class PhysicsPredictor(_Predictor):
-    r"""Predicts with a plant's right-hand side from the measured state.
+    r"""Internal model from a plant's right-hand side, started at the measured state.
 
     .. math::
 
@@ -59,12 +59,17 @@ class PhysicsPredictor(_Predictor):
     Parameters
     ----------
     plant : Plant
-        The model: the true plant, or one with wrong parameters.
+        The model: the true plant, or one with wrong parameters.  Its
+        ``rhs`` is ``f``; every state is a measured output.
     dt : float
-        Sampling time.
+        Sampling time :math:`\Delta t` of the controller, in the plant's time
+        unit (s for the built-in plants).
     scheme : {"euler", "rk4"}, default="euler"
+        The one-step map of :meth:`~sklearn_piesn.systems.Plant.step`:
+        explicit Euler, as above, or the classical Runge-Kutta step.
     disturbance : bool, default=False
-        Add the constant disturbance estimate ``d``.
+        Add the constant disturbance estimate ``d`` (output units) to every
+        predicted step; False predicts with ``d = 0``.
 
     Attributes
     ----------
@@ -96,12 +101,78 @@ class PhysicsPredictor(_Predictor):
         return self.plant.step(y, u, self.dt, self.scheme)
 
     def reset(self, U_past, Y_past):
-        """Start from a measured history (its last row sets the first disturbance estimate)."""
+        r"""Start from a measured history; its last row sets the first disturbance estimate.
+
+        With the history ending at row ``k - 1``, the next :meth:`predict`
+        from ``y[k]`` uses
+        :math:`d = y[k] - \mathrm{step}(y[k-1], u[k-1])` (when
+        ``disturbance`` is set; ``step`` is the ``scheme``'s, for Euler
+        :math:`y + \Delta t\, f(y, u)`); the earlier rows are only checked,
+        the physics needs no more.
+
+        Parameters
+        ----------
+        U_past : array-like of shape (n_past, n_inputs)
+            Inputs applied over the history, in the plant's input units;
+            ``U_past[n]`` acts over ``[n, n+1)``.
+        Y_past : array-like of shape (n_past, n_outputs)
+            The measured states of the same steps, in the plant's state units.
+
+        Examples
+        --------
+        A Van der Pol model with the wrong damping (1.5 instead of 1): its
+        first prediction after the history is its own Euler step from
+        ``y[k]`` plus its error on the step into ``y[k]``:
+
+        >>> import numpy as np, torch
+        >>> from sklearn_piesn.systems import VanDerPol
+        >>> from sklearn_piesn.control import PhysicsPredictor
+        >>> U = np.ones((21, 1))
+        >>> Y = VanDerPol(mu=1.0).simulate(U, y0=[2.0, 0.0], dt=0.03)
+        >>> wrong = VanDerPol(mu=1.5)
+        >>> model = PhysicsPredictor(wrong, dt=0.03, disturbance=True)
+        >>> model.reset(U[:20], Y[:20])                     # rows 0..19, k = 20
+        >>> d = Y[20] - wrong.step(Y[19], U[19], 0.03)
+        >>> y_next = model.predict(torch.tensor(U[20:]), Y[20])[0]
+        >>> bool(np.allclose(y_next.numpy(), wrong.step(Y[20], U[20], 0.03) + d))
+        True
+        """
         U, Y = self._history(U_past, Y_past)
         self._last = (U[-1], Y[-1])
 
     def advance(self, u, y):
-        """The applied input ``u[k]`` and the measured ``y[k]`` join the history."""
+        """Append the applied input ``u[k]`` and the measured ``y[k]`` to the history.
+
+        The next disturbance estimate is then
+        ``d = y[k+1] - step(y[k], u[k])``, with ``y[k+1]`` the measurement
+        the next :meth:`predict` starts from.
+
+        Parameters
+        ----------
+        u : array-like of shape (n_inputs,)
+            The input applied over ``[k, k+1)``, in the plant's input units.
+        y : array-like of shape (n_outputs,)
+            The measured state at step ``k``, in the plant's state units.
+
+        Examples
+        --------
+        Advancing by one row is a reset over the history one row longer; a
+        four-tank model with a wrong split ``gamma1`` and the disturbance
+        estimate on:
+
+        >>> import numpy as np, torch
+        >>> from sklearn_piesn.systems import FourTank
+        >>> from sklearn_piesn.control import PhysicsPredictor
+        >>> U = np.tile([3.0, 2.0], (14, 1))
+        >>> Y = FourTank().simulate(U, y0=[6.0, 6.0, 2.0, 2.0], dt=1.0)
+        >>> model = PhysicsPredictor(FourTank(gamma1=0.6), 1.0, disturbance=True)
+        >>> model.reset(U[:10], Y[:10])
+        >>> model.advance(U[10], Y[10])
+        >>> stepped = model.predict(torch.tensor(U[11:]), Y[11])
+        >>> model.reset(U[:11], Y[:11])
+        >>> bool(torch.equal(stepped, model.predict(torch.tensor(U[11:]), Y[11])))
+        True
+        """
         self._last = (np.asarray(u, dtype=float), np.asarray(y, dtype=float))
 
     def _offset(self, y_now):
@@ -111,7 +182,47 @@ class PhysicsPredictor(_Predictor):
         return y_now - self._step(y_prev, u_prev)
 
     def predict(self, U_h, y_now):
-        """Outputs ``y[k+1..k+H]`` (tensor (H, n_outputs)) under inputs ``U_h`` (H, n_inputs)."""
+        r"""Predict the outputs ``y[k+1..k+H]`` under the planned inputs, differentiably.
+
+        :math:`\hat y[k] = y[k]` and
+        :math:`\hat y[k+j+1] = \mathrm{step}(\hat y[k+j], u[k+j]) + d` for
+        ``j = 0..H-1``, with ``d`` from the newest history row (see the class).
+
+        Parameters
+        ----------
+        U_h : torch.Tensor of shape (H, n_inputs)
+            The planned inputs ``u[k..k+H-1]``, in the plant's input units;
+            its dtype is that of the prediction.
+        y_now : array-like of shape (n_outputs,)
+            The measured state ``y[k]``, in the plant's state units.
+
+        Returns
+        -------
+        Y_hat : torch.Tensor of shape (H, n_outputs)
+            The predicted states ``y[k+1..k+H]``, in the plant's state units,
+            differentiable with respect to ``U_h``.
+
+        Examples
+        --------
+        Offset-free prediction: at a measured steady state of the four-tank,
+        a model with a wrong outlet ``a1`` corrected by ``d`` predicts that
+        the levels stay, and the gradient of ``h1[k+5]`` says how each
+        planned input moves it:
+
+        >>> import numpy as np, torch
+        >>> from sklearn_piesn.systems import FourTank
+        >>> from sklearn_piesn.control import PhysicsPredictor
+        >>> y_ss = FourTank().steady_state(3.0, 2.0)
+        >>> model = PhysicsPredictor(FourTank(a1=0.08), dt=1.0, disturbance=True)
+        >>> model.reset([[3.0, 2.0]], [y_ss])
+        >>> plan = torch.tensor([[3.0, 2.0]] * 5, dtype=torch.float64, requires_grad=True)
+        >>> Y_hat = model.predict(plan, y_ss)
+        >>> bool(np.allclose(Y_hat.detach().numpy(), y_ss))
+        True
+        >>> Y_hat[-1, 0].backward()
+        >>> plan.grad.shape, bool(torch.all(plan.grad[:, 0] > 0))
+        (torch.Size([5, 2]), True)
+        """
         y = torch.as_tensor(np.asarray(y_now, dtype=float), dtype=U_h.dtype)
         d = torch.as_tensor(self._offset(np.asarray(y_now, dtype=float)), dtype=U_h.dtype)
         out = []
@@ -122,7 +233,7 @@ class PhysicsPredictor(_Predictor):
 
 
 class NetworkPredictor(_Predictor):
-    r"""Predicts with a fitted network, its reservoir teacher-forced by the measurements.
+    r"""Internal model from a fitted network, its reservoir teacher-forced by the measurements.
 
     The reservoir follows the plant through the measured history (the state
     of :meth:`NetworkModule.initial_state`, advanced by every measured row).
@@ -147,6 +258,9 @@ class NetworkPredictor(_Predictor):
     module : NetworkModule
         ``est.to_torch()`` of a fitted estimator (float64 recommended).
     disturbance : bool, default=False
+        Add the constant disturbance estimate ``d`` (output units) to every
+        predicted output and feed it back with it; False predicts with
+        ``d = 0``.
 
     Attributes
     ----------
@@ -182,20 +296,133 @@ class NetworkPredictor(_Predictor):
                                dtype=self.module.W_T.dtype, device=self.module.W_T.device)
 
     def reset(self, U_past, Y_past):
-        """Teacher-force the reservoir through a measured history."""
+        """Teacher-force the reservoir through a measured history, forgetting any earlier one.
+
+        The state is :meth:`NetworkModule.initial_state` of the history, the
+        one :meth:`~sklearn_piesn.ESNRegressor.predict` continues from with
+        ``U_past=U_past, Y_past=Y_past``; ``U_past[-1]`` is the input held
+        when the next disturbance estimate is taken.
+
+        Parameters
+        ----------
+        U_past : array-like of shape (n_past, n_inputs)
+            Inputs applied over the history, physical units.
+        Y_past : array-like of shape (n_past, n_outputs)
+            The measured outputs of the same steps (the columns of ``Y`` in
+            ``fit``), physical units.
+
+        Examples
+        --------
+        A first-order plant ``y[n+1] = 0.8 y[n] + 0.2 u[n]``; a second reset
+        on the same history undoes the rows advanced in between:
+
+        >>> import numpy as np, torch
+        >>> from scipy.signal import lfilter
+        >>> from sklearn_piesn import ESNRegressor
+        >>> from sklearn_piesn.control import NetworkPredictor
+        >>> U = np.random.default_rng(1).uniform(0, 2, (500, 1))   # white, not held
+        >>> Y = lfilter([0.0, 0.2], [1.0, -0.8], U[:, 0])
+        >>> est = ESNRegressor(n_reservoir=40, random_state=1).fit(U[:400], Y[:400])
+        >>> model = NetworkPredictor(est.to_torch())
+        >>> plan = torch.tensor(U[400:405])
+        >>> model.reset(U[:400], Y[:400])
+        >>> first = model.predict(plan, Y[400])
+        >>> model.advance(U[400], Y[400])
+        >>> model.reset(U[:400], Y[:400])
+        >>> bool(torch.equal(first, model.predict(plan, Y[400])))
+        True
+        """
         U, Y = self._history(U_past, Y_past)
         with torch.no_grad():
             self._state = self.module.initial_state(U, Y)
         self._u_prev = U[-1]
 
     def advance(self, u, y):
-        """The applied input ``u[k]`` and the measured ``y[k]`` join the history."""
+        """Append the applied input ``u[k]`` and the measured ``y[k]`` to the history.
+
+        One teacher-forced network step,
+        ``x[k] = step(x[k-1], u[k], y[k-1])`` with the measurement ``y[k]``
+        fed back at the next step (:meth:`NetworkModule.step`).
+
+        Parameters
+        ----------
+        u : array-like of shape (n_inputs,)
+            The input applied over ``[k, k+1)``, physical units.
+        y : array-like of shape (n_outputs,)
+            The measured outputs at step ``k``, physical units.
+
+        Examples
+        --------
+        One-step-ahead predictions in a loop, each row joining the history
+        after its prediction; an ESN of ``y[n+1] = 0.7 y[n] + 0.3 u[n]``
+        misses by much less than the steps the plant takes:
+
+        >>> import numpy as np, torch
+        >>> from scipy.signal import lfilter
+        >>> from sklearn_piesn import ESNRegressor
+        >>> from sklearn_piesn.control import NetworkPredictor
+        >>> u = np.repeat(np.random.default_rng(2).uniform(0, 1, 24), 20)
+        >>> y = lfilter([0.0, 0.3], [1.0, -0.7], u)
+        >>> esn = ESNRegressor(n_reservoir=30, random_state=2).fit(u[:400, None], y[:400])
+        >>> predictor = NetworkPredictor(esn.to_torch())
+        >>> predictor.reset(u[:400, None], y[:400])
+        >>> misses = []
+        >>> for k in range(400, 420):
+        ...     y_next = float(predictor.predict(torch.tensor([[u[k]]]), [y[k]])[0, 0])
+        ...     misses.append(abs(y_next - y[k + 1]))
+        ...     predictor.advance([u[k]], [y[k]])
+        >>> bool(max(misses) < 0.1 * np.abs(np.diff(y[400:421])).max())
+        True
+        """
         with torch.no_grad():
             _, self._state = self.module.step(self._tensor(u), self._state, self._tensor(y))
         self._u_prev = np.asarray(u, dtype=float)
 
     def predict(self, U_h, y_now):
-        """Outputs ``y[k+1..k+H]`` (tensor (H, n_outputs)) under inputs ``U_h`` (H, n_inputs)."""
+        r"""Predict the outputs ``y[k+1..k+H]`` under the planned inputs, differentiably.
+
+        The network steps once with ``u[k]`` from the history's state with
+        ``y[k]`` fed back, then runs free over ``u[k+1..k+H]`` (the last one
+        held), every output plus ``d`` (see the class).
+
+        Parameters
+        ----------
+        U_h : torch.Tensor of shape (H, n_inputs)
+            The planned inputs ``u[k..k+H-1]``, physical units, of the
+            module's dtype.
+        y_now : array-like of shape (n_outputs,)
+            The measured outputs ``y[k]``, physical units.
+
+        Returns
+        -------
+        Y_hat : torch.Tensor of shape (H, n_outputs)
+            The predicted outputs ``y[k+1..k+H]``, physical units,
+            differentiable with respect to ``U_h``.
+
+        Examples
+        --------
+        Ten steps of the forced Van der Pol oscillator predicted by an ESN
+        with the disturbance estimate, and the gradient of the sum of the
+        predicted ``h1`` with respect to the plan:
+
+        >>> import numpy as np, torch
+        >>> from sklearn_piesn import ESNRegressor
+        >>> from sklearn_piesn.control import NetworkPredictor
+        >>> from sklearn_piesn.datasets import make_van_der_pol
+        >>> vdp = make_van_der_pol(n_train=300, n_val=0, n_colloc=0, n_test=30, washout=20,
+        ...                        min_hold=50, max_hold=100)
+        >>> est = ESNRegressor(n_reservoir=50, washout=20, random_state=2)
+        >>> model = NetworkPredictor(est.fit(vdp.U_train, vdp.Y_train).to_torch(),
+        ...                          disturbance=True)
+        >>> model.reset(vdp.U_train, vdp.Y_train)
+        >>> plan = torch.tensor(vdp.U_test[:10], requires_grad=True)
+        >>> Y_hat = model.predict(plan, vdp.Y_test[0])
+        >>> bool(np.abs(Y_hat.detach().numpy() - vdp.Y_test[1:11]).max() < 0.01)
+        True
+        >>> Y_hat[:, 0].sum().backward()
+        >>> plan.grad.shape
+        torch.Size([10, 1])
+        """
         m = self.module
         obs = m.observed
         y_now_s = (self._tensor(y_now) - m.y_offset[obs]) / m.y_scale[obs]
