@@ -14,7 +14,7 @@ __all__ = ["casadi_step", "network_state"]
 
 
 def casadi_step(estimator):
-    r"""One step of a fitted network as a CasADi ``Function`` ``(state, u) -> (next_state, y)``.
+    r"""Build a fitted network's step as a CasADi ``Function`` ``(state, u) -> (next_state, y)``.
 
     With the scaling ``z = (v - offset) / scale`` (eq. 28):
 
@@ -53,8 +53,8 @@ def casadi_step(estimator):
 
     See Also
     --------
-    network_state : the state after a measured history.
-    sklearn_piesn.ESNRegressor.to_torch : the same network in torch.
+    network_state : The state after a measured history.
+    sklearn_piesn.ESNRegressor.to_torch : The same network in torch.
 
     Examples
     --------
@@ -105,7 +105,7 @@ def casadi_step(estimator):
 
 
 def network_state(estimator, U_past=None, Y_past=None):
-    """The state vector ``[x; y]`` of :func:`casadi_step` after a measured history.
+    """Compute the state vector ``[x; y]`` of :func:`casadi_step` after a measured history.
 
     The reservoir is driven through the history by teacher forcing exactly as
     :meth:`~sklearn_piesn.ESNRegressor.predict` does before its free run
@@ -118,6 +118,8 @@ def network_state(estimator, U_past=None, Y_past=None):
     estimator : ESNRegressor or PhysicsInformedESNRegressor
         Fitted.
     U_past : array-like of shape (n_past, n_inputs) or (n_scenarios, n_past, n_inputs), optional
+        The inputs of the history, physical units; a 3-D array holds one
+        history per scenario.
     Y_past : array-like of shape (n_past, n_outputs) or (n_scenarios, n_past, n_outputs), optional
         The measured outputs of the same steps (the columns of ``Y`` in
         ``fit``).  Without a history: the zero state of the scaled space.

@@ -13,7 +13,7 @@ def _changes(set_points):
 
 def plot_closed_loop(results, output_names=None, output_units=None, input_names=None,
                      input_units=None, time_unit="s", title=None):
-    """Levels, set points and inputs of closed-loop runs, one panel per signal.
+    """Plot the controlled outputs, set points and inputs of closed-loop runs, a panel each.
 
     Each controlled output gets a panel with every model's run and the set
     point (dashed); each input a panel with its bounds (grey).  Set-point
@@ -24,14 +24,21 @@ def plot_closed_loop(results, output_names=None, output_units=None, input_names=
     results : dict of str to ClosedLoopResult
         Runs of the same set points, by the name of the controller's model.
     output_names, output_units : sequence of str, optional
-        Of every plant output (the controlled ones are picked).
+        Of every plant output (the controlled ones are picked), for the
+        output panels' labels; default ``y0, y1, ...`` without units.
     input_names, input_units : sequence of str, optional
+        Of every plant input, for the input panels' labels; default
+        ``u0, u1, ...`` without units.
     time_unit : str, default="s"
+        Unit of ``ClosedLoopResult.t``, for the time axis's label.
     title : str, optional
+        The figure's title; none by default.
 
     Returns
     -------
     fig : matplotlib.figure.Figure
+        One panel per controlled output, then one per input, sharing the
+        time axis; the legend below the panels.
 
     Examples
     --------

@@ -6,11 +6,12 @@ __all__ = ["steady_staircase", "slowest_time_constant"]
 
 
 def steady_staircase(plant, inputs, hold, controlled=(0,)):
-    """A staircase of set points that the plant can hold: steady states of constant inputs.
+    r"""Make a staircase of set points that the plant can hold: steady states of constant inputs.
 
-    Set point ``i`` is ``plant.steady_state(*inputs[i])[controlled]``, so the
-    input ``inputs[i]`` holds it, and it is reachable with inputs inside any
-    bounds that contain ``inputs[i]``.
+    Set point ``i`` is ``plant.steady_state(*inputs[i])[controlled]``, the
+    controlled part of the state :math:`y_i` with :math:`f(y_i, u_i) = 0`
+    for :math:`u_i` = ``inputs[i]``, so that input holds it, and it is
+    reachable with inputs inside any bounds that contain ``inputs[i]``.
 
     Parameters
     ----------
@@ -26,6 +27,8 @@ def steady_staircase(plant, inputs, hold, controlled=(0,)):
     Returns
     -------
     set_points : ndarray of shape (n_set_points * hold, n_controlled)
+        Row ``i * hold + n`` (``n < hold``) is set point ``i``, in the
+        plant's state units (cm for the four-tank levels).
 
     Examples
     --------
@@ -45,7 +48,7 @@ def steady_staircase(plant, inputs, hold, controlled=(0,)):
 
 
 def slowest_time_constant(plant, u, rel_step=1e-6):
-    r"""The slowest time constant of the plant linearised at the steady state of ``u``.
+    r"""Compute the slowest time constant of the plant linearised at the steady state of ``u``.
 
     With :math:`J = \partial f / \partial y` at :math:`(y_{ss}(u), u)` (central
     differences of :meth:`~sklearn_piesn.systems.Plant.rhs`), the time
@@ -58,6 +61,8 @@ def slowest_time_constant(plant, u, rel_step=1e-6):
     plant : Plant
         With ``steady_state(*u)``.
     u : array-like of shape (n_inputs,)
+        The constant input whose steady state is the operating point, in the
+        plant's input units.
     rel_step : float, default=1e-6
         Difference step, relative to each state's magnitude (at least 1e-8).
 
