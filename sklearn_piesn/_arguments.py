@@ -6,16 +6,16 @@ an object's configuration from the attributes named by the arguments of its
 validation or derived value (that happens where the object is used).
 """
 
-import inspect
-
 __all__ = ["store_arguments"]
 
 
 def store_arguments(obj, arguments):
-    """Set every argument of ``type(obj).__init__`` as an attribute of ``obj``.
+    """Set every argument of the calling constructor as an attribute of ``obj``.
 
-    The names come from the constructor's signature, so a parameter cannot
-    be left unstored or stored under another name.
+    The names come from the constructor's own ``locals()``, so a parameter
+    cannot be left unstored or stored under another name; a subclass whose
+    ``__init__`` has other arguments and calls ``super().__init__()`` stores
+    the parent's arguments there and its own itself.
 
     Parameters
     ----------
@@ -34,6 +34,7 @@ def store_arguments(obj, arguments):
     >>> vars(Tank(outlet=0.057))
     {'area': 28.0, 'outlet': 0.057}
     """
-    names = list(inspect.signature(type(obj).__init__).parameters)[1:]  # all but self
-    for name in names:
-        setattr(obj, name, arguments[name])
+    for name, value in arguments.items():
+        # ``__class__`` is in locals() of any method that calls super()
+        if name not in ("self", "__class__"):
+            setattr(obj, name, value)

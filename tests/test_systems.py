@@ -840,3 +840,18 @@ def test_trainable_residual_for_a_user_subclass():
 
     opt.step(closure)
     assert res.parameter_values() == pytest.approx({"damping": 0.3, "length": 0.5}, rel=1e-6)
+
+
+def test_a_subclass_with_its_own_constructor_keeps_the_parents_parameters():
+    from sklearn.base import clone
+
+    from sklearn_piesn.systems import FourTank
+
+    class LeakyTank(FourTank):
+        def __init__(self, leak=0.003, a1=0.071):
+            super().__init__(a1=a1)
+            self.leak = leak
+
+    plant = LeakyTank(leak=0.01, a1=0.05)
+    assert plant.leak == 0.01 and plant.a1 == 0.05 and plant.A1 == 28.0
+    assert clone(plant).get_params() == {"leak": 0.01, "a1": 0.05}
