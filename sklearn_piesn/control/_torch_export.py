@@ -20,17 +20,35 @@ _DTYPES = {"float64": torch.float64, "float32": torch.float32}
 
 
 class NetworkState(NamedTuple):
-    """What a network carries from one step to the next.
+    r"""What a network carries from one step to the next: ``(x[n], y[n])``.
 
-    Attributes
+    The next step computes
+    :math:`x[n+1] = (1 - \alpha) x[n] + \alpha \tanh(W^{in} u_s[n+1] + W x[n]
+    + W^{fb} y_s[n] + W^b)` from it (see :class:`NetworkModule`).  Each
+    field is an attribute of the same name; ``B`` is the number of
+    scenarios.
+
+    Parameters
     ----------
     reservoir : torch.Tensor of shape (B, N_x)
-        The reservoir state ``x[n]``.
+        The reservoir state ``x[n]`` (dimensionless, in ``(-1, 1)``).
     output : torch.Tensor of shape (B, n_network_outputs)
         The output fed back at the next step, ``y[n]``, in physical units:
         the measurement where one was given (teacher forcing), else the
         network's own prediction.  For a PI-ESN it covers all ``n_states_``
         network outputs in state order.
+
+    Examples
+    --------
+    A named tuple: it unpacks, and ``_replace`` swaps one part (as
+    :meth:`NetworkModule.observe` does with a measurement):
+
+    >>> import torch
+    >>> from sklearn_piesn.control import NetworkState
+    >>> state = NetworkState(reservoir=torch.zeros(2, 5), output=torch.tensor([[1.0], [2.0]]))
+    >>> x, y = state
+    >>> x.shape, state._replace(output=y + 1).output.ravel().tolist()
+    (torch.Size([2, 5]), [2.0, 3.0])
     """
 
     reservoir: torch.Tensor
@@ -69,7 +87,11 @@ class NetworkModule(torch.nn.Module):
     estimator : ESNRegressor or PhysicsInformedESNRegressor
         A fitted estimator; its arrays are copied into buffers.
     dtype : {"float64", "float32"} or torch.dtype, default="float64"
+        Floating-point type of every buffer, and so of the computation and
+        of the inputs it expects; float64 reproduces ``predict`` to
+        round-off.
     device : str or torch.device, default="cpu"
+        Where the buffers live (e.g. ``"cuda"``); inputs are moved there.
 
     Attributes
     ----------
@@ -224,9 +246,14 @@ class NetworkModule(torch.nn.Module):
     def initial_state(self, U_past=None, Y_past=None, batch_size=None):
         """The state after a measured history (teacher forcing), or the zero state.
 
+        Teacher forcing: from the zero state, :meth:`step` with ``U_past[n]``
+        and :meth:`observe` with ``Y_past[n]`` for ``n = 0..T_p-1``.
+
         Parameters
         ----------
         U_past : array-like or tensor of shape (T_p, n_inputs) or (B, T_p, n_inputs), optional
+            The inputs of the history, physical units; a 3-D array holds one
+            history per scenario.
         Y_past : array-like or tensor of shape (T_p, n_outputs) or (B, T_p, n_outputs), optional
             The measured outputs of the same steps (the columns of ``Y`` in
             ``fit``).  A 2-D history is shared by ``batch_size`` scenarios.
@@ -240,6 +267,24 @@ class NetworkModule(torch.nn.Module):
             Equal to the state :meth:`~sklearn_piesn.ESNRegressor.predict`
             continues from; without history the zero state of the scaled
             space (the fed-back output is then ``y_offset``).
+
+        Examples
+        --------
+        The zero state of two scenarios, and two scenarios sharing the last
+        50 steps of a four-tank record:
+
+        >>> import torch
+        >>> from sklearn_piesn import ESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> tank = make_four_tank(n_train=300, n_val=0, n_colloc=0, n_test=10)
+        >>> net = ESNRegressor(n_reservoir=30, random_state=3).fit(tank.U_train, tank.Y_train)
+        >>> net = net.to_torch()
+        >>> zero = net.initial_state(batch_size=2)
+        >>> bool(torch.all(zero.reservoir == 0)), bool(torch.equal(zero.output[1], net.y_offset))
+        (True, True)
+        >>> shared = net.initial_state(tank.U_train[-50:], tank.Y_train[-50:], batch_size=2)
+        >>> shared.reservoir.shape, bool(torch.equal(shared.reservoir[0], shared.reservoir[1]))
+        (torch.Size([2, 30]), True)
         """
         if (U_past is None) != (Y_past is None):
             raise ValueError("Pass U_past and Y_past together (the inputs and the measured "
@@ -264,7 +309,10 @@ class NetworkModule(torch.nn.Module):
         return state
 
     def step(self, u, state, y_measured=None):
-        """Advance one step: the input ``u[n]`` and the state after step ``n - 1``.
+        r"""Advance one step: the input ``u[n]`` and the state after step ``n - 1``.
+
+        :math:`x[n] = (1 - \alpha) x[n-1] + \alpha \tanh(W^{in} u_s[n] + W x[n-1]
+        + W^{fb} y_s[n-1] + W^b)`, :math:`y_s[n] = W^{out} [x[n]; u_s[n]; 1]`.
 
         Parameters
         ----------
@@ -284,6 +332,27 @@ class NetworkModule(torch.nn.Module):
             measurement replaced them).
         state : NetworkState
             The state after step ``n``.
+
+        Examples
+        --------
+        Ten free steps equal the rollout from the same state; an ESN of the
+        second-order filter ``y[n] = 1.5 y[n-1] - 0.6 y[n-2] + 0.05 u[n-1]
+        + 0.04 u[n-2]``:
+
+        >>> import torch
+        >>> from scipy.signal import lfilter
+        >>> from sklearn_piesn import ESNRegressor
+        >>> from sklearn_piesn.datasets import aprbs
+        >>> U = aprbs(300, 0.0, 1.0, 10, 30, random_state=4)
+        >>> Y = lfilter([0.0, 0.05, 0.04], [1.0, -1.5, 0.6], U[:, 0])
+        >>> net = ESNRegressor(n_reservoir=40, random_state=4).fit(U[:250], Y[:250]).to_torch()
+        >>> start = net.initial_state(U[:250], Y[:250])
+        >>> state, steps = start, []
+        >>> for u in torch.tensor(U[250:260]):
+        ...     y, state = net.step(u[None], state)
+        ...     steps.append(y)
+        >>> bool(torch.allclose(torch.cat(steps), net.rollout(U[250:260], state=start)))
+        True
         """
         u = self._tensor(u, "u")
         u_s = (u - self.u_offset) / self.u_scale
@@ -293,7 +362,10 @@ class NetworkModule(torch.nn.Module):
         return y, (state if y_measured is None else self.observe(state, y_measured))
 
     def observe(self, state, y_measured):
-        """The state with a measurement fed back instead of the prediction (teacher forcing).
+        """Feed a measurement back instead of the prediction (teacher forcing).
+
+        The returned state's output is :math:`y[n]_{observed} = y^{meas}[n]`,
+        the other network outputs and the reservoir unchanged.
 
         Parameters
         ----------
@@ -307,13 +379,40 @@ class NetworkModule(torch.nn.Module):
         state : NetworkState
             ``state.output`` with its measured columns replaced; unmeasured
             network outputs stay the network's own.
+
+        Examples
+        --------
+        A PI-ESN of the Van der Pol oscillator that measures ``h1`` only:
+        the measurement replaces the predicted ``h1``, the network keeps its
+        own ``h2``:
+
+        >>> import torch
+        >>> from sklearn_piesn import PhysicsInformedESNRegressor
+        >>> from sklearn_piesn.datasets import make_van_der_pol
+        >>> v = make_van_der_pol(observed=("h1",), n_train=300, n_val=0, n_colloc=300,
+        ...                      n_test=5, washout=20, min_hold=50, max_hold=100)
+        >>> est = PhysicsInformedESNRegressor(
+        ...     30, washout=20, residual=v.plant.residual(v.dt), observed_states=[0],
+        ...     random_state=0).fit(v.U_train, v.Y_train, u_colloc=[v.u_colloc])
+        >>> net = est.to_torch()
+        >>> before = net.initial_state(v.U_train[:-1], v.Y_train[:-1])
+        >>> _, predicted = net.step(torch.tensor(v.U_train[-1:]), before)
+        >>> fed = net.observe(predicted, torch.tensor(v.Y_train[-1:]))
+        >>> float(fed.output[0, 0]) == float(v.Y_train[-1, 0])
+        True
+        >>> bool(torch.equal(fed.output[:, 1], predicted.output[:, 1]))
+        True
         """
         y_measured = self._measured(y_measured, state.output.shape[:-1], "y_measured")
         return state._replace(output=state.output.index_copy(-1, self.observed, y_measured))
 
     # ----------------------------------------------------------- rollouts
     def rollout_states(self, U, U_past=None, Y_past=None, state=None):
-        """Free run of every network output (like ``predict_states``), differentiable.
+        """Run the network free over ``U`` and return every network output, differentiably.
+
+        Like ``predict_states``: from the state after the history (or
+        ``state``), :math:`y[n]` of :meth:`step` for each row of ``U``, the
+        network's own outputs fed back.
 
         Parameters
         ----------
@@ -327,6 +426,29 @@ class NetworkModule(torch.nn.Module):
         Returns
         -------
         Y : tensor of shape (B, T, n_network_outputs) or (T, n_network_outputs)
+            Every network output (for a PI-ESN every state, in state order)
+            at the steps of ``U``, physical units; 2-D for a 2-D ``U``.
+
+        Examples
+        --------
+        A four-tank PI-ESN that measures ``h1, h2`` also predicts the hidden
+        ``h3, h4``, as ``predict_states`` does:
+
+        >>> import numpy as np, torch
+        >>> from sklearn_piesn import PhysicsInformedESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> f = make_four_tank(observed=("h1", "h2"), n_train=300, n_val=0, n_colloc=300,
+        ...                    n_test=50)
+        >>> est = PhysicsInformedESNRegressor(
+        ...     40, feedback_scaling=0.2, input_range=f.input_range,
+        ...     residual=f.plant.residual(f.dt), observed_states=[0, 1],
+        ...     random_state=0).fit(f.U_train, f.Y_train, u_colloc=[f.u_colloc])
+        >>> X = est.to_torch().rollout_states(torch.tensor(f.U_test), f.U_train, f.Y_train)
+        >>> X.shape
+        torch.Size([50, 4])
+        >>> expected = est.predict_states(f.U_test, U_past=f.U_train, Y_past=f.Y_train)
+        >>> bool(np.allclose(X.numpy(), expected))
+        True
         """
         U = self._inputs(U)
         single = U.ndim == 2
@@ -341,18 +463,110 @@ class NetworkModule(torch.nn.Module):
         return Y[0] if single else Y
 
     def rollout(self, U, U_past=None, Y_past=None, state=None):
-        """Free run of the measured outputs (like ``predict``), differentiable w.r.t. ``U``.
+        """Run the network free over ``U`` and return the measured outputs, differentiably.
 
-        Parameters and shapes as in :meth:`rollout_states`; returns the
-        ``n_outputs`` measured columns, (B, T, n_outputs) or (T, n_outputs).
+        Like ``predict``: the columns ``observed`` of :meth:`rollout_states`.
+
+        Parameters
+        ----------
+        U : tensor of shape (B, T, n_inputs) or (T, n_inputs)
+            Future inputs, physical units.
+        U_past : array-like or tensor of shape (T_p, n_inputs) or (B, T_p, n_inputs), optional
+            Inputs of the measured history, as in :meth:`initial_state`
+            (2-D: shared by the scenarios).
+        Y_past : array-like or tensor of shape (T_p, n_outputs) or (B, T_p, n_outputs), optional
+            Measured outputs of the same steps.
+        state : NetworkState, optional
+            Start from this state instead of a history.
+
+        Returns
+        -------
+        Y : tensor of shape (B, T, n_outputs) or (T, n_outputs)
+            The predicted measured outputs (the columns of ``Y`` in ``fit``)
+            at the steps of ``U``, physical units, differentiable with
+            respect to ``U``.
+
+        Examples
+        --------
+        Two scenarios at once, each after its own history; a two-input plant
+        ``y[n+1] = 0.9 y[n] + 0.1 (u1[n] + 0.5 u2[n])``:
+
+        >>> import numpy as np, torch
+        >>> from scipy.signal import lfilter
+        >>> from sklearn_piesn import ESNRegressor
+        >>> from sklearn_piesn.datasets import aprbs
+        >>> U = aprbs(500, [0.0, -1.0], [1.0, 1.0], 20, 40, random_state=5)
+        >>> Y = lfilter([0.0, 0.1], [1.0, -0.9], U @ [1.0, 0.5])
+        >>> est = ESNRegressor(n_reservoir=30, random_state=5).fit(U[:400], Y[:400])
+        >>> U_hist, Y_hist = np.stack([U[:200], U[200:400]]), np.stack([Y[:200], Y[200:400]])
+        >>> future = np.stack([U[400:450], U[450:500]])
+        >>> Y_hat = est.to_torch().rollout(torch.tensor(future), U_hist, Y_hist)
+        >>> Y_hat.shape
+        torch.Size([2, 50, 1])
+        >>> expected = est.predict(future, U_past=U_hist, Y_past=Y_hist)
+        >>> bool(np.allclose(Y_hat[..., 0].numpy(), expected))
+        True
         """
         return self.rollout_states(U, U_past, Y_past, state)[..., self.observed]
 
     def forward(self, U, U_past=None, Y_past=None):
-        """:meth:`rollout`."""
+        """Run :meth:`rollout`: ``module(U, U_past, Y_past)``.
+
+        Parameters
+        ----------
+        U : tensor of shape (B, T, n_inputs) or (T, n_inputs)
+            Future inputs, physical units.
+        U_past : array-like or tensor of shape (T_p, n_inputs) or (B, T_p, n_inputs), optional
+            Inputs of the measured history (2-D: shared by the scenarios).
+        Y_past : array-like or tensor of shape (T_p, n_outputs) or (B, T_p, n_outputs), optional
+            Measured outputs of the same steps; without a history the run
+            starts from the zero state.
+
+        Returns
+        -------
+        Y : tensor of shape (B, T, n_outputs) or (T, n_outputs)
+            The predicted measured outputs at the steps of ``U``, physical
+            units.
+
+        Examples
+        --------
+        Calling the module is its rollout; here from the zero state of an
+        ESN of ``y = u^2`` on a ramp:
+
+        >>> import numpy as np, torch
+        >>> from sklearn_piesn import ESNRegressor
+        >>> ramp = np.linspace(0.0, 1.0, 200)[:, None]
+        >>> esn = ESNRegressor(n_reservoir=20, random_state=6).fit(ramp, ramp[:, 0] ** 2)
+        >>> net = esn.to_torch()
+        >>> U = torch.tensor(ramp[::20])
+        >>> bool(torch.equal(net(U), net.rollout(U)))
+        True
+        """
         return self.rollout(U, U_past, Y_past)
 
     def extra_repr(self):
+        r"""Summarise the module's sizes, leak rate and dtype for ``repr``.
+
+        Returns
+        -------
+        summary : str
+            ``"n_inputs=..., n_reservoir=..., n_outputs=...,
+            n_network_outputs=..., leak_rate=..., dtype=..."``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import ESNRegressor
+        >>> wave = np.sin(np.linspace(0.0, 12.0, 240))[:, None]
+        >>> esn = ESNRegressor(n_reservoir=25, leak_rate=0.5, random_state=7).fit(wave, wave)
+        >>> print(*esn.to_torch(dtype="float32").extra_repr().split(", "), sep="\n")
+        n_inputs=1
+        n_reservoir=25
+        n_outputs=1
+        n_network_outputs=1
+        leak_rate=0.5
+        dtype=torch.float32
+        """
         return (f"n_inputs={self.n_inputs}, n_reservoir={self.n_reservoir}, "
                 f"n_outputs={self.n_outputs}, n_network_outputs={self.n_network_outputs}, "
                 f"leak_rate={self.leak_rate:g}, dtype={self.W_T.dtype}")
