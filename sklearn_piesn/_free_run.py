@@ -51,6 +51,10 @@ __all__ = ["FreeRunEvaluation", "evaluate_free_run", "penalised_score", "PROBE_F
 PROBE_FACTOR = 10
 #: Shortest and longest stability probe, in steps.
 MIN_PROBE, MAX_PROBE = 4000, 20000
+#: Up to this many inputs the probe first visits every corner of the input
+#: box (2**n of them); beyond, the corners are too many and only random
+#: levels remain.
+MAX_CORNER_INPUTS = 4
 
 
 @dataclass(frozen=True)
@@ -94,29 +98,49 @@ def _hold_lengths(U):
     return holds
 
 
-def _probe_inputs(U, n_probe, lo, hi, replay=True):
-    """Stability-probe inputs: the block replayed, then steps across the input box.
+def _corners(lo, hi):
+    """The corners of the box ``[lo, hi]`` in Gray-code order (one input changes at a time)."""
+    n = len(lo)
+    if n > MAX_CORNER_INPUTS:
+        return np.empty((0, n))
+    codes = np.array([i ^ (i >> 1) for i in range(2 ** n)])
+    bits = ((codes[:, None] >> np.arange(n)) & 1).astype(float)
+    return np.asarray(lo, float) + (np.asarray(hi, float) - np.asarray(lo, float)) * bits
 
-    The first half replays the block's inputs forwards and backwards in turn
-    (continuous where the passes join); the second holds levels drawn
-    uniformly from the input range ``[lo, hi]``, each input on its own, for
-    that input's typical hold length in the block (a fixed seed, so scores
-    are reproducible): a feedback loop that is unstable only for some inputs,
-    or only after a slow plant has settled at a high level, is probed across
-    the whole actuator range.  ``replay=False`` gives the steps alone.
+
+def _probe_inputs(U, n_probe, lo, hi, replay=True):
+    """Stability-probe inputs: the block replayed, the box's corners, then random levels.
+
+    The first half of ``n_probe`` replays the block's inputs forwards and
+    backwards in turn (continuous where the passes join).  Then every corner
+    of the input range ``[lo, hi]`` is held for the longest typical hold of
+    the block's inputs (up to :data:`MAX_CORNER_INPUTS` inputs), and the other
+    half holds levels drawn uniformly from the range, each input on its own,
+    for that input's typical hold length in the block (a fixed seed, so
+    scores are reproducible).  A feedback loop that is unstable only for some
+    inputs, or only after a slow plant has settled at a high level, is probed
+    across the whole actuator range; the corners come first because a
+    network extrapolates worst where every input is at an extreme at once (an
+    ESP readout that diverged only at full frequency and full choke opening
+    got there after about 520 steps, and a 1,000-step random probe with
+    500-step holds never drew that corner).  ``replay=False`` gives the
+    corners and the random levels alone.  The probe is longer than
+    ``n_probe`` by the corners' steps.
     """
     if n_probe <= 0 or len(U) == 0:
         return U[:0]
     half = n_probe // 2 if replay else 0
     passes = [U[::-1] if k % 2 == 0 else U for k in range(-(-half // len(U)))]
     replay = np.concatenate(passes, axis=0)[:half] if half else U[:0]
+    holds = _hold_lengths(U)
+    corners = np.repeat(_corners(lo, hi), max(holds), axis=0)
     rng = np.random.default_rng(0)
     n_steps = n_probe - half
     columns = []
-    for j, hold in enumerate(_hold_lengths(U)):
+    for j, hold in enumerate(holds):
         levels = lo[j] + (hi[j] - lo[j]) * rng.uniform(size=-(-n_steps // hold))
         columns.append(np.repeat(levels, hold)[:n_steps])
-    return np.concatenate([replay, np.column_stack(columns)], axis=0)
+    return np.concatenate([replay, corners, np.column_stack(columns)], axis=0)
 
 
 def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):

@@ -517,10 +517,10 @@ def _held_out_checks(net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_
 
 
 def _probe(U_s):
-    """Scaled inputs of a stability probe after a segment: 1000 steps across the
-    whole input range (scaled [0, 1]), each input held for its typical hold in
-    the segment, as the second half of the scorers' probe
-    (:func:`sklearn_piesn._free_run._probe_inputs`)."""
+    """Scaled inputs of a stability probe after a segment: every corner of the
+    input range (scaled [0, 1]), then 1000 steps of random levels across it,
+    each input held for its typical hold in the segment, as the second half
+    of the scorers' probe (:func:`sklearn_piesn._free_run._probe_inputs`)."""
     from ._free_run import _probe_inputs
 
     n = U_s.shape[1]

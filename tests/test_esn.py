@@ -465,7 +465,9 @@ def _late_divergence():
 
     With ridge 1e-9 and strong feedback the free run over a 100-step block
     looks fine (it even scores better there) but leaves the output range
-    later; feedback noise during training keeps the same reservoir stable.
+    later; feedback noise during training keeps the same reservoir stable,
+    also at the corners of the input box that the stability probe visits
+    (0.05 was enough inside the box, not with both inputs at 1).
     """
     U, Y = nonlinear_plant(4000)
     Yn = Y + np.random.default_rng(0).normal(0, 0.03, Y.shape)
@@ -473,7 +475,7 @@ def _late_divergence():
               spectral_radius=0.9, random_state=10,
               output_range=(Y.min(0) - 0.05, Y.max(0) + 0.05))
     late = ESNRegressor(**kw).fit(U[:800], Yn[:800])
-    stable = ESNRegressor(**kw, feedback_noise=0.05).fit(U[:800], Yn[:800])
+    stable = ESNRegressor(**kw, feedback_noise=0.3).fit(U[:800], Yn[:800])
     return U, Yn, late, stable
 
 
@@ -557,3 +559,16 @@ def test_batched_prediction_errors(mimo_data):
                     Y_past=np.stack([Y[:50]] * 3))
     with pytest.raises(ValueError, match="X has 3 features, but ESNRegressor is expecting 2"):
         est.predict(np.zeros((2, 10, 3)))
+
+
+def test_stability_probe_visits_every_corner_of_the_input_box():
+    from sklearn_piesn._free_run import _probe_inputs
+
+    U = np.repeat(np.random.default_rng(0).uniform(0.2, 0.8, (40, 2)), 30, axis=0)
+    probe = _probe_inputs(U, 200, np.zeros(2), np.ones(2), replay=False)
+    corners = {tuple(r) for r in probe if set(r) <= {0.0, 1.0}}
+    assert corners == {(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0)}
+    # each corner is held for the typical hold of the block's inputs, one input
+    # switching at a time (Gray code), before the random levels
+    assert_allclose(probe[:120:30], [[0, 0], [1, 0], [1, 1], [0, 1]])
+    assert len(probe) == 4 * 30 + 200

@@ -575,7 +575,7 @@ def test_docstring_examples_run(module):
 
 
 def test_an_unstable_refit_gives_way_to_the_next_candidate():
-    # Scored on its 500-row fold, ridge 9e-7 wins; refit on all 800 rows its
+    # Scored on its 500-row fold, ridge 1e-5 wins; refit on all 800 rows its
     # free run leaves the output range (noisy four-tank, two levels
     # measured), so the search keeps the next candidate and says which it
     # passed over.
@@ -588,13 +588,13 @@ def test_an_unstable_refit_gives_way_to_the_next_candidate():
                         feedback_scaling=0.357, spectral_radius=0.224, leak_rate=0.157,
                         feedback_noise=0.02)
     cv = ContiguousSplit(500, 300, history=50)
-    search = grid_search(base, U, Y, param_grid={"ridge": [9.0e-7, 1e-3]}, cv=cv)
+    search = grid_search(base, U, Y, param_grid={"ridge": [1e-5, 1e-3]}, cv=cv)
     scores = search.cv_results_["mean_test_score"]
     assert scores[0] > scores[1]                       # the fold prefers the weak ridge
     assert search.best_params_ == {"ridge": 1e-3}      # its refit diverges
-    assert search.rejected_refits_ == [{"ridge": 9.0e-7}]
+    assert search.rejected_refits_ == [{"ridge": 1e-5}]
     assert search.best_index_ == 1 and search.best_score_ == scores[1]
-    unstable = clone(base).set_params(ridge=9.0e-7).fit(U, Y)
+    unstable = clone(base).set_params(ridge=1e-5).fit(U, Y)
     assert unstable._evaluate_free_run(U[450:], Y[450:]).unstable
     P = search.best_estimator_.predict(d.U[800:], U_past=U, Y_past=Y)
     assert not search.best_estimator_.output_excursion(P).far
