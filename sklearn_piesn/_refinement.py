@@ -210,12 +210,33 @@ class HeldOutCheck:
 
     def run(self, W_out, with_probe=True):
         """The :class:`HeldOutRun` of a readout (the probe skipped on request)."""
-        net = self.network
         x, y = self._start(W_out)
-        U = np.concatenate([self.U_held_out, self.U_probe]) if with_probe else self.U_held_out
-        _, Y = net.free_run(U, x, y, W_out)
+        _, Y = self.network.free_run(self._inputs(with_probe), x, y, W_out)
+        return self._scored(Y, with_probe)
+
+    def runs(self, W_outs, with_probe=True):
+        """The :class:`HeldOutRun` of each of several readouts, run as one batch.
+
+        Equal to ``[self.run(W) for W in W_outs]`` (to rounding); one
+        matrix-matrix product per step for all of them
+        (:meth:`Network.free_runs <sklearn_piesn._network.Network.free_runs>`).
+        """
+        if len(W_outs) == 0:
+            return []
+        starts = [self._start(W) for W in W_outs]
+        x0 = np.stack([s[0] for s in starts])
+        y0 = np.stack([s[1] for s in starts])
+        Y = self.network.free_runs(self._inputs(with_probe), x0, y0, W_outs)
+        return [self._scored(Y[:, b], with_probe) for b in range(len(W_outs))]
+
+    def _inputs(self, with_probe):
+        return (np.concatenate([self.U_held_out, self.U_probe]) if with_probe
+                else self.U_held_out)
+
+    def _scored(self, Y, with_probe):
+        """The :class:`HeldOutRun` of a free run's outputs ``Y`` over the stretch (and probe)."""
         n = len(self.U_held_out)
-        m = net.measured
+        m = self.network.measured
         with np.errstate(all="ignore"):
             sq = (Y[:n, m] - self.Y_held_out[:, m]) ** 2
             stretch = float(np.mean(sq))

@@ -276,3 +276,51 @@ def free_run_states(U, reservoir, readout, x0, y_prev, Y_measured=None, closed=N
     rest = run_states(drive[1:], reservoir.W + W_fb_c @ own.W_x, reservoir.leak_rate,
                       first[-1])
     return np.concatenate([first, rest], axis=0)
+
+
+def free_run_outputs(U, reservoir, readouts, x0, y_prev):
+    """Outputs of one free run per readout over the same inputs, stepped together.
+
+    The batch of :func:`free_run_states` over readouts instead of input
+    scenarios: run ``b`` feeds back its own output ``y_b[n] = W_x,b x_b[n] +
+    W_u,b U[n] + c_b`` through ``W_fb``, so the recurrent matrices ``W +
+    W_fb W_x,b`` differ and cannot be folded into one; the feedback is added
+    explicitly instead, and ``W x_b[n-1]`` for every run is one matrix-matrix
+    product per step (one pass over ``W`` for the whole batch, where
+    separate runs pass over it once each).  Only the outputs are kept.
+
+    Parameters
+    ----------
+    U : ndarray of shape (n_steps, N_u)
+    reservoir : Reservoir
+    readouts : sequence of Readout
+        One per run, all of the same output size ``N_y``.
+    x0 : ndarray of shape (n_runs, N_x)
+    y_prev : ndarray of shape (n_runs, N_y)
+        The output fed back at the first step of each run.
+
+    Returns
+    -------
+    Y : ndarray of shape (n_steps, n_runs, N_y)
+    """
+    n_steps, n_runs = U.shape[0], len(readouts)
+    W_x = np.stack([r.W_x for r in readouts])                     # (B, N_y, N_x)
+    affine = np.stack([r.affine_part(U) for r in readouts], axis=1)  # (T, B, N_y)
+    drive = U @ reservoir.W_in.T + reservoir.W_b                  # (T, N_x)
+    W_T = np.ascontiguousarray(reservoir.W.T)
+    W_fb_T = np.ascontiguousarray(reservoir.W_fb.T)
+    a = reservoir.leak_rate
+    x = np.array(x0, dtype=float)
+    y = np.array(y_prev, dtype=float)
+    Y = np.empty((n_steps, n_runs, W_x.shape[1]))
+    pre = np.empty_like(x)
+    for n in range(n_steps):
+        np.dot(x, W_T, out=pre)
+        pre += drive[n]
+        pre += y @ W_fb_T
+        np.tanh(pre, out=pre)
+        x = pre.copy() if a == 1.0 else (1.0 - a) * x + a * pre
+        y = np.matmul(W_x, x[:, :, None])[..., 0]
+        y += affine[n]
+        Y[n] = y
+    return Y

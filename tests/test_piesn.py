@@ -572,3 +572,41 @@ def test_grid_search_cannot_slice_u_colloc_by_accident(tank):
     search.fit(U, Y, u_colloc=[U_f_same_length])
     assert search.best_params_["ridge"] in grid["ridge"]
     assert search.best_estimator_.physics_weight_ >= 0
+
+
+@pytest.mark.parametrize("observed", [None, [0, 1]])
+def test_held_out_runs_of_many_readouts_equal_one_run_each(observed):
+    # the trust gate scores its candidates as one batch: it must be the runs
+    # one at a time (leaky reservoir, input and intercept in the readout, and
+    # with hidden states the history run as an observer)
+    from dataclasses import astuple
+
+    from sklearn_piesn._refinement import HeldOutCheck
+    from sklearn_piesn.datasets import make_four_tank
+
+    d = make_four_tank(n_train=300, n_val=0, n_colloc=200, n_test=10)
+    est = PhysicsInformedESNRegressor(
+        40, leak_rate=0.6, readout_input=True, fit_intercept=True, feedback_scaling=0.2,
+        input_range=d.input_range, observed_states=observed,
+        output_range=d.output_range if observed is None else d.output_range[:, observed],
+        residual=d.plant.residual(d.dt), random_state=0)
+    Y = d.Y_train if observed is None else d.Y_train[:, observed]
+    est.fit(d.U_train, Y, u_colloc=[d.u_colloc])
+    net = est._network()
+    U_s = est.input_scaler_.transform(d.U_train)
+    X_s = np.zeros((len(U_s), est.n_states_))
+    X_s[:, est.observed_states_] = (Y - est.output_scaler_.offset_[est.observed_states_]) \
+        / est.output_scaler_.scale_[est.observed_states_]
+    lo, hi = np.full(est.n_states_, -0.2), np.full(est.n_states_, 1.2)
+    check = HeldOutCheck(net, U_s[:200], X_s[:200], U_s[200:], X_s[200:],
+                         est.input_scaler_.transform(d.u_colloc), lo, hi,
+                         reference=X_s[200:])
+    rng = np.random.default_rng(0)
+    W_outs = [est.W_out_ * (1 + 0.3 * rng.standard_normal(est.W_out_.shape))
+              for _ in range(3)] + [est.W_out_]
+    for with_probe in (True, False):
+        many = check.runs(W_outs, with_probe=with_probe)
+        for W, run in zip(W_outs, many):
+            one = check.run(W, with_probe=with_probe)
+            for a, b in zip(astuple(one), astuple(run)):
+                assert a == pytest.approx(b, rel=1e-9, abs=1e-12, nan_ok=True)
