@@ -575,7 +575,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         U_s = self.input_scaler_.transform(U)
         if batched:
             U_s = U_s.transpose(1, 0, 2)
-        _, Y_s = self._free_run_scaled(U_s, x0, y_prev)
+        Y_s = self._network().free_run_outputs(U_s, x0, y_prev, self.W_out_)
         Y = self.output_scaler_.inverse_transform(Y_s)
         if batched:
             Y = Y.transpose(1, 0, 2)

@@ -17,6 +17,10 @@ from ._reservoir import Reservoir, free_run_outputs, free_run_states, teacher_fo
 __all__ = ["Network"]
 
 
+#: State values per block of :meth:`Network.free_run_outputs` (2 MB of floats).
+BLOCK_FLOATS = 2 ** 18
+
+
 @dataclass(frozen=True)
 class Network:
     """The fixed part of an echo state network and how it reads out.
@@ -71,6 +75,30 @@ class Network:
         """Free run (scaled, time first); returns states and outputs."""
         X = free_run_states(U_s, self.reservoir, self.readout(W_out), x0, y_prev)
         return X, self.features(X, U_s) @ W_out.T
+
+    def free_run_outputs(self, U_s, x0, y_prev, W_out, block_floats=BLOCK_FLOATS):
+        """The outputs of :meth:`free_run` alone, computed block by block in time.
+
+        A batch's states (steps x scenarios x N_x floats: 960 MB for 100
+        scenarios of 4,000 steps at N_x = 300), and the drive precomputed
+        beside them, are never held at once: each block of steps runs from
+        the last state and output of the block before, which continues the
+        run exactly (the first step of a block feeds back the previous
+        block's last output), and only its outputs are kept.  The blocks hold
+        about ``block_floats`` state values, so they stay in cache.
+        """
+        n_steps = U_s.shape[0]
+        per_step = self.n_units * (U_s.shape[1] if U_s.ndim == 3 else 1)
+        block = max(1, int(block_floats // per_step))
+        if n_steps <= block:
+            return self.free_run(U_s, x0, y_prev, W_out)[1]
+        out = []
+        x, y = x0, y_prev
+        for start in range(0, n_steps, block):
+            X, Y = self.free_run(U_s[start:start + block], x, y, W_out)
+            out.append(Y)
+            x, y = X[-1], Y[-1]
+        return np.concatenate(out, axis=0)
 
     def free_runs(self, U_s, x0, y_prev, W_outs):
         """Free runs of several readouts over the same scaled inputs, stepped together.

@@ -572,3 +572,21 @@ def test_stability_probe_visits_every_corner_of_the_input_box():
     # switching at a time (Gray code), before the random levels
     assert_allclose(probe[:120:30], [[0, 0], [1, 0], [1, 1], [0, 1]])
     assert len(probe) == 4 * 30 + 200
+
+
+@pytest.mark.parametrize("batch", [None, 7])
+def test_free_run_in_time_blocks_continues_exactly(mimo_data, batch):
+    # predict keeps only the outputs, block by block: a block must continue
+    # from the last state and fed-back output of the one before
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=30, washout=20, leak_rate=0.7, readout_input=True,
+                       fit_intercept=True, random_state=0).fit(U[:600], Y[:600])
+    net = est._network()
+    rng = np.random.default_rng(0)
+    shape = (250,) if batch is None else (250, batch)
+    U_s = rng.uniform(size=shape + (U.shape[1],))
+    x0 = rng.uniform(-0.5, 0.5, shape[1:] + (30,))
+    y0 = rng.uniform(size=shape[1:] + (Y.shape[1],))
+    whole = net.free_run(U_s, x0, y0, est.W_out_)[1]
+    blocks = net.free_run_outputs(U_s, x0, y0, est.W_out_, block_floats=30 * (batch or 1) * 17)
+    assert_allclose(blocks, whole, rtol=0, atol=1e-12)
