@@ -10,7 +10,8 @@ and the network's reservoir is teacher-forced by its measurements.
 - ``torch + L-BFGS-B``: :class:`sklearn_piesn.control.TrackingMPC` (single
   shooting, the gradient by torch's reverse mode through
   ``est.to_torch()``, scipy's L-BFGS-B for the bounds), with torch/BLAS/OpenMP
-  limited to 1 thread (the default of ``closed_loop``) and with the default
+  limited to 1 thread (``closed_loop(..., n_threads=1)``, as ``reproduce mpc``
+  runs it) and with the default
   threads;
 - ``do-mpc + IPOPT``: do-mpc's discrete-time MPC on ``est.to_casadi()``
   (multiple shooting: the 404-entry network state at every stage is a

@@ -92,7 +92,10 @@ models = {"true physics": PhysicsPredictor(plant, data.dt),
 results = {}
 for name, model in models.items():
     mpc = TrackingMPC(model, plant.input_bounds, horizon=horizon, controlled=(0, 1))
-    results[name] = closed_loop(plant, mpc, set_points, U_past, Y_past, dt=data.dt)
+    # n_threads=1: a solve's small products do not pay for threads; nothing
+    # else computes in this script meanwhile, so the process-wide limit is safe
+    results[name] = closed_loop(plant, mpc, set_points, U_past, Y_past, dt=data.dt,
+                                n_threads=1)
     r = results[name]
     print(f"{name:12s} IAE h1 {r.iae()[0]:6.1f}, h2 {r.iae()[1]:6.1f} cm s; "
           f"violations {r.input_violations() + r.output_violations()}; CPU per step "

@@ -103,8 +103,10 @@ def loop_task(task):
     mpc = TrackingMPC(predictor, plant.input_bounds, horizon=task["horizon"],
                       controlled=CONTROLLED, output_weight=task["output_weight"],
                       move_weight=task["move_weight"])
+    # one thread: a joblib task owns its process, and a solve's small products
+    # do not pay for threads (benchmarks/bench_mpc.py)
     res = closed_loop(plant, mpc, task["set_points"], task["U_past"], task["Y_past"],
-                      dt=task["dt"])
+                      dt=task["dt"], n_threads=1)
     return dict(result=res, mean_iterations=float(np.mean(mpc.iterations_)))
 
 

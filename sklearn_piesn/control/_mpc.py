@@ -464,7 +464,7 @@ def _threads(n):
 
 
 def closed_loop(plant, controller, set_points, U_past, Y_past, dt=None, method=None,
-                output_bounds=None, n_threads=1):
+                output_bounds=None, n_threads=None):
     r"""Run a controller against a plant's simulator.
 
     The plant continues its history ``U_past, Y_past`` (rows ``(u[n], y[n])``
@@ -497,12 +497,15 @@ def closed_loop(plant, controller, set_points, U_past, Y_past, dt=None, method=N
         The simulator's integrator (default the plant's).
     output_bounds : array-like of shape (2, n_states), optional
         Range the outputs must stay in (default ``plant.state_bounds``).
-    n_threads : int or None, default=1
-        Threads of torch, BLAS and OpenMP while the loop runs (restored
-        afterwards; None leaves them).  A solve is many small products on one
-        scenario, for which threads cost more than they give: on a shared
-        2-core machine a step of the 400-unit ESN's MPC took 3x the CPU time
-        with the default 2 threads (benchmarks/bench_mpc.py).
+    n_threads : int or None, default=None
+        Threads of torch, BLAS and OpenMP while the loop runs, restored
+        afterwards; None leaves them as they are.  The limit is the
+        process's, so it also holds other threads' work while the loop runs:
+        opt in only where nothing else computes meanwhile.  A solve is many
+        small products on one scenario, for which threads cost more than they
+        give: on a shared 2-core machine a step of the 400-unit ESN's MPC
+        took 0.149 s of CPU with the default threads against 0.027 s with
+        ``n_threads=1`` (benchmarks/bench_mpc.py).
 
     Returns
     -------
