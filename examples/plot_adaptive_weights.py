@@ -53,6 +53,16 @@ h = models["PI-ESN-a"].history_
 plot_training_history(h, title="PI-ESN-a: losses and adaptive weights")
 plt.show()
 print("final s_d, s_f:", np.round(h["s_d"][-1], 2), np.round(h["s_f"][-1], 2))
+steps = h["accepted"][1:]
+print(f"refinement steps accepted: {int(np.sum(steps))} of {len(steps)}")
+if np.sum(steps) < len(steps):
+    print("A rejected step leaves the readout where it was, so its stretch of the "
+          "curves is flat: the regenerated free run's loss did not fall.")
+    if h["j_data"][0] < 1e-6:
+        print(f"Here the ridge readout already fits the training data almost exactly "
+              f"(J_data = {h['j_data'][0]:.1e} at the start), which leaves Algorithm 1 "
+              "little to gain; the package's default, physics teacher forcing, does "
+              "not run these iterations.")
 share = np.exp(-h["s_d"][-1]) / (np.exp(-h["s_d"][-1]) + np.exp(-h["s_f"][-1]))
 print(f"relative weight of the data loss: {100 * share:.1f} %")
 
