@@ -169,6 +169,13 @@ def test_to_torch_bad_input_names_the_parameter(esn):
         esn.to_torch(dtype="float16")
 
 
+def test_network_state_names_u_past_in_its_errors(esn):
+    from sklearn_piesn.control import network_state
+
+    with pytest.raises(ValueError, match="U_past contains NaN"):
+        network_state(esn, np.full((10, 1), np.nan), np.zeros((10, 2)))
+
+
 # -------------------------------------------------------------- CasADi export
 def test_to_casadi_equals_predict_over_200_steps(esn, pi_hidden, cascade_data):
     pytest.importorskip("casadi")

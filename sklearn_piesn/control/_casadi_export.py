@@ -143,7 +143,7 @@ def network_state(estimator, U_past=None, Y_past=None):
     fitted_network(estimator)  # NotFittedError first
     n_scenarios = None
     if U_past is not None:
-        U_past = estimator._validate_inputs(U_past)
+        U_past = estimator._validate_inputs(U_past, name="U_past")
         n_scenarios = len(U_past) if U_past.ndim == 3 else None
     x, y_s = estimator._history(U_past, Y_past, n_scenarios)
     return np.concatenate([x, estimator.output_scaler_.inverse_transform(y_s)], axis=-1)
