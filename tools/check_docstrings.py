@@ -30,6 +30,7 @@ PUBLIC_MODULES = (
     "sklearn_piesn.model_selection",
     "sklearn_piesn.plotting",
     "sklearn_piesn.exceptions",
+    "sklearn_piesn.control",
     "sklearn_piesn.__main__",
 )
 
