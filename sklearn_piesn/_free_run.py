@@ -143,6 +143,32 @@ def _probe_inputs(U, n_probe, lo, hi, replay=True):
     return np.concatenate([replay, corners, np.column_stack(columns)], axis=0)
 
 
+def _probe_segments(U, lo, hi, n_random=1000):
+    """The probe's corners and random levels as separate segments, for restarts.
+
+    Each segment is ``2 x`` the longest typical hold of the block's inputs
+    long (a slow plant settles within it): one per corner of the input box
+    ``[lo, hi]``, held, then the random levels of :func:`_probe_inputs`
+    (``n_random`` steps) cut into segments of that length.  Started each from
+    the same state, they tell *which* inputs a feedback loop cannot take,
+    where one continuous probe stays diverged once it has left at the first
+    bad corner.
+
+    Returns
+    -------
+    segments : ndarray of shape (n_steps, n_segments, n_inputs)
+    """
+    hold = max(_hold_lengths(U))
+    L = 2 * hold
+    corners = _corners(lo, hi)
+    segments = [np.tile(c, (L, 1)) for c in corners]
+    levels = _probe_inputs(U, n_random, lo, hi, replay=False)[len(corners) * hold:]
+    segments += [levels[i:i + L] for i in range(0, len(levels) - L + 1, L)]
+    if not segments:
+        return np.empty((L, 0, len(lo)))
+    return np.stack(segments, axis=1)
+
+
 def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
     """Free-run an estimator over a block after its history rows, then probe.
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._readout import readout_features, split_readout
-from ._reservoir import Reservoir, free_run_outputs, free_run_states, teacher_forced_states
+from ._reservoir import Reservoir, free_run_states, teacher_forced_states
 
 __all__ = ["Network"]
 
@@ -99,17 +99,6 @@ class Network:
             out.append(Y)
             x, y = X[-1], Y[-1]
         return np.concatenate(out, axis=0)
-
-    def free_runs(self, U_s, x0, y_prev, W_outs):
-        """Free runs of several readouts over the same scaled inputs, stepped together.
-
-        ``x0`` is (n_runs, N_x) and ``y_prev`` (n_runs, n_outputs); returns
-        the outputs, (n_steps, n_runs, n_outputs), equal to one
-        :meth:`free_run` per readout (see
-        :func:`~sklearn_piesn._reservoir.free_run_outputs`).
-        """
-        return free_run_outputs(U_s, self.reservoir, [self.readout(W) for W in W_outs],
-                                x0, y_prev)
 
     def warm_up(self, U_s, Y_s, W_out, x0=None, y0=None):
         """State and last fed-back output after a measured history (scaled).

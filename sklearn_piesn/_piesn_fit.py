@@ -219,10 +219,18 @@ def fit_physics_informed(est, U, Y, u_colloc):
             # the final readout may leave the envelope no more than the ESN does
             tolerance = max(ENVELOPE_TOLERANCE, _envelope_excess(net, segs_final, W_esn,
                                                                  lo_s, hi_s))
+            # In ranking order: the continuous probe, then the restarted probe
+            # segments: a candidate must stay in the envelope wherever the
+            # ESN does (see Selection.stable_where_the_esn_is).
             for cand in selection.ranking:
-                run = pi_check.run(cand.W_out)
+                run = selection.runs.get(cand.label) or pi_check.run(cand.W_out)
                 selection.scores[cand.label + " (probed)"] = run.error
                 if not selection.accepts(run):
+                    continue
+                restarts = pi_check.restart_excess(cand.W_out)
+                selection.scores[cand.label + " (restarts)"] = float(
+                    np.max(restarts, initial=0.0))
+                if not selection.stable_where_the_esn_is(restarts, ENVELOPE_TOLERANCE):
                     continue
                 final = refit(cand, pi_rows, phys_final, est.ridge, est.fit_intercept)
                 if _envelope_excess(net, segs_final, final.W_out, lo_s, hi_s) <= tolerance:
@@ -509,11 +517,19 @@ def _held_out_checks(net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_
     """
     from ._refinement import HeldOutCheck
 
+    from ._free_run import _probe_segments
+
     tail_U, tail_X = U_s[n_head:], X_full_s[n_head:]
     probe = est.input_scaler_.transform(plans.validation.U_phys[len(tail_U):])
     hist_U, hist_X = U_s[:n_head], X_head_s[:n_head]
-    return (HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, reference),
-            HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s))
+    # restarted segments of the probe, from the state after the collocation inputs
+    at = plans.validation.n_fit - len(tail_U)
+    n = probe.shape[1]
+    restarts = _probe_segments(probe[:at] if at > 0 else tail_U, np.zeros(n), np.ones(n))
+    common = dict(U_restarts=restarts, restart_at=at)
+    return (HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, reference,
+                         **common),
+            HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, **common))
 
 
 def _probe(U_s):

@@ -185,6 +185,12 @@ class HeldOutCheck:
     reference : ndarray or None
         Scaled physics-solved trajectory over the first steps of the stretch
         and the probe.
+    U_restarts : ndarray of shape (n_steps, n_segments, n_inputs) or None
+        Scaled probe segments, each run from the state after the stretch and
+        the first ``restart_at`` rows of ``U_probe``
+        (:func:`~sklearn_piesn._free_run._probe_segments`).
+    restart_at : int
+        Where in ``U_probe`` the restarts begin (after the collocation inputs).
     """
 
     network: object
@@ -196,6 +202,8 @@ class HeldOutCheck:
     lo: np.ndarray
     hi: np.ndarray
     reference: object = None
+    U_restarts: object = None
+    restart_at: int = 0
 
     def _start(self, W_out):
         """State after the history: readout-independent when all is measured."""
@@ -215,19 +223,42 @@ class HeldOutCheck:
         return self._scored(Y, with_probe)
 
     def runs(self, W_outs, with_probe=True):
-        """The :class:`HeldOutRun` of each of several readouts, run as one batch.
+        """The :class:`HeldOutRun` of each of several readouts, ``[self.run(W) for W in W_outs]``.
 
-        Equal to ``[self.run(W) for W in W_outs]`` (to rounding); one
-        matrix-matrix product per step for all of them
-        (:meth:`Network.free_runs <sklearn_piesn._network.Network.free_runs>`).
+        One run after the other on purpose: stepped together as one
+        matrix-matrix product per step they were 1.8x faster on an idle
+        machine, but BLAS then threads the product, and with the cores busy
+        (a joblib search beside the fit) it took 20x as long.
         """
-        if len(W_outs) == 0:
-            return []
-        starts = [self._start(W) for W in W_outs]
-        x0 = np.stack([s[0] for s in starts])
-        y0 = np.stack([s[1] for s in starts])
-        Y = self.network.free_runs(self._inputs(with_probe), x0, y0, W_outs)
-        return [self._scored(Y[:, b], with_probe) for b in range(len(W_outs))]
+        return [self.run(W, with_probe) for W in W_outs]
+
+    def restart_excess(self, W_out):
+        """Largest excursion (in spans) of each restarted probe segment's free run.
+
+        Every segment of :attr:`U_restarts` starts from the state the free
+        run reaches after the stretch and the first :attr:`restart_at` probe
+        rows.  ``inf`` where a run is not finite.
+
+        Returns
+        -------
+        excess : ndarray of shape (n_segments,)
+        """
+        if self.U_restarts is None or self.U_restarts.shape[1] == 0:
+            return np.zeros(0)
+        net = self.network
+        x, y = self._start(W_out)
+        U = np.concatenate([self.U_held_out, self.U_probe[:self.restart_at]])
+        if len(U):
+            X, Y = net.free_run(U, x, y, W_out)
+            x, y = X[-1], Y[-1]
+        excess = []
+        for k in range(self.U_restarts.shape[1]):  # one by one: see runs
+            _, Y = net.free_run(self.U_restarts[:, k], x, y, W_out)
+            with np.errstate(all="ignore"):
+                outside = np.maximum(np.maximum(self.lo - Y, Y - self.hi), 0.0)
+                excess.append(float(np.max(outside / (self.hi - self.lo))))
+        excess = np.array(excess)
+        return np.where(np.isfinite(excess), excess, np.inf)
 
     def _inputs(self, with_probe):
         return (np.concatenate([self.U_held_out, self.U_probe]) if with_probe

@@ -61,6 +61,13 @@ class Selection:
     physics_validated : bool
         Whether the physics alone predicted the held-out stretch as well as
         the best confirmed candidate.
+    runs : dict of str to HeldOutRun
+        The confirmed candidates' whole free runs (stretch and probe), where
+        the ranking needed them.
+    esn_restart_excess : ndarray
+        The ESN's excursion (spans) on each restarted probe segment
+        (:meth:`HeldOutCheck.restart_excess
+        <sklearn_piesn._refinement.HeldOutCheck.restart_excess>`).
     """
 
     esn_score: float
@@ -72,6 +79,8 @@ class Selection:
     ranking: list = field(default_factory=list)
     deviations: dict = field(default_factory=dict)
     physics_validated: bool = False
+    runs: dict = field(default_factory=dict)
+    esn_restart_excess: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def accepts(self, run):
         """Whether a candidate's :class:`HeldOutRun` (with its probe) passes.
@@ -82,6 +91,22 @@ class Selection:
         penalty = max(run.error - run.stretch_error, 0.0)
         return bool(run.stretch_error <= self.bar
                     and penalty <= self.esn_penalty * (1 + 1e-9) + 1e-300)
+
+    def stable_where_the_esn_is(self, restart_excess, tolerance):
+        """Whether a candidate stays in the envelope on every restarted probe
+        segment where the ESN does (excursions in spans, at most ``tolerance``).
+
+        A continuous probe cannot say this: a loop that left the envelope at
+        one corner stays out for the rest, and is then charged as much as a
+        candidate that diverges somewhere else.  A four-tank candidate that
+        diverged on the test inputs, where the ESN did not, passed the
+        continuous probe because the ESN had diverged at an earlier corner.
+        """
+        mine = np.asarray(restart_excess, float)
+        esn = self.esn_restart_excess
+        if mine.size == 0 or esn.size != mine.size:
+            return True
+        return not bool(np.any((mine > tolerance) & (esn <= tolerance)))
 
 
 def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floor=0.0):
@@ -127,6 +152,7 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floo
     sel = Selection(esn_score)
     # what the ESN's own probe charges it for leaving the envelope
     sel.esn_penalty = max(esn_run.error - esn_run.stretch_error, 0.0)
+    sel.esn_restart_excess = esn_check.restart_excess(esn_W)
     quick = {c.label: r.stretch_error for c, r in
              zip(candidates, check.runs([c.W_out for c in candidates], with_probe=False))}
     sel.scores = dict(quick)
@@ -149,9 +175,9 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floo
     sel.physics_validated = bool(physics_error - noise_floor
                                  <= max(best - noise_floor, 0.0) + 0.1 * noise_floor)
     if sel.physics_validated:
-        runs = dict(zip((c.label for c in confirmed),
-                        check.runs([c.W_out for c in confirmed])))
-        sel.deviations = {k: r.deviation for k, r in runs.items()}
+        sel.runs = dict(zip((c.label for c in confirmed),
+                            check.runs([c.W_out for c in confirmed])))
+        sel.deviations = {k: r.deviation for k, r in sel.runs.items()}
         confirmed.sort(key=lambda c: (sel.deviations[c.label]
                                       if np.isfinite(sel.deviations[c.label]) else np.inf))
     else:

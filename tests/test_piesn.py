@@ -210,7 +210,10 @@ def test_exact_physics_beats_the_esn_and_is_trusted(tank):
     E = esn.predict(np.vstack([d.u_colloc, d.U_test]), U_past=d.U_train, Y_past=d.Y_train)
     truth = np.vstack([d.Y_colloc, d.Y_test])
     assert pi.physics_weight_ > 0
-    assert mse(P, truth) < 0.2 * mse(E, truth)
+    # at most half the ESN's error (0.38 against 0.95 cm^2): the best-ranked
+    # candidate left the envelope by 0.26 spans at a corner of the input box
+    # where the ESN stays in, so the gate keeps the next one
+    assert mse(P, truth) < 0.5 * mse(E, truth)
     # the ESN inside the PI model is the plain ESN, exactly
     assert_array_equal(pi.W_out_ridge_, esn.W_out_)
     assert pi.validation_scores_["ESN"] > 0
@@ -574,39 +577,18 @@ def test_grid_search_cannot_slice_u_colloc_by_accident(tank):
     assert search.best_estimator_.physics_weight_ >= 0
 
 
-@pytest.mark.parametrize("observed", [None, [0, 1]])
-def test_held_out_runs_of_many_readouts_equal_one_run_each(observed):
-    # the trust gate scores its candidates as one batch: it must be the runs
-    # one at a time (leaky reservoir, input and intercept in the readout, and
-    # with hidden states the history run as an observer)
-    from dataclasses import astuple
+def test_a_candidate_must_stay_in_the_envelope_wherever_the_esn_does():
+    from sklearn_piesn._free_run import _probe_segments
+    from sklearn_piesn._selection import Selection
 
-    from sklearn_piesn._refinement import HeldOutCheck
-    from sklearn_piesn.datasets import make_four_tank
-
-    d = make_four_tank(n_train=300, n_val=0, n_colloc=200, n_test=10)
-    est = PhysicsInformedESNRegressor(
-        40, leak_rate=0.6, readout_input=True, fit_intercept=True, feedback_scaling=0.2,
-        input_range=d.input_range, observed_states=observed,
-        output_range=d.output_range if observed is None else d.output_range[:, observed],
-        residual=d.plant.residual(d.dt), random_state=0)
-    Y = d.Y_train if observed is None else d.Y_train[:, observed]
-    est.fit(d.U_train, Y, u_colloc=[d.u_colloc])
-    net = est._network()
-    U_s = est.input_scaler_.transform(d.U_train)
-    X_s = np.zeros((len(U_s), est.n_states_))
-    X_s[:, est.observed_states_] = (Y - est.output_scaler_.offset_[est.observed_states_]) \
-        / est.output_scaler_.scale_[est.observed_states_]
-    lo, hi = np.full(est.n_states_, -0.2), np.full(est.n_states_, 1.2)
-    check = HeldOutCheck(net, U_s[:200], X_s[:200], U_s[200:], X_s[200:],
-                         est.input_scaler_.transform(d.u_colloc), lo, hi,
-                         reference=X_s[200:])
-    rng = np.random.default_rng(0)
-    W_outs = [est.W_out_ * (1 + 0.3 * rng.standard_normal(est.W_out_.shape))
-              for _ in range(3)] + [est.W_out_]
-    for with_probe in (True, False):
-        many = check.runs(W_outs, with_probe=with_probe)
-        for W, run in zip(W_outs, many):
-            one = check.run(W, with_probe=with_probe)
-            for a, b in zip(astuple(one), astuple(run)):
-                assert a == pytest.approx(b, rel=1e-9, abs=1e-12, nan_ok=True)
+    sel = Selection(esn_score=1.0, esn_restart_excess=np.array([0.0, 3.0, 0.1]))
+    assert sel.stable_where_the_esn_is([0.2, 50.0, 0.0], 0.25)     # out only where the ESN is
+    assert not sel.stable_where_the_esn_is([0.0, 0.0, 0.4], 0.25)  # out where the ESN stays in
+    assert not sel.stable_where_the_esn_is([np.inf, 0.0, 0.0], 0.25)
+    # the segments: every corner held twice the longest hold, then the random levels
+    U = np.repeat(np.random.default_rng(0).uniform(0.2, 0.8, (40, 2)), 25, axis=0)
+    seg = _probe_segments(U, np.zeros(2), np.ones(2), n_random=500)
+    assert seg.shape == (50, 4 + 500 // 50, 2)
+    corners = {tuple(seg[0, k]) for k in range(4)}
+    assert corners == {(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)}
+    assert np.all(seg[:, :4] == seg[:1, :4])                        # each corner held
