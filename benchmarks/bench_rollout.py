@@ -7,10 +7,10 @@
    by vectorised explicit Euler over the same scenarios (all scenarios in one
    array operation per step; ``_experiments._runtime.euler_rollout``, the
    scheme of the physics loss).  For the ESP (dt = 0.01 s, 4,000 steps) and
-   the four-tank (dt = 1 s, 50 to 2,000 steps).  ``predict`` keeps every reservoir
-   state of a batch (steps x scenarios x N floats), so 1,000 scenarios of
-   4,000 steps in one call need about 20 GB and were killed for memory on the
-   24 GB machine; they run as 10 batched calls of 100 here.
+   the four-tank (dt = 1 s, 50 to 2,000 steps).  More than 100 scenarios run
+   as batched calls of 100 (``predict`` itself keeps only the outputs, in
+   time blocks, so one call of 1,000 would fit in memory too; the calls of
+   100 keep the rows comparable with earlier runs).
 2. **Input gradients.**  The fitted network as ``est.to_torch()`` (the
    four-tank MPC's ESN, N = 400): a 50-step rollout from a measured history,
    and the gradient of a horizon cost ``sum (y - r)^2`` with respect to the 50
