@@ -266,9 +266,11 @@ def test_dask_documented_commands(tmp_path):
     assert search[1:3] == ["grid_dask.py", f"tcp://127.0.0.1:{port}"]
     grid = {name: recommended_grid()[name] for name in search[3:]}
     data = make_four_tank()
+    # refit as the documented script does: the refit is probed, and an unstable
+    # one gives way to the next candidate, which changes best_params_
     with threadpool_limits(1):  # as the dask workers (OMP_NUM_THREADS=1): same rounding
         serial = grid_search(ESNRegressor(n_reservoir=400, washout=50, random_state=0),
                              data.U[:800], data.Y[:800], param_grid=grid,
-                             cv=ContiguousSplit(500, 300, history=50), n_jobs=1, refit=False)
+                             cv=ContiguousSplit(500, 300, history=50), n_jobs=1)
     assert best_params == serial.best_params_
     assert best_score == serial.best_score_
