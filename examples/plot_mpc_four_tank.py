@@ -16,10 +16,10 @@ the ideal they are measured against.  The built-in simulator plays the plant.
 re-plans at every step from the newest measurement.
 
 Every number on this page is computed when the page is built.  With
-``PIESN_EXAMPLES_FAST=1`` (the documentation build) the networks are smaller,
-the horizon shorter and each set point is held only a minute, so the fast
-numbers do not show the full run's claims; the sentences printed after the
-table say what the numbers of this build show.
+``PIESN_EXAMPLES_FAST=1`` (the documentation build) the horizon is shorter
+and only two set points are held, a minute each, so the fast numbers need
+not show the full run's claims; the sentences printed after the table say
+what the numbers of this build show.
 """
 
 import os
@@ -43,11 +43,11 @@ FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
 data = make_four_tank()
 plant = data.plant
 U, Y = data.U[:800], data.Y[:800]
-params = dict(n_reservoir=100 if FAST else 400, feedback_scaling=0.2, ridge=1e-5,
+params = dict(n_reservoir=400, feedback_scaling=0.2, ridge=1e-5,
               input_range=data.input_range, output_range=data.output_range, random_state=0)
 esn = ESNRegressor(**params).fit(U, Y)
 pi = PhysicsInformedESNRegressor(**params, residual=plant.residual(data.dt))
-pi.fit(U, Y, u_colloc=[data.u_colloc[:500] if FAST else data.u_colloc])
+pi.fit(U, Y, u_colloc=[data.u_colloc])
 print(f"training levels: h1 {Y[:, 0].min():.1f}-{Y[:, 0].max():.1f} cm, "
       f"h2 {Y[:, 1].min():.1f}-{Y[:, 1].max():.1f} cm")
 
