@@ -6,6 +6,9 @@ the PI-ESN (fixed weights lambda_data = lambda_phy = 1) and the PI-ESN-a
 (self-adaptive weights) with the dissertation's settings and the package's
 default optimizer, and prints
 
+- the physics alone (the plant model, explicit Euler from the last measured
+  state over the same inputs: the baseline each PI figure is read against,
+  beside the ESN);
 - mean MSE over the collocation and test regions (physical units; the ESP on
   min-max scaled outputs, as the dissertation), with the relative reduction of
   the PI models against the ESN of the same runs;
@@ -30,7 +33,7 @@ from sklearn_piesn import PhysicsInformedESNRegressor
 from sklearn_piesn._experiments._definitions import (
     ESP_ESN, FOUR_TANK_ESN, PI_ESN, PI_ESN_A, VDP_FORCED_ESN,
 )
-from sklearn_piesn._experiments._core import run_tasks
+from sklearn_piesn._experiments._core import PHYSICS_ALONE, run_tasks
 from sklearn_piesn._experiments._published import PUBLISHED
 from sklearn_piesn._experiments._runs import run_one
 from sklearn_piesn.datasets import make_four_tank
@@ -69,13 +72,15 @@ def accuracy(plants, runs, n_jobs):
         esn_c = np.mean([r["mse_colloc"] for r in esn.values()]) if esn else np.nan
         esn_t = np.mean([r["mse_test"] for r in esn.values()]) if esn else np.nan
         table, cond = PLANTS[plant][2]
-        for name, _ in MODELS:
+        # the physics alone (Euler from the last measured state) first: the
+        # baseline every PI figure is read against, beside the ESN
+        for name in [PHYSICS_ALONE] + [m for m, _ in MODELS]:
             mine = [r for r in recs if r["model"] == name]
             ok = [r for r in mine if r["ok"]]
             c = np.mean([r["mse_colloc"] for r in ok]) if ok else np.nan
             t = np.mean([r["mse_test"] for r in ok]) if ok else np.nan
             worse = sum(r["mse_test"] > esn[r["run"]]["mse_test"] for r in ok
-                        if r["run"] in esn) if name != "ESN" else 0
+                        if r["run"] in esn) if name not in ("ESN", PHYSICS_ALONE) else 0
             pub = PUBLISHED.get((table, cond, name, "test"))
             pub_esn = PUBLISHED.get((table, cond, "ESN", "test"))
             red_c = 100 * (1 - c / esn_c) if name != "ESN" else np.nan
