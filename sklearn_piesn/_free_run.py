@@ -134,13 +134,19 @@ def _probe_inputs(U, n_probe, lo, hi, replay=True):
     replay = np.concatenate(passes, axis=0)[:half] if half else U[:0]
     holds = _hold_lengths(U)
     corners = np.repeat(_corners(lo, hi), max(holds), axis=0)
+    return np.concatenate([replay, corners, _random_levels(n_probe - half, lo, hi, holds)],
+                          axis=0)
+
+
+def _random_levels(n_steps, lo, hi, holds):
+    """``n_steps`` of levels drawn uniformly from ``[lo, hi]``, input ``j`` held
+    ``holds[j]`` steps (a fixed seed, so scores are reproducible)."""
     rng = np.random.default_rng(0)
-    n_steps = n_probe - half
     columns = []
     for j, hold in enumerate(holds):
         levels = lo[j] + (hi[j] - lo[j]) * rng.uniform(size=-(-n_steps // hold))
         columns.append(np.repeat(levels, hold)[:n_steps])
-    return np.concatenate([replay, corners, np.column_stack(columns)], axis=0)
+    return np.column_stack(columns)
 
 
 def _probe_segments(U, lo, hi, n_random=1000):
@@ -158,11 +164,10 @@ def _probe_segments(U, lo, hi, n_random=1000):
     -------
     segments : ndarray of shape (n_steps, n_segments, n_inputs)
     """
-    hold = max(_hold_lengths(U))
-    L = 2 * hold
-    corners = _corners(lo, hi)
-    segments = [np.tile(c, (L, 1)) for c in corners]
-    levels = _probe_inputs(U, n_random, lo, hi, replay=False)[len(corners) * hold:]
+    holds = _hold_lengths(U)
+    L = 2 * max(holds)
+    segments = [np.tile(c, (L, 1)) for c in _corners(lo, hi)]
+    levels = _random_levels(n_random, lo, hi, holds)
     segments += [levels[i:i + L] for i in range(0, len(levels) - L + 1, L)]
     if not segments:
         return np.empty((L, 0, len(lo)))

@@ -227,7 +227,7 @@ def fit_physics_informed(est, U, Y, u_colloc):
                 selection.scores[cand.label + " (probed)"] = run.error
                 if not selection.accepts(run):
                     continue
-                restarts = pi_check.restart_excess(cand.W_out)
+                restarts = pi_check.restart_excess(cand.W_out, run)
                 selection.scores[cand.label + " (restarts)"] = float(
                     np.max(restarts, initial=0.0))
                 if not selection.stable_where_the_esn_is(restarts, ENVELOPE_TOLERANCE):

@@ -155,12 +155,17 @@ class HeldOutRun:
         steps it covers (NaN without one).
     max_excess : float
         Largest excursion outside the envelope, in spans.
+    restart_from : tuple of ndarray or None
+        Reservoir state and fed-back output where the restarted probe
+        segments begin (:meth:`HeldOutCheck.restart_excess`); None for a run
+        without the probe or a check without restarts.
     """
 
     stretch_error: float
     error: float
     deviation: float
     max_excess: float
+    restart_from: object = None
 
 
 @dataclass(frozen=True)
@@ -219,41 +224,33 @@ class HeldOutCheck:
     def run(self, W_out, with_probe=True):
         """The :class:`HeldOutRun` of a readout (the probe skipped on request)."""
         x, y = self._start(W_out)
-        _, Y = self.network.free_run(self._inputs(with_probe), x, y, W_out)
-        return self._scored(Y, with_probe)
+        X, Y = self.network.free_run(self._inputs(with_probe), x, y, W_out)
+        restart_from = None
+        if with_probe and self.U_restarts is not None:
+            k = len(self.U_held_out) + self.restart_at - 1
+            restart_from = (X[k], Y[k]) if k >= 0 else (x, y)
+        return self._scored(Y, with_probe, restart_from)
 
-    def runs(self, W_outs, with_probe=True):
-        """The :class:`HeldOutRun` of each of several readouts, ``[self.run(W) for W in W_outs]``.
-
-        One run after the other on purpose: stepped together as one
-        matrix-matrix product per step they were 1.8x faster on an idle
-        machine, but BLAS then threads the product, and with the cores busy
-        (a joblib search beside the fit) it took 20x as long.
-        """
-        return [self.run(W, with_probe) for W in W_outs]
-
-    def restart_excess(self, W_out):
+    def restart_excess(self, W_out, run):
         """Largest excursion (in spans) of each restarted probe segment's free run.
 
-        Every segment of :attr:`U_restarts` starts from the state the free
-        run reaches after the stretch and the first :attr:`restart_at` probe
-        rows.  ``inf`` where a run is not finite.
+        Every segment of :attr:`U_restarts` starts from the state that
+        ``run`` (the readout's :meth:`run` with its probe) reached after the
+        stretch and the first :attr:`restart_at` probe rows; the segments run
+        one after another (stepped together as one matrix-matrix product,
+        BLAS threads it, and on busy cores that took many times as long).
+        ``inf`` where a run is not finite.
 
         Returns
         -------
         excess : ndarray of shape (n_segments,)
         """
-        if self.U_restarts is None or self.U_restarts.shape[1] == 0:
+        if run.restart_from is None or self.U_restarts.shape[1] == 0:
             return np.zeros(0)
-        net = self.network
-        x, y = self._start(W_out)
-        U = np.concatenate([self.U_held_out, self.U_probe[:self.restart_at]])
-        if len(U):
-            X, Y = net.free_run(U, x, y, W_out)
-            x, y = X[-1], Y[-1]
+        x, y = run.restart_from
         excess = []
-        for k in range(self.U_restarts.shape[1]):  # one by one: see runs
-            _, Y = net.free_run(self.U_restarts[:, k], x, y, W_out)
+        for k in range(self.U_restarts.shape[1]):
+            _, Y = self.network.free_run(self.U_restarts[:, k], x, y, W_out)
             with np.errstate(all="ignore"):
                 outside = np.maximum(np.maximum(self.lo - Y, Y - self.hi), 0.0)
                 excess.append(float(np.max(outside / (self.hi - self.lo))))
@@ -264,7 +261,7 @@ class HeldOutCheck:
         return (np.concatenate([self.U_held_out, self.U_probe]) if with_probe
                 else self.U_held_out)
 
-    def _scored(self, Y, with_probe):
+    def _scored(self, Y, with_probe, restart_from=None):
         """The :class:`HeldOutRun` of a free run's outputs ``Y`` over the stretch (and probe)."""
         n = len(self.U_held_out)
         m = self.network.measured
@@ -280,7 +277,7 @@ class HeldOutCheck:
                 dev = float(np.mean((Y[:k] - self.reference[:k]) ** 2))
         fin = lambda v: v if np.isfinite(v) else np.inf  # noqa: E731
         return HeldOutRun(fin(stretch), fin(error), dev if np.isnan(dev) else fin(dev),
-                          fin(excess))
+                          fin(excess), restart_from)
 
     def error(self, W_out, with_probe=True):
         """The penalised held-out error of a readout (see :class:`HeldOutRun`)."""

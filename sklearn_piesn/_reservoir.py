@@ -276,4 +276,3 @@ def free_run_states(U, reservoir, readout, x0, y_prev, Y_measured=None, closed=N
     rest = run_states(drive[1:], reservoir.W + W_fb_c @ own.W_x, reservoir.leak_rate,
                       first[-1])
     return np.concatenate([first, rest], axis=0)
-

@@ -152,9 +152,8 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floo
     sel = Selection(esn_score)
     # what the ESN's own probe charges it for leaving the envelope
     sel.esn_penalty = max(esn_run.error - esn_run.stretch_error, 0.0)
-    sel.esn_restart_excess = esn_check.restart_excess(esn_W)
-    quick = {c.label: r.stretch_error for c, r in
-             zip(candidates, check.runs([c.W_out for c in candidates], with_probe=False))}
+    # one run after another, not stepped together: see HeldOutCheck.restart_excess
+    quick = {c.label: check.run(c.W_out, with_probe=False).stretch_error for c in candidates}
     sel.scores = dict(quick)
     # the bar on raw errors: the noise floor plus a fraction of the ESN's
     # excess; a floor estimated above the ESN's own error is no floor (the
@@ -170,13 +169,13 @@ def select(candidates, esn_W, esn_check, check, physics_error=np.inf, noise_floo
     confirmed = [c for c in candidates if np.isfinite(quick[c.label]) and quick[c.label] <= bar]
     if not confirmed:
         return sel
+    sel.esn_restart_excess = esn_check.restart_excess(esn_W, esn_run)
     best = min(quick[c.label] for c in confirmed)
     # validated: the physics alone within the noise of the best candidate
     sel.physics_validated = bool(physics_error - noise_floor
                                  <= max(best - noise_floor, 0.0) + 0.1 * noise_floor)
     if sel.physics_validated:
-        sel.runs = dict(zip((c.label for c in confirmed),
-                            check.runs([c.W_out for c in confirmed])))
+        sel.runs = {c.label: check.run(c.W_out) for c in confirmed}
         sel.deviations = {k: r.deviation for k, r in sel.runs.items()}
         confirmed.sort(key=lambda c: (sel.deviations[c.label]
                                       if np.isfinite(sel.deviations[c.label]) else np.inf))
