@@ -291,7 +291,15 @@ def test_noise_free_data_sets_are_the_plain_simulation(make, kwargs, signal, y0,
     Y = data.plant.simulate(U, y0, dt, method=method)
     # bit for bit: also the sign of zeros and every last digit
     assert data.Y.tobytes() == Y.tobytes() == data.Y_true.tobytes() == data.states.tobytes()
-    np.testing.assert_allclose([data.U.sum(), data.Y.sum()], [U_sum, Y_sum], rtol=1e-12)
+    # The stored sums pin the data sets to those of an earlier release, made on
+    # another CPU.  The inputs are drawn exactly; the outputs pass through libm
+    # (exp, sqrt, tanh), whose last bit may differ between CPUs and vector
+    # kernels, and a stable plant keeps such ulps from growing: 1e-9 leaves
+    # them room, while a changed step, parameter or input is off by far more.
+    # LSODA adapts its steps to those ulps, so it is held to its own tolerance.
+    rtol = 1e-6 if method == "LSODA" else 1e-9
+    np.testing.assert_allclose(data.U.sum(), U_sum, rtol=1e-12)
+    np.testing.assert_allclose(data.Y.sum(), Y_sum, rtol=rtol)
 
 
 def test_noise_has_the_requested_std_and_is_reproducible():

@@ -410,15 +410,37 @@ def test_plain_esn_fit_and_predict_do_not_import_torch():
 
 
 # ------------------------------------------------- feedback noise (issue 15)
-def test_zero_feedback_noise_is_the_plain_fit_bit_for_bit():
-    # W_out_ of this fit, computed by the code before feedback_noise existed
-    # (commit 2bc8460): the parameter's default must not change a single bit
-    # beyond rounding.
+def test_zero_feedback_noise_is_the_plain_ridge_fit():
+    # Without feedback noise the readout solves the ridge normal equations of
+    # the teacher-forced states driven by the measured outputs (eq. 22-23),
+    # rebuilt here from the fitted matrices.  A Cholesky solve is backward
+    # stable, so the equations hold to a few ulps of ||A|| ||W|| on any CPU
+    # and BLAS, however ill-conditioned A is; a readout fitted with noise, or
+    # on differently driven states, misses them by orders of magnitude more.
     U, Y = nonlinear_plant(1500)
-    est = ESNRegressor(n_reservoir=60, leak_rate=0.7, washout=20, readout_input=True,
-                       fit_intercept=True, random_state=3).fit(U[:1000], Y[:1000])
-    assert float(est.W_out_.sum()) == pytest.approx(-51.019620673138455, rel=1e-12)
-    assert float(np.abs(est.W_out_).sum()) == pytest.approx(316.38989591431914, rel=1e-12)
+    kw = dict(n_reservoir=60, leak_rate=0.7, washout=20, readout_input=True,
+              fit_intercept=True, random_state=3)
+    est = ESNRegressor(**kw).fit(U[:1000], Y[:1000])
+    Us, Ys = est.input_scaler_.transform(U[:1000]), est.output_scaler_.transform(Y[:1000])
+    x, states = np.zeros(60), []
+    fed = np.vstack([np.zeros(2), Ys[:-1]])
+    for n in range(1000):
+        pre = np.tanh(est.W_in_ @ Us[n] + est.W_ @ x + est.W_fb_ @ fed[n] + est.W_b_)
+        x = 0.3 * x + 0.7 * pre
+        states.append(x)
+    Phi = np.hstack([np.array(states), Us, np.ones((1000, 1))])[20:]
+    penalty = np.full(Phi.shape[1], est.ridge)
+    penalty[-1] = 0.0                          # the intercept is not penalised
+    A = Phi.T @ Phi + np.diag(penalty)
+    C = Phi.T @ Ys[20:]
+
+    def backward_error(W_out):
+        return np.linalg.norm(A @ W_out.T - C) / (np.linalg.norm(A) * np.linalg.norm(W_out))
+
+    assert backward_error(est.W_out_) < 1e-12
+    noisy = ESNRegressor(**kw, feedback_noise=1e-3).fit(U[:1000], Y[:1000])
+    assert_array_equal(noisy.W_, est.W_)
+    assert backward_error(noisy.W_out_) > 1e-9
 
 
 def test_feedback_noise_is_seeded_and_changes_the_fit():
