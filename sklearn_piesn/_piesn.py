@@ -545,11 +545,26 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                 f"n_states={spec.n_states} states; with observed_states the residual "
                 "needs one component per state."
             )
-        if not torch.all(torch.isfinite(r)):
-            raise FloatingPointError(
-                "residual returned NaN or infinity on the measured training data; "
-                "check its domain guards (e.g. square roots of levels) and the units "
-                "of its arguments (physical units, not scaled)."
+        # every row, not only the first few: the forward solves start from each
+        # of them, and a noisy level below 0 can be anywhere in the record
+        from ._rollout import DOMAIN_ADVICE, explain_non_finite
+        from .exceptions import PhysicsSolveError
+
+        def evaluate(x_next, x, u):
+            with torch.no_grad():
+                out = self.residual(*(torch.tensor(a, dtype=dtype) for a in (x_next, x, u)))
+            return out.reshape(len(x), -1).cpu().numpy()
+
+        x_all = np.zeros((len(Y_cat), spec.n_states))
+        x_all[:, spec.observed] = Y_cat
+        found = explain_non_finite(evaluate, x_all, U_cat)
+        if found is not None:
+            row, n_bad, kind, text = found
+            hidden = " (unmeasured states set to 0)" if len(spec.hidden) else ""
+            raise PhysicsSolveError(
+                f"the residual returned {kind} on the measured training data at row {row} "
+                f"of Y ({n_bad} of its {len(Y_cat)} rows){hidden}: {text}. {DOMAIN_ADVICE} "
+                "Check also the units of its arguments (physical units, not scaled)."
             )
         grads = (torch.autograd.grad(r.sum(), (xn_t, x_t), allow_unused=True)
                  if r.requires_grad else (None, None))

@@ -25,16 +25,16 @@ residual's parameters come out of it.
 
 import numpy as np
 
-__all__ = ["solve_forward", "rollout_torch", "chord_matrix", "numpy_view", "PhysicsSolveError"]
+# defined with the public warnings; kept importable from here for the callers
+from .exceptions import PhysicsSolveError
+
+__all__ = ["solve_forward", "rollout_torch", "chord_matrix", "numpy_view", "PhysicsSolveError",
+           "explain_non_finite"]
 
 #: Relative tolerance of a solved step, ``|F| <= tol (|x| + scale)``.
 TOLERANCE = 1e-9
 #: Most chord updates per step before full Newton takes over.
 MAX_CHORD = 8
-
-
-class PhysicsSolveError(FloatingPointError):
-    """The residual could not be solved forward (non-finite or no convergence)."""
 
 
 def _torch():
@@ -87,12 +87,113 @@ def numpy_backend(residual, x, u):
     return "torch"
 
 
+#: How every message about a non-finite residual ends: the usual cause and its fix.
+DOMAIN_ADVICE = (
+    "A state outside the residual's domain gives NaN, typically a level that "
+    "measurement noise (or a coarse time step) put below 0 under a square root: "
+    "guard the residual, e.g. torch.sqrt(torch.clamp(h, min=0)) instead of "
+    "torch.sqrt(h). state_range does not clamp the states the physics is "
+    "evaluated on."
+)
+
+
+def _fmt(a):
+    return "[" + ", ".join(f"{v:.4g}" for v in np.ravel(np.asarray(a, dtype=float))) + "]"
+
+
+def explain_non_finite(evaluate, x, u, fallback=None):
+    """Find the first row where the residual is not finite at ``x_next = x``, and why.
+
+    The state a step starts from is where a domain error shows (the solve's
+    first guess of ``x_next`` is ``x``).  Each state of the bad row is tried
+    at an in-domain value: the states whose replacement makes the residual
+    finite are the ones outside its domain.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(x_next, x, u)`` on numpy arrays of shapes (n, n_states),
+        (n, n_states), (n, n_inputs), returning an array of shape (n, k).
+    x : ndarray of shape (n, n_states)
+        The states to check, one per row.
+    u : ndarray of shape (n, n_inputs)
+        The input of each row.
+    fallback : ndarray of shape (n_states,), optional
+        In-domain values to try when no row is finite (default: the median
+        state of the finite rows, and nothing to try without any).
+
+    Returns
+    -------
+    explanation : tuple (row, n_bad, kind, text) or None
+        None when the residual is finite on every row; otherwise the first
+        bad row, the number of bad rows, ``"NaN"`` or ``"infinity"``, and a
+        sentence giving the residual's components, the state, the input and
+        the states outside the domain.
+    """
+    with np.errstate(all="ignore"):
+        r = np.asarray(evaluate(x, x, u), dtype=float).reshape(len(x), -1)
+    bad = ~np.all(np.isfinite(r), axis=1)
+    if not bad.any():
+        return None
+    k = int(np.argmax(bad))
+    comps = np.flatnonzero(~np.isfinite(r[k]))
+    kind = "NaN" if np.isnan(r[k]).any() else "infinity"
+    reference = np.median(x[~bad], axis=0) if (~bad).any() else fallback
+    culprits = []
+    if reference is not None:
+        for i in range(x.shape[1]):
+            trial = x[k:k + 1].copy()
+            trial[0, i] = reference[i]
+            with np.errstate(all="ignore"):
+                r_i = np.asarray(evaluate(trial, trial, u[k:k + 1]), dtype=float)
+            if np.all(np.isfinite(r_i)):
+                culprits.append(i)
+    text = (f"residual(x_next, x, u) component {comps.tolist()} is {_fmt(r[k, comps])} at "
+            f"x = x_next = {_fmt(x[k])}, u = {_fmt(u[k])}")
+    if culprits:
+        states = ", ".join(f"state {i} = {x[k, i]:.4g}" for i in culprits)
+        typical = ", ".join(f"{reference[i]:.4g}" for i in culprits)
+        text += (f"; {states} is outside the residual's domain (at a typical value, "
+                 f"{typical}, the residual is finite)")
+    elif bad.all() and len(x) > 1:
+        text += ("; it is not finite on any row, so check also its parameters (one may be "
+                 "NaN) and its equations")
+    return k, int(bad.sum()), kind, text
+
+
+def _numpy_evaluate(residual, backend):
+    return lambda a, b, c: call_residual(residual, a, b, c, backend)
+
+
+def _where(step, row, n_rows):
+    if n_rows == 1:
+        return f"step {step} of the forward solve"
+    return f"step {step} of the forward solve, trajectory {row} of the {n_rows} solved together"
+
+
+def _non_finite_error(residual, prev, u, scale, backend, step):
+    """The :class:`PhysicsSolveError` of a step whose solve left the finite numbers."""
+    found = explain_non_finite(_numpy_evaluate(residual, backend), prev, u, fallback=scale)
+    if found is not None:
+        row, n_bad, kind, text = found
+        count = f" ({n_bad} of the {len(prev)} trajectories)" if len(prev) > 1 else ""
+        return PhysicsSolveError(
+            f"the residual returned {kind} at {_where(step, row, len(prev))}{count}: "
+            f"{text}. {DOMAIN_ADVICE}")
+    return PhysicsSolveError(
+        f"the residual's forward solve left the finite numbers at step {step}: the "
+        "residual is finite where the step starts, but the updates of x_next from there "
+        "diverged (a residual too stiff for its time step, or dF/dx_next singular near "
+        f"the state); the step started from x = {_fmt(prev[0])}, u = {_fmt(u[0])}.")
+
+
 def chord_matrix(residual, x, u, scale, backend):
     """Inverse of ``A = dF/dx_next`` at ``(x, x, u)`` for one row.
 
     Central differences with a step of ``1e-4`` of each state's scale: exact
     up to rounding for the explicit schemes, whose residual is linear in
-    ``x_next`` (``A = I``), and second-order accurate otherwise.
+    ``x_next`` (``A = I``), and second-order accurate otherwise.  A residual
+    that is not finite at ``x`` raises :class:`PhysicsSolveError`.
     """
     r = call_residual(residual, x, x, u, backend)
     n = x.shape[1]
@@ -101,6 +202,11 @@ def chord_matrix(residual, x, u, scale, backend):
             f"the residual returned shape {r.shape} for one row of {n} states; "
             f"solving the physics forward needs one component per state ({n})."
         )
+    if not np.all(np.isfinite(r)):
+        found = explain_non_finite(_numpy_evaluate(residual, backend), x, u, fallback=scale)
+        raise PhysicsSolveError(
+            f"the residual returned {found[2]} where the forward solve takes dF/dx_next "
+            f"(the state a step starts from): {found[3]}. {DOMAIN_ADVICE}")
     h = 1e-4 * scale
     cols = []
     for i in range(n):
@@ -199,7 +305,13 @@ def solve_forward(residual, x0, U_drive, scale):
                     if np.all(_converged(r, x, scale)):
                         break
                     if k == 3:  # slow contraction: the chord matrix is stale here
-                        A_inv = chord_matrix(residual, x[:1].copy(), U[n, :1], scale, backend)
+                        try:
+                            A_inv = chord_matrix(residual, x[:1].copy(), U[n, :1], scale,
+                                                 backend)
+                        except (PhysicsSolveError, ValueError):
+                            # a row already outside the residual's domain: the check
+                            # below redoes the steps from the first bad one and says so
+                            pass
                     x = x - r @ A_inv.T
             X[n] = x
         X = _verify(residual, X, x0_rows=np.atleast_2d(np.asarray(x0, float)), U=U,
@@ -223,7 +335,9 @@ def _verify(residual, X, x0_rows, U, A_inv, scale, backend):
             x, A_inv = _solve_step(residual, x, U[n], A_inv, scale, backend, n)
             X[n] = x
     if not np.all(np.isfinite(X)):
-        raise PhysicsSolveError("the residual's forward solve left the finite numbers")
+        n = int(np.argmax(~np.all(np.isfinite(X), axis=(1, 2))))
+        prev = x0_rows if n == 0 else X[n - 1]
+        raise _non_finite_error(residual, prev, U[n], scale, backend, n)
     return X
 
 
@@ -237,10 +351,13 @@ def _solve_step(residual, prev, u, A_inv, scale, backend, step):
                 return x, A_inv
             x = x - r @ A_inv.T
             if not np.all(np.isfinite(x)):
-                raise PhysicsSolveError(
-                    f"the residual's forward solve left the finite numbers at step {step}")
+                raise _non_finite_error(residual, prev, u, scale, backend, step)
         A_inv = chord_matrix(residual, x[:1].copy(), u[:1], scale, backend)
-    raise PhysicsSolveError(f"the residual's forward solve did not converge at step {step}")
+    raise PhysicsSolveError(
+        f"the residual's forward solve did not converge at step {step}: starting from "
+        f"x = {_fmt(prev[0])}, u = {_fmt(u[0])}, the updates of x_next did not reach the "
+        "tolerance (a residual too stiff for its time step, or without a solution x_next "
+        "near this state).")
 
 
 def rollout_torch(residual, x0, U_drive, A_inv, updates=1):

@@ -1,6 +1,6 @@
-"""The warnings the estimators emit, to filter or to catch.
+"""The warnings and errors the estimators emit, to filter or to catch.
 
-All derive from :class:`UserWarning`:
+The warnings all derive from :class:`UserWarning`:
 
 - :class:`OutputRangeWarning`: a free run left the plant's known output range
   by far (an unstable feedback loop);
@@ -11,6 +11,11 @@ All derive from :class:`UserWarning`:
 - :class:`IdentifiabilityWarning`: the measured data cannot determine a
   physical parameter that was to be estimated.
 
+The error:
+
+- :class:`PhysicsSolveError`: the residual gave NaN or infinity, or its
+  forward solve did not converge (a :class:`FloatingPointError`).
+
 Examples
 --------
 >>> import warnings
@@ -20,7 +25,7 @@ Examples
 """
 
 __all__ = ["OutputRangeWarning", "PhysicsMismatchWarning", "PhysicsNotUsedWarning",
-           "IdentifiabilityWarning"]
+           "IdentifiabilityWarning", "PhysicsSolveError"]
 
 
 class OutputRangeWarning(UserWarning):
@@ -113,4 +118,43 @@ class IdentifiabilityWarning(UserWarning):
     >>> from sklearn_piesn.exceptions import IdentifiabilityWarning
     >>> issubclass(IdentifiabilityWarning, UserWarning)
     True
+    """
+
+
+class PhysicsSolveError(FloatingPointError):
+    """The physics residual gave NaN or infinity, or could not be solved forward.
+
+    Raised by ``PhysicsInformedESNRegressor.fit`` and ``predict_physics``
+    when the residual is not finite on a state it is evaluated at, or when
+    solving ``residual(x_next, x, u) = 0`` for ``x_next`` leaves the finite
+    numbers or does not converge.  The message names the step (or the row of
+    the data), the state and the input where it happened.  The usual cause
+    is a state outside the residual's domain, such as a noisy level below 0
+    under a square root: guard the residual (``torch.sqrt(torch.clamp(h,
+    min=0))`` instead of ``torch.sqrt(h)``); ``state_range`` does not clamp
+    the states the physics is evaluated on.
+
+    Examples
+    --------
+    A tank ``dh/dt = u - sqrt(h)`` whose measured level dips below 0 once:
+
+    >>> import numpy as np
+    >>> import torch
+    >>> from sklearn_piesn import PhysicsInformedESNRegressor
+    >>> from sklearn_piesn.exceptions import PhysicsSolveError
+    >>> def tank(h_next, h, u):
+    ...     return h_next - h - 0.1 * (u - torch.sqrt(h))
+    >>> U = np.full((100, 1), 0.5)
+    >>> Y = np.full((100, 1), 0.25)
+    >>> Y[60] = -0.01
+    >>> est = PhysicsInformedESNRegressor(20, washout=10, residual=tank,
+    ...                                   collocate_training=True)
+    >>> try:
+    ...     est.fit(U, Y)
+    ... except PhysicsSolveError as exc:
+    ...     print(str(exc).split(". ")[0])  # doctest: +NORMALIZE_WHITESPACE
+    the residual returned NaN on the measured training data at row 60 of Y (1 of its
+    100 rows): residual(x_next, x, u) component [0] is [nan] at x = x_next = [-0.01],
+    u = [0.5]; state 0 = -0.01 is outside the residual's domain (at a typical value,
+    0.25, the residual is finite)
     """

@@ -290,3 +290,71 @@ def test_estimate_physics_with_noise_recovers_parameters_and_hidden_states(tank)
         assert est.parameters[name].value == pytest.approx(0.071, rel=0.02)
     rmse = np.sqrt(np.mean((est.states[0] - d.states[:600]) ** 2, axis=0)) / scale
     assert np.all(rmse[2:] < 0.02)
+
+
+# ------------------------------------------------- residuals that give NaN
+def unguarded_four_tank(h_next, h, u):
+    """The four-tank's explicit Euler step (dt = 1 s) with a bare torch.sqrt."""
+    q = 0.071 * (2 * 981.0) ** 0.5 * torch.sqrt(h)
+    V1, V2 = u[:, 0], u[:, 1]
+    f = torch.stack([(-q[:, 0] + q[:, 2] + 0.7 * 3.33 * V1) / 28.0,
+                     (-q[:, 1] + q[:, 3] + 0.6 * 3.35 * V2) / 32.0,
+                     (-q[:, 2] + 0.4 * 3.35 * V2) / 28.0,
+                     (-q[:, 3] + 0.3 * 3.33 * V1) / 32.0], dim=1)
+    return h_next - h - f
+
+
+def test_physics_solve_error_is_public_and_the_private_name_is_the_same_class():
+    from sklearn_piesn import _rollout, exceptions
+
+    assert exceptions.PhysicsSolveError is _rollout.PhysicsSolveError
+    assert "PhysicsSolveError" in exceptions.__all__
+    assert issubclass(exceptions.PhysicsSolveError, FloatingPointError)
+    assert "PhysicsSolveError" in exceptions.__doc__
+
+
+def test_noisy_levels_below_zero_name_the_row_the_state_and_the_fix():
+    # Low levels and 5% noise: a few measured levels fall below 0, where the
+    # residual's square root is NaN.  The first few rows are all positive, so a
+    # check of only the first rows would let the fit fail later, in a forward
+    # solve, with no hint of the cause.
+    from sklearn_piesn.exceptions import PhysicsSolveError
+
+    d = make_four_tank(n_train=800, n_val=0, n_colloc=400, n_test=0, noise=0.05,
+                       y0=(0.3, 0.3, 0.3, 0.3), input_high=1.0, random_state=0)
+    negative = np.argwhere(d.Y_train < 0)
+    assert len(negative) > 1 and negative[0, 0] > 8
+    row, state = negative[0]
+    est = PhysicsInformedESNRegressor(30, residual=unguarded_four_tank, random_state=0)
+    with pytest.raises(PhysicsSolveError) as info:
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    msg = str(info.value)
+    assert f"at row {row} of Y ({len(np.unique(negative[:, 0]))} of its 800 rows)" in msg
+    assert f"state {state} = {d.Y_train[row, state]:.4g} is outside the residual's domain" in msg
+    assert "torch.sqrt(torch.clamp(h, min=0))" in msg
+    assert "state_range does not clamp" in msg
+    assert not hasattr(est, "W_out_")
+
+
+def test_forward_solve_that_leaves_the_domain_names_the_step_and_the_state():
+    # dh/dt = u - sqrt(h) at dt = 1 from h = 0.05 with u = 0: the first Euler
+    # step overshoots to 0.05 - sqrt(0.05) < 0, and the second starts there.
+    from sklearn_piesn._rollout import solve_forward
+    from sklearn_piesn.exceptions import PhysicsSolveError
+
+    def tank(h_next, h, u):
+        return h_next - h - (u - torch.sqrt(h))
+
+    h1 = 0.05 - np.sqrt(0.05)
+    with pytest.raises(PhysicsSolveError,
+                       match=rf"NaN at step 1 of the forward solve: .* x = x_next = "
+                             rf"\[{h1:.4g}\], u = \[0\]; state 0 = {h1:.4g} is outside"
+                             r".*torch\.clamp\(h, min=0\)"):
+        solve_forward(tank, np.array([0.05]), np.zeros((5, 1)), np.ones(1))
+    # a batch of trajectories says which one
+    x0 = np.array([[0.5], [0.4], [-0.2], [-0.3]])
+    with pytest.raises(PhysicsSolveError,
+                       match=r"step 0 of the forward solve, trajectory 2 of the 4 solved "
+                             r"together \(2 of the 4 trajectories\).*state 0 = -0\.2 is "
+                             r"outside the residual's domain \(at a typical value, 0\.45"):
+        solve_forward(tank, x0, np.zeros((3, 4, 1)), np.ones(1))
