@@ -28,7 +28,7 @@ def _check_dense_finite(A, name):
     """
     if sp.issparse(A):
         raise TypeError(f"{name} is a sparse matrix; pass a dense array ({name}.toarray()).")
-    a = np.asarray(A)
+    a = _sequences.as_array(A, name)
     if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
         raise ValueError(f"Input {name} contains NaN or infinity.")
     return a.shape
@@ -279,7 +279,8 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         U_seqs, u_many = _sequences.as_sequence_list(U, "U")
         if Y is None:
             Y_seqs, y_many = [None], False
-        elif u_many and isinstance(Y, (list, tuple)) and all(np.ndim(y) in (1, 2) for y in Y):
+        elif u_many and isinstance(Y, (list, tuple)) and all(
+                _sequences.ndim(y, f"Y[{i}]") in (1, 2) for i, y in enumerate(Y)):
             # Several single-output sequences may come as a list of 1-D arrays.
             Y_seqs, y_many = list(Y), True
         else:
@@ -299,8 +300,8 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                         f"Sequence {i}: U has {len(u)} steps but Y has {len(y)}; "
                         "each input sequence needs one output row per step."
                     )
-            U_cat, lengths = _sequences.concatenate(U_seqs)
-            Y_cat, _ = _sequences.concatenate(Y_seqs)
+            U_cat, lengths = _sequences.concatenate(U_seqs, "U")
+            Y_cat, _ = _sequences.concatenate(Y_seqs, "Y")
         else:
             U_cat, Y_cat, lengths = U_seqs[0], Y_seqs[0], None
             n_u = _check_dense_finite(U_cat, "U")[:1]
@@ -440,9 +441,11 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
 
         ``name`` is the argument's name in error messages (``U``, ``U_past``).
         """
-        if _sequences.is_sequence_collection(U):
+        if _sequences.is_sequence_collection(U, name):
             for i, u in enumerate(U):
-                _check_dense_finite(u, f"{name}[{i}]")
+                shape = _check_dense_finite(u, f"{name}[{i}]")
+                if len(shape) == 2:  # before stacking, whose error names no sequence
+                    self._check_n_inputs(shape[1], f"{name}[{i}]")
             seqs = [np.asarray(u, dtype=np.float64) for u in U]
             lengths = {len(u) for u in seqs}
             if len(lengths) > 1:
@@ -465,7 +468,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
 
     def _validate_outputs(self, Y, n_steps, name="Y_past", u_name="U_past"):
         """Validate measured outputs (physical, 2-D or 3-D) against ``n_steps``."""
-        Y = np.asarray(Y, dtype=np.float64)
+        Y = _sequences.as_array(Y, name, np.float64)
         n_out = self.n_outputs_
         if Y.ndim == len(n_steps) and n_out == 1:
             Y = Y[..., None]

@@ -583,14 +583,15 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         if sp.issparse(u_colloc):
             raise ValueError("u_colloc is a sparse matrix; pass dense arrays (a list of them).")
         if isinstance(u_colloc, (list, tuple)) and self.n_features_in_ == 1 and all(
-                np.ndim(s) == 1 and not sp.issparse(s) for s in u_colloc) and u_colloc:
+                not sp.issparse(s) and _sequences.ndim(s, f"u_colloc[{i}]") == 1
+                for i, s in enumerate(u_colloc)) and u_colloc:
             # one-input collocation sequences may come as 1-D arrays
             u_colloc = [np.asarray(s)[:, None] for s in u_colloc]
         if isinstance(u_colloc, (list, tuple)):
             for i, s in enumerate(u_colloc):
                 if sp.issparse(s):
                     raise ValueError(f"u_colloc[{i}] is a sparse matrix; pass a dense array.")
-                if (np.ndim(s) == 1 and not isinstance(s, (list, tuple))
+                if (not isinstance(s, (list, tuple)) and np.ndim(s) == 1
                         and len(s) != self.n_features_in_):
                     # an array, not a row given as a list: a 1-D sequence of a multi-input model
                     raise ValueError(
@@ -614,7 +615,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
                 # non-finite values are refused below, naming u_colloc
                 s = validate_data(self, s, dtype=np.float64, reset=False,
                                   ensure_all_finite=False)
-            s = np.asarray(s, dtype=np.float64)
+            s = _sequences.as_array(s, where, np.float64)
             if s.ndim == 1 and self.n_features_in_ == 1:
                 s = s[:, None]
             if s.ndim != 2 or s.shape[1] != self.n_features_in_:

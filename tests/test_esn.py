@@ -612,3 +612,46 @@ def test_free_run_in_time_blocks_continues_exactly(mimo_data, batch):
     whole = net.free_run(U_s, x0, y0, est.W_out_)[1]
     blocks = net.free_run_outputs(U_s, x0, y0, est.W_out_, block_floats=30 * (batch or 1) * 17)
     assert_allclose(blocks, whole, rtol=0, atol=1e-12)
+
+
+def test_ragged_or_mismatched_sequences_name_the_argument_and_the_shapes(mimo_data):
+    # numpy's own messages ("setting an array element with a sequence", "all the
+    # input array dimensions except for the concatenation axis must match
+    # exactly") name neither the argument nor the sequence
+    U, Y = mimo_data
+    rows = U[:200].tolist()
+    rows[7] = rows[7][:1]
+    with pytest.raises(ValueError, match=r"^U is ragged: U\[0\] has shape \(2,\) but U\[7\] "
+                                         r"has shape \(1,\)\. Every row"):
+        ESNRegressor(washout=5).fit(rows, Y[:200])
+    with pytest.raises(ValueError, match=r"^U\[1\] is ragged: U\[1\]\[0\] has shape \(2,\) "
+                                         r"but U\[1\]\[7\] has shape \(1,\)"):
+        ESNRegressor(washout=5).fit([U[:100], rows], [Y[:100], Y[:200]])
+    wide = np.hstack([U[100:200], U[100:200, :1]])
+    with pytest.raises(ValueError, match=r"^The sequences of U have different numbers of "
+                                         r"columns: U\[0\] has shape \(100, 2\) but U\[1\] "
+                                         r"has shape \(100, 3\)"):
+        ESNRegressor(washout=5).fit([U[:100], wide], [Y[:100], Y[100:200]])
+    with pytest.raises(ValueError, match=r"^The sequences of Y have different numbers of "
+                                         r"columns: Y\[0\] has shape \(100, 2\) but Y\[1\] "
+                                         r"has shape \(100, 1\)"):
+        ESNRegressor(washout=5).fit([U[:100], U[100:200]], [Y[:100], Y[100:200, :1]])
+    est = ESNRegressor(n_reservoir=20, washout=5, random_state=0).fit(U[:300], Y[:300])
+    with pytest.raises(ValueError, match=r"^U\[1\] has 3 input columns but the estimator "
+                                         r"was fitted with 2"):
+        est.predict([U[:10], wide[:10]])
+    with pytest.raises(ValueError, match=r"^U is ragged: U\[0\] has shape \(2,\) but U\[7\]"):
+        est.predict(rows)
+    past = Y[:50].tolist()
+    past[3] = past[3][:1]
+    with pytest.raises(ValueError, match=r"^Y_past is ragged: Y_past\[0\] has shape \(2,\) "
+                                         r"but Y_past\[3\] has shape \(1,\)"):
+        est.predict(U[300:310], U_past=U[:50], Y_past=past)
+    with pytest.raises(ValueError, match=r"^Y_past is ragged: Y_past\[0\] has shape \(50, 2\) "
+                                         r"but Y_past\[1\] has shape \(40, 2\)\. Every "
+                                         r"sequence of a batch needs the same shape"):
+        est.predict(np.stack([U[300:310]] * 2), U_past=np.stack([U[:50]] * 2),
+                    Y_past=[Y[:50], Y[:40]])
+    with pytest.raises(ValueError, match=r"^y is ragged: y\[0\] has shape \(2,\) but "
+                                         r"y\[3\] has shape \(1,\)"):
+        est.score(U[:50], past)

@@ -358,3 +358,14 @@ def test_forward_solve_that_leaves_the_domain_names_the_step_and_the_state():
                              r"together \(2 of the 4 trajectories\).*state 0 = -0\.2 is "
                              r"outside the residual's domain \(at a typical value, 0\.45"):
         solve_forward(tank, x0, np.zeros((3, 4, 1)), np.ones(1))
+
+
+def test_ragged_collocation_inputs_name_the_sequence_and_the_rows():
+    U, X = cascade_data(400)
+    est = PhysicsInformedESNRegressor(20, washout=20, residual=CASCADE.residual(DT))
+    rows = U[:50].tolist()
+    rows[4] = [0.1, 0.2]
+    with pytest.raises(ValueError, match=r"^u_colloc\[1\] is ragged: u_colloc\[1\]\[0\] has "
+                                         r"shape \(1,\) but u_colloc\[1\]\[4\] has shape "
+                                         r"\(2,\)"):
+        est.fit(U, X, u_colloc=[U[:50], rows])
