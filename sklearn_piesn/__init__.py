@@ -5,6 +5,8 @@ The public API:
 - :class:`ESNRegressor`, an echo state network with inputs and output feedback;
 - :class:`PhysicsInformedESNRegressor`, the same network with a readout refined
   by a physics loss (PI-ESN and its self-adaptive variant PI-ESN-a);
+- :class:`HybridESNRegressor`, the physics as the backbone of every step and a
+  network that learns what it misses, chosen on held-out data by one rule;
 - :mod:`sklearn_piesn.systems`, the built-in plants and their residuals;
 - :mod:`sklearn_piesn.datasets`, input signals and the dissertation's data sets;
 - :mod:`sklearn_piesn.model_selection`, time-respecting splitters, grid search
@@ -20,6 +22,7 @@ __version__ = "0.1.0"
 
 from ._esn import ESNRegressor
 from ._piesn import PhysicsInformedESNRegressor
+from ._hybrid import HybridESNRegressor
 from .exceptions import OutputRangeWarning
 
-__all__ = ["ESNRegressor", "PhysicsInformedESNRegressor", "OutputRangeWarning", "__version__"]
+__all__ = ["ESNRegressor", "PhysicsInformedESNRegressor", "HybridESNRegressor", "OutputRangeWarning", "__version__"]

@@ -2,7 +2,7 @@
 
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, HybridESNRegressor, PhysicsInformedESNRegressor
 
 #: Row order is time for a sequence model: permuting or subsetting rows changes
 #: the input sequence the reservoir sees, so these two checks cannot hold.
@@ -36,6 +36,10 @@ def _expected_failed_checks(estimator):
             n_reservoir=30, washout=0, random_state=0, residual=decay_residual,
             collocate_training=True, max_iter=2,
         ),
+        # A hybrid with a residual steps the physics from a measured history,
+        # which the checks' predict(X) does not pass (it raises, naming
+        # U_past); without one it is the plain ESN and must conform.
+        HybridESNRegressor(n_reservoir=30, washout=0, random_state=0),
     ],
     expected_failed_checks=_expected_failed_checks,
     xfail_strict=True,

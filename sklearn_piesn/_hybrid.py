@@ -1,0 +1,684 @@
+"""HybridESNRegressor: the plant's physics as the backbone, a network learns what it misses."""
+
+import warnings
+from numbers import Real
+from typing import NamedTuple
+
+import numpy as np
+from sklearn.base import _fit_context
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted
+
+from . import _sequences
+from ._arguments import store_arguments
+from ._esn import ESNRegressor
+from ._estimation import estimate_physics
+from ._piesn import PhysicsInformedESNRegressor
+from ._piesn_fit import _rescale_hidden, _span, _state_scale
+from ._scaling import AffineScaler, check_range
+from ._warn import ModelChoiceWarning, user_stacklevel
+from .training._hybrid_fit import (
+    RIDGE_GRID,
+    HybridData,
+    HybridSettings,
+    esn_network,
+    esn_readout,
+    fit_readout,
+    make_step,
+    physics_run,
+    reconstruct,
+    score_candidates,
+    split_record,
+    unvalidated_choice,
+)
+from .training._hybrid_network import VARIANTS, HybridNetwork, RunState
+from .training._rule import RULE, CandidateScore, ModelChoice
+
+__all__ = ["HybridESNRegressor", "HybridComponents"]
+
+
+class HybridComponents(NamedTuple):
+    """A hybrid prediction split into its physics and its learned correction.
+
+    Attributes
+    ----------
+    physics : ndarray
+        The physics' one-step prediction of every measured output
+        (``C p[n]``), from the model's own previous state.
+    correction : ndarray
+        What the network adds to it (``C s_hat[n] - C p[n]``).
+    prediction : ndarray
+        Their sum, :meth:`HybridESNRegressor.predict`.
+    """
+
+    physics: np.ndarray
+    correction: np.ndarray
+    prediction: np.ndarray
+
+
+class HybridESNRegressor(ESNRegressor):
+    r"""Hybrid model: the physics steps the plant, an echo state network corrects it.
+
+    Where :class:`PhysicsInformedESNRegressor` learns the whole plant and
+    uses the physics as a teacher (so it can be no better than its physics),
+    a hybrid keeps the physics as the backbone of every step and trains the
+    network only on what the physics misses.  With ``p[n] = Phi(s_hat[n-1],
+    u[n-1])`` the residual solved one step forward from the model's own last
+    state, the measured states of the ``"output"`` variant are
+
+    .. math::
+
+        C \hat z[n] = C z(p[n]) + W^{out} [x[n];\, z(p[n]);\, u[n];\, 1]
+
+    with ``x[n]`` the reservoir state driven by the inputs and the fed-back
+    outputs (eq. 20), ``z`` the scaled states and ``C`` the measured ones;
+    unmeasured states follow the physics.  ``W_out`` is a ridge regression
+    on teacher-forced rows, so a strong ridge gives the physics alone and a
+    weak one lets the network correct it.  The variants (see
+    :mod:`sklearn_piesn.training._hybrid_network`) are ``"output"``,
+    ``"full"`` (the physics also drives the reservoir), ``"input"`` (only
+    drives it) and ``"parallel"`` (the physics simulated alone, nothing
+    measured fed back: robust to measurement noise).
+
+    ``fit`` decides by **one rule** which model to use: the plain ESN on the
+    same reservoir, the physics alone (the user's parameters and the
+    estimated ones) and every hybrid variant at every ridge of the grid are
+    fitted on the head of the record and free-run over its held-out end; the
+    lowest normalised error, charged for leaving the plant's envelope on a
+    stability probe, wins and is refitted on the whole record
+    (:mod:`sklearn_piesn.training._rule`).  :attr:`model_choice_` holds the
+    scores, and a :class:`~sklearn_piesn.exceptions.ModelChoiceWarning` says
+    so when the winner is not a hybrid.
+
+    Parameters
+    ----------
+    n_reservoir : int, default=200
+        Reservoir units ``N_x``, as in :class:`ESNRegressor`.
+    spectral_radius, leak_rate, input_scaling, feedback_scaling : float
+        As in :class:`ESNRegressor` (``rho``, ``alpha``, ``delta_in``,
+        ``delta_fb``); ``feedback_scaling`` also scales ``W_p``, the weights
+        of the physics prediction in the reservoir's drive.
+    bias_scaling, input_connectivity, reservoir_connectivity : float
+        As in :class:`ESNRegressor`.
+    ridge : float, default=1e-5
+        The plain ESN's ridge ``gamma`` (eq. 23), for the ESN candidate.
+    feedback_noise : float, default=0.0
+        Standard deviation (scaled units) of noise on the fed-back states in
+        teacher forcing, for the ESN and the feedback variants; it also
+        perturbs the state the physics steps from.
+    washout : int, default=50
+        Leading rows of each sequence left out of the regression.
+    readout_input, fit_intercept : bool, default=False
+        As in :class:`ESNRegressor`.
+    scaling : {"minmax", "standard"} or None, default="minmax"
+        As in :class:`ESNRegressor`.
+    input_range, output_range : pair (lo, hi) or None, default=None
+        As in :class:`ESNRegressor`; ``output_range`` is also the envelope of
+        the stability probe.
+    random_state : int, RandomState instance or None, default=None
+        Draws the reservoir (the plain ESN's, then ``W_p``) and the feedback
+        noise.
+    residual : callable, torch.nn.Module or None, default=None
+        The plant's one-step residual ``r = residual(x_next, x, u)`` over the
+        full state (physical units, one component per state), as for
+        :class:`PhysicsInformedESNRegressor`; trainable ``nn.Parameter``\ s
+        are estimated.  ``None`` gives the plain ESN.
+    observed_states : sequence of int or None, default=None
+        The state each column of ``Y`` measures (None: all, in order).
+        Unmeasured states are reconstructed along the record by multiple
+        shooting and, at prediction, over the measured history.
+    state_range : pair (lo, hi) or None, default=None
+        Known range of every state, for the scaling of unmeasured ones.
+    estimate_parameters : {"auto", True, False}, default="auto"
+        Whether to estimate the residual's trainable parameters.
+    validation_fraction : float in [0, 0.5), default=0.2
+        Fraction of each sequence held out for the rule (at least 20 steps).
+        0 holds nothing out: the model is then the ``hybrid`` variant named
+        (``"auto"``: ``"output"``) at ``correction_ridge`` (``"auto"``: the
+        middle of the grid), and :attr:`model_choice_` says so.
+    hybrid : {"auto", "output", "full", "input", "parallel"}, default="auto"
+        The hybrid variant; "auto" lets the rule try all four.
+    correction_ridge : float or "auto", default="auto"
+        Ridge of the correction readout; "auto" lets the rule try
+        ``1e-6 ... 1e2``.
+
+    Attributes
+    ----------
+    model_choice_ : ModelChoice
+        The winner (``winner.kind`` is ``"hybrid"``, ``"physics"`` or
+        ``"esn"``), every candidate's held-out scores, and the rule.
+    W_out_ : ndarray of shape (n_outputs, n_readout_features)
+        The plain ESN's readout on the whole record (the baseline, and the
+        model when the ESN wins).
+    W_correction_ : ndarray of shape (n_outputs, n_hybrid_features) or None
+        The winning hybrid's correction readout.
+    W_p_ : ndarray of shape (n_reservoir, n_states)
+        Weights of the scaled physics prediction in the reservoir's drive.
+    hybrid_network_ : HybridNetwork or None
+        The winning hybrid's fixed part.
+    residual_ : callable
+        The residual with the estimated parameters.
+    physics_params_ : dict of str to ParameterEstimate
+    n_states_ : int
+    observed_states_ : ndarray of int
+    state_scaler_ : AffineScaler
+        The scaling of every state.
+    reconstructed_states_ : list of ndarray
+        Every state along each training sequence.
+    correction_share_ : ndarray of shape (n_outputs,)
+        RMS of the correction over RMS of the output's variation along the
+        training record (teacher-forced): 0 is the physics alone.
+    W_, W_in_, W_fb_, W_b_, input_scaler_, output_scaler_, output_envelope_
+        As in :class:`ESNRegressor` (the shared reservoir).
+
+    See Also
+    --------
+    PhysicsInformedESNRegressor : The dissertation's PI-ESN and PI-ESN-a.
+
+    References
+    ----------
+    .. [1] Pathak et al., "Hybrid forecasting of chaotic processes: using
+       machine learning in conjunction with a knowledge-based model", Chaos
+       28, 041101 (2018).
+    .. [2] Duncan et al., "Optimizing the combination of data-driven and
+       model-based elements in hybrid reservoir computing", Chaos 33, 103109
+       (2023).
+
+    Examples
+    --------
+    A first-order plant ``dy/dt = -y + u - 0.3 y^2`` whose physics misses the
+    quadratic loss:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn import HybridESNRegressor
+    >>> def residual(y_next, y, u):
+    ...     return y_next - y - 0.1 * (-y + u)
+    >>> rng = np.random.default_rng(0)
+    >>> U = np.repeat(rng.uniform(0, 1, 60), 20)[:, None]
+    >>> Y = np.zeros((len(U), 1))
+    >>> for n in range(len(U) - 1):
+    ...     Y[n + 1] = Y[n] + 0.1 * (-Y[n] + U[n] - 0.3 * Y[n] ** 2)
+    >>> est = HybridESNRegressor(50, washout=20, residual=residual, random_state=0)
+    >>> est = est.fit(U[:900], Y[:900])
+    >>> est.model_choice_.winner.kind
+    'hybrid'
+    """
+
+    _parameter_constraints = {
+        **ESNRegressor._parameter_constraints,
+        "residual": [callable, None],
+        "observed_states": ["array-like", None],
+        "state_range": ["array-like", None],
+        "estimate_parameters": [StrOptions({"auto"}), "boolean"],
+        "validation_fraction": [Interval(Real, 0, 0.5, closed="left")],
+        "hybrid": [StrOptions({"auto", *VARIANTS})],
+        "correction_ridge": [StrOptions({"auto"}), Interval(Real, 0, None, closed="left")],
+    }
+
+    def __init__(
+        self,
+        n_reservoir=200,
+        *,
+        spectral_radius=0.8,
+        leak_rate=1.0,
+        input_scaling=0.1,
+        feedback_scaling=0.1,
+        bias_scaling=0.0,
+        input_connectivity=0.5,
+        reservoir_connectivity=1.0,
+        ridge=1e-5,
+        feedback_noise=0.0,
+        washout=50,
+        readout_input=False,
+        fit_intercept=False,
+        scaling="minmax",
+        input_range=None,
+        output_range=None,
+        random_state=None,
+        residual=None,
+        observed_states=None,
+        state_range=None,
+        estimate_parameters="auto",
+        validation_fraction=0.2,
+        hybrid="auto",
+        correction_ridge="auto",
+    ):
+        store_arguments(self, locals())
+
+    # ------------------------------------------------------------ fit
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, U, Y, u_colloc=None):
+        """Estimate the physics, fit every candidate and keep the one the rule picks.
+
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs), or a list of such arrays
+            Training inputs.
+        Y : array-like of shape (n_steps,) or (n_steps, n_outputs), or a list
+            Measured outputs (the states ``observed_states``).
+        u_colloc : list of array-like of shape (n_colloc, n_inputs), optional
+            Inputs with no measured output; the candidates' free runs continue
+            over them as part of the stability probe.
+
+        Returns
+        -------
+        self : HybridESNRegressor
+            A fit that raises leaves the estimator as it was.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=600, n_val=0, n_colloc=0, n_test=100)
+        >>> est = HybridESNRegressor(60, residual=d.plant.residual(d.dt),
+        ...                          output_range=d.output_range, random_state=0)
+        >>> est = est.fit(d.U_train, d.Y_train)
+        >>> sorted({c.kind for c in est.model_choice_.candidates})
+        ['esn', 'hybrid', 'physics']
+        """
+        return self._transactional_fit(self._fit, U, Y, u_colloc)
+
+    def _fit(self, U, Y, u_colloc):
+        if self.residual is None:
+            if self.observed_states is not None:
+                raise ValueError("observed_states needs a residual: without physics the "
+                                 "network has no equations for the unmeasured states.")
+            super()._fit(U, Y)
+            self._finish_plain()
+            return
+        U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
+        spec = PhysicsInformedESNRegressor._residual_spec(self, Y_cat)
+        colloc = PhysicsInformedESNRegressor._validate_colloc(self, u_colloc, lengths)
+        U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
+        obs, n = spec.observed, spec.n_states
+        settings = self._settings(spec)
+        split = split_record(lengths, self.validation_fraction if self.validation_fraction
+                             else 0.0, self.washout)
+
+        full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split)
+
+        # ---- scalings and the reservoir (the plain ESN's, bit for bit)
+        self._fit_scalers(U_cat, Y_cat)
+        s_offset, s_scale = self._state_scaling(spec, full.states, state_range)
+        rng = self._init_reservoir()
+        u_sc = (self.input_scaler_.offset_, self.input_scaler_.scale_)
+        esn = esn_network(self._reservoir, settings, (s_offset, s_scale), u_sc, obs)
+        self.W_out_ = esn_readout(esn, settings, U_seq, Y_seq, rng)
+        W_p = rng.uniform(-self.feedback_scaling, self.feedback_scaling,
+                          size=(self.n_reservoir, n))
+
+        def step_of(residual):
+            return make_step(residual, U_seq, full.states, scale)
+
+        def build(variant, residual):
+            return HybridNetwork(variant, self._reservoir, W_p, step_of(residual), obs,
+                                 *u_sc, s_offset, s_scale, self.readout_input,
+                                 self.fit_intercept)
+
+        # ---- the rule, and the winner refitted on the whole record
+        if split.validated:
+            data = HybridData(U_seq, Y_seq, obs, n, split, u_sc[0], u_sc[0] + u_sc[1],
+                              np.vstack(colloc) if colloc else None, esn, step_of)
+            choice = score_candidates(build, settings, data, head, self.residual,
+                                      self.output_envelope_, rng)
+        else:
+            choice = unvalidated_choice(settings)
+        winner = choice.winner
+        hybrid_net, W_corr = None, None
+        if winner.kind == "hybrid":
+            hybrid_net = build(winner.variant, full.residual)
+            W_corr = fit_readout(hybrid_net, settings, U_seq, full.states, [winner.ridge],
+                                 rng)[0]
+        self.n_states_ = n
+        self.observed_states_ = obs.copy()
+        self.residual_ = full.residual
+        self.physics_params_ = full.parameters
+        self.reconstructed_states_ = full.states
+        self.state_scaler_ = AffineScaler.from_parts(self.scaling, s_offset, s_scale)
+        self.W_p_ = W_p
+        self.hybrid_network_ = hybrid_net
+        self.W_correction_ = W_corr
+        self.model_choice_ = choice
+        self._scale = scale
+        self.correction_share_ = (self._correction_share(U_seq, full.states)
+                                  if hybrid_net is not None else np.zeros(len(obs)))
+        if winner.kind != "hybrid":
+            warnings.warn(
+                f"The rule chose {winner.label}, not a hybrid: {RULE}. Scores (best of "
+                f"each kind): {choice.summary()}. See model_choice_.",
+                ModelChoiceWarning, stacklevel=user_stacklevel())
+
+    def _physics_fits(self, spec, U_seq, Y_seq, Y_cat, split):
+        """The physics estimated on the whole record and on its head, and the state scale."""
+        obs, n = spec.observed, spec.n_states
+        obs_range = check_range(self.output_range, len(obs), "output_range", self.scaling)
+        state_range = check_range(self.state_range, n, "state_range", self.scaling)
+        obs_span = (_span(*obs_range) if obs_range is not None
+                    else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
+        scale, hidden_known = _state_scale(self, spec, obs_span, state_range)
+        full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale, estimate=spec.estimate)
+        if not hidden_known:
+            scale = _rescale_hidden(scale, spec.hidden, full.states)
+            full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
+                               estimate=spec.estimate)
+        head = full
+        if split.validated:
+            with warnings.catch_warnings():
+                # the head is part of the record: its warnings repeat the record's
+                warnings.simplefilter("ignore")
+                head = reconstruct(self.residual, [u[:h] for u, h in zip(U_seq, split.head)],
+                                   [y[:h] for y, h in zip(Y_seq, split.head)], obs, n, scale,
+                                   estimate=spec.estimate)
+        return full, head, scale, state_range
+
+    def _settings(self, spec):
+        variants = VARIANTS if self.hybrid == "auto" else (self.hybrid,)
+        if self.correction_ridge != "auto":
+            ridges = (float(self.correction_ridge),)
+        elif self.validation_fraction > 0:
+            ridges = RIDGE_GRID
+        else:
+            ridges = (RIDGE_GRID[len(RIDGE_GRID) // 2],)
+        if self.hybrid == "auto" and self.validation_fraction == 0:
+            variants = ("output",)
+        return HybridSettings(variants, ridges, float(self.ridge), int(self.washout),
+                              float(self.feedback_noise), bool(self.readout_input),
+                              bool(self.fit_intercept), float(self.validation_fraction),
+                              bool(spec.estimate))
+
+    def _state_scaling(self, spec, states, state_range):
+        """Offsets and scales of every state: measured ones as the ESN scales ``Y``."""
+        n = spec.n_states
+        offset, scale = np.zeros(n), np.ones(n)
+        offset[spec.observed] = self.output_scaler_.offset_
+        scale[spec.observed] = self.output_scaler_.scale_
+        if len(spec.hidden):
+            if state_range is not None:
+                lo, hi = state_range[0][spec.hidden], state_range[1][spec.hidden]
+            else:
+                H = np.vstack([S[:, spec.hidden] for S in states])
+                lo, hi = H.min(axis=0), H.max(axis=0)
+            offset[spec.hidden] = lo
+            scale[spec.hidden] = _span(lo, hi)
+        return offset, scale
+
+    def _correction_share(self, U_seq, S_seq):
+        net, W = self.hybrid_network_, self.W_correction_
+        corr, total = [], []
+        for U, S in zip(U_seq, S_seq):
+            rows = net.teacher_forced_rows(U, S, self.washout)
+            c = rows.features @ W.T
+            corr.append(c if net.backbone else c - rows.physics)
+            total.append((rows.targets + rows.physics) if net.backbone else rows.targets)
+        corr, total = np.vstack(corr), np.vstack(total)
+        spread = np.sqrt(np.mean((total - total.mean(axis=0)) ** 2, axis=0))
+        return np.sqrt(np.mean(corr ** 2, axis=0)) / np.where(spread > 0, spread, 1.0)
+
+    def _finish_plain(self):
+        self.n_states_ = self.n_outputs_
+        self.observed_states_ = np.arange(self.n_outputs_)
+        self.residual_ = None
+        self.physics_params_ = {}
+        self.reconstructed_states_ = None
+        self.state_scaler_ = self.output_scaler_
+        self.W_p_ = None
+        self.hybrid_network_ = None
+        self.W_correction_ = None
+        self.model_choice_ = ModelChoice(
+            CandidateScore("ESN", "esn", None, self.ridge, np.nan, np.nan), (), False)
+        self.correction_share_ = np.zeros(self.n_outputs_)
+
+    # ------------------------------------------------------------ prediction
+    @property
+    def _uses_physics(self):
+        return self.model_choice_.winner.kind != "esn"
+
+    def _embed(self, Y):
+        out = np.zeros(Y.shape[:-1] + (self.n_states_,))
+        out[..., self.observed_states_] = Y
+        return out
+
+    def _history_states(self, U_past, Y_past, residual):
+        """Every state over one measured history (unmeasured ones estimated)."""
+        if self.n_states_ == len(self.observed_states_):
+            return self._embed(Y_past)
+        fit = estimate_physics(residual, [(U_past, Y_past)], self.observed_states_,
+                               self.n_states_, self._scale, estimate=False)
+        S = np.array(fit.states[0][:len(Y_past)], dtype=float)
+        S[:, self.observed_states_] = Y_past
+        return S
+
+    def _start(self, U, U_past, Y_past, residual, run_start):
+        """The batch's start (one row per scenario) from its measured history."""
+        if U_past is None or Y_past is None:
+            raise ValueError(
+                f"The {self.model_choice_.winner.label} model steps the physics from the "
+                "last measured state: pass the measured history with U_past= and Y_past= "
+                "(at least washout steps of inputs and measured outputs before U).")
+        U_past = self._validate_inputs(U_past, "U_past")
+        Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+        batched = U.ndim == 3
+        if U_past.ndim == 3:
+            if not batched or len(U_past) != len(U):
+                raise ValueError(
+                    f"U_past holds {len(U_past)} scenario histories but U holds "
+                    f"{len(U) if batched else 'a single sequence'}; pass one history per "
+                    "scenario (3-D) or one shared history (2-D).")
+            rows = [run_start(u, self._history_states(u, y, residual))
+                    for u, y in zip(U_past, Y_past)]
+            return RunState(*(np.concatenate(a) for a in zip(*((r.x, r.s, r.u) for r in rows))))
+        start = run_start(U_past, self._history_states(U_past, Y_past, residual))
+        return start.repeat(len(U)) if batched else start
+
+    def _run(self, U, U_past, Y_past, kind=None, estimated=True):
+        """States and physics predictions (physical units) of a free run.
+
+        ``kind`` is the winner's by default; ``"physics"`` runs the physics
+        alone.
+        """
+        kind = self.model_choice_.winner.kind if kind is None else kind
+        residual = self.residual_ if estimated else self.residual
+        if kind == "hybrid":
+            net, W = self.hybrid_network_, self.W_correction_
+            start = self._start(U, U_past, Y_past, residual, net.warm_up)
+            U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
+            S, P, _ = net.run(W, start, U_t)
+        else:
+            step = make_step(residual, [U], [self._embed(np.atleast_2d(
+                self.output_scaler_.offset_))], self._scale)
+
+            def physics_start(u, S_past):
+                return RunState(np.zeros((1, 0)), S_past[-1:].copy(), u[-1:].copy())
+
+            start = self._start(U, U_past, Y_past, residual, physics_start)
+            U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
+            drive = np.concatenate([start.u[None], U_t[:-1]])
+            S = physics_run(step, start.s, drive)
+            P = S
+        S, P = (S.transpose(1, 0, 2), P.transpose(1, 0, 2)) if U.ndim == 3 else (S[:, 0], P[:, 0])
+        if not np.all(np.isfinite(S)):
+            raise FloatingPointError(
+                f"The free run of the {self.model_choice_.winner.label} model left the "
+                "finite numbers: the residual returned NaN or infinity for a state outside "
+                "its domain (clamp it inside the residual, e.g. torch.clamp(h, min=0) "
+                "under a square root), or the correction is unstable (set "
+                "correction_ridge higher).")
+        return S, P
+
+    def _predict_network(self, U, U_past, Y_past, validated=False):
+        check_is_fitted(self)
+        if not self._uses_physics:
+            return super()._predict_network(U, U_past, Y_past, validated)
+        U = U if validated else self._validate_inputs(U)
+        return self._run(U, U_past, Y_past)[0]
+
+    def _predict(self, U, U_past=None, Y_past=None, validated=False):
+        Y = self._predict_network(U, U_past, Y_past, validated)
+        return Y if not self._uses_physics else Y[..., self.observed_states_]
+
+    def predict_states(self, U, *, U_past=None, Y_past=None):
+        """Free-run prediction of every state, measured or not.
+
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+        U_past, Y_past : array-like
+            Measured history (``Y_past`` holds the measured columns).
+
+        Returns
+        -------
+        S : ndarray of shape (n_steps, n_states), with a leading n_scenarios axis for a batch
+            The unmeasured states are the physics' own steps (NaN when the
+            rule chose the plain ESN, which has no equations for them).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(observed=("h1", "h2"), n_train=600, n_val=0, n_colloc=0,
+        ...                    n_test=100)
+        >>> est = HybridESNRegressor(60, residual=d.plant.residual(d.dt),
+        ...                          observed_states=[0, 1], random_state=0)
+        >>> est = est.fit(d.U_train, d.Y_train)
+        >>> est.predict_states(d.U_test, U_past=d.U_train, Y_past=d.Y_train).shape
+        (100, 4)
+        """
+        check_is_fitted(self)
+        if not self._uses_physics:
+            Y = super()._predict_network(U, U_past, Y_past)
+            out = np.full(Y.shape[:-1] + (self.n_states_,), np.nan)
+            out[..., self.observed_states_] = Y
+            return out
+        return self._run(self._validate_inputs(U), U_past, Y_past)[0]
+
+    def predict_components(self, U, *, U_past, Y_past):
+        """The prediction split into the physics' steps and the network's correction.
+
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+        U_past, Y_past : array-like
+            Measured history.
+
+        Returns
+        -------
+        HybridComponents
+            ``physics + correction == prediction`` for every measured output.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=600, n_val=0, n_colloc=0, n_test=100)
+        >>> est = HybridESNRegressor(60, residual=d.plant.residual(d.dt), hybrid="output",
+        ...                          random_state=0).fit(d.U_train, d.Y_train)
+        >>> c = est.predict_components(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+        >>> bool(np.allclose(c.physics + c.correction, c.prediction))
+        True
+        """
+        check_is_fitted(self)
+        if not self._uses_physics:
+            raise ValueError("The rule chose the plain ESN: the prediction has no physics "
+                             "part (see model_choice_).")
+        S, P = self._run(self._validate_inputs(U), U_past, Y_past)
+        obs = self.observed_states_
+        return HybridComponents(P[..., obs], S[..., obs] - P[..., obs], S[..., obs])
+
+    def predict_physics(self, U, *, U_past, Y_past, estimated=True):
+        """The physics alone, stepped from the last state of a measured history.
+
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+        U_past, Y_past : array-like
+            Measured history.
+        estimated : bool, default=True
+            Use :attr:`residual_` (estimated parameters); False the residual
+            as passed.
+
+        Returns
+        -------
+        Y : ndarray of shape (n_steps, n_outputs), with a leading n_scenarios axis for a batch
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=600, n_val=0, n_colloc=0, n_test=100)
+        >>> est = HybridESNRegressor(60, residual=d.plant.residual(d.dt),
+        ...                          random_state=0).fit(d.U_train, d.Y_train)
+        >>> P = est.predict_physics(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+        >>> bool(np.allclose(P, d.Y_test))      # Euler data: the physics is exact
+        True
+        """
+        check_is_fitted(self)
+        if self.residual is None:
+            raise ValueError("This estimator has no residual; set residual=... to use it.")
+        S, _ = self._run(self._validate_inputs(U), U_past, Y_past, "physics", estimated)
+        return self._format_output(S[..., self.observed_states_])
+
+    # ------------------------------------------------------------ control
+    def _refuse_export(self, what):
+        if self._uses_physics:
+            raise NotImplementedError(
+                f"{what} exports the network alone, but this model steps the physics too "
+                f"({self.model_choice_.winner.label}); an export without its physics would "
+                "not be the model that was fitted. Exporting hybrids is not implemented "
+                "yet: use predict, or PhysicsInformedESNRegressor for a network-only model.")
+
+    def to_torch(self, dtype="float64", device="cpu"):
+        """The fitted model as a torch module, when the rule chose the plain ESN.
+
+        Parameters
+        ----------
+        dtype : {"float64", "float32"}, default="float64"
+        device : str or torch.device, default="cpu"
+
+        Returns
+        -------
+        module : sklearn_piesn.control.NetworkModule
+
+        Raises
+        ------
+        NotImplementedError
+            When the model uses the physics (a hybrid or the physics alone).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> U = np.linspace(0, 1, 300)[:, None]
+        >>> est = HybridESNRegressor(20, random_state=0).fit(U, U[:, 0] ** 2)
+        >>> est.to_torch().rollout(U[None, :5]).shape
+        torch.Size([1, 5, 1])
+        """
+        self._refuse_export("to_torch()")
+        return super().to_torch(dtype, device)
+
+    def to_casadi(self):
+        """One network step as a CasADi function, when the rule chose the plain ESN.
+
+        Returns
+        -------
+        step : casadi.Function
+
+        Raises
+        ------
+        NotImplementedError
+            When the model uses the physics (a hybrid or the physics alone).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> U = np.linspace(0, 1, 300)[:, None]
+        >>> est = HybridESNRegressor(20, random_state=0).fit(U, U[:, 0] ** 2)
+        >>> est.to_casadi().size1_in("state")
+        21
+        """
+        self._refuse_export("to_casadi()")
+        return super().to_casadi()

@@ -1,0 +1,9 @@
+"""The physics stage: the plant's equations stepped, solved and estimated.
+
+Private subpackage.  Its modules take the user's residual and plain arrays
+and return plain arrays or dataclasses; nothing here knows about the
+estimators.
+
+- :mod:`~sklearn_piesn.physics._step`: one step of the physics from a batch of
+  states, the building block of the hybrid models' free runs.
+"""

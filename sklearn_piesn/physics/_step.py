@@ -1,0 +1,161 @@
+"""One step of the physics from a batch of states.
+
+The hybrid models advance the physics once per network step, from a state the
+network itself produced, so the forward solve of :mod:`sklearn_piesn._rollout`
+is needed one step at a time and for many rows at once (scenarios, candidate
+readouts, probe segments).  :class:`PhysicsStep` keeps what that solve
+computes once (the evaluation backend and the chord matrix ``A^{-1}``, ``A =
+dF/dx_next``) and applies
+
+.. math::
+
+    x_{n+1} \\leftarrow x_{n+1} - A^{-1} F(x_{n+1}, x_n, u_n),
+    \\qquad x_{n+1}^{(0)} = x_n,
+
+once for an explicit scheme (Euler, RK4: ``F = x_next - G(x_n, u_n)``, so
+``A = I`` and one update is exact) and until converged for an implicit one.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._rollout import (
+    MAX_CHORD,
+    PhysicsSolveError,
+    call_residual,
+    chord_matrix,
+    for_solving,
+    numpy_backend,
+    solve_forward,
+)
+
+__all__ = ["PhysicsStep"]
+
+#: Schemes whose residual is ``x_next - G(x, u)``: one chord update is exact.
+EXPLICIT_SCHEMES = ("euler", "rk4")
+#: Relative tolerance of an implicit step (that of the forward solve).
+_TOL = 1e-9
+
+
+def _unit_slope_in_x_next(residual, x, u, scale, backend):
+    """Whether ``F(x_next, x, u) - x_next`` does not depend on ``x_next`` (explicit).
+
+    Checked at two guesses a state span apart, to rounding: a residual of the
+    form ``x_next - G(x, u)`` passes, any other dependence on ``x_next`` fails.
+    """
+    far = x + scale
+    with np.errstate(all="ignore"):
+        g0 = x - call_residual(residual, x, x, u, backend)
+        g1 = far - call_residual(residual, far, x, u, backend)
+    return bool(np.all(np.isfinite(g0)) and np.allclose(g0, g1, rtol=1e-12,
+                                                        atol=1e-12 * float(np.max(scale))))
+
+
+@dataclass(frozen=True)
+class PhysicsStep:
+    """``x[n+1] = Phi(x[n], u[n])``: the residual solved for one step, row-wise.
+
+    Build it with :meth:`of`.
+
+    Attributes
+    ----------
+    residual : callable
+        The residual ``F(x_next, x, u)`` actually evaluated (a plant
+        residual's numpy view where it has one).
+    backend : {"numpy", "torch"}
+        What the residual is evaluated on.
+    A_inv : ndarray of shape (n_states, n_states)
+        Inverse of ``dF/dx_next`` (the identity for explicit schemes).
+    explicit : bool
+        Whether one chord update solves a step exactly.
+    scale : ndarray of shape (n_states,)
+        Typical magnitude of each state (tolerances).
+
+    Examples
+    --------
+    Explicit Euler of ``dx/dt = -x + u`` at ``dt = 0.1``, two rows at once:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn.physics._step import PhysicsStep
+    >>> def residual(x_next, x, u):
+    ...     return x_next - x - 0.1 * (-x + u)
+    >>> step = PhysicsStep.of(residual, np.zeros((1, 1)), np.zeros((1, 1)), np.ones(1))
+    >>> step(np.array([[0.0], [1.0]]), np.array([[1.0], [1.0]])).ravel()
+    array([0.1, 1. ])
+    """
+
+    residual: object
+    backend: str
+    A_inv: np.ndarray
+    explicit: bool
+    scale: np.ndarray
+
+    @classmethod
+    def of(cls, residual, x, u, scale):
+        """The step of ``residual`` linearised at one row ``(x, u)`` (physical units).
+
+        Parameters
+        ----------
+        residual : callable
+            ``F(x_next, x, u)`` with one component per state.
+        x : array-like of shape (n_states,) or (1, n_states)
+        u : array-like of shape (n_inputs,) or (1, n_inputs)
+        scale : array-like of shape (n_states,)
+
+        Returns
+        -------
+        PhysicsStep
+        """
+        solver = for_solving(residual)
+        x = np.atleast_2d(np.asarray(x, dtype=float))[:1].copy()
+        u = np.atleast_2d(np.asarray(u, dtype=float))[:1]
+        scale = np.asarray(scale, dtype=float)
+        backend = numpy_backend(solver, x, u)
+        A_inv = chord_matrix(solver, x.copy(), u, scale, backend)
+        explicit = (getattr(solver, "scheme", None) in EXPLICIT_SCHEMES
+                    or _unit_slope_in_x_next(solver, x, u, scale, backend))
+        return cls(solver, backend, np.eye(len(A_inv)) if explicit else A_inv, explicit,
+                   scale)
+
+    def __call__(self, x, u):
+        """The states one step after ``x`` under ``u``.
+
+        Parameters
+        ----------
+        x : ndarray of shape (..., n_states)
+        u : ndarray of shape (..., n_inputs)
+            Leading axes as those of ``x``.
+
+        Returns
+        -------
+        x_next : ndarray of the shape of ``x``
+            Non-finite where the residual is (a state outside its domain).
+        """
+        shape = x.shape
+        x2 = x.reshape(-1, shape[-1])
+        u2 = np.broadcast_to(u, shape[:-1] + u.shape[-1:]).reshape(-1, u.shape[-1])
+        with np.errstate(all="ignore"):
+            if self.explicit:
+                r = call_residual(self.residual, x2, x2, u2, self.backend)
+                return (x2 - r).reshape(shape)
+            nxt = x2.copy()
+            for _ in range(MAX_CHORD):
+                r = call_residual(self.residual, nxt, x2, u2, self.backend)
+                done = np.abs(r) <= _TOL * (np.abs(nxt) + self.scale)
+                if np.all(done | ~np.isfinite(r)):
+                    break
+                nxt = nxt - r @ self.A_inv.T
+            else:
+                # slow contraction: a full solve of the rows, fresh chord matrices
+                nxt = self._solve_rows(x2, u2)
+        return nxt.reshape(shape)
+
+    def _solve_rows(self, x, u):
+        out = np.empty_like(x)
+        for i in range(len(x)):
+            try:
+                out[i] = solve_forward(self.residual, x[i], u[i][None], self.scale)[0]
+            except PhysicsSolveError:
+                out[i] = np.nan
+        return out

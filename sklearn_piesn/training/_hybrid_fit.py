@@ -1,0 +1,388 @@
+"""The stages of a hybrid fit, each taking and returning plain data.
+
+1. :func:`split_record`: the held-out end of each training sequence;
+2. :func:`reconstruct`: the physics' parameters and every state along the
+   record (multiple shooting, :mod:`sklearn_piesn._estimation`), on the head
+   for the candidates and on the whole record for the refit;
+3. :func:`score_candidates`: every candidate fitted on the head and scored
+   on the held-out end (:mod:`~sklearn_piesn.training._rule`);
+4. :func:`fit_readout`: the winner's readout on the whole record.
+
+:class:`HybridSettings` holds what the estimator's parameters say; nothing
+here reads the estimator.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._estimation import estimate_physics
+from .._free_run import _probe_segments
+from .._network import Network
+from .._readout import ridge_penalty, solve_ridge
+from .._reservoir import teacher_forced_states
+from ..physics._step import PhysicsStep
+from ._rule import CandidateScore, ModelChoice, choose, penalised_error
+
+__all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
+           "reconstruct", "score_candidates", "fit_readout", "physics_run", "esn_network",
+           "esn_readout", "make_step", "unvalidated_choice"]
+
+#: Fewest held-out steps of a sequence, and fewest steps before them beyond the washout.
+MIN_HELD_OUT = 20
+#: Ridge factors of the readouts the rule tries (``ridge="auto"``): the best
+#: ridge of a correction spans 10^4 between clean and noisy data (issue 19's
+#: prototypes), so the grid spans eight decades.
+RIDGE_GRID = tuple(10.0 ** k for k in range(-6, 3))
+#: Random-level steps of the stability probe (besides every corner held).
+PROBE_RANDOM_STEPS = 1000
+
+
+@dataclass(frozen=True)
+class HybridSettings:
+    """What the estimator's parameters ask of a hybrid fit.
+
+    Attributes
+    ----------
+    variants : tuple of str
+        Hybrid variants to try (one when the user names one).
+    ridges : tuple of float
+        Ridge factors of the correction readouts to try.
+    esn_ridge : float
+        The plain ESN's ridge (the user's ``ridge``).
+    washout : int
+    feedback_noise : float
+    readout_input, fit_intercept : bool
+    validation_fraction : float
+    estimate : bool
+        Whether the residual's trainable parameters are estimated.
+    """
+
+    variants: tuple
+    ridges: tuple
+    esn_ridge: float
+    washout: int
+    feedback_noise: float
+    readout_input: bool
+    fit_intercept: bool
+    validation_fraction: float
+    estimate: bool
+
+
+@dataclass(frozen=True)
+class Split:
+    """The head of each training sequence; the rest is held out.
+
+    Attributes
+    ----------
+    head : list of int
+        Steps of each sequence in the head (its length where nothing of it is
+        held out).
+    validated : bool
+        Whether anything is held out.
+    """
+
+    head: list
+    validated: bool
+
+
+@dataclass(frozen=True)
+class PhysicsFit:
+    """The physics as estimated from some stretch of the record.
+
+    Attributes
+    ----------
+    residual : callable
+        With the estimated parameters (the residual passed when none).
+    parameters : dict of str to ParameterEstimate
+    states : list of ndarray of shape (n_steps, n_states)
+        Every state along each sequence: measured where measured,
+        reconstructed elsewhere.
+    """
+
+    residual: object
+    parameters: dict
+    states: list
+
+
+def split_record(lengths, fraction, washout):
+    """Hold out the last ``fraction`` of every sequence long enough for it.
+
+    A sequence is held out from when the held-out part has at least
+    :data:`MIN_HELD_OUT` steps and the head keeps that many beyond the
+    washout.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.training._hybrid_fit import split_record
+    >>> split_record([500, 60], 0.2, washout=20)
+    Split(head=[400, 60], validated=True)
+    """
+    head = []
+    for n in lengths:
+        held = int(round(fraction * n))
+        ok = held >= MIN_HELD_OUT and n - held > washout + MIN_HELD_OUT
+        head.append(n - held if ok else n)
+    return Split(head, any(h < n for h, n in zip(head, lengths)))
+
+
+def _with_measured(states, Y_seq, observed):
+    out = []
+    for X, Y in zip(states, Y_seq):
+        X = np.array(X[:len(Y)], dtype=float, copy=True)
+        X[:, observed] = Y
+        out.append(X)
+    return out
+
+
+def reconstruct(residual, U_seq, Y_seq, observed, n_states, scale, *, estimate, start=None):
+    """The physics' parameters and every state along the sequences.
+
+    Nothing to estimate (no trainable parameter, every state measured): the
+    states are the measurements.  Otherwise multiple shooting.
+
+    Returns
+    -------
+    PhysicsFit
+    """
+    hidden = len(observed) < n_states
+    if not estimate and not hidden:
+        states = [np.asarray(Y, dtype=float)[:, np.argsort(observed)] for Y in Y_seq]
+        return PhysicsFit(residual, {}, states)
+    fit = estimate_physics(residual, list(zip(U_seq, Y_seq)), observed, n_states, scale,
+                           estimate=estimate, start=start)
+    return PhysicsFit(fit.residual, fit.parameters, _with_measured(fit.states, Y_seq, observed))
+
+
+# ---------------------------------------------------------------- the network
+def esn_network(reservoir, settings, s_scaler, u_scaler, observed):
+    """The plain ESN on the reservoir, as :class:`~sklearn_piesn._network.Network`."""
+    m = len(observed)
+    return Network(reservoir, settings.readout_input, settings.fit_intercept,
+                   len(u_scaler[0]), np.ones(m, dtype=bool), u_scaler[0], u_scaler[1],
+                   s_scaler[0][observed], s_scaler[1][observed])
+
+
+def esn_readout(net, settings, U_seq, Y_seq, rng):
+    """The plain ESN's ridge readout over teacher-forced sequences (eq. 22-23)."""
+    gram = cross = 0.0
+    w = settings.washout
+    for U, Y in zip(U_seq, Y_seq):
+        U_s, Y_s = net.to_scaled_inputs(U), net.to_scaled_outputs(Y)
+        noise = (rng.normal(0.0, settings.feedback_noise, size=Y_s.shape)
+                 if settings.feedback_noise else None)
+        X = teacher_forced_states(U_s, Y_s, net.reservoir, np.zeros(net.n_units),
+                                  np.zeros(Y_s.shape[1]), noise)
+        F = net.features(X[w:], U_s[w:])
+        gram = gram + F.T @ F
+        cross = cross + F.T @ Y_s[w:]
+    return solve_ridge(gram, cross, ridge_penalty(len(gram), settings.esn_ridge,
+                                                  settings.fit_intercept))
+
+
+def _normal_equations(hybrid, settings, U_seq, S_seq, rng):
+    gram = np.zeros((hybrid.n_features, hybrid.n_features))
+    cross = np.zeros((hybrid.n_features, len(hybrid.observed)))
+    for U, S in zip(U_seq, S_seq):
+        noise = (rng.normal(0.0, settings.feedback_noise, size=(len(U), len(hybrid.observed)))
+                 if settings.feedback_noise and hybrid.feedback else None)
+        rows = hybrid.teacher_forced_rows(U, S, settings.washout, noise)
+        gram += rows.features.T @ rows.features
+        cross += rows.features.T @ rows.targets
+    return gram, cross
+
+
+def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng):
+    """Correction readouts of ``hybrid`` for each ridge, from one set of rows.
+
+    Returns
+    -------
+    W_out : ndarray of shape (n_ridges, n_observed, n_features)
+    """
+    gram, cross = _normal_equations(hybrid, settings, U_seq, S_seq, rng)
+    return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r,
+                                                             settings.fit_intercept))
+                     for r in ridges])
+
+
+# ---------------------------------------------------------------- free runs
+def physics_run(step, s0, U_drive):
+    """The physics alone from ``s0`` (n_rows, n_states) under ``U_drive`` (T, n_rows, n_u)."""
+    X = np.empty(U_drive.shape[:2] + s0.shape[-1:])
+    s = s0
+    with np.errstate(all="ignore"):
+        for n in range(len(U_drive)):
+            s = step(s, U_drive[n])
+            X[n] = s
+    return X
+
+
+def _probe(U_held, u_lo, u_hi, u_colloc):
+    """Probe segments (L, n_segments, n_inputs) and the collocation inputs, if any."""
+    segments = _probe_segments(U_held, u_lo, u_hi, PROBE_RANDOM_STEPS)
+    return segments, (None if u_colloc is None else u_colloc[:, None, :])
+
+
+def _esn_scores(net, W, U_head, Y_head, U_held, Y_held, probe):
+    """Held-out outputs and probe outputs of the ESN readout ``W``."""
+    U_s, Y_s = net.to_scaled_inputs(U_head), net.to_scaled_outputs(Y_head)
+    x, y = net.warm_up(U_s, Y_s, W)
+    X, Yp = net.free_run(net.to_scaled_inputs(U_held), x, y, W)
+    held = net.to_physical_outputs(Yp)
+    segments, colloc = probe
+    runs = []
+    for seg in (segments, colloc):
+        if seg is None or seg.shape[1] == 0:
+            continue
+        k = seg.shape[1]
+        runs.append(net.to_physical_outputs(net.free_run(
+            net.to_scaled_inputs(seg), np.tile(X[-1], (k, 1)), np.tile(Yp[-1], (k, 1)),
+            W)[1]).reshape(-1, Yp.shape[-1]))
+    return held[None], np.concatenate(runs)[None] if runs else np.empty((1, 0, held.shape[1]))
+
+
+def _physics_scores(step, s_end, u_last, U_held, probe, observed):
+    drive = np.vstack([u_last[None], U_held[:-1]])[:, None, :]
+    X = physics_run(step, s_end[None], drive)
+    runs = []
+    segments, colloc = probe
+    for seg in (segments, colloc):
+        if seg is None or seg.shape[1] == 0:
+            continue
+        k = seg.shape[1]
+        d = np.concatenate([np.broadcast_to(U_held[-1], (1, k, U_held.shape[1])), seg[:-1]])
+        runs.append(physics_run(step, np.tile(X[-1], (k, 1)), d)[..., observed].reshape(
+            -1, len(observed)))
+    return X[:, 0, observed][None], (np.concatenate(runs)[None] if runs
+                                     else np.empty((1, 0, len(observed))))
+
+
+def _hybrid_scores(hybrid, W_batch, U_head, S_head, U_held, probe):
+    """Held-out and probe states of a batch of readouts of one hybrid network."""
+    k = len(W_batch)
+    start = hybrid.warm_up(U_head, S_head).repeat(k)
+    U = np.broadcast_to(U_held[:, None, :], (len(U_held), k, U_held.shape[1]))
+    S, _, end = hybrid.run(W_batch, start, U)
+    obs = hybrid.observed
+    runs = []
+    segments, colloc = probe
+    for seg in (segments, colloc):
+        if seg is None or seg.shape[1] == 0:
+            continue
+        n_seg = seg.shape[1]
+        S_p, _, _ = hybrid.run(np.repeat(W_batch, n_seg, axis=0), end.repeat(n_seg),
+                               np.tile(seg, (1, k, 1)))
+        # (T, k * n_seg, n) -> (k, T * n_seg, n_observed)
+        runs.append(S_p[..., obs].reshape(len(seg), k, n_seg, len(obs))
+                    .transpose(1, 0, 2, 3).reshape(k, -1, len(obs)))
+    probe_out = np.concatenate(runs, axis=1) if runs else np.empty((k, 0, len(obs)))
+    return S[..., obs].transpose(1, 0, 2), probe_out
+
+
+def score_candidates(build, settings, data, physics_head, physics_user, envelope, rng):
+    """Fit every candidate on the head and score it on the held-out end.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(variant, residual)`` returns the ``HybridNetwork`` of a
+        variant with a residual (the estimator's fixed reservoir and
+        scalings).
+    settings : HybridSettings
+    data : HybridData
+    physics_head : PhysicsFit
+        The physics estimated on the head.
+    physics_user : callable
+        The residual as passed.
+    envelope : OutputEnvelope
+        Of the measured outputs.
+    rng : numpy.random.RandomState
+        Draws the feedback noise.
+
+    Returns
+    -------
+    ModelChoice
+    """
+    obs = data.observed
+    heads = [(U[:h], S[:h], U[h:], Y[h:]) for U, Y, S, h in
+             zip(data.U_seq, data.Y_seq, physics_head.states, data.split.head) if h < len(U)]
+    U_head = [U[:h] for U, h in zip(data.U_seq, data.split.head)]
+    S_head = [S[:h] for S, h in zip(physics_head.states, data.split.head)]
+    lo, hi = envelope.lo, envelope.hi
+    Y_held = np.concatenate([h[3] for h in heads])
+    probes = [_probe(h[2], data.u_lo, data.u_hi, data.u_colloc) for h in heads]
+
+    def collect(runs):
+        held = np.concatenate([r[0] for r in runs], axis=1)
+        probe = np.concatenate([r[1] for r in runs], axis=1)
+        return penalised_error(Y_held, held, probe, lo, hi)
+
+    candidates = []
+    net = data.esn
+    W_esn = esn_readout(net, settings, U_head, [S[:, obs] for S in S_head], rng)
+    held, pen = collect([_esn_scores(net, W_esn, U, S[:, obs], Uh, Yh, p)
+                         for (U, S, Uh, Yh), p in zip(heads, probes)])
+    candidates.append(CandidateScore("ESN", "esn", None, settings.esn_ridge, held[0], pen[0]))
+    physics = [("user", physics_user)]
+    if settings.estimate:
+        physics.append(("estimated", physics_head.residual))
+    for which, residual in physics:
+        step = data.step_of(residual)
+        held, pen = collect([_physics_scores(step, S[-1], U[-1], Uh, p, obs)
+                             for (U, S, Uh, Yh), p in zip(heads, probes)])
+        candidates.append(CandidateScore(f"physics ({which})", "physics", which, None,
+                                         held[0], pen[0]))
+    for variant in settings.variants:
+        hybrid = build(variant, physics_head.residual)
+        W_batch = fit_readout(hybrid, settings, U_head, S_head, settings.ridges, rng)
+        held, pen = collect([_hybrid_scores(hybrid, W_batch, U, S, Uh, p)
+                             for (U, S, Uh, Yh), p in zip(heads, probes)])
+        for r, h, q in zip(settings.ridges, held, pen):
+            candidates.append(CandidateScore(f"{variant} hybrid", "hybrid", variant, r, h, q))
+    return choose(candidates)
+
+
+@dataclass(frozen=True)
+class HybridData:
+    """The validated training record and what the stages share.
+
+    Attributes
+    ----------
+    U_seq, Y_seq : list of ndarray
+        Inputs and measured outputs of each sequence (physical units).
+    observed : ndarray of int
+    n_states : int
+    split : Split
+    u_lo, u_hi : ndarray
+        The input box (probe levels).
+    u_colloc : ndarray or None
+        Collocation inputs, run as a probe after the held-out stretch.
+    esn : Network
+        The plain ESN on the model's reservoir (no readout).
+    step_of : callable
+        ``step_of(residual)`` gives the :class:`PhysicsStep` of a residual.
+    """
+
+    U_seq: list
+    Y_seq: list
+    observed: np.ndarray
+    n_states: int
+    split: Split
+    u_lo: np.ndarray
+    u_hi: np.ndarray
+    u_colloc: object
+    esn: Network
+    step_of: object
+
+
+def unvalidated_choice(settings):
+    """The model used when nothing is held out: the first variant at the first ridge."""
+    c = CandidateScore(f"{settings.variants[0]} hybrid", "hybrid", settings.variants[0],
+                       settings.ridges[0], np.nan, np.nan)
+    return ModelChoice(c, (), False)
+
+
+def make_step(residual, U_seq, S_seq, scale):
+    """The :class:`PhysicsStep` of a residual, linearised at the record's first row."""
+    return PhysicsStep.of(residual, S_seq[0][0], U_seq[0][0], scale)
+

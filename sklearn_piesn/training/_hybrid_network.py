@@ -1,0 +1,312 @@
+"""The hybrid network: the physics as the backbone, a reservoir learns its error.
+
+A hybrid model advances the plant's physics :math:`\\Phi` (the residual solved
+for one step, :class:`~sklearn_piesn.physics._step.PhysicsStep`) and an echo
+state network side by side.  With ``s`` the full state (measured and
+unmeasured), ``z = (s - o) / c`` its scaled value, ``C`` the selection of the
+measured states and ``x`` the reservoir state, one step of the free run is
+
+.. math::
+
+    p[n] = \\Phi(\\hat s[n-1], u[n-1]), \\\\
+    x[n] = (1 - \\alpha) x[n-1] + \\alpha \\tanh\\big(W^{in} u[n] + W x[n-1]
+           + W^{fb} C \\hat z[n-1] + W^{p} z(p[n]) + W^{b}\\big), \\\\
+    C \\hat z[n] = C z(p[n]) + W^{out} \\phi[n], \\qquad
+    \\phi[n] = [x[n];\\, z(p[n]);\\, u[n];\\, 1]
+
+and the unmeasured states are the physics' own, :math:`(I - C)\\hat s[n] =
+(I - C) p[n]`.  The variants (Duncan et al. 2023; Pathak et al. 2018) differ
+in where the physics enters:
+
+``"output"``
+    The readout sees the physics prediction and corrects it (``W^p = 0``).
+``"full"``
+    Also the reservoir is driven by it.
+``"input"``
+    Only the reservoir is driven by it; the readout predicts the measured
+    states directly (no backbone: :math:`C \\hat z = W^{out} \\phi` with
+    ``phi = [x; u; 1]``).
+``"parallel"``
+    The physics is simulated alone, :math:`p[n] = \\Phi(p[n-1], u[n-1])`,
+    nothing measured is fed back (``W^{fb} = 0``), and the reservoir driven by
+    the inputs and the simulation learns its error.  Noise on the
+    measurements can then not be amplified by a feedback loop.
+
+Teacher forcing (training) puts the measured (and, for unmeasured states,
+reconstructed) states in place of :math:`\\hat s[n-1]`, so every regression row
+of the feedback variants comes from one batched physics step; the parallel
+variant is its own teacher.  Everything here is plain data and pure functions
+of it, batched over any number of rows (scenarios, candidate readouts, probe
+segments): the reservoir step is one matrix product for all of them.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._readout import readout_features
+from .._reservoir import Reservoir, run_states
+
+__all__ = ["VARIANTS", "HybridNetwork", "RunState", "TrainingRows"]
+
+#: The hybrid variants, in the order the selection rule lists them.
+VARIANTS = ("output", "full", "input", "parallel")
+
+
+@dataclass(frozen=True)
+class RunState:
+    """Where a run stands after a step, for a batch of rows.
+
+    Attributes
+    ----------
+    x : ndarray of shape (n_rows, N_x)
+        Reservoir state.
+    s : ndarray of shape (n_rows, n_states)
+        The last state (physical units): the model's own, or for the
+        parallel variant the physics simulation's.
+    u : ndarray of shape (n_rows, n_inputs)
+        The last input (physical units), which drives the next physics step.
+    """
+
+    x: np.ndarray
+    s: np.ndarray
+    u: np.ndarray
+
+    def repeat(self, k):
+        """Every row ``k`` times in a row (row ``i`` becomes rows ``k i .. k i + k - 1``)."""
+        return RunState(*(np.repeat(a, k, axis=0) for a in (self.x, self.s, self.u)))
+
+    def tile(self, k):
+        """The whole batch ``k`` times over (row ``i`` also at ``i + n_rows``, ...)."""
+        return RunState(*(np.tile(a, (k, 1)) for a in (self.x, self.s, self.u)))
+
+
+@dataclass(frozen=True)
+class TrainingRows:
+    """Regression rows of one teacher-forced sequence (scaled units).
+
+    Attributes
+    ----------
+    features : ndarray of shape (n_rows, n_features)
+        ``phi[n]`` after the washout.
+    targets : ndarray of shape (n_rows, n_observed)
+        What ``W_out phi[n]`` is fitted to: the measured states' error of the
+        physics prediction (the backbone variants) or the measured states.
+    physics : ndarray of shape (n_rows, n_observed)
+        The scaled physics prediction ``C z(p[n])`` of the same rows.
+    """
+
+    features: np.ndarray
+    targets: np.ndarray
+    physics: np.ndarray
+
+
+@dataclass(frozen=True)
+class HybridNetwork:
+    """The fixed part of a hybrid model (see the module).
+
+    Attributes
+    ----------
+    variant : {"output", "full", "input", "parallel"}
+    reservoir : Reservoir
+        ``W, W_in, W_fb, W_b`` and the leak rate; ``W_fb`` covers the
+        measured states (the plain ESN's feedback matrix).
+    W_p : ndarray of shape (N_x, n_states)
+        Weights of the scaled physics prediction in the reservoir's drive.
+    physics : PhysicsStep
+    observed : ndarray of int
+        The measured states.
+    u_offset, u_scale : ndarray of shape (n_inputs,)
+    s_offset, s_scale : ndarray of shape (n_states,)
+        The scalings ``z = (v - offset) / scale`` of inputs and states.
+    readout_input, fit_intercept : bool
+        Whether ``phi`` holds the scaled input and a constant.
+    """
+
+    variant: str
+    reservoir: Reservoir
+    W_p: np.ndarray
+    physics: object
+    observed: np.ndarray
+    u_offset: np.ndarray
+    u_scale: np.ndarray
+    s_offset: np.ndarray
+    s_scale: np.ndarray
+    readout_input: bool
+    fit_intercept: bool
+
+    # ------------------------------------------------------------ pieces
+    @property
+    def backbone(self):
+        """Whether the physics prediction is the output's backbone."""
+        return self.variant != "input"
+
+    @property
+    def feedback(self):
+        """Whether the model's own measured states are fed back."""
+        return self.variant != "parallel"
+
+    @property
+    def physics_drives_reservoir(self):
+        return self.variant in ("full", "input", "parallel")
+
+    @property
+    def n_features(self):
+        n = self.reservoir.n_units + (len(self.s_scale) if self.backbone else 0)
+        return n + self.readout_input * len(self.u_scale) + self.fit_intercept
+
+    def _z(self, s):
+        return (s - self.s_offset) / self.s_scale
+
+    def _features(self, X, Z_p, U_s):
+        parts = [X, Z_p] if self.backbone else [X]
+        return readout_features(np.concatenate(parts, axis=-1), U_s, self.readout_input,
+                                self.fit_intercept)
+
+    def _drive(self, U_s, Z_fed, Z_p):
+        """The state-independent part of the reservoir's drive."""
+        res = self.reservoir
+        drive = U_s @ res.W_in.T + res.W_b
+        if self.feedback:
+            drive = drive + Z_fed[..., self.observed] @ res.W_fb.T
+        if self.physics_drives_reservoir:
+            drive = drive + Z_p @ self.W_p.T
+        return drive
+
+    def _combine(self, p, correction):
+        """The model's state: the physics, with the measured states corrected."""
+        s = p.copy()
+        obs = self.observed
+        base = self._z(p)[..., obs] if self.backbone else 0.0
+        s[..., obs] = (base + correction) * self.s_scale[obs] + self.s_offset[obs]
+        return s
+
+    # ------------------------------------------------------------ training
+    def teacher_forced_rows(self, U, S, washout, noise=None):
+        """Regression rows of one measured sequence.
+
+        Parameters
+        ----------
+        U : ndarray of shape (n_steps, n_inputs)
+            Inputs, physical units.
+        S : ndarray of shape (n_steps, n_states)
+            Every state along the sequence: measured, and reconstructed where
+            unmeasured.
+        washout : int
+            Leading rows left out of the regression (at least 1: the first
+            row has no physics prediction).
+        noise : ndarray of shape (n_steps, n_observed), optional
+            Scaled noise on the measured states before they are fed back and
+            stepped by the physics (the ``feedback_noise`` regulariser).
+
+        Returns
+        -------
+        TrainingRows
+        """
+        if self.feedback:
+            X, P = self._teacher_forced(U, S, noise)
+        else:
+            X, P = self._parallel_states(U, S[0])
+        U_s = (U - self.u_offset) / self.u_scale
+        Z_p = self._z(P)
+        skip = max(int(washout), 1)
+        obs = self.observed
+        Z_obs = self._z(S)[skip:, obs]
+        phys = Z_p[skip:, obs]
+        targets = Z_obs - phys if self.backbone else Z_obs
+        return TrainingRows(self._features(X[skip:], Z_p[skip:], U_s[skip:]), targets, phys)
+
+    def _teacher_forced(self, U, S, noise=None):
+        """Reservoir states and physics predictions with the states ``S`` fed back."""
+        prev = S[:-1].copy()
+        if noise is not None:
+            prev[:, self.observed] += noise[:-1] * self.s_scale[self.observed]
+        P = np.vstack([S[:1], self.physics(prev, U[:-1])])
+        Z_fed = np.vstack([np.zeros((1, S.shape[1])), self._z(prev)])
+        U_s = (U - self.u_offset) / self.u_scale
+        X = run_states(self._drive(U_s, Z_fed, self._z(P)), self.reservoir.W,
+                       self.reservoir.leak_rate, np.zeros(self.reservoir.n_units))
+        return X, P
+
+    def _parallel_states(self, U, s0):
+        """Reservoir states and physics simulation of the parallel variant from ``s0``."""
+        P = np.empty((len(U), len(s0)))
+        P[0] = s0
+        for n in range(1, len(U)):
+            P[n] = self.physics(P[n - 1:n], U[n - 1:n])[0]
+        U_s = (U - self.u_offset) / self.u_scale
+        X = run_states(self._drive(U_s, None, self._z(P)), self.reservoir.W,
+                       self.reservoir.leak_rate, np.zeros(self.reservoir.n_units))
+        return X, P
+
+    # ------------------------------------------------------------ running
+    def warm_up(self, U_past, S_past):
+        """The run state after a measured history (one row).
+
+        The feedback variants are teacher-forced with the history's states;
+        the parallel variant simulates its physics from the history's first
+        state, as in training, so its correction sees the same drift.
+
+        Parameters
+        ----------
+        U_past : ndarray of shape (n_past, n_inputs)
+        S_past : ndarray of shape (n_past, n_states)
+            Every state over the history (unmeasured ones estimated).
+
+        Returns
+        -------
+        RunState
+            With one row.
+        """
+        if self.feedback:
+            X, _ = self._teacher_forced(U_past, S_past)
+            return RunState(X[-1:].copy(), S_past[-1:].copy(), U_past[-1:].copy())
+        X, P = self._parallel_states(U_past, S_past[0])
+        return RunState(X[-1:].copy(), P[-1:].copy(), U_past[-1:].copy())
+
+    def run(self, W_out, state, U):
+        """Free run from ``state`` over ``U``, every row with its own inputs.
+
+        Parameters
+        ----------
+        W_out : ndarray of shape (n_observed, n_features) or (n_rows, n_observed, n_features)
+            One readout for every row, or one per row.
+        state : RunState
+            With ``n_rows`` rows.
+        U : ndarray of shape (n_steps, n_rows, n_inputs)
+            Inputs, physical units, time first.
+
+        Returns
+        -------
+        S : ndarray of shape (n_steps, n_rows, n_states)
+            The model's states (physical units).
+        P : ndarray of shape (n_steps, n_rows, n_states)
+            The physics prediction of each step.
+        end : RunState
+        """
+        n_steps = U.shape[0]
+        shape = (n_steps,) + state.s.shape
+        S, P = np.empty(shape), np.empty(shape)
+        x, s, u = state.x.copy(), state.s.copy(), state.u.copy()
+        res = self.reservoir
+        keep = 1.0 - res.leak_rate
+        per_row = W_out.ndim == 3
+        U_s = (U - self.u_offset) / self.u_scale
+        with np.errstate(all="ignore"):
+            for n in range(n_steps):
+                p = self.physics(s, u)
+                z_p = self._z(p)
+                drive = U_s[n] @ res.W_in.T + res.W_b + x @ res.W.T
+                if self.feedback:
+                    drive += self._z(s)[:, self.observed] @ res.W_fb.T
+                if self.physics_drives_reservoir:
+                    drive += z_p @ self.W_p.T
+                x = keep * x + res.leak_rate * np.tanh(drive)
+                phi = self._features(x, z_p, U_s[n])
+                corr = (np.einsum("rof,rf->ro", W_out, phi) if per_row
+                        else phi @ W_out.T)
+                S[n] = self._combine(p, corr)
+                P[n] = p
+                s = S[n] if self.feedback else p
+                u = U[n]
+        return S, P, RunState(x, s, u.copy())

@@ -1,0 +1,180 @@
+"""The one rule that picks a physics-informed model: the lowest held-out error.
+
+Every candidate (the plain ESN on the same reservoir, the physics alone with
+the user's and with the estimated parameters, each hybrid variant at each
+ridge) is fitted on the head of the training record and free-runs over its
+held-out end from the measured history before it.  Its score is the
+normalised mean squared error of that free run, charged for every step that
+a stability probe (held corners of the input box and random levels, each
+restarted from the end of the held-out run) spends outside the plant's
+envelope, exactly as :mod:`sklearn_piesn._free_run` charges a scored block:
+
+.. math::
+
+    E = \\frac{1}{m} \\sum_{j=1}^{m} \\frac{1}{n\\, c_j^2} \\Big(
+        \\sum_{t \\in \\text{held out}} (y_{tj} - \\hat y_{tj})^2
+        + \\sum_{t \\in \\text{probe},\\, d_{tj} > 0} (d_{tj}^2 + \\sigma_j^2) \\Big)
+
+with ``c_j`` the span of output ``j``'s envelope, ``sigma_j^2`` its variance
+over the held-out rows and ``d`` the distance outside the envelope.  The
+candidate with the lowest ``E`` wins (the first listed on a tie), and is
+refitted on the whole record.  There is no margin and no threshold: a model
+is used because it predicted the held-out measurements best.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error"]
+
+#: The rule, as stated in warnings and in :attr:`ModelChoice.rule`.
+RULE = ("the model with the lowest normalised mean squared error over the held-out end "
+        "of the training record, each probe step outside the envelope charged as error")
+
+
+@dataclass(frozen=True)
+class CandidateScore:
+    """One candidate's held-out score.
+
+    Attributes
+    ----------
+    name : str
+        E.g. ``"ESN"``, ``"physics (estimated)"``, ``"output hybrid"``.
+    kind : {"esn", "physics", "hybrid"}
+    variant : str or None
+        The hybrid variant; for ``kind="physics"`` ``"user"`` or
+        ``"estimated"``.
+    ridge : float or None
+        The readout's ridge (None for the physics alone).
+    held_out_error : float
+        Normalised mean squared error of the held-out free run.
+    probe_penalty : float
+        What the probe's steps outside the envelope add to it.
+    """
+
+    name: str
+    kind: str
+    variant: object
+    ridge: object
+    held_out_error: float
+    probe_penalty: float
+
+    @property
+    def score(self):
+        """``held_out_error + probe_penalty``: what the rule compares."""
+        return self.held_out_error + self.probe_penalty
+
+    @property
+    def label(self):
+        """The name with the ridge, for tables and warnings."""
+        return self.name if self.ridge is None else f"{self.name} (ridge {self.ridge:g})"
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """Which model a fit uses, and the scores that decided.
+
+    Attributes
+    ----------
+    winner : CandidateScore
+        The model used (refitted on the whole record).
+    candidates : tuple of CandidateScore
+        Every candidate scored, in the order tried; empty without validation.
+    validated : bool
+        False when nothing was held out (``validation_fraction=0`` or too
+        short a record): the model is then the one the parameters name.
+    rule : str
+        The rule, in words.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.training._rule import CandidateScore, choose
+    >>> esn = CandidateScore("ESN", "esn", None, 1e-5, 0.02, 0.0)
+    >>> hyb = CandidateScore("output hybrid", "hybrid", "output", 1e-4, 0.001, 0.0)
+    >>> choose([esn, hyb]).winner.name
+    'output hybrid'
+    """
+
+    winner: CandidateScore
+    candidates: tuple
+    validated: bool
+    rule: str = RULE
+
+    def best(self, kind, variant=None):
+        """The best-scoring candidate of a kind (and variant), or None."""
+        pool = [c for c in self.candidates
+                if c.kind == kind and (variant is None or c.variant == variant)]
+        return min(pool, key=lambda c: c.score) if pool else None
+
+    def summary(self):
+        """A line per kind: the best candidate of each and its score."""
+        rows = []
+        for kind, variant in [("esn", None), ("physics", "user"), ("physics", "estimated"),
+                              ("hybrid", None)]:
+            c = self.best(kind, variant)
+            if c is not None:
+                rows.append(f"{c.label}: {c.score:.3g}")
+        return "; ".join(rows)
+
+
+def choose(candidates):
+    """Apply the rule: the candidate with the lowest score wins.
+
+    Parameters
+    ----------
+    candidates : sequence of CandidateScore
+        At least one.
+
+    Returns
+    -------
+    ModelChoice
+    """
+    candidates = tuple(candidates)
+    scores = np.array([c.score for c in candidates], dtype=float)
+    scores = np.where(np.isfinite(scores), scores, np.inf)
+    return ModelChoice(candidates[int(np.argmin(scores))], candidates, True)
+
+
+def penalised_error(Y, Y_pred, probe, lo, hi):
+    """The score ``E`` of the module for a batch of candidates.
+
+    Parameters
+    ----------
+    Y : ndarray of shape (n_rows, n_outputs)
+        Held-out measurements.
+    Y_pred : ndarray of shape (n_candidates, n_rows, n_outputs)
+        Each candidate's free run over them.
+    probe : ndarray of shape (n_candidates, n_probe, n_outputs)
+        Each candidate's probe outputs.
+    lo, hi : ndarray of shape (n_outputs,)
+        The envelope.
+
+    Returns
+    -------
+    held_out, penalty : ndarray of shape (n_candidates,)
+        Non-finite runs score ``inf``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn.training._rule import penalised_error
+    >>> Y = np.zeros((4, 1))
+    >>> pred = np.full((1, 4, 1), 0.5)
+    >>> probe = np.array([[[0.0], [3.0]]])     # one probe step 2 above hi = 1
+    >>> held, pen = penalised_error(Y, pred, probe, np.array([-1.0]), np.array([1.0]))
+    >>> float(held[0]), float(pen[0])          # 0.25 / 2**2; (2**2 + 0) / (4 * 2**2)
+    (0.0625, 0.25)
+    """
+    span2 = (hi - lo) ** 2
+    n = len(Y)
+    with np.errstate(all="ignore"):
+        sse = np.sum((Y_pred - Y) ** 2, axis=1)
+        d = np.maximum(np.maximum(lo - probe, probe - hi), 0.0)
+        d = np.where(np.isfinite(probe), d, np.inf)
+        charge = np.sum(np.where(d > 0, d ** 2 + Y.var(axis=0), 0.0), axis=1)
+        held = np.mean(sse / (n * span2), axis=-1)
+        pen = np.mean(charge / (n * span2), axis=-1)
+    held = np.where(np.isfinite(held), held, np.inf)
+    pen = np.where(np.isfinite(pen), pen, np.inf)
+    return held, pen

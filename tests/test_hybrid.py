@@ -1,0 +1,242 @@
+"""The hybrid model: the physics step, the hybrid network, the rule, the estimator."""
+
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from sklearn_piesn import ESNRegressor, HybridESNRegressor
+from sklearn_piesn._experiments._greybox import FourTankWithLeaks
+from sklearn_piesn._rollout import solve_forward
+from sklearn_piesn._warn import ModelChoiceWarning
+from sklearn_piesn.datasets import make_four_tank
+from sklearn_piesn.physics._step import PhysicsStep
+from sklearn_piesn.systems import FourTank
+from sklearn_piesn.training._hybrid_fit import split_record
+from sklearn_piesn.training._hybrid_network import VARIANTS
+from sklearn_piesn.training._rule import CandidateScore, choose, penalised_error
+
+SMALL = dict(n_train=600, n_val=0, n_colloc=0, n_test=300)
+
+
+def _leaky_tank(noise=0.0, seed=0, observed=None):
+    """Four-tank data from a plant with leaks that FourTank's equations lack."""
+    return make_four_tank(plant=FourTankWithLeaks(leak=0.006), noise=noise, random_state=seed,
+                          observed=observed, **SMALL)
+
+
+def _fit(d, **kw):
+    kw = dict(dict(n_reservoir=80, feedback_scaling=0.2, washout=30,
+                   input_range=d.input_range, output_range=d.output_range,
+                   residual=FourTank().residual(d.dt), random_state=0), **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelChoiceWarning)
+        return HybridESNRegressor(**kw).fit(d.U_train, d.Y_train)
+
+
+def _mse(P, T):
+    return float(np.mean((P - T) ** 2))
+
+
+# ------------------------------------------------------------ the physics step
+@pytest.mark.parametrize("scheme", ["euler", "rk4", "trapezoidal"])
+def test_physics_step_is_one_step_of_the_forward_solve(scheme):
+    residual = FourTank().residual(1.0, scheme=scheme)
+    rng = np.random.default_rng(0)
+    X = rng.uniform(1, 15, (7, 4))
+    U = rng.uniform(0, 5, (7, 2))
+    step = PhysicsStep.of(residual, X[0], U[0], np.full(4, 10.0))
+    assert step.explicit == (scheme != "trapezoidal")
+    expected = np.array([solve_forward(residual, x, u[None], np.full(4, 10.0))[0]
+                         for x, u in zip(X, U)])
+    # both solve F = 0 to the forward solve's tolerance (1e-9 of the state)
+    assert_allclose(step(X, U), expected, rtol=1e-8, atol=1e-8)
+
+
+def test_physics_step_of_a_plain_function_detects_an_explicit_scheme():
+    def euler(x_next, x, u):
+        return x_next - x - 0.1 * (-x + u)
+
+    def implicit(x_next, x, u):
+        return x_next - x - 0.1 * (-x_next ** 3 + u)
+
+    one = np.ones((1, 1))
+    assert PhysicsStep.of(euler, one, one, np.ones(1)).explicit
+    step = PhysicsStep.of(implicit, one, one, np.ones(1))
+    assert not step.explicit
+    x_next = step(one, one)
+    assert abs(float(implicit(x_next, one, one)[0, 0])) < 1e-9
+
+
+# ------------------------------------------------------------ the rule
+def test_rule_picks_the_lowest_score_and_the_first_on_a_tie():
+    a = CandidateScore("ESN", "esn", None, 1e-5, 0.3, 0.0)
+    b = CandidateScore("physics (user)", "physics", "user", None, 0.1, 0.05)
+    c = CandidateScore("output hybrid", "hybrid", "output", 1e-3, 0.1, 0.05)
+    d = CandidateScore("full hybrid", "hybrid", "full", 1e-3, 0.01, np.inf)
+    choice = choose([a, b, c, d])
+    assert choice.winner is b                  # 0.15 beats 0.3; tie with c goes to b
+    assert choice.best("hybrid") is c          # d's probe left the envelope for good
+    assert choose([d, a]).winner is a
+    assert "physics (user): 0.15" in choice.summary()
+
+
+def test_penalised_error_closed_form():
+    Y = np.array([[0.0, 1.0], [2.0, 1.0]])
+    pred = np.array([[[1.0, 1.0], [2.0, 3.0]]])
+    probe = np.array([[[0.0, 5.0], [-3.0, 1.0]]])     # output 1 at 5 > hi 2; output 0 at -3 < lo -1
+    lo, hi = np.array([-1.0, 0.0]), np.array([3.0, 2.0])
+    held, pen = penalised_error(Y, pred, probe, lo, hi)
+    # SSE per output (1, 4), spans (4, 2): mean(1/(2*16), 4/(2*4))
+    assert held[0] == pytest.approx(np.mean([1 / 32, 4 / 8]))
+    # charges (d^2 + var): output 0: 2^2 + 1, output 1: 3^2 + 0
+    assert pen[0] == pytest.approx(np.mean([5 / 32, 9 / 8]))
+    held, pen = penalised_error(Y, np.full((1, 2, 2), np.nan), probe, lo, hi)
+    assert held[0] == np.inf
+
+
+def test_split_holds_out_the_end_of_each_long_enough_sequence():
+    assert split_record([500, 60, 500], 0.2, 20).head == [400, 60, 400]
+    assert not split_record([500], 0.0, 20).validated
+    assert not split_record([80], 0.2, 50).validated
+
+
+# ------------------------------------------------------------ the hybrid network
+@pytest.mark.parametrize("variant", ["output", "full", "parallel"])
+def test_a_zero_correction_is_the_physics_alone(variant):
+    d = make_four_tank(**SMALL)
+    est = _fit(d, hybrid=variant, correction_ridge=1.0, validation_fraction=0.0)
+    net = est.hybrid_network_
+    W0 = np.zeros_like(est.W_correction_)
+    hist = est.reconstructed_states_[0]
+    start = net.warm_up(d.U_train, hist)
+    S, P, _ = net.run(W0, start, d.U_test[:, None, :])
+    physics = est.predict_physics(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(S[:, 0], physics, rtol=1e-12, atol=1e-12)
+    assert_allclose(P[:, 0], physics, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_batched_rows_run_as_each_row_alone(variant):
+    d = _leaky_tank()
+    est = _fit(d, hybrid=variant, correction_ridge=1e-3)
+    U = np.stack([d.U_test[:100], d.U_test[100:200], d.U_test[200:300]])
+    batch = est.predict(U, U_past=d.U_train, Y_past=d.Y_train)
+    for k in range(3):
+        one = est.predict(U[k], U_past=d.U_train, Y_past=d.Y_train)
+        assert_allclose(batch[k], one, rtol=1e-10, atol=1e-10)
+
+
+def test_teacher_forcing_and_free_run_agree_on_their_first_step():
+    # The teacher-forced rows and the free run are two paths through the same
+    # equations: one step after the history they see the same state.
+    d = _leaky_tank()
+    est = _fit(d, hybrid="full", correction_ridge=1e-3)
+    net, W = est.hybrid_network_, est.W_correction_
+    U = np.vstack([d.U_train, d.U_test[:1]])
+    S = np.vstack([d.Y_train, d.Y_test[:1]])
+    rows = net.teacher_forced_rows(U, S, washout=len(U) - 1)
+    tf = (rows.features @ W.T + rows.physics) * est.state_scaler_.scale_ \
+        + est.state_scaler_.offset_
+    free = est.predict(d.U_test[:1], U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(tf, free, rtol=1e-10, atol=1e-10)
+
+
+# ------------------------------------------------------------ the estimator
+def test_exact_physics_is_not_spoiled():
+    d = make_four_tank(**SMALL)
+    est = _fit(d)
+    P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    # Euler data, Euler physics: the physics alone is exact, and so is the model
+    assert _mse(P, d.Y_test) / np.var(d.Y_test) < 1e-6
+
+
+def test_a_missing_term_is_learned_beyond_both_baselines():
+    d = _leaky_tank()
+    est = _fit(d)
+    P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    physics = est.predict_physics(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    esn = ESNRegressor(**{k: v for k, v in est.get_params().items()
+                          if k in ESNRegressor().get_params()}).fit(d.U_train, d.Y_train)
+    P_esn = esn.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    assert est.model_choice_.winner.kind == "hybrid"
+    # the ESN inside is the plain ESN, bit for bit
+    assert_array_equal(est.W_out_, esn.W_out_)
+    better = min(_mse(physics, d.Y_test), _mse(P_esn, d.Y_test))
+    assert _mse(P, d.Y_test) < 0.1 * better
+    # the leak drains tanks 1 and 2; the physics of tanks 3 and 4 is exact, and
+    # their targets are zero, so their correction vanishes
+    assert np.all(est.correction_share_[:2] > 1e-3)
+    assert np.all(est.correction_share_[2:] < 1e-9)
+    c = est.predict_components(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(c.physics + c.correction, c.prediction, rtol=1e-12, atol=1e-12)
+    assert_allclose(c.prediction, P)
+
+
+def test_hidden_states_are_stepped_by_the_physics():
+    d = _leaky_tank(observed=("h1", "h2"))
+    est = _fit(d, observed_states=[0, 1], residual=FourTank().residual(1.0))
+    S = est.predict_states(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    assert S.shape == (len(d.U_test), 4)
+    assert_allclose(S[:, [0, 1]], est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train))
+    truth = d.states[len(d.U_train):]
+    span = np.ptp(d.states, axis=0)
+    rmse = np.sqrt(np.mean((S - truth) ** 2, axis=0)) / span
+    # h3, h4 follow the user's leak-free physics from reconstructed states:
+    # within 10% of their range (the leak acts on h1, h2 only)
+    assert np.all(rmse[2:] < 0.10), rmse
+
+
+def test_without_validation_the_named_variant_is_used():
+    d = _leaky_tank()
+    est = _fit(d, validation_fraction=0.0, hybrid="parallel")
+    choice = est.model_choice_
+    assert not choice.validated and choice.candidates == ()
+    assert choice.winner.variant == "parallel"
+    assert est.hybrid_network_.variant == "parallel"
+
+
+def test_the_warning_names_the_rule_and_points_at_the_caller():
+    d = make_four_tank(**SMALL)       # exact physics: the physics alone wins
+    est = HybridESNRegressor(60, washout=30, residual=FourTank().residual(1.0),
+                             output_range=d.output_range, random_state=0)
+    with pytest.warns(ModelChoiceWarning, match="lowest normalised mean squared error") as rec:
+        est.fit(d.U_train, d.Y_train)
+    assert rec[0].filename == __file__
+    assert est.model_choice_.winner.kind == "physics"
+    assert est.model_choice_.summary() in str(rec[0].message)
+
+
+def test_predict_needs_a_history_and_exports_refuse_the_physics():
+    d = _leaky_tank()
+    est = _fit(d)
+    with pytest.raises(ValueError, match="U_past"):
+        est.predict(d.U_test)
+    with pytest.raises(NotImplementedError, match="physics"):
+        est.to_torch()
+    with pytest.raises(NotImplementedError, match="physics"):
+        est.to_casadi()
+
+
+def test_several_sequences_hold_out_the_end_of_each():
+    d = _leaky_tank()
+    U, Y = d.U_train, d.Y_train
+    est = HybridESNRegressor(60, washout=30, residual=FourTank().residual(1.0),
+                             output_range=d.output_range, random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelChoiceWarning)
+        est.fit([U[:300], U[300:]], [Y[:300], Y[300:]])
+    assert est.model_choice_.validated
+    assert len(est.reconstructed_states_) == 2
+    P = est.predict(d.U_test, U_past=U, Y_past=Y)
+    assert np.all(np.isfinite(P))
+
+
+def test_a_failed_fit_leaves_the_estimator_as_it_was():
+    d = _leaky_tank()
+    est = _fit(d)
+    before = est.W_correction_.copy()
+    with pytest.raises(ValueError):
+        est.set_params(observed_states=[0, 7]).fit(d.U_train, d.Y_train)
+    assert_array_equal(est.W_correction_, before)
