@@ -8,7 +8,13 @@ from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.metrics import r2_score
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import (
+    _check_feature_names,
+    _get_feature_names,
+    check_array,
+    check_is_fitted,
+    validate_data,
+)
 
 from . import _sequences
 from ._envelope import OutputEnvelope, warn_if_far
@@ -32,6 +38,27 @@ def _check_dense_finite(A, name):
     if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
         raise ValueError(f"Input {name} contains NaN or infinity.")
     return a.shape
+
+
+def _names_of_sequences(seqs, name):
+    """The column names shared by every sequence of a list (None without names).
+
+    A list of DataFrames is stacked as arrays, which drops the names, so they
+    are compared here: every sequence needs the same columns in the same order.
+    """
+    names = [_get_feature_names(s) for s in seqs]
+    if all(n is None for n in names):
+        return None
+    first = names[0]
+    for i, n in enumerate(names):
+        if n is None or first is None or list(n) != list(first):
+            got = "no column names" if n is None else f"columns {list(n)}"
+            ref = "no column names" if first is None else f"columns {list(first)}"
+            raise ValueError(
+                f"{name}[{i}] has {got} but {name}[0] has {ref}: every sequence of "
+                f"{name} needs the same columns, in the same order."
+            )
+    return first
 
 
 class ESNRegressor(RegressorMixin, BaseEstimator):
@@ -138,7 +165,16 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
     n_features_in_ : int
         Number of input columns.
     feature_names_in_ : ndarray of str
-        Input column names, when ``U`` was a DataFrame.
+        Input column names, when ``U`` was a DataFrame or a list of DataFrames
+        with the same columns.  Inputs given later as DataFrames (``U``,
+        ``U_past``, each frame of a batch) must have these columns in this
+        order.
+    output_names_in_ : ndarray of str
+        Output column names, when ``Y`` was a DataFrame or a list of
+        DataFrames with the same columns.  Measured outputs given later as
+        DataFrames (``Y_past``, the ``y`` of :meth:`score`) must have these
+        columns in this order; arrays are taken to be in it.  Absent when
+        ``Y`` had no column names.
     n_outputs_ : int
         Number of outputs.
 
@@ -300,10 +336,14 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                         f"Sequence {i}: U has {len(u)} steps but Y has {len(y)}; "
                         "each input sequence needs one output row per step."
                     )
+            input_names = _names_of_sequences(U_seqs, "U")
+            output_names = _names_of_sequences(Y_seqs, "Y")
             U_cat, lengths = _sequences.concatenate(U_seqs, "U")
             Y_cat, _ = _sequences.concatenate(Y_seqs, "Y")
         else:
             U_cat, Y_cat, lengths = U_seqs[0], Y_seqs[0], None
+            # validate_data keeps the input names of a frame, never the outputs'
+            input_names, output_names = None, _get_feature_names(Y_cat)
             n_u = _check_dense_finite(U_cat, "U")[:1]
             if Y_cat is not None:
                 n_y = _check_dense_finite(Y_cat, "Y")[:1]
@@ -316,6 +356,10 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             self, U_cat, Y_cat, multi_output=True, y_numeric=True,
             dtype=np.float64, reset=True,
         )
+        if input_names is not None:  # the stacked frames lost them
+            self.feature_names_in_ = input_names
+        if output_names is not None:
+            self.output_names_in_ = output_names
         if lengths is None:
             lengths = [U_cat.shape[0]]
         self._y_1d = Y_cat.ndim == 1
@@ -436,16 +480,58 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         return self._transactional_fit(self._fit, U, Y)
 
     # ---------------------------------------------------------- prediction
+    def _check_input_names(self, U, name):
+        """Refuse a frame whose columns are not those of fit, naming the argument.
+
+        Only frames with names against an estimator fitted with names: the
+        other cases are scikit-learn's warnings, left to ``validate_data``.
+        Returns whether ``U`` had names that were checked.
+        """
+        names = _get_feature_names(U)
+        if names is None or getattr(self, "feature_names_in_", None) is None:
+            return False
+        try:
+            _check_feature_names(self, U, reset=False)
+        except ValueError as exc:
+            raise ValueError(
+                f"The columns of {name} are not the input columns of fit in their order: "
+                f"expected {list(self.feature_names_in_)} (feature_names_in_), got "
+                f"{list(names)}. {str(exc).strip()}"
+            ) from None
+        return True
+
+    def _check_output_names(self, Y, name):
+        """Refuse measured outputs whose column names are not those of fit, in order.
+
+        A frame of outputs in another column order would otherwise be read
+        in the order of fit without a word; arrays carry no names to check.
+        """
+        names = _get_feature_names(Y)
+        expected = getattr(self, "output_names_in_", None)
+        if names is None or expected is None or list(names) == list(expected):
+            return
+        unseen = [n for n in names if n not in set(expected)]
+        missing = [n for n in expected if n not in set(names)]
+        fix = (f"reorder them, e.g. {name}[list(est.output_names_in_)]"
+               if not unseen and not missing and len(names) == len(expected) else
+               f"unseen at fit: {unseen}, missing: {missing}")
+        raise ValueError(
+            f"The columns of {name} are not the output columns of fit in their order: "
+            f"expected {list(expected)} (output_names_in_), got {list(names)}; {fix}."
+        )
+
     def _validate_inputs(self, U, name="U"):
         """Validate prediction inputs; returns physical (2-D or 3-D) arrays.
 
         ``name`` is the argument's name in error messages (``U``, ``U_past``).
         """
         if _sequences.is_sequence_collection(U, name):
+            named = []
             for i, u in enumerate(U):
                 shape = _check_dense_finite(u, f"{name}[{i}]")
                 if len(shape) == 2:  # before stacking, whose error names no sequence
                     self._check_n_inputs(shape[1], f"{name}[{i}]")
+                named.append(self._check_input_names(u, f"{name}[{i}]"))
             seqs = [np.asarray(u, dtype=np.float64) for u in U]
             lengths = {len(u) for u in seqs}
             if len(lengths) > 1:
@@ -456,10 +542,16 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
                 )
             batch = np.stack(seqs) if seqs else np.empty((0, 0, self.n_features_in_))
             self._check_n_inputs(batch.shape[-1], name)
-            flat = validate_data(self, batch.reshape(-1, batch.shape[-1]),
-                                 dtype=np.float64, reset=False)
+            flat = batch.reshape(-1, batch.shape[-1])
+            if named and all(named):
+                # every frame's names were checked; validate_data would see the
+                # stacked array without names and warn that they are missing
+                flat = check_array(flat, dtype=np.float64, input_name=name)
+            else:
+                flat = validate_data(self, flat, dtype=np.float64, reset=False)
             return flat.reshape(batch.shape)
         _check_dense_finite(U, name)
+        self._check_input_names(U, name)
         U = np.asarray(U) if not hasattr(U, "columns") else U
         n_cols = U.shape[1] if getattr(U, "ndim", 0) == 2 else None
         if n_cols is not None:
@@ -468,6 +560,11 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
 
     def _validate_outputs(self, Y, n_steps, name="Y_past", u_name="U_past"):
         """Validate measured outputs (physical, 2-D or 3-D) against ``n_steps``."""
+        if isinstance(Y, (list, tuple)):  # a batch of histories, maybe frames
+            for i, y in enumerate(Y):
+                self._check_output_names(y, f"{name}[{i}]")
+        else:
+            self._check_output_names(Y, name)
         Y = _sequences.as_array(Y, name, np.float64)
         n_out = self.n_outputs_
         if Y.ndim == len(n_steps) and n_out == 1:

@@ -264,8 +264,9 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         read out of it, so teacher forcing, a warm-up over ``U_past, Y_past``
         and the collocation free runs need no values of them, and the
         reservoir is the plain ESN's.
-    n_features_in_, n_outputs_, feature_names_in_ : int or ndarray
-        As in :class:`ESNRegressor`.
+    n_features_in_, n_outputs_, feature_names_in_, output_names_in_ : int or ndarray
+        As in :class:`ESNRegressor` (``output_names_in_``: the names of the
+        measured outputs, the columns of ``Y``).
 
     See Also
     --------
@@ -612,6 +613,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         for i, s in enumerate(seqs):
             where = f"u_colloc[{i}]" if many else "u_colloc"
             if hasattr(s, "columns"):
+                self._check_input_names(s, where)  # names u_colloc[i], unlike validate_data
                 # non-finite values are refused below, naming u_colloc
                 s = validate_data(self, s, dtype=np.float64, reset=False,
                                   ensure_all_finite=False)

@@ -655,3 +655,68 @@ def test_ragged_or_mismatched_sequences_name_the_argument_and_the_shapes(mimo_da
     with pytest.raises(ValueError, match=r"^y is ragged: y\[0\] has shape \(2,\) but "
                                          r"y\[3\] has shape \(1,\)"):
         est.score(U[:50], past)
+
+
+def test_output_names_are_stored_and_checked_wherever_outputs_come_in(mimo_data):
+    # a Y_past frame with its columns swapped was read in the order of fit
+    # without a word: a prediction far off, and no error
+    pd = pytest.importorskip("pandas")
+    U, Y = mimo_data
+    Ud = pd.DataFrame(U, columns=["V1", "V2"])
+    Yd = pd.DataFrame(Y, columns=["h1", "h2"])
+    est = ESNRegressor(n_reservoir=30, washout=20, random_state=0).fit(Ud[:600], Yd[:600])
+    assert_array_equal(est.output_names_in_, ["h1", "h2"])
+    assert est.output_names_in_.dtype == object
+    ref = clone(est).fit(U[:600], Y[:600]).predict(U[600:700], U_past=U[:600], Y_past=Y[:600])
+    assert_array_equal(est.predict(Ud[600:700], U_past=Ud[:600], Y_past=Yd[:600]), ref)
+    swapped = Yd[["h2", "h1"]]
+    with pytest.raises(ValueError, match=r"^The columns of Y_past are not the output columns "
+                                         r"of fit in their order: expected \['h1', 'h2'\] "
+                                         r"\(output_names_in_\), got \['h2', 'h1'\]; reorder"):
+        est.predict(Ud[600:700], U_past=Ud[:600], Y_past=swapped[:600])
+    with pytest.raises(ValueError, match=r"^The columns of y are not the output columns"):
+        est.score(Ud[600:700], swapped[600:700])
+    with pytest.raises(ValueError, match=r"unseen at fit: \['x'\], missing: \['h1'\]"):
+        est.score(Ud[600:700], Yd[600:700].rename(columns={"h1": "x"}))
+    with pytest.raises(ValueError, match=r"^The columns of Y_past\[1\] are not the output"):
+        est.predict([Ud[600:700]] * 2, U_past=[Ud[:50], Ud[50:100]],
+                    Y_past=[Yd[:50], swapped[50:100]])
+    with pytest.raises(ValueError, match=r"^Y\[1\] has columns \['h2', 'h1'\] but Y\[0\] has "
+                                         r"columns \['h1', 'h2'\]"):
+        ESNRegressor(washout=20).fit([U[:300], U[300:600]], [Yd[:300], swapped[300:600]])
+    # arrays carry no names: taken in the order of fit, as before
+    assert_array_equal(est.predict(Ud[600:700], U_past=Ud[:600], Y_past=Y[:600]), ref)
+    # every fit resets it; without names there is nothing to check
+    est.fit(U[:600], Y[:600])
+    assert not hasattr(est, "output_names_in_")
+    assert_array_equal(est.predict(U[600:700], U_past=U[:600], Y_past=Yd[:600]), ref)
+
+
+def test_a_list_of_frames_keeps_and_checks_its_column_names(mimo_data):
+    # stacking the frames of a list as arrays dropped their names: a shuffled
+    # frame went in unchecked, and scikit-learn warned that frames with names
+    # had none
+    pd = pytest.importorskip("pandas")
+    U, Y = mimo_data
+    Ud = pd.DataFrame(U, columns=["V1", "V2"])
+    Yd = pd.DataFrame(Y, columns=["h1", "h2"])
+    est = ESNRegressor(n_reservoir=30, washout=20, random_state=0).fit(
+        [Ud[:300], Ud[300:600]], [Yd[:300], Yd[300:600]])
+    assert_array_equal(est.feature_names_in_, ["V1", "V2"])
+    assert_array_equal(est.output_names_in_, ["h1", "h2"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        batch = est.predict([Ud[600:700], Ud[700:800]])
+    assert_allclose(batch[1], est.predict(Ud[700:800]), rtol=0, atol=1e-12)
+    shuffled = Ud[["V2", "V1"]]
+    with pytest.raises(ValueError, match=r"^The columns of U\[1\] are not the input columns of "
+                                         r"fit in their order: expected \['V1', 'V2'\].*\n"
+                                         r"Feature names must be in the same order"):
+        est.predict([Ud[600:700], shuffled[700:800]])
+    with pytest.raises(ValueError, match=r"^The columns of U_past are not the input columns"):
+        est.predict(Ud[600:700], U_past=shuffled[:600], Y_past=Yd[:600])
+    with pytest.raises(ValueError, match=r"^U\[1\] has columns \['V2', 'V1'\] but U\[0\] has "
+                                         r"columns \['V1', 'V2'\]: every sequence of U needs"):
+        ESNRegressor(washout=20).fit([Ud[:300], shuffled[300:600]], [Y[:300], Y[300:600]])
+    with pytest.raises(ValueError, match=r"^U\[1\] has no column names but U\[0\] has"):
+        ESNRegressor(washout=20).fit([Ud[:300], U[300:600]], [Y[:300], Y[300:600]])

@@ -369,3 +369,26 @@ def test_ragged_collocation_inputs_name_the_sequence_and_the_rows():
                                          r"shape \(1,\) but u_colloc\[1\]\[4\] has shape "
                                          r"\(2,\)"):
         est.fit(U, X, u_colloc=[U[:50], rows])
+
+
+def test_frames_of_outputs_and_collocation_inputs_are_checked_by_name():
+    pd = pytest.importorskip("pandas")
+    U, X = cascade_data(600)
+    Ud = pd.DataFrame(U, columns=["u"])
+    Xd = pd.DataFrame(X, columns=["x1", "x2"])
+    swapped = Xd[["x2", "x1"]]
+    est = PhysicsInformedESNRegressor(20, washout=20, residual=CASCADE.residual(DT),
+                                      random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the trust decision's, not under test
+        est.fit(Ud[:400], Xd[:400], u_colloc=[Ud[400:]])
+    assert_array_equal(est.output_names_in_, ["x1", "x2"])
+    for method in (est.predict_states, est.predict_physics):
+        with pytest.raises(ValueError, match=r"^The columns of Y_past are not the output "
+                                             r"columns of fit in their order: expected "
+                                             r"\['x1', 'x2'\]"):
+            method(Ud[400:450], U_past=Ud[:400], Y_past=swapped[:400])
+    renamed = Ud.rename(columns={"u": "v"})
+    with pytest.raises(ValueError, match=r"^The columns of u_colloc\[0\] are not the input "
+                                         r"columns of fit"):
+        clone(est).fit(Ud[:400], Xd[:400], u_colloc=[renamed[400:]])
