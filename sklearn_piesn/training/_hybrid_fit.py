@@ -12,7 +12,7 @@
 here reads the estimator.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from .._network import Network
 from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
+from ._hybrid_network import RunState
 from ._rule import CandidateScore, ModelChoice, choose, penalised_error
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
@@ -218,69 +219,90 @@ def physics_run(step, s0, U_drive):
 
 
 def _probe(U_held, u_lo, u_hi, u_colloc):
-    """Probe segments (L, n_segments, n_inputs) and the collocation inputs, if any."""
-    segments = _probe_segments(U_held, u_lo, u_hi, PROBE_RANDOM_STEPS)
-    return segments, (None if u_colloc is None else u_colloc[:, None, :])
+    """The probe's input segments, time first: (L, n_segments, n_inputs) each.
+
+    Every corner of the input box held and random levels (restarted each from
+    the end of the held-out run), then the collocation inputs, if any.
+    """
+    segments = [_probe_segments(U_held, u_lo, u_hi, PROBE_RANDOM_STEPS)]
+    if u_colloc is not None:
+        segments.append(u_colloc[:, None, :])
+    return [seg for seg in segments if seg.shape[1]]
 
 
-def _esn_scores(net, W, U_head, Y_head, U_held, Y_held, probe):
-    """Held-out outputs and probe outputs of the ESN readout ``W``."""
+def _flat(runs):
+    """Probe runs (L, n_segments, m) of one candidate as rows (L * n_segments, m)."""
+    return np.concatenate([r.reshape(-1, r.shape[-1]) for r in runs]) if runs else None
+
+
+@dataclass(frozen=True)
+class _Family:
+    """Candidates of one model structure, run on one held-out stretch.
+
+    ``held`` (n_candidates, n_rows, m) are their held-out outputs; ``probe(j)``
+    runs candidate ``j``'s stability probe from where its held-out run ended
+    and returns its outputs (n_probe_rows, m).
+    """
+
+    candidates: list
+    held: np.ndarray
+    probe: object
+
+
+def _esn_family(net, W, U_head, Y_head, U_held, probe_inputs, settings):
     U_s, Y_s = net.to_scaled_inputs(U_head), net.to_scaled_outputs(Y_head)
     x, y = net.warm_up(U_s, Y_s, W)
     X, Yp = net.free_run(net.to_scaled_inputs(U_held), x, y, W)
-    held = net.to_physical_outputs(Yp)
-    segments, colloc = probe
-    runs = []
-    for seg in (segments, colloc):
-        if seg is None or seg.shape[1] == 0:
-            continue
-        k = seg.shape[1]
-        runs.append(net.to_physical_outputs(net.free_run(
-            net.to_scaled_inputs(seg), np.tile(X[-1], (k, 1)), np.tile(Yp[-1], (k, 1)),
-            W)[1]).reshape(-1, Yp.shape[-1]))
-    return held[None], np.concatenate(runs)[None] if runs else np.empty((1, 0, held.shape[1]))
+
+    def probe(j):
+        return _flat([net.to_physical_outputs(net.free_run(
+            net.to_scaled_inputs(seg), np.tile(X[-1], (seg.shape[1], 1)),
+            np.tile(Yp[-1], (seg.shape[1], 1)), W)[1]) for seg in probe_inputs])
+
+    c = CandidateScore("ESN", "esn", None, settings.esn_ridge, np.nan, np.nan)
+    return _Family([c], net.to_physical_outputs(Yp)[None], probe)
 
 
-def _physics_scores(step, s_end, u_last, U_held, probe, observed):
-    drive = np.vstack([u_last[None], U_held[:-1]])[:, None, :]
-    X = physics_run(step, s_end[None], drive)
-    runs = []
-    segments, colloc = probe
-    for seg in (segments, colloc):
-        if seg is None or seg.shape[1] == 0:
-            continue
-        k = seg.shape[1]
-        d = np.concatenate([np.broadcast_to(U_held[-1], (1, k, U_held.shape[1])), seg[:-1]])
-        runs.append(physics_run(step, np.tile(X[-1], (k, 1)), d)[..., observed].reshape(
-            -1, len(observed)))
-    return X[:, 0, observed][None], (np.concatenate(runs)[None] if runs
-                                     else np.empty((1, 0, len(observed))))
+def _physics_family(name, which, step, S_head, U_head, U_held, probe_inputs, observed):
+    drive = np.vstack([U_head[-1:], U_held[:-1]])[:, None, :]
+    X = physics_run(step, S_head[-1:], drive)
+
+    def probe(j):
+        runs = []
+        for seg in probe_inputs:
+            k = seg.shape[1]
+            d = np.concatenate([np.broadcast_to(U_held[-1], (1, k, U_held.shape[1])), seg[:-1]])
+            runs.append(physics_run(step, np.tile(X[-1], (k, 1)), d)[..., observed])
+        return _flat(runs)
+
+    c = CandidateScore(name, "physics", which, None, np.nan, np.nan)
+    return _Family([c], X[:, 0, observed][None], probe)
 
 
-def _hybrid_scores(hybrid, W_batch, U_head, S_head, U_held, probe):
-    """Held-out and probe states of a batch of readouts of one hybrid network."""
+def _hybrid_family(hybrid, W_batch, ridges, U_head, S_head, U_held, probe_inputs):
     k = len(W_batch)
     start = hybrid.warm_up(U_head, S_head).repeat(k)
     U = np.broadcast_to(U_held[:, None, :], (len(U_held), k, U_held.shape[1]))
     S, _, end = hybrid.run(W_batch, start, U)
     obs = hybrid.observed
-    runs = []
-    segments, colloc = probe
-    for seg in (segments, colloc):
-        if seg is None or seg.shape[1] == 0:
-            continue
-        n_seg = seg.shape[1]
-        S_p, _, _ = hybrid.run(np.repeat(W_batch, n_seg, axis=0), end.repeat(n_seg),
-                               np.tile(seg, (1, k, 1)))
-        # (T, k * n_seg, n) -> (k, T * n_seg, n_observed)
-        runs.append(S_p[..., obs].reshape(len(seg), k, n_seg, len(obs))
-                    .transpose(1, 0, 2, 3).reshape(k, -1, len(obs)))
-    probe_out = np.concatenate(runs, axis=1) if runs else np.empty((k, 0, len(obs)))
-    return S[..., obs].transpose(1, 0, 2), probe_out
+
+    def probe(j):
+        row = RunState(end.x[j:j + 1], end.s[j:j + 1], end.u[j:j + 1])
+        return _flat([hybrid.run(W_batch[j], row.repeat(seg.shape[1]), seg)[0][..., obs]
+                      for seg in probe_inputs])
+
+    cands = [CandidateScore(f"{hybrid.variant} hybrid", "hybrid", hybrid.variant, r,
+                            np.nan, np.nan) for r in ridges]
+    return _Family(cands, S[..., obs].transpose(1, 0, 2), probe)
 
 
 def score_candidates(build, settings, data, physics_head, physics_user, envelope, rng):
     """Fit every candidate on the head and score it on the held-out end.
+
+    The held-out runs of all candidates come first; the probes then run in
+    order of held-out error, and stop once the next held-out error alone is
+    no lower than the best score so far (a probe only adds to a score), so
+    the winner is the rule's without probing every candidate.
 
     Parameters
     ----------
@@ -304,42 +326,46 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     ModelChoice
     """
     obs = data.observed
-    heads = [(U[:h], S[:h], U[h:], Y[h:]) for U, Y, S, h in
-             zip(data.U_seq, data.Y_seq, physics_head.states, data.split.head) if h < len(U)]
+    held_out = [(U[:h], S[:h], U[h:], Y[h:]) for U, Y, S, h in
+                zip(data.U_seq, data.Y_seq, physics_head.states, data.split.head)
+                if h < len(U)]
     U_head = [U[:h] for U, h in zip(data.U_seq, data.split.head)]
     S_head = [S[:h] for S, h in zip(physics_head.states, data.split.head)]
-    lo, hi = envelope.lo, envelope.hi
-    Y_held = np.concatenate([h[3] for h in heads])
-    probes = [_probe(h[2], data.u_lo, data.u_hi, data.u_colloc) for h in heads]
-
-    def collect(runs):
-        held = np.concatenate([r[0] for r in runs], axis=1)
-        probe = np.concatenate([r[1] for r in runs], axis=1)
-        return penalised_error(Y_held, held, probe, lo, hi)
-
-    candidates = []
-    net = data.esn
-    W_esn = esn_readout(net, settings, U_head, [S[:, obs] for S in S_head], rng)
-    held, pen = collect([_esn_scores(net, W_esn, U, S[:, obs], Uh, Yh, p)
-                         for (U, S, Uh, Yh), p in zip(heads, probes)])
-    candidates.append(CandidateScore("ESN", "esn", None, settings.esn_ridge, held[0], pen[0]))
+    probes = [_probe(Uh, data.u_lo, data.u_hi, data.u_colloc) for _, _, Uh, _ in held_out]
+    # each family: one _Family per held-out sequence
+    families = []
+    W_esn = esn_readout(data.esn, settings, U_head, [S[:, obs] for S in S_head], rng)
+    families.append([_esn_family(data.esn, W_esn, U, S[:, obs], Uh, p, settings)
+                     for (U, S, Uh, _), p in zip(held_out, probes)])
     physics = [("user", physics_user)]
     if settings.estimate:
         physics.append(("estimated", physics_head.residual))
     for which, residual in physics:
         step = data.step_of(residual)
-        held, pen = collect([_physics_scores(step, S[-1], U[-1], Uh, p, obs)
-                             for (U, S, Uh, Yh), p in zip(heads, probes)])
-        candidates.append(CandidateScore(f"physics ({which})", "physics", which, None,
-                                         held[0], pen[0]))
+        families.append([_physics_family(f"physics ({which})", which, step, S, U, Uh, p, obs)
+                         for (U, S, Uh, _), p in zip(held_out, probes)])
     for variant in settings.variants:
         hybrid = build(variant, physics_head.residual)
         W_batch = fit_readout(hybrid, settings, U_head, S_head, settings.ridges, rng)
-        held, pen = collect([_hybrid_scores(hybrid, W_batch, U, S, Uh, p)
-                             for (U, S, Uh, Yh), p in zip(heads, probes)])
-        for r, h, q in zip(settings.ridges, held, pen):
-            candidates.append(CandidateScore(f"{variant} hybrid", "hybrid", variant, r, h, q))
-    return choose(candidates)
+        families.append([_hybrid_family(hybrid, W_batch, settings.ridges, U, S, Uh, p)
+                         for (U, S, Uh, _), p in zip(held_out, probes)])
+    Y_held = np.concatenate([Yh for *_, Yh in held_out])
+    lo, hi = envelope.lo, envelope.hi
+    index = [(f, j) for f, fam in enumerate(families) for j in range(len(fam[0].candidates))]
+    held_pred = np.concatenate([np.concatenate([part.held for part in fam], axis=1)
+                                for fam in families])
+    held, _ = penalised_error(Y_held, held_pred, np.empty((len(index), 0, len(obs))), lo, hi)
+
+    def penalty(i):
+        f, j = index[i]
+        rows = [part.probe(j) for part in families[f]]
+        rows = [r for r in rows if r is not None]
+        probe = np.concatenate(rows)[None] if rows else np.empty((1, 0, len(obs)))
+        return float(penalised_error(Y_held, held_pred[i:i + 1], probe, lo, hi)[1][0])
+
+    candidates = [replace(families[f][0].candidates[j], held_out_error=float(h))
+                  for (f, j), h in zip(index, held)]
+    return choose(candidates, penalty)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ refitted on the whole record.  There is no margin and no threshold: a model
 is used because it predicted the held-out measurements best.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -61,9 +61,17 @@ class CandidateScore:
     probe_penalty: float
 
     @property
+    def probed(self):
+        """Whether the probe ran (not needed when the held-out error alone lost)."""
+        return not np.isnan(self.probe_penalty)
+
+    @property
     def score(self):
-        """``held_out_error + probe_penalty``: what the rule compares."""
-        return self.held_out_error + self.probe_penalty
+        """``held_out_error + probe_penalty``: what the rule compares.
+
+        Unprobed, the held-out error alone: a lower bound of the score.
+        """
+        return self.held_out_error + (self.probe_penalty if self.probed else 0.0)
 
     @property
     def label(self):
@@ -114,26 +122,41 @@ class ModelChoice:
                               ("hybrid", None)]:
             c = self.best(kind, variant)
             if c is not None:
-                rows.append(f"{c.label}: {c.score:.3g}")
+                bound = "" if c.probed else ">= "
+                rows.append(f"{c.label}: {bound}{c.score:.3g}")
         return "; ".join(rows)
 
 
-def choose(candidates):
+def choose(candidates, penalty=None):
     """Apply the rule: the candidate with the lowest score wins.
 
     Parameters
     ----------
     candidates : sequence of CandidateScore
-        At least one.
+        At least one.  Without ``penalty`` their ``probe_penalty`` is given.
+    penalty : callable, optional
+        ``penalty(i)`` runs candidate ``i``'s stability probe and returns its
+        ``probe_penalty``.  Candidates are then probed in order of held-out
+        error, until the next held-out error alone is no lower than the best
+        score so far: a probe only adds to a score, so the winner is the same
+        as with every candidate probed.  Those not probed keep a NaN penalty.
 
     Returns
     -------
     ModelChoice
     """
-    candidates = tuple(candidates)
-    scores = np.array([c.score for c in candidates], dtype=float)
+    candidates = list(candidates)
+    if penalty is not None:
+        held = np.array([c.held_out_error for c in candidates], dtype=float)
+        best = np.inf
+        for i in np.argsort(np.where(np.isfinite(held), held, np.inf), kind="stable"):
+            if not held[i] < best:
+                break
+            candidates[i] = replace(candidates[i], probe_penalty=float(penalty(i)))
+            best = min(best, candidates[i].score)
+    scores = np.array([c.score if c.probed else np.inf for c in candidates], dtype=float)
     scores = np.where(np.isfinite(scores), scores, np.inf)
-    return ModelChoice(candidates[int(np.argmin(scores))], candidates, True)
+    return ModelChoice(candidates[int(np.argmin(scores))], tuple(candidates), True)
 
 
 def penalised_error(Y, Y_pred, probe, lo, hi):
