@@ -361,7 +361,7 @@ class HybridESNRegressor(ESNRegressor):
         if not hidden_known:
             scale = _rescale_hidden(scale, spec.hidden, full.states)
             full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
-                               estimate=spec.estimate)
+                               estimate=spec.estimate, start=full)
         head = full
         if split.validated:
             with warnings.catch_warnings():
@@ -369,7 +369,7 @@ class HybridESNRegressor(ESNRegressor):
                 warnings.simplefilter("ignore")
                 head = reconstruct(self.residual, [u[:h] for u, h in zip(U_seq, split.head)],
                                    [y[:h] for y, h in zip(Y_seq, split.head)], obs, n, scale,
-                                   estimate=spec.estimate)
+                                   estimate=spec.estimate, start=full)
         return full, head, scale, state_range
 
     def _settings(self, spec):

@@ -28,6 +28,7 @@ import warnings
 import numpy as np
 
 from .._esn import ESNRegressor
+from .._hybrid import HybridESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
 from ..exceptions import (IdentifiabilityWarning, OutputRangeWarning, PhysicsMismatchWarning,
@@ -114,6 +115,8 @@ SCENARIOS = {
     "(a) exact": (False, False, 0.0),
     "(b) parameters off": (True, False, 0.0),
     "(c) term missing": (False, True, 0.0),
+    "(c) term missing, noise 1%": (False, True, 0.01),
+    "(c) term missing, noise 5%": (False, True, 0.05),
     "(d) params off, noise 1%": (True, False, 0.01),
     "(d) params off, noise 5%": (True, False, 0.05),
 }
@@ -186,6 +189,7 @@ def mismatch_run(task):
         rec = dict(base, model=model, ok=P is not None, fit_time_s=fit_time)
         if P is not None:
             rec["mse_test"] = _mse(P[nf:], truth, scale)
+            rec["nmse_test"] = float(np.mean((P[nf:] - truth) ** 2 / truth.var(axis=0)))
         rec.update(flags or {})
         rec.update(extra or {})
         records.append(rec)
@@ -217,6 +221,16 @@ def mismatch_run(task):
     record("PI-ESN-a (estimated)", P, t_est,
            dict(flags, left_output_range=far, physics_weight=pi_est.physics_weight_,
                 max_param_error=max(errors.values()) if errors else np.nan, **errors))
+    hybrid = HybridESNRegressor(**esn_kw, residual=user.residual(data.dt, estimate=estimate))
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hybrid.fit(U_tr, Y_tr, u_colloc=[data.u_colloc])
+    t_hyb = time.perf_counter() - t0
+    P, far = _predict(hybrid, U[nt:], U_tr, Y_tr)
+    winner = hybrid.model_choice_.winner
+    record("hybrid", P, t_hyb, dict(left_output_range=far, winner=winner.label,
+                                    winner_kind=winner.kind))
     return dict(records=records)
 
 
@@ -340,6 +354,53 @@ def mismatch_targets(records):
     return lines
 
 
+#: Issue 19's targets for the hybrid: (scenario prefix, plants, factor, baselines);
+#: the hybrid's mean test MSE at most ``factor`` times the best of the baselines.
+HYBRID_TARGETS = [
+    ("(c) term missing", ("four-tank", "esp"), 0.1,
+     ("ESN", "physics (estimated)", "PI-ESN-a (estimated)")),
+    ("(c) term missing", ("vdp-forced",), 1.0,
+     ("ESN", "physics (estimated)", "PI-ESN-a (estimated)")),
+    ("(c) term missing, noise", ("four-tank", "esp"), 0.5, ("ESN", "physics (estimated)")),
+    ("(c) term missing, noise", ("vdp-forced",), 1.0, ("ESN", "physics (estimated)")),
+    ("(b) parameters off", None, 1.1, ("physics (estimated)",)),
+    ("(d) params off", None, 1.1, ("physics (estimated)",)),
+    ("(a) exact", None, 2.0, ("physics (user's)",)),
+]
+
+
+def hybrid_targets(records):
+    """Issue 19's targets for the hybrid on mismatch records: one line per check."""
+    lines = []
+    for plant in sorted({r["table"] for r in records}):
+        for sc in SCENARIOS:
+            hyb = _mean(records, plant, sc, "hybrid")
+            if not np.isfinite(hyb):
+                continue
+            for prefix, plants, factor, baselines in HYBRID_TARGETS:
+                if not (sc == prefix or (prefix.endswith("noise") and sc.startswith(prefix))
+                        or (prefix == "(d) params off" and sc.startswith(prefix))):
+                    continue
+                if plants is not None and plant not in plants:
+                    continue
+                best = np.nanmin([_mean(records, plant, sc, b) for b in baselines])
+                ok = hyb <= factor * best * (1 + 1e-9)
+                ratio = hyb / best if best > 0 else np.inf
+                kinds = [r.get("winner_kind") for r in records if r["table"] == plant
+                         and r["condition"] == sc and r["model"] == "hybrid"]
+                line = (f"{plant} {sc}: hybrid mean test MSE {hyb:.4g}, {ratio:.3g} x the best "
+                        f"of {', '.join(baselines)} ({best:.4g}; target <= {factor:g} x): "
+                        f"{'met' if ok else 'MISSED'}; the rule chose a hybrid in "
+                        f"{kinds.count('hybrid')} of {len(kinds)} runs")
+                if sc.startswith("(a)") and not ok:
+                    nmse = _mean(records, plant, sc, "hybrid", "nmse_test")
+                    ok = nmse <= 1e-6
+                    line += (f" (normalised MSE {nmse:.3g}, target <= 1e-6: "
+                             f"{'met' if ok else 'MISSED'})")
+                lines.append(line)
+    return lines
+
+
 def mismatch(ctx):
     """Imperfect physics (issue 10): scenarios (a)-(d) on every built-in plant."""
     from ._core import ExperimentResult, run_tasks, summarize
@@ -366,7 +427,12 @@ def mismatch(ctx):
         "(its only parameter); ESP PI x1.25, M x0.75. (c) the true plant has a term the "
         "user's physics lacks: four-tank a linear leak 0.003 h from tanks 1 and 2; Van der Pol "
         "an extra friction 0.3 h2; ESP a choke opening offset +0.08; the PI-ESN-a estimates "
-        "(a1, a2), mu, and (C_c, PI) there. (d) = (b) with Gaussian measurement noise.",
+        "(a1, a2), mu, and (C_c, PI) there. (d) = (b) with Gaussian measurement noise; (c) "
+        "with noise the same with Gaussian noise on the measurements.",
+        "hybrid = HybridESNRegressor with the PI-ESN-a's reservoir and residual, its default "
+        "rule: the ESN, the physics alone and every hybrid variant at every ridge scored on "
+        "the held-out end of the record, the best refitted; the PI-ESN-a is the "
+        "dissertation's model (physics teacher forcing, trust gate).",
     ]
     if fits:
         notes.append(f"four-tank PI-ESN-a fit with estimated parameters (Nx 400, 2000 "
@@ -375,7 +441,7 @@ def mismatch(ctx):
     figures = {"mismatch.png": _mismatch_figure(records, plants, scenarios)}
     return ExperimentResult("mismatch", rows, records, dict(profile=ctx.profile, seed=ctx.seed,
                                                             n_runs=n_runs), notes, figures,
-                            targets=mismatch_targets(records))
+                            targets=mismatch_targets(records) + hybrid_targets(records))
 
 
 def _mismatch_figure(records, plants, scenarios):

@@ -99,11 +99,15 @@ class PhysicsFit:
     states : list of ndarray of shape (n_steps, n_states)
         Every state along each sequence: measured where measured,
         reconstructed elsewhere.
+    estimate : PhysicsEstimate or None
+        The multiple-shooting result (None when nothing was estimated), a
+        start for another estimate.
     """
 
     residual: object
     parameters: dict
     states: list
+    estimate: object = None
 
 
 def split_record(lengths, fraction, washout):
@@ -140,7 +144,8 @@ def reconstruct(residual, U_seq, Y_seq, observed, n_states, scale, *, estimate, 
     """The physics' parameters and every state along the sequences.
 
     Nothing to estimate (no trainable parameter, every state measured): the
-    states are the measurements.  Otherwise multiple shooting.
+    states are the measurements.  Otherwise multiple shooting, from
+    ``start`` (a PhysicsFit) where given.
 
     Returns
     -------
@@ -151,8 +156,9 @@ def reconstruct(residual, U_seq, Y_seq, observed, n_states, scale, *, estimate, 
         states = [np.asarray(Y, dtype=float)[:, np.argsort(observed)] for Y in Y_seq]
         return PhysicsFit(residual, {}, states)
     fit = estimate_physics(residual, list(zip(U_seq, Y_seq)), observed, n_states, scale,
-                           estimate=estimate, start=start)
-    return PhysicsFit(fit.residual, fit.parameters, _with_measured(fit.states, Y_seq, observed))
+                           estimate=estimate, start=None if start is None else start.estimate)
+    return PhysicsFit(fit.residual, fit.parameters, _with_measured(fit.states, Y_seq, observed),
+                      fit)
 
 
 # ---------------------------------------------------------------- the network
@@ -239,9 +245,10 @@ def _flat(runs):
 class _Family:
     """Candidates of one model structure, run on one held-out stretch.
 
-    ``held`` (n_candidates, n_rows, m) are their held-out outputs; ``probe(j)``
-    runs candidate ``j``'s stability probe from where its held-out run ended
-    and returns its outputs (n_probe_rows, m).
+    ``held`` (n_candidates, n_rows, m) are their held-out outputs;
+    ``probe(rows)`` runs the stability probes of the candidates ``rows`` (a
+    list of indices) from where their held-out runs ended, all at once, and
+    returns each one's outputs (n_probe_rows, m).
     """
 
     candidates: list
@@ -254,10 +261,10 @@ def _esn_family(net, W, U_head, Y_head, U_held, probe_inputs, settings):
     x, y = net.warm_up(U_s, Y_s, W)
     X, Yp = net.free_run(net.to_scaled_inputs(U_held), x, y, W)
 
-    def probe(j):
-        return _flat([net.to_physical_outputs(net.free_run(
+    def probe(rows):
+        return [_flat([net.to_physical_outputs(net.free_run(
             net.to_scaled_inputs(seg), np.tile(X[-1], (seg.shape[1], 1)),
-            np.tile(Yp[-1], (seg.shape[1], 1)), W)[1]) for seg in probe_inputs])
+            np.tile(Yp[-1], (seg.shape[1], 1)), W)[1]) for seg in probe_inputs])]
 
     c = CandidateScore("ESN", "esn", None, settings.esn_ridge, np.nan, np.nan)
     return _Family([c], net.to_physical_outputs(Yp)[None], probe)
@@ -267,13 +274,13 @@ def _physics_family(name, which, step, S_head, U_head, U_held, probe_inputs, obs
     drive = np.vstack([U_head[-1:], U_held[:-1]])[:, None, :]
     X = physics_run(step, S_head[-1:], drive)
 
-    def probe(j):
+    def probe(rows):
         runs = []
         for seg in probe_inputs:
             k = seg.shape[1]
             d = np.concatenate([np.broadcast_to(U_held[-1], (1, k, U_held.shape[1])), seg[:-1]])
             runs.append(physics_run(step, np.tile(X[-1], (k, 1)), d)[..., observed])
-        return _flat(runs)
+        return [_flat(runs)]
 
     c = CandidateScore(name, "physics", which, None, np.nan, np.nan)
     return _Family([c], X[:, 0, observed][None], probe)
@@ -286,10 +293,17 @@ def _hybrid_family(hybrid, W_batch, ridges, U_head, S_head, U_held, probe_inputs
     S, _, end = hybrid.run(W_batch, start, U)
     obs = hybrid.observed
 
-    def probe(j):
-        row = RunState(end.x[j:j + 1], end.s[j:j + 1], end.u[j:j + 1])
-        return _flat([hybrid.run(W_batch[j], row.repeat(seg.shape[1]), seg)[0][..., obs]
-                      for seg in probe_inputs])
+    def probe(rows):
+        # every requested readout at once: one physics step per time step
+        n = len(rows)
+        start = RunState(end.x[rows], end.s[rows], end.u[rows])
+        out = []
+        for seg in probe_inputs:
+            k = seg.shape[1]
+            S_p = hybrid.run(np.repeat(W_batch[rows], k, axis=0), start.repeat(k),
+                             np.tile(seg, (1, n, 1)))[0][..., obs]
+            out.append(S_p.reshape(len(seg), n, k, len(obs)).transpose(1, 0, 2, 3))
+        return [_flat(list(runs)) for runs in zip(*out)] if out else [None] * n
 
     cands = [CandidateScore(f"{hybrid.variant} hybrid", "hybrid", hybrid.variant, r,
                             np.nan, np.nan) for r in ridges]
@@ -356,12 +370,23 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
                                 for fam in families])
     held, _ = penalised_error(Y_held, held_pred, np.empty((len(index), 0, len(obs))), lo, hi)
 
+    cache = {}
+
     def penalty(i):
-        f, j = index[i]
-        rows = [part.probe(j) for part in families[f]]
-        rows = [r for r in rows if r is not None]
-        probe = np.concatenate(rows)[None] if rows else np.empty((1, 0, len(obs)))
-        return float(penalised_error(Y_held, held_pred[i:i + 1], probe, lo, hi)[1][0])
+        # a family's probes run together (one physics step per time step for
+        # all of them), for every candidate of it with a finite held-out error
+        if i not in cache:
+            f = index[i][0]
+            members = [k for k, (g, _) in enumerate(index)
+                       if g == f and k not in cache and (np.isfinite(held[k]) or k == i)]
+            rows = [index[k][1] for k in members]
+            parts = [part.probe(rows) for part in families[f]]
+            for n, k in enumerate(members):
+                runs = [p[n] for p in parts if p[n] is not None]
+                probe = np.concatenate(runs)[None] if runs else np.empty((1, 0, len(obs)))
+                cache[k] = float(penalised_error(Y_held, held_pred[k:k + 1], probe,
+                                                 lo, hi)[1][0])
+        return cache[i]
 
     candidates = [replace(families[f][0].candidates[j], held_out_error=float(h))
                   for (f, j), h in zip(index, held)]
