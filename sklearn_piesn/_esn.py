@@ -1,5 +1,6 @@
 """ESNRegressor: an echo state network with inputs and output feedback."""
 
+import warnings
 from numbers import Integral, Real
 
 import numpy as np
@@ -24,6 +25,8 @@ from ._readout import readout_features, ridge_penalty, solve_ridge, split_readou
 from ._reservoir import Reservoir, initialize_weights, teacher_forced_states
 from ._scaling import AffineScaler, check_range
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
+from ._warn import user_stacklevel
+from .exceptions import ShortHistoryWarning
 
 
 def _check_dense_finite(A, name):
@@ -589,7 +592,10 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         """Reservoir state and last fed-back output (scaled) after a history.
 
         Returns ``(x, y_prev)`` of shapes (N_x,), (N_y,) or, for a batch of
-        ``n_scenarios``, (n_scenarios, N_x), (n_scenarios, N_y).
+        ``n_scenarios``, (n_scenarios, N_x), (n_scenarios, N_y).  A user's
+        history (``validated=False``) shorter than ``washout`` warns; the
+        package's own callers pass validated blocks, whose history is the
+        ``washout`` rows of a scored block or the whole block.
         """
         if U_past is None and Y_past is None:
             x, y = np.zeros(self.n_reservoir), np.zeros(self._n_network_outputs)
@@ -606,6 +612,7 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         else:
             if not validated:
                 U_past = self._validate_inputs(U_past, "U_past")
+                self._warn_if_short_history(U_past.shape[-2])
             if U_past.ndim == 3 and n_scenarios is not None and len(U_past) != n_scenarios:
                 raise ValueError(
                     f"U_past holds {len(U_past)} scenario histories but U holds "
@@ -628,6 +635,19 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             x = np.broadcast_to(x, (n_scenarios, x.size)).copy()
             y = np.broadcast_to(y, (n_scenarios, y.size)).copy()
         return x, y
+
+    def _warn_if_short_history(self, n_past):
+        """Warn (:class:`ShortHistoryWarning`) when a history is shorter than washout."""
+        if n_past >= self.washout:
+            return
+        warnings.warn(
+            f"U_past has {n_past} steps, fewer than washout={self.washout}: the reservoir "
+            "still remembers its zero initial state at the end of it, so the prediction "
+            f"depends on where the history was cut. Pass at least {self.washout} steps of "
+            "measured history (fit discarded the first washout states of every sequence "
+            "for the same reason), or fit with a smaller washout.",
+            ShortHistoryWarning, stacklevel=user_stacklevel(),
+        )
 
     @property
     def _n_network_outputs(self):
@@ -710,7 +730,9 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
             sequence.  For a batch, a 2-D history is shared by every scenario
             and a 3-D one, of shapes (n_scenarios, n_past, n_inputs) and
             (n_scenarios, n_past, n_outputs), gives each scenario its own.
-            Without history the run starts from the zero state.
+            Without history the run starts from the zero state.  A history
+            needs at least ``washout`` steps for the state reached not to
+            depend on where it starts.
 
         Returns
         -------
@@ -722,6 +744,8 @@ class ESNRegressor(RegressorMixin, BaseEstimator):
         OutputRangeWarning
             When the free run leaves :attr:`output_envelope_` by more than
             half its span (see :meth:`output_excursion`).
+        ShortHistoryWarning
+            When ``U_past`` has fewer than ``washout`` steps.
 
         Examples
         --------

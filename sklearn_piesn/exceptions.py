@@ -9,7 +9,9 @@ The warnings all derive from :class:`UserWarning`:
 - :class:`PhysicsNotUsedWarning`: the physics did not earn its place on
   held-out measurements, so the fit kept the plain ESN readout;
 - :class:`IdentifiabilityWarning`: the measured data cannot determine a
-  physical parameter that was to be estimated.
+  physical parameter that was to be estimated;
+- :class:`ShortHistoryWarning`: a prediction's measured history ``U_past`` is
+  shorter than ``washout``, too short for the reservoir to forget its start.
 
 The error:
 
@@ -25,7 +27,7 @@ Examples
 """
 
 __all__ = ["OutputRangeWarning", "PhysicsMismatchWarning", "PhysicsNotUsedWarning",
-           "IdentifiabilityWarning", "PhysicsSolveError"]
+           "IdentifiabilityWarning", "ShortHistoryWarning", "PhysicsSolveError"]
 
 
 class OutputRangeWarning(UserWarning):
@@ -118,6 +120,34 @@ class IdentifiabilityWarning(UserWarning):
     >>> from sklearn_piesn.exceptions import IdentifiabilityWarning
     >>> issubclass(IdentifiabilityWarning, UserWarning)
     True
+    """
+
+
+class ShortHistoryWarning(UserWarning):
+    """The measured history of a prediction is shorter than ``washout``.
+
+    Raised by ``predict``, ``predict_states`` and ``physics_residual`` (and
+    :func:`sklearn_piesn.control.network_state`) when ``U_past`` has fewer
+    than ``washout`` steps.  The reservoir starts from the zero state, and
+    ``fit`` discards the first ``washout`` states of every sequence because
+    they still remember that start; after a shorter history the free run
+    starts from such a state, so the prediction depends on where the history
+    was cut.  Pass at least ``washout`` steps, or fit with a smaller
+    ``washout``.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> import numpy as np
+    >>> from sklearn_piesn import ESNRegressor
+    >>> from sklearn_piesn.exceptions import ShortHistoryWarning
+    >>> U = np.linspace(0, 1, 300)[:, None]
+    >>> est = ESNRegressor(n_reservoir=20, washout=50, random_state=0).fit(U, U[:, 0])
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     _ = est.predict(U[:10], U_past=U[:5], Y_past=U[:5, 0])
+    >>> [str(w.message).split(":")[0] for w in caught if w.category is ShortHistoryWarning]
+    ['U_past has 5 steps, fewer than washout=50']
     """
 
 

@@ -720,3 +720,40 @@ def test_a_list_of_frames_keeps_and_checks_its_column_names(mimo_data):
         ESNRegressor(washout=20).fit([Ud[:300], shuffled[300:600]], [Y[:300], Y[300:600]])
     with pytest.raises(ValueError, match=r"^U\[1\] has no column names but U\[0\] has"):
         ESNRegressor(washout=20).fit([Ud[:300], U[300:600]], [Y[:300], Y[300:600]])
+
+
+def test_a_history_shorter_than_washout_warns_at_the_users_line(linear_data):
+    # a 5-step history was accepted silently although the state after it still
+    # remembers the zero start that fit discards for washout steps
+    from sklearn.metrics import r2_score
+
+    from sklearn_piesn import PhysicsInformedESNRegressor
+    from sklearn_piesn.control import network_state
+    from sklearn_piesn.exceptions import ShortHistoryWarning
+    from sklearn_piesn.model_selection import make_free_run_scorer
+
+    U, Y = linear_data
+    est = ESNRegressor(n_reservoir=30, washout=50, random_state=0).fit(U[:600], Y[:600])
+    pi = PhysicsInformedESNRegressor(n_reservoir=30, washout=50, random_state=0).fit(
+        U[:600], Y[:600])
+    short = dict(U_past=U[595:600], Y_past=Y[595:600])
+    calls = [
+        lambda: est.predict(U[600:700], **short),
+        lambda: est.predict(np.stack([U[600:700]] * 2), U_past=np.stack([U[595:600]] * 2),
+                            Y_past=np.stack([Y[595:600]] * 2)),
+        lambda: pi.predict_states(U[600:700], **short),
+        lambda: network_state(est, **short),
+    ]
+    for call in calls:
+        with pytest.warns(ShortHistoryWarning, match=r"^U_past has 5 steps, fewer than "
+                                                     r"washout=50: .* at least 50 steps") as rec:
+            call()
+        assert len(rec) == 1 and rec[0].filename == __file__
+    # a full washout of history, the scorers' own histories and washout=0 are quiet
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ShortHistoryWarning)
+        est.predict(U[600:700], U_past=U[550:600], Y_past=Y[550:600])
+        est.score(U[600:900], Y[600:900])
+        make_free_run_scorer(r2_score)(est, U[600:900], Y[600:900])
+        ESNRegressor(n_reservoir=30, washout=0, random_state=0).fit(U[:600], Y[:600]).predict(
+            U[600:700], U_past=U[599:600], Y_past=Y[599:600])
