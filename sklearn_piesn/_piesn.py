@@ -231,6 +231,15 @@ class PhysicsInformedESNRegressor(ESNRegressor):
     validation_scores_ : dict of str to float
         Held-out error of the ESN (key ``"ESN"``) and of each physics
         candidate (``inf`` when ruled out without a probe).
+    trust_decision_ : dict
+        The numbers of the trust decision: ``esn_error`` and
+        ``physics_error`` (the physics alone) on the held-out stretch, the
+        measurement ``noise_floor``, the ``margin`` and the ``bar``
+        (``noise_floor + margin * (esn_error - noise_floor)``) that the
+        physics alone and a candidate must reach, the ``confirmed``
+        candidates, whether the physics was ``trusted``, and the ``reason``
+        when it was not (the sentence of the warning).  Empty without a
+        held-out check.
     state_envelope_ : OutputEnvelope
         The range of every state that free runs are checked against.
     output_envelope_ : OutputEnvelope
@@ -704,6 +713,7 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         self.physics_params_ = {}
         self.physics_weight_ = 0.0
         self.validation_scores_ = {}
+        self.trust_decision_ = {}
         self.state_envelope_ = self.output_envelope_
         self.physics_check_ = None
         self.residual_scale_ = None

@@ -33,6 +33,7 @@ from ._rollout import PhysicsSolveError, for_solving, solve_forward
 from ._scaling import AffineScaler, check_range
 from ._selection import select
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
+from ._warn import user_stacklevel
 from .exceptions import PhysicsNotUsedWarning
 
 __all__ = ["fit_physics_informed", "PhysicsNotUsedWarning"]
@@ -123,7 +124,8 @@ def fit_physics_informed(est, U, Y, u_colloc):
         warnings.warn(
             f"pretraining='physics' fell back to 'ridge': the residual has {n_components} "
             f"components for {n} states, and solving it forward needs one per state. "
-            "Set pretraining='ridge' to silence this warning.", RuntimeWarning, stacklevel=4)
+            "Set pretraining='ridge' to silence this warning.", RuntimeWarning,
+            stacklevel=user_stacklevel())
     est._fit_scalers(U_cat, Y_cat)  # the input scaling places the probes' inputs
     plans = _segment_plans(est, U_seq, colloc, n_head if validate else None)
     traj_final, traj_val = None, None
@@ -138,7 +140,7 @@ def fit_physics_informed(est, U, Y, u_colloc):
         except (PhysicsSolveError, ValueError) as exc:
             warnings.warn(f"pretraining='physics' fell back to 'ridge': {exc}. Set "
                           "pretraining='ridge' to silence this warning.", RuntimeWarning,
-                          stacklevel=4)
+                          stacklevel=user_stacklevel())
             solvable, traj_final, traj_val = False, None, None
 
     # ---- scaling of every state, and the envelope
@@ -191,7 +193,7 @@ def fit_physics_informed(est, U, Y, u_colloc):
             f"({np.max(esn_error):.1%}). The fit keeps the plain ESN readout "
             "(physics_weight_ = 0); estimate the residual's uncertain parameters "
             "(e.g. plant.residual(dt, estimate=(...))) to let the physics in.",
-            PhysicsNotUsedWarning, stacklevel=4)
+            PhysicsNotUsedWarning, stacklevel=user_stacklevel())
     elif solvable:
         if validate:
             last = len(U_seq) - 1
@@ -240,13 +242,14 @@ def fit_physics_informed(est, U, Y, u_colloc):
             cands = candidate_readouts(pi_rows, phys_final, est.ridge, est.fit_intercept)
             chosen = _best_by_physics(net, segs_final, cands, traj_final, sc, lo_s, hi_s)
         if chosen is None:
+            reason = (selection.explain() if selection is not None else
+                      "no candidate kept the collocation free run near the physics")
             warnings.warn(
-                "The physics did not improve the free run over the held-out end of the "
-                "training data (or left the plant's envelope), so the fit keeps the plain "
-                "ESN readout (physics_weight_ = 0). See validation_scores_ and "
-                "physics_check_; estimating the residual's uncertain parameters, more "
-                "collocation inputs covering the operating range, or pretraining='ridge' "
-                "may help.", PhysicsNotUsedWarning, stacklevel=4)
+                f"The fit keeps the plain ESN readout (physics_weight_ = 0): {reason}. "
+                "trust_decision_ and validation_scores_ hold the numbers; "
+                "validation_fraction=0 trusts the physics without this check, and "
+                "HybridESNRegressor keeps the physics as the backbone instead.",
+                PhysicsNotUsedWarning, stacklevel=user_stacklevel())
         else:
             W_start = chosen.W_out
     physics_network = chosen is not None or est.pretraining == "ridge" or not solvable
@@ -272,6 +275,9 @@ def fit_physics_informed(est, U, Y, u_colloc):
     est.physics_weight_ = float(chosen.weight) if chosen is not None else 0.0
     est.validation_scores_ = ({} if selection is None else
                               {"ESN": selection.esn_score, **selection.scores})
+    est.trust_decision_ = ({} if selection is None else
+                           dict(selection.decision(), trusted=chosen is not None,
+                                reason=None if chosen is not None else selection.explain()))
     est.residual_scale_ = residual_scale
     est.n_iter_ = 1 + n_iter
     if history:
@@ -309,7 +315,7 @@ def _warn_too_short(est, n_last, n_held):
         f"{est.validation_fraction} holds out {n_held}, and at least {MIN_HELD_OUT} "
         f"held-out steps after washout + {MIN_HELD_OUT} are needed). Keeping the plain "
         "ESN readout; pass more data, or validation_fraction=0 to trust the physics "
-        "without a check.", PhysicsNotUsedWarning, stacklevel=5)
+        "without a check.", PhysicsNotUsedWarning, stacklevel=user_stacklevel())
 
 
 def _embed(Y, observed, n):

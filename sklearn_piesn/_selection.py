@@ -92,6 +92,44 @@ class Selection:
         return bool(run.stretch_error <= self.bar
                     and penalty <= self.esn_penalty * (1 + 1e-9) + 1e-300)
 
+    def explain(self):
+        """Why no candidate was trusted, with the numbers that decided (a sentence).
+
+        Examples
+        --------
+        >>> from sklearn_piesn._selection import Selection
+        >>> sel = Selection(2.27e-4, physics_error=1.62e-4, noise_floor=7.9e-5,
+        ...                 bar=1.53e-4, scores={"w=1": 8.4e-5})
+        >>> print(sel.explain())  # doctest: +NORMALIZE_WHITESPACE
+        the physics alone scored 0.000162 on the held-out stretch against the bar 0.000153
+        (the noise floor 7.9e-05 plus 0.5 of the ESN's excess over it, the ESN scoring
+        0.000227); the rule asks the physics alone to reach the bar before any candidate
+        is considered, so none was (the best candidate scored 8.4e-05)
+        """
+        finite = [v for k, v in self.scores.items()
+                  if np.isfinite(v) and not k.endswith(")")]
+        best = f"{min(finite):.3g}" if finite else "nothing finite"
+        bar = (f"the bar {self.bar:.3g} (the noise floor {self.noise_floor:.3g} plus "
+               f"{TRUST_MARGIN:g} of the ESN's excess over it, the ESN scoring "
+               f"{self.esn_score:.3g})")
+        if not self.physics_error <= self.bar:
+            return (f"the physics alone scored {self.physics_error:.3g} on the held-out "
+                    f"stretch against {bar}; the rule asks the physics alone to reach the "
+                    f"bar before any candidate is considered, so none was (the best "
+                    f"candidate scored {best})")
+        if not self.ranking:
+            return (f"the physics alone reached {bar} with {self.physics_error:.3g}, but no "
+                    f"candidate did (the best scored {best})")
+        return (f"{len(self.ranking)} candidate(s) reached {bar} (the best with {best}), "
+                "but each left the plant's envelope on the stability probe, a restarted "
+                "probe segment where the ESN stays in, or its collocation free run")
+
+    def decision(self):
+        """The numbers of the trust decision, as :attr:`trust_decision_` holds them."""
+        return dict(esn_error=self.esn_score, physics_error=self.physics_error,
+                    noise_floor=self.noise_floor, margin=TRUST_MARGIN, bar=self.bar,
+                    confirmed=[c.label for c in self.ranking])
+
     def stable_where_the_esn_is(self, restart_excess, tolerance):
         """Whether a candidate stays in the envelope on every restarted probe
         segment where the ESN does (excursions in spans, at most ``tolerance``).

@@ -592,3 +592,31 @@ def test_a_candidate_must_stay_in_the_envelope_wherever_the_esn_does():
     corners = {tuple(seg[0, k]) for k in range(4)}
     assert corners == {(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)}
     assert np.all(seg[:, :4] == seg[:1, :4])                        # each corner held
+
+
+def _slightly_wrong_residual(y_next, y, u):
+    """Euler residual of dy/dt = -y + 1.01 u: a gain 1% off."""
+    return y_next - y - DT * (-y + 1.01 * u)
+
+
+def test_the_trust_warning_states_the_rule_and_the_numbers_that_decided():
+    # 1% noise on a plant whose physics has its gain 1% off: the physics
+    # alone misses the bar (noise floor plus half the ESN's excess), so no
+    # candidate is considered; the warning says so with the numbers, which
+    # trust_decision_ holds, and points at the caller's line.
+    U, Y = first_order_data(1200, seed=4)
+    Y = Y + np.random.default_rng(1).normal(0, 0.01, Y.shape)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
+                                     input_range=(0, 1), output_range=(-0.1, 1.1),
+                                     residual=_slightly_wrong_residual)
+    with pytest.warns(PhysicsNotUsedWarning, match="physics alone scored") as rec:
+        pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
+    d = pi.trust_decision_
+    assert not d["trusted"] and d["physics_error"] > d["bar"]
+    assert d["bar"] == pytest.approx(d["noise_floor"]
+                                     + d["margin"] * (d["esn_error"] - d["noise_floor"]))
+    message = str(rec[-1].message)
+    for key in ("physics_error", "bar", "esn_error", "noise_floor"):
+        assert f"{d[key]:.3g}" in message, key
+    assert d["reason"] in message
+    assert rec[-1].filename == __file__
