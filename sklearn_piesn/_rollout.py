@@ -257,7 +257,10 @@ def solve_forward(residual, x0, U_drive, scale):
     Raises
     ------
     PhysicsSolveError
-        When a step does not converge or leaves the finite numbers.
+        When a step does not converge or leaves the finite numbers; the
+        message names the step (and trajectory), the state and input it
+        started from and, when the residual itself is NaN there, the states
+        outside its domain (see :func:`explain_non_finite`).
     ValueError
         When the residual does not have one component per state or does not
         determine the next state.
