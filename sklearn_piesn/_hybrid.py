@@ -16,7 +16,8 @@ from ._estimation import estimate_physics
 from ._piesn import PhysicsInformedESNRegressor
 from ._piesn_fit import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range
-from ._warn import ModelChoiceWarning, user_stacklevel
+from ._warn import user_stacklevel
+from .exceptions import ModelChoiceWarning
 from .training._hybrid_fit import (
     RIDGE_GRID,
     HybridData,

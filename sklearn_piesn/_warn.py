@@ -3,29 +3,11 @@
 import os
 import sys
 
-__all__ = ["ModelChoiceWarning", "user_stacklevel"]
+__all__ = ["user_stacklevel"]
 
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 #: scikit-learn's wrappers of ``fit`` (``_fit_context``) sit between the user and us.
 _WRAPPERS = (os.path.join("sklearn", "base.py"),)
-
-
-class ModelChoiceWarning(UserWarning):
-    """The selection rule chose a model that is not a hybrid.
-
-    Raised by :meth:`HybridESNRegressor.fit
-    <sklearn_piesn.HybridESNRegressor.fit>` when the plain ESN or the physics
-    alone predicted the held-out end of the record better than every hybrid;
-    the message names the rule and the scores, which
-    :attr:`~sklearn_piesn.HybridESNRegressor.model_choice_` holds.
-
-    Examples
-    --------
-    >>> import warnings
-    >>> from sklearn_piesn._warn import ModelChoiceWarning
-    >>> with warnings.catch_warnings():
-    ...     warnings.simplefilter("ignore", ModelChoiceWarning)
-    """
 
 
 def user_stacklevel():

@@ -11,7 +11,9 @@ The warnings all derive from :class:`UserWarning`:
 - :class:`IdentifiabilityWarning`: the measured data cannot determine a
   physical parameter that was to be estimated;
 - :class:`ShortHistoryWarning`: a prediction's measured history ``U_past`` is
-  shorter than ``washout``, too short for the reservoir to forget its start.
+  shorter than ``washout``, too short for the reservoir to forget its start;
+- :class:`ModelChoiceWarning`: the hybrid's selection rule chose the plain ESN
+  or the physics alone over every hybrid.
 
 The error:
 
@@ -27,7 +29,8 @@ Examples
 """
 
 __all__ = ["OutputRangeWarning", "PhysicsMismatchWarning", "PhysicsNotUsedWarning",
-           "IdentifiabilityWarning", "ShortHistoryWarning", "PhysicsSolveError"]
+           "IdentifiabilityWarning", "ShortHistoryWarning", "ModelChoiceWarning",
+           "PhysicsSolveError"]
 
 
 class OutputRangeWarning(UserWarning):
@@ -148,6 +151,24 @@ class ShortHistoryWarning(UserWarning):
     ...     _ = est.predict(U[:10], U_past=U[:5], Y_past=U[:5, 0])
     >>> [str(w.message).split(":")[0] for w in caught if w.category is ShortHistoryWarning]
     ['U_past has 5 steps, fewer than washout=50']
+    """
+
+
+class ModelChoiceWarning(UserWarning):
+    """The selection rule chose a model that is not a hybrid.
+
+    Raised by :meth:`HybridESNRegressor.fit
+    <sklearn_piesn.HybridESNRegressor.fit>` when the plain ESN or the physics
+    alone predicted the held-out end of the record better than every hybrid;
+    the message names the rule and the scores, which
+    :attr:`~sklearn_piesn.HybridESNRegressor.model_choice_` holds.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from sklearn_piesn.exceptions import ModelChoiceWarning
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore", ModelChoiceWarning)
     """
 
 
