@@ -15,7 +15,7 @@ from sklearn_piesn.physics._step import PhysicsStep
 from sklearn_piesn.systems import FourTank
 from sklearn_piesn.training._hybrid_fit import split_record
 from sklearn_piesn.training._hybrid_network import VARIANTS
-from sklearn_piesn.training._rule import CandidateScore, choose, penalised_error
+from sklearn_piesn.training._rule import CandidateScore, choose, penalised_error, standard_error
 
 SMALL = dict(n_train=600, n_val=0, n_colloc=0, n_test=300)
 
@@ -201,7 +201,7 @@ def test_the_warning_names_the_rule_and_points_at_the_caller():
     d = make_four_tank(**SMALL)       # exact physics: the physics alone wins
     est = HybridESNRegressor(60, washout=30, residual=FourTank().residual(1.0),
                              output_range=d.output_range, random_state=0)
-    with pytest.warns(ModelChoiceWarning, match="lowest normalised mean squared error") as rec:
+    with pytest.warns(ModelChoiceWarning, match="within one standard error") as rec:
         est.fit(d.U_train, d.Y_train)
     assert rec[0].filename == __file__
     assert est.model_choice_.winner.kind == "physics"
@@ -240,3 +240,29 @@ def test_a_failed_fit_leaves_the_estimator_as_it_was():
     with pytest.raises(ValueError):
         est.set_params(observed_states=[0, 7]).fit(d.U_train, d.Y_train)
     assert_array_equal(est.W_correction_, before)
+
+
+def test_one_standard_error_rule_prefers_the_simpler_model():
+    rng = np.random.default_rng(0)
+    noise = rng.normal(1.0, 0.2, 200)             # per-step errors of the physics alone
+    physics = CandidateScore("physics (estimated)", "physics", "estimated", None,
+                             float(noise.mean()), 0.0)
+    # a hybrid better on average, by less than the standard error of the
+    # difference: not evidence enough to leave the user's equations
+    slightly = noise - 0.005 + np.repeat([0.1, -0.1] * 5, 20)   # block SE 0.033
+    hyb = CandidateScore("output hybrid", "hybrid", "output", 1e-4, float(slightly.mean()), 0.0)
+    errors = np.stack([noise, slightly])
+    assert hyb.score < physics.score
+    assert physics.score - hyb.score < standard_error(noise - slightly)
+    assert choose([physics, hyb], step_errors=errors).winner is physics
+    # a hybrid far better than the physics beyond its standard error wins
+    much = 0.1 * noise
+    hyb = CandidateScore("output hybrid", "hybrid", "output", 1e-4, float(much.mean()), 0.0)
+    assert choose([physics, hyb], step_errors=np.stack([noise, much])).winner is hyb
+    # without per-step errors: the lowest score
+    assert choose([physics, replace_score(hyb, 0.5)]).winner.kind == "hybrid"
+
+
+def replace_score(c, held):
+    from dataclasses import replace
+    return replace(c, held_out_error=held)

@@ -390,7 +390,9 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
 
     candidates = [replace(families[f][0].candidates[j], held_out_error=float(h))
                   for (f, j), h in zip(index, held)]
-    return choose(candidates, penalty)
+    with np.errstate(all="ignore"):
+        steps = np.mean((held_pred - Y_held) ** 2 / (hi - lo) ** 2, axis=-1)
+    return choose(candidates, penalty, np.where(np.isfinite(steps), steps, np.inf))
 
 
 @dataclass(frozen=True)

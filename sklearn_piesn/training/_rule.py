@@ -1,4 +1,4 @@
-"""The one rule that picks a physics-informed model: the lowest held-out error.
+"""The one rule that picks a physics-informed model on held-out data.
 
 Every candidate (the plain ESN on the same reservoir, the physics alone with
 the user's and with the estimated parameters, each hybrid variant at each
@@ -16,10 +16,22 @@ envelope, exactly as :mod:`sklearn_piesn._free_run` charges a scored block:
         + \\sum_{t \\in \\text{probe},\\, d_{tj} > 0} (d_{tj}^2 + \\sigma_j^2) \\Big)
 
 with ``c_j`` the span of output ``j``'s envelope, ``sigma_j^2`` its variance
-over the held-out rows and ``d`` the distance outside the envelope.  The
-candidate with the lowest ``E`` wins (the first listed on a tie), and is
-refitted on the whole record.  There is no margin and no threshold: a model
-is used because it predicted the held-out measurements best.
+over the held-out rows and ``d`` the distance outside the envelope.
+
+**The rule is the one-standard-error rule** (Breiman et al. 1984; Hastie,
+Tibshirani and Friedman 2009, sec. 7.10): the *simplest* candidate whose
+score is within one standard error of the lowest wins, and is refitted on
+the whole record.  The standard error is that of the mean difference
+between the candidate's and the best candidate's per-step errors over the
+held-out stretch, from :data:`N_BLOCKS` contiguous blocks (the errors of a
+free run are correlated in time, so single steps would overstate the
+evidence).  Simplicity orders the models by how far they depart from the
+user's equations: the physics alone with the user's parameters, then with
+estimated ones, then the hybrids from the strongest ridge to the weakest
+(a strong ridge is the physics alone), then the plain ESN, which keeps none
+of the physics.  So a correction that predicts a short, noisy held-out
+stretch insignificantly better than the physics does not replace it, while a
+missing term that the physics cannot explain is corrected.
 """
 
 from dataclasses import dataclass, replace
@@ -29,8 +41,13 @@ import numpy as np
 __all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error"]
 
 #: The rule, as stated in warnings and in :attr:`ModelChoice.rule`.
-RULE = ("the model with the lowest normalised mean squared error over the held-out end "
-        "of the training record, each probe step outside the envelope charged as error")
+RULE = ("the simplest model whose normalised mean squared error over the held-out end of "
+        "the training record (each probe step outside the envelope charged as error) is "
+        "within one standard error of the lowest")
+#: Contiguous blocks of the held-out stretch for the standard error.
+N_BLOCKS = 10
+#: The hybrid variants from the one closest to the physics to the farthest.
+_VARIANT_ORDER = ("output", "parallel", "full", "input")
 
 
 @dataclass(frozen=True)
@@ -127,8 +144,56 @@ class ModelChoice:
         return "; ".join(rows)
 
 
-def choose(candidates, penalty=None):
-    """Apply the rule: the candidate with the lowest score wins.
+def simplicity(c):
+    """Sort key of a candidate: smaller is simpler (closer to the user's equations).
+
+    Examples
+    --------
+    >>> from sklearn_piesn.training._rule import CandidateScore, simplicity
+    >>> weak = CandidateScore("output hybrid", "hybrid", "output", 1e-6, 0.0, 0.0)
+    >>> strong = CandidateScore("output hybrid", "hybrid", "output", 1.0, 0.0, 0.0)
+    >>> simplicity(strong) < simplicity(weak)
+    True
+    """
+    if c.kind == "physics":
+        return (0, 0.0 if c.variant == "user" else 1.0, 0)
+    if c.kind == "hybrid":
+        order = _VARIANT_ORDER.index(c.variant) if c.variant in _VARIANT_ORDER else 9
+        return (1, -float(np.log10(max(c.ridge, 1e-300))), order)
+    return (2, 0.0, 0)
+
+
+def standard_error(diff):
+    """Standard error of the mean of per-step differences, from contiguous blocks.
+
+    Parameters
+    ----------
+    diff : ndarray of shape (n_steps,)
+
+    Returns
+    -------
+    float
+        ``std(block means, ddof=1) / sqrt(n_blocks)`` over :data:`N_BLOCKS`
+        blocks (fewer on short stretches; 0 with fewer than two).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn.training._rule import standard_error
+    >>> standard_error(np.repeat([1.0, -1.0], 50))   # 10 blocks: five +1, five -1
+    0.3333333333333333
+    """
+    n_blocks = min(N_BLOCKS, len(diff) // 2)
+    if n_blocks < 2:
+        return 0.0
+    means = np.array([b.mean() for b in np.array_split(diff, n_blocks)])
+    with np.errstate(invalid="ignore"):
+        se = float(np.std(means, ddof=1) / np.sqrt(n_blocks))
+    return se if np.isfinite(se) else np.inf
+
+
+def choose(candidates, penalty=None, step_errors=None):
+    """Apply the rule: the simplest candidate within one standard error of the best.
 
     Parameters
     ----------
@@ -138,25 +203,44 @@ def choose(candidates, penalty=None):
         ``penalty(i)`` runs candidate ``i``'s stability probe and returns its
         ``probe_penalty``.  Candidates are then probed in order of held-out
         error, until the next held-out error alone is no lower than the best
-        score so far: a probe only adds to a score, so the winner is the same
-        as with every candidate probed.  Those not probed keep a NaN penalty.
+        score so far (a probe only adds to a score), and then those whose
+        held-out error alone is within their standard error of the best:
+        the choice is the same as with every candidate probed.  Those not
+        probed keep a NaN penalty.
+    step_errors : ndarray of shape (n_candidates, n_steps), optional
+        Each candidate's normalised squared error per held-out step (mean
+        over the outputs), for the standard errors; without it the lowest
+        score wins.
 
     Returns
     -------
     ModelChoice
     """
     candidates = list(candidates)
+    held = np.array([c.held_out_error for c in candidates], dtype=float)
+    held = np.where(np.isfinite(held), held, np.inf)
     if penalty is not None:
-        held = np.array([c.held_out_error for c in candidates], dtype=float)
         best = np.inf
-        for i in np.argsort(np.where(np.isfinite(held), held, np.inf), kind="stable"):
+        for i in np.argsort(held, kind="stable"):
             if not held[i] < best:
                 break
             candidates[i] = replace(candidates[i], probe_penalty=float(penalty(i)))
             best = min(best, candidates[i].score)
     scores = np.array([c.score if c.probed else np.inf for c in candidates], dtype=float)
     scores = np.where(np.isfinite(scores), scores, np.inf)
-    return ModelChoice(candidates[int(np.argmin(scores))], tuple(candidates), True)
+    i_best = int(np.argmin(scores))
+    if step_errors is None or not np.isfinite(scores[i_best]):
+        return ModelChoice(candidates[i_best], tuple(candidates), True)
+    se = np.array([standard_error(step_errors[i] - step_errors[i_best])
+                   for i in range(len(candidates))])
+    bar = scores[i_best] + se
+    for i in np.flatnonzero(held <= bar):
+        if penalty is not None and not candidates[i].probed:
+            candidates[i] = replace(candidates[i], probe_penalty=float(penalty(i)))
+    within = [i for i, c in enumerate(candidates)
+              if c.probed and np.isfinite(c.score) and c.score <= bar[i]]
+    winner = min(within, key=lambda i: (simplicity(candidates[i]), i))
+    return ModelChoice(candidates[winner], tuple(candidates), True)
 
 
 def penalised_error(Y, Y_pred, probe, lo, hi):
