@@ -12,21 +12,46 @@ import os
 import sys
 import time
 
-_EPILOG = """experiments:
-  vdp-unforced    unforced Van der Pol, ESN vs PI-ESN (sec. 5.1.1, fig. 23)
-  vdp-forced      forced Van der Pol, fig. 29 and table 3 (ESN, PI-ESN, PI-ESN-a)
-  reservoir-size  error against N_x: Van der Pol (table 4), four-tank (table 6)
-  data-size       error against training size and collocation points (figs. 30, 36)
-  mu-robustness   wrong mu in the physics loss only (fig. 31)
-  four-tank       four-tank from 800 samples (fig. 35)
-  esp             ESP-lifted well, a DAE (fig. 41), and runtime against DAE solvers
-  all             all of the above, in this order
-
-Each prints its measured figures beside the published ones, the physics
-alone and Algorithm 1 as published beside the package's default training,
-and a verdict; it writes summary.csv, runs.csv, results.json and PNG figures
-to the output folder, replacing a previous run there in one piece.
+_AFTER_LIST = """
+Each writes summary.csv, runs.csv, results.json and PNG figures to the output
+folder, replacing a previous run there in one piece, and prints its tables,
+the notes on them and a verdict.  The dissertation's experiments print the
+measured figures beside the published ones, with the physics alone and
+Algorithm 1 as published beside the package's default training.
 """
+
+
+def _summary(func):
+    """The first line of an experiment function's docstring: what the help says of it."""
+    doc = (func.__doc__ or "").strip()
+    return doc.splitlines()[0].rstrip(".") if doc else ""
+
+
+def _epilog():
+    """The help's list of experiments, read from the registry so that none is left out.
+
+    The registry's order is the order ``all`` runs them in, so the list keeps it.
+    """
+    import textwrap
+
+    from ._experiments import EXPERIMENTS, STUDY_NAMES
+
+    names = list(EXPERIMENTS)
+    width = max(len(n) for n in names + ["all"]) + 2
+
+    def item(name, text):
+        return textwrap.fill(text, 79, initial_indent="  " + name.ljust(width),
+                             subsequent_indent=" " * (2 + width), break_on_hyphens=False)
+
+    lines = ["experiments:"] + [item(n, _summary(f)) for n, f in EXPERIMENTS.items()]
+    lines.append(item("all", f"all {len(names)} experiments above, one after the other in "
+                             "this order, each in its own subfolder"))
+    studies = [n for n in names if n in STUDY_NAMES]
+    if studies:
+        lines += ["", textwrap.fill(
+            f"{', '.join(studies)}: studies beyond the dissertation, with no published "
+            "numbers; they check targets of their own.", 79)]
+    return "\n".join(lines) + "\n" + _AFTER_LIST
 
 
 def _experiment_names():
@@ -48,10 +73,11 @@ def build_parser():
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     rep = sub.add_parser(
-        "reproduce", help="run an experiment of the dissertation and compare with its numbers",
-        description="Run an experiment of the dissertation (Mochiutti 2023, chapter 5) and "
-                    "print the measured figures beside the published ones.",
-        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+        "reproduce", help="run an experiment of the dissertation, or a study beyond it",
+        description="Run an experiment of the dissertation (Mochiutti 2023, chapter 5), or a\n"
+                    "study beyond it, and print what it measured beside the published\n"
+                    "numbers or the study's own targets.",
+        epilog=_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     rep.add_argument("experiment", metavar="EXPERIMENT",
                      help="one of: " + ", ".join(_experiment_names()) + ", all")

@@ -3,6 +3,7 @@
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -208,6 +209,33 @@ def test_help_and_list(capsys):
     assert "--quick" in out and "mu-robustness" in out and "--profile" not in out
     assert main(["list"]) == 0
     assert "four-tank" in capsys.readouterr().out
+
+
+def _reproduce_help(capsys):
+    assert main(["reproduce", "--help"]) == 0
+    return capsys.readouterr().out
+
+
+def test_help_lists_every_registered_experiment(capsys):
+    out = _reproduce_help(capsys)
+    # an item of the list starts its line, unlike the names in the usage text
+    listed = re.findall(r"^  (\S+)  ", out.split("experiments:", 1)[1], flags=re.M)
+    assert listed == [*experiments.EXPERIMENTS, "all"]
+    for name in experiments.STUDY_NAMES:
+        assert f"{name}:" in out or f"{name}," in out  # named as a study
+    all_line = re.search(r"^  all +(.*)$", out, flags=re.M).group(1)
+    assert f"all {len(experiments.EXPERIMENTS)} experiments" in all_line
+    assert "of the above" not in out
+
+
+def test_help_follows_the_registry(capsys, monkeypatch):
+    def toy(ctx):
+        """A toy experiment registered by a test."""
+
+    monkeypatch.setitem(experiments.EXPERIMENTS, "toy", toy)
+    out = _reproduce_help(capsys)
+    assert re.search(r"^  toy +A toy experiment registered by a test$", out, flags=re.M)
+    assert f"all {len(experiments.EXPERIMENTS)} experiments" in out
 
 
 def test_tiny_run_prints_table_and_writes_files(tmp_path, capsys):

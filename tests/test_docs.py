@@ -91,3 +91,11 @@ def test_every_public_name_has_its_api_entry(module):
                                           or inspect.isfunction(getattr(mod, n)))
                and id(getattr(mod, n)) not in documented]
     assert not missing, f"docs/api.rst lacks {missing} (public in {module})"
+
+
+def test_the_cli_page_lists_every_registered_experiment():
+    from sklearn_piesn._experiments import EXPERIMENTS
+
+    page = (ROOT / "docs" / "cli.rst").read_text()
+    listed = re.findall(r"^``([\w-]+)``  ", page, flags=re.M)  # the table's first column
+    assert listed == [*EXPERIMENTS, "all"]
