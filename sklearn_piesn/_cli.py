@@ -12,6 +12,10 @@ import os
 import sys
 import time
 
+#: Exit status of an interrupted command: 128 + SIGINT, what a shell reports
+#: for Ctrl-C, so that scripts see the same number either way.
+EXIT_INTERRUPTED = 130
+
 _AFTER_LIST = """
 Each writes summary.csv, runs.csv, results.json and PNG figures to the output
 folder, replacing a previous run there in one piece, and prints its tables,
@@ -140,12 +144,38 @@ def _reproduce(args, out, err):
         if target.previous:
             out.write(f"note: {target.path} holds a previous run ({target.previous}); it is "
                       "replaced once this run has finished.\n")
+    out.flush()  # in a log the notes belong before the long computation, not after it
     try:
         return _run_and_save(args, names, targets, root, out, err)
     except KeyboardInterrupt:
-        err.write("sklearn-piesn: interrupted; folders not yet written were left as they "
-                  "were (no partial results).\n")
-        return 130
+        return _interrupted(err, "folders not yet written were left as they were (no "
+                                 "partial results)")
+
+
+def _interrupted(err, what):
+    """Say that the command was interrupted and give its exit status.
+
+    Parameters
+    ----------
+    err : file-like
+    what : str
+        What the interrupt left behind, for the one-line message.
+
+    Returns
+    -------
+    int
+        :data:`EXIT_INTERRUPTED`.
+    """
+    err.write(f"sklearn-piesn: interrupted; {what}.\n")
+    err.flush()
+    # CPython marks an interrupt that ended a string exec() or eval() as
+    # unhandled even when a caller caught it (library code runs such evals,
+    # e.g. dataclasses while a module is imported mid-run), and ``python -m``
+    # then ends the process by SIGINT instead of with this status: a parent
+    # process saw -2.  Every string eval clears the mark when it starts, so one
+    # that completes leaves it cleared.
+    eval("None")  # noqa: S307
+    return EXIT_INTERRUPTED
 
 
 def _run_and_save(args, names, targets, root, out, err):
@@ -226,6 +256,13 @@ def main(argv=None):
     all
     0
     """
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before any folder was touched
+        return _interrupted(sys.stderr, "nothing was written")
+
+
+def _main(argv):
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

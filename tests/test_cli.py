@@ -7,6 +7,8 @@ import re
 import signal
 import subprocess
 import sys
+import textwrap
+import time
 
 import pytest
 
@@ -236,6 +238,84 @@ def test_help_follows_the_registry(capsys, monkeypatch):
     out = _reproduce_help(capsys)
     assert re.search(r"^  toy +A toy experiment registered by a test$", out, flags=re.M)
     assert f"all {len(experiments.EXPERIMENTS)} experiments" in out
+
+
+def _quiet_env():
+    # without PYTHONUNBUFFERED the child's stdout is block-buffered in a pipe, as
+    # in a log file: what it prints must be flushed to be seen
+    env = dict(os.environ)
+    env.pop("PYTHONUNBUFFERED", None)
+    return env
+
+
+def _previous_run(folder, experiment):
+    folder.mkdir()
+    (folder / "results.json").write_text(json.dumps({"experiment": experiment}))
+    return (folder / "results.json").read_bytes()
+
+
+def _interrupt_after_first_line(cmd, cwd, pause):
+    """Start ``cmd``, wait for its first line on stdout, then send Ctrl-C.
+
+    The SIGINT goes to the whole process group, as a terminal's Ctrl-C does,
+    so joblib's worker processes receive it too.
+    """
+    proc = subprocess.Popen(cmd, cwd=cwd, env=_quiet_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        first = proc.stdout.readline()
+        time.sleep(pause)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return proc.returncode, first, out, err
+
+
+def test_ctrl_c_during_a_run_exits_with_130_and_one_line(tmp_path):
+    out_dir = tmp_path / "res"
+    before = _previous_run(out_dir, "vdp-forced")
+    # two reservoirs on two processes: the interrupt reaches joblib's workers too
+    rc, first, _, err = _interrupt_after_first_line(
+        [sys.executable, "-m", "sklearn_piesn", "reproduce", "vdp-forced", "--profile",
+         "tiny", "--n-jobs", "2", "--output", str(out_dir)], tmp_path, pause=1.5)
+    assert first.startswith(f"note: {out_dir} holds a previous run")
+    assert rc == 130, err
+    assert err.splitlines()[-1] == ("sklearn-piesn: interrupted; folders not yet written "
+                                    "were left as they were (no partial results).")
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert os.listdir(out_dir) == ["results.json"]
+    assert (out_dir / "results.json").read_bytes() == before
+    assert _hidden(tmp_path) == []
+
+
+def test_ctrl_c_inside_a_string_exec_still_exits_with_130(tmp_path):
+    # An interrupt that ends a string exec() (dataclasses and namedtuple run
+    # them while a module is imported mid-run) made ``python -m`` die by
+    # SIGINT (-2) even though the command caught it and returned 130.
+    (tmp_path / "interrupted_in_exec.py").write_text(textwrap.dedent("""
+        import sys
+
+        import sklearn_piesn._experiments as experiments
+        from sklearn_piesn._cli import main
+
+        def run_experiment(name, ctx):
+            print("started", flush=True)
+            exec("import time; time.sleep(60)")
+
+        experiments.run_experiment = run_experiment
+        sys.exit(main(["reproduce", "four-tank", "--output", sys.argv[1], "--no-progress"]))
+    """))
+    rc, first, out, err = _interrupt_after_first_line(
+        [sys.executable, "-m", "interrupted_in_exec", str(tmp_path / "res")], tmp_path,
+        pause=0.2)
+    assert first == "started\n"
+    assert rc == 130, err
+    assert err.strip().splitlines() == ["sklearn-piesn: interrupted; folders not yet written "
+                                        "were left as they were (no partial results)."]
+    assert not (tmp_path / "res").exists()
 
 
 def test_tiny_run_prints_table_and_writes_files(tmp_path, capsys):
