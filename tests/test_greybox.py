@@ -2,13 +2,15 @@
 
 import json
 import os
+import re
 
 import numpy as np
 import pytest
 
 from sklearn_piesn._experiments import Context, run_experiment
 from sklearn_piesn._experiments._greybox import (ESPWithChokeOffset, FourTankWithLeaks,
-                                                 VanDerPolWithFriction, mismatch_targets)
+                                                 VanDerPolWithFriction, hybrid_targets,
+                                                 mismatch_targets)
 from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, VanDerPol
 
 
@@ -21,20 +23,23 @@ def test_tiny_study_writes_files_and_checks_its_targets(name, tmp_path):
     payload = json.loads((tmp_path / "results.json").read_text())
     assert payload["verdict"] == result.verdict
     assert result.verdict[0].startswith("verdict: ")
-    assert result.targets and all(t.rstrip(")").endswith(("met", "MISSED"))
-                                  or "MISSED" in t or "met" in t for t in result.targets)
+    # every target line states its outcome as a word of its own after ': ' or '('
+    assert result.targets and all(re.search(r"(: |\()(met|MISSED)\b", t)
+                                  for t in result.targets), result.targets
     assert result.n_excluded == 0
     models = {r["model"] for r in result.records}
     if name == "mismatch":
         assert {"ESN", "physics (user's)", "physics (estimated)", "PI-ESN-a (frozen)",
-                "PI-ESN-a (estimated)"} <= models
+                "PI-ESN-a (estimated)", "hybrid"} <= models
         # exact physics: the user's physics alone is the plant's own Euler run
         exact = [r for r in result.records if r["condition"] == "(a) exact"
                  and r["model"] == "physics (user's)"]
         assert all(r["mse_test"] < 1e-12 for r in exact)
     else:
-        pi = [r for r in result.records if r["model"] == "PI-ESN-a"]
-        assert all(k in r for r in pi for k in ("hidden_rmse_h3", "hidden_rmse_h4"))
+        for model in ("PI-ESN-a", "hybrid"):
+            rows = [r for r in result.records if r["model"] == model]
+            assert rows and all(k in r for r in rows for k in ("hidden_rmse_h3",
+                                                               "hidden_rmse_h4"))
 
 
 def test_targets_count_runs_worse_than_their_esn():
@@ -49,6 +54,24 @@ def test_targets_count_runs_worse_than_their_esn():
     assert any("1 of 2" in line and "MISSED: runs [1]" in line for line in lines)
     assert any("0.4 against the better of ESN and user's physics 0.5: met" in line
                for line in lines)
+
+
+def test_hybrid_targets_compare_with_the_best_baseline():
+    recs = []
+    for run in range(2):
+        base = dict(table="four-tank", condition="(c) term missing", run=run, ok=True)
+        recs += [dict(base, model="ESN", mse_test=1.0),
+                 dict(base, model="physics (estimated)", mse_test=0.02),
+                 dict(base, model="PI-ESN-a (estimated)", mse_test=0.5),
+                 dict(base, model="hybrid", mse_test=0.001 if run else 0.003,
+                      winner_kind="hybrid" if run else "physics")]
+    lines = hybrid_targets(recs)
+    assert len(lines) == 1
+    # mean 0.002 against the best baseline 0.02: 0.1 x, the target's bound
+    assert "0.1 x the best" in lines[0] and ": met" in lines[0]
+    assert "a hybrid in 1 of 2 runs" in lines[0]
+    recs[-1]["mse_test"] = 0.01
+    assert ": MISSED" in hybrid_targets(recs)[0]
 
 
 @pytest.mark.parametrize("true, base, extra", [

@@ -246,8 +246,8 @@ def _sizes(cfg, profile):
 def hidden_run(task):
     """One reservoir of the hidden-state study (``plant, noise, seed, profile``).
 
-    Records the ESN on the measured columns, the PI-ESN-a with
-    ``observed_states`` (test MSE of the measured outputs against the
+    Records the ESN on the measured columns, the PI-ESN-a and the hybrid
+    with ``observed_states`` (test MSE of the measured outputs against the
     noise-free truth; per hidden state the test-region RMS error of
     ``predict_states`` over its range; fit time), and the fully measured
     PI-ESN-a's fit time for the ratio.
@@ -287,6 +287,23 @@ def hidden_run(task):
                physics_weight=pi.physics_weight_, **flags)
     for i in hidden:
         err = S[nf:, i] - data.states[nt + nf:, i]
+        rec[f"hidden_rmse_{data.state_names[i]}"] = float(np.sqrt(np.mean(err ** 2)) / span[i])
+    records.append(rec)
+    hybrid = HybridESNRegressor(**kw, output_range=data.output_range,
+                                residual=data.plant.residual(data.dt),
+                                observed_states=list(data.observed_states))
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hybrid.fit(U_tr, Y_tr, u_colloc=[data.u_colloc])
+    fit_time = time.perf_counter() - t0
+    P_h, far = _predict(hybrid, U[nt:], U_tr, Y_tr)
+    S_h = hybrid.predict_states(U[nt:], U_past=U_tr, Y_past=Y_tr)
+    rec = dict(base, model="hybrid", ok=True, fit_time_s=fit_time,
+               mse_test=_mse(P_h[nf:], data.Y_true[nt + nf:], scale), left_output_range=far,
+               winner=hybrid.model_choice_.winner.label)
+    for i in hidden:
+        err = S_h[nf:, i] - data.states[nt + nf:, i]
         rec[f"hidden_rmse_{data.state_names[i]}"] = float(np.sqrt(np.mean(err ** 2)) / span[i])
     records.append(rec)
     full = cfg["make"](noise=noise, random_state=seed, **sizes)
@@ -561,10 +578,19 @@ def hidden_targets(records):
             keys = sorted({k for r in records for k in r if k.startswith("hidden_rmse_")
                            and r["table"] == plant})
             limit = 0.05 if cond == "noise 0%" else 0.10
-            for k in keys:
-                v = _mean(records, plant, cond, "PI-ESN-a", k)
-                lines.append(f"{plant} {cond}: hidden {k[12:]} RMS error {v:.1%} of its range "
-                             f"(target <= {limit:.0%}: {'met' if v <= limit else 'MISSED'})")
+            for model in ("PI-ESN-a", "hybrid"):
+                for k in keys:
+                    v = _mean(records, plant, cond, model, k)
+                    if np.isfinite(v):
+                        lines.append(f"{plant} {cond}: {model} hidden {k[12:]} RMS error "
+                                     f"{v:.1%} of its range (target <= {limit:.0%}: "
+                                     f"{'met' if v <= limit else 'MISSED'})")
+            h = _mean(records, plant, cond, "hybrid")
+            if np.isfinite(h):
+                best = np.nanmin([e, p])
+                lines.append(f"{plant} {cond}: hybrid test MSE {h:.4g} against the better of "
+                             f"the ESN and the PI-ESN-a {best:.4g} (target <= 1.1 x: "
+                             f"{'met' if h <= 1.1 * best else 'MISSED'})")
             t_h = _mean(records, plant, cond, "PI-ESN-a", "fit_time_s")
             t_f = _mean(records, plant, cond, "PI-ESN-a (all measured)", "fit_time_s")
             if np.isfinite(t_h) and np.isfinite(t_f) and t_f > 0:
