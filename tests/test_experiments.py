@@ -42,9 +42,24 @@ def _rec(model, run, colloc, test, ok=True, table="t", condition="c"):
 
 def test_mean_std_known_values():
     assert mean_std([1.0, 2.0, 3.0]) == (2.0, 1.0)  # sample std, ddof=1
-    assert mean_std([5.0]) == (5.0, 0.0)
+    m, s = mean_std([5.0])  # one run has no sample spread: not 0
+    assert m == 5.0 and math.isnan(s)
     m, s = mean_std([])
     assert math.isnan(m) and math.isnan(s)
+
+
+def test_a_single_run_prints_no_spread():
+    one = summarize([_rec("ESN", 0, 1.0, 2.0), _rec("PI-ESN", 0, 0.5, 0.7),
+                     _rec("PI-ESN", 1, 0.3, 0.9)])
+    by = {(r["model"], r["region"]): r for r in one}
+    assert math.isnan(by["ESN", "test"]["std"]) and by["PI-ESN", "test"]["n_runs"] == 2
+    text = format_table([r for r in one if r["region"] == "test"])
+    row = {line.split()[1]: line.split() for line in text.splitlines()[3:]}
+    assert row["ESN"][3] == "-"  # region, model, measured, std
+    assert row["PI-ESN"][3] == "0.1414"
+    # rows built elsewhere with std = 0 for one run (the MPC study) print no spread either
+    single = dict(by["ESN", "test"], std=0.0)
+    assert format_table([single]).splitlines()[3].split()[3] == "-"
 
 
 def test_reduction_pct_matches_the_dissertations_table_6():

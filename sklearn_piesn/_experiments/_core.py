@@ -49,10 +49,11 @@ def _model_key(name):
 
 # --------------------------------------------------------------------- stats
 def mean_std(values):
-    """Mean and sample standard deviation (ddof=1; 0 for a single value).
+    """Mean and sample standard deviation (ddof=1).
 
     Non-finite values are not expected here (failed runs are excluded before);
-    an empty input gives ``(nan, nan)``.
+    an empty input gives ``(nan, nan)`` and a single value ``(value, nan)``:
+    one run has no sample spread, and a 0 would read as a measured one.
 
     Parameters
     ----------
@@ -65,7 +66,7 @@ def mean_std(values):
     v = np.asarray(list(values), dtype=float)
     if v.size == 0:
         return math.nan, math.nan
-    std = float(np.std(v, ddof=1)) if v.size > 1 else 0.0
+    std = float(np.std(v, ddof=1)) if v.size > 1 else math.nan
     return float(np.mean(v)), std
 
 
@@ -261,7 +262,9 @@ def format_table(rows):
         header = ("region", "model", f"measured{u}", "std", "runs", "excl.", f"published{u}",
                   "measured/published", "reduction vs ESN", "published reduction")
         lines = [
-            (r["region"], r["model"], _fmt(r["mean"]), _fmt(r["std"]), str(r["n_runs"]),
+            # a spread needs two runs: "-" for one, whatever std the row carries
+            (r["region"], r["model"], _fmt(r["mean"]),
+             _fmt(r["std"]) if r.get("n_runs", 0) > 1 else "-", str(r["n_runs"]),
              str(r["n_excluded"]), _fmt(r["published"]),
              # a wall time is not comparable across machines: no ratio
              _fmt_ratio(r["mean"], r["published"]) if r.get("quantity") != "wall time" else "-",
