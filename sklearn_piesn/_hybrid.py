@@ -84,9 +84,12 @@ class HybridESNRegressor(ESNRegressor):
     ``fit`` decides by **one rule** which model to use: the plain ESN on the
     same reservoir, the physics alone (the user's parameters and the
     estimated ones) and every hybrid variant at every ridge of the grid are
-    fitted on the head of the record and free-run over its held-out end; the
-    lowest normalised error, charged for leaving the plant's envelope on a
-    stability probe, wins and is refitted on the whole record
+    fitted on the head of the record and free-run over its held-out end,
+    each scored by its normalised error, charged for leaving the plant's
+    envelope on a stability probe.  The simplest candidate within one
+    standard error of the best (the one-standard-error rule; simplest: the
+    user's physics, the estimated physics, the hybrids from the strongest
+    ridge to the weakest, the ESN) wins and is refitted on the whole record
     (:mod:`sklearn_piesn.training._rule`).  :attr:`model_choice_` holds the
     scores, and a :class:`~sklearn_piesn.exceptions.ModelChoiceWarning` says
     so when the winner is not a hybrid.
