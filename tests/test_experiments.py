@@ -18,7 +18,7 @@ from sklearn_piesn._experiments import (
     run_experiment,
     summarize,
 )
-from sklearn_piesn._experiments._core import PHYSICS_ALONE, base_model
+from sklearn_piesn._experiments._core import PHYSICS_ALONE, base_model, refinement_notes
 from sklearn_piesn._experiments._published import (
     KNOWN_MISPRINTS,
     PRINTED_REDUCTIONS,
@@ -288,14 +288,50 @@ def test_tiny_run_of_each_experiment_writes_its_files(name, tmp_path):
         assert len(gekko) == 1 and gekko[0].published == pytest.approx(98.5 / 3.9)
 
 
-def test_physics_alone_is_exact_on_euler_data_and_not_with_a_wrong_mu():
-    four = run_experiment("four-tank", Context(profile="tiny", seed=0, progress=False))
+@pytest.fixture(scope="module")
+def tiny_four_tank():
+    return run_experiment("four-tank", Context(profile="tiny", seed=0, progress=False))
+
+
+def test_physics_alone_is_exact_on_euler_data_and_not_with_a_wrong_mu(tiny_four_tank):
+    four = tiny_four_tank
     phys = [r for r in four.rows if r["model"] == PHYSICS_ALONE]
     assert phys and all(r["mean"] < 1e-20 for r in phys)
     assert "MSE [cm^2]" in four.report()
     mu = run_experiment("mu-robustness", Context(profile="tiny", seed=0, progress=False))
     wrong = [r for r in mu.rows if r["model"] == PHYSICS_ALONE and r["region"] == "test"]
     assert wrong and all(r["mean"] > 1e-12 for r in wrong)
+
+
+def _fit(model, steps, kept, ridge, ok=True):
+    return dict(model=model, ok=ok, refinement_steps=steps, refinement_kept=kept,
+                ridge_readout=ridge)
+
+
+def test_refinement_notes_count_the_kept_steps():
+    alg1 = "PI-ESN-a, Alg. 1 (L-BFGS)"
+    (note,) = refinement_notes([_fit(alg1, 2, 0, True), _fit("ESN", 0, 0, True)])
+    assert note.startswith(f"refinement: {alg1} kept none of the 2 steps it proposed (1 fit;")
+    assert "its rows repeat the ESN's" in note
+    (note,) = refinement_notes([_fit(alg1, 3, 0, True), _fit(alg1, 4, 2, False),
+                                _fit(alg1, 9, 9, False, ok=False)])  # a failed fit: not counted
+    assert "kept 2 of the 7 steps it proposed (2 fits;" in note
+    assert "1 of the 2 fits kept none (1 returned the ESN's ridge readout" in note
+    # no refinement ran (the package's default training): nothing to say
+    assert refinement_notes([_fit("PI-ESN-a", 0, 0, False)]) == []
+
+
+def test_the_headline_table_says_when_algorithm_1_kept_no_step(tiny_four_tank):
+    recs = {r["model"]: r for r in tiny_four_tank.records}
+    alg1, esn = recs["PI-ESN-a, Alg. 1 (L-BFGS)"], recs["ESN"]
+    assert alg1["refinement_steps"] == alg1["n_iter"] - 1 >= 1
+    notes = [n for n in tiny_four_tank.notes if n.startswith("refinement: PI-ESN-a, Alg. 1")]
+    assert len(notes) == 1 and notes[0] in tiny_four_tank.report()
+    kept = alg1["refinement_kept"]
+    assert f"kept {'none' if kept == 0 else kept} of the {alg1['refinement_steps']}" in notes[0]
+    if alg1["ridge_readout"]:  # the ESN's readout: its free run, to the last digit
+        assert (alg1["mse_colloc"], alg1["mse_test"]) == (esn["mse_colloc"], esn["mse_test"])
+        assert "its rows repeat the ESN's" in notes[0]
 
 
 def test_seed_fixes_the_numbers():

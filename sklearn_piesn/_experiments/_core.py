@@ -294,6 +294,64 @@ def format_table(rows):
     return "\n".join(out)
 
 
+# --------------------------------------------------------------------- notes
+def refinement_notes(records):
+    """One note per model whose fits ran Algorithm 1's refinement: the steps it kept.
+
+    A refinement step is kept only if, on the regenerated free run, it lowers
+    the total loss without raising the physics loss or the held-out error; a
+    fit that keeps none returns the readout it started from.  Started from
+    the ridge readout (Algorithm 1 as published), that is the ESN's, and the
+    model's rows then repeat the ESN's to the last digit: the note says so
+    rather than leave the reader to wonder at two identical rows.
+
+    Parameters
+    ----------
+    records : list of dict
+        Per-run records; those of a physics-informed fit carry
+        ``refinement_steps``, ``refinement_kept`` and ``ridge_readout`` (see
+        :func:`~sklearn_piesn._experiments._runs.refinement_record`).
+
+    Returns
+    -------
+    list of str
+
+    Examples
+    --------
+    >>> from sklearn_piesn._experiments._core import refinement_notes
+    >>> rec = dict(model="PI-ESN-a, Alg. 1 (L-BFGS)", ok=True, refinement_steps=2,
+    ...            refinement_kept=0, ridge_readout=True)
+    >>> print(refinement_notes([rec])[0][:74])
+    refinement: PI-ESN-a, Alg. 1 (L-BFGS) kept none of the 2 steps it proposed
+    """
+    groups = {}
+    for r in records:
+        if r.get("ok") and r.get("refinement_steps", 0) > 0:
+            groups.setdefault(r["model"], []).append(r)
+    notes = []
+    for model in sorted(groups, key=_model_key):
+        recs = groups[model]
+        n, kept = len(recs), sum(r["refinement_kept"] for r in recs)
+        proposed = sum(r["refinement_steps"] for r in recs)
+        none = [r for r in recs if r["refinement_kept"] == 0]
+        as_esn = sum(bool(r.get("ridge_readout")) for r in none)
+        fits = f"{n} fit{'s' if n > 1 else ''}"
+        text = (f"refinement: {model} kept {'none' if kept == 0 else kept} of the {proposed} "
+                f"steps it proposed ({fits}; column refinement_kept of runs.csv, from the "
+                "estimator's history_['accepted'])")
+        if none and len(none) < n:
+            text += f"; {len(none)} of the {n} fits kept none"
+        if as_esn == n:
+            text += (": its readout is the ESN's ridge readout it started from, so its rows "
+                     "repeat the ESN's")
+        elif as_esn:
+            text += (f" ({as_esn} returned the ESN's ridge readout they started from: the "
+                     "ESN's free run)")
+        notes.append(text + ". A step is kept only if, on the regenerated free run, it lowers "
+                     "the total loss without raising the physics loss or the held-out error.")
+    return notes
+
+
 # --------------------------------------------------------------------- files
 def _jsonable(obj):
     if isinstance(obj, dict):
@@ -367,7 +425,8 @@ class ExperimentResult:
     settings : dict
         Hyperparameters and sizes actually used.
     notes : list of str
-        Caveats printed under the table (units, lost values, choices).
+        Caveats printed under the table (units, lost values, choices),
+        followed by the :func:`refinement_notes` of ``records``.
     figures : dict
         ``file name -> matplotlib Figure``.
     extra : dict
@@ -391,6 +450,10 @@ class ExperimentResult:
     wall_time: float = 0.0
     files: list = field(default_factory=list)
     targets: list = field(default_factory=list)
+
+    def __post_init__(self):
+        # derived from the records, so that no experiment can leave them out
+        self.notes = list(self.notes) + refinement_notes(self.records)
 
     @property
     def n_excluded(self):

@@ -181,6 +181,29 @@ def recording(call):
                     for col, cls in RECORDED_WARNINGS.items()}
 
 
+def refinement_record(est):
+    """What Algorithm 1's refinement kept in a fitted physics-informed estimator.
+
+    Parameters
+    ----------
+    est : PhysicsInformedESNRegressor
+        Fitted.
+
+    Returns
+    -------
+    dict
+        ``refinement_steps``: the outer iterations run (``n_iter_ - 1``, one
+        proposed step each); ``refinement_kept``: how many of them were
+        accepted (``history_["accepted"]`` after row 0, the start);
+        ``ridge_readout``: whether the final readout is the ridge readout
+        ``W_out_ridge_`` exactly, whose free run is then the ESN's.
+    """
+    accepted = np.asarray(est.history_.get("accepted", []), dtype=bool)
+    return dict(refinement_steps=int(est.n_iter_) - 1,
+                refinement_kept=int(accepted[1:].sum()),
+                ridge_readout=bool(np.array_equal(est.W_out_, est.W_out_ridge_)))
+
+
 def _free_run(est, U, U_past, Y_past):
     return est.predict(U, U_past=U_past, Y_past=Y_past)
 
@@ -295,6 +318,7 @@ def run_one(task):
                 if not np.all(np.isfinite(pred)):
                     raise FloatingPointError("non-finite prediction")
                 rec.update(ok=True, error="", fit_time_s=fit_time, n_iter=int(est.n_iter_),
+                           **refinement_record(est),
                            **{k: v or fit_flags[k] for k, v in flags.items()})
                 rec.update(evaluate(pred, cond))
                 if task.get("keep"):
