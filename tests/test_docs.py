@@ -99,3 +99,13 @@ def test_the_cli_page_lists_every_registered_experiment():
     page = (ROOT / "docs" / "cli.rst").read_text()
     listed = re.findall(r"^``([\w-]+)``  ", page, flags=re.M)  # the table's first column
     assert listed == [*EXPERIMENTS, "all"]
+
+
+def test_every_entry_of_the_index_where_to_go_next_is_a_link():
+    page = (ROOT / "docs" / "index.rst").read_text()
+    entries = re.split(r"\n- ", page.split("Where to go next:", 1)[1].split("\n\n.. ")[0])[1:]
+    assert len(entries) >= 5
+    for entry in entries:
+        assert entry.startswith((":doc:", ":ref:")), entry
+    assert any(e.startswith(":doc:`the example gallery <auto_examples/index>`")
+               for e in entries)
