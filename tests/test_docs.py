@@ -109,3 +109,17 @@ def test_every_entry_of_the_index_where_to_go_next_is_a_link():
         assert entry.startswith((":doc:", ":ref:")), entry
     assert any(e.startswith(":doc:`the example gallery <auto_examples/index>`")
                for e in entries)
+
+
+def test_the_readme_points_a_new_plant_to_its_residual_page():
+    readme = (ROOT / "README.md").read_text()
+    links = dict((text, target) for text, target in re.findall(r"\[([^]]+)\]\(([^)]+)\)",
+                                                               readme))
+    target = links.get("A residual for your own plant")
+    assert target == "docs/user_guide/residuals.rst" and (ROOT / target).is_file()
+    title = (ROOT / target).read_text().splitlines()[0]
+    assert title == "A residual for your own plant"
+    example = links.get("Writing the residual of your own plant")
+    assert example and (ROOT / example).is_file()
+    # before the feature list, next to the usage a newcomer reads first
+    assert readme.index(target) < readme.index("- `ESNRegressor`")
