@@ -107,6 +107,10 @@ html_static_path = ["_static"]
 html_css_files = ["piesn.css"]
 html_theme_options = {
     "navigation_with_keys": False,
+    # the search field ("Search Ctrl+K") beside six page titles overflowed the
+    # header and wrapped onto a second row below about 1200 px, sooner where
+    # a sidebar toggle joins it; the button opens the same search (Ctrl+K too)
+    "navbar_persistent": ["search-button"],
     "show_toc_level": 2,
     "navbar_align": "left",
     # the page's own table of contents where it helps; the gallery pages give
