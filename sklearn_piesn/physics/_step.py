@@ -52,6 +52,16 @@ def _unit_slope_in_x_next(residual, x, u, scale, backend):
                                                         atol=1e-12 * float(np.max(scale))))
 
 
+def _plant_step(residual):
+    """``plant.step`` of an explicit plant residual (a ``StepResidual``), else None."""
+    plant = getattr(residual, "plant", None)
+    scheme = getattr(residual, "scheme", None)
+    if plant is None or scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "step"):
+        return None
+    dt = residual.dt
+    return lambda x, u: plant.step(x, u, dt, scheme)
+
+
 @dataclass(frozen=True)
 class PhysicsStep:
     """``x[n+1] = Phi(x[n], u[n])``: the residual solved for one step, row-wise.
@@ -137,6 +147,10 @@ class PhysicsStep:
         u2 = np.broadcast_to(u, shape[:-1] + u.shape[-1:]).reshape(-1, u.shape[-1])
         with np.errstate(all="ignore"):
             if self.explicit:
+                plant_step = _plant_step(self.residual)
+                if plant_step is not None:
+                    # a plant's explicit scheme is its own step: no residual to subtract
+                    return plant_step(x2, u2).reshape(shape)
                 r = call_residual(self.residual, x2, x2, u2, self.backend)
                 return (x2 - r).reshape(shape)
             nxt = x2.copy()

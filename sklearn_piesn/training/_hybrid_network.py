@@ -289,24 +289,44 @@ class HybridNetwork:
         S, P = np.empty(shape), np.empty(shape)
         x, s, u = state.x.copy(), state.s.copy(), state.u.copy()
         res = self.reservoir
-        keep = 1.0 - res.leak_rate
+        keep, leak = 1.0 - res.leak_rate, res.leak_rate
         per_row = W_out.ndim == 3
+        obs = self.observed
+        n_x = res.n_units
+        # the readout split by feature: the state, the physics prediction, the rest
+        W_x = W_out[..., :n_x]
+        W_z = W_out[..., n_x:n_x + len(self.s_scale)] if self.backbone else None
+        W_rest = W_out[..., n_x + (len(self.s_scale) if self.backbone else 0):]
+        W_T = np.ascontiguousarray(res.W.T)
+        W_fb_T = np.ascontiguousarray(res.W_fb.T)
+        W_p_T = np.ascontiguousarray(self.W_p.T)
         U_s = (U - self.u_offset) / self.u_scale
+
+        def apply(Wpart, v):
+            return np.einsum("rof,rf->ro", Wpart, v) if per_row else v @ Wpart.T
+
         with np.errstate(all="ignore"):
             for n in range(n_steps):
                 p = self.physics(s, u)
-                z_p = self._z(p)
-                drive = U_s[n] @ res.W_in.T + res.W_b + x @ res.W.T
+                z_p = (p - self.s_offset) / self.s_scale
+                drive = x @ W_T
+                drive += U_s[n] @ res.W_in.T + res.W_b
                 if self.feedback:
-                    drive += self._z(s)[:, self.observed] @ res.W_fb.T
+                    drive += ((s[:, obs] - self.s_offset[obs]) / self.s_scale[obs]) @ W_fb_T
                 if self.physics_drives_reservoir:
-                    drive += z_p @ self.W_p.T
-                x = keep * x + res.leak_rate * np.tanh(drive)
-                phi = self._features(x, z_p, U_s[n])
-                corr = (np.einsum("rof,rf->ro", W_out, phi) if per_row
-                        else phi @ W_out.T)
-                S[n] = self._combine(p, corr)
+                    drive += z_p @ W_p_T
+                x = keep * x + leak * np.tanh(drive) if keep else np.tanh(drive)
+                corr = apply(W_x, x)
+                if W_z is not None:
+                    corr += apply(W_z, z_p)
+                if W_rest.shape[-1]:
+                    corr += apply(W_rest, readout_features(x[:, :0], U_s[n], self.readout_input,
+                                                           self.fit_intercept))
+                out = p.copy()
+                base = z_p[:, obs] if self.backbone else 0.0
+                out[:, obs] = (base + corr) * self.s_scale[obs] + self.s_offset[obs]
+                S[n] = out
                 P[n] = p
-                s = S[n] if self.feedback else p
+                s = out if self.feedback else p
                 u = U[n]
         return S, P, RunState(x, s, u.copy())
