@@ -135,8 +135,9 @@ def _write_if_changed(path, text):
 
 def _user_guide_toc():
     """The user guide's toctree, of the pages that exist (others add theirs as they land)."""
-    pages = ["model", "residuals", "imperfect_physics", "hidden_states", "hyperparameters",
-             "model_selection", "noisy_data", "control", "when_physics_helps"]
+    pages = ["model", "residuals", "imperfect_physics", "hybrid", "hidden_states",
+             "hyperparameters", "model_selection", "noisy_data", "control",
+             "when_physics_helps"]
     pages = [p for p in pages if (HERE / "user_guide" / f"{p}.rst").exists()]
     body = "\n".join(f"   {p}" for p in pages)
     _write_if_changed(HERE / "generated" / "user_guide_toc.inc",
