@@ -144,7 +144,7 @@ class HybridESNRegressor(ESNRegressor):
         The hybrid variant; "auto" lets the rule try all four.
     correction_ridge : float or "auto", default="auto"
         Ridge of the correction readout; "auto" lets the rule try
-        ``1e-6 ... 1e2``.
+        ``1e-6 ... 1e4``.
 
     Attributes
     ----------
@@ -318,7 +318,7 @@ class HybridESNRegressor(ESNRegressor):
         def build(variant, residual):
             return HybridNetwork(variant, self._reservoir, W_p, step_of(residual), obs,
                                  *u_sc, s_offset, s_scale, self.readout_input,
-                                 self.fit_intercept)
+                                 self.fit_intercept, self.washout)
 
         # ---- the rule, and the winner refitted on the whole record
         if split.validated:

@@ -31,10 +31,11 @@ __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record"
 
 #: Fewest held-out steps of a sequence, and fewest steps before them beyond the washout.
 MIN_HELD_OUT = 20
-#: Ridge factors of the readouts the rule tries (``ridge="auto"``): the best
-#: ridge of a correction spans 10^4 between clean and noisy data (issue 19's
-#: prototypes), so the grid spans eight decades.
-RIDGE_GRID = tuple(10.0 ** k for k in range(-6, 3))
+#: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
+#: the best ridge of a correction spans 10^4 between clean and noisy data, and
+#: where the equations are right the strongest ridges (a correction near zero,
+#: the physics alone) must be on offer: ten decades.
+RIDGE_GRID = tuple(10.0 ** k for k in range(-6, 5))
 #: Random-level steps of the stability probe (besides every corner held).
 PROBE_RANDOM_STEPS = 1000
 

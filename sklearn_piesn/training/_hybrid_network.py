@@ -121,6 +121,9 @@ class HybridNetwork:
         The scalings ``z = (v - offset) / scale`` of inputs and states.
     readout_input, fit_intercept : bool
         Whether ``phi`` holds the scaled input and a constant.
+    warm_up_steps : int, default=50
+        Steps of a history the parallel variant warms up over (the washout:
+        what its training sequences drop before their first row).
     """
 
     variant: str
@@ -134,6 +137,7 @@ class HybridNetwork:
     s_scale: np.ndarray
     readout_input: bool
     fit_intercept: bool
+    warm_up_steps: int = 50
 
     # ------------------------------------------------------------ pieces
     @property
@@ -243,9 +247,13 @@ class HybridNetwork:
     def warm_up(self, U_past, S_past):
         """The run state after a measured history (one row).
 
-        The feedback variants are teacher-forced with the history's states;
-        the parallel variant simulates its physics from the history's first
-        state, as in training, so its correction sees the same drift.
+        The feedback variants are teacher-forced with the history's states.
+        The parallel variant starts as a training sequence does, with a zero
+        reservoir and the physics simulated from a measured state: that of
+        the last ``warm_up_steps`` steps of the history, so the simulation
+        that continues into the future starts close to its end (a
+        simulation from the start of a long history would carry its whole
+        drift, an oscillator's phase above all, into the prediction).
 
         Parameters
         ----------
@@ -261,7 +269,8 @@ class HybridNetwork:
         if self.feedback:
             X, _ = self._teacher_forced(U_past, S_past)
             return RunState(X[-1:].copy(), S_past[-1:].copy(), U_past[-1:].copy())
-        X, P = self._parallel_states(U_past, S_past[0])
+        k = max(int(self.warm_up_steps), 1)
+        X, P = self._parallel_states(U_past[-k:], S_past[-k])
         return RunState(X[-1:].copy(), P[-1:].copy(), U_past[-1:].copy())
 
     def run(self, W_out, state, U):
