@@ -71,10 +71,11 @@ class PhysicsInformedESNRegressor(ESNRegressor):
 
     .. math::
 
-        L = \tfrac12 e^{-s_d} J_{data} + \tfrac12 e^{-s_f} J_{phy} + s_d + s_f
-        \quad \text{(adaptive, eq. 37)} \qquad
-        L = \lambda_{data} J_{data} + \lambda_{phy} J_{phy}
-        \quad \text{(fixed, eq. 31)}
+        L &= \tfrac12 e^{-s_d} J_{data} + \tfrac12 e^{-s_f} J_{phy} + s_d + s_f
+        && \text{(adaptive, eq. 37)}
+
+        L &= \lambda_{data} J_{data} + \lambda_{phy} J_{phy}
+        && \text{(fixed, eq. 31)}
 
     with ``J_data`` the mean squared error of the measured outputs on the
     training rows (eq. 22-23) and ``J_phy`` the mean squared normalised

@@ -419,7 +419,7 @@ def hybrid_targets(records):
 
 
 def mismatch(ctx):
-    """Imperfect physics (issue 10): scenarios (a)-(d) on every built-in plant."""
+    """Imperfect physics: scenarios (a)-(d) on every built-in plant, the hybrid beside."""
     from ._core import ExperimentResult, run_tasks, summarize
 
     n_runs = ctx.pick(10, 3, 1)
@@ -485,7 +485,7 @@ def _mismatch_figure(records, plants, scenarios):
 
 
 def hidden_states(ctx):
-    """Hidden states and noise (issue 11): four-tank, ESP and Van der Pol."""
+    """Hidden states and noise: four-tank, ESP and Van der Pol, the hybrid beside."""
     from ._core import ExperimentResult, run_tasks, summarize
 
     n_runs = ctx.pick(10, 3, 1)
