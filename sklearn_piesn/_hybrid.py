@@ -13,11 +13,11 @@ from . import _sequences
 from ._arguments import store_arguments
 from ._esn import ESNRegressor
 from ._estimation import estimate_physics
-from ._piesn import PhysicsInformedESNRegressor
 from ._piesn_fit import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range
 from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning
+from .physics._inputs import PhysicsInputsMixin
 from .training._hybrid_fit import (
     RIDGE_GRID,
     HybridData,
@@ -57,7 +57,7 @@ class HybridComponents(NamedTuple):
     prediction: np.ndarray
 
 
-class HybridESNRegressor(ESNRegressor):
+class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Hybrid model: the physics steps the plant, an echo state network corrects it.
 
     Where :class:`PhysicsInformedESNRegressor` learns the whole plant and
@@ -292,8 +292,9 @@ class HybridESNRegressor(ESNRegressor):
             self._finish_plain()
             return
         U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
-        spec = PhysicsInformedESNRegressor._residual_spec(self, Y_cat)
-        colloc = PhysicsInformedESNRegressor._validate_colloc(self, u_colloc, lengths)
+        spec = self._residual_spec(Y_cat)
+        self._check_residual_output(spec, U_cat, Y_cat)
+        colloc = self._validate_colloc(u_colloc, lengths)
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
         settings = self._settings(spec)

@@ -1,42 +1,21 @@
 """PhysicsInformedESNRegressor: PI-ESN and PI-ESN-a with control inputs."""
 
-import copy
-import warnings
-from dataclasses import dataclass
 from numbers import Integral, Real
 
 import numpy as np
-import scipy.sparse as sp
 from sklearn.base import _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted
 
-from . import _sequences
-from ._envelope import OutputEnvelope, TRAINING_MARGIN
 from ._esn import ESNRegressor
-from ._readout import ridge_penalty
-from ._scaling import AffineScaler, check_range
+from .physics._inputs import PhysicsInputsMixin
 
 _DTYPES = ("float64", "float32")
 #: Fewest held-out steps for a trust decision, and fewest steps before them.
 _MIN_HELD_OUT = 20
 
 
-@dataclass(frozen=True)
-class _ResidualSpec:
-    """What the residual covers: its states, which are measured, what is trained."""
-
-    n_states: int
-    observed: np.ndarray
-    hidden: np.ndarray
-    estimate: bool
-
-    @property
-    def fully_observed(self):
-        return len(self.hidden) == 0
-
-
-class PhysicsInformedESNRegressor(ESNRegressor):
+class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Echo state network whose readout is trained with the plant's physics.
 
     Implements the dissertation's PI-ESN with external inputs and its
@@ -488,166 +467,6 @@ class PhysicsInformedESNRegressor(ESNRegressor):
         """
         return self._predict_network(U, U_past, Y_past)
 
-    # ------------------------------------------------------------ checks
-    def _residual_spec(self, Y_cat):
-        """Check the residual against the data: states, measured columns, output."""
-        n_obs = Y_cat.shape[1]
-        res = self.residual
-        if self.observed_states is None:
-            n_states = n_obs
-            observed = np.arange(n_obs)
-        else:
-            n_states = getattr(res, "n_states", None)
-            if not isinstance(n_states, Integral):
-                raise ValueError(
-                    "observed_states needs the number of states the residual covers: "
-                    "give the residual an integer attribute n_states (plant residuals "
-                    "have one), or set observed_states=None when Y holds every state."
-                )
-            observed = np.asarray(self.observed_states)
-            if observed.ndim != 1 or observed.size == 0 or not np.issubdtype(observed.dtype, np.integer):
-                raise ValueError(
-                    f"observed_states must be a non-empty sequence of state indices; got "
-                    f"{self.observed_states!r}."
-                )
-            if np.any(observed < 0) or np.any(observed >= n_states):
-                raise ValueError(
-                    f"observed_states={list(self.observed_states)} has indices outside "
-                    f"0..{n_states - 1}: the residual covers {n_states} states."
-                )
-            if len(set(observed.tolist())) != len(observed):
-                raise ValueError(
-                    f"observed_states={list(self.observed_states)} repeats a state; each "
-                    "column of Y measures a different state."
-                )
-            if len(observed) != n_obs:
-                raise ValueError(
-                    f"Y has {n_obs} columns but observed_states lists {len(observed)} "
-                    "states; give one state index per column of Y, in column order."
-                )
-        trainable = _trainable(res)
-        if self.estimate_parameters is True and not trainable:
-            raise ValueError(
-                "estimate_parameters=True but the residual has no trainable parameters; "
-                "pass a torch.nn.Module with nn.Parameters that require gradients (e.g. "
-                "plant.residual(dt, estimate=('a1',))), or set estimate_parameters='auto'."
-            )
-        estimate = bool(trainable) and self.estimate_parameters is not False
-        hidden = np.setdiff1d(np.arange(n_states), observed)
-        return _ResidualSpec(int(n_states), observed, hidden, estimate)
-
-    def _check_residual_output(self, spec, U_cat, Y_cat):
-        """One evaluation on measured rows: shape, finiteness, differentiability."""
-        import torch
-
-        from ._physics import residual_rows
-
-        n = min(len(Y_cat), 8)
-        x = np.zeros((n, spec.n_states))
-        x[:, spec.observed] = Y_cat[:n]
-        dtype = getattr(torch, self.dtype)
-        xn_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
-        x_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
-        u_t = torch.tensor(U_cat[:n], dtype=dtype)  # a copy: U may be a read-only memmap
-        r = residual_rows(self.residual(xn_t, x_t, u_t), n)
-        if self.observed_states is not None and r.shape[1] != spec.n_states:
-            raise ValueError(
-                f"residual returned {r.shape[1]} components per row but covers "
-                f"n_states={spec.n_states} states; with observed_states the residual "
-                "needs one component per state."
-            )
-        # every row, not only the first few: the forward solves start from each
-        # of them, and a noisy level below 0 can be anywhere in the record
-        from ._rollout import DOMAIN_ADVICE, explain_non_finite
-        from .exceptions import PhysicsSolveError
-
-        def evaluate(x_next, x, u):
-            with torch.no_grad():
-                out = self.residual(*(torch.tensor(a, dtype=dtype) for a in (x_next, x, u)))
-            return out.reshape(len(x), -1).cpu().numpy()
-
-        x_all = np.zeros((len(Y_cat), spec.n_states))
-        x_all[:, spec.observed] = Y_cat
-        found = explain_non_finite(evaluate, x_all, U_cat)
-        if found is not None:
-            row, n_bad, kind, text = found
-            hidden = " (unmeasured states set to 0)" if len(spec.hidden) else ""
-            raise PhysicsSolveError(
-                f"the residual returned {kind} on the measured training data at row {row} "
-                f"of Y ({n_bad} of its {len(Y_cat)} rows){hidden}: {text}. {DOMAIN_ADVICE} "
-                "Check also the units of its arguments (physical units, not scaled)."
-            )
-        grads = (torch.autograd.grad(r.sum(), (xn_t, x_t), allow_unused=True)
-                 if r.requires_grad else (None, None))
-        if all(g is None or not torch.any(g != 0) for g in grads):
-            raise ValueError(
-                "residual does not depend differentiably on its state arguments: its "
-                "output carries no gradient with respect to x_next or x (constants, "
-                ".detach(), .numpy() or float() inside break the graph). Write it with "
-                "torch operations on its tensor arguments."
-            )
-        return int(r.shape[1])
-
-    def _validate_colloc(self, u_colloc, lengths):
-        if u_colloc is None:
-            return []
-        if sp.issparse(u_colloc):
-            raise ValueError("u_colloc is a sparse matrix; pass dense arrays (a list of them).")
-        if isinstance(u_colloc, (list, tuple)) and self.n_features_in_ == 1 and all(
-                not sp.issparse(s) and _sequences.ndim(s, f"u_colloc[{i}]") == 1
-                for i, s in enumerate(u_colloc)) and u_colloc:
-            # one-input collocation sequences may come as 1-D arrays
-            u_colloc = [np.asarray(s)[:, None] for s in u_colloc]
-        if isinstance(u_colloc, (list, tuple)):
-            for i, s in enumerate(u_colloc):
-                if sp.issparse(s):
-                    raise ValueError(f"u_colloc[{i}] is a sparse matrix; pass a dense array.")
-                if (not isinstance(s, (list, tuple)) and np.ndim(s) == 1
-                        and len(s) != self.n_features_in_):
-                    # an array, not a row given as a list: a 1-D sequence of a multi-input model
-                    raise ValueError(
-                        f"u_colloc[{i}] is a 1-D array of {len(s)} values, but the model has "
-                        f"{self.n_features_in_} inputs: pass each collocation sequence as a "
-                        f"2-D array of shape (n_steps, {self.n_features_in_}), like U."
-                    )
-        seqs, many = _sequences.as_sequence_list(u_colloc, "u_colloc")
-        if not many and len(lengths) == 1 and np.shape(seqs[0])[:1] == (lengths[0],):
-            raise ValueError(
-                f"u_colloc has as many rows ({lengths[0]}) as the training "
-                "inputs U. That is what scikit-learn's cross-validation produces when "
-                "it slices a fit parameter of the same length as U by the CV indices, "
-                "so it is refused: pass the collocation inputs as a list of arrays, "
-                "u_colloc=[U_f], which search utilities pass through untouched."
-            )
-        out = []
-        for i, s in enumerate(seqs):
-            where = f"u_colloc[{i}]" if many else "u_colloc"
-            if hasattr(s, "columns"):
-                self._check_input_names(s, where)  # names u_colloc[i], unlike validate_data
-                # non-finite values are refused below, naming u_colloc
-                s = validate_data(self, s, dtype=np.float64, reset=False,
-                                  ensure_all_finite=False)
-            s = _sequences.as_array(s, where, np.float64)
-            if s.ndim == 1 and self.n_features_in_ == 1:
-                s = s[:, None]
-            if s.ndim != 2 or s.shape[1] != self.n_features_in_:
-                raise ValueError(
-                    f"{where} has shape {s.shape}; it needs {self.n_features_in_} input "
-                    "columns like U."
-                )
-            if len(s) == 0:
-                raise ValueError(f"{where} is an empty sequence.")
-            if not np.all(np.isfinite(s)):
-                raise ValueError(f"Input {where} contains NaN or infinity.")
-            out.append(s)
-        if len(out) != len(lengths) and len(lengths) != 1:
-            raise ValueError(
-                f"Got {len(out)} collocation sequences for {len(lengths)} training "
-                "sequences: pass one per training sequence (each follows its own "
-                "training sequence) or train on a single sequence."
-            )
-        return out
-
     # --------------------------------------------------------------- fit
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, U, Y, u_colloc=None):
@@ -835,7 +654,3 @@ class PhysicsInformedESNRegressor(ESNRegressor):
             r = self.residual_(t(X[1:]), t(X[:-1]), t(U[:-1]))
         return r.cpu().numpy()
 
-
-def _trainable(residual):
-    named = getattr(residual, "named_parameters", None)
-    return [] if named is None else [n for n, p in named() if p.requires_grad]
