@@ -282,7 +282,7 @@ def solve_forward(residual, x0, U_drive, scale):
     U = np.asarray(U_drive, dtype=float)
     if single:
         U = U[:, None, :]
-    n_steps, n_states = U.shape[0], x.shape[1]
+    n_steps = U.shape[0]
     X = np.empty((n_steps,) + x.shape)
     if n_steps == 0:
         return X[:, 0] if single else X

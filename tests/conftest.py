@@ -1,6 +1,9 @@
 import numpy as np
 import pytest
 
+# the session's PostgreSQL server, a fixture for every test module that asks for it
+from postgres_server import postgres_url  # noqa: F401
+
 
 def first_order_plant(n_steps, seed=0, a=0.9, b=0.1, hold=20):
     """y[n+1] = a y[n] + b u[n] under a piecewise-constant random input."""

@@ -28,7 +28,7 @@ from sklearn_piesn.model_selection import ContiguousSplit, grid_search, optuna_s
 from sklearn_piesn.model_selection._storage import open_storage
 
 from conftest import first_order_plant
-from postgres_server import PASSWORD, free_port, postgres_url  # noqa: F401 (a fixture)
+from postgres_server import PASSWORD, free_port
 
 optuna = pytest.importorskip("optuna")
 

@@ -9,7 +9,6 @@ import pytest
 
 from sklearn_piesn._experiments import (
     DISSERTATION_EXPERIMENTS,
-    EXPERIMENT_NAMES,
     PUBLISHED,
     Context,
     format_table,
@@ -245,11 +244,6 @@ def test_search_covers_the_leak_rate_and_keeps_the_experiments_own():
     others = np.prod([len(v) for k, v in QUICK_GRID.items() if k != "leak_rate"])
     assert info["n_candidates"] == n_leak * others
     assert best["leak_rate"] in set(QUICK_GRID["leak_rate"]) | {0.15}
-
-
-#: The experiments of the dissertation's chapter 5 (the others are the package's own studies).
-DISSERTATION_EXPERIMENTS = ("vdp-unforced", "vdp-forced", "reservoir-size", "data-size",
-                            "mu-robustness", "four-tank", "esp")
 
 
 @pytest.mark.parametrize("name", DISSERTATION_EXPERIMENTS)
