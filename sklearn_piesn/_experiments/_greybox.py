@@ -401,20 +401,21 @@ def hybrid_targets(records):
                 if plants is not None and plant not in plants:
                     continue
                 best = np.nanmin([_mean(records, plant, sc, b) for b in baselines])
-                ok = hyb <= factor * best * (1 + 1e-9)
                 ratio = hyb / best if best > 0 else np.inf
+                target = f"target <= {factor:g} x"
+                ok = hyb <= factor * best * (1 + 1e-9)
+                if sc.startswith("(a)"):
+                    # exact physics: a ratio to a physics exact to rounding says
+                    # nothing, so a normalised MSE of 1e-6 passes too
+                    nmse = _mean(records, plant, sc, "hybrid", "nmse_test")
+                    target += f" or a normalised MSE <= 1e-6, here {nmse:.3g}"
+                    ok = ok or nmse <= 1e-6
                 kinds = [r.get("winner_kind") for r in records if r["table"] == plant
                          and r["condition"] == sc and r["model"] == "hybrid"]
-                line = (f"{plant} {sc}: hybrid mean test MSE {hyb:.4g}, {ratio:.3g} x the best "
-                        f"of {', '.join(baselines)} ({best:.4g}; target <= {factor:g} x): "
-                        f"{'met' if ok else 'MISSED'}; the rule chose a hybrid in "
-                        f"{kinds.count('hybrid')} of {len(kinds)} runs")
-                if sc.startswith("(a)") and not ok:
-                    nmse = _mean(records, plant, sc, "hybrid", "nmse_test")
-                    ok = nmse <= 1e-6
-                    line += (f" (normalised MSE {nmse:.3g}, target <= 1e-6: "
-                             f"{'met' if ok else 'MISSED'})")
-                lines.append(line)
+                lines.append(f"{plant} {sc}: hybrid mean test MSE {hyb:.4g}, {ratio:.3g} x the "
+                             f"best of {', '.join(baselines)} ({best:.4g}; {target}): "
+                             f"{'met' if ok else 'MISSED'}; the rule chose a hybrid in "
+                             f"{kinds.count('hybrid')} of {len(kinds)} runs")
     return lines
 
 
