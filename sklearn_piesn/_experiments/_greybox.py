@@ -29,6 +29,7 @@ import numpy as np
 
 from .._esn import ESNRegressor
 from .._hybrid import HybridESNRegressor
+from ._hybrid_targets import _mean, _pct, hybrid_targets
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
 from ..exceptions import (IdentifiabilityWarning, OutputRangeWarning, PhysicsMismatchWarning,
@@ -322,16 +323,6 @@ MISMATCH_MODELS = ("ESN", "physics (user's)", "physics (estimated)", "PI-ESN-a (
                    "PI-ESN-a (estimated)")
 
 
-def _mean(records, plant, scenario, model, key="mse_test"):
-    vals = [r[key] for r in records if r["table"] == plant and r["condition"] == scenario
-            and r["model"] == model and r.get("ok") and key in r]
-    return float(np.mean(vals)) if vals else np.nan
-
-
-def _pct(a, b):
-    return 100.0 * (1.0 - a / b) if b and np.isfinite(a) and np.isfinite(b) else np.nan
-
-
 def mismatch_targets(records):
     """The issue's targets on a list of mismatch records: lines of text, one per check."""
     lines = []
@@ -368,54 +359,6 @@ def mismatch_targets(records):
                     w = max(errs)
                     lines.append(f"{plant} {sc}: worst parameter error {w:.2%} (target <= 2%: "
                                  f"{'met' if w <= 0.02 else 'MISSED'})")
-    return lines
-
-
-#: Issue 19's targets for the hybrid: (scenario prefix, plants, factor, baselines);
-#: the hybrid's mean test MSE at most ``factor`` times the best of the baselines.
-HYBRID_TARGETS = [
-    ("(c) term missing", ("four-tank", "esp"), 0.1,
-     ("ESN", "physics (estimated)", "PI-ESN-a (estimated)")),
-    ("(c) term missing", ("vdp-forced",), 1.0,
-     ("ESN", "physics (estimated)", "PI-ESN-a (estimated)")),
-    ("(c) term missing, noise", ("four-tank", "esp"), 0.5, ("ESN", "physics (estimated)")),
-    ("(c) term missing, noise", ("vdp-forced",), 1.0, ("ESN", "physics (estimated)")),
-    ("(b) parameters off", None, 1.1, ("physics (estimated)",)),
-    ("(d) params off", None, 1.1, ("physics (estimated)",)),
-    ("(a) exact", None, 2.0, ("physics (user's)",)),
-]
-
-
-def hybrid_targets(records):
-    """Issue 19's targets for the hybrid on mismatch records: one line per check."""
-    lines = []
-    for plant in sorted({r["table"] for r in records}):
-        for sc in SCENARIOS:
-            hyb = _mean(records, plant, sc, "hybrid")
-            if not np.isfinite(hyb):
-                continue
-            for prefix, plants, factor, baselines in HYBRID_TARGETS:
-                if not (sc == prefix or (prefix.endswith("noise") and sc.startswith(prefix))
-                        or (prefix == "(d) params off" and sc.startswith(prefix))):
-                    continue
-                if plants is not None and plant not in plants:
-                    continue
-                best = np.nanmin([_mean(records, plant, sc, b) for b in baselines])
-                ratio = hyb / best if best > 0 else np.inf
-                target = f"target <= {factor:g} x"
-                ok = hyb <= factor * best * (1 + 1e-9)
-                if sc.startswith("(a)"):
-                    # exact physics: a ratio to a physics exact to rounding says
-                    # nothing, so a normalised MSE of 1e-6 passes too
-                    nmse = _mean(records, plant, sc, "hybrid", "nmse_test")
-                    target += f" or a normalised MSE <= 1e-6, here {nmse:.3g}"
-                    ok = ok or nmse <= 1e-6
-                kinds = [r.get("winner_kind") for r in records if r["table"] == plant
-                         and r["condition"] == sc and r["model"] == "hybrid"]
-                lines.append(f"{plant} {sc}: hybrid mean test MSE {hyb:.4g}, {ratio:.3g} x the "
-                             f"best of {', '.join(baselines)} ({best:.4g}; {target}): "
-                             f"{'met' if ok else 'MISSED'}; the rule chose a hybrid in "
-                             f"{kinds.count('hybrid')} of {len(kinds)} runs")
     return lines
 
 
