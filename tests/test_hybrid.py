@@ -120,7 +120,8 @@ def test_a_zero_correction_is_the_physics_alone(variant):
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_batched_rows_run_as_each_row_alone(variant):
     d = _leaky_tank()
-    est = _fit(d, hybrid=variant, correction_ridge=1e-3)
+    est = _fit(d, hybrid=variant, correction_ridge=1e-3, readout_input=variant == "output",
+               fit_intercept=variant == "input", validation_fraction=0.0)
     U = np.stack([d.U_test[:100], d.U_test[100:200], d.U_test[200:300]])
     batch = est.predict(U, U_past=d.U_train, Y_past=d.Y_train)
     for k in range(3):
@@ -128,17 +129,22 @@ def test_batched_rows_run_as_each_row_alone(variant):
         assert_allclose(batch[k], one, rtol=1e-10, atol=1e-10)
 
 
-def test_teacher_forcing_and_free_run_agree_on_their_first_step():
+@pytest.mark.parametrize("variant, readout_input, fit_intercept",
+                         [("full", False, False), ("output", True, True),
+                          ("input", True, False), ("full", False, True)])
+def test_teacher_forcing_and_free_run_agree_on_their_first_step(variant, readout_input,
+                                                                fit_intercept):
     # The teacher-forced rows and the free run are two paths through the same
     # equations: one step after the history they see the same state.
     d = _leaky_tank()
-    est = _fit(d, hybrid="full", correction_ridge=1e-3)
+    est = _fit(d, hybrid=variant, correction_ridge=1e-3, readout_input=readout_input,
+               fit_intercept=fit_intercept, validation_fraction=0.0)
     net, W = est.hybrid_network_, est.W_correction_
     U = np.vstack([d.U_train, d.U_test[:1]])
     S = np.vstack([d.Y_train, d.Y_test[:1]])
     rows = net.teacher_forced_rows(U, S, washout=len(U) - 1)
-    tf = (rows.features @ W.T + rows.physics) * est.state_scaler_.scale_ \
-        + est.state_scaler_.offset_
+    z = rows.features @ W.T + (rows.physics if net.backbone else 0.0)
+    tf = z * est.state_scaler_.scale_ + est.state_scaler_.offset_
     free = est.predict(d.U_test[:1], U_past=d.U_train, Y_past=d.Y_train)
     assert_allclose(tf, free, rtol=1e-10, atol=1e-10)
 

@@ -144,7 +144,8 @@ class PhysicsStep:
         """
         shape = x.shape
         x2 = x.reshape(-1, shape[-1])
-        u2 = np.broadcast_to(u, shape[:-1] + u.shape[-1:]).reshape(-1, u.shape[-1])
+        u2 = (u if u.shape[:-1] == shape[:-1] else np.broadcast_to(
+            u, shape[:-1] + u.shape[-1:])).reshape(-1, u.shape[-1])
         with np.errstate(all="ignore"):
             if self.explicit:
                 plant_step = _plant_step(self.residual)

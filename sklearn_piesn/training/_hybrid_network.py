@@ -314,28 +314,47 @@ class HybridNetwork:
         def apply(Wpart, v):
             return np.einsum("rof,rf->ro", Wpart, v) if per_row else v @ Wpart.T
 
+        def apply_all(Wpart, V, per_row):
+            return np.einsum("rof,trf->tro", Wpart, V) if per_row else V @ Wpart.T
+
+        # what does not depend on the state, for every step at once (the
+        # input's drive and the readout's input and intercept terms)
+        # (per step instead when that would be large: a batch's drive is
+        # steps x rows x N_x floats)
+        small = U_s.shape[0] * U_s.shape[1] * n_x <= 2 ** 21
+        U_drive = U_s @ res.W_in.T + res.W_b if small else None
+        rest = (apply_all(W_rest, readout_features(np.zeros(U_s.shape[:-1] + (0,)), U_s,
+                                                   self.readout_input, self.fit_intercept),
+                          per_row) if W_rest.shape[-1] else None)
+        o_off, o_sc = self.s_offset[obs], self.s_scale[obs]
+        # the fed-back measured states, scaled: the model's own at the last step
+        z_fed = (s[:, obs] - o_off) / o_sc
         with np.errstate(all="ignore"):
             for n in range(n_steps):
                 p = self.physics(s, u)
                 z_p = (p - self.s_offset) / self.s_scale
                 drive = x @ W_T
-                drive += U_s[n] @ res.W_in.T + res.W_b
+                drive += U_drive[n] if small else U_s[n] @ res.W_in.T + res.W_b
                 if self.feedback:
-                    drive += ((s[:, obs] - self.s_offset[obs]) / self.s_scale[obs]) @ W_fb_T
+                    drive += z_fed @ W_fb_T
                 if self.physics_drives_reservoir:
                     drive += z_p @ W_p_T
-                x = keep * x + leak * np.tanh(drive) if keep else np.tanh(drive)
+                np.tanh(drive, out=drive)
+                x = keep * x + leak * drive if keep else drive
                 corr = apply(W_x, x)
                 if W_z is not None:
                     corr += apply(W_z, z_p)
-                if W_rest.shape[-1]:
-                    corr += apply(W_rest, readout_features(x[:, :0], U_s[n], self.readout_input,
-                                                           self.fit_intercept))
-                out = p.copy()
-                base = z_p[:, obs] if self.backbone else 0.0
-                out[:, obs] = (base + corr) * self.s_scale[obs] + self.s_offset[obs]
-                S[n] = out
+                if rest is not None:
+                    corr += rest[n]
+                if self.backbone:
+                    corr += z_p[:, obs]
+                out = S[n]
+                out[:] = p
+                out[:, obs] = corr * o_sc + o_off
                 P[n] = p
-                s = out if self.feedback else p
+                if self.feedback:
+                    s, z_fed = out, corr
+                else:
+                    s = p
                 u = U[n]
-        return S, P, RunState(x, s, u.copy())
+        return S, P, RunState(x, s.copy(), u.copy())
