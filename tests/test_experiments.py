@@ -229,7 +229,7 @@ def test_the_estimators_warnings_become_run_columns_and_others_pass_on():
         result, flags = recording(call)
     assert result == 3
     assert flags == {"left_output_range": True, "physics_not_used": False,
-                     "physics_mismatch": False}
+                     "physics_mismatch": False, "hybrid_not_chosen": False}
 
 
 def test_search_covers_the_leak_rate_and_keeps_the_experiments_own():

@@ -118,7 +118,7 @@ def _models(ctx, *names, unforced=False):
     """
     pi = dict(PI_ESN, lambda_physics=0.01) if unforced else PI_ESN
     table = {"ESN": None, "PI-ESN": dict(pi, **ctx.pi_extra),
-             "PI-ESN-a": dict(PI_ESN_A, **ctx.pi_extra)}
+             "PI-ESN-a": dict(PI_ESN_A, **ctx.pi_extra), "hybrid": {"estimator": "hybrid"}}
     out = []
     for name in names:
         model = base_model(name)
@@ -297,7 +297,7 @@ def vdp_forced(ctx):
 
 
 #: The models of the sweeps: the package default and Algorithm 1 beside the ESN.
-SWEEP_MODELS = ("ESN", "PI-ESN-a", algorithm_1("PI-ESN-a"))
+SWEEP_MODELS = ("ESN", "PI-ESN-a", algorithm_1("PI-ESN-a"), "hybrid")
 
 
 def _size_sweep(ctx, plant, table, esn, sizes, nxs, n_res, n_inputs):

@@ -15,8 +15,10 @@ import warnings
 
 import numpy as np
 
-from ..exceptions import OutputRangeWarning, PhysicsMismatchWarning, PhysicsNotUsedWarning
+from ..exceptions import (ModelChoiceWarning, OutputRangeWarning, PhysicsMismatchWarning,
+                          PhysicsNotUsedWarning)
 from .._esn import ESNRegressor
+from .._hybrid import HybridESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
 from ._core import PHYSICS_ALONE
@@ -155,6 +157,7 @@ RECORDED_WARNINGS = {
     "left_output_range": OutputRangeWarning,
     "physics_not_used": PhysicsNotUsedWarning,
     "physics_mismatch": PhysicsMismatchWarning,
+    "hybrid_not_chosen": ModelChoiceWarning,
 }
 
 
@@ -310,21 +313,25 @@ def run_one(task):
             t0 = time.perf_counter()
             try:
                 nf = cond.get("n_colloc", n_colloc_region)
-                est = PhysicsInformedESNRegressor(
-                    **params, residual=plant.residual(data.dt, scheme="euler"), **pi)
+                residual = plant.residual(data.dt, scheme="euler")
+                hybrid = pi.get("estimator") == "hybrid"
+                est = (HybridESNRegressor(**params, residual=residual) if hybrid else
+                       PhysicsInformedESNRegressor(**params, residual=residual, **pi))
                 _, fit_flags = recording(lambda: est.fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]]))
                 fit_time = time.perf_counter() - t0
                 pred, flags = recording(lambda: _free_run(est, U[nt:], U_tr, Y_tr))
                 if not np.all(np.isfinite(pred)):
                     raise FloatingPointError("non-finite prediction")
-                rec.update(ok=True, error="", fit_time_s=fit_time, n_iter=int(est.n_iter_),
-                           **refinement_record(est),
+                extra = (dict(winner=est.model_choice_.winner.label) if hybrid else
+                         refinement_record(est))
+                rec.update(ok=True, error="", fit_time_s=fit_time,
+                           n_iter=1 if hybrid else int(est.n_iter_), **extra,
                            **{k: v or fit_flags[k] for k, v in flags.items()})
                 rec.update(evaluate(pred, cond))
                 if task.get("keep"):
                     kept["pred"][name] = pred
                     kept["history"][name] = {k: np.asarray(v).tolist()
-                                             for k, v in est.history_.items()}
+                                             for k, v in getattr(est, "history_", {}).items()}
                     kept["estimators"][name] = est
             except Exception as exc:  # recorded as an excluded run
                 rec.update(ok=False, error=f"{type(exc).__name__}: {exc}",
