@@ -19,6 +19,7 @@ from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning
 from .physics._inputs import PhysicsInputsMixin
 from .training._hybrid_fit import (
+    MIN_HELD_OUT,
     RIDGE_GRID,
     HybridData,
     HybridSettings,
@@ -120,8 +121,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         As in :class:`ESNRegressor`; ``output_range`` is also the envelope of
         the stability probe.
     random_state : int, RandomState instance or None, default=None
-        Draws the reservoir (the plain ESN's, then ``W_p``) and the feedback
-        noise.
+        Draws the reservoir (the plain ESN's), ``W_p`` (from a stream seeded
+        by the generator's state after the reservoir) and the feedback noise.
     residual : callable, torch.nn.Module or None, default=None
         The plant's one-step residual ``r = residual(x_next, x, u)`` over the
         full state (physical units, one component per state), as for
@@ -138,8 +139,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     validation_fraction : float in [0, 0.5), default=0.2
         Fraction of each sequence held out for the rule (at least 20 steps).
         0 holds nothing out: the model is then the ``hybrid`` variant named
-        (``"auto"``: ``"output"``) at ``correction_ridge`` (``"auto"``: the
-        middle of the grid), and :attr:`model_choice_` says so.
+        (``"auto"``: ``"output"``) at ``correction_ridge`` (``"auto"``: 1e-1,
+        the middle of the grid), and :attr:`model_choice_` says so; so is it,
+        with a warning, when the record is too short to hold out.
     hybrid : {"auto", "output", "full", "input", "parallel"}, default="auto"
         The hybrid variant; "auto" lets the rule try all four.
     correction_ridge : float or "auto", default="auto"
@@ -297,9 +299,17 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         colloc = self._validate_colloc(u_colloc, lengths)
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
-        settings = self._settings(spec)
-        split = split_record(lengths, self.validation_fraction if self.validation_fraction
-                             else 0.0, self.washout)
+        split = split_record(lengths, self.validation_fraction, self.washout)
+        settings = self._settings(spec, split.validated)
+        if self.validation_fraction > 0 and not split.validated:
+            warnings.warn(
+                f"The record is too short to hold out validation_fraction="
+                f"{self.validation_fraction} of it (at least {MIN_HELD_OUT} steps held out "
+                f"and {MIN_HELD_OUT} before them beyond washout={self.washout}), so no model "
+                f"is chosen on held-out data: the fit uses the {settings.variants[0]} hybrid "
+                f"at correction_ridge={settings.ridges[0]:g}. Pass a longer record, or set "
+                "validation_fraction=0, hybrid= and correction_ridge= to choose yourself.",
+                ModelChoiceWarning, stacklevel=user_stacklevel())
 
         full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split)
 
@@ -309,9 +319,13 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         rng = self._init_reservoir()
         u_sc = (self.input_scaler_.offset_, self.input_scaler_.scale_)
         esn = esn_network(self._reservoir, settings, (s_offset, s_scale), u_sc, obs)
+        # W_p from a stream of its own, seeded by the generator's state after the
+        # reservoir: it depends on random_state only, not on the feedback noise
+        # drawn next or on the record's length
+        w_p_rng = np.random.default_rng(rng.get_state()[1])
+        W_p = w_p_rng.uniform(-self.feedback_scaling, self.feedback_scaling,
+                              size=(self.n_reservoir, n))
         self.W_out_ = esn_readout(esn, settings, U_seq, Y_seq, rng)
-        W_p = rng.uniform(-self.feedback_scaling, self.feedback_scaling,
-                          size=(self.n_reservoir, n))
 
         def step_of(residual):
             return make_step(residual, U_seq, full.states, scale)
@@ -362,30 +376,35 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         obs_span = (_span(*obs_range) if obs_range is not None
                     else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
         scale, hidden_known = _state_scale(self, spec, obs_span, state_range)
-        full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale, estimate=spec.estimate)
-        if not hidden_known:
-            scale = _rescale_hidden(scale, spec.hidden, full.states)
-            full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
-                               estimate=spec.estimate, start=full)
-        head = full
-        if split.validated:
-            with warnings.catch_warnings():
+        heads = ([u[:h] for u, h in zip(U_seq, split.head)],
+                 [y[:h] for y, h in zip(Y_seq, split.head)])
+        # the head first, then the whole record from it: the candidates are
+        # scored with physics that has not seen the held-out end
+        with warnings.catch_warnings():
+            if split.validated:
                 # the head is part of the record: its warnings repeat the record's
                 warnings.simplefilter("ignore")
-                head = reconstruct(self.residual, [u[:h] for u, h in zip(U_seq, split.head)],
-                                   [y[:h] for y, h in zip(Y_seq, split.head)], obs, n, scale,
-                                   estimate=spec.estimate, start=full)
+            head = reconstruct(self.residual, *heads, obs, n, scale, estimate=spec.estimate)
+            if not hidden_known:
+                scale = _rescale_hidden(scale, spec.hidden, head.states)
+                head = reconstruct(self.residual, *heads, obs, n, scale,
+                                   estimate=spec.estimate, start=head)
+        full = head
+        if split.validated:
+            full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
+                               estimate=spec.estimate, start=head)
         return full, head, scale, state_range
 
-    def _settings(self, spec):
+    def _settings(self, spec, validated):
+        """What the parameters ask of the fit; without validation, one model."""
         variants = VARIANTS if self.hybrid == "auto" else (self.hybrid,)
         if self.correction_ridge != "auto":
             ridges = (float(self.correction_ridge),)
-        elif self.validation_fraction > 0:
+        elif validated:
             ridges = RIDGE_GRID
         else:
             ridges = (RIDGE_GRID[len(RIDGE_GRID) // 2],)
-        if self.hybrid == "auto" and self.validation_fraction == 0:
+        if self.hybrid == "auto" and not validated:
             variants = ("output",)
         return HybridSettings(variants, ridges, float(self.ridge), int(self.washout),
                               float(self.feedback_noise), bool(self.readout_input),
@@ -439,7 +458,12 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     def _uses_physics(self):
         return self.model_choice_.winner.kind != "esn"
 
-    def _embed(self, Y):
+    def _embed_states(self, Y):
+        """Measured outputs as full states, the unmeasured ones zero.
+
+        Not the ESN's ``_embed``: when the rule chose the plain ESN, its
+        history is the measured columns in the order of ``Y``.
+        """
         out = np.zeros(Y.shape[:-1] + (self.n_states_,))
         out[..., self.observed_states_] = Y
         return out
@@ -447,7 +471,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     def _history_states(self, U_past, Y_past, residual):
         """Every state over one measured history (unmeasured ones estimated)."""
         if self.n_states_ == len(self.observed_states_):
-            return self._embed(Y_past)
+            return self._embed_states(Y_past)
         fit = estimate_physics(residual, [(U_past, Y_past)], self.observed_states_,
                                self.n_states_, self._scale, estimate=False)
         S = np.array(fit.states[0][:len(Y_past)], dtype=float)
@@ -463,6 +487,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "(at least washout steps of inputs and measured outputs before U).")
         U_past = self._validate_inputs(U_past, "U_past")
         Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+        self._warn_if_short_history(U_past.shape[-2])
         batched = U.ndim == 3
         if U_past.ndim == 3:
             if not batched or len(U_past) != len(U):
@@ -482,7 +507,11 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         ``kind`` is the winner's by default; ``"physics"`` runs the physics
         alone.
         """
-        kind = self.model_choice_.winner.kind if kind is None else kind
+        winner = self.model_choice_.winner
+        if kind is None:
+            kind = winner.kind
+            # the physics the rule chose: the user's parameters or the estimated ones
+            estimated = not (kind == "physics" and winner.variant == "user")
         residual = self.residual_ if estimated else self.residual
         if kind == "hybrid":
             net, W = self.hybrid_network_, self.W_correction_
@@ -490,7 +519,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
             S, P, _ = net.run(W, start, U_t)
         else:
-            step = make_step(residual, [U], [self._embed(np.atleast_2d(
+            step = make_step(residual, [U], [self._embed_states(np.atleast_2d(
                 self.output_scaler_.offset_))], self._scale)
 
             def physics_start(u, S_past):
@@ -628,15 +657,18 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
     # ------------------------------------------------------------ control
     def _refuse_export(self, what):
-        if self._uses_physics:
+        check_is_fitted(self)
+        if self.residual is not None:
             raise NotImplementedError(
-                f"{what} exports the network alone, but this model steps the physics too "
-                f"({self.model_choice_.winner.label}); an export without its physics would "
-                "not be the model that was fitted. Exporting hybrids is not implemented "
-                "yet: use predict, or PhysicsInformedESNRegressor for a network-only model.")
+                f"{what} exports a network alone, and this model has physics "
+                f"(the rule chose {self.model_choice_.winner.label}): an export without "
+                "its physics, or with the states of the residual mapped onto the "
+                "network's outputs, would not be the model that was fitted. Exporting "
+                "hybrids is not implemented yet: use predict, or "
+                "PhysicsInformedESNRegressor for a network-only model.")
 
     def to_torch(self, dtype="float64", device="cpu"):
-        """The fitted model as a torch module, when the rule chose the plain ESN.
+        """The fitted network as a torch module, for a hybrid without a residual (an ESN).
 
         Parameters
         ----------
@@ -650,7 +682,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Raises
         ------
         NotImplementedError
-            When the model uses the physics (a hybrid or the physics alone).
+            When the estimator has a residual: exporting hybrids is not
+            implemented yet.
 
         Examples
         --------
@@ -665,7 +698,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         return super().to_torch(dtype, device)
 
     def to_casadi(self):
-        """One network step as a CasADi function, when the rule chose the plain ESN.
+        """One network step as a CasADi function, for a hybrid without a residual (an ESN).
 
         Returns
         -------
@@ -674,7 +707,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Raises
         ------
         NotImplementedError
-            When the model uses the physics (a hybrid or the physics alone).
+            When the estimator has a residual: exporting hybrids is not
+            implemented yet.
 
         Examples
         --------

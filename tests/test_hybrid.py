@@ -272,3 +272,107 @@ def test_one_standard_error_rule_prefers_the_simpler_model():
 def replace_score(c, held):
     from dataclasses import replace
     return replace(c, held_out_error=held)
+
+
+def test_each_winner_predicts_as_its_own_model():
+    # Two measured levels in swapped column order, two hidden, a1 estimated:
+    # whichever model the rule names, predict is that model.
+    from dataclasses import replace
+
+    d = _leaky_tank(observed=("h2", "h1"))
+    kw = dict(n_reservoir=60, feedback_scaling=0.2, washout=30, input_range=d.input_range,
+              random_state=0)
+    est = _fit(d, observed_states=[1, 0], residual=FourTank().residual(1.0, estimate=("a1",)))
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    choice = est.model_choice_
+    for kind, variant in (("esn", None), ("physics", "user"), ("physics", "estimated")):
+        est.model_choice_ = replace(choice, winner=CandidateScore(
+            kind, kind, variant, None, 0.0, 0.0))
+        P = est.predict(d.U_test, **hist)
+        if kind == "esn":
+            esn = ESNRegressor(**dict(kw, n_reservoir=80, output_range=d.output_range)).fit(
+                d.U_train, d.Y_train)
+            assert_array_equal(est.W_out_, esn.W_out_)
+            assert_allclose(P, esn.predict(d.U_test, **hist), rtol=1e-12, atol=1e-12)
+            assert np.all(np.isnan(est.predict_states(d.U_test, **hist)[:, 2:]))
+        else:
+            expected = est.predict_physics(d.U_test, **hist, estimated=variant == "estimated")
+            assert_allclose(P, expected, rtol=1e-12, atol=1e-12)
+    other = est.predict_physics(d.U_test, **hist, estimated=False)
+    assert np.abs(other - est.predict_physics(d.U_test, **hist)).max() > 1e-6
+
+
+def test_a_long_free_run_is_what_teacher_forcing_on_its_own_states_gives():
+    # Teacher-forced on the free run's own states, the network must predict
+    # them again at every step: the free run feeds back exactly what it
+    # predicted (the corrected states, and the physics' for hidden ones).
+    d = _leaky_tank(observed=("h1", "h2"))
+    for variant in ("output", "full", "input"):
+        est = _fit(d, hybrid=variant, correction_ridge=1e-3, validation_fraction=0.0,
+                   observed_states=[0, 1])
+        net, W = est.hybrid_network_, est.W_correction_
+        S_hist = est.reconstructed_states_[0]
+        S_free = est.predict_states(d.U_test[:40], U_past=d.U_train, Y_past=d.Y_train)
+        U_all = np.vstack([d.U_train, d.U_test[:40]])
+        S_all = np.vstack([S_hist, S_free])
+        rows = net.teacher_forced_rows(U_all, S_all, washout=len(d.U_train))
+        z = rows.features @ W.T + (rows.physics if net.backbone else 0.0)
+        sc = est.state_scaler_
+        assert_allclose(z * sc.scale_[:2] + sc.offset_[:2], S_free[:, :2], rtol=1e-9,
+                        atol=1e-9)
+        # the hidden states are the physics' steps from the model's own states
+        prev = np.vstack([S_hist[-1:], S_free[:-1]])
+        U_prev = np.vstack([d.U_train[-1:], d.U_test[:39]])
+        assert_allclose(S_free[:, 2:], net.physics(prev, U_prev)[:, 2:], rtol=1e-12,
+                        atol=1e-12)
+
+
+def test_per_scenario_histories_run_as_each_scenario_alone():
+    d = _leaky_tank(observed=("h1", "h2"))
+    est = _fit(d, hybrid="parallel", correction_ridge=1e-2, validation_fraction=0.0,
+               observed_states=[0, 1])
+    U_past = np.stack([d.U_train[:300], d.U_train[300:600]])
+    Y_past = np.stack([d.Y_train[:300], d.Y_train[300:600]])
+    U = np.stack([d.U_test[:100], d.U_test[100:200]])
+    batch = est.predict_states(U, U_past=U_past, Y_past=Y_past)
+    for k in range(2):
+        one = est.predict_states(U[k], U_past=U_past[k], Y_past=Y_past[k])
+        assert_allclose(batch[k], one, rtol=1e-10, atol=1e-10)
+
+
+def test_a_short_history_warns_and_a_short_record_says_what_it_uses():
+    from sklearn_piesn.exceptions import ShortHistoryWarning
+
+    d = _leaky_tank()
+    est = _fit(d, hybrid="parallel", correction_ridge=1e-2, validation_fraction=0.0)
+    with pytest.warns(ShortHistoryWarning, match="30"):
+        P = est.predict(d.U_test[:50], U_past=d.U_train[-10:], Y_past=d.Y_train[-10:])
+    assert np.all(np.isfinite(P))
+    short = HybridESNRegressor(40, washout=30, residual=FourTank().residual(1.0),
+                               random_state=0)
+    with pytest.warns(ModelChoiceWarning, match="too short"):
+        short.fit(d.U_train[:90], d.Y_train[:90])
+    winner = short.model_choice_.winner
+    assert not short.model_choice_.validated
+    assert (winner.variant, winner.ridge) == ("output", 0.1)
+
+
+def test_lazy_probing_chooses_as_probing_every_candidate():
+    rng = np.random.default_rng(1)
+    for trial in range(200):
+        n = int(rng.integers(2, 9))
+        steps = rng.gamma(2.0, 1.0, (n, 60)) * rng.uniform(0.5, 2.0, (n, 1))
+        pens = np.where(rng.uniform(size=n) < 0.4, rng.exponential(1.0, n), 0.0)
+        kinds = [("physics", "user", None), ("physics", "estimated", None)] + [
+            ("hybrid", v, r) for v in ("output", "input") for r in (1e-3, 1.0)]
+        cands = [CandidateScore(f"c{i}", *kinds[int(rng.integers(len(kinds)))][:2],
+                                kinds[0][2], float(steps[i].mean()), np.nan)
+                 for i in range(n)]
+        cands = [c if c.kind != "hybrid" else CandidateScore(
+            c.name, c.kind, c.variant, 1e-3, c.held_out_error, np.nan) for c in cands]
+        probed = []
+        lazy = choose(cands, lambda i: probed.append(i) or pens[i], steps)
+        from dataclasses import replace
+        full = choose([replace(c, probe_penalty=p) for c, p in zip(cands, pens)],
+                      step_errors=steps)
+        assert lazy.winner.name == full.winner.name, trial

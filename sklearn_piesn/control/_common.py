@@ -21,6 +21,9 @@ def fitted_network(estimator):
         (``observed_states_`` of a PI-ESN; all outputs, in order, otherwise).
     """
     check_is_fitted(estimator, "W_out_")
+    refuse = getattr(estimator, "_refuse_export", None)
+    if refuse is not None:
+        refuse("The export")
     observed = getattr(estimator, "observed_states_", None)
     if observed is None:
         observed = np.arange(estimator.n_outputs_)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .._estimation import estimate_physics
-from .._free_run import _probe_segments
+from .._free_run import _hold_lengths, _probe_segments
 from .._network import Network
 from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
@@ -393,7 +393,8 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
                   for (f, j), h in zip(index, held)]
     with np.errstate(all="ignore"):
         steps = np.mean((held_pred - Y_held) ** 2 / (hi - lo) ** 2, axis=-1)
-    return choose(candidates, penalty, np.where(np.isfinite(steps), steps, np.inf))
+    hold = max(_hold_lengths(np.concatenate([Uh for _, _, Uh, _ in held_out])))
+    return choose(candidates, penalty, np.where(np.isfinite(steps), steps, np.inf), hold)
 
 
 @dataclass(frozen=True)
@@ -430,7 +431,7 @@ class HybridData:
 
 
 def unvalidated_choice(settings):
-    """The model used when nothing is held out: the first variant at the first ridge."""
+    """The model used when nothing is held out: the one variant at the one ridge."""
     c = CandidateScore(f"{settings.variants[0]} hybrid", "hybrid", settings.variants[0],
                        settings.ridges[0], np.nan, np.nan)
     return ModelChoice(c, (), False)

@@ -76,10 +76,6 @@ class RunState:
         """Every row ``k`` times in a row (row ``i`` becomes rows ``k i .. k i + k - 1``)."""
         return RunState(*(np.repeat(a, k, axis=0) for a in (self.x, self.s, self.u)))
 
-    def tile(self, k):
-        """The whole batch ``k`` times over (row ``i`` also at ``i + n_rows``, ...)."""
-        return RunState(*(np.tile(a, (k, 1)) for a in (self.x, self.s, self.u)))
-
 
 @dataclass(frozen=True)
 class TrainingRows:
@@ -177,14 +173,6 @@ class HybridNetwork:
             drive = drive + Z_p @ self.W_p.T
         return drive
 
-    def _combine(self, p, correction):
-        """The model's state: the physics, with the measured states corrected."""
-        s = p.copy()
-        obs = self.observed
-        base = self._z(p)[..., obs] if self.backbone else 0.0
-        s[..., obs] = (base + correction) * self.s_scale[obs] + self.s_offset[obs]
-        return s
-
     # ------------------------------------------------------------ training
     def teacher_forced_rows(self, U, S, washout, noise=None):
         """Regression rows of one measured sequence.
@@ -269,7 +257,7 @@ class HybridNetwork:
         if self.feedback:
             X, _ = self._teacher_forced(U_past, S_past)
             return RunState(X[-1:].copy(), S_past[-1:].copy(), U_past[-1:].copy())
-        k = max(int(self.warm_up_steps), 1)
+        k = min(max(int(self.warm_up_steps), 1), len(S_past))
         X, P = self._parallel_states(U_past[-k:], S_past[-k])
         return RunState(X[-1:].copy(), P[-1:].copy(), U_past[-1:].copy())
 

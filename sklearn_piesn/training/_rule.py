@@ -27,9 +27,10 @@ held-out stretch, from :data:`N_BLOCKS` contiguous blocks (the errors of a
 free run are correlated in time, so single steps would overstate the
 evidence).  Simplicity orders the models by how far they depart from the
 user's equations: the physics alone with the user's parameters, then with
-estimated ones, then the hybrids from the strongest ridge to the weakest
-(a strong ridge is the physics alone), then the plain ESN, which keeps none
-of the physics.  So a correction that predicts a short, noisy held-out
+estimated ones, then the hybrids with the physics as their backbone from the
+strongest ridge to the weakest (a strong ridge is the physics alone), then
+the input hybrid (the physics only drives its reservoir), then the plain ESN,
+which keeps none of the physics.  So a correction that predicts a short, noisy held-out
 stretch insignificantly better than the physics does not replace it, while a
 missing term that the physics cannot explain is corrected.
 """
@@ -157,24 +158,31 @@ def simplicity(c):
     """
     if c.kind == "physics":
         return (0, 0.0 if c.variant == "user" else 1.0, 0)
-    if c.kind == "hybrid":
+    if c.kind == "hybrid" and c.variant != "input":
         order = _VARIANT_ORDER.index(c.variant) if c.variant in _VARIANT_ORDER else 9
         return (1, -float(np.log10(max(c.ridge, 1e-300))), order)
-    return (2, 0.0, 0)
+    if c.kind == "hybrid":
+        # no physics backbone: a strong ridge is no physics either
+        return (2, -float(np.log10(max(c.ridge, 1e-300))), 0)
+    return (3, 0.0, 0)
 
 
-def standard_error(diff):
+def standard_error(diff, min_block=1):
     """Standard error of the mean of per-step differences, from contiguous blocks.
 
     Parameters
     ----------
     diff : ndarray of shape (n_steps,)
+    min_block : int, default=1
+        Shortest block: a free run's errors stay correlated for about as long
+        as its inputs hold, so shorter blocks would overstate the evidence.
 
     Returns
     -------
     float
-        ``std(block means, ddof=1) / sqrt(n_blocks)`` over :data:`N_BLOCKS`
-        blocks (fewer on short stretches; 0 with fewer than two).
+        ``std(block means, ddof=1) / sqrt(n_blocks)`` over up to
+        :data:`N_BLOCKS` blocks of at least ``min_block`` steps (two at the
+        least; 0 with fewer than two steps).
 
     Examples
     --------
@@ -183,16 +191,16 @@ def standard_error(diff):
     >>> standard_error(np.repeat([1.0, -1.0], 50))   # 10 blocks: five +1, five -1
     0.3333333333333333
     """
-    n_blocks = min(N_BLOCKS, len(diff) // 2)
-    if n_blocks < 2:
+    if len(diff) < 2:
         return 0.0
+    n_blocks = int(np.clip(len(diff) // max(int(min_block), 1), 2, N_BLOCKS))
     means = np.array([b.mean() for b in np.array_split(diff, n_blocks)])
     with np.errstate(invalid="ignore"):
         se = float(np.std(means, ddof=1) / np.sqrt(n_blocks))
     return se if np.isfinite(se) else np.inf
 
 
-def choose(candidates, penalty=None, step_errors=None):
+def choose(candidates, penalty=None, step_errors=None, min_block=1):
     """Apply the rule: the simplest candidate within one standard error of the best.
 
     Parameters
@@ -211,6 +219,8 @@ def choose(candidates, penalty=None, step_errors=None):
         Each candidate's normalised squared error per held-out step (mean
         over the outputs), for the standard errors; without it the lowest
         score wins.
+    min_block : int, default=1
+        Shortest block of the standard errors (see :func:`standard_error`).
 
     Returns
     -------
@@ -231,10 +241,10 @@ def choose(candidates, penalty=None, step_errors=None):
     i_best = int(np.argmin(scores))
     if step_errors is None or not np.isfinite(scores[i_best]):
         return ModelChoice(candidates[i_best], tuple(candidates), True)
-    se = np.array([standard_error(step_errors[i] - step_errors[i_best])
+    se = np.array([standard_error(step_errors[i] - step_errors[i_best], min_block)
                    for i in range(len(candidates))])
     bar = scores[i_best] + se
-    for i in np.flatnonzero(held <= bar):
+    for i in np.flatnonzero(np.isfinite(held) & (held <= bar)):
         if penalty is not None and not candidates[i].probed:
             candidates[i] = replace(candidates[i], probe_penalty=float(penalty(i)))
     within = [i for i, c in enumerate(candidates)
