@@ -557,6 +557,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Parameters
         ----------
         U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+            Future inputs: one sequence or a batch of scenarios.
         U_past, Y_past : array-like
             Measured history (``Y_past`` holds the measured columns).
 
@@ -593,6 +594,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Parameters
         ----------
         U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+            Future inputs: one sequence or a batch of scenarios.
         U_past, Y_past : array-like
             Measured history.
 
@@ -627,6 +629,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Parameters
         ----------
         U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+            Future inputs: one sequence or a batch of scenarios.
         U_past, Y_past : array-like
             Measured history.
         estimated : bool, default=True
@@ -636,6 +639,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Returns
         -------
         Y : ndarray of shape (n_steps, n_outputs), with a leading n_scenarios axis for a batch
+            The measured outputs of the physics' trajectory, in the user's units.
 
         Examples
         --------
@@ -673,11 +677,14 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Parameters
         ----------
         dtype : {"float64", "float32"}, default="float64"
+            Floating-point type of the module's buffers.
         device : str or torch.device, default="cpu"
+            Where the buffers live.
 
         Returns
         -------
         module : sklearn_piesn.control.NetworkModule
+            The network, as :meth:`ESNRegressor.to_torch` gives it.
 
         Raises
         ------
@@ -703,6 +710,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Returns
         -------
         step : casadi.Function
+            ``(state, u) -> (next_state, y)``, as :meth:`ESNRegressor.to_casadi`
+            gives it.
 
         Raises
         ------
