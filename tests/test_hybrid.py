@@ -223,6 +223,12 @@ def test_predict_needs_a_history_and_exports_refuse_the_physics():
         est.to_torch()
     with pytest.raises(NotImplementedError, match="physics"):
         est.to_casadi()
+    # the control package's own entry points read the same network: refused too
+    from sklearn_piesn.control import NetworkModule, network_state
+    with pytest.raises(NotImplementedError, match="physics"):
+        NetworkModule(est)
+    with pytest.raises(NotImplementedError, match="physics"):
+        network_state(est, d.U_train, d.Y_train)
 
 
 def test_several_sequences_hold_out_the_end_of_each():
