@@ -299,17 +299,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         colloc = self._validate_colloc(u_colloc, lengths)
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
-        split = split_record(lengths, self.validation_fraction, self.washout)
-        settings = self._settings(spec, split.validated)
-        if self.validation_fraction > 0 and not split.validated:
-            warnings.warn(
-                f"The record is too short to hold out validation_fraction="
-                f"{self.validation_fraction} of it (at least {MIN_HELD_OUT} steps held out "
-                f"and {MIN_HELD_OUT} before them beyond washout={self.washout}), so no model "
-                f"is chosen on held-out data: the fit uses the {settings.variants[0]} hybrid "
-                f"at correction_ridge={settings.ridges[0]:g}. Pass a longer record, or set "
-                "validation_fraction=0, hybrid= and correction_ridge= to choose yourself.",
-                ModelChoiceWarning, stacklevel=user_stacklevel())
+        split, settings = self._split(lengths, spec)
 
         full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split)
 
@@ -394,6 +384,21 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
                                estimate=spec.estimate, start=head)
         return full, head, scale, state_range
+
+    def _split(self, lengths, spec):
+        """The held-out ends of the sequences, and the settings that follow from them."""
+        split = split_record(lengths, self.validation_fraction, self.washout)
+        settings = self._settings(spec, split.validated)
+        if self.validation_fraction > 0 and not split.validated:
+            warnings.warn(
+                f"The record is too short to hold out validation_fraction="
+                f"{self.validation_fraction} of it (at least {MIN_HELD_OUT} steps held out "
+                f"and {MIN_HELD_OUT} before them beyond washout={self.washout}), so no model "
+                f"is chosen on held-out data: the fit uses the {settings.variants[0]} hybrid "
+                f"at correction_ridge={settings.ridges[0]:g}. Pass a longer record, or set "
+                "validation_fraction=0, hybrid= and correction_ridge= to choose yourself.",
+                ModelChoiceWarning, stacklevel=user_stacklevel())
+        return split, settings
 
     def _settings(self, spec, validated):
         """What the parameters ask of the fit; without validation, one model."""

@@ -12,7 +12,7 @@ import torch
 from sklearn.base import clone
 
 from .._backend import is_tensor
-from ._base import StepResidual, _PlantDimensions
+from ._residual import StepResidual, _PlantDimensions
 
 __all__ = ["PlantResidual"]
 
