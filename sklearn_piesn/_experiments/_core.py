@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: The row of the plant's own model, simulated without any network.
-PHYSICS_ALONE = "physics alone"
+from ._settings import PHYSICS_ALONE
+
 #: The order in which models are shown (variants such as "PI-ESN-a, Alg. 1
 #: (L-BFGS)" follow the model they are a variant of).
 MODEL_ORDER = (PHYSICS_ALONE, "ESN", "PI-ESN", "PI-ESN-a")

@@ -10,9 +10,12 @@ import math
 import time
 from dataclasses import dataclass
 
-from ._core import PHYSICS_ALONE, ExperimentResult, base_model, run_tasks, summarize
+from ._core import ExperimentResult, base_model, run_tasks, summarize
+from ._greybox import hidden_states, mismatch
+from ._mpc import mpc
 from ._published import PUBLISHED, PUBLISHED_EXCLUDED
 from ._runs import run_one
+from ._settings import ESP_ESN, FOUR_TANK_ESN, PHYSICS_ALONE
 
 PROFILES = ("full", "quick", "tiny")
 
@@ -65,10 +68,6 @@ VDP_UNFORCED_ESN = dict(n_reservoir=50, spectral_radius=0.4, leak_rate=1.0, inpu
                         feedback_scaling=0.15, bias_scaling=0.0, ridge=1e-5)
 VDP_FORCED_ESN = dict(n_reservoir=200, spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1,
                       feedback_scaling=1.0, bias_scaling=0.0, ridge=1e-4)
-FOUR_TANK_ESN = dict(n_reservoir=400, spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1,
-                     feedback_scaling=0.2, bias_scaling=0.0, ridge=1e-5)
-ESP_ESN = dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15, input_scaling=0.1,
-               feedback_scaling=0.1, bias_scaling=0.1, ridge=0.0599)
 
 COMMON_NOTES = [
     "how to read: MSE = mean squared error over all outputs and steps of a region, in the "
@@ -526,9 +525,6 @@ def esp(ctx):
     return _result(ctx, "esp", records, searches, notes, figs, rows, extra, esn_params=esn,
                    sizes=sizes, n_reservoirs=n_res)
 
-
-from ._greybox import hidden_states, mismatch  # noqa: E402  (registered below)
-from ._mpc import mpc  # noqa: E402  (registered below)
 
 EXPERIMENTS = {
     "vdp-unforced": vdp_unforced,

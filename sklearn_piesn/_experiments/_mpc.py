@@ -18,6 +18,7 @@ from .._esn import ESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_four_tank
 from ..systems import FourTank
+from ._settings import FOUR_TANK_ESN
 
 #: The plant starts in the steady state of these pump voltages (V) ...
 START_INPUT = (2.5, 1.0)
@@ -38,7 +39,6 @@ UNIT_IAE = "cm s"
 
 
 def _settings(ctx):
-    from ._definitions import FOUR_TANK_ESN
 
     # hold each set point for 4 (quick: 2) slowest time constants, rounded up to 50 s
     from ..control import slowest_time_constant

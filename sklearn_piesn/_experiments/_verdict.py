@@ -20,6 +20,8 @@ import math
 import textwrap
 from dataclasses import dataclass
 
+from ._settings import PHYSICS_ALONE
+
 #: A measured MSE or speed-up within this factor of the published one counts as reproduced.
 VALUE_FACTOR = 2.0
 #: A measured reduction within this many percentage points of the published one counts.
@@ -192,7 +194,6 @@ def physics_floor(rows, width=100):
         cm^2 for the best network (PI-ESN-a): the networks do not beat the
         physics they are given."``
     """
-    from ._core import PHYSICS_ALONE
 
     out = []
     tests = {}

@@ -1,0 +1,16 @@
+"""Names and network settings that several experiments share.
+
+A module of constants only, imported by the experiments and the tables, so
+that none of them imports another for a constant.
+"""
+
+__all__ = ["PHYSICS_ALONE", "FOUR_TANK_ESN", "ESP_ESN"]
+
+#: The row of the plant model alone, stepped from the last measured state.
+PHYSICS_ALONE = "physics alone"
+
+#: The dissertation's four-tank and ESP networks (sec. 5.2.1, 5.3.1).
+FOUR_TANK_ESN = dict(n_reservoir=400, spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1,
+                     feedback_scaling=0.2, bias_scaling=0.0, ridge=1e-5)
+ESP_ESN = dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15, input_scaling=0.1,
+               feedback_scaling=0.1, bias_scaling=0.1, ridge=0.0599)
