@@ -33,7 +33,7 @@ from .training._hybrid_fit import (
     split_record,
     unvalidated_choice,
 )
-from .training._hybrid_network import VARIANTS, HybridNetwork, RunState
+from .training._hybrid_network import AUTO_VARIANTS, VARIANTS, HybridNetwork, RunState
 from .training._rule import RULE, CandidateScore, ModelChoice
 
 __all__ = ["HybridESNRegressor", "HybridComponents"]
@@ -89,8 +89,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     each scored by its normalised error, charged for leaving the plant's
     envelope on a stability probe.  The simplest candidate within one
     standard error of the best (the one-standard-error rule; simplest: the
-    user's physics, the estimated physics, the hybrids from the strongest
-    ridge to the weakest, the ESN) wins and is refitted on the whole record
+    estimated physics, the user's physics, the backbone hybrids from the
+    strongest ridge to the weakest, the input hybrid, the ESN) wins and is
+    refitted on the whole record
     (:mod:`sklearn_piesn.training._rule`).  :attr:`model_choice_` holds the
     scores, and a :class:`~sklearn_piesn.exceptions.ModelChoiceWarning` says
     so when the winner is not a hybrid.
@@ -143,7 +144,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         the middle of the grid), and :attr:`model_choice_` says so; so is it,
         with a warning, when the record is too short to hold out.
     hybrid : {"auto", "output", "full", "input", "parallel"}, default="auto"
-        The hybrid variant; "auto" lets the rule try all four.
+        The hybrid variant; "auto" lets the rule try the output, full and
+        parallel hybrids (the input hybrid, which has no physics backbone, was
+        the worst model wherever it won in the mismatch study; it is tried
+        only by name).
     correction_ridge : float or "auto", default="auto"
         Ridge of the correction readout; "auto" lets the rule try
         ``1e-6 ... 1e4``.
@@ -402,7 +406,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
     def _settings(self, spec, validated):
         """What the parameters ask of the fit; without validation, one model."""
-        variants = VARIANTS if self.hybrid == "auto" else (self.hybrid,)
+        variants = AUTO_VARIANTS if self.hybrid == "auto" else (self.hybrid,)
         if self.correction_ridge != "auto":
             ridges = (float(self.correction_ridge),)
         elif validated:

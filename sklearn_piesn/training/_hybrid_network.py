@@ -47,10 +47,17 @@ import numpy as np
 from .._readout import readout_features
 from .._reservoir import Reservoir, run_states
 
-__all__ = ["VARIANTS", "HybridNetwork", "RunState", "TrainingRows"]
+__all__ = ["VARIANTS", "AUTO_VARIANTS", "HybridNetwork", "RunState", "TrainingRows"]
 
 #: The hybrid variants, in the order the selection rule lists them.
 VARIANTS = ("output", "full", "input", "parallel")
+#: The variants ``hybrid="auto"`` tries: all but the input hybrid, which has
+#: no physics backbone.  In the full mismatch study (10 reservoirs per
+#: scenario) it won three runs and was the worst model in each: ESP exact
+#: physics 0.0066 against the physics' 2.2e-6, ESP with a term missing 0.023
+#: against 0.0016 (Duncan et al. 2023 find it degrades the same way where
+#: the physics is wrong).  It stays available by name.
+AUTO_VARIANTS = ("output", "full", "parallel")
 
 
 @dataclass(frozen=True)

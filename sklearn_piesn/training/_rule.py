@@ -26,8 +26,8 @@ between the candidate's and the best candidate's per-step errors over the
 held-out stretch, from :data:`N_BLOCKS` contiguous blocks (the errors of a
 free run are correlated in time, so single steps would overstate the
 evidence).  Simplicity orders the models by how far they depart from the
-user's equations: the physics alone with the user's parameters, then with
-estimated ones, then the hybrids with the physics as their backbone from the
+user's equations: the physics alone with the estimated parameters (the user
+marked them uncertain), then with the user's, then the hybrids with the physics as their backbone from the
 strongest ridge to the weakest (a strong ridge is the physics alone), then
 the input hybrid (the physics only drives its reservoir), then the plain ESN,
 which keeps none of the physics.  So a correction that predicts a short, noisy held-out
@@ -157,7 +157,11 @@ def simplicity(c):
     True
     """
     if c.kind == "physics":
-        return (0, 0.0 if c.variant == "user" else 1.0, 0)
+        # estimated parameters first: the user marked them uncertain, so the
+        # nominal values are the further guess (a four-tank missing its leak:
+        # the nominal physics was within the noise of the best on a short
+        # held-out stretch and 20 x the estimated physics over the test)
+        return (0, 0.0 if c.variant == "estimated" else 1.0, 0)
     if c.kind == "hybrid" and c.variant != "input":
         order = _VARIANT_ORDER.index(c.variant) if c.variant in _VARIANT_ORDER else 9
         return (1, -float(np.log10(max(c.ridge, 1e-300))), order)
