@@ -92,6 +92,11 @@ def test_penalised_error_closed_form():
     assert held[0] == pytest.approx(np.mean([1 / 32, 4 / 8]))
     # charges (d^2 + var): output 0: 2^2 + 1, output 1: 3^2 + 0
     assert pen[0] == pytest.approx(np.mean([5 / 32, 9 / 8]))
+    # the probe charged against a wider envelope (where the physics goes):
+    # nothing outside, nothing charged; the held-out error keeps its spans
+    held_w, pen_w = penalised_error(Y, pred, probe, lo, hi, np.array([-3.0, 0.0]),
+                                    np.array([3.0, 5.0]))
+    assert pen_w[0] == 0.0 and held_w[0] == held[0]
     held, pen = penalised_error(Y, np.full((1, 2, 2), np.nan), probe, lo, hi)
     assert held[0] == np.inf
 

@@ -370,6 +370,21 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     held_pred = np.concatenate([np.concatenate([part.held for part in fam], axis=1)
                                 for fam in families])
     held, _ = penalised_error(Y_held, held_pred, np.empty((len(index), 0, len(obs))), lo, hi)
+    # The probe's envelope takes in where the physics itself goes on it: held
+    # at a corner of the input box, the plant may leave the range that the
+    # record and output_range know (the ESP does), and a model that follows
+    # its equations there must not lose to one that stays in by being wrong.
+    probe_lo, probe_hi = lo.copy(), hi.copy()
+    for f, fam in enumerate(families):
+        if fam[0].candidates[0].kind != "physics":
+            continue
+        runs = [r for part in fam for r in part.probe([0]) if r is not None]
+        if runs:
+            out = np.concatenate(runs)
+            with np.errstate(invalid="ignore"):
+                out = np.where(np.isfinite(out), out, np.nan)
+                probe_lo = np.fmin(probe_lo, np.nanmin(out, axis=0, initial=np.inf))
+                probe_hi = np.fmax(probe_hi, np.nanmax(out, axis=0, initial=-np.inf))
 
     cache = {}
 
@@ -386,7 +401,7 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
                 runs = [p[n] for p in parts if p[n] is not None]
                 probe = np.concatenate(runs)[None] if runs else np.empty((1, 0, len(obs)))
                 cache[k] = float(penalised_error(Y_held, held_pred[k:k + 1], probe,
-                                                 lo, hi)[1][0])
+                                                 lo, hi, probe_lo, probe_hi)[1][0])
         return cache[i]
 
     candidates = [replace(families[f][0].candidates[j], held_out_error=float(h))

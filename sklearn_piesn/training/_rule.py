@@ -16,7 +16,9 @@ envelope, exactly as :mod:`sklearn_piesn._free_run` charges a scored block:
         + \\sum_{t \\in \\text{probe},\\, d_{tj} > 0} (d_{tj}^2 + \\sigma_j^2) \\Big)
 
 with ``c_j`` the span of output ``j``'s envelope, ``sigma_j^2`` its variance
-over the held-out rows and ``d`` the distance outside the envelope.
+over the held-out rows and ``d`` the distance outside the envelope, widened on
+the probe to where the physics alone goes there (held at a corner of the
+input box a plant may leave the range its record knows).
 
 **The rule is the one-standard-error rule** (Breiman et al. 1984; Hastie,
 Tibshirani and Friedman 2009, sec. 7.10): the *simplest* candidate whose
@@ -257,7 +259,7 @@ def choose(candidates, penalty=None, step_errors=None, min_block=1):
     return ModelChoice(candidates[winner], tuple(candidates), True)
 
 
-def penalised_error(Y, Y_pred, probe, lo, hi):
+def penalised_error(Y, Y_pred, probe, lo, hi, probe_lo=None, probe_hi=None):
     """The score ``E`` of the module for a batch of candidates.
 
     Parameters
@@ -269,7 +271,10 @@ def penalised_error(Y, Y_pred, probe, lo, hi):
     probe : ndarray of shape (n_candidates, n_probe, n_outputs)
         Each candidate's probe outputs.
     lo, hi : ndarray of shape (n_outputs,)
-        The envelope.
+        The envelope; its spans ``c_j`` normalise the errors.
+    probe_lo, probe_hi : ndarray of shape (n_outputs,), optional
+        The envelope the probe is charged against (default ``lo, hi``): the
+        fit widens it to where the physics alone goes on the probe.
 
     Returns
     -------
@@ -291,7 +296,9 @@ def penalised_error(Y, Y_pred, probe, lo, hi):
     n = len(Y)
     with np.errstate(all="ignore"):
         sse = np.sum((Y_pred - Y) ** 2, axis=1)
-        d = np.maximum(np.maximum(lo - probe, probe - hi), 0.0)
+        p_lo = lo if probe_lo is None else probe_lo
+        p_hi = hi if probe_hi is None else probe_hi
+        d = np.maximum(np.maximum(p_lo - probe, probe - p_hi), 0.0)
         d = np.where(np.isfinite(probe), d, np.inf)
         charge = np.sum(np.where(d > 0, d ** 2 + Y.var(axis=0), 0.0), axis=1)
         held = np.mean(sse / (n * span2), axis=-1)
