@@ -390,9 +390,10 @@ def mismatch(ctx):
         "an extra friction 0.3 h2; ESP a choke opening offset +0.08; the PI-ESN-a estimates "
         "(a1, a2), mu, and (C_c, PI) there. (d) = (b) with Gaussian measurement noise; (c) "
         "with noise the same with Gaussian noise on the measurements.",
-        "hybrid = HybridESNRegressor with the PI-ESN-a's reservoir and residual, its default "
-        "rule: the ESN, the physics alone and every hybrid variant at every ridge scored on "
-        "the held-out end of the record, the best refitted; the PI-ESN-a is the "
+        "hybrid = HybridESNRegressor with the PI-ESN-a's reservoir and residual and its "
+        "default rule: the ESN, the physics alone (estimated and nominal) and the output, "
+        "full and parallel hybrids at every ridge scored on the held-out end of the record, "
+        "the simplest within one standard error of the best refitted; the PI-ESN-a is the "
         "dissertation's model (physics teacher forcing, trust gate).",
     ]
     if fits:
