@@ -375,10 +375,12 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     # record and output_range know (the ESP does), and a model that follows
     # its equations there must not lose to one that stays in by being wrong.
     probe_lo, probe_hi = lo.copy(), hi.copy()
+    physics_probes = {}
     for f, fam in enumerate(families):
         if fam[0].candidates[0].kind != "physics":
             continue
-        runs = [r for part in fam for r in part.probe([0]) if r is not None]
+        physics_probes[f] = [part.probe([0]) for part in fam]
+        runs = [r for parts in physics_probes[f] for r in parts if r is not None]
         if runs:
             out = np.concatenate(runs)
             with np.errstate(invalid="ignore"):
@@ -390,13 +392,15 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
 
     def penalty(i):
         # a family's probes run together (one physics step per time step for
-        # all of them), for every candidate of it with a finite held-out error
+        # all of them), for the candidates of it that the rule may ask for
+        # next: held-out errors within a factor 4 of this one's (the others
+        # run when asked; which run together changes no score)
         if i not in cache:
             f = index[i][0]
             members = [k for k, (g, _) in enumerate(index)
-                       if g == f and k not in cache and (np.isfinite(held[k]) or k == i)]
+                       if g == f and k not in cache and (held[k] <= 4.0 * held[i] or k == i)]
             rows = [index[k][1] for k in members]
-            parts = [part.probe(rows) for part in families[f]]
+            parts = physics_probes.get(f) or [part.probe(rows) for part in families[f]]
             for n, k in enumerate(members):
                 runs = [p[n] for p in parts if p[n] is not None]
                 probe = np.concatenate(runs)[None] if runs else np.empty((1, 0, len(obs)))
