@@ -148,6 +148,19 @@ def _quiet_fit(est, *args, **kwargs):
                 unidentified=IdentifiabilityWarning in kinds)
 
 
+def _timed_fit(est, U, Y, u_colloc):
+    """Seconds of ``est.fit(U, Y, u_colloc=[u_colloc])``, its warnings silenced.
+
+    The hybrid's warnings (which model the rule chose) are recorded in the
+    runs instead: its winner is a column of ``runs.csv``.
+    """
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(U, Y, u_colloc=[u_colloc])
+    return time.perf_counter() - t0
+
+
 def _predict(est, U, U_past, Y_past):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", OutputRangeWarning)
@@ -223,11 +236,7 @@ def mismatch_run(task):
            dict(flags, left_output_range=far, physics_weight=pi_est.physics_weight_,
                 max_param_error=max(errors.values()) if errors else np.nan, **errors))
     hybrid = HybridESNRegressor(**esn_kw, residual=user.residual(data.dt, estimate=estimate))
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        hybrid.fit(U_tr, Y_tr, u_colloc=[data.u_colloc])
-    t_hyb = time.perf_counter() - t0
+    t_hyb = _timed_fit(hybrid, U_tr, Y_tr, data.u_colloc)
     P, far = _predict(hybrid, U[nt:], U_tr, Y_tr)
     winner = hybrid.model_choice_.winner
     record("hybrid", P, t_hyb, dict(left_output_range=far, winner=winner.label,
@@ -293,11 +302,7 @@ def hidden_run(task):
     hybrid = HybridESNRegressor(**kw, output_range=data.output_range,
                                 residual=data.plant.residual(data.dt),
                                 observed_states=list(data.observed_states))
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        hybrid.fit(U_tr, Y_tr, u_colloc=[data.u_colloc])
-    fit_time = time.perf_counter() - t0
+    fit_time = _timed_fit(hybrid, U_tr, Y_tr, data.u_colloc)
     P_h, far = _predict(hybrid, U[nt:], U_tr, Y_tr)
     S_h = hybrid.predict_states(U[nt:], U_past=U_tr, Y_past=Y_tr)
     rec = dict(base, model="hybrid", ok=True, fit_time_s=fit_time,
