@@ -1,9 +1,12 @@
 """The trained linear readout: its features and the ridge solution (eq. 22-25)."""
 
+import warnings
+
 import numpy as np
 from scipy import linalg
 
 from ._reservoir import Readout
+from ._warn import user_stacklevel
 
 
 def readout_features(X, U, use_input, use_intercept):
@@ -41,13 +44,34 @@ def solve_ridge(gram, cross, penalty):
 
     ``gram`` and ``cross`` are accumulated over every training sequence, so a
     multi-sequence fit is one symmetric solve.  Falls back to a least-squares
-    solve when the system is singular, and never returns non-finite weights.
+    solve, with a ``RuntimeWarning`` that names ``ridge``, when the system is
+    singular, and never returns non-finite weights.
+
+    Examples
+    --------
+    A singular system (a feature that is always zero, no ridge) warns and is
+    solved by least squares:
+
+    >>> import warnings
+    >>> import numpy as np
+    >>> from sklearn_piesn._readout import solve_ridge
+    >>> gram = np.array([[2.0, 0.0], [0.0, 0.0]])
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     W = solve_ridge(gram, np.array([[2.0], [0.0]]), np.zeros(2))
+    >>> W, "ridge" in str(caught[0].message)
+    (array([[1., 0.]]), True)
     """
     A = gram + np.diag(penalty)
     try:
         W_t = linalg.cho_solve(linalg.cho_factor(A, check_finite=False), cross,
                                check_finite=False)
     except (linalg.LinAlgError, ValueError):
+        warnings.warn(
+            "The ridge system for W_out is singular (some readout features are "
+            "constant or linearly dependent on the training rows), so it was solved "
+            "by least squares; increase ridge (gamma) for a unique readout.",
+            RuntimeWarning, stacklevel=user_stacklevel())
         W_t = linalg.lstsq(A, cross, check_finite=False)[0]
     if not np.all(np.isfinite(W_t)):
         raise FloatingPointError(
