@@ -417,8 +417,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             variants = ("output",)
         return HybridSettings(variants, ridges, float(self.ridge), int(self.washout),
                               float(self.feedback_noise), bool(self.readout_input),
-                              bool(self.fit_intercept), float(self.validation_fraction),
-                              bool(spec.estimate))
+                              bool(self.fit_intercept), bool(spec.estimate))
 
     def _state_scaling(self, spec, states, state_range):
         """Offsets and scales of every state: measured ones as the ESN scales ``Y``."""

@@ -55,7 +55,6 @@ class HybridSettings:
     washout : int
     feedback_noise : float
     readout_input, fit_intercept : bool
-    validation_fraction : float
     estimate : bool
         Whether the residual's trainable parameters are estimated.
     """
@@ -67,7 +66,6 @@ class HybridSettings:
     feedback_noise: float
     readout_input: bool
     fit_intercept: bool
-    validation_fraction: float
     estimate: bool
 
 
