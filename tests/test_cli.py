@@ -16,7 +16,7 @@ import sklearn_piesn._experiments as experiments
 from sklearn_piesn.__main__ import main
 from sklearn_piesn._cli import build_parser
 from sklearn_piesn._experiments import _output
-from sklearn_piesn._experiments._core import progress_bar
+from sklearn_piesn._experiments._core import progress_bar, run_tasks
 
 pytest.importorskip("matplotlib")
 
@@ -289,6 +289,22 @@ def test_ctrl_c_during_a_run_exits_with_130_and_one_line(tmp_path):
     assert os.listdir(out_dir) == ["results.json"]
     assert (out_dir / "results.json").read_bytes() == before
     assert _hidden(tmp_path) == []
+
+
+def _blocked_signals(_):
+    with open("/proc/self/status") as f:
+        line = next(line for line in f if line.startswith("SigBlk:"))
+    return os.getpid(), int(line.split()[1], 16)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads Linux's /proc")
+def test_worker_processes_never_see_ctrl_c():
+    # Under load a worker still importing when Ctrl-C reached the process group
+    # printed its own traceback after the command's one-line message.
+    results = run_tasks(_blocked_signals, list(range(4)), n_jobs=2, progress=False)
+    assert {pid for pid, _ in results} - {os.getpid()}, "no worker process ran a task"
+    assert all(mask >> (signal.SIGINT - 1) & 1 for _, mask in results)
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
 
 
 def test_ctrl_c_inside_a_string_exec_still_exits_with_130(tmp_path):

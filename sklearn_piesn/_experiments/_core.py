@@ -7,11 +7,13 @@ runs, excluded runs, reduction against the ESN), prints it beside the
 dissertation's published numbers and writes CSV, JSON and PNG files.
 """
 
+import contextlib
 import csv
 import json
 import math
 import os
 import platform
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -576,6 +578,32 @@ def progress_bar(total, desc, disable=False, stream=None):
     return tqdm(total=total, desc=desc, leave=False, file=stream)
 
 
+@contextlib.contextmanager
+def _workers_deaf_to_ctrl_c():
+    """Start worker processes with SIGINT blocked, so that only this process handles Ctrl-C.
+
+    A terminal's Ctrl-C reaches the whole process group. A joblib worker hit
+    while it is still importing printed a traceback of its own after the
+    command's one-line message. The signal mask is inherited across fork and
+    exec, so workers spawned inside the block never see SIGINT; this thread's
+    mask is restored on exit and an interrupt that arrived meanwhile is then
+    delivered, not lost. The parent ends the workers when it is interrupted.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        yield
+        return
+    # Python 3.11's own resource tracker unblocks SIGINT (instead of restoring
+    # the mask) when it first starts, which would happen inside the block.
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 def run_tasks(func, tasks, n_jobs=1, desc="runs", progress=True):
     """Run ``func(task)`` for each task, in parallel with joblib, with a progress bar.
 
@@ -606,7 +634,9 @@ def run_tasks(func, tasks, n_jobs=1, desc="runs", progress=True):
         else:
             from joblib import Parallel, delayed
 
-            gen = Parallel(n_jobs=n_jobs, return_as="generator")(delayed(func)(t) for t in tasks)
+            with _workers_deaf_to_ctrl_c():
+                gen = Parallel(n_jobs=n_jobs, return_as="generator")(
+                    delayed(func)(t) for t in tasks)
             for res in gen:
                 out.append(res)
                 bar.update(1)
