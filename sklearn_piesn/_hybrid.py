@@ -12,7 +12,6 @@ from sklearn.utils.validation import check_is_fitted
 from . import _sequences
 from ._arguments import store_arguments
 from ._esn import ESNRegressor
-from ._estimation import estimate_physics
 from ._piesn_fit import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range
 from ._warn import user_stacklevel
@@ -33,7 +32,8 @@ from .training._hybrid_fit import (
     split_record,
     unvalidated_choice,
 )
-from .training._hybrid_network import AUTO_VARIANTS, VARIANTS, HybridNetwork, RunState
+from .training._hybrid_network import AUTO_VARIANTS, VARIANTS, HybridNetwork
+from .training._hybrid_start import HistoryStart
 from .training._rule import RULE, CandidateScore, ModelChoice
 
 __all__ = ["HybridESNRegressor", "HybridComponents"]
@@ -466,27 +466,21 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     def _uses_physics(self):
         return self.model_choice_.winner.kind != "esn"
 
-    def _embed_states(self, Y):
-        """Measured outputs as full states, the unmeasured ones zero.
+    def _history_start(self, kind=None, estimated=True):
+        """The :class:`HistoryStart` of the winner (``kind=None``) or of the physics alone.
 
-        Not the ESN's ``_embed``: when the rule chose the plain ESN, its
-        history is the measured columns in the order of ``Y``.
+        Returns the start and whether it runs the estimated physics.
         """
-        out = np.zeros(Y.shape[:-1] + (self.n_states_,))
-        out[..., self.observed_states_] = Y
-        return out
+        winner = self.model_choice_.winner
+        if kind is None:
+            kind = winner.kind
+            # the physics the rule chose: the user's parameters or the estimated ones
+            estimated = not (kind == "physics" and winner.variant == "user")
+        residual = self.residual_ if estimated else self.residual
+        net = self.hybrid_network_ if kind == "hybrid" else None
+        return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale)
 
-    def _history_states(self, U_past, Y_past, residual):
-        """Every state over one measured history (unmeasured ones estimated)."""
-        if self.n_states_ == len(self.observed_states_):
-            return self._embed_states(Y_past)
-        fit = estimate_physics(residual, [(U_past, Y_past)], self.observed_states_,
-                               self.n_states_, self._scale, estimate=False)
-        S = np.array(fit.states[0][:len(Y_past)], dtype=float)
-        S[:, self.observed_states_] = Y_past
-        return S
-
-    def _start(self, U, U_past, Y_past, residual, run_start):
+    def _start(self, U, U_past, Y_past, start):
         """The batch's start (one row per scenario) from its measured history."""
         if U_past is None or Y_past is None:
             raise ValueError(
@@ -497,17 +491,12 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
         self._warn_if_short_history(U_past.shape[-2])
         batched = U.ndim == 3
-        if U_past.ndim == 3:
-            if not batched or len(U_past) != len(U):
-                raise ValueError(
-                    f"U_past holds {len(U_past)} scenario histories but U holds "
-                    f"{len(U) if batched else 'a single sequence'}; pass one history per "
-                    "scenario (3-D) or one shared history (2-D).")
-            rows = [run_start(u, self._history_states(u, y, residual))
-                    for u, y in zip(U_past, Y_past)]
-            return RunState(*(np.concatenate(a) for a in zip(*((r.x, r.s, r.u) for r in rows))))
-        start = run_start(U_past, self._history_states(U_past, Y_past, residual))
-        return start.repeat(len(U)) if batched else start
+        if U_past.ndim == 3 and (not batched or len(U_past) != len(U)):
+            raise ValueError(
+                f"U_past holds {len(U_past)} scenario histories but U holds "
+                f"{len(U) if batched else 'a single sequence'}; pass one history per "
+                "scenario (3-D) or one shared history (2-D).")
+        return start.batch(U_past, Y_past, len(U)) if batched else start(U_past, Y_past)
 
     def _run(self, U, U_past, Y_past, kind=None, estimated=True):
         """States and physics predictions (physical units) of a free run.
@@ -515,26 +504,14 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         ``kind`` is the winner's by default; ``"physics"`` runs the physics
         alone.
         """
-        winner = self.model_choice_.winner
-        if kind is None:
-            kind = winner.kind
-            # the physics the rule chose: the user's parameters or the estimated ones
-            estimated = not (kind == "physics" and winner.variant == "user")
-        residual = self.residual_ if estimated else self.residual
-        if kind == "hybrid":
-            net, W = self.hybrid_network_, self.W_correction_
-            start = self._start(U, U_past, Y_past, residual, net.warm_up)
-            U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
-            S, P, _ = net.run(W, start, U_t)
+        hs = self._history_start(kind, estimated)
+        start = self._start(U, U_past, Y_past, hs)
+        U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
+        if hs.network is not None:
+            S, P, _ = hs.network.run(self.W_correction_, start, U_t)
         else:
-            step = make_step(residual, [U], [self._embed_states(np.atleast_2d(
+            step = make_step(hs.residual, [U], [hs.embed(np.atleast_2d(
                 self.output_scaler_.offset_))], self._scale)
-
-            def physics_start(u, S_past):
-                return RunState(np.zeros((1, 0)), S_past[-1:].copy(), u[-1:].copy())
-
-            start = self._start(U, U_past, Y_past, residual, physics_start)
-            U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
             drive = np.concatenate([start.u[None], U_t[:-1]])
             S = physics_run(step, start.s, drive)
             P = S
@@ -670,17 +647,22 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     # ------------------------------------------------------------ control
     def _refuse_export(self, what):
         check_is_fitted(self)
-        if self.residual is not None:
+        if self._uses_physics:
             raise NotImplementedError(
-                f"{what} exports a network alone, and this model has physics "
+                f"{what} exports a network alone, and this model steps the physics "
                 f"(the rule chose {self.model_choice_.winner.label}): an export without "
-                "its physics, or with the states of the residual mapped onto the "
-                "network's outputs, would not be the model that was fitted. Exporting "
-                "hybrids is not implemented yet: use predict, or "
-                "PhysicsInformedESNRegressor for a network-only model.")
+                "its physics would not be the model that was fitted. Use est.to_torch(), "
+                "whose HybridModule carries the physics step.")
 
     def to_torch(self, dtype="float64", device="cpu"):
-        """The fitted network as a torch module, for a hybrid without a residual (an ESN).
+        """The fitted model as a differentiable torch module, the physics step inside.
+
+        A :class:`sklearn_piesn.control.HybridModule` when the rule chose a
+        hybrid or the physics alone (its ``rollout(U, U_past, Y_past)``
+        equals :meth:`predict`, differentiable with respect to ``U`` through
+        the physics too), the network's
+        :class:`~sklearn_piesn.control.NetworkModule` when it chose the
+        plain ESN.
 
         Parameters
         ----------
@@ -691,25 +673,34 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
         Returns
         -------
-        module : sklearn_piesn.control.NetworkModule
-            The network, as :meth:`ESNRegressor.to_torch` gives it.
+        module : HybridModule or NetworkModule
+            A copy of the fitted model; later fits of this estimator do not
+            change it.
 
         Raises
         ------
-        NotImplementedError
-            When the estimator has a residual: exporting hybrids is not
-            implemented yet.
+        TypeError
+            When the residual does not evaluate on torch tensors (write it
+            with :func:`sklearn_piesn.systems.namespace`).
 
         Examples
         --------
-        >>> import numpy as np
+        >>> import numpy as np, torch
         >>> from sklearn_piesn import HybridESNRegressor
-        >>> U = np.linspace(0, 1, 300)[:, None]
-        >>> est = HybridESNRegressor(20, random_state=0).fit(U, U[:, 0] ** 2)
-        >>> est.to_torch().rollout(U[None, :5]).shape
-        torch.Size([1, 5, 1])
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=30)
+        >>> est = HybridESNRegressor(30, residual=d.plant.residual(d.dt), hybrid="output",
+        ...                          validation_fraction=0, random_state=0)
+        >>> net = est.fit(d.U_train, d.Y_train).to_torch()
+        >>> type(net).__name__, net.rollout(torch.tensor(d.U_test)[None], d.U_train,
+        ...                                 d.Y_train).shape
+        ('HybridModule', torch.Size([1, 30, 4]))
         """
-        self._refuse_export("to_torch()")
+        check_is_fitted(self)
+        if self._uses_physics:
+            from .control._hybrid_torch import HybridModule
+
+            return HybridModule(self, dtype=dtype, device=device)
         return super().to_torch(dtype, device)
 
     def to_casadi(self):

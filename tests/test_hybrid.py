@@ -219,16 +219,13 @@ def test_the_warning_names_the_rule_and_points_at_the_caller():
     assert est.model_choice_.summary() in str(rec[0].message)
 
 
-def test_predict_needs_a_history_and_exports_refuse_the_physics():
+def test_predict_needs_a_history_and_network_exports_refuse_the_physics():
     d = _leaky_tank()
     est = _fit(d)
     with pytest.raises(ValueError, match="U_past"):
         est.predict(d.U_test)
-    with pytest.raises(NotImplementedError, match="physics"):
-        est.to_torch()
-    with pytest.raises(NotImplementedError, match="physics"):
-        est.to_casadi()
-    # the control package's own entry points read the same network: refused too
+    # the network-only exports read the network alone: refused (the hybrid's own
+    # exports are tested in test_hybrid_export.py)
     from sklearn_piesn.control import NetworkModule, network_state
     with pytest.raises(NotImplementedError, match="physics"):
         NetworkModule(est)

@@ -3,6 +3,8 @@
 - :class:`NetworkModule` (``est.to_torch()``): the fitted network as a
   ``torch.nn.Module`` with a differentiable :meth:`~NetworkModule.rollout`
   and a :meth:`~NetworkModule.step` for receding-horizon use;
+- :class:`HybridModule` (``est.to_torch()`` of a hybrid): the same for a
+  model whose every step advances the plant's physics;
 - :func:`casadi_step` (``est.to_casadi()``) and :func:`network_state`: one
   step as a CasADi ``Function`` and the state after a measured history, for
   do-mpc or any CasADi NLP (needs the ``control`` extra);
@@ -22,8 +24,9 @@ from ._mpc import ClosedLoopResult, TrackingMPC, closed_loop
 from ._plot import plot_closed_loop
 from ._predictors import NetworkPredictor, PhysicsPredictor
 from ._setpoints import slowest_time_constant, steady_staircase
+from ._hybrid_torch import HybridModule, HybridState
 from ._torch_export import NetworkModule, NetworkState
 
-__all__ = ["NetworkModule", "NetworkState", "casadi_step", "network_state",
+__all__ = ["NetworkModule", "NetworkState", "HybridModule", "HybridState", "casadi_step", "network_state",
            "NetworkPredictor", "PhysicsPredictor", "TrackingMPC", "ClosedLoopResult",
            "closed_loop", "plot_closed_loop", "steady_staircase", "slowest_time_constant"]

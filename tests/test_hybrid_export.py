@@ -1,0 +1,176 @@
+"""The hybrid in the loop: torch and CasADi exports that carry the physics step."""
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from numpy.testing import assert_allclose
+
+from sklearn_piesn import HybridESNRegressor
+from sklearn_piesn._experiments._greybox import FourTankWithLeaks
+from sklearn_piesn.control import HybridModule, NetworkModule
+from sklearn_piesn.datasets import make_four_tank
+from sklearn_piesn.exceptions import ModelChoiceWarning
+from sklearn_piesn.systems import FourTank, namespace
+
+#: 300 free-run steps, as the issue's target asks
+DATA = dict(n_train=600, n_val=0, n_colloc=0, n_test=300)
+
+
+def _leaky(observed=None):
+    return make_four_tank(plant=FourTankWithLeaks(leak=0.006), observed=observed, **DATA)
+
+
+def _fit(d, hidden=False, **kw):
+    kw = dict(dict(n_reservoir=60, feedback_scaling=0.2, washout=30, input_range=d.input_range,
+                   residual=FourTank().residual(d.dt, estimate=("a1", "a2")),
+                   random_state=0), **kw)
+    if hidden:
+        kw["observed_states"] = [0, 1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelChoiceWarning)
+        return HybridESNRegressor(**kw).fit(d.U_train, d.Y_train)
+
+
+@pytest.fixture(scope="module")
+def leaky():
+    return _leaky()
+
+
+@pytest.fixture(scope="module")
+def leaky_hidden():
+    return _leaky(observed=("h1", "h2"))
+
+
+# every variant forced (nothing held out), and the rule's own choice
+CASES = [("output", False), ("full", False), ("input", False), ("parallel", False),
+         ("output", True), ("parallel", True), ("auto", True)]
+
+
+@pytest.mark.parametrize("hybrid, hidden", CASES)
+def test_torch_rollout_equals_predict_over_300_steps(hybrid, hidden, leaky, leaky_hidden):
+    d = leaky_hidden if hidden else leaky
+    est = _fit(d, hidden, hybrid=hybrid,
+               **({} if hybrid == "auto" else dict(validation_fraction=0)))
+    net = est.to_torch()
+    assert isinstance(net, HybridModule) and net.kind == est.model_choice_.winner.kind
+    Y = net.rollout(torch.tensor(d.U_test)[None], d.U_train, d.Y_train)[0].numpy()
+    expected = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    # the same float64 operations in another order: round-off of the 300 steps
+    assert_allclose(Y, expected, rtol=0, atol=1e-8)
+    S = net.rollout_states(torch.tensor(d.U_test), d.U_train, d.Y_train).numpy()
+    assert_allclose(S, est.predict_states(d.U_test, U_past=d.U_train, Y_past=d.Y_train),
+                    rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("hybrid, hidden", [("output", False), ("full", True),
+                                            ("parallel", True)])
+def test_torch_input_gradients_match_finite_differences(hybrid, hidden, leaky, leaky_hidden):
+    d = leaky_hidden if hidden else leaky
+    est = _fit(d, hidden, hybrid=hybrid, validation_fraction=0)
+    net = est.to_torch()
+    U = torch.tensor(d.U_test[:120], requires_grad=True)
+    loss = (net.rollout(U, d.U_train, d.Y_train) ** 2).sum()
+    loss.backward()
+    rng = np.random.default_rng(1)
+    for n, j in zip(rng.integers(0, 100, 4), rng.integers(0, 2, 4)):
+        h = 1e-5
+        Up, Um = d.U_test[:120].copy(), d.U_test[:120].copy()
+        Up[n, j] += h
+        Um[n, j] -= h
+        f = [float((est.predict(V, U_past=d.U_train, Y_past=d.Y_train) ** 2).sum())
+             for V in (Up, Um)]
+        fd = (f[0] - f[1]) / (2 * h)
+        # central differences: error ~h^2 f''' plus the sum's round-off / h
+        assert abs(U.grad[n, j].item() - fd) <= 1e-5 * abs(fd) + 1e-6
+
+
+def test_torch_batches_and_steps_agree(leaky):
+    est = _fit(leaky, hybrid="full", validation_fraction=0)
+    net = est.to_torch()
+    d = leaky
+    U2 = np.stack([d.U_test[:50], d.U_test[50:100]])
+    H_U = np.stack([d.U_train[-200:], d.U_train[-300:-100]])
+    H_Y = np.stack([d.Y_train[-200:], d.Y_train[-300:-100]])
+    Y = net.rollout(torch.tensor(U2), H_U, H_Y).numpy()
+    assert_allclose(Y, est.predict(U2, U_past=H_U, Y_past=H_Y), rtol=0, atol=1e-8)
+    # stepping with the measurements fed back is teacher forcing: it reaches
+    # the state that a longer history gives
+    state = net.initial_state(d.U_train[:-50], d.Y_train[:-50])
+    for u, y in zip(d.U_train[-50:], d.Y_train[-50:]):
+        _, state = net.step(torch.tensor(u[None]), state, torch.tensor(y[None]))
+    longer = net.initial_state(d.U_train, d.Y_train)
+    for a, b in zip(state, longer):
+        assert_allclose(a.numpy(), b.numpy(), rtol=0, atol=1e-10)
+
+
+def test_torch_module_is_a_copy_and_float32_is_close(leaky):
+    d = leaky
+    est = _fit(d, hybrid="output", validation_fraction=0)
+    net = est.to_torch()
+    before = net.rollout(torch.tensor(d.U_test[:40]), d.U_train, d.Y_train)
+    f32 = est.to_torch(dtype="float32")
+    after32 = f32.rollout(torch.tensor(d.U_test[:40], dtype=torch.float32), d.U_train,
+                          d.Y_train)
+    assert after32.dtype == torch.float32
+    assert_allclose(after32.numpy(), before.numpy(), rtol=1e-3, atol=1e-3)
+    est.set_params(random_state=5, n_reservoir=30).fit(d.U_train, d.Y_train)
+    assert_allclose(net.rollout(torch.tensor(d.U_test[:40]), d.U_train, d.Y_train).numpy(),
+                    before.numpy(), rtol=0, atol=0)
+
+
+def test_torch_export_of_an_implicit_scheme_differentiates_the_solved_step():
+    # backward Euler of the four-tank: every step is a chord-Newton solve
+    d = make_four_tank(**dict(DATA, n_test=80))
+    est = _fit(d, hybrid="output", validation_fraction=0,
+               residual=FourTank().residual(d.dt, scheme="trapezoidal"))
+    net = est.to_torch()
+    assert not net._physics.explicit
+    U = torch.tensor(d.U_test, requires_grad=True)
+    Y = net.rollout(U, d.U_train, d.Y_train)
+    assert_allclose(Y.detach().numpy(), est.predict(d.U_test, U_past=d.U_train,
+                                                    Y_past=d.Y_train), rtol=0, atol=1e-7)
+    Y[:, 1].sum().backward()
+    h = 1e-5
+    Up, Um = d.U_test.copy(), d.U_test.copy()
+    Up[30, 0] += h
+    Um[30, 0] -= h
+    fd = sum(est.predict(V, U_past=d.U_train, Y_past=d.Y_train)[:, 1].sum() * s
+             for V, s in ((Up, 1), (Um, -1))) / (2 * h)
+    assert abs(U.grad[30, 0].item() - fd) <= 1e-5 * abs(fd)
+
+
+def test_torch_export_of_the_esn_winner_is_the_network_module():
+    d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=20)
+    est = HybridESNRegressor(20, random_state=0).fit(d.U_train, d.Y_train)
+    assert isinstance(est.to_torch(), NetworkModule)
+
+
+def test_torch_export_of_a_residual_without_tensor_support_says_how_to_fix(leaky):
+    est = _fit(leaky, hybrid="output", validation_fraction=0,
+               residual=FourTank().residual(leaky.dt))
+
+    def numpy_only(x_next, x, u):
+        return FourTank().residual(leaky.dt)(*(np.asarray(a) for a in (x_next, x, u)))
+
+    est.hybrid_network_ = est.hybrid_network_.__class__(
+        **{**est.hybrid_network_.__dict__,
+           "physics": est.hybrid_network_.physics.__class__(
+               **{**est.hybrid_network_.physics.__dict__, "residual": numpy_only})})
+    with pytest.raises(TypeError, match="namespace"):
+        est.to_torch().rollout(torch.tensor(leaky.U_test[:3]), leaky.U_train, leaky.Y_train)
+
+
+def test_a_custom_plant_written_with_namespace_exports(leaky):
+    class Leaky(FourTank):
+        def rhs(self, y, u):
+            xp = namespace(y, u)
+            return super().rhs(y, u) - 0.001 * xp.stack([y[..., 0], 0 * y[..., 1],
+                                                         0 * y[..., 2], 0 * y[..., 3]])
+
+    est = _fit(leaky, hybrid="output", validation_fraction=0,
+               residual=Leaky().residual(leaky.dt))
+    Y = est.to_torch().rollout(torch.tensor(leaky.U_test[:60]), leaky.U_train, leaky.Y_train)
+    assert_allclose(Y.numpy(), est.predict(leaky.U_test[:60], U_past=leaky.U_train,
+                                           Y_past=leaky.Y_train), rtol=0, atol=1e-8)
