@@ -1,22 +1,23 @@
 """A tiny numpy/torch dispatch, so each plant's equations are written once.
 
-A right-hand side receives either numpy arrays (simulation) or torch tensors
-(physics loss, with autograd). :func:`namespace` returns an object with the
+A right-hand side receives numpy arrays (simulation), torch tensors (physics
+loss, with autograd) or numpy arrays of CasADi ``SX`` scalars (the controller
+export, :mod:`sklearn_piesn.control`). :func:`namespace` returns an object with the
 handful of functions whose spelling differs between the two libraries;
 everything else (``+``, ``*``, ``**``, indexing ``y[..., 0]``, builtin
 ``abs``) already works on both. Users import it from the public
 :mod:`sklearn_piesn.systems`.
 
-Importing this module never imports torch: a tensor can only exist once
-someone else has imported torch, so the torch namespace is built on the
-first tensor seen.
+Importing this module never imports torch or casadi: a tensor (or a CasADi
+symbol) can only exist once someone else has imported its library, so each
+namespace is built on the first such argument seen.
 """
 
 import sys
 
 import numpy as np
 
-__all__ = ["namespace", "is_tensor"]
+__all__ = ["namespace", "is_tensor", "is_symbolic", "symbolic"]
 
 
 def is_tensor(x):
@@ -28,6 +29,67 @@ def is_tensor(x):
     """
     torch = sys.modules.get("torch")
     return torch is not None and isinstance(x, torch.Tensor)
+
+
+def _casadi_types():
+    ca = sys.modules.get("casadi")
+    return () if ca is None else (ca.SX, ca.MX, ca.DM)
+
+
+def is_symbolic(x):
+    """Return True if ``x`` is a CasADi expression or a numpy object array of them.
+
+    Like :func:`is_tensor`, casadi is looked up in ``sys.modules``, not
+    imported.
+    """
+    types = _casadi_types()
+    if not types:
+        return False
+    if isinstance(x, types):
+        return True
+    return (isinstance(x, np.ndarray) and x.dtype == object and x.size > 0
+            and isinstance(x.flat[0], types))
+
+
+def symbolic(v):
+    """A CasADi column vector as a numpy object array of its scalar entries.
+
+    The plants' equations index states as ``y[..., i]`` and apply
+    elementwise operations to whole arrays, which CasADi matrices do not
+    support with numpy's spelling; an object array of ``SX`` scalars does,
+    and :func:`namespace` then returns the CasADi functions.
+
+    Parameters
+    ----------
+    v : casadi.SX of shape (n, 1)
+
+    Returns
+    -------
+    ndarray of dtype object and shape (n,)
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from sklearn_piesn.systems import VanDerPol
+    >>> from sklearn_piesn._backend import symbolic
+    >>> y, u = ca.SX.sym("y", 2), ca.SX.sym("u", 1)
+    >>> f = ca.Function("f", [y, u], [ca.vertcat(*VanDerPol().rhs(symbolic(y), symbolic(u)))])
+    >>> f([2.0, 0.0], [0.0]).full().ravel().tolist()
+    [0.0, -2.0]
+    """
+    out = np.empty(v.numel(), dtype=object)
+    for i in range(v.numel()):
+        out[i] = v[i]
+    return out
+
+
+def _object(a):
+    """``a`` as a numpy object array (a scalar becomes a 0-d one)."""
+    if isinstance(a, np.ndarray):
+        return a if a.dtype == object else a.astype(object)
+    out = np.empty((), dtype=object)
+    out[()] = a
+    return out
 
 
 class _NumpyNamespace:
@@ -108,8 +170,39 @@ class _TorchNamespace:
         return "namespace('torch')"
 
 
+class _CasadiNamespace:
+    """CasADi spellings of the functions plants need, elementwise on object arrays."""
+
+    name = "casadi"
+
+    def __init__(self):
+        import casadi as ca
+
+        def each(f):
+            return np.frompyfunc(f, 1, 1)
+
+        self.sqrt, self.exp, self.log = each(ca.sqrt), each(ca.exp), each(ca.log)
+        self.sin, self.cos, self.tanh = each(ca.sin), each(ca.cos), each(ca.tanh)
+        self.abs = each(ca.fabs)
+        self.relu = each(lambda x: ca.fmax(x, 0.0))
+
+    @staticmethod
+    def cast(*arrays):
+        """Every argument as a numpy object array (of CasADi scalars or floats)."""
+        return tuple(_object(a) for a in arrays)
+
+    @staticmethod
+    def stack(components):
+        """Stack the components of dy/dt along a new last axis (broadcast first)."""
+        return np.stack(np.broadcast_arrays(*(_object(c) for c in components)), axis=-1)
+
+    def __repr__(self):
+        return "namespace('casadi')"
+
+
 _NUMPY = _NumpyNamespace()
 _TORCH = None
+_CASADI = None
 
 
 def namespace(*arrays):
@@ -118,7 +211,9 @@ def namespace(*arrays):
     Parameters
     ----------
     *arrays : array-like or torch.Tensor
-        If any argument is a torch tensor, the torch namespace is returned,
+        If any argument holds CasADi expressions (a numpy object array of
+        them, as the controller export passes), the CasADi namespace is
+        returned; else if any is a torch tensor, the torch namespace;
         otherwise the numpy one.
 
     Returns
@@ -138,7 +233,11 @@ def namespace(*arrays):
     >>> xp.stack([np.ones(3), 2.0]).shape
     (3, 2)
     """
-    global _TORCH
+    global _TORCH, _CASADI
+    if any(is_symbolic(a) for a in arrays):
+        if _CASADI is None:
+            _CASADI = _CasadiNamespace()
+        return _CASADI
     if any(is_tensor(a) for a in arrays):
         if _TORCH is None:
             _TORCH = _TorchNamespace()

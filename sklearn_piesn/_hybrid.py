@@ -704,28 +704,42 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         return super().to_torch(dtype, device)
 
     def to_casadi(self):
-        """One network step as a CasADi function, for a hybrid without a residual (an ESN).
+        """One step of the fitted model as a CasADi ``Function``, the physics step inside.
+
+        When the rule chose a hybrid or the physics alone, the step of
+        :func:`sklearn_piesn.control._hybrid_casadi.hybrid_casadi_step`:
+        ``(state, u) -> (next_state, y)`` with ``state = [x; s; u_prev]``
+        (reservoir, every physics state, last input), the physics written
+        from the same equations as ``predict`` (implicit schemes solved by
+        CasADi's Newton rootfinder); :func:`sklearn_piesn.control.network_state`
+        gives the state after a measured history.  When it chose the plain
+        ESN, the network's step (:meth:`ESNRegressor.to_casadi`).
 
         Returns
         -------
         step : casadi.Function
-            ``(state, u) -> (next_state, y)``, as :meth:`ESNRegressor.to_casadi`
-            gives it.
+            ``(state, u) -> (next_state, y)``, the fitted arrays as constants.
 
         Raises
         ------
-        NotImplementedError
-            When the estimator has a residual: exporting hybrids is not
-            implemented yet.
+        TypeError
+            When the residual does not evaluate on CasADi symbols (write it
+            with :func:`sklearn_piesn.systems.namespace`).
 
         Examples
         --------
         >>> import numpy as np
         >>> from sklearn_piesn import HybridESNRegressor
-        >>> U = np.linspace(0, 1, 300)[:, None]
-        >>> est = HybridESNRegressor(20, random_state=0).fit(U, U[:, 0] ** 2)
-        >>> est.to_casadi().size1_in("state")
-        21
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=10)
+        >>> est = HybridESNRegressor(30, residual=d.plant.residual(d.dt), hybrid="output",
+        ...                          validation_fraction=0, random_state=0)
+        >>> est.fit(d.U_train, d.Y_train).to_casadi().size1_in("state")   # 30 + 4 + 2
+        36
         """
-        self._refuse_export("to_casadi()")
+        check_is_fitted(self)
+        if self._uses_physics:
+            from .control._hybrid_casadi import hybrid_casadi_step
+
+            return hybrid_casadi_step(self)
         return super().to_casadi()

@@ -226,11 +226,11 @@ def test_predict_needs_a_history_and_network_exports_refuse_the_physics():
         est.predict(d.U_test)
     # the network-only exports read the network alone: refused (the hybrid's own
     # exports are tested in test_hybrid_export.py)
-    from sklearn_piesn.control import NetworkModule, network_state
+    from sklearn_piesn.control import NetworkModule, casadi_step
     with pytest.raises(NotImplementedError, match="physics"):
         NetworkModule(est)
     with pytest.raises(NotImplementedError, match="physics"):
-        network_state(est, d.U_train, d.Y_train)
+        casadi_step(est)
 
 
 def test_several_sequences_hold_out_the_end_of_each():

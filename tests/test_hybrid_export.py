@@ -174,3 +174,74 @@ def test_a_custom_plant_written_with_namespace_exports(leaky):
     Y = est.to_torch().rollout(torch.tensor(leaky.U_test[:60]), leaky.U_train, leaky.Y_train)
     assert_allclose(Y.numpy(), est.predict(leaky.U_test[:60], U_past=leaky.U_train,
                                            Y_past=leaky.Y_train), rtol=0, atol=1e-8)
+
+
+# ------------------------------------------------------------ CasADi
+def _casadi_run(est, d, n_steps):
+    from sklearn_piesn.control import network_state
+
+    step = est.to_casadi()
+    s = network_state(est, d.U_train, d.Y_train)
+    out = []
+    for u in d.U_test[:n_steps]:
+        s, y = step(s, u)
+        out.append(y.full().ravel())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("hybrid, hidden", CASES)
+def test_casadi_step_equals_predict_over_300_steps(hybrid, hidden, leaky, leaky_hidden):
+    d = leaky_hidden if hidden else leaky
+    est = _fit(d, hidden, hybrid=hybrid,
+               **({} if hybrid == "auto" else dict(validation_fraction=0)))
+    Y = _casadi_run(est, d, 300)
+    expected = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(Y, expected, rtol=0, atol=1e-8)
+
+
+def test_casadi_implicit_scheme_uses_the_rootfinder():
+    d = make_four_tank(**dict(DATA, n_test=60))
+    est = _fit(d, hybrid="output", validation_fraction=0,
+               residual=FourTank().residual(d.dt, scheme="trapezoidal"))
+    assert not est.hybrid_network_.physics.explicit
+    Y = _casadi_run(est, d, 60)
+    # predict's chord solve stops at 1e-9 of each state; Newton goes to 1e-13
+    assert_allclose(Y, est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train),
+                    rtol=0, atol=1e-7)
+
+
+def test_casadi_export_of_a_plain_residual_function(leaky):
+    plant = FourTank()
+
+    def residual(x_next, x, u):  # written with namespace: numpy, torch and CasADi
+        return x_next - x - leaky.dt * plant.rhs(x, u)
+
+    est = _fit(leaky, hybrid="full", validation_fraction=0, residual=residual)
+    Y = _casadi_run(est, leaky, 100)
+    assert_allclose(Y, est.predict(leaky.U_test[:100], U_past=leaky.U_train,
+                                   Y_past=leaky.Y_train), rtol=0, atol=1e-8)
+
+
+def test_casadi_export_of_a_torch_only_residual_says_how_to_fix(leaky):
+    plant = FourTank()
+
+    def residual(x_next, x, u):
+        return x_next - x - leaky.dt * torch.as_tensor(plant.rhs(x, u))
+
+    est = _fit(leaky, hybrid="output", validation_fraction=0, residual=residual)
+    with pytest.raises(TypeError, match="sklearn_piesn.systems.namespace"):
+        est.to_casadi()
+
+
+def test_network_state_of_a_hybrid_holds_reservoir_states_and_input(leaky_hidden):
+    from sklearn_piesn.control import network_state
+
+    d = leaky_hidden
+    est = _fit(d, True, hybrid="output", validation_fraction=0)
+    s = network_state(est, d.U_train, d.Y_train)
+    start = est.to_torch().initial_state(d.U_train, d.Y_train)
+    assert_allclose(s, np.concatenate([t[0].numpy() for t in start]), rtol=0, atol=0)
+    assert_allclose(s[60:62], d.Y_train[-1])       # the measured h1, h2
+    assert_allclose(s[-2:], d.U_train[-1])         # the input held
+    batch = network_state(est, np.stack([d.U_train] * 2), np.stack([d.Y_train] * 2))
+    assert batch.shape == (2, len(s))

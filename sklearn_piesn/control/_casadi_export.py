@@ -115,8 +115,11 @@ def network_state(estimator, U_past=None, Y_past=None):
 
     Parameters
     ----------
-    estimator : ESNRegressor or PhysicsInformedESNRegressor
-        Fitted.
+    estimator : ESNRegressor, PhysicsInformedESNRegressor or HybridESNRegressor
+        Fitted.  For a hybrid (or the physics alone) that steps the physics,
+        the state of :func:`~sklearn_piesn.control._hybrid_casadi.hybrid_casadi_step`
+        instead: ``[x; s; u_prev]``, the reservoir, every physics state (the
+        unmeasured ones estimated from the history) and the last input.
     U_past : array-like of shape (n_past, n_inputs) or (n_scenarios, n_past, n_inputs), optional
         The inputs of the history, physical units; a 3-D array holds one
         history per scenario.
@@ -140,6 +143,10 @@ def network_state(estimator, U_past=None, Y_past=None):
     >>> s.shape, bool(np.isclose(s[-1], U[99, 0] ** 2))
     ((21,), True)
     """
+    if getattr(estimator, "_uses_physics", False):
+        from ._hybrid_casadi import hybrid_state
+
+        return hybrid_state(estimator, U_past, Y_past)
     fitted_network(estimator)  # NotFittedError first
     n_scenarios = None
     if U_past is not None:
