@@ -245,3 +245,47 @@ def test_network_state_of_a_hybrid_holds_reservoir_states_and_input(leaky_hidden
     assert_allclose(s[-2:], d.U_train[-1])         # the input held
     batch = network_state(est, np.stack([d.U_train] * 2), np.stack([d.Y_train] * 2))
     assert batch.shape == (2, len(s))
+
+
+# ------------------------------------------------------------ the MPC's predictor
+def _torch_horizon(net, state, V, y_now, offset):
+    """The predictor's horizon written with the module's torch steps (the reference)."""
+    state, _ = net._advance(V[:1], state)
+    if net.feedback:
+        state = state._replace(states=state.states.index_copy(-1, net.observed, y_now))
+    out = []
+    for u in torch.cat([V[1:], V[-1:]]).unbind(0):
+        state, s = net._advance(u[None], state)
+        if offset is not None:
+            s = s.index_add(-1, net.observed, offset)
+            if net.feedback:
+                state = state._replace(states=s)
+        out.append(s[0, net.observed])
+    return torch.stack(out)
+
+
+@pytest.mark.parametrize("hybrid, hidden", [("output", False), ("full", True), ("input", False),
+                                            ("parallel", True)])
+def test_predictor_horizon_and_adjoint_equal_torch(hybrid, hidden, leaky, leaky_hidden):
+    from sklearn_piesn.control import HybridPredictor
+
+    d = leaky_hidden if hidden else leaky
+    net = _fit(d, hidden, hybrid=hybrid, validation_fraction=0).to_torch()
+    pred = HybridPredictor(net, disturbance=True)
+    pred.reset(d.U_train[:-1], d.Y_train[:-1])
+    V = torch.tensor(d.U_test[:20], requires_grad=True)
+    Y = pred.predict(V, d.Y_train[-1])
+    (Y ** 2).sum().backward()
+    # the reference: the same horizon in torch, autograd through the physics
+    state = pred._state if net.feedback else net.initial_state(
+        np.array(pred._recent[0]), np.array(pred._recent[1]))
+    y_now = torch.tensor(d.Y_train[-1:])
+    with torch.no_grad():
+        held = net._advance(state.input, state)[1][:, net.observed]
+    V_ref = torch.tensor(d.U_test[:20], requires_grad=True)
+    Y_ref = _torch_horizon(net, state, V_ref, y_now, y_now - held)
+    (Y_ref ** 2).sum().backward()
+    assert_allclose(Y.detach().numpy(), Y_ref.detach().numpy(), rtol=0, atol=1e-10)
+    # the adjoint's physics Jacobians are central differences (step 1e-6 of scale)
+    scale = V_ref.grad.abs().max().item()
+    assert_allclose(V.grad.numpy(), V_ref.grad.numpy(), rtol=0, atol=1e-7 * scale)

@@ -5,8 +5,17 @@ dissertation's 800 samples, and a PI-ESN-a whose physics had wrong outlet
 areas that it estimated, each serve as the internal model of the same
 set-point tracking MPC (:class:`~sklearn_piesn.control.TrackingMPC`), beside
 the true physics (the ideal) and the user's wrong physics.  The built-in
-simulator plays the plant.  Reported per model: the IAE of h1 and h2,
-constraint violations and the CPU time per MPC step.
+simulator plays the plant.
+
+A second scenario, *leak missing*, has a plant whose equations the user
+gets wrong in structure: the true four-tank leaks from its two lower tanks,
+and the user's physics has no leak.  There the internal models are the true
+physics, the physics with the outlet areas a1, a2 estimated from the record,
+the ESN, the PI-ESN-a and the hybrid (:class:`~sklearn_piesn.HybridESNRegressor`,
+the network learning what the physics misses), all in the same controller.
+
+Reported per model: the IAE of h1 and h2, constraint violations and the CPU
+time per MPC step.
 """
 
 import math
@@ -15,9 +24,12 @@ import warnings
 import numpy as np
 
 from .._esn import ESNRegressor
+from .._hybrid import HybridESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
+from .._rollout import for_solving
 from ..datasets import make_four_tank
 from ..systems import FourTank
+from ._greybox import FourTankWithLeaks
 from ._settings import FOUR_TANK_ESN
 
 #: The plant starts in the steady state of these pump voltages (V) ...
@@ -36,6 +48,13 @@ MODELS = ("true physics", "ESN", "PI-ESN-a", "wrong physics (a1 +15%, a2 -15%)",
 VARIANTS = {"model predictions": False, "offset-free": True}
 CONTROLLED = (0, 1)
 UNIT_IAE = "cm s"
+#: The scenarios, each a table: the dissertation's plant, and one with a leak.
+NOMINAL, LEAK = "four-tank MPC", "four-tank MPC, leak missing"
+#: The leak of the second scenario's true plant (1/s, from tanks 1 and 2; the
+#: mismatch study's scenario (c)).
+LEAK_RATE = 0.003
+#: The internal models of the leak scenario, in the order of its table.
+LEAK_MODELS = ("true physics", "estimated physics (a1, a2)", "ESN", "PI-ESN-a", "hybrid")
 
 
 def _settings(ctx):
@@ -54,6 +73,7 @@ def _settings(ctx):
         staircase=ctx.pick(STAIRCASE_INPUTS, STAIRCASE_INPUTS, STAIRCASE_INPUTS[:2]),
         variants=ctx.pick(tuple(VARIANTS), ("model predictions",), ("model predictions",)),
         models=ctx.pick(MODELS, MODELS[:3], MODELS),
+        leak_models=LEAK_MODELS,
         output_weight=1.0, move_weight=1.0,
     )
 
@@ -91,15 +111,59 @@ def _fit_models(ctx, s, data):
     return fitted, info
 
 
+def _fit_leak_models(ctx, s, data):
+    """The networks of the leak scenario: the user's physics has no leak."""
+    import time
+
+    common = dict(s["esn"], input_range=data.input_range, output_range=data.output_range,
+                  random_state=ctx.seed)
+    U, Y = data.U[:800], data.Y[:800]
+    colloc = [data.u_colloc]
+
+    def physics():
+        return FourTank().residual(data.dt, estimate=("a1", "a2"))
+
+    specs = {
+        "ESN": (ESNRegressor(**common), {}),
+        "PI-ESN-a": (PhysicsInformedESNRegressor(residual=physics(), **common,
+                                                 **ctx.pi_extra), dict(u_colloc=colloc)),
+        "hybrid": (HybridESNRegressor(residual=physics(), **common), {}),
+    }
+    fitted, info = {}, {}
+    for name, (est, kw) in specs.items():
+        t0 = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            est.fit(U, Y, **kw)
+        fitted[name] = est
+        info[name] = dict(fit_time_s=time.perf_counter() - t0,
+                          fit_warnings="; ".join(sorted({w.category.__name__ for w in caught})))
+        if getattr(est, "physics_params_", None):
+            info[name].update({f"estimated_{k}": v.value for k, v in est.physics_params_.items()})
+    hybrid = fitted["hybrid"]
+    info["hybrid"]["winner"] = hybrid.model_choice_.winner.label
+    # the physics alone with the hybrid's estimates (its own estimate on the record)
+    fitted["estimated physics (a1, a2)"] = for_solving(hybrid.residual_).plant
+    return fitted, info
+
+
+def _predictor(model, dt, disturbance):
+    from ..control import HybridPredictor, NetworkPredictor, PhysicsPredictor
+
+    if not hasattr(model, "to_torch"):
+        return PhysicsPredictor(model, dt, disturbance=disturbance)
+    module = model.to_torch()
+    if hasattr(module, "physics_step"):
+        return HybridPredictor(module, disturbance=disturbance)
+    return NetworkPredictor(module, disturbance=disturbance)
+
+
 def loop_task(task):
     """One closed loop (a joblib task): the controller of one model and variant."""
-    from ..control import (NetworkPredictor, PhysicsPredictor, TrackingMPC, closed_loop)
+    from ..control import TrackingMPC, closed_loop
 
     plant, model = task["plant"], task["model"]
-    dist = task["disturbance"]
-    predictor = (NetworkPredictor(model.to_torch(), disturbance=dist)
-                 if hasattr(model, "to_torch") else
-                 PhysicsPredictor(model, task["dt"], disturbance=dist))
+    predictor = _predictor(model, task["dt"], task["disturbance"])
     mpc = TrackingMPC(predictor, plant.input_bounds, horizon=task["horizon"],
                       controlled=CONTROLLED, output_weight=task["output_weight"],
                       move_weight=task["move_weight"])
@@ -110,8 +174,8 @@ def loop_task(task):
     return dict(result=res, mean_iterations=float(np.mean(mpc.iterations_)))
 
 
-def _row(variant, model, quantity, unit, value):
-    return dict(table="four-tank MPC", condition=variant, model=model, region="closed loop",
+def _row(table, variant, model, quantity, unit, value):
+    return dict(table=table, condition=variant, model=model, region="closed loop",
                 quantity=quantity, unit=unit, mean=float(value), std=0.0, n_runs=1,
                 n_excluded=0, published=math.nan, reduction_pct=math.nan,
                 published_reduction_pct=math.nan)
@@ -124,10 +188,10 @@ def _rows(records):
              ("CPU time per MPC step, median", "s", "cpu_median_s"),
              ("CPU time per MPC step, worst", "s", "cpu_worst_s"),
              ("constraint violations (inputs, levels)", "samples", "violations")]
-    for variant in dict.fromkeys(r["condition"] for r in records):
+    for table, variant in dict.fromkeys((r["table"], r["condition"]) for r in records):
         for quantity, unit, key in specs:
-            rows += [_row(variant, r["model"], quantity, unit, r[key]) for r in records
-                     if r["condition"] == variant]
+            rows += [_row(table, variant, r["model"], quantity, unit, r[key]) for r in records
+                     if (r["table"], r["condition"]) == (table, variant)]
     return rows
 
 
@@ -138,8 +202,9 @@ def targets(records):
         return "met" if ok else f"MISSED by {short}"
 
     lines = []
-    for variant in dict.fromkeys(r["condition"] for r in records):
-        by = {r["model"]: r for r in records if r["condition"] == variant}
+    nominal = [r for r in records if r["table"] == NOMINAL]
+    for variant in dict.fromkeys(r["condition"] for r in nominal):
+        by = {r["model"]: r for r in nominal if r["condition"] == variant}
         if not {"true physics", "ESN", "PI-ESN-a"} <= set(by):
             continue
         pi, ideal, esn = (by[m]["iae_mean"] for m in ("PI-ESN-a", "true physics", "ESN"))
@@ -153,7 +218,8 @@ def targets(records):
     viol = sum(r["violations"] for r in records)
     lines.append(f"constraint violations over all runs: {viol} (target: 0): "
                  + verdict(viol == 0, f"{viol} samples"))
-    nets = [r for r in records if r["model"] in ("ESN", "PI-ESN-a",
+    lines += _leak_targets([r for r in records if r["table"] == LEAK], verdict)
+    nets = [r for r in nominal if r["model"] in ("ESN", "PI-ESN-a",
                                                   "PI-ESN-a (a1, a2 estimated)")]
     if nets:
         worst = max(r["cpu_median_s"] for r in nets)
@@ -162,6 +228,45 @@ def targets(records):
                      f"{worst:.3f} s (target: under 1 s at Nx 400, horizon 20): "
                      + verdict(worst < 1, f"{worst - 1:.3f} s"))
     return lines
+
+
+def _leak_targets(records, verdict):
+    """The hybrid-in-the-loop targets of the leak scenario."""
+    lines = []
+    for variant in dict.fromkeys(r["condition"] for r in records):
+        by = {r["model"]: r for r in records if r["condition"] == variant}
+        if not {"true physics", "ESN", "hybrid"} <= set(by):
+            continue
+        hyb, ideal = by["hybrid"]["iae_mean"], by["true physics"]["iae_mean"]
+        above = 100 * (hyb / ideal - 1)
+        lines.append(f"leak missing, {variant}: hybrid mean IAE {hyb:.1f} {UNIT_IAE}, "
+                     f"{above:+.1f}% against the true physics' {ideal:.1f} (target: within "
+                     "10%): " + verdict(abs(above) <= 10, f"{abs(above) - 10:.1f} points"))
+        ratio = by["hybrid"]["cpu_median_s"] / by["ESN"]["cpu_median_s"]
+        lines.append(f"leak missing, {variant}: median CPU time per MPC step, hybrid "
+                     f"{1e3 * by['hybrid']['cpu_median_s']:.1f} ms = {ratio:.2f} x the ESN "
+                     f"controller's {1e3 * by['ESN']['cpu_median_s']:.1f} ms (target: at most "
+                     "1.5 x): " + verdict(ratio <= 1.5, f"{ratio - 1.5:.2f} x"))
+        ms = 1e3 * by["hybrid"]["cpu_median_s"]
+        lines.append(f"leak missing, {variant}: hybrid {ms:.1f} ms per step at horizon "
+                     f"{by['hybrid']['horizon']} (aim: 5 ms): "
+                     + verdict(ms <= 5, f"{ms - 5:.1f} ms"))
+    return lines
+
+
+def _record(table, task, out, s, fit_info):
+    res = out["result"]
+    iae = res.iae()
+    return dict(
+        table=table, condition=task["variant"], model=task["name"], run=0,
+        ok=True, iae_h1=iae[0], iae_h2=iae[1], iae_mean=float(iae.mean()),
+        input_violations=res.input_violations(), output_violations=res.output_violations(),
+        violations=res.input_violations() + res.output_violations(),
+        cpu_median_s=float(np.median(res.cpu_time)), cpu_worst_s=float(res.cpu_time.max()),
+        wall_median_s=float(np.median(res.wall_time)),
+        wall_worst_s=float(res.wall_time.max()), mean_iterations=out["mean_iterations"],
+        n_steps=len(res.U), n_reservoir=s["esn"]["n_reservoir"], horizon=s["horizon"],
+        **fit_info.get(task["name"], {}))
 
 
 def mpc(ctx):
@@ -179,34 +284,39 @@ def mpc(ctx):
     set_points = steady_staircase(plant, s["staircase"], s["hold"], CONTROLLED)
     U_past = np.tile(START_INPUT, (N_HISTORY, 1))
     Y_past = np.tile(plant.steady_state(*START_INPUT), (N_HISTORY, 1))
-    tasks = [dict(plant=plant, model=internal[m], disturbance=VARIANTS[v], dt=data.dt,
-                  horizon=s["horizon"], output_weight=s["output_weight"],
+    common = dict(dt=data.dt, horizon=s["horizon"], output_weight=s["output_weight"],
                   move_weight=s["move_weight"], set_points=set_points, U_past=U_past,
-                  Y_past=Y_past, name=m, variant=v)
+                  Y_past=Y_past)
+    tasks = [dict(common, plant=plant, model=internal[m], disturbance=VARIANTS[v], name=m,
+                  variant=v, table=NOMINAL)
              for v in s["variants"] for m in s["models"]]
+    # the leak scenario: its own record, plant, history and models
+    leaky = FourTankWithLeaks(LEAK_RATE)
+    leak_data = make_four_tank(plant=leaky, n_colloc=s["n_colloc"], n_test=ctx.pick(2000, 2000, 10),
+                               random_state=ctx.seed)
+    leak_fitted, leak_info = _fit_leak_models(ctx, s, leak_data)
+    leak_internal = {"true physics": leaky, **leak_fitted}
+    leak_points = steady_staircase(leaky, s["staircase"], s["hold"], CONTROLLED)
+    leak_common = dict(common, set_points=leak_points,
+                       Y_past=np.tile(leaky.steady_state(*START_INPUT), (N_HISTORY, 1)))
+    tasks += [dict(leak_common, plant=leaky, model=leak_internal[m], disturbance=VARIANTS[v],
+                   name=m, variant=v, table=LEAK)
+              for v in s["variants"] for m in s["leak_models"]]
     outs = run_tasks(loop_task, tasks, ctx.n_jobs, "mpc", ctx.progress)
     records, runs = [], {}
     for task, out in zip(tasks, outs):
-        res = out["result"]
-        runs.setdefault(task["variant"], {})[task["name"]] = res
-        iae = res.iae()
-        records.append(dict(
-            table="four-tank MPC", condition=task["variant"], model=task["name"], run=0,
-            ok=True, iae_h1=iae[0], iae_h2=iae[1], iae_mean=float(iae.mean()),
-            input_violations=res.input_violations(), output_violations=res.output_violations(),
-            violations=res.input_violations() + res.output_violations(),
-            cpu_median_s=float(np.median(res.cpu_time)), cpu_worst_s=float(res.cpu_time.max()),
-            wall_median_s=float(np.median(res.wall_time)),
-            wall_worst_s=float(res.wall_time.max()), mean_iterations=out["mean_iterations"],
-            n_steps=len(res.U), n_reservoir=s["esn"]["n_reservoir"], horizon=s["horizon"],
-            **fit_info.get(task["name"], {})))
+        runs.setdefault((task["table"], task["variant"]), {})[task["name"]] = out["result"]
+        info = fit_info if task["table"] == NOMINAL else leak_info
+        records.append(_record(task["table"], task, out, s, info))
     figures = {}
-    for variant, results in runs.items():
-        file = "mpc_tracking.png" if variant == "model predictions" else \
-            f"mpc_tracking_{variant.replace(' ', '_').replace('-', '_')}.png"
+    for (table, variant), results in runs.items():
+        stem = "mpc_tracking" if table == NOMINAL else "mpc_leak_tracking"
+        file = f"{stem}.png" if variant == "model predictions" else \
+            f"{stem}_{variant.replace(' ', '_').replace('-', '_')}.png"
+        what = "" if table == NOMINAL else f", true plant leaking {LEAK_RATE:g} h from tanks 1-2"
         figures[file] = plot_closed_loop(
             results, plant.state_names, plant.state_units, plant.input_names, plant.input_units,
-            title=f"four-tank MPC ({variant}): h1, h2 tracking, horizon {s['horizon']} s")
+            title=f"four-tank MPC ({variant}{what}): h1, h2 tracking, horizon {s['horizon']} s")
     train = data.Y[:800]
     notes = [
         f"closed loop: FourTank() simulated by its own explicit Euler at dt = {data.dt:g} s "
@@ -241,11 +351,23 @@ def mpc(ctx):
         notes.append(f"the PI-ESN-a estimated a1 = {est.get('estimated_a1', math.nan):.4g}, "
                      f"a2 = {est.get('estimated_a2', math.nan):.4g} cm^2 (true 0.071, given "
                      f"{WRONG_OUTLETS['a1']:.4g} and {WRONG_OUTLETS['a2']:.4g}).")
+    hyb = leak_info["hybrid"]
+    notes.append(
+        f"leak missing: the true plant is the four-tank with a linear leak {LEAK_RATE:g} h (1/s) "
+        "from tanks 1 and 2, which the user's physics (FourTank) lacks; every network is "
+        "trained on 800 samples of that plant, the PI-ESN-a and the hybrid with the user's "
+        "physics and a1, a2 estimated. The hybrid's rule chose "
+        f"{hyb['winner']}; its estimates a1 = {hyb.get('estimated_a1', math.nan):.4g}, "
+        f"a2 = {hyb.get('estimated_a2', math.nan):.4g} cm^2 (true 0.071: the outlets absorb "
+        "part of the leak) make the estimated-physics model. Same controller, horizon, "
+        "weights, solver and set points (the leaky plant's own steady states) for every model.")
     settings = dict(profile=ctx.profile, seed=ctx.seed, n_jobs=ctx.n_jobs, esn_params=s["esn"],
                     horizon=s["horizon"], hold_s=s["hold"], staircase=s["staircase"],
                     start=START_INPUT, output_weight=s["output_weight"],
                     move_weight=s["move_weight"], models=s["models"], variants=s["variants"])
-    extra = {"closed_loops": {v: {m: dict(t=r.t, Y=r.Y, U=r.U, set_points=r.set_points)
-                                  for m, r in res.items()} for v, res in runs.items()}}
+    extra = {"closed_loops": {f"{t}: {v}": {m: dict(t=r.t, Y=r.Y, U=r.U,
+                                                    set_points=r.set_points)
+                                            for m, r in res.items()}
+                              for (t, v), res in runs.items()}}
     return ExperimentResult("mpc", _rows(records), records, settings, notes, figures, extra,
                             targets=targets(records))

@@ -9,8 +9,9 @@
   step as a CasADi ``Function`` and the state after a measured history, for
   do-mpc or any CasADi NLP (needs the ``control`` extra);
 - :class:`NetworkPredictor`, :class:`PhysicsPredictor`,
-  :class:`TrackingMPC` and :func:`closed_loop`: set-point tracking with a
-  network or a plant's physics as the internal model, and
+  :class:`HybridPredictor`, :class:`TrackingMPC` and :func:`closed_loop`:
+  set-point tracking with a network, a plant's physics or a hybrid as the
+  internal model, and
   :func:`plot_closed_loop`, its figure (needs matplotlib);
 - :func:`steady_staircase` and :func:`slowest_time_constant`: set points a
   plant can reach and how long it takes to settle, from its steady states.
@@ -22,11 +23,11 @@ built.
 from ._casadi_export import casadi_step, network_state
 from ._mpc import ClosedLoopResult, TrackingMPC, closed_loop
 from ._plot import plot_closed_loop
-from ._predictors import NetworkPredictor, PhysicsPredictor
+from ._predictors import HybridPredictor, NetworkPredictor, PhysicsPredictor
 from ._setpoints import slowest_time_constant, steady_staircase
 from ._hybrid_torch import HybridModule, HybridState
 from ._torch_export import NetworkModule, NetworkState
 
 __all__ = ["NetworkModule", "NetworkState", "HybridModule", "HybridState", "casadi_step", "network_state",
-           "NetworkPredictor", "PhysicsPredictor", "TrackingMPC", "ClosedLoopResult",
+           "NetworkPredictor", "PhysicsPredictor", "HybridPredictor", "TrackingMPC", "ClosedLoopResult",
            "closed_loop", "plot_closed_loop", "steady_staircase", "slowest_time_constant"]

@@ -215,6 +215,8 @@ class HybridModule(torch.nn.Module):
         self.n_outputs = len(hs.observed)
         self.n_reservoir = n_x
         self._physics = _TorchPhysics(step, dtype, device)
+        #: the same step in numpy (the controller's horizon runs there)
+        self.numpy_physics = step
 
         def buffer(name, value, kind=dtype):
             self.register_buffer(name, torch.as_tensor(np.ascontiguousarray(value), dtype=kind,

@@ -15,7 +15,9 @@ of the corrected model is a steady state of the measurements.
 import numpy as np
 import torch
 
-__all__ = ["NetworkPredictor", "PhysicsPredictor"]
+from ._hybrid_horizon import HorizonModel, horizon_prediction
+
+__all__ = ["NetworkPredictor", "PhysicsPredictor", "HybridPredictor"]
 
 
 class _Predictor:
@@ -441,3 +443,198 @@ class NetworkPredictor(_Predictor):
         U_next = torch.cat([U_s[:, 1:], U_s[:, -1:]], dim=1)
         Y_s = m._free_run(U_next, x, fb_s, offset)[0][:, obs]
         return Y_s * m.y_scale[obs] + m.y_offset[obs]
+
+
+class HybridPredictor(_Predictor):
+    r"""Internal model from a fitted hybrid: the physics steps, the network corrects it.
+
+    The model follows the plant through the measured history as
+    :meth:`~sklearn_piesn.HybridESNRegressor.predict` does: the reservoir
+    teacher-forced, every measured state fed back, unmeasured ones the
+    physics' own after the history's estimate.  For a prediction at step
+    ``k`` the model steps once with ``u[k]`` and the measurement ``y[k]``
+    put in its state, then runs free (as :class:`NetworkPredictor`, whose
+    time convention it shares):
+
+    .. math::
+
+        \hat s[k] = y[k], \qquad
+        \hat s[k+j] = \mathrm{hybrid}(\hat s[k+j-1], u[k+j-1], u[k+j]) + d,
+        \qquad j = 1..H,
+
+    with ``u[k+H]`` the last planned input held, and ``d = y[k] - \hat
+    y[k]`` (the model's error on the newest measurement, added to every
+    measured state and fed back with it) when ``disturbance`` is set.  The
+    parallel hybrid feeds nothing measured back: before every prediction it
+    warms up again over the newest rows of the history, as ``predict`` would
+    from that history, so the measurements still enter.
+
+    The horizon runs in numpy, with its gradient from the adjoint of the
+    same equations (:mod:`sklearn_piesn.control._hybrid_horizon`): an MPC
+    solve evaluates it tens of times per step, and numpy does a hybrid's
+    small operations several times faster than torch's autograd.  It
+    equals the module's torch rollout to round-off, and the gradient
+    torch's to the accuracy of the physics' central-difference Jacobians
+    (about 1e-9 relative).
+
+    Parameters
+    ----------
+    module : HybridModule
+        ``est.to_torch()`` of a fitted :class:`~sklearn_piesn.HybridESNRegressor`
+        whose rule chose a hybrid or the physics alone (float64 recommended).
+    disturbance : bool, default=False
+        Add the constant disturbance estimate ``d`` (output units) to every
+        predicted step; False predicts with ``d = 0``.
+
+    Attributes
+    ----------
+    n_inputs, n_outputs : int
+        The model's inputs and measured states.
+
+    Examples
+    --------
+    A hybrid of the four-tank; ten steps predicted from the end of its
+    record equal its own free run from there:
+
+    >>> import numpy as np, torch
+    >>> from sklearn_piesn import HybridESNRegressor
+    >>> from sklearn_piesn.control import HybridPredictor
+    >>> from sklearn_piesn.datasets import make_four_tank
+    >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=20)
+    >>> est = HybridESNRegressor(30, residual=d.plant.residual(d.dt), hybrid="output",
+    ...                          validation_fraction=0, random_state=0)
+    >>> est = est.fit(d.U_train, d.Y_train)
+    >>> model = HybridPredictor(est.to_torch())
+    >>> model.reset(d.U_train[:-1], d.Y_train[:-1])
+    >>> U_h = torch.tensor(d.U_test[:10])
+    >>> Y_hat = model.predict(torch.cat([torch.tensor(d.U_train[-1:]), U_h[:-1]]),
+    ...                       d.Y_train[-1])
+    >>> free = est.predict(np.vstack([d.U_test[:9], d.U_test[8:9]]), U_past=d.U_train,
+    ...                    Y_past=d.Y_train)
+    >>> bool(np.allclose(Y_hat, free))
+    True
+    """
+
+    def __init__(self, module, disturbance=False):
+        super().__init__(module.n_inputs, module.n_outputs, disturbance)
+        self.module = module
+        self._horizon = HorizonModel(module)
+
+    def _tensor(self, v):
+        like = self.module.u_offset
+        return torch.as_tensor(np.asarray(v, dtype=float).reshape(1, -1), dtype=like.dtype,
+                               device=like.device)
+
+    def reset(self, U_past, Y_past):
+        """Follow a measured history, forgetting any earlier one.
+
+        Parameters
+        ----------
+        U_past : array-like of shape (n_past, n_inputs)
+            Inputs applied over the history, physical units.
+        Y_past : array-like of shape (n_past, n_outputs)
+            The measured states of the same steps (the columns of ``Y`` in
+            ``fit``), physical units.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.control import HybridPredictor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=5)
+        >>> est = HybridESNRegressor(30, residual=d.plant.residual(d.dt), hybrid="output",
+        ...                          validation_fraction=0, random_state=0)
+        >>> model = HybridPredictor(est.fit(d.U_train, d.Y_train).to_torch())
+        >>> model.reset(d.U_train, d.Y_train)
+        >>> model.n_inputs, model.n_outputs
+        (2, 4)
+        """
+        U, Y = self._history(U_past, Y_past)
+        with torch.no_grad():
+            self._state = self.module.initial_state(U, Y)
+        # the parallel hybrid warms up again before each prediction, over
+        # the newest rows: keep as many as its warm-up needs
+        keep = getattr(self.module._history.network, "warm_up_steps", 1)
+        self._recent = (list(U[-keep:]), list(Y[-keep:]), keep)
+
+    def advance(self, u, y):
+        """Append the applied input ``u[k]`` and the measured ``y[k]`` to the history.
+
+        Parameters
+        ----------
+        u : array-like of shape (n_inputs,)
+            The input applied over ``[k, k+1)``, physical units.
+        y : array-like of shape (n_outputs,)
+            The measured states at step ``k``, physical units.
+
+        Examples
+        --------
+        Advancing by the record's last row is a reset over the whole record:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.control import HybridPredictor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=5)
+        >>> est = HybridESNRegressor(30, residual=d.plant.residual(d.dt), hybrid="output",
+        ...                          validation_fraction=0, random_state=0)
+        >>> a = HybridPredictor(est.fit(d.U_train, d.Y_train).to_torch())
+        >>> b = HybridPredictor(a.module)
+        >>> a.reset(d.U_train[:-1], d.Y_train[:-1])
+        >>> a.advance(d.U_train[-1], d.Y_train[-1])
+        >>> b.reset(d.U_train, d.Y_train)
+        >>> bool(np.allclose(a._state.reservoir, b._state.reservoir))
+        True
+        """
+        U, Y, keep = self._recent
+        U.append(np.asarray(u, dtype=float))
+        Y.append(np.asarray(y, dtype=float).reshape(-1))
+        del U[:-keep], Y[:-keep]
+        with torch.no_grad():
+            _, self._state = self.module.step(self._tensor(u), self._state, self._tensor(y))
+
+    def predict(self, U_h, y_now):
+        r"""Predict the outputs ``y[k+1..k+H]`` under the planned inputs, differentiably.
+
+        Parameters
+        ----------
+        U_h : torch.Tensor of shape (H, n_inputs)
+            The planned inputs ``u[k..k+H-1]``, physical units, of the
+            module's dtype.
+        y_now : array-like of shape (n_outputs,)
+            The measured outputs ``y[k]``, physical units.
+
+        Returns
+        -------
+        Y_hat : torch.Tensor of shape (H, n_outputs)
+            The predicted measured states ``y[k+1..k+H]``, physical units,
+            differentiable with respect to ``U_h``.
+
+        Examples
+        --------
+        >>> import numpy as np, torch
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.control import HybridPredictor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=5)
+        >>> est = HybridESNRegressor(30, residual=d.plant.residual(d.dt), hybrid="output",
+        ...                          validation_fraction=0, random_state=0)
+        >>> model = HybridPredictor(est.fit(d.U_train, d.Y_train).to_torch(), disturbance=True)
+        >>> model.reset(d.U_train[:-1], d.Y_train[:-1])
+        >>> U_h = torch.full((10, 2), 3.0, dtype=torch.float64, requires_grad=True)
+        >>> Y_hat = model.predict(U_h, d.Y_train[-1])
+        >>> Y_hat[-1, 0].backward()
+        >>> Y_hat.shape, bool(U_h.grad[:, 0].abs().sum() > 0)
+        (torch.Size([10, 4]), True)
+        """
+        m = self.module
+        state = self._state
+        if not m.feedback:  # the parallel hybrid: warmed up on the newest rows
+            U, Y, _ = self._recent
+            with torch.no_grad():
+                state = m.initial_state(np.array(U), np.array(Y))
+        y_now = np.asarray(y_now, dtype=float).reshape(-1)
+        offset = y_now - self._horizon.held_output(state) if self.disturbance else None
+        return horizon_prediction(self._horizon, state, U_h, y_now if m.feedback else None,
+                                  offset)
