@@ -331,11 +331,12 @@ def mpc(ctx):
         f"controller: TrackingMPC, horizon {s['horizon']} steps, cost sum |h - r|^2 "
         f"(weight {s['output_weight']:g} per cm^2) + sum |du|^2 (weight {s['move_weight']:g} "
         "per V^2), both pumps bounded to 0-5 V; single shooting, gradient by torch's reverse "
-        "mode through est.to_torch() (physics: the plant's own rhs in torch), solved by "
+        "mode through est.to_torch() (physics: the plant's own rhs in torch; the hybrid: "
+        "its horizon in numpy with the adjoint of the same equations, HybridPredictor), "
+        "solved by "
         "scipy's L-BFGS-B warm-started from the shifted plan, 1 thread. Chosen over do-mpc on "
         "est.to_casadi(): do-mpc's multiple shooting makes the 404 network states of every "
-        "stage decision variables, and the plants' equations exist in numpy/torch only "
-        "(benchmarks/bench_mpc.py times both).",
+        "stage decision variables; benchmarks/bench_mpc.py times both.",
         "model predictions = the model's own predictions, its reservoir teacher-forced by "
         "every measurement; offset-free = plus a constant disturbance estimate d (the model's "
         "error on the newest measurement, added to its one-step map), the standard device "
