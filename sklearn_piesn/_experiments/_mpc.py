@@ -269,45 +269,22 @@ def _record(table, task, out, s, fit_info):
         **fit_info.get(task["name"], {}))
 
 
-def mpc(ctx):
-    """Closed-loop set-point tracking of the four-tank with each internal model."""
-    from ..control import plot_closed_loop, steady_staircase
-    from ._core import ExperimentResult, run_tasks
+def _tasks(s, table, plant, internal, models, dt):
+    """The closed loops of one scenario: every model in every controller variant."""
+    from ..control import steady_staircase
 
-    s = _settings(ctx)
-    data = make_four_tank(n_colloc=s["n_colloc"], n_test=ctx.pick(2000, 2000, 10),
-                          random_state=ctx.seed)
-    plant = data.plant
-    fitted, fit_info = _fit_models(ctx, s, data)
-    internal = {"true physics": plant, "wrong physics (a1 +15%, a2 -15%)":
-                FourTank(**WRONG_OUTLETS), **fitted}
-    set_points = steady_staircase(plant, s["staircase"], s["hold"], CONTROLLED)
-    U_past = np.tile(START_INPUT, (N_HISTORY, 1))
-    Y_past = np.tile(plant.steady_state(*START_INPUT), (N_HISTORY, 1))
-    common = dict(dt=data.dt, horizon=s["horizon"], output_weight=s["output_weight"],
-                  move_weight=s["move_weight"], set_points=set_points, U_past=U_past,
-                  Y_past=Y_past)
-    tasks = [dict(common, plant=plant, model=internal[m], disturbance=VARIANTS[v], name=m,
-                  variant=v, table=NOMINAL)
-             for v in s["variants"] for m in s["models"]]
-    # the leak scenario: its own record, plant, history and models
-    leaky = FourTankWithLeaks(LEAK_RATE)
-    leak_data = make_four_tank(plant=leaky, n_colloc=s["n_colloc"], n_test=ctx.pick(2000, 2000, 10),
-                               random_state=ctx.seed)
-    leak_fitted, leak_info = _fit_leak_models(ctx, s, leak_data)
-    leak_internal = {"true physics": leaky, **leak_fitted}
-    leak_points = steady_staircase(leaky, s["staircase"], s["hold"], CONTROLLED)
-    leak_common = dict(common, set_points=leak_points,
-                       Y_past=np.tile(leaky.steady_state(*START_INPUT), (N_HISTORY, 1)))
-    tasks += [dict(leak_common, plant=leaky, model=leak_internal[m], disturbance=VARIANTS[v],
-                   name=m, variant=v, table=LEAK)
-              for v in s["variants"] for m in s["leak_models"]]
-    outs = run_tasks(loop_task, tasks, ctx.n_jobs, "mpc", ctx.progress)
-    records, runs = [], {}
-    for task, out in zip(tasks, outs):
-        runs.setdefault((task["table"], task["variant"]), {})[task["name"]] = out["result"]
-        info = fit_info if task["table"] == NOMINAL else leak_info
-        records.append(_record(task["table"], task, out, s, info))
+    common = dict(dt=dt, horizon=s["horizon"], output_weight=s["output_weight"],
+                  move_weight=s["move_weight"], plant=plant, table=table,
+                  set_points=steady_staircase(plant, s["staircase"], s["hold"], CONTROLLED),
+                  U_past=np.tile(START_INPUT, (N_HISTORY, 1)),
+                  Y_past=np.tile(plant.steady_state(*START_INPUT), (N_HISTORY, 1)))
+    return [dict(common, model=internal[m], disturbance=VARIANTS[v], name=m, variant=v)
+            for v in s["variants"] for m in models]
+
+
+def _figures(runs, plant, s):
+    from ..control import plot_closed_loop
+
     figures = {}
     for (table, variant), results in runs.items():
         stem = "mpc_tracking" if table == NOMINAL else "mpc_leak_tracking"
@@ -317,6 +294,10 @@ def mpc(ctx):
         figures[file] = plot_closed_loop(
             results, plant.state_names, plant.state_units, plant.input_names, plant.input_units,
             title=f"four-tank MPC ({variant}{what}): h1, h2 tracking, horizon {s['horizon']} s")
+    return figures
+
+
+def _notes(s, data, fit_info, leak_info):
     train = data.Y[:800]
     notes = [
         f"closed loop: FourTank() simulated by its own explicit Euler at dt = {data.dt:g} s "
@@ -362,6 +343,35 @@ def mpc(ctx):
         f"a2 = {hyb.get('estimated_a2', math.nan):.4g} cm^2 (true 0.071: the outlets absorb "
         "part of the leak) make the estimated-physics model. Same controller, horizon, "
         "weights, solver and set points (the leaky plant's own steady states) for every model.")
+    return notes
+
+
+def mpc(ctx):
+    """Closed-loop set-point tracking of the four-tank with each internal model."""
+    from ._core import ExperimentResult, run_tasks
+
+    s = _settings(ctx)
+    data = make_four_tank(n_colloc=s["n_colloc"], n_test=ctx.pick(2000, 2000, 10),
+                          random_state=ctx.seed)
+    plant = data.plant
+    fitted, fit_info = _fit_models(ctx, s, data)
+    internal = {"true physics": plant, "wrong physics (a1 +15%, a2 -15%)":
+                FourTank(**WRONG_OUTLETS), **fitted}
+    tasks = _tasks(s, NOMINAL, plant, internal, s["models"], data.dt)
+    # the leak scenario: its own record, plant, history and models
+    leaky = FourTankWithLeaks(LEAK_RATE)
+    leak_data = make_four_tank(plant=leaky, n_colloc=s["n_colloc"],
+                               n_test=ctx.pick(2000, 2000, 10), random_state=ctx.seed)
+    leak_fitted, leak_info = _fit_leak_models(ctx, s, leak_data)
+    tasks += _tasks(s, LEAK, leaky, {"true physics": leaky, **leak_fitted}, s["leak_models"],
+                    data.dt)
+    outs = run_tasks(loop_task, tasks, ctx.n_jobs, "mpc", ctx.progress)
+    records, runs = [], {}
+    for task, out in zip(tasks, outs):
+        runs.setdefault((task["table"], task["variant"]), {})[task["name"]] = out["result"]
+        info = fit_info if task["table"] == NOMINAL else leak_info
+        records.append(_record(task["table"], task, out, s, info))
+    notes = _notes(s, data, fit_info, leak_info)
     settings = dict(profile=ctx.profile, seed=ctx.seed, n_jobs=ctx.n_jobs, esn_params=s["esn"],
                     horizon=s["horizon"], hold_s=s["hold"], staircase=s["staircase"],
                     start=START_INPUT, output_weight=s["output_weight"],
@@ -370,5 +380,6 @@ def mpc(ctx):
                                                     set_points=r.set_points)
                                             for m, r in res.items()}
                               for (t, v), res in runs.items()}}
-    return ExperimentResult("mpc", _rows(records), records, settings, notes, figures, extra,
+    return ExperimentResult("mpc", _rows(records), records, settings, notes,
+                            _figures(runs, plant, s), extra,
                             targets=targets(records))
