@@ -12,6 +12,7 @@ it to a worker process.
 import time
 import traceback
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -211,6 +212,111 @@ def _free_run(est, U, U_past, Y_past):
     return est.predict(U, U_past=U_past, Y_past=Y_past)
 
 
+@dataclass(frozen=True)
+class _Scorer:
+    """The test MSE of a free run over the regions of a condition."""
+
+    Y_rest: np.ndarray
+    scale: object
+    n_colloc: int
+
+    def __call__(self, Y_hat, cond):
+        nf = cond.get("n_colloc", self.n_colloc)
+        regions = {"colloc": slice(0, nf), "test": slice(self.n_colloc, None)}
+        if cond.get("total"):
+            regions["total"] = slice(0, None)
+        return {f"mse_{k}": mse(Y_hat[r], self.Y_rest[r], self.scale)
+                for k, r in regions.items()}
+
+
+@dataclass
+class _ESNRun:
+    """The plain ESN of a run: fitted once, evaluated for every condition."""
+
+    estimator: object = None
+    prediction: object = None
+    error: object = None
+    fit_time: float = 0.0
+    flags: dict = field(default_factory=dict)
+
+    @classmethod
+    def fit(cls, params, U, Y, nt):
+        t0 = time.perf_counter()
+        run = cls()
+        try:
+            run.estimator = ESNRegressor(**params).fit(U[:nt], Y[:nt])
+            run.fit_time = time.perf_counter() - t0
+            run.prediction, run.flags = recording(
+                lambda: _free_run(run.estimator, U[nt:], U[:nt], Y[:nt]))
+            if not np.all(np.isfinite(run.prediction)):
+                raise FloatingPointError("non-finite prediction")
+        except Exception as exc:  # recorded as an excluded run
+            run.error, run.fit_time = f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
+        return run
+
+
+def _physics_record(rec, plant, data, nt, cond, score, kept):
+    """The physics alone of a condition, stepped from the end of the training record."""
+    U, Y = data.U, data.Y
+    t0 = time.perf_counter()
+    try:
+        pred = physics_alone(plant, U[nt:], U_past=U[:nt], Y_past=Y[:nt], dt=data.dt)
+        rec.update(ok=True, error="", fit_time_s=time.perf_counter() - t0, n_iter=0)
+        rec.update(score(pred, cond))
+        if kept and not cond.get("residual_params"):
+            kept["pred"][PHYSICS_ALONE] = pred
+    except Exception as exc:  # an Euler run that diverges: recorded, never dropped
+        rec.update(ok=False, error=f"{type(exc).__name__}: {exc}",
+                   fit_time_s=time.perf_counter() - t0, n_iter=0)
+    return rec
+
+
+def _model_record(rec, name, pi, params, plant, data, nt, cond, score, kept, debug):
+    """A physics-informed model (PI-ESN-a or hybrid) of a condition: fit, free run, score."""
+    U, Y = data.U, data.Y
+    U_tr, Y_tr = U[:nt], Y[:nt]
+    t0 = time.perf_counter()
+    try:
+        nf = cond.get("n_colloc", score.n_colloc)
+        residual = plant.residual(data.dt, scheme="euler")
+        hybrid = pi.get("estimator") == "hybrid"
+        est = (HybridESNRegressor(**params, residual=residual) if hybrid else
+               PhysicsInformedESNRegressor(**params, residual=residual, **pi))
+        _, fit_flags = recording(lambda: est.fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]]))
+        fit_time = time.perf_counter() - t0
+        pred, flags = recording(lambda: _free_run(est, U[nt:], U_tr, Y_tr))
+        if not np.all(np.isfinite(pred)):
+            raise FloatingPointError("non-finite prediction")
+        extra = (dict(winner=est.model_choice_.winner.label) if hybrid else
+                 refinement_record(est))
+        rec.update(ok=True, error="", fit_time_s=fit_time,
+                   n_iter=1 if hybrid else int(est.n_iter_), **extra,
+                   **{k: v or fit_flags[k] for k, v in flags.items()})
+        rec.update(score(pred, cond))
+        if kept:
+            kept["pred"][name] = pred
+            kept["history"][name] = {k: np.asarray(v).tolist()
+                                     for k, v in getattr(est, "history_", {}).items()}
+            kept["estimators"][name] = est
+    except Exception as exc:  # recorded as an excluded run
+        rec.update(ok=False, error=f"{type(exc).__name__}: {exc}",
+                   fit_time_s=time.perf_counter() - t0, n_iter=0)
+        if debug:
+            traceback.print_exc()
+    return rec
+
+
+def _kept_data(data, nt, n_colloc, scale, esn):
+    """What a kept run holds for the figures: its data and the ESN's prediction."""
+    return dict(
+        data=dict(t=data.t, U=data.U, Y=data.Y, n_train=nt, n_colloc=n_colloc, dt=data.dt,
+                  state_names=data.plant.state_names, state_units=data.plant.state_units,
+                  scale=scale, plant=data.plant, input_range=data.input_range),
+        pred={"ESN": esn.prediction},
+        estimators={"ESN": esn.estimator} if esn.error is None else {},
+        history={})
+
+
 def run_one(task):
     """Fit and evaluate the models of one run.
 
@@ -233,8 +339,7 @@ def run_one(task):
     data = make_data(task["plant"], task["data_seed"], task["n_train"], task["n_colloc"],
                      task["n_test"], task["washout"])
     nt = task["n_train"]
-    U, Y = data.U, data.Y
-    U_tr, Y_tr = U[:nt], Y[:nt]
+    U_tr, Y_tr = data.U[:nt], data.Y[:nt]
     scale = None
     if MSE_SCALING[task["plant"]] == "minmax":
         lo, hi = Y_tr.min(axis=0), Y_tr.max(axis=0)
@@ -254,89 +359,24 @@ def run_one(task):
         base.update(input_scaling=params["input_scaling"],
                     feedback_scaling=params["feedback_scaling"], ridge=params["ridge"],
                     leak_rate=params["leak_rate"])
-    Y_rest = Y[nt:]
-    n_colloc_region = task["n_colloc"]
-
-    def regions_for(cond):
-        nf = cond.get("n_colloc", n_colloc_region)
-        reg = {"colloc": slice(0, nf), "test": slice(n_colloc_region, None)}
-        if cond.get("total"):
-            reg["total"] = slice(0, None)
-        return reg
-
-    def evaluate(Y_hat, cond):
-        return {f"mse_{k}": mse(Y_hat[s], Y_rest[s], scale) for k, s in regions_for(cond).items()}
-
-    records, kept = [], {}
-    # the plain ESN: fitted once, evaluated for every condition
-    t0 = time.perf_counter()
-    esn_pred, esn_err, esn_flags = None, None, {}
-    try:
-        esn = ESNRegressor(**params).fit(U_tr, Y_tr)
-        esn_fit = time.perf_counter() - t0
-        esn_pred, esn_flags = recording(lambda: _free_run(esn, U[nt:], U_tr, Y_tr))
-        if not np.all(np.isfinite(esn_pred)):
-            raise FloatingPointError("non-finite prediction")
-    except Exception as exc:  # recorded as an excluded run
-        esn_err, esn_fit = f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
-    if task.get("keep"):
-        kept["data"] = dict(t=data.t, U=U, Y=Y, n_train=nt, n_colloc=n_colloc_region,
-                            dt=data.dt, state_names=data.plant.state_names,
-                            state_units=data.plant.state_units, scale=scale,
-                            plant=data.plant, input_range=data.input_range)
-        kept["pred"] = {"ESN": esn_pred}
-        kept["estimators"] = {"ESN": esn} if esn_err is None else {}
-        kept["history"] = {}
+    score = _Scorer(data.Y[nt:], scale, task["n_colloc"])
+    esn = _ESNRun.fit(params, data.U, data.Y, nt)
+    kept = _kept_data(data, nt, task["n_colloc"], scale, esn) if task.get("keep") else {}
+    records = []
     for cond in task["conditions"]:
         plant = physics_plant(data, cond.get("residual_params"))
-        rec = dict(base, table=cond["table"], condition=cond["condition"], model=PHYSICS_ALONE)
-        t0 = time.perf_counter()
-        try:
-            pred = physics_alone(plant, U[nt:], U_past=U_tr, Y_past=Y_tr, dt=data.dt)
-            rec.update(ok=True, error="", fit_time_s=time.perf_counter() - t0, n_iter=0)
-            rec.update(evaluate(pred, cond))
-            if task.get("keep") and not cond.get("residual_params"):
-                kept["pred"][PHYSICS_ALONE] = pred
-        except Exception as exc:  # an Euler run that diverges: recorded, never dropped
-            rec.update(ok=False, error=f"{type(exc).__name__}: {exc}",
-                       fit_time_s=time.perf_counter() - t0, n_iter=0)
-        records.append(rec)
+        row = dict(base, table=cond["table"], condition=cond["condition"])
+        records.append(_physics_record(dict(row, model=PHYSICS_ALONE), plant, data, nt, cond,
+                                       score, kept))
         for name, pi in cond["models"]:
-            rec = dict(base, table=cond["table"], condition=cond["condition"], model=name)
+            rec = dict(row, model=name)
             if pi is None:
-                rec.update(ok=esn_err is None, error=esn_err or "", fit_time_s=esn_fit, n_iter=1,
-                           **esn_flags)
-                if esn_err is None:
-                    rec.update(evaluate(esn_pred, cond))
+                rec.update(ok=esn.error is None, error=esn.error or "", fit_time_s=esn.fit_time,
+                           n_iter=1, **esn.flags)
+                if esn.error is None:
+                    rec.update(score(esn.prediction, cond))
                 records.append(rec)
                 continue
-            t0 = time.perf_counter()
-            try:
-                nf = cond.get("n_colloc", n_colloc_region)
-                residual = plant.residual(data.dt, scheme="euler")
-                hybrid = pi.get("estimator") == "hybrid"
-                est = (HybridESNRegressor(**params, residual=residual) if hybrid else
-                       PhysicsInformedESNRegressor(**params, residual=residual, **pi))
-                _, fit_flags = recording(lambda: est.fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]]))
-                fit_time = time.perf_counter() - t0
-                pred, flags = recording(lambda: _free_run(est, U[nt:], U_tr, Y_tr))
-                if not np.all(np.isfinite(pred)):
-                    raise FloatingPointError("non-finite prediction")
-                extra = (dict(winner=est.model_choice_.winner.label) if hybrid else
-                         refinement_record(est))
-                rec.update(ok=True, error="", fit_time_s=fit_time,
-                           n_iter=1 if hybrid else int(est.n_iter_), **extra,
-                           **{k: v or fit_flags[k] for k, v in flags.items()})
-                rec.update(evaluate(pred, cond))
-                if task.get("keep"):
-                    kept["pred"][name] = pred
-                    kept["history"][name] = {k: np.asarray(v).tolist()
-                                             for k, v in getattr(est, "history_", {}).items()}
-                    kept["estimators"][name] = est
-            except Exception as exc:  # recorded as an excluded run
-                rec.update(ok=False, error=f"{type(exc).__name__}: {exc}",
-                           fit_time_s=time.perf_counter() - t0, n_iter=0)
-                if task.get("debug"):
-                    traceback.print_exc()
-            records.append(rec)
+            records.append(_model_record(rec, name, pi, params, plant, data, nt, cond, score,
+                                         kept, task.get("debug")))
     return dict(records=records, kept=kept, search=search_info)

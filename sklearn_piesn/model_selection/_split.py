@@ -299,6 +299,62 @@ def _fix_hint():
     )
 
 
+def _check_fold(i, train, test, n_samples, washout):
+    """Raise the ValueError of fold ``i`` if it does not keep the sequence in time order."""
+    train, test = np.asarray(train), np.asarray(test)
+    if train.dtype == bool:
+        train = np.flatnonzero(train)
+    if test.dtype == bool:
+        test = np.flatnonzero(test)
+    if len(train) == 0 or len(test) == 0:
+        raise ValueError(f"cv fold {i} has an empty training or validation set.")
+    for name, idx in (("training", train), ("validation", test)):
+        if idx.min() < 0 or idx.max() >= n_samples:
+            raise ValueError(
+                f"cv fold {i}: {name} indices fall outside the {n_samples} rows."
+            )
+    if np.any(np.diff(train) != 1):
+        parts = _stretches(np.unique(train))
+        if np.any(np.diff(train) <= 0) and len(parts) == 1:
+            problem = "are not in increasing order"
+        else:
+            shown = ", ".join(f"{a}..{b - 1}" for a, b in parts[:3])
+            problem = (
+                f"join non-adjacent stretches ({shown}{', ...' if len(parts) > 3 else ''}) "
+                "into one sequence, so the reservoir would run across the jump as "
+                "if the rows were consecutive (what KFold and a mid-sequence "
+                "PredefinedSplit do)"
+            )
+        raise ValueError(f"cv fold {i}: the training rows {problem}. " + _fix_hint())
+    if np.any(np.diff(test) != 1):
+        raise ValueError(
+            f"cv fold {i}: the validation rows are not one increasing contiguous "
+            "stretch, so they cannot be scored as one free run. " + _fix_hint()
+        )
+    a, b = int(train[0]), int(train[-1]) + 1
+    t0, t1 = int(test[0]), int(test[-1]) + 1
+    if a > t0:
+        raise ValueError(
+            f"cv fold {i}: the training rows {a}..{b - 1} lie after validation "
+            f"rows {t0}..{t1 - 1}; the model would be trained on the future of "
+            "what it is scored on. " + _fix_hint()
+        )
+    overlap = max(0, min(b, t1) - t0)
+    if b >= t1:
+        raise ValueError(
+            f"cv fold {i}: the training rows {a}..{b - 1} cover the whole "
+            f"validation fold {t0}..{t1 - 1}; nothing is left to score honestly."
+        )
+    if washout is not None and overlap > washout:
+        raise ValueError(
+            f"cv fold {i}: the first {overlap} rows of the validation fold are "
+            f"training rows, but the estimator's washout={washout} uses only "
+            f"{washout} rows as history, so score would include "
+            f"{overlap - washout} rows it was trained on. Set the splitter's "
+            f"history={washout} (the estimator's washout)."
+        )
+
+
 def check_time_cv(cv, n_samples, *, estimator=None, groups=None):
     """Check that a cross-validation strategy keeps one sequence in time order.
 
@@ -371,58 +427,7 @@ def check_time_cv(cv, n_samples, *, estimator=None, groups=None):
     n_folds = 0
     for i, (train, test) in enumerate(cv.split(X, None, groups)):
         n_folds += 1
-        train, test = np.asarray(train), np.asarray(test)
-        if train.dtype == bool:
-            train = np.flatnonzero(train)
-        if test.dtype == bool:
-            test = np.flatnonzero(test)
-        if len(train) == 0 or len(test) == 0:
-            raise ValueError(f"cv fold {i} has an empty training or validation set.")
-        for name, idx in (("training", train), ("validation", test)):
-            if idx.min() < 0 or idx.max() >= n_samples:
-                raise ValueError(
-                    f"cv fold {i}: {name} indices fall outside the {n_samples} rows."
-                )
-        if np.any(np.diff(train) != 1):
-            parts = _stretches(np.unique(train))
-            if np.any(np.diff(train) <= 0) and len(parts) == 1:
-                problem = "are not in increasing order"
-            else:
-                shown = ", ".join(f"{a}..{b - 1}" for a, b in parts[:3])
-                problem = (
-                    f"join non-adjacent stretches ({shown}{', ...' if len(parts) > 3 else ''}) "
-                    "into one sequence, so the reservoir would run across the jump as "
-                    "if the rows were consecutive (what KFold and a mid-sequence "
-                    "PredefinedSplit do)"
-                )
-            raise ValueError(f"cv fold {i}: the training rows {problem}. " + _fix_hint())
-        if np.any(np.diff(test) != 1):
-            raise ValueError(
-                f"cv fold {i}: the validation rows are not one increasing contiguous "
-                "stretch, so they cannot be scored as one free run. " + _fix_hint()
-            )
-        a, b = int(train[0]), int(train[-1]) + 1
-        t0, t1 = int(test[0]), int(test[-1]) + 1
-        if a > t0:
-            raise ValueError(
-                f"cv fold {i}: the training rows {a}..{b - 1} lie after validation "
-                f"rows {t0}..{t1 - 1}; the model would be trained on the future of "
-                "what it is scored on. " + _fix_hint()
-            )
-        overlap = max(0, min(b, t1) - t0)
-        if b >= t1:
-            raise ValueError(
-                f"cv fold {i}: the training rows {a}..{b - 1} cover the whole "
-                f"validation fold {t0}..{t1 - 1}; nothing is left to score honestly."
-            )
-        if washout is not None and overlap > washout:
-            raise ValueError(
-                f"cv fold {i}: the first {overlap} rows of the validation fold are "
-                f"training rows, but the estimator's washout={washout} uses only "
-                f"{washout} rows as history, so score would include "
-                f"{overlap - washout} rows it was trained on. Set the splitter's "
-                f"history={washout} (the estimator's washout)."
-            )
+        _check_fold(i, train, test, n_samples, washout)
     if n_folds == 0:
         raise ValueError(f"cv={cv!r} yields no folds.")
     history = getattr(cv, "history", None)
