@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from sklearn_piesn import ESNRegressor, HybridESNRegressor
-from sklearn_piesn._experiments._greybox import FourTankWithLeaks
+from sklearn_piesn._experiments._mismatch_setup import FourTankWithLeaks
 from sklearn_piesn._rollout import solve_forward
 from sklearn_piesn.exceptions import ModelChoiceWarning
 from sklearn_piesn.datasets import make_four_tank

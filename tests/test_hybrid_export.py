@@ -8,7 +8,7 @@ import torch
 from numpy.testing import assert_allclose
 
 from sklearn_piesn import HybridESNRegressor
-from sklearn_piesn._experiments._greybox import FourTankWithLeaks
+from sklearn_piesn._experiments._mismatch_setup import FourTankWithLeaks
 from sklearn_piesn.control import HybridModule, NetworkModule
 from sklearn_piesn.datasets import make_four_tank
 from sklearn_piesn.exceptions import ModelChoiceWarning

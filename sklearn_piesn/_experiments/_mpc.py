@@ -29,7 +29,7 @@ from .._piesn import PhysicsInformedESNRegressor
 from .._rollout import for_solving
 from ..datasets import make_four_tank
 from ..systems import FourTank
-from ._greybox import FourTankWithLeaks
+from ._mismatch_setup import FourTankWithLeaks
 from ._settings import FOUR_TANK_ESN
 
 #: The plant starts in the steady state of these pump voltages (V) ...
