@@ -7,7 +7,8 @@ numbers follow any improvement of the estimators.
 """
 
 from ._core import ExperimentResult, format_table, mean_std, reduction_pct, summarize
-from ._definitions import EXPERIMENTS, PROFILES, Context, run_experiment
+from ._definitions import PROFILES, Context
+from ._registry import EXPERIMENTS, run_experiment
 from ._published import PUBLISHED
 
 #: The experiments, in the order of ``reproduce all``.
