@@ -1,0 +1,215 @@
+"""The multiple-shooting least-squares problem of the parameter estimate.
+
+:func:`sklearn_piesn._estimation.estimate_physics` (see its module for the
+method and why) builds one :class:`_Problem` from the measured record: the
+record cut into windows, each window started from its own full state, the
+residual's trainable parameters in their unconstrained coordinates.  The
+problem evaluates the weighted residual vector
+
+.. math::
+
+    r(z) = \Big[\frac{C x_k(t; s_k, \theta) - y(a_k + t)}{\sigma_y};\;
+           \frac{x_k(L; s_k, \theta) - s_{k+1}}{\sigma_c}\Big]
+
+and its Jacobian (batched forward differences) for Levenberg-Marquardt.
+"""
+
+import copy
+
+import numpy as np
+
+from .._rollout import chord_matrix, numpy_backend, numpy_view as _numpy_view
+
+__all__ = ["_Problem"]
+
+
+def _windows(lengths, window):
+    """(sequence, start, n_valid_states, is_last) of every window."""
+    out = []
+    for i, T in enumerate(lengths):
+        starts = list(range(0, max(T - 1, 1), window))
+        for j, a in enumerate(starts):
+            last = j == len(starts) - 1
+            out.append((i, a, min(window + 1, T - a), last))
+    return out
+
+
+class _Problem:
+    """The multiple-shooting least-squares problem (numpy, difference Jacobians).
+
+    Forward-mode automatic differentiation would give exact sensitivities,
+    but on the CPU it costs some fifty plain evaluations per operation, so
+    the Jacobian is taken by forward differences of plain batched rollouts:
+    one rollout with every window's start perturbed in each state component
+    at once (``(1 + n) K`` rows), and one per parameter.
+    """
+
+    def __init__(self, residual, sequences, observed, n_states, scale, params, window,
+                 noise, dtype, device):
+        self.residual = residual
+        self.params = params  # [(name, parameter)] trainable
+        self.shapes = [tuple(p.shape) for _, p in params]
+        self.sizes = [int(np.prod(s)) for s in self.shapes]
+        self.n_theta = int(sum(self.sizes))
+        self.n = n_states
+        self.observed = np.asarray(observed)
+        self.scale = np.asarray(scale, float)
+        self.L = window
+        self.dtype, self.device = dtype, device
+        lengths = [len(U) for U, _ in sequences]
+        self.windows = _windows(lengths, window)
+        K = len(self.windows)
+        self.K = K
+        m = sequences[0][0].shape[1]
+        U_w = np.empty((window, K, m))
+        Y_w = np.zeros((window + 1, K, len(self.observed)))
+        mask = np.zeros((window + 1, K), dtype=bool)
+        for k, (i, a, n_valid, last) in enumerate(self.windows):
+            U, Y = sequences[i]
+            idx = np.minimum(np.arange(a, a + window), len(U) - 1)
+            U_w[:, k] = U[idx]
+            Y_w[:n_valid, k] = Y[a:a + n_valid]
+            mask[:n_valid, k] = True
+            if not last:
+                mask[window, k] = False  # the next window's start measures it
+        self.mask = mask
+        self.Y_w = Y_w
+        self.U_w = U_w
+        self.sig_y = noise  # (n_obs,), physical
+        # continuity of consecutive windows, three times tighter than the noise
+        sig_c = np.full(n_states, 1.0) * np.median(noise / self.scale[self.observed])
+        self.sig_c = np.maximum(sig_c / 3.0, 1e-6) * self.scale
+        self.links = [k for k, w in enumerate(self.windows)
+                      if not w[3] and k + 1 < K and self.windows[k + 1][0] == w[0]]
+        self.next_of_links = [k + 1 for k in self.links]
+        self.A_inv, self.updates = None, 1
+        self.t_idx, self.k_idx = np.nonzero(mask)
+        self._module = copy.deepcopy(residual) if params else None
+        self._fast = _numpy_view(residual) is not None
+
+    # -- the residual at given parameters, as a numpy function
+    def function(self, theta):
+        """``F(x_next, x, u)`` on numpy arrays with the parameters ``theta``."""
+        if not self.params:
+            backend = getattr(self, "_backend", None)
+            if backend is None:
+                x = np.zeros((1, self.n))
+                backend = self._backend = numpy_backend(self.residual, x, self.U_w[0, :1])
+            return _as_numpy(self.residual, backend, self.dtype, self.device)
+        import torch
+
+        with torch.no_grad():
+            start = 0
+            for (name, _), size, shape in zip(self.params, self.sizes, self.shapes):
+                p = self._module.get_parameter(name)
+                p.copy_(torch.as_tensor(theta[start:start + size], dtype=p.dtype).reshape(shape))
+                start += size
+        fast = _numpy_view(self._module) if self._fast else None
+        if fast is not None:
+            return fast
+        return _as_numpy(copy.deepcopy(self._module), "torch", self.dtype, self.device)
+
+    def prepare(self, theta, S):
+        """Chord matrix and updates per step at the current point."""
+        f = self.function(theta)
+        x = S[:1].copy()
+        u = self.U_w[0, :1]
+        self.A_inv = chord_matrix(f, x, u, self.scale, "numpy")
+        # an explicit scheme is solved exactly by one update
+        x1 = x - f(x, x, u) @ self.A_inv.T
+        r1 = f(x1, x, u)
+        self.updates = 1 if np.all(np.abs(r1) <= 1e-10 * (np.abs(x1) + self.scale)) else 4
+
+    def simulate(self, f, S, U_w=None):
+        """Rollouts of every window from the rows of ``S``: (L + 1, rows, n)."""
+        U_w = self.U_w if U_w is None else U_w
+        X = np.empty((self.L + 1,) + S.shape)
+        X[0] = x = S
+        A_t = self.A_inv.T
+        with np.errstate(all="ignore"):
+            for t in range(self.L):
+                prev = x
+                for _ in range(self.updates):
+                    x = x - f(x, prev, U_w[t]) @ A_t
+                X[t + 1] = x
+        return X
+
+    def split(self, z):
+        theta = z[:self.n_theta]
+        S = z[self.n_theta:].reshape(self.K, self.n) * self.scale
+        return theta, S
+
+    def errors(self, X, S):
+        """Weighted residual vector from window rollouts ``X`` (L + 1, K, n)."""
+        meas = (X[:, :, self.observed] - self.Y_w) / self.sig_y
+        parts = [meas[self.t_idx, self.k_idx].reshape(-1)]
+        if self.links:
+            parts.append(((X[self.L, self.links] - S[self.next_of_links]) / self.sig_c).reshape(-1))
+        return np.concatenate(parts)
+
+    def residual_vector(self, z):
+        theta, S = self.split(z)
+        return self.errors(self.simulate(self.function(theta), S), S)
+
+    def jacobian(self, z):
+        """Residual vector and its Jacobian with respect to ``z`` (differences)."""
+        theta, S = self.split(z)
+        n, K = self.n, self.K
+        f = self.function(theta)
+        h = 1e-6  # in the normalised state coordinates
+        S_rep = np.concatenate([S] + [S + h * self.scale[i] * np.eye(n)[i] for i in range(n)])
+        U_rep = np.concatenate([self.U_w] * (n + 1), axis=1)
+        X_all = self.simulate(f, S_rep, U_rep)
+        X = X_all[:, :K]
+        e = self.errors(X, S)
+        dX = (X_all[:, K:].reshape(self.L + 1, n, K, n) - X[:, None]) / h  # (t, i, k, state)
+        cols = []
+        for j in range(self.n_theta):
+            step = 1e-6 * max(1.0, abs(theta[j]))
+            th = theta.copy()
+            th[j] += step
+            Xj = self.simulate(self.function(th), S)
+            cols.append(self._error_derivative((Xj - X) / step))
+        state_cols = self._state_jacobian(dX)
+        J = np.column_stack(cols + [state_cols]) if cols else state_cols
+        return e, J
+
+    def _error_derivative(self, dX):
+        """Derivative of the residual vector for parameter rollout derivatives ``dX``."""
+        meas = dX[:, :, self.observed] / self.sig_y
+        parts = [meas[self.t_idx, self.k_idx].reshape(-1)]
+        if self.links:
+            parts.append((dX[self.L, self.links] / self.sig_c).reshape(-1))
+        return np.concatenate(parts)
+
+    def _state_jacobian(self, dX):
+        """Columns of the window states: dense (rows, K * n)."""
+        n = self.n
+        obs = self.observed
+        t_idx, k_idx = self.t_idx, self.k_idx
+        m_rows = len(t_idx) * len(obs) + len(self.links) * n
+        J = np.zeros((m_rows, self.K * n))
+        block = dX[t_idx, :, k_idx][:, :, obs] / self.sig_y  # (rows_tk, i, j)
+        rows = np.arange(len(t_idx))[:, None] * len(obs) + np.arange(len(obs))[None, :]
+        for i in range(n):
+            J[rows, (k_idx * n + i)[:, None]] = block[:, i, :]
+        base = len(t_idx) * len(obs)
+        diag = np.diag(self.scale / self.sig_c)
+        for r, k in enumerate(self.links):
+            rows_r = slice(base + r * n, base + (r + 1) * n)
+            J[rows_r, k * n:(k + 1) * n] = dX[self.L, :, k].T / self.sig_c[:, None]
+            J[rows_r, (k + 1) * n:(k + 2) * n] -= diag
+        return J
+
+
+def _as_numpy(residual, backend, dtype, device):
+    """A residual as a function of numpy arrays (through torch if it needs it)."""
+    if backend == "numpy":
+        return residual
+    import torch
+
+    def f(xn, x, u):
+        with torch.no_grad():
+            t = lambda a: torch.as_tensor(a, dtype=dtype, device=device)  # noqa: E731
+            return residual(t(xn), t(x), t(u)).cpu().numpy().astype(float)
+    return f
