@@ -1,0 +1,176 @@
+"""Checks of the arrays a user passes, each error naming the argument to change.
+
+scikit-learn's own checks name every input ``X`` or ``y``; the estimators of
+this package take ``U``, ``Y``, ``U_past``, ``Y_past`` and lists of them, so
+these checks name those, and the fix.
+"""
+
+import numpy as np
+import scipy.sparse as sp
+from sklearn.utils.validation import (
+    _check_feature_names,
+    _get_feature_names,
+    check_array,
+    validate_data,
+)
+
+from . import _sequences
+
+__all__ = ["check_dense_finite", "names_of_sequences", "PredictionInputsMixin"]
+
+
+def check_dense_finite(A, name):
+    """Refuse a sparse or non-finite ``A`` with a message naming the argument.
+
+    scikit-learn's own checks name every input ``X`` or ``y``; here the caller
+    passed ``U``, ``Y`` or ``U_past``.  Returns ``np.asarray(A).shape``.
+    """
+    if sp.issparse(A):
+        raise TypeError(f"{name} is a sparse matrix; pass a dense array ({name}.toarray()).")
+    a = _sequences.as_array(A, name)
+    if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+        raise ValueError(f"Input {name} contains NaN or infinity.")
+    return a.shape
+
+
+def names_of_sequences(seqs, name):
+    """The column names shared by every sequence of a list (None without names).
+
+    A list of DataFrames is stacked as arrays, which drops the names, so they
+    are compared here: every sequence needs the same columns in the same order.
+    """
+    names = [_get_feature_names(s) for s in seqs]
+    if all(n is None for n in names):
+        return None
+    first = names[0]
+    for i, n in enumerate(names):
+        if n is None or first is None or list(n) != list(first):
+            got = "no column names" if n is None else f"columns {list(n)}"
+            ref = "no column names" if first is None else f"columns {list(first)}"
+            raise ValueError(
+                f"{name}[{i}] has {got} but {name}[0] has {ref}: every sequence of "
+                f"{name} needs the same columns, in the same order."
+            )
+    return first
+
+
+class PredictionInputsMixin:
+    """The checks of ``U``, ``U_past`` and ``Y_past`` at prediction, for a fitted estimator.
+
+    Needs ``n_features_in_``, ``n_outputs_`` and, where fit saw frames,
+    ``feature_names_in_`` and ``output_names_in_``.
+    """
+
+    def _check_n_inputs(self, n_columns, name="U"):
+        if n_columns != self.n_features_in_:
+            raise ValueError(
+                f"{name} has {n_columns} input columns but the estimator was fitted with "
+                f"{self.n_features_in_} (X has {n_columns} features, but "
+                f"{type(self).__name__} is expecting {self.n_features_in_} features "
+                "as input); pass the inputs in the columns and order used in fit."
+            )
+
+    def _check_input_names(self, U, name):
+        """Refuse a frame whose columns are not those of fit, naming the argument.
+
+        Only frames with names against an estimator fitted with names: the
+        other cases are scikit-learn's warnings, left to ``validate_data``.
+        Returns whether ``U`` had names that were checked.
+        """
+        names = _get_feature_names(U)
+        if names is None or getattr(self, "feature_names_in_", None) is None:
+            return False
+        try:
+            _check_feature_names(self, U, reset=False)
+        except ValueError as exc:
+            raise ValueError(
+                f"The columns of {name} are not the input columns of fit in their order: "
+                f"expected {list(self.feature_names_in_)} (feature_names_in_), got "
+                f"{list(names)}. {str(exc).strip()}"
+            ) from None
+        return True
+
+    def _check_output_names(self, Y, name):
+        """Refuse measured outputs whose column names are not those of fit, in order.
+
+        A frame of outputs in another column order would otherwise be read
+        in the order of fit without a word; arrays carry no names to check.
+        """
+        names = _get_feature_names(Y)
+        expected = getattr(self, "output_names_in_", None)
+        if names is None or expected is None or list(names) == list(expected):
+            return
+        unseen = [n for n in names if n not in set(expected)]
+        missing = [n for n in expected if n not in set(names)]
+        fix = (f"reorder them, e.g. {name}[list(est.output_names_in_)]"
+               if not unseen and not missing and len(names) == len(expected) else
+               f"unseen at fit: {unseen}, missing: {missing}")
+        raise ValueError(
+            f"The columns of {name} are not the output columns of fit in their order: "
+            f"expected {list(expected)} (output_names_in_), got {list(names)}; {fix}."
+        )
+
+    def _validate_inputs(self, U, name="U"):
+        """Validate prediction inputs; returns physical (2-D or 3-D) arrays.
+
+        ``name`` is the argument's name in error messages (``U``, ``U_past``).
+        """
+        if _sequences.is_sequence_collection(U, name):
+            named = []
+            for i, u in enumerate(U):
+                shape = check_dense_finite(u, f"{name}[{i}]")
+                if len(shape) == 2:  # before stacking, whose error names no sequence
+                    self._check_n_inputs(shape[1], f"{name}[{i}]")
+                named.append(self._check_input_names(u, f"{name}[{i}]"))
+            seqs = [np.asarray(u, dtype=np.float64) for u in U]
+            lengths = {len(u) for u in seqs}
+            if len(lengths) > 1:
+                raise ValueError(
+                    f"The scenarios in {name} have different numbers of steps "
+                    f"({sorted(lengths)}); a batched prediction needs scenarios of "
+                    "equal length: predict them in separate calls or pad them."
+                )
+            batch = np.stack(seqs) if seqs else np.empty((0, 0, self.n_features_in_))
+            self._check_n_inputs(batch.shape[-1], name)
+            flat = batch.reshape(-1, batch.shape[-1])
+            if named and all(named):
+                # every frame's names were checked; validate_data would see the
+                # stacked array without names and warn that they are missing
+                flat = check_array(flat, dtype=np.float64, input_name=name)
+            else:
+                flat = validate_data(self, flat, dtype=np.float64, reset=False)
+            return flat.reshape(batch.shape)
+        check_dense_finite(U, name)
+        self._check_input_names(U, name)
+        U = np.asarray(U) if not hasattr(U, "columns") else U
+        n_cols = U.shape[1] if getattr(U, "ndim", 0) == 2 else None
+        if n_cols is not None:
+            self._check_n_inputs(n_cols, name)
+        return validate_data(self, U, dtype=np.float64, reset=False)
+
+    def _validate_outputs(self, Y, n_steps, name="Y_past", u_name="U_past"):
+        """Validate measured outputs (physical, 2-D or 3-D) against ``n_steps``."""
+        if isinstance(Y, (list, tuple)):  # a batch of histories, maybe frames
+            for i, y in enumerate(Y):
+                self._check_output_names(y, f"{name}[{i}]")
+        else:
+            self._check_output_names(Y, name)
+        Y = _sequences.as_array(Y, name, np.float64)
+        n_out = self.n_outputs_
+        if Y.ndim == len(n_steps) and n_out == 1:
+            Y = Y[..., None]
+        if Y.shape[:-1] != n_steps or Y.shape[-1] != n_out:
+            if Y.shape[-1:] == (n_out,) and Y.ndim == len(n_steps) + 1:
+                raise ValueError(
+                    f"{u_name} has {n_steps[-1]} steps but {name} has "
+                    f"{Y.shape[-2]}; pass the measured outputs of the same steps as "
+                    f"{u_name}." if Y.shape[:-2] == n_steps[:-1] else
+                    f"{name} holds {Y.shape[0]} scenarios but {u_name} holds "
+                    f"{n_steps[0]}; give one history per scenario."
+                )
+            raise ValueError(
+                f"{name} must have shape {n_steps + (n_out,)}; got {Y.shape}."
+            )
+        if not np.all(np.isfinite(Y)):
+            raise ValueError(f"Input {name} contains NaN or infinity.")
+        return Y
