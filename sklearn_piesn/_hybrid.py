@@ -12,7 +12,7 @@ from sklearn.utils.validation import check_is_fitted
 from . import _sequences
 from ._arguments import store_arguments
 from ._esn import ESNRegressor
-from ._piesn_fit import _rescale_hidden, _span, _state_scale
+from .training._state_scaling import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range
 from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning

@@ -11,8 +11,6 @@ from ._esn import ESNRegressor
 from .physics._inputs import PhysicsInputsMixin
 
 _DTYPES = ("float64", "float32")
-#: Fewest held-out steps for a trust decision, and fewest steps before them.
-_MIN_HELD_OUT = 20
 
 
 class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):

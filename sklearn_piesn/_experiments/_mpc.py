@@ -80,7 +80,6 @@ def _settings(ctx):
 
 def _fit_models(ctx, s, data):
     """The three networks, fitted through the public API; their fit times and warnings."""
-    import time
 
     common = dict(s["esn"], input_range=data.input_range, output_range=data.output_range,
                   random_state=ctx.seed)
@@ -95,10 +94,15 @@ def _fit_models(ctx, s, data):
             residual=FourTank(**WRONG_OUTLETS).residual(data.dt, estimate=("a1", "a2")),
             **common, **ctx.pi_extra), dict(u_colloc=colloc)),
     }
+    return _fit_each({n: v for n, v in specs.items() if n in s["models"]}, U, Y)
+
+
+def _fit_each(specs, U, Y):
+    """Fit every ``(estimator, fit kwargs)`` of ``specs``: the fits, times and warnings."""
+    import time
+
     fitted, info = {}, {}
     for name, (est, kw) in specs.items():
-        if name not in s["models"]:
-            continue
         t0 = time.perf_counter()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -106,14 +110,13 @@ def _fit_models(ctx, s, data):
         fitted[name] = est
         info[name] = dict(fit_time_s=time.perf_counter() - t0,
                           fit_warnings="; ".join(sorted({w.category.__name__ for w in caught})))
-        if hasattr(est, "physics_params_") and est.physics_params_:
+        if getattr(est, "physics_params_", None):
             info[name].update({f"estimated_{k}": v.value for k, v in est.physics_params_.items()})
     return fitted, info
 
 
 def _fit_leak_models(ctx, s, data):
     """The networks of the leak scenario: the user's physics has no leak."""
-    import time
 
     common = dict(s["esn"], input_range=data.input_range, output_range=data.output_range,
                   random_state=ctx.seed)
@@ -129,17 +132,7 @@ def _fit_leak_models(ctx, s, data):
                                                  **ctx.pi_extra), dict(u_colloc=colloc)),
         "hybrid": (HybridESNRegressor(residual=physics(), **common), {}),
     }
-    fitted, info = {}, {}
-    for name, (est, kw) in specs.items():
-        t0 = time.perf_counter()
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            est.fit(U, Y, **kw)
-        fitted[name] = est
-        info[name] = dict(fit_time_s=time.perf_counter() - t0,
-                          fit_warnings="; ".join(sorted({w.category.__name__ for w in caught})))
-        if getattr(est, "physics_params_", None):
-            info[name].update({f"estimated_{k}": v.value for k, v in est.physics_params_.items()})
+    fitted, info = _fit_each(specs, U, Y)
     hybrid = fitted["hybrid"]
     info["hybrid"]["winner"] = hybrid.model_choice_.winner.label
     # the physics alone with the hybrid's estimates (its own estimate on the record)

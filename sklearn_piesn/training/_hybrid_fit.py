@@ -23,14 +23,12 @@ from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
 from ._hybrid_network import RunState
-from ._rule import CandidateScore, ModelChoice, choose, penalised_error
+from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "physics_run", "esn_network",
            "esn_readout", "make_step", "unvalidated_choice"]
 
-#: Fewest held-out steps of a sequence, and fewest steps before them beyond the washout.
-MIN_HELD_OUT = 20
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
 #: the best ridge of a correction spans 10^4 between clean and noisy data, and
 #: where the equations are right the strongest ridges (a correction near zero,

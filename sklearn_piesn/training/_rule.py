@@ -49,6 +49,11 @@ RULE = ("the simplest model whose normalised mean squared error over the held-ou
         "within one standard error of the lowest")
 #: Contiguous blocks of the held-out stretch for the standard error.
 N_BLOCKS = 10
+#: Fewest held-out steps of a sequence, and fewest steps before them beyond
+#: the washout: below 20 steps, the 10 blocks of the standard error hold one
+#: or two steps each and the error of a free run is mostly its first steps'.
+#: (The PI-ESN-a's trust decision uses the same floor.)
+MIN_HELD_OUT = 20
 #: The hybrid variants from the one closest to the physics to the farthest.
 _VARIANT_ORDER = ("output", "parallel", "full", "input")
 

@@ -1,0 +1,89 @@
+"""Algorithm 1 (the dissertation's refinement) wired to a physics-informed fit.
+
+:func:`_refine` builds the refinement's problem from the fit's stages (the
+teacher-forced rows as the data term, the collocation segments and the
+residual as the physics term, the held-out end of the record as the
+acceptance check) and runs :func:`sklearn_piesn._refinement.refine` with the
+estimator's optimizer settings:
+
+.. math::
+
+    \min_{W^{out}}\; \tfrac{1}{2 s_d^2} J_{data}(W^{out})
+    + \tfrac{1}{2 s_f^2} J_{phy}(W^{out}) + \log s_d s_f
+
+(eq. 37 with the self-adaptive weights; fixed weights ``lambda_data``,
+``lambda_physics`` otherwise).
+"""
+
+import numpy as np
+
+__all__ = ["_refine", "_residual_scale"]
+
+
+def _residual_scale(est, k):
+    """``residual_scale_`` when it does not need a free run."""
+    if isinstance(est.residual_scale, str):
+        return est.output_scaler_.scale_.copy() if k == est.n_states_ else None
+    if est.residual_scale is None:
+        return np.ones(k)
+    scale = np.asarray(est.residual_scale, dtype=float).reshape(-1)
+    if scale.shape != (k,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
+        raise ValueError(
+            f"residual_scale must hold {k} positive finite numbers (one per "
+            f"residual component); got {est.residual_scale!r}."
+        )
+    return scale
+
+
+def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_scale, held,
+            plans, lo_s, hi_s, max_iter):
+    """Algorithm 1's refinement from ``W_start``; returns it and its record."""
+    import torch
+
+    from .._physics import PhysicsLoss
+    from .._refinement import (CollocationRunner, DataTerm, GaussNewtonStep, GradientStep,
+                              HeldOutCheck, TrainingProblem, refine)
+
+    sc = est.output_scaler_
+    Phi = np.vstack([r.features for r in rows])
+    T = np.vstack([r.targets for r in rows])
+    pen = np.ones(Phi.shape[1])
+    if est.fit_intercept:
+        pen[-1] = 0.0
+    try:
+        device = torch.device(est.device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"device={est.device!r} is not a torch device: {exc}") from None
+    dtype = getattr(torch, est.dtype)
+    runner = CollocationRunner(net, segments)
+    if residual_scale is None:
+        probe = PhysicsLoss(residual, sc.offset_, sc.scale_, None, device, dtype)
+        r = probe.evaluate(runner.design(W_start), W_start)
+        scale = np.sqrt(np.mean(r ** 2, axis=0)) if r.size else np.ones(r.shape[1])
+        residual_scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    physics = PhysicsLoss(residual, sc.offset_, sc.scale_, residual_scale, device, dtype)
+    data = DataTerm(Phi, T, est.ridge, pen, net.measured)
+    reference = (np.vstack([sc.transform(t) for t in trajectories])
+                 if trajectories is not None else None)
+    held_out = None
+    if held is not None:
+        U_last, X_last, n_head = held
+        probe_U = np.concatenate([s.U_s for s in segments]) if segments else U_last[n_head:][::-1]
+        held_out = HeldOutCheck(net, U_last[:n_head], X_last[:n_head], U_last[n_head:],
+                                X_last[n_head:], probe_U, lo_s, hi_s)
+    problem = TrainingProblem(data, physics, runner, est.loss_weighting, est.lambda_data,
+                              est.lambda_physics, tuple(float(v) for v in est.s_init),
+                              data_floor=data.mse(W_start), reference=reference,
+                              held_out=held_out)
+    if est.optimizer == "gauss-newton":
+        step = GaussNewtonStep(est.damping)
+    else:
+        step = GradientStep(est.optimizer, est.learning_rate, est.inner_iter,
+                            est.loss_weighting == "adaptive")
+    out = refine(problem, W_start, step, max_iter=max_iter, tol=est.tol,
+                 n_iter_no_change=est.n_iter_no_change, verbose=est.verbose,
+                 callback=est.callback)
+    s_pair = None
+    if est.loss_weighting == "adaptive":
+        s_pair = out.s if out.s is not None else (out.history["s_d"][-1], out.history["s_f"][-1])
+    return out.W, out.history, out.n_iter, s_pair, residual_scale
