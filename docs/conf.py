@@ -217,7 +217,7 @@ def _results_tables():
 
 
 def _main_toc():
-    pages = ["install", "user_guide/index", "api", "results", "cli"]
+    pages = ["install", "user_guide/index", "api", "results", "cli", "developers"]
     if WITH_GALLERY:
         pages.insert(2, "auto_examples/index")
     body = "\n".join(f"   {p}" for p in pages)

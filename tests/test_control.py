@@ -319,13 +319,15 @@ def test_reproduce_mpc_tiny_run_reports_what_its_loops_did(tmp_path):
     pytest.importorskip("matplotlib").use("Agg")
     result = run_experiment("mpc", Context(profile="tiny", seed=0, progress=False))
     files = {f.rsplit("/", 1)[-1] for f in result.save(str(tmp_path))}
-    assert {"summary.csv", "runs.csv", "results.json", "mpc_tracking.png"} <= files
+    assert {"summary.csv", "runs.csv", "results.json", "mpc_tracking.png",
+            "mpc_leak_tracking.png"} <= files
     models = {r["model"] for r in result.records}
     assert {"true physics", "ESN", "PI-ESN-a"} <= models
+    leak = {r["model"] for r in result.records if "leak" in r["table"]}
+    assert leak == {"true physics", "estimated physics (a1, a2)", "ESN", "PI-ESN-a", "hybrid"}
     # the IAE rows are the stored closed loops' own |h - r| (two paths agree)
-    loops = result.extra["closed_loops"]["model predictions"]
     for rec in result.records:
-        loop = loops[rec["model"]]
+        loop = result.extra["closed_loops"][f"{rec['table']}: {rec['condition']}"][rec["model"]]
         err = np.abs(loop["Y"][1:, :2] - loop["set_points"][1:])
         assert_allclose([rec["iae_h1"], rec["iae_h2"]], err.sum(axis=0))
         assert rec["violations"] == 0
