@@ -30,7 +30,7 @@ Examples
 
 __all__ = ["OutputRangeWarning", "PhysicsMismatchWarning", "PhysicsNotUsedWarning",
            "IdentifiabilityWarning", "ShortHistoryWarning", "ModelChoiceWarning",
-           "PhysicsSolveError"]
+           "UnstableRefitWarning", "PhysicsSolveError"]
 
 
 class OutputRangeWarning(UserWarning):
@@ -169,6 +169,25 @@ class ModelChoiceWarning(UserWarning):
     >>> from sklearn_piesn.exceptions import ModelChoiceWarning
     >>> with warnings.catch_warnings():
     ...     warnings.simplefilter("ignore", ModelChoiceWarning)
+    """
+
+
+class UnstableRefitWarning(UserWarning):
+    """A search's refit on all the data is not the candidate the folds scored best.
+
+    Raised by :func:`~sklearn_piesn.model_selection.grid_search` and
+    :func:`~sklearn_piesn.model_selection.optuna_search` when the refit of
+    the best-scored candidate left its output envelope in a free run, so the
+    search kept the next stable one (``best_*`` then name the one kept and
+    ``rejected_refits_`` those passed over), or when no refit of the first
+    candidates was stable, so the estimator returned is unstable.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from sklearn_piesn.exceptions import UnstableRefitWarning
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("error", UnstableRefitWarning)
     """
 
 

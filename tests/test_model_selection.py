@@ -8,6 +8,8 @@ import warnings
 
 import numpy as np
 import pytest
+
+from sklearn_piesn.exceptions import UnstableRefitWarning
 from numpy.testing import assert_allclose
 from sklearn.base import clone
 from sklearn.metrics import mean_squared_error, r2_score
@@ -588,7 +590,9 @@ def test_an_unstable_refit_gives_way_to_the_next_candidate():
                         feedback_scaling=0.357, spectral_radius=0.224, leak_rate=0.157,
                         feedback_noise=0.02)
     cv = ContiguousSplit(500, 300, history=50)
-    search = grid_search(base, U, Y, param_grid={"ridge": [1e-5, 1e-3]}, cv=cv)
+    with pytest.warns(UnstableRefitWarning, match="keeps the next stable one") as rec:
+        search = grid_search(base, U, Y, param_grid={"ridge": [1e-5, 1e-3]}, cv=cv)
+    assert rec[0].filename == __file__           # at the user's call, not in the package
     scores = search.cv_results_["mean_test_score"]
     assert scores[0] > scores[1]                       # the fold prefers the weak ridge
     assert search.best_params_ == {"ridge": 1e-3}      # its refit diverges
@@ -598,6 +602,15 @@ def test_an_unstable_refit_gives_way_to_the_next_candidate():
     assert unstable._evaluate_free_run(U[450:], Y[450:]).unstable
     P = search.best_estimator_.predict(d.U[800:], U_past=U, Y_past=Y)
     assert not search.best_estimator_.output_excursion(P).far
+    # with one try only, no stable refit is found: the unstable best is returned, and said
+    import sklearn_piesn.model_selection._common as common
+    try:
+        common.REFIT_TRIES, tries = 1, common.REFIT_TRIES
+        with pytest.warns(UnstableRefitWarning, match="unstable there"):
+            search = grid_search(base, U, Y, param_grid={"ridge": [1e-5, 1e-3]}, cv=cv)
+    finally:
+        common.REFIT_TRIES = tries
+    assert search.best_params_ == {"ridge": 1e-5} and search.rejected_refits_ == [{"ridge": 1e-5}]
 
 
 def test_physics_scorer_rewards_following_the_physics():

@@ -1,11 +1,14 @@
 """Checks shared by the search helpers."""
 
 import difflib
+import warnings
 
 import numpy as np
 
 from sklearn.utils.validation import _num_samples
 
+from .._warn import user_stacklevel
+from ..exceptions import UnstableRefitWarning
 from ._split import ContiguousSplit, check_time_cv
 
 
@@ -75,6 +78,12 @@ def probed_refit(estimator, U, y, cv, ranked, fit_params, first=None):
         The stable refit (the best one when none of the first
         :data:`REFIT_TRIES` is stable), its key and parameters, and the
         parameters of the unstable refits passed over.
+
+    Warns
+    -----
+    UnstableRefitWarning
+        When the refit kept is not the best-scored candidate's, and when no
+        refit tried is stable.
     """
     from sklearn.base import clone
 
@@ -95,6 +104,19 @@ def probed_refit(estimator, U, y, cv, ranked, fit_params, first=None):
         except (ValueError, FloatingPointError):
             unstable = True
         if not unstable:
+            if rejected:
+                warnings.warn(
+                    f"The refit on all the data of the best-scored candidate {rejected[0]} "
+                    "left its output envelope in a free run over the last validation block; "
+                    f"the search keeps the next stable one, {params} (best_estimator_ and "
+                    f"best_* name it; rejected_refits_ lists the {len(rejected)} passed over).",
+                    UnstableRefitWarning, stacklevel=user_stacklevel())
             return est, key, params, rejected
         rejected.append(params)
+    warnings.warn(
+        f"None of the refits of the {len(rejected)} best-scored candidates stayed in its "
+        "output envelope in a free run over the last validation block; the search returns "
+        f"the best-scored one, {fallback[2]}, whose free run is unstable there. Widen the "
+        "search towards stronger ridge or smaller feedback_scaling, or add data.",
+        UnstableRefitWarning, stacklevel=user_stacklevel())
     return (*fallback, rejected)
