@@ -35,7 +35,7 @@ from ._teacher_forcing import TeacherForcedSequence, normal_equations
 from ._warn import user_stacklevel
 from .exceptions import PhysicsNotUsedWarning
 from .training._rule import MIN_HELD_OUT
-from .training._algorithm_1 import _refine, _residual_scale
+from .training._algorithm_1 import _refine, _residual_scale, ignored_settings
 from .training._state_scaling import (_embed, _fit_state_scalers, _rescale_hidden, _span,
                                       _state_envelope, _state_scale, _with_measured)
 from .training._pi_segments import (ENVELOPE_TOLERANCE, _best_by_physics, _envelope_excess,
@@ -158,12 +158,24 @@ def fit_physics_informed(est, U, Y, u_colloc):
     max_iter = est.max_iter
     if max_iter == "auto":
         max_iter = 10 if est.pretraining == "ridge" or not coll.solvable else 0
+    _warn_ignored(est, max_iter > 0 and physics_network)
     if max_iter > 0 and physics_network:
         held_rows = (rows.U_s[-1], rows.X_full_s[-1], held.n_head) if held.validate else None
         W_start, history, n_iter, s_pair, residual_scale = _refine(
             est, rows.net, phys.residual, rows.pi_rows, trust.segs_final, coll.traj_final,
             W_start, residual_scale, held_rows, coll.plans, rows.lo_s, rows.hi_s, max_iter)
     _assign(est, phys, rows, trust, W_start, history, n_iter, s_pair, residual_scale)
+
+
+def _warn_ignored(est, runs):
+    ignored = ignored_settings(est, runs)
+    if ignored:
+        by_reason = {}
+        for setting, why in ignored:
+            by_reason.setdefault(why, []).append(setting)
+        said = "; ".join(f"{', '.join(v)}: {why}" for why, v in by_reason.items())
+        warnings.warn(f"Settings that have no effect in this fit were ignored: {said}.",
+                      UserWarning, stacklevel=user_stacklevel())
 
 
 def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held):

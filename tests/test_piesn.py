@@ -164,10 +164,29 @@ def test_gauss_newton_records_closed_form_adaptive_weights(tank):
 
 def test_s_init_does_not_change_the_gauss_newton_result(tank):
     d = tank
-    fits = [PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                        s_init=s, max_iter=3).fit(
-        d.U_train, d.Y_train, u_colloc=[d.u_colloc]) for s in [(1.0, 1.0), (5.0, -3.0)]]
+    with pytest.warns(UserWarning, match=r"s_init=\(5.0, -3.0\): optimizer='gauss-newton'"):
+        fits = [PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                            s_init=s, max_iter=3).fit(
+            d.U_train, d.Y_train, u_colloc=[d.u_colloc]) for s in [(1.0, 1.0), (5.0, -3.0)]]
     assert_array_equal(fits[0].W_out_, fits[1].W_out_)
+
+
+def test_settings_without_effect_warn_and_the_defaults_do_not():
+    U, Y = first_order_data(1200, seed=4)
+    kw = dict(n_reservoir=40, washout=20, random_state=0, input_range=(0, 1),
+              output_range=(0, 1), residual=first_order_residual)
+    fit = dict(u_colloc=[U[400:900]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)   # the defaults: nothing to say
+        PhysicsInformedESNRegressor(**kw).fit(U[:400], Y[:400], **fit)
+    # the default method does not run Algorithm 1: its optimizer is ignored
+    with pytest.warns(UserWarning, match=r"optimizer='adam'.*refinement does not run") as rec:
+        PhysicsInformedESNRegressor(**kw, optimizer="adam").fit(U[:400], Y[:400], **fit)
+    assert any(w.filename == __file__ for w in rec)
+    # running it with Gauss-Newton, a learning rate has no effect; damping does
+    with pytest.warns(UserWarning, match=r"learning_rate=0.01: optimizer='gauss-newton'"):
+        PhysicsInformedESNRegressor(**kw, max_iter=2, learning_rate=0.01,
+                                    damping=0.1).fit(U[:400], Y[:400], **fit)
 
 
 def test_data_variance_floor_is_the_closed_form_of_the_bounded_problem():

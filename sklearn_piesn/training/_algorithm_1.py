@@ -87,3 +87,62 @@ def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_
     if est.loss_weighting == "adaptive":
         s_pair = out.s if out.s is not None else (out.history["s_d"][-1], out.history["s_f"][-1])
     return out.W, out.history, out.n_iter, s_pair, residual_scale
+
+
+#: Algorithm 1's settings: what they act on only while the refinement runs.
+REFINEMENT_SETTINGS = ("loss_weighting", "lambda_data", "lambda_physics", "s_init", "optimizer",
+                       "inner_iter", "learning_rate", "damping", "tol", "n_iter_no_change",
+                       "residual_scale", "device", "dtype", "verbose", "callback")
+
+
+def ignored_settings(est, runs):
+    """The settings given a non-default value that this fit does not use, and why.
+
+    Parameters
+    ----------
+    est : PhysicsInformedESNRegressor
+    runs : bool
+        Whether Algorithm 1's refinement runs in this fit.
+
+    Returns
+    -------
+    list of (str, str)
+        ``(name=value, reason)`` pairs, empty when every setting given acts.
+
+    Examples
+    --------
+    >>> from sklearn_piesn import PhysicsInformedESNRegressor
+    >>> from sklearn_piesn.training._algorithm_1 import ignored_settings
+    >>> est = PhysicsInformedESNRegressor(learning_rate=0.01, damping=0.1)
+    >>> ignored_settings(est, runs=True)
+    [('learning_rate=0.01', "optimizer='gauss-newton' does not use it")]
+    """
+    import inspect
+
+    defaults = {k: p.default for k, p in inspect.signature(type(est)).parameters.items()}
+
+    def changed(name):
+        value, default = getattr(est, name), defaults[name]
+        try:
+            return bool(value != default) if not isinstance(value, (tuple, list)) else \
+                tuple(value) != tuple(default)
+        except (TypeError, ValueError):
+            return value is not default
+
+    if not runs:
+        why = (f"Algorithm 1's refinement does not run (max_iter={est.max_iter!r} with "
+               f"pretraining={est.pretraining!r}; set max_iter to a positive number)")
+        names = REFINEMENT_SETTINGS
+        return [(f"{n}={getattr(est, n)!r}", why) for n in names if changed(n)]
+    out = []
+    if est.optimizer == "gauss-newton":
+        for n in ("learning_rate", "inner_iter", "s_init"):
+            out.append((n, "optimizer='gauss-newton' does not use it"))
+    else:
+        out.append(("damping", f"optimizer={est.optimizer!r} does not use it (Gauss-Newton's)"))
+        if est.loss_weighting == "fixed":
+            out.append(("s_init", "loss_weighting='fixed' does not use it"))
+    if est.loss_weighting == "adaptive":
+        for n in ("lambda_data", "lambda_physics"):
+            out.append((n, "loss_weighting='adaptive' balances the losses itself"))
+    return [(f"{n}={getattr(est, n)!r}", why) for n, why in out if changed(n)]
