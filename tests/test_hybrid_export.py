@@ -289,3 +289,24 @@ def test_predictor_horizon_and_adjoint_equal_torch(hybrid, hidden, leaky, leaky_
     # the adjoint's physics Jacobians are central differences (step 1e-6 of scale)
     scale = V_ref.grad.abs().max().item()
     assert_allclose(V.grad.numpy(), V_ref.grad.numpy(), rtol=0, atol=1e-7 * scale)
+
+
+def test_predictor_of_the_physics_alone_is_the_physics_predictor():
+    # Euler data from FourTank itself: the rule keeps the physics alone, and the
+    # hybrid's predictor then predicts exactly as PhysicsPredictor of the plant
+    from sklearn_piesn.control import HybridPredictor, PhysicsPredictor
+
+    d = make_four_tank(**dict(DATA, n_test=40))
+    est = _fit(d, residual=FourTank().residual(d.dt))
+    assert est.model_choice_.winner.kind == "physics"
+    ours, theirs = HybridPredictor(est.to_torch(), disturbance=True), PhysicsPredictor(
+        FourTank(), d.dt, disturbance=True)
+    for p in (ours, theirs):
+        p.reset(d.U_train[:-1], d.Y_train[:-1])
+    V = torch.tensor(d.U_test[:15], requires_grad=True)
+    W = torch.tensor(d.U_test[:15], requires_grad=True)
+    a, b = ours.predict(V, d.Y_train[-1]), theirs.predict(W, d.Y_train[-1])
+    assert_allclose(a.detach().numpy(), b.detach().numpy(), rtol=0, atol=1e-10)
+    a[:, 0].sum().backward()
+    b[:, 0].sum().backward()
+    assert_allclose(V.grad.numpy(), W.grad.numpy(), rtol=1e-6, atol=1e-9)
