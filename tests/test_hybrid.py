@@ -277,6 +277,27 @@ def test_one_standard_error_rule_prefers_the_simpler_model():
     assert choose([physics, replace_score(hyb, 0.5)]).winner.kind == "hybrid"
 
 
+def test_a_hair_within_the_best_scores_own_error_is_no_evidence():
+    # Every candidate at the noise floor: the estimated physics differs from
+    # the best hybrid by a hair, consistently (paired standard error tiny),
+    # while the user's wrong physics differs more, noisily.  Paired errors
+    # alone admitted the wrong physics and not the right one; the bar is at
+    # least the best score's own standard error.
+    rng = np.random.default_rng(1)
+    floor = rng.normal(1.0, 0.3, 200) ** 2               # the noise floor, step by step
+    best = floor
+    hair = floor * 1.001                                  # +0.1%, every step
+    noisy = floor + 0.002 + np.repeat([0.05, -0.05] * 5, 20)   # +0.2%, noisily
+    cands = [CandidateScore("physics (estimated)", "physics", "estimated", None,
+                            float(hair.mean()), 0.0),
+             CandidateScore("physics (user)", "physics", "user", None, float(noisy.mean()), 0.0),
+             CandidateScore("full hybrid", "hybrid", "full", 1e4, float(best.mean()), 0.0)]
+    errors = np.stack([hair, noisy, best])
+    assert standard_error(hair - best) < hair.mean() - best.mean() < standard_error(best)
+    assert 0 < noisy.mean() - best.mean() < standard_error(noisy - best)
+    assert choose(cands, step_errors=errors).winner.variant == "estimated"
+
+
 def replace_score(c, held):
     from dataclasses import replace
     return replace(c, held_out_error=held)

@@ -23,11 +23,18 @@ input box a plant may leave the range its record knows).
 **The rule is the one-standard-error rule** (Breiman et al. 1984; Hastie,
 Tibshirani and Friedman 2009, sec. 7.10): the *simplest* candidate whose
 score is within one standard error of the lowest wins, and is refitted on
-the whole record.  The standard error is that of the mean difference
-between the candidate's and the best candidate's per-step errors over the
-held-out stretch, from :data:`N_BLOCKS` contiguous blocks (the errors of a
+the whole record.  The standard error is the larger of two, each from
+:data:`N_BLOCKS` contiguous blocks of the held-out stretch (the errors of a
 free run are correlated in time, so single steps would overstate the
-evidence).  Simplicity orders the models by how far they depart from the
+evidence): that of the best candidate's own mean error (Breiman's, the
+uncertainty of the lowest score itself), and that of the mean difference
+between the candidate's and the best candidate's per-step errors.  The first
+keeps two models whose runs differ by a hair from being told apart by the
+hair's consistency: with 1% noise on a Van der Pol record every candidate
+scored within 0.3% of the noise floor, the paired error of the estimated
+physics was tiny, so it was out, while the user's wrong physics, its
+differences noisier, was in and won (1.86 over the test against the
+estimated physics' 0.011).  Simplicity orders the models by how far they depart from the
 user's equations: the physics alone with the estimated parameters (the user
 marked them uncertain), then with the user's, then the hybrids with the physics as their backbone from the
 strongest ridge to the weakest (a strong ridge is the physics alone), then
@@ -252,7 +259,8 @@ def choose(candidates, penalty=None, step_errors=None, min_block=1):
     i_best = int(np.argmin(scores))
     if step_errors is None or not np.isfinite(scores[i_best]):
         return ModelChoice(candidates[i_best], tuple(candidates), True)
-    se = np.array([standard_error(step_errors[i] - step_errors[i_best], min_block)
+    se_best = standard_error(step_errors[i_best], min_block)
+    se = np.array([max(standard_error(step_errors[i] - step_errors[i_best], min_block), se_best)
                    for i in range(len(candidates))])
     bar = scores[i_best] + se
     for i in np.flatnonzero(np.isfinite(held) & (held <= bar)):
