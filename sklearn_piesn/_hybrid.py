@@ -510,8 +510,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if hs.network is not None:
             S, P, _ = hs.network.run(self.W_correction_, start, U_t)
         else:
-            step = make_step(hs.residual, [U], [hs.embed(np.atleast_2d(
-                self.output_scaler_.offset_))], self._scale)
+            step = hs.physics_step(U.reshape(-1, U.shape[-1])[0], self.output_scaler_.offset_)
             drive = np.concatenate([start.u[None], U_t[:-1]])
             S = physics_run(step, start.s, drive)
             P = S

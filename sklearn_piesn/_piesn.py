@@ -7,6 +7,7 @@ from sklearn.base import _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from ._arguments import store_arguments
 from ._esn import ESNRegressor
 from .physics._inputs import PhysicsInputsMixin
 
@@ -365,48 +366,7 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         verbose=False,
         callback=None,
     ):
-        super().__init__(
-            n_reservoir,
-            spectral_radius=spectral_radius,
-            leak_rate=leak_rate,
-            input_scaling=input_scaling,
-            feedback_scaling=feedback_scaling,
-            bias_scaling=bias_scaling,
-            input_connectivity=input_connectivity,
-            reservoir_connectivity=reservoir_connectivity,
-            ridge=ridge,
-            feedback_noise=feedback_noise,
-            washout=washout,
-            readout_input=readout_input,
-            fit_intercept=fit_intercept,
-            scaling=scaling,
-            input_range=input_range,
-            output_range=output_range,
-            random_state=random_state,
-        )
-        self.residual = residual
-        self.observed_states = observed_states
-        self.state_range = state_range
-        self.estimate_parameters = estimate_parameters
-        self.validation_fraction = validation_fraction
-        self.loss_weighting = loss_weighting
-        self.lambda_data = lambda_data
-        self.lambda_physics = lambda_physics
-        self.s_init = s_init
-        self.pretraining = pretraining
-        self.optimizer = optimizer
-        self.max_iter = max_iter
-        self.inner_iter = inner_iter
-        self.learning_rate = learning_rate
-        self.damping = damping
-        self.tol = tol
-        self.n_iter_no_change = n_iter_no_change
-        self.residual_scale = residual_scale
-        self.collocate_training = collocate_training
-        self.device = device
-        self.dtype = dtype
-        self.verbose = verbose
-        self.callback = callback
+        store_arguments(self, locals())
 
     # ------------------------------------------------------------ network
     @property

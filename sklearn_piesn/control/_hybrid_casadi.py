@@ -14,7 +14,7 @@ import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
 from .._backend import symbolic
-from ..training._hybrid_fit import make_step
+from ..training._hybrid_start import require_history
 from ._common import import_casadi
 
 __all__ = ["hybrid_casadi_step", "hybrid_state"]
@@ -64,12 +64,7 @@ def _pieces(estimator):
         raise ValueError(f"The rule chose {winner.label}, which has no physics step: "
                          "est.to_casadi() exports the network alone.")
     hs = estimator._history_start()
-    if hs.network is None:
-        u_off = estimator.input_scaler_.offset_
-        step = make_step(hs.residual, [np.atleast_2d(u_off)],
-                         [hs.embed(np.atleast_2d(estimator.output_scaler_.offset_))], hs.scale)
-    else:
-        step = hs.network.physics
+    step = hs.physics_step(estimator.input_scaler_.offset_, estimator.output_scaler_.offset_)
     return hs, step
 
 
@@ -215,9 +210,7 @@ def hybrid_state(estimator, U_past, Y_past):
     >>> network_state(est, d.U_train, d.Y_train).shape
     (36,)
     """
-    if U_past is None or Y_past is None:
-        raise ValueError("The hybrid steps the physics from the last measured state: pass the "
-                         "measured history (U_past and Y_past).")
+    require_history(U_past, Y_past)
     U = estimator._validate_inputs(U_past, "U_past")
     Y = estimator._validate_outputs(Y_past, U.shape[:-1])
     hs = estimator._history_start()

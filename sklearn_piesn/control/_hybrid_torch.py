@@ -18,7 +18,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .._rollout import MAX_CHORD
 from ..physics._step import _TOL, _plant_step
-from ..training._hybrid_fit import make_step
+from ..training._hybrid_start import require_history
 
 __all__ = ["HybridModule", "HybridState"]
 
@@ -200,14 +200,11 @@ class HybridModule(torch.nn.Module):
         self.variant = winner.variant if self.kind == "hybrid" else None
         net = hs.network
         u_off, u_sc = estimator.input_scaler_.offset_, estimator.input_scaler_.scale_
+        step = hs.physics_step(u_off, estimator.output_scaler_.offset_)
         if net is None:
-            step = make_step(hs.residual, [np.atleast_2d(u_off)],
-                             [hs.embed(np.atleast_2d(estimator.output_scaler_.offset_))],
-                             hs.scale)
             s_off, s_sc = np.zeros(hs.n_states), np.ones(hs.n_states)
             n_x = 0
         else:
-            step = net.physics
             s_off, s_sc = net.s_offset, net.s_scale
             n_x = net.reservoir.n_units
         self.n_inputs = len(u_off)
@@ -415,9 +412,7 @@ class HybridModule(torch.nn.Module):
         >>> s.states.shape                          # h3, h4 estimated from h1, h2
         torch.Size([3, 4])
         """
-        if U_past is None or Y_past is None:
-            raise ValueError("The hybrid steps the physics from the last measured state: pass "
-                             "the measured history (U_past and Y_past).")
+        require_history(U_past, Y_past)
         U = self._inputs(U_past, "U_past").detach().cpu().numpy().astype(float)
         Y = self._tensor(Y_past, "Y_past").detach().cpu().numpy().astype(float)
         if Y.ndim == U.ndim - 1 and self.n_outputs == 1:

@@ -15,6 +15,8 @@ estimator's optimizer settings:
 ``lambda_physics`` otherwise).
 """
 
+import inspect
+
 import numpy as np
 
 __all__ = ["_refine", "_residual_scale"]
@@ -117,8 +119,6 @@ def ignored_settings(est, runs):
     >>> ignored_settings(est, runs=True)
     [('learning_rate=0.01', "optimizer='gauss-newton' does not use it")]
     """
-    import inspect
-
     defaults = {k: p.default for k, p in inspect.signature(type(est)).parameters.items()}
 
     def changed(name):

@@ -20,9 +20,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._estimation import estimate_physics
+from ..physics._step import PhysicsStep
 from ._hybrid_network import RunState
 
-__all__ = ["HistoryStart"]
+__all__ = ["HistoryStart", "require_history"]
+
+
+def require_history(U_past, Y_past):
+    """Refuse a missing history: the physics steps from the last measured state."""
+    if U_past is None or Y_past is None:
+        raise ValueError("The hybrid steps the physics from the last measured state: pass "
+                         "the measured history (U_past and Y_past).")
 
 
 @dataclass(frozen=True)
@@ -68,6 +76,28 @@ class HistoryStart:
         out = np.zeros(Y.shape[:-1] + (self.n_states,))
         out[..., self.observed] = Y
         return out
+
+    def physics_step(self, u_row, s_row):
+        """The one-step physics the run advances.
+
+        The hybrid network's own step, or for the physics alone the residual's
+        step linearised at ``(s_row, u_row)`` (the chord matrix of an implicit
+        scheme; an explicit one does not depend on the row).
+
+        Parameters
+        ----------
+        u_row : array-like of shape (n_inputs,)
+        s_row : array-like of shape (n_observed,)
+            Values of the measured states; the unmeasured ones are taken as 0.
+
+        Returns
+        -------
+        PhysicsStep
+        """
+        if self.network is not None:
+            return self.network.physics
+        return PhysicsStep.of(self.residual, self.embed(np.atleast_2d(s_row)),
+                              np.atleast_2d(u_row), self.scale)
 
     def states(self, U_past, Y_past):
         """Every state over one measured history (unmeasured ones estimated).
