@@ -2,9 +2,12 @@
 
 For forced Van der Pol, the four-tank and the ESP, over ``--runs`` random
 reservoirs (run k: reservoir seed k, input seed k), this fits the plain ESN,
-the PI-ESN (fixed weights lambda_data = lambda_phy = 1) and the PI-ESN-a
-(self-adaptive weights) with the dissertation's settings and the package's
-default optimizer, and prints
+the package's default physics-informed training (``PhysicsInformedESNRegressor``,
+the row "PI-ESN-a": its loss weighting has nothing to act on, so PI-ESN and
+PI-ESN-a are one model there) and the dissertation's Algorithm 1
+(``PhysicsLossESNRegressor`` from the ridge readout with L-BFGS, fixed
+weights lambda_data = lambda_phy = 1 for PI-ESN and self-adaptive ones for
+PI-ESN-a) with the dissertation's network settings, and prints
 
 - the physics alone (the plant model, explicit Euler from the last measured
   state over the same inputs: the baseline each PI figure is read against,
@@ -31,9 +34,9 @@ import numpy as np
 
 from sklearn_piesn import PhysicsInformedESNRegressor
 from sklearn_piesn._experiments._definitions import (
-    ESP_ESN, FOUR_TANK_ESN, PI_ESN, PI_ESN_A, VDP_FORCED_ESN,
+    ALGORITHM_1, ESP_ESN, FOUR_TANK_ESN, PI_ESN, PI_ESN_A, VDP_FORCED_ESN, algorithm_1,
 )
-from sklearn_piesn._experiments._core import PHYSICS_ALONE, run_tasks
+from sklearn_piesn._experiments._core import PHYSICS_ALONE, base_model, run_tasks
 from sklearn_piesn._experiments._published import PUBLISHED
 from sklearn_piesn._experiments._runs import run_one
 from sklearn_piesn.datasets import make_four_tank
@@ -48,7 +51,9 @@ PLANTS = {
     "esp": (ESP_ESN, dict(n_train=6000, n_colloc=2000, n_test=4000, washout=50),
             ("fig. 41", "Nx=300")),
 }
-MODELS = [("ESN", None), ("PI-ESN", PI_ESN), ("PI-ESN-a", PI_ESN_A)]
+MODELS = [("ESN", None), ("PI-ESN-a", {}),
+          (algorithm_1("PI-ESN"), dict(PI_ESN, **ALGORITHM_1["L-BFGS"])),
+          (algorithm_1("PI-ESN-a"), dict(PI_ESN_A, **ALGORITHM_1["L-BFGS"]))]
 
 
 def accuracy(plants, runs, n_jobs):
@@ -61,7 +66,7 @@ def accuracy(plants, runs, n_jobs):
     results = run_tasks(run_one, tasks, n_jobs, "bench_piesn")
     records = [r for res in results for r in res["records"]]
     print(f"\nPI-ESN accuracy over {runs} random reservoirs and input sequences per plant")
-    head = (f"{'plant':<11} {'model':<9} {'colloc MSE':>11} {'test MSE':>10} {'red. colloc':>11} "
+    head = (f"{'plant':<11} {'model':<25} {'colloc MSE':>11} {'test MSE':>10} {'red. colloc':>11} "
             f"{'red. test':>9} {'excluded':>8} {'worse':>5} {'fit s (med)':>11} | "
             f"{'published test (red.)':>22}")
     print(head)
@@ -81,7 +86,7 @@ def accuracy(plants, runs, n_jobs):
             t = np.mean([r["mse_test"] for r in ok]) if ok else np.nan
             worse = sum(r["mse_test"] > esn[r["run"]]["mse_test"] for r in ok
                         if r["run"] in esn) if name not in ("ESN", PHYSICS_ALONE) else 0
-            pub = PUBLISHED.get((table, cond, name, "test"))
+            pub = PUBLISHED.get((table, cond, base_model(name), "test"))
             pub_esn = PUBLISHED.get((table, cond, "ESN", "test"))
             red_c = 100 * (1 - c / esn_c) if name != "ESN" else np.nan
             red_t = 100 * (1 - t / esn_t) if name != "ESN" else np.nan
@@ -89,7 +94,7 @@ def accuracy(plants, runs, n_jobs):
             if pub is not None and pub_esn and name != "ESN":
                 pub_s += f" ({100 * (1 - pub / pub_esn):.0f}%)"
             fit = np.median([r["fit_time_s"] for r in mine])
-            print(f"{plant:<11} {name:<9} {c:>11.4g} {t:>10.4g} "
+            print(f"{plant:<11} {name:<25} {c:>11.4g} {t:>10.4g} "
                   f"{'' if name == 'ESN' else f'{red_c:.1f}%':>11} "
                   f"{'' if name == 'ESN' else f'{red_t:.1f}%':>9} "
                   f"{len(mine) - len(ok):>8} {worse:>5} {fit:>11.2f} | {pub_s:>22}")

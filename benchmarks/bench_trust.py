@@ -8,8 +8,10 @@ Three tables:
    and the PI-ESN-a, how many runs end more than 10% worse than their ESN
    (target: none), the mean reduction (target: at least 80%), how often the
    physics was kept (``physics_weight_ > 0``) and how many Algorithm-1
-   refinement steps were accepted (run with ``max_iter=10``; the default
-   skips the refinement after the physics pretraining).
+   refinement steps were accepted (a ``PhysicsLossESNRegressor`` that starts
+   Algorithm 1 from the physics teacher forcing, ``pretraining="physics"``,
+   ``max_iter=10``; the default ``PhysicsInformedESNRegressor`` runs no
+   refinement after it).
 2. **Speed**: the PI-ESN-a fit on the four-tank at Nx 400 with 2000
    collocation steps, the physics' four parameters (a1, a2, k1, k2, from 10-20%
    off) estimated (target: median at most 2 s), beside the same fit with the
@@ -37,7 +39,7 @@ import warnings
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor, PhysicsLossESNRegressor
 from sklearn_piesn._experiments._core import run_tasks
 from sklearn_piesn.datasets import make_four_tank, make_van_der_pol
 from sklearn_piesn.model_selection import ContiguousSplit, grid_search, make_physics_scorer
@@ -61,9 +63,10 @@ def exact_run(task):
                   output_range=d.output_range, random_state=seed)
         esn = ESNRegressor(**kw).fit(U, Y)
         t0 = time.perf_counter()
-        # max_iter=10 runs Algorithm 1's refinement after the physics
-        # pretraining (the default skips it) to count the steps it accepts
-        pi = PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt), max_iter=10)
+        # Algorithm 1 after the physics pretraining (the default runs none), to
+        # count the steps it accepts; its start is the default estimator's readout
+        pi = PhysicsLossESNRegressor(**kw, residual=d.plant.residual(d.dt),
+                                     pretraining="physics", max_iter=10)
         pi.fit(U, Y, u_colloc=[d.u_colloc])
         fit = time.perf_counter() - t0
         test = slice(2000, None)

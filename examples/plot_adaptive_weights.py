@@ -12,12 +12,14 @@ PI-ESN-a balances the data loss and the physics loss with two learned weights
 At the optimum :math:`e^{s} = J/2`, so each loss is divided by (about) its
 own size.  The PI-ESN with fixed weights :math:`\\lambda_{data} =
 \\lambda_{phy} = 1` is its simpler sibling.  The weights are learned by the
-refinement iterations of Algorithm 1, which run by default only after ridge
-pretraining (``pretraining="ridge"``, the dissertation's method); after the
-package's default physics teacher forcing no refinement runs and
-``history_`` is empty.  So this page fits Algorithm 1 as published, and
-``history_`` records every iteration, starting from the ridge readout.  The
-numbers printed below are computed when the page is built.
+refinement iterations of Algorithm 1, which
+:class:`~sklearn_piesn.PhysicsLossESNRegressor` runs from the ridge readout
+(``pretraining="ridge"``, the dissertation's method); the package's default
+:class:`~sklearn_piesn.PhysicsInformedESNRegressor` trains on the physics
+solved forward instead and runs no refinement.  So this page fits Algorithm
+1 as published, and ``history_`` records every iteration, starting from the
+ridge readout.  The numbers printed below are computed when the page is
+built.
 """
 
 import os
@@ -25,7 +27,7 @@ import os
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sklearn_piesn import PhysicsInformedESNRegressor
+from sklearn_piesn import PhysicsLossESNRegressor
 from sklearn_piesn.datasets import make_van_der_pol
 from sklearn_piesn.plotting import plot_training_history
 
@@ -43,7 +45,7 @@ residual = data.plant.residual(data.dt)
 
 models = {}
 for name, weighting in [("PI-ESN-a", "adaptive"), ("PI-ESN", "fixed")]:
-    models[name] = PhysicsInformedESNRegressor(
+    models[name] = PhysicsLossESNRegressor(
         **params, residual=residual, loss_weighting=weighting, pretraining="ridge")
     models[name].fit(U, Y, u_colloc=[data.u_colloc])
 

@@ -39,9 +39,13 @@ print("algebraic variables at the first steps:",
 # %%
 # The residual in raw and scaled units
 # ------------------------------------
-# ``residual_scale="auto"`` divides each residual component by the output's
-# range (the same min-max scaling as the data), putting both losses in the
-# same units.
+# A physics loss in raw units would be dominated by its largest component
+# (the dissertation's ESP setting, which fails to balance).  Algorithm 1's
+# loss (:class:`~sklearn_piesn.PhysicsLossESNRegressor`, ``residual_scale="auto"``)
+# divides each residual component by the output's range, the same min-max
+# scaling as the data, putting both losses in the same units.  The default
+# estimator below needs no such balance: it solves the DAE forward and fits
+# the readout to the trajectory.
 residual = data.plant.residual(data.dt, scheme="euler")
 r = residual(data.Y[1:n], data.Y[:n - 1], data.U[:n - 1])
 span = Y.max(axis=0) - Y.min(axis=0)
@@ -59,7 +63,7 @@ params = dict(n_reservoir=300, spectral_radius=0.8, leak_rate=0.15,
               # known ranges: the input bounds and the plant's operating envelope
               input_range=data.input_range, output_range=data.output_range,
               random_state=0)
-pi = PhysicsInformedESNRegressor(**params, residual=residual, residual_scale="auto")
+pi = PhysicsInformedESNRegressor(**params, residual=residual)
 pi.fit(U, Y, u_colloc=[data.u_colloc])
 esn = ESNRegressor(**params).fit(U, Y)
 t0 = time.perf_counter()

@@ -10,13 +10,13 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from . import _sequences
-from ._arguments import store_arguments
+from ._arguments import extend_parameters
 from ._esn import ESNRegressor
 from .training._state_scaling import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range
 from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning
-from .physics._inputs import PhysicsInputsMixin
+from .physics._inputs import PHYSICS_PARAMETERS, PhysicsInputsMixin
 from .training._hybrid_fit import (
     MIN_HELD_OUT,
     RIDGE_GRID,
@@ -58,6 +58,7 @@ class HybridComponents(NamedTuple):
     prediction: np.ndarray
 
 
+@extend_parameters(ESNRegressor, **PHYSICS_PARAMETERS, hybrid="auto", correction_ridge="auto")
 class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Hybrid model: the physics steps the plant, an echo state network corrects it.
 
@@ -224,36 +225,6 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "hybrid": [StrOptions({"auto", *VARIANTS})],
         "correction_ridge": [StrOptions({"auto"}), Interval(Real, 0, None, closed="left")],
     }
-
-    def __init__(
-        self,
-        n_reservoir=200,
-        *,
-        spectral_radius=0.8,
-        leak_rate=1.0,
-        input_scaling=0.1,
-        feedback_scaling=0.1,
-        bias_scaling=0.0,
-        input_connectivity=0.5,
-        reservoir_connectivity=1.0,
-        ridge=1e-5,
-        feedback_noise=0.0,
-        washout=50,
-        readout_input=False,
-        fit_intercept=False,
-        scaling="minmax",
-        input_range=None,
-        output_range=None,
-        random_state=None,
-        residual=None,
-        observed_states=None,
-        state_range=None,
-        estimate_parameters="auto",
-        validation_fraction=0.2,
-        hybrid="auto",
-        correction_ridge="auto",
-    ):
-        store_arguments(self, locals())
 
     # ------------------------------------------------------------ fit
     @_fit_context(prefer_skip_nested_validation=True)

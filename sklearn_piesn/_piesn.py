@@ -1,19 +1,19 @@
-"""PhysicsInformedESNRegressor: PI-ESN and PI-ESN-a with control inputs."""
+"""PhysicsInformedESNRegressor: a readout taught by the physics and checked on held-out data."""
 
-from numbers import Integral, Real
+from numbers import Real
 
 import numpy as np
 from sklearn.base import _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
-from ._arguments import store_arguments
+from ._arguments import extend_parameters
 from ._esn import ESNRegressor
-from .physics._inputs import PhysicsInputsMixin
+from .physics._inputs import PHYSICS_PARAMETERS, PhysicsInputsMixin
+from .training._algorithm_1 import Algorithm1Settings
 
-_DTYPES = ("float64", "float32")
 
-
+@extend_parameters(ESNRegressor, **PHYSICS_PARAMETERS, collocate_training=False)
 class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Echo state network whose readout is trained with the plant's physics.
 
@@ -42,37 +42,28 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
        leaving the plant's envelope, :attr:`state_envelope_`) is no worse than
        the ESN's is used, refitted on the whole record; otherwise ``fit``
        keeps the plain ESN readout and says so in a warning.
-    4. **Refinement** (Algorithm 1; by default only after ridge pretraining,
-       see ``max_iter``): outer iterations
-       regenerate the collocation free run and improve ``W_out`` with it frozen,
-       to minimise
+    4. **Refinement** (Algorithm 1), only where the physics cannot be solved
+       forward (a residual with fewer components than states, or a solve that
+       fails): the fit then warns and refines the ridge readout with the
+       default settings of :class:`PhysicsLossESNRegressor`, which runs
+       Algorithm 1 by design and exposes its settings.
 
-    .. math::
-
-        L &= \tfrac12 e^{-s_d} J_{data} + \tfrac12 e^{-s_f} J_{phy} + s_d + s_f
-        && \text{(adaptive, eq. 37)}
-
-        L &= \lambda_{data} J_{data} + \lambda_{phy} J_{phy}
-        && \text{(fixed, eq. 31)}
-
-    with ``J_data`` the mean squared error of the measured outputs on the
-    training rows (eq. 22-23) and ``J_phy`` the mean squared normalised
-    residual over the collocation free run (eq. 29-30); a step is kept only if
-    it lowers the loss without raising ``J_phy``, the free run's deviation from
-    the physics-solved trajectory, or its error on the held-out stretch.
-
-    ``pretraining="ridge"`` skips stages 2-3 and starts Algorithm 1 from the
-    ridge readout, as the dissertation does.  All parameters of
+    The dissertation's own training, Algorithm 1 from the ridge readout with
+    fixed (PI-ESN, eq. 31) or self-adaptive (PI-ESN-a, eq. 37) loss weights,
+    is :class:`PhysicsLossESNRegressor`; :class:`HybridESNRegressor` keeps
+    the physics as the model's backbone instead.  All parameters of
     :class:`ESNRegressor` have the same meaning here.
 
     Parameters
     ----------
     n_reservoir : int, default=200
-        As in :class:`ESNRegressor`.
+        As in :class:`ESNRegressor`: the dissertation's N_x.
     spectral_radius, leak_rate, input_scaling, feedback_scaling : float
-        As in :class:`ESNRegressor` (same defaults).
+        As in :class:`ESNRegressor` (same defaults): rho(W), alpha, delta_in
+        and delta_fb.
     bias_scaling, input_connectivity, reservoir_connectivity, ridge : float
-        As in :class:`ESNRegressor` (same defaults).
+        As in :class:`ESNRegressor` (same defaults): delta_b, the density of
+        ``W_in`` and of ``W``, and the Tikhonov factor gamma (eq. 23).
     feedback_noise : float, default=0.0
         As in :class:`ESNRegressor`; it also applies to the physics-solved rows.
     washout : int, default=50
@@ -87,7 +78,8 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     random_state : int, RandomState instance or None, default=None
         As in :class:`ESNRegressor`.
     residual : callable, torch.nn.Module or None, default=None
-        The plant's one-step residual ``r = residual(x_next, x, u)`` over the
+        The plant's one-step residual ``r = residual(x_next, x, u)`` (the
+        discretised equations whose mean square is J_phy, eq. 29-30) over the
         full state vector, on torch tensors of shapes (n, n_states),
         (n, n_states), (n, n_inputs) in physical units, returning (n, k); row
         ``n`` may depend only on row ``n`` of its arguments.  For example
@@ -120,63 +112,9 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         decision (at least 20 steps; with less data, or 0, the physics is not
         validated and the fit keeps the ESN readout with a warning, unless
         ``validation_fraction=0``, which trusts the physics without check).
-    loss_weighting : {"adaptive", "fixed"}, default="adaptive"
-        Self-adaptive balance (PI-ESN-a, eq. 37) or fixed weights (eq. 31) of
-        the refinement loss.
-    lambda_data, lambda_physics : float, default=1.0
-        Weights of the fixed weighting.  ``lambda_physics=0`` gives the plain
-        ESN; ``lambda_data`` must be positive (the readout is a model of the
-        data).
-    s_init : tuple of two floats, default=(1.0, 1.0)
-        Initial ``(s_d, s_f)`` of the adaptive weights (sec. 5.1.2.3), trained
-        by the gradient optimizers ("adam", "lbfgs").  The Gauss-Newton step
-        keeps them at their closed-form optimum, so it does not read them.
-    pretraining : {"physics", "ridge"}, default="physics"
-        "physics": stages 2-3 above; needs a residual with one component per
-        state that can be solved for ``x_next`` (otherwise it falls back to
-        "ridge" with a warning).  "ridge": Algorithm 1 from the ridge readout.
-    optimizer : {"gauss-newton", "lbfgs", "adam"}, default="gauss-newton"
-        Refinement step: a Levenberg-Marquardt step exploiting the
-        least-squares form of both losses (reads ``damping``), or the
-        dissertation's L-BFGS / Adam (read ``learning_rate``, ``inner_iter``,
-        ``s_init``).
-    max_iter : int or "auto", default="auto"
-        Outer iterations of the refinement (0 skips it).  "auto": 10 with
-        ``pretraining="ridge"`` (Algorithm 1 as published) and 0 after the
-        physics pretraining, where refinement steps did not earn their
-        place: over 80 four-tank fits (exact physics, Nx 200 and 400) and the
-        grey-box studies, no Gauss-Newton, L-BFGS or Adam step after physics
-        teacher forcing passed the acceptance rule (``benchmarks/bench_trust.py``
-        counts them).  An explicit number runs them anyway.
-    inner_iter : int, default=50
-        Optimizer steps per outer iteration for "adam" and "lbfgs".
-    learning_rate : float, default=1e-3
-        Learning rate of "adam" and initial step of "lbfgs" (use 1.0).
-    damping : float, default=1e-3
-        Initial relative Levenberg-Marquardt damping of "gauss-newton".
-    tol : float, default=1e-4
-        Stop when an accepted step lowers the loss by less than
-        ``tol * max(1, |loss|)``.
-    n_iter_no_change : int, default=2
-        Stop after this many consecutive rejected outer iterations.
-    residual_scale : "auto", array-like of shape (k,) or None, default="auto"
-        Divides each residual component before it enters ``J_phy``.  "auto"
-        uses the state ranges when ``k == n_states`` (the residual then lives
-        in the same normalised units as the data loss) and otherwise the RMS of
-        each component on the ridge readout's free run.  ``None`` keeps
-        physical units (the dissertation's ESP setting, which fails to balance).
     collocate_training : bool, default=False
         Also use the physics over the training inputs (after the washout), so
         a physics prior acts even without ``u_colloc``.
-    device : str or torch.device, default="cpu"
-        Where the residual and its derivatives are evaluated in refinement.
-    dtype : {"float64", "float32"}, default="float64"
-        Precision of the refinement's physics computations.
-    verbose : bool, default=False
-        Print one line per refinement iteration.
-    callback : callable or None, default=None
-        Called as ``callback(history)`` with the refinement history after its
-        first row and every iteration; return True to stop.
 
     Attributes
     ----------
@@ -302,71 +240,8 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "state_range": ["array-like", None],
         "estimate_parameters": [StrOptions({"auto"}), "boolean"],
         "validation_fraction": [Interval(Real, 0, 0.5, closed="left")],
-        "loss_weighting": [StrOptions({"adaptive", "fixed"})],
-        "lambda_data": [Interval(Real, 0, None, closed="neither")],
-        "lambda_physics": [Interval(Real, 0, None, closed="left")],
-        "s_init": [tuple, list],
-        "pretraining": [StrOptions({"physics", "ridge"})],
-        "optimizer": [StrOptions({"gauss-newton", "lbfgs", "adam"})],
-        "max_iter": [Interval(Integral, 0, None, closed="left"), StrOptions({"auto"})],
-        "inner_iter": [Interval(Integral, 1, None, closed="left")],
-        "learning_rate": [Interval(Real, 0, None, closed="neither")],
-        "damping": [Interval(Real, 0, None, closed="neither")],
-        "tol": [Interval(Real, 0, None, closed="left")],
-        "n_iter_no_change": [Interval(Integral, 1, None, closed="left")],
-        "residual_scale": [StrOptions({"auto"}), "array-like", None],
         "collocate_training": ["boolean"],
-        "device": "no_validation",
-        "dtype": [StrOptions(set(_DTYPES))],
-        "verbose": ["verbose"],
-        "callback": [callable, None],
     }
-
-    def __init__(
-        self,
-        n_reservoir=200,
-        *,
-        spectral_radius=0.8,
-        leak_rate=1.0,
-        input_scaling=0.1,
-        feedback_scaling=0.1,
-        bias_scaling=0.0,
-        input_connectivity=0.5,
-        reservoir_connectivity=1.0,
-        ridge=1e-5,
-        feedback_noise=0.0,
-        washout=50,
-        readout_input=False,
-        fit_intercept=False,
-        scaling="minmax",
-        input_range=None,
-        output_range=None,
-        random_state=None,
-        residual=None,
-        observed_states=None,
-        state_range=None,
-        estimate_parameters="auto",
-        validation_fraction=0.2,
-        loss_weighting="adaptive",
-        lambda_data=1.0,
-        lambda_physics=1.0,
-        s_init=(1.0, 1.0),
-        pretraining="physics",
-        optimizer="gauss-newton",
-        max_iter="auto",
-        inner_iter=50,
-        learning_rate=1e-3,
-        damping=1e-3,
-        tol=1e-4,
-        n_iter_no_change=2,
-        residual_scale="auto",
-        collocate_training=False,
-        device="cpu",
-        dtype="float64",
-        verbose=False,
-        callback=None,
-    ):
-        store_arguments(self, locals())
 
     # ------------------------------------------------------------ network
     @property
@@ -473,12 +348,10 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "observed_states needs a residual: without physics the network has "
                 "no equations for the unmeasured states."
             )
-        if self.residual is None or (self.loss_weighting == "fixed" and self.lambda_physics == 0):
+        if self.residual is None or Algorithm1Settings.of(self).ignores_physics:
             super()._fit(U, Y)
             self._finish_plain()
             return
-        if len(self.s_init) != 2:
-            raise ValueError(f"s_init must be a pair (s_d, s_f); got {self.s_init!r}.")
         fit_physics_informed(self, U, Y, u_colloc)
 
     def _finish_plain(self):
@@ -607,7 +480,7 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
             Y_pred = self.predict_states(U, U_past=U_past, Y_past=Y_past)
         U = np.asarray(U, dtype=float)
         X = np.asarray(Y_pred, dtype=float).reshape(len(U), -1)
-        t = lambda a: torch.as_tensor(a, dtype=getattr(torch, self.dtype))  # noqa: E731
+        t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
         with torch.no_grad():
             r = self.residual_(t(X[1:]), t(X[:-1]), t(U[:-1]))
         return r.cpu().numpy()

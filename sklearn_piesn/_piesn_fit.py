@@ -35,7 +35,7 @@ from ._teacher_forcing import TeacherForcedSequence, normal_equations
 from ._warn import user_stacklevel
 from .exceptions import PhysicsNotUsedWarning
 from .training._rule import MIN_HELD_OUT
-from .training._algorithm_1 import _refine, _residual_scale, ignored_settings
+from .training._algorithm_1 import Algorithm1Settings, _refine, _residual_scale, ignored_settings
 from .training._state_scaling import (_embed, _fit_state_scalers, _rescale_hidden, _span,
                                       _state_envelope, _state_scale, _with_measured)
 from .training._pi_segments import (ENVELOPE_TOLERANCE, _best_by_physics, _envelope_excess,
@@ -44,6 +44,11 @@ from .training._pi_segments import (ENVELOPE_TOLERANCE, _best_by_physics, _envel
 
 __all__ = ["fit_physics_informed", "PhysicsNotUsedWarning"]
 
+
+
+#: What a user whose physics cannot be solved forward can do instead.
+_FALLBACK_ADVICE = ("PhysicsLossESNRegressor(pretraining='ridge') runs Algorithm 1 as "
+                    "published, with its settings in reach, and does not warn.")
 
 
 @dataclass(frozen=True)
@@ -108,14 +113,14 @@ class _Trust:
     phys_final: list
 
 
-def _held_out(est, lengths):
+def _held_out(est, settings, lengths):
     """The held-out end of the last sequence, or None when it is too short to decide."""
     n_last = lengths[-1]
     n_held = int(round(est.validation_fraction * n_last))
     validate = est.validation_fraction > 0
     if validate and (n_held < MIN_HELD_OUT or n_last - n_held <= est.washout + MIN_HELD_OUT):
         validate = False
-        if est.pretraining != "ridge":
+        if settings.start != "ridge":
             _warn_too_short(est, n_last, n_held)
             return None
         n_held = 0  # Algorithm 1 runs without its held-out acceptance test
@@ -129,6 +134,7 @@ def fit_physics_informed(est, U, Y, u_colloc):
     scalers, the state envelope and the feedback matrix are set on ``est``
     where later stages read them through its network.
     """
+    settings = Algorithm1Settings.of(est)
     U_cat, Y_cat, lengths = est._validate_training_data(U, Y)
     spec = est._residual_spec(Y_cat)
     n_components = est._check_residual_output(spec, U_cat, Y_cat)
@@ -142,27 +148,26 @@ def fit_physics_informed(est, U, Y, u_colloc):
         )
     U_seq = _sequences.split(U_cat, lengths)
     Y_seq = _sequences.split(Y_cat, lengths)
-    held = _held_out(est, lengths)
+    held = _held_out(est, settings, lengths)
     if held is None:
-        return _assign_plain(est, U_cat, Y_cat, lengths, spec, n_components)
+        return _assign_plain(est, settings, U_cat, Y_cat, lengths, spec, n_components)
     phys = _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held)
-    coll = _collocation_stage(est, spec, n_components, U_cat, Y_cat, U_seq, colloc, held, phys)
+    coll = _collocation_stage(est, settings, spec, n_components, U_cat, Y_cat, U_seq, colloc,
+                              held, phys)
     rows = _rows_stage(est, spec, U_cat, Y_cat, U_seq, Y_seq, held, phys, coll)
     trust = _trust_stage(est, U_seq, held, phys, coll, rows)
-    physics_network = (trust.chosen is not None or est.pretraining == "ridge"
+    physics_network = (trust.chosen is not None or settings.start == "ridge"
                        or not coll.solvable)
     # ---- 5. refinement
     history, n_iter, s_pair = {}, 0, None
-    residual_scale = _residual_scale(est, n_components)
+    residual_scale = _residual_scale(settings, est, n_components)
     W_start = trust.W_start
-    max_iter = est.max_iter
-    if max_iter == "auto":
-        max_iter = 10 if est.pretraining == "ridge" or not coll.solvable else 0
+    max_iter = settings.iterations(physics_pretrained=coll.solvable)
     _warn_ignored(est, max_iter > 0 and physics_network)
     if max_iter > 0 and physics_network:
         held_rows = (rows.U_s[-1], rows.X_full_s[-1], held.n_head) if held.validate else None
         W_start, history, n_iter, s_pair, residual_scale = _refine(
-            est, rows.net, phys.residual, rows.pi_rows, trust.segs_final, coll.traj_final,
+            settings, est, rows.net, phys.residual, rows.pi_rows, trust.segs_final, coll.traj_final,
             W_start, residual_scale, held_rows, coll.plans, rows.lo_s, rows.hi_s, max_iter)
     _assign(est, phys, rows, trust, W_start, history, n_iter, s_pair, residual_scale)
 
@@ -219,16 +224,17 @@ def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held):
                     obs_range, state_range, obs_span, check)
 
 
-def _collocation_stage(est, spec, n_components, U_cat, Y_cat, U_seq, colloc, held, phys):
+def _collocation_stage(est, settings, spec, n_components, U_cat, Y_cat, U_seq, colloc, held,
+                       phys):
     """2. The physics solved forward over the collocation inputs (Algorithm 1's targets)."""
     n = spec.n_states
     validate = held.validate
-    solvable = est.pretraining == "physics" and n_components == n
-    if est.pretraining == "physics" and not solvable:
+    solvable = settings.start == "physics" and n_components == n
+    if settings.start == "physics" and not solvable:
         warnings.warn(
-            f"pretraining='physics' fell back to 'ridge': the residual has {n_components} "
-            f"components for {n} states, and solving it forward needs one per state. "
-            "Set pretraining='ridge' to silence this warning.", RuntimeWarning,
+            f"The physics teacher forcing fell back to Algorithm 1 from the ridge readout: "
+            f"the residual has {n_components} components for {n} states, and solving it "
+            f"forward needs one per state. {_FALLBACK_ADVICE}", RuntimeWarning,
             stacklevel=user_stacklevel())
     est._fit_scalers(U_cat, Y_cat)  # the input scaling places the probes' inputs
     plans = _segment_plans(est, U_seq, colloc, held.n_head if validate else None)
@@ -244,8 +250,8 @@ def _collocation_stage(est, spec, n_components, U_cat, Y_cat, U_seq, colloc, hel
                 traj_val = solve_forward(solver_head, phys.states_head[p.seq][p.start_row],
                                          p.drive, phys.scale)
         except (PhysicsSolveError, ValueError) as exc:
-            warnings.warn(f"pretraining='physics' fell back to 'ridge': {exc}. Set "
-                          "pretraining='ridge' to silence this warning.", RuntimeWarning,
+            warnings.warn(f"The physics teacher forcing fell back to Algorithm 1 from the "
+                          f"ridge readout: {exc}. {_FALLBACK_ADVICE}", RuntimeWarning,
                           stacklevel=user_stacklevel())
             solvable, traj_final, traj_val = False, None, None
     return _Collocation(solvable, plans, traj_final, traj_val)
@@ -453,7 +459,7 @@ def _ridge(est, rows):
     return solve_ridge(gram, cross, ridge_penalty(len(gram), est.ridge, est.fit_intercept))
 
 
-def _assign_plain(est, U_cat, Y_cat, lengths, spec, k):
+def _assign_plain(est, settings, U_cat, Y_cat, lengths, spec, k):
     """Attributes of a fit that keeps the plain ESN (no trust decision possible)."""
     if not spec.fully_observed:
         raise ValueError(
@@ -466,4 +472,4 @@ def _assign_plain(est, U_cat, Y_cat, lengths, spec, k):
     rng = est._init_reservoir()
     est.W_out_ = est._ridge_readout([est._teacher_force(u, y, rng) for u, y in zip(U_s, Y_s)])
     est._finish_plain()
-    est.residual_scale_ = _residual_scale(est, k) if k is not None else None
+    est.residual_scale_ = _residual_scale(settings, est, k) if k is not None else None

@@ -205,7 +205,7 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
     Parameters
     ----------
     history : dict of array-like
-        A fitted :class:`~sklearn_piesn.PhysicsInformedESNRegressor`'s
+        A fitted :class:`~sklearn_piesn.PhysicsLossESNRegressor`'s
         ``history_`` (keys ``j_data``, ``j_physics`` and ``s_d``, ``s_f``
         for the adaptive weighting or ``lambda_data``, ``lambda_physics``
         for the fixed one; ``accepted`` optional).
@@ -245,9 +245,9 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
         fig = axes[0].figure
     if len(history.get("j_data", ())) == 0:
         raise ValueError(
-            "history has no refinement iterations to draw: the fit ran none (after "
-            "pretraining='physics' max_iter='auto' runs none); fit with "
-            "pretraining='ridge' or max_iter > 0 to record them.")
+            "history has no refinement iterations to draw: the fit ran none "
+            "(PhysicsInformedESNRegressor runs Algorithm 1 only where its physics "
+            "cannot be solved forward); fit a PhysicsLossESNRegressor to record them.")
     it = np.arange(len(history["j_data"]))
     acc = history.get("accepted")
     acc = None if acc is None else np.asarray(acc, dtype=float) > 0.5

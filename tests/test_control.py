@@ -8,7 +8,7 @@ import torch
 from numpy.testing import assert_allclose
 from sklearn.exceptions import NotFittedError
 
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor, PhysicsLossESNRegressor
 from sklearn_piesn.control import (NetworkPredictor, PhysicsPredictor, TrackingMPC,
                                    closed_loop, network_state)
 from sklearn_piesn.datasets import aprbs
@@ -45,9 +45,9 @@ def esn(cascade_data):
 def pi_hidden(cascade_data):
     """A PI-ESN that measures x1 only and predicts the hidden x2 too."""
     U, X = cascade_data
-    est = PhysicsInformedESNRegressor(n_reservoir=40, washout=30, random_state=0,
-                                      residual=CASCADE.residual(DT), observed_states=[0],
-                                      input_range=(0, 1), max_iter=2)
+    est = PhysicsLossESNRegressor(n_reservoir=40, washout=30, random_state=0,
+                                  residual=CASCADE.residual(DT), observed_states=[0],
+                                  input_range=(0, 1), pretraining="physics", max_iter=2)
     return est.fit(U[:600], X[:600, :1], u_colloc=[U[600:900]])
 
 

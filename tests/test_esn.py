@@ -380,7 +380,7 @@ def test_fits_in_threads_equal_sequential_fits_and_leave_blas_alone():
 _PLAIN_ESN_RUN = """
 import sys
 import numpy as np
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor, PhysicsLossESNRegressor
 rng = np.random.default_rng(0)
 U = np.repeat(rng.uniform(0, 1, 30), 20)[:, None]
 Y = np.convolve(U[:, 0], np.full(10, 0.1))[:len(U)]
@@ -392,8 +392,8 @@ est.score(U[400:], Y[400:])
 est.output_excursion(P)
 PhysicsInformedESNRegressor(n_reservoir=30, washout=10).fit(U[:400], Y[:400]).predict(U[400:])
 print(sorted(m for m in sys.modules if m == "torch" or m.startswith("torch.")))
-PhysicsInformedESNRegressor(n_reservoir=30, washout=10, max_iter=1,
-                            residual=lambda y_next, y, u: y_next - y).fit(
+PhysicsLossESNRegressor(n_reservoir=30, washout=10, pretraining="physics", max_iter=1,
+                        residual=lambda y_next, y, u: y_next - y).fit(
     U[:400], Y[:400], u_colloc=[U[400:]])
 print("torch" in sys.modules)
 """

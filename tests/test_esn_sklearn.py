@@ -2,7 +2,8 @@
 
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from sklearn_piesn import ESNRegressor, HybridESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import (ESNRegressor, HybridESNRegressor, PhysicsInformedESNRegressor,
+                          PhysicsLossESNRegressor)
 
 #: Row order is time for a sequence model: permuting or subsetting rows changes
 #: the input sequence the reservoir sees, so these two checks cannot hold.
@@ -32,9 +33,11 @@ def _expected_failed_checks(estimator):
     [
         ESNRegressor(n_reservoir=30, washout=0, random_state=0),
         PhysicsInformedESNRegressor(n_reservoir=30, washout=0, random_state=0),
-        PhysicsInformedESNRegressor(
+        PhysicsInformedESNRegressor(n_reservoir=30, washout=0, random_state=0,
+                                    residual=decay_residual, collocate_training=True),
+        PhysicsLossESNRegressor(
             n_reservoir=30, washout=0, random_state=0, residual=decay_residual,
-            collocate_training=True, max_iter=2,
+            collocate_training=True, pretraining="physics", max_iter=2,
         ),
         # A hybrid with a residual steps the physics from a measured history,
         # which the checks' predict(X) does not pass (it raises, naming

@@ -23,7 +23,7 @@ from sklearn.model_selection import (
     cross_validate,
 )
 
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor, PhysicsLossESNRegressor
 from sklearn_piesn.datasets import make_van_der_pol
 from sklearn_piesn.model_selection import (
     ContiguousSplit,
@@ -50,8 +50,9 @@ def small_esn(**kw):
 
 
 def small_pi(vdp, max_iter):
-    return PhysicsInformedESNRegressor(n_reservoir=20, washout=W, max_iter=max_iter,
-                                       residual=vdp.plant.residual(vdp.dt), random_state=0)
+    return PhysicsLossESNRegressor(n_reservoir=20, washout=W, pretraining="physics",
+                                   max_iter=max_iter, residual=vdp.plant.residual(vdp.dt),
+                                   random_state=0)
 
 
 @pytest.fixture(scope="module")

@@ -131,7 +131,7 @@ def test_frozen_module_fits_like_the_plain_function(tank):
 
 def test_clone_pickle_and_grid_search_with_a_module_residual(tank):
     d = tank
-    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=40), max_iter=0,
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=40),
                                       residual=FourTank(a1=0.08).residual(d.dt, estimate=("a1",)))
     twin = clone(est)
     assert twin.residual is not est.residual
@@ -235,7 +235,7 @@ def test_observed_states_none_is_every_state_in_order(tank):
 
 def test_clone_pickle_grid_search_with_observed_states():
     U, X = cascade_data()
-    est = PhysicsInformedESNRegressor(n_reservoir=30, washout=30, random_state=0, max_iter=0,
+    est = PhysicsInformedESNRegressor(n_reservoir=30, washout=30, random_state=0,
                                       residual=CASCADE.residual(DT), observed_states=[0])
     assert clone(est).get_params()["observed_states"] == [0]
     est.fit(U[:600], X[:600, :1], u_colloc=[U[600:1100]])

@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
 from sklearn.model_selection import GridSearchCV, TimeSeriesSplit
 
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor, PhysicsLossESNRegressor
 from sklearn_piesn._physics import CollocationDesign, PhysicsLoss
 from sklearn_piesn.exceptions import PhysicsMismatchWarning, PhysicsNotUsedWarning
 from sklearn_piesn._refinement import HISTORY_KEYS, adaptive_loss, optimal_log_variances
@@ -91,8 +91,8 @@ def _captured_problem(d, monkeypatch, **kw):
         return orig(problem, W0, step, **kws)
 
     monkeypatch.setattr(ref, "refine", spy)
-    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=20),
-                                      residual=d.plant.residual(d.dt), **kw)
+    est = PhysicsLossESNRegressor(**tank_kwargs(d, n_reservoir=20),
+                                  residual=d.plant.residual(d.dt), **kw)
     est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     return est, captured["problem"]
 
@@ -150,8 +150,8 @@ def test_adaptive_weights_reach_closed_form_optimum():
 
 def test_gauss_newton_records_closed_form_adaptive_weights(tank):
     d = tank
-    est = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                      pretraining="ridge", max_iter=3)
+    est = PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                  pretraining="ridge", max_iter=3)
     est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     h = est.history_
     var_d = np.maximum(h["j_data"], h["j_data"][0])
@@ -165,8 +165,8 @@ def test_gauss_newton_records_closed_form_adaptive_weights(tank):
 def test_s_init_does_not_change_the_gauss_newton_result(tank):
     d = tank
     with pytest.warns(UserWarning, match=r"s_init=\(5.0, -3.0\): optimizer='gauss-newton'"):
-        fits = [PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                            s_init=s, max_iter=3).fit(
+        fits = [PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                        s_init=s, pretraining="physics", max_iter=3).fit(
             d.U_train, d.Y_train, u_colloc=[d.u_colloc]) for s in [(1.0, 1.0), (5.0, -3.0)]]
     assert_array_equal(fits[0].W_out_, fits[1].W_out_)
 
@@ -179,14 +179,15 @@ def test_settings_without_effect_warn_and_the_defaults_do_not():
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)   # the defaults: nothing to say
         PhysicsInformedESNRegressor(**kw).fit(U[:400], Y[:400], **fit)
-    # the default method does not run Algorithm 1: its optimizer is ignored
+    # Algorithm 1 with no iterations: its optimizer is ignored
     with pytest.warns(UserWarning, match=r"optimizer='adam'.*refinement does not run") as rec:
-        PhysicsInformedESNRegressor(**kw, optimizer="adam").fit(U[:400], Y[:400], **fit)
+        PhysicsLossESNRegressor(**kw, optimizer="adam", max_iter=0).fit(U[:400], Y[:400],
+                                                                       **fit)
     assert any(w.filename == __file__ for w in rec)
     # running it with Gauss-Newton, a learning rate has no effect; damping does
     with pytest.warns(UserWarning, match=r"learning_rate=0.01: optimizer='gauss-newton'"):
-        PhysicsInformedESNRegressor(**kw, max_iter=2, learning_rate=0.01,
-                                    damping=0.1).fit(U[:400], Y[:400], **fit)
+        PhysicsLossESNRegressor(**kw, pretraining="physics", max_iter=2, learning_rate=0.01,
+                                damping=0.1).fit(U[:400], Y[:400], **fit)
 
 
 def test_data_variance_floor_is_the_closed_form_of_the_bounded_problem():
@@ -274,16 +275,16 @@ def test_no_warning_when_the_physics_is_right():
 def test_zero_physics_weight_is_the_plain_esn(tank):
     d = tank
     esn = ESNRegressor(**tank_kwargs(d)).fit(d.U_train, d.Y_train)
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                     loss_weighting="fixed", lambda_physics=0.0)
+    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                 loss_weighting="fixed", lambda_physics=0.0)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert_array_equal(pi.W_out_, esn.W_out_)
 
 
 def test_algorithm_1_steps_never_worsen_the_held_out_run(tank):
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                     pretraining="ridge", max_iter=6)
+    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                 pretraining="ridge", max_iter=6)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     h = pi.history_
     kept = h["accepted"].astype(bool)
@@ -295,9 +296,9 @@ def test_algorithm_1_steps_never_worsen_the_held_out_run(tank):
 def test_history_keys_are_the_documented_ones(tank):
     d = tank
     calls = []
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                     pretraining="ridge", max_iter=4,
-                                     callback=lambda h: calls.append(len(h["loss"])))
+    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                 pretraining="ridge", max_iter=4,
+                                 callback=lambda h: calls.append(len(h["loss"])))
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     doc = PhysicsInformedESNRegressor.__doc__
     para = doc[doc.index("    history_ :"):doc.index("    W_, W_in_")]
@@ -312,8 +313,8 @@ def test_history_keys_are_the_documented_ones(tank):
 
 def test_callback_stops_training(tank):
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                     pretraining="ridge", max_iter=10, callback=lambda h: True)
+    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                 pretraining="ridge", max_iter=10, callback=lambda h: True)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert pi.n_iter_ == 1
 
@@ -333,8 +334,7 @@ def test_a_second_collocation_sequence_teaches_its_region(tank):
     d = tank
     rng = np.random.default_rng(5)
     U_b = np.repeat(rng.uniform(3.5, 5.0, (6, 2)), 80, axis=0)
-    kw = dict(tank_kwargs(d), residual=d.plant.residual(d.dt), validation_fraction=0.0,
-              max_iter=0)
+    kw = dict(tank_kwargs(d), residual=d.plant.residual(d.dt), validation_fraction=0.0)
     one = PhysicsInformedESNRegressor(**kw).fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     two = PhysicsInformedESNRegressor(**kw).fit(d.U_train, d.Y_train,
                                                 u_colloc=[d.u_colloc, U_b])
@@ -348,11 +348,12 @@ def test_pickle_round_trip_with_builtin_and_user_residuals(tank):
     d = tank
     U, Y = first_order_data()
     cases = [
-        (PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt, "rk4"),
-                                     max_iter=2), d.U_train, d.Y_train, d.u_colloc, d.U_test),
-        (PhysicsInformedESNRegressor(n_reservoir=30, residual=first_order_residual, washout=10,
-                                     random_state=0, max_iter=2), U[:300], Y[:300],
-         U[300:600], U[600:]),
+        (PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt, "rk4"),
+                                 pretraining="physics", max_iter=2),
+         d.U_train, d.Y_train, d.u_colloc, d.U_test),
+        (PhysicsLossESNRegressor(n_reservoir=30, residual=first_order_residual, washout=10,
+                                 random_state=0, pretraining="physics", max_iter=2),
+         U[:300], Y[:300], U[300:600], U[600:]),
     ]
     for pi, Ut, Yt, Uf, Up in cases:
         pi.fit(Ut, Yt, u_colloc=[Uf])
@@ -382,8 +383,8 @@ def test_steps_into_a_nan_region_are_rejected(tank):
     esn = ESNRegressor(**tank_kwargs(d)).fit(d.U_train, d.Y_train)
     top = esn.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train).max() + 0.05
     residual = BoxedResidual(d.plant.residual(d.dt), top)
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=residual,
-                                     pretraining="ridge", damping=1e-12, max_iter=6)
+    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=residual,
+                                 pretraining="ridge", damping=1e-12, max_iter=6)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert not np.all(pi.history_["accepted"][1:])       # some step was rejected
     assert np.all(np.isfinite(pi.W_out_))
@@ -434,8 +435,8 @@ def test_non_differentiable_residual_is_refused(residual):
     U, Y = first_order_data(600)
     for optimizer in ("gauss-newton", "adam", "lbfgs"):
         with pytest.raises(ValueError, match="does not depend differentiably"):
-            PhysicsInformedESNRegressor(n_reservoir=20, washout=10, residual=residual,
-                                        optimizer=optimizer).fit(U[:300], Y[:300],
+            PhysicsLossESNRegressor(n_reservoir=20, washout=10, residual=residual,
+                                    optimizer=optimizer).fit(U[:300], Y[:300],
                                                                  u_colloc=[U[300:]])
 
 
@@ -459,8 +460,8 @@ def test_failed_fit_leaves_the_estimator_as_it_was():
 
 def test_refit_resets_every_fitted_attribute(tank):
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                     pretraining="ridge", max_iter=2)
+    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
+                                 pretraining="ridge", max_iter=2)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert hasattr(pi, "s_d_") and pi.history_
     pi.set_params(loss_weighting="fixed").fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
@@ -472,8 +473,8 @@ def test_refit_resets_every_fitted_attribute(tank):
 def test_lambda_data_zero_is_refused(tank):
     d = tank
     with pytest.raises(ValueError, match="lambda_data"):
-        PhysicsInformedESNRegressor(residual=d.plant.residual(d.dt), loss_weighting="fixed",
-                                    lambda_data=0.0).fit(d.U_train, d.Y_train,
+        PhysicsLossESNRegressor(residual=d.plant.residual(d.dt), loss_weighting="fixed",
+                                lambda_data=0.0).fit(d.U_train, d.Y_train,
                                                          u_colloc=[d.u_colloc])
 
 
@@ -487,8 +488,8 @@ def test_pandas_inputs():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         est.score(Uf[300:], Yf[300:])
-    res = PhysicsInformedESNRegressor(n_reservoir=20, washout=10, random_state=0,
-                                      residual=two_input_residual)
+    res = PhysicsLossESNRegressor(n_reservoir=20, washout=10, random_state=0,
+                                  residual=two_input_residual, pretraining="physics")
     with pytest.raises(ValueError, match="feature names"):
         res.fit(Uf[:300], Yf[:300], u_colloc=[Uf[["pump", "valve"]][300:]])
     # pandas' copy-on-write arrays are read-only: handed to torch as they are,
@@ -510,7 +511,7 @@ def two_input_residual(y_next, y, u):
 def test_collocation_input_forms():
     U, Y = first_order_data(600)
     est = PhysicsInformedESNRegressor(n_reservoir=20, washout=10, random_state=0,
-                                      residual=first_order_residual, max_iter=0)
+                                      residual=first_order_residual)
     a = est.fit(U[:300], Y[:300], u_colloc=[U[300:, 0]]).W_out_     # 1-D, one input
     b = clone(est).fit(U[:300], Y[:300], u_colloc=[U[300:]]).W_out_
     assert_array_equal(a, b)
@@ -573,10 +574,10 @@ def test_bad_inputs(tank):
         PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(
             d.U_train, d.Y_train, u_colloc=[Ub])
     with pytest.raises(ValueError, match="loss_weighting"):
-        PhysicsInformedESNRegressor(loss_weighting="magic").fit(d.U_train, d.Y_train)
+        PhysicsLossESNRegressor(loss_weighting="magic").fit(d.U_train, d.Y_train)
     with pytest.raises(ValueError, match="device"):
-        PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt), pretraining="ridge",
-                                    device="no-such-device").fit(
+        PhysicsLossESNRegressor(**kw, residual=d.plant.residual(d.dt), pretraining="ridge",
+                                device="no-such-device").fit(
             d.U_train, d.Y_train, u_colloc=[d.u_colloc])
 
 
@@ -584,8 +585,9 @@ def test_grid_search_cannot_slice_u_colloc_by_accident(tank):
     d = tank
     U = np.vstack([d.U_train, d.u_colloc])[:700]
     Y = np.vstack([d.Y_train, d.Y_colloc])[:700]
-    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=30),
-                                      residual=d.plant.residual(d.dt), max_iter=1)
+    est = PhysicsLossESNRegressor(**tank_kwargs(d, n_reservoir=30),
+                                  residual=d.plant.residual(d.dt), pretraining="physics",
+                                  max_iter=1)
     grid = {"ridge": [1e-5, 1e-3]}
     U_f_same_length = np.vstack([d.u_colloc, d.U_test])[:700]
     search = GridSearchCV(est, grid, cv=TimeSeriesSplit(2), error_score="raise")

@@ -105,5 +105,5 @@ def test_plot_error_vs_size_with_baselines_published_and_nans():
 
 
 def test_plot_training_history_of_a_fit_without_refinement_names_the_fix():
-    with pytest.raises(ValueError, match="pretraining='ridge'"):
+    with pytest.raises(ValueError, match="PhysicsLossESNRegressor"):
         plot_training_history({})

@@ -37,7 +37,7 @@ class Context:
 
     @property
     def pi_extra(self):
-        """Estimator settings that only the tiny (test) profile changes."""
+        """Algorithm 1's settings that only the tiny (test) profile changes."""
         return {"max_iter": 3} if self.profile == "tiny" else {}
 
 
@@ -46,12 +46,15 @@ class Context:
 PI_ESN = dict(loss_weighting="fixed", lambda_data=1.0, lambda_physics=1.0)
 #: PI-ESN-a, self-adaptive weights started at s = [1, 1] (table 3).
 PI_ESN_A = dict(loss_weighting="adaptive", s_init=(1.0, 1.0))
-#: Algorithm 1 as published: the ESN's ridge readout as the start, then the
-#: dissertation's optimizer (L-BFGS in sec. 5.1.2.2, "similarly" for the
-#: four-tank and the ESP; Adam with learning rate 1e-5 in sec. 5.1.1.2).
+#: Algorithm 1 as published (PhysicsLossESNRegressor): the ESN's ridge readout
+#: as the start, then the dissertation's optimizer (L-BFGS in sec. 5.1.2.2,
+#: "similarly" for the four-tank and the ESP; Adam with learning rate 1e-5 in
+#: sec. 5.1.1.2).
 ALGORITHM_1 = {
-    "L-BFGS": dict(pretraining="ridge", optimizer="lbfgs", learning_rate=1.0),
-    "Adam": dict(pretraining="ridge", optimizer="adam", learning_rate=1e-5),
+    "L-BFGS": dict(estimator="algorithm-1", pretraining="ridge", optimizer="lbfgs",
+                   learning_rate=1.0),
+    "Adam": dict(estimator="algorithm-1", pretraining="ridge", optimizer="adam",
+                 learning_rate=1e-5),
 }
 
 
@@ -75,14 +78,15 @@ COMMON_NOTES = [
     "by explicit Euler at the data's time step (the scheme of their physics loss) from the "
     "last training row, with no network: the error floor of that physics (zero where the "
     "data were made by the same Euler steps). ESN = the network's readout by ridge "
-    "regression on the training data. PI-ESN (fixed loss weights, eq. 31) and PI-ESN-a "
-    "(self-adaptive weights, eq. 37) = the package's default training: readouts fitted to "
-    "the trajectory the physics gives over the colloc inputs with several weights "
-    "(pretraining='physics'), one kept only if it beats the ESN on the held-out end of the "
-    "training data and stays in the plant's envelope, with no refinement after it (so the "
-    "two weightings give the same fit). '..., Alg. 1 (L-BFGS)' or '(Adam)' = "
-    "the dissertation's Algorithm 1: start from the ESN's readout (pretraining='ridge') and "
-    "refine it with the dissertation's optimizer.",
+    "regression on the training data. PI-ESN and PI-ESN-a = the package's default training "
+    "(PhysicsInformedESNRegressor), one model under the two published names: readouts "
+    "fitted to the trajectory the physics gives over the colloc inputs with several "
+    "weights, one kept only if it beats the ESN on the held-out end of the training data "
+    "and stays in the plant's envelope, with no refinement after it (so the loss weighting, "
+    "fixed as in eq. 31 or self-adaptive as in eq. 37, has nothing to act on). "
+    "'..., Alg. 1 (L-BFGS)' or '(Adam)' = the dissertation's Algorithm 1 "
+    "(PhysicsLossESNRegressor): start from the ESN's readout (pretraining='ridge') and "
+    "refine it with the dissertation's optimizer and that row's loss weighting.",
     "published = the dissertation's number for the model of that name; the default and the "
     "Algorithm 1 row are both compared with it. reduction vs ESN = 100 (1 - MSE / MSE of the "
     "ESN), of the means: positive when the model beats the ESN (the dissertation prints it "
@@ -108,18 +112,21 @@ def _task(ctx, plant, esn, sizes, conditions, seed, data_seed, keep=False):
 def _models(ctx, *names, unforced=False):
     """``(name, estimator settings)`` of the named models (None: the plain ESN).
 
-    A name ``algorithm_1(model, optimizer)`` gives ``model``'s settings with
-    Algorithm 1's pretraining and optimizer.
+    "PI-ESN" and "PI-ESN-a" are the package's default training (their loss
+    weightings act only in Algorithm 1); a name ``algorithm_1(model,
+    optimizer)`` gives Algorithm 1 with ``model``'s loss weighting and the
+    dissertation's ``optimizer``.
     """
-    pi = dict(PI_ESN, lambda_physics=0.01) if unforced else PI_ESN
-    table = {"ESN": None, "PI-ESN": dict(pi, **ctx.pi_extra),
-             "PI-ESN-a": dict(PI_ESN_A, **ctx.pi_extra), "hybrid": {"estimator": "hybrid"}}
+    weighting = {"PI-ESN": dict(PI_ESN, lambda_physics=0.01) if unforced else PI_ESN,
+                 "PI-ESN-a": PI_ESN_A}
+    table = {"ESN": None, "PI-ESN": {}, "PI-ESN-a": {}, "hybrid": {"estimator": "hybrid"}}
     out = []
     for name in names:
         model = base_model(name)
         params = table[model]
         if name != model:
-            params = dict(params, **ALGORITHM_1[name[name.index("(") + 1:-1]])
+            params = dict(weighting[model], **ALGORITHM_1[name[name.index("(") + 1:-1]],
+                          **ctx.pi_extra)
         out.append((name, params))
     return out
 
@@ -238,7 +245,8 @@ def vdp_unforced(ctx):
         ctx, "vdp-unforced", esn, sizes, cond, n_res,
         ("fig23_prediction.png", "Unforced Van der Pol: ESN vs PI-ESN (fig. 23)",
          ["ESN", "PI-ESN"]),
-        ("fig22_training.png", "PI-ESN", "PI-ESN training (fig. 22)"))
+        ("fig22_training.png", algorithm_1("PI-ESN", "Adam"),
+         "PI-ESN, Algorithm 1 (Adam) training (fig. 22)"))
     notes = [
         "u = 0 (the plant's single input held at zero) and input_scaling = 0: no input weights.",
         "PI-ESN with fixed weights lambda_data = 1, lambda_phy = 0.01 as in the dissertation; "
@@ -274,7 +282,8 @@ def vdp_forced(ctx):
                                                  ctx.progress))
     figs = _figures(kept, ("fig29_prediction.png", "Forced Van der Pol: ESN vs PI-ESN-a (fig. 29)",
                            ["ESN", "PI-ESN-a"]),
-                    ("fig28_training.png", "PI-ESN-a", "PI-ESN-a training (fig. 28)"))
+                    ("fig28_training.png", algorithm_1("PI-ESN-a"),
+                     "PI-ESN-a, Algorithm 1 (L-BFGS) training (fig. 28)"))
     notes = [
         "delta_in = 0.1, delta_b = 0 (table 2), delta_fb = 1 and gamma = 1e-4: table 2 lost the "
         "exponent of gamma and the 500/300 validation split cannot choose the scalings (its 800 "
@@ -303,7 +312,8 @@ def _one_setting(ctx, plant, name, esn, sizes, n_res, fig):
     return _runs_with_figures(
         ctx, plant, esn, sizes, cond, n_res,
         (f"fig{fig}_prediction.png", f"{name}: ESN vs PI-ESN-a (fig. {fig})", ["ESN", "PI-ESN-a"]),
-        (f"fig{fig - 1}_training.png", "PI-ESN-a", f"PI-ESN-a training (fig. {fig - 1})"))
+        (f"fig{fig - 1}_training.png", algorithm_1("PI-ESN-a"),
+         f"PI-ESN-a, Algorithm 1 (L-BFGS) training (fig. {fig - 1})"))
 
 
 def four_tank(ctx):

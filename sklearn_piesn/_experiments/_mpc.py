@@ -88,11 +88,10 @@ def _fit_models(ctx, s, data):
     specs = {
         "ESN": (ESNRegressor(**common), {}),
         "PI-ESN-a": (PhysicsInformedESNRegressor(
-            residual=data.plant.residual(data.dt), **common, **ctx.pi_extra),
-            dict(u_colloc=colloc)),
+            residual=data.plant.residual(data.dt), **common), dict(u_colloc=colloc)),
         "PI-ESN-a (a1, a2 estimated)": (PhysicsInformedESNRegressor(
             residual=FourTank(**WRONG_OUTLETS).residual(data.dt, estimate=("a1", "a2")),
-            **common, **ctx.pi_extra), dict(u_colloc=colloc)),
+            **common), dict(u_colloc=colloc)),
     }
     return _fit_each({n: v for n, v in specs.items() if n in s["models"]}, U, Y)
 
@@ -128,8 +127,8 @@ def _fit_leak_models(ctx, s, data):
 
     specs = {
         "ESN": (ESNRegressor(**common), {}),
-        "PI-ESN-a": (PhysicsInformedESNRegressor(residual=physics(), **common,
-                                                 **ctx.pi_extra), dict(u_colloc=colloc)),
+        "PI-ESN-a": (PhysicsInformedESNRegressor(residual=physics(), **common),
+                     dict(u_colloc=colloc)),
         "hybrid": (HybridESNRegressor(residual=physics(), **common), {}),
     }
     fitted, info = _fit_each(specs, U, Y)

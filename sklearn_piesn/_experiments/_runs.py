@@ -20,6 +20,7 @@ from ..exceptions import (ModelChoiceWarning, OutputRangeWarning, PhysicsMismatc
                           PhysicsNotUsedWarning)
 from .._esn import ESNRegressor
 from .._hybrid import HybridESNRegressor
+from .._physics_loss_esn import PhysicsLossESNRegressor
 from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
 from ._core import PHYSICS_ALONE
@@ -29,6 +30,10 @@ from ._search import FULL_GRID, QUICK_GRID, grid_search_esn
 #: "minmax" for the min-max scaled outputs (the ESP; see notes).
 MSE_SCALING = {"vdp-unforced": None, "vdp-forced": None, "four-tank": None, "esp": "minmax"}
 #: Fraction of the training data the search validates on (300 of 800; 2000 of 6000).
+#: The estimator of each kind of model setting (key "estimator"; default: the package's).
+_ESTIMATORS = {"default": PhysicsInformedESNRegressor, "algorithm-1": PhysicsLossESNRegressor,
+               "hybrid": HybridESNRegressor}
+
 SEARCH_VAL_FRACTION = {"vdp-unforced": 0.375, "vdp-forced": 0.375, "four-tank": 0.375,
                        "esp": 1 / 3}
 
@@ -279,9 +284,10 @@ def _model_record(rec, name, pi, params, plant, data, nt, cond, score, kept, deb
     try:
         nf = cond.get("n_colloc", score.n_colloc)
         residual = plant.residual(data.dt, scheme="euler")
-        hybrid = pi.get("estimator") == "hybrid"
-        est = (HybridESNRegressor(**params, residual=residual) if hybrid else
-               PhysicsInformedESNRegressor(**params, residual=residual, **pi))
+        kind = pi.get("estimator", "default")
+        hybrid = kind == "hybrid"
+        settings = {k: v for k, v in pi.items() if k != "estimator"}
+        est = _ESTIMATORS[kind](**params, residual=residual, **settings)
         _, fit_flags = recording(lambda: est.fit(U_tr, Y_tr, u_colloc=[U[nt:nt + nf]]))
         fit_time = time.perf_counter() - t0
         pred, flags = recording(lambda: _free_run(est, U[nt:], U_tr, Y_tr))

@@ -17,7 +17,12 @@ from sklearn.utils.validation import validate_data
 
 from .. import _sequences
 
-__all__ = ["PhysicsInputsMixin"]
+__all__ = ["PHYSICS_PARAMETERS", "PhysicsInputsMixin"]
+
+#: The physics parameters (and defaults) that every physics-informed estimator
+#: adds to the ESN's, in order; each documents them in its own terms.
+PHYSICS_PARAMETERS = dict(residual=None, observed_states=None, state_range=None,
+                          estimate_parameters="auto", validation_fraction=0.2)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The multiple-shooting least-squares problem of the parameter estimate.
+r"""The multiple-shooting least-squares problem of the parameter estimate.
 
 :func:`sklearn_piesn._estimation.estimate_physics` (see its module for the
 method and why) builds one :class:`_Problem` from the measured record: the

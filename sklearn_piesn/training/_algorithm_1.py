@@ -1,4 +1,4 @@
-"""Algorithm 1 (the dissertation's refinement) wired to a physics-informed fit.
+r"""Algorithm 1 (the dissertation's refinement) wired to a physics-informed fit.
 
 :func:`_refine` builds the refinement's problem from the fit's stages (the
 teacher-forced rows as the data term, the collocation segments and the
@@ -16,29 +16,90 @@ estimator's optimizer settings:
 """
 
 import inspect
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["_refine", "_residual_scale"]
+__all__ = ["Algorithm1Settings", "_refine", "_residual_scale"]
 
 
-def _residual_scale(est, k):
+@dataclass(frozen=True)
+class Algorithm1Settings:
+    """Algorithm 1's settings for one fit, read once from the estimator.
+
+    :class:`~sklearn_piesn.PhysicsLossESNRegressor` takes each as a
+    constructor parameter of the same name (``start`` is its
+    ``pretraining``); :class:`~sklearn_piesn.PhysicsInformedESNRegressor`
+    uses these defaults, and runs the refinement only where its physics
+    teacher forcing cannot (``max_iter="auto"``).
+
+    Examples
+    --------
+    >>> from sklearn_piesn.training._algorithm_1 import Algorithm1Settings
+    >>> s = Algorithm1Settings()
+    >>> s.iterations(physics_pretrained=True), s.iterations(physics_pretrained=False)
+    (0, 10)
+    """
+
+    start: str = "physics"
+    max_iter: object = "auto"
+    loss_weighting: str = "adaptive"
+    lambda_data: float = 1.0
+    lambda_physics: float = 1.0
+    s_init: tuple = (1.0, 1.0)
+    optimizer: str = "gauss-newton"
+    inner_iter: int = 50
+    learning_rate: float = 1e-3
+    damping: float = 1e-3
+    tol: float = 1e-4
+    n_iter_no_change: int = 2
+    residual_scale: object = "auto"
+    device: object = "cpu"
+    dtype: str = "float64"
+    verbose: bool = False
+    callback: object = None
+
+    @classmethod
+    def of(cls, est):
+        """The settings of ``est``: its parameters where it has them, else the defaults."""
+        params = est.get_params(deep=False)
+        kw = {f.name: params[f.name] for f in fields(cls) if f.name in params}
+        if "pretraining" in params:
+            kw["start"] = params["pretraining"]
+        settings = cls(**kw)
+        if len(settings.s_init) != 2:
+            raise ValueError(f"s_init must be a pair (s_d, s_f); got {settings.s_init!r}.")
+        return settings
+
+    @property
+    def ignores_physics(self):
+        """Fixed weights with ``lambda_physics = 0``: the loss is the plain ESN's."""
+        return self.loss_weighting == "fixed" and self.lambda_physics == 0
+
+    def iterations(self, physics_pretrained):
+        """Outer iterations to run: "auto" runs 10 only without physics teacher forcing."""
+        if self.max_iter == "auto":
+            return 0 if physics_pretrained else 10
+        return int(self.max_iter)
+
+
+def _residual_scale(settings, est, k):
     """``residual_scale_`` when it does not need a free run."""
-    if isinstance(est.residual_scale, str):
+    if isinstance(settings.residual_scale, str):
         return est.output_scaler_.scale_.copy() if k == est.n_states_ else None
-    if est.residual_scale is None:
+    if settings.residual_scale is None:
         return np.ones(k)
-    scale = np.asarray(est.residual_scale, dtype=float).reshape(-1)
+    scale = np.asarray(settings.residual_scale, dtype=float).reshape(-1)
     if scale.shape != (k,) or np.any(scale <= 0) or not np.all(np.isfinite(scale)):
         raise ValueError(
             f"residual_scale must hold {k} positive finite numbers (one per "
-            f"residual component); got {est.residual_scale!r}."
+            f"residual component); got {settings.residual_scale!r}."
         )
     return scale
 
 
-def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_scale, held,
-            plans, lo_s, hi_s, max_iter):
+def _refine(settings, est, net, residual, rows, segments, trajectories, W_start,
+            residual_scale, held, plans, lo_s, hi_s, max_iter):
     """Algorithm 1's refinement from ``W_start``; returns it and its record."""
     import torch
 
@@ -53,10 +114,10 @@ def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_
     if est.fit_intercept:
         pen[-1] = 0.0
     try:
-        device = torch.device(est.device)
+        device = torch.device(settings.device)
     except (RuntimeError, TypeError) as exc:
-        raise ValueError(f"device={est.device!r} is not a torch device: {exc}") from None
-    dtype = getattr(torch, est.dtype)
+        raise ValueError(f"device={settings.device!r} is not a torch device: {exc}") from None
+    dtype = getattr(torch, settings.dtype)
     runner = CollocationRunner(net, segments)
     if residual_scale is None:
         probe = PhysicsLoss(residual, sc.offset_, sc.scale_, None, device, dtype)
@@ -73,28 +134,23 @@ def _refine(est, net, residual, rows, segments, trajectories, W_start, residual_
         probe_U = np.concatenate([s.U_s for s in segments]) if segments else U_last[n_head:][::-1]
         held_out = HeldOutCheck(net, U_last[:n_head], X_last[:n_head], U_last[n_head:],
                                 X_last[n_head:], probe_U, lo_s, hi_s)
-    problem = TrainingProblem(data, physics, runner, est.loss_weighting, est.lambda_data,
-                              est.lambda_physics, tuple(float(v) for v in est.s_init),
+    problem = TrainingProblem(data, physics, runner, settings.loss_weighting,
+                              settings.lambda_data, settings.lambda_physics,
+                              tuple(float(v) for v in settings.s_init),
                               data_floor=data.mse(W_start), reference=reference,
                               held_out=held_out)
-    if est.optimizer == "gauss-newton":
-        step = GaussNewtonStep(est.damping)
+    if settings.optimizer == "gauss-newton":
+        step = GaussNewtonStep(settings.damping)
     else:
-        step = GradientStep(est.optimizer, est.learning_rate, est.inner_iter,
-                            est.loss_weighting == "adaptive")
-    out = refine(problem, W_start, step, max_iter=max_iter, tol=est.tol,
-                 n_iter_no_change=est.n_iter_no_change, verbose=est.verbose,
-                 callback=est.callback)
+        step = GradientStep(settings.optimizer, settings.learning_rate, settings.inner_iter,
+                            settings.loss_weighting == "adaptive")
+    out = refine(problem, W_start, step, max_iter=max_iter, tol=settings.tol,
+                 n_iter_no_change=settings.n_iter_no_change, verbose=settings.verbose,
+                 callback=settings.callback)
     s_pair = None
-    if est.loss_weighting == "adaptive":
+    if settings.loss_weighting == "adaptive":
         s_pair = out.s if out.s is not None else (out.history["s_d"][-1], out.history["s_f"][-1])
     return out.W, out.history, out.n_iter, s_pair, residual_scale
-
-
-#: Algorithm 1's settings: what they act on only while the refinement runs.
-REFINEMENT_SETTINGS = ("loss_weighting", "lambda_data", "lambda_physics", "s_init", "optimizer",
-                       "inner_iter", "learning_rate", "damping", "tol", "n_iter_no_change",
-                       "residual_scale", "device", "dtype", "verbose", "callback")
 
 
 def ignored_settings(est, runs):
@@ -103,6 +159,9 @@ def ignored_settings(est, runs):
     Parameters
     ----------
     est : PhysicsInformedESNRegressor
+        An estimator with Algorithm 1's settings among its parameters (a
+        :class:`~sklearn_piesn.PhysicsLossESNRegressor`); others have none
+        to ignore.
     runs : bool
         Whether Algorithm 1's refinement runs in this fit.
 
@@ -113,13 +172,16 @@ def ignored_settings(est, runs):
 
     Examples
     --------
-    >>> from sklearn_piesn import PhysicsInformedESNRegressor
+    >>> from sklearn_piesn import PhysicsLossESNRegressor
     >>> from sklearn_piesn.training._algorithm_1 import ignored_settings
-    >>> est = PhysicsInformedESNRegressor(learning_rate=0.01, damping=0.1)
+    >>> est = PhysicsLossESNRegressor(learning_rate=0.01, damping=0.1)
     >>> ignored_settings(est, runs=True)
     [('learning_rate=0.01', "optimizer='gauss-newton' does not use it")]
     """
     defaults = {k: p.default for k, p in inspect.signature(type(est)).parameters.items()}
+    settings = {f.name for f in fields(Algorithm1Settings)} - {"start", "max_iter"}
+    if not settings & set(defaults):
+        return []
 
     def changed(name):
         value, default = getattr(est, name), defaults[name]
@@ -130,10 +192,14 @@ def ignored_settings(est, runs):
             return value is not default
 
     if not runs:
-        why = (f"Algorithm 1's refinement does not run (max_iter={est.max_iter!r} with "
-               f"pretraining={est.pretraining!r}; set max_iter to a positive number)")
-        names = REFINEMENT_SETTINGS
-        return [(f"{n}={getattr(est, n)!r}", why) for n in names if changed(n)]
+        why = ("Algorithm 1's refinement does not run in this fit (max_iter=0)"
+               if est.max_iter == 0 else
+               "Algorithm 1's refinement does not run in this fit (pretraining='physics' "
+               "starts it only from a readout that the held-out check confirmed, and none "
+               "was)")
+        return [(f"{n}={getattr(est, n)!r}", why)
+                for n in (f.name for f in fields(Algorithm1Settings)) if n in settings
+                and changed(n)]
     out = []
     if est.optimizer == "gauss-newton":
         for n in ("learning_rate", "inner_iter", "s_init"):
