@@ -36,9 +36,13 @@ class PhysicsLossESNRegressor(PhysicsInformedESNRegressor):
     with ``J_data`` the mean squared error of the measured outputs on the
     training rows (eq. 22-23) and ``J_phy`` the mean squared normalised
     residual over the collocation free run (eq. 29-30).  A step is kept only
-    if it lowers the loss without raising ``J_phy``, the free run's deviation
-    from the physics-solved trajectory, or its error on the held-out end of
-    the record.
+    if it lowers the loss without raising ``J_phy`` or the free run's
+    deviation from the physics-solved trajectory.  The held-out end of the
+    record chooses how many outer iterations to run: a first run refines
+    the start readout fitted without that stretch and also rejects any step
+    that raises the error there; the final run refines the whole record's
+    start readout for as many iterations as the first run's last accepted
+    step (early stopping on data the checked readout was not fitted on).
 
     Everything else (estimation of the physics and of unmeasured states, the
     physics check, scaling, the network, prediction and export) is
@@ -62,8 +66,8 @@ class PhysicsLossESNRegressor(PhysicsInformedESNRegressor):
     residual, observed_states, state_range, estimate_parameters : object
         As in :class:`PhysicsInformedESNRegressor`.
     validation_fraction : float in [0, 0.5), default=0.2
-        The held-out end of the last training sequence on which every
-        refinement step is checked (no check when it is too short).  With
+        The held-out end of the last training sequence that chooses the
+        number of outer iterations (no check when it is too short).  With
         ``pretraining="physics"`` it also decides, as in
         :class:`PhysicsInformedESNRegressor`, whether the physics-trained
         readout is the start.

@@ -177,8 +177,9 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "gauss-newton", the learning rate of "adam" and "lbfgs"),
         ``deviation`` (mean squared deviation, scaled, of the collocation free
         run from the physics-solved trajectory; NaN without one),
-        ``held_out_error`` (the held-out check of the refinement; NaN without
-        one), ``time`` (cumulative seconds), and the physics check of the
+        ``held_out_error`` (at the same iteration of the run that chose the
+        number of iterations, fitted without the held-out stretch; NaN
+        without one), ``time`` (cumulative seconds), and the physics check of the
         residual used, ``physics_one_step_error`` and
         ``physics_simulation_error`` (worst measured output).  Empty when no
         refinement ran.

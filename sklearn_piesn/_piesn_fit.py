@@ -25,17 +25,18 @@ import numpy as np
 from . import _sequences
 from ._estimation import estimate_physics, noise_level
 from ._physics_check import check_physics, warn_if_mismatch
-from ._pretraining import candidate_readouts, physics_rows, refit, stack_targets
-from ._readout import ridge_penalty, solve_ridge
+from ._pretraining import (candidate_readouts, physics_rows, refit, ridge_readout,
+                           stack_targets)
 from ._reservoir import teacher_forced_states
 from ._rollout import PhysicsSolveError, for_solving, solve_forward
 from ._scaling import check_range
 from ._selection import select
-from ._teacher_forcing import TeacherForcedSequence, normal_equations
+from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
 from .exceptions import PhysicsNotUsedWarning
 from .training._rule import MIN_HELD_OUT
-from .training._algorithm_1 import Algorithm1Settings, _refine, _residual_scale, ignored_settings
+from .training._algorithm_1 import (Algorithm1Settings, Refined, _residual_scale,
+                                   ignored_settings, refinement_stage)
 from .training._state_scaling import (_embed, _fit_state_scalers, _rescale_hidden, _span,
                                       _state_envelope, _state_scale, _with_measured)
 from .training._pi_segments import (ENVELOPE_TOLERANCE, _best_by_physics, _envelope_excess,
@@ -85,6 +86,9 @@ class _Collocation:
     plans: object
     traj_final: object
     traj_val: object
+    #: the final plans of the other sequences solved from the head's estimate
+    #: (its parameters and states), when it has one of its own
+    traj_val_others: object = None
 
 
 @dataclass(frozen=True)
@@ -111,6 +115,8 @@ class _Trust:
     W_start: np.ndarray
     segs_final: list
     phys_final: list
+    #: the chosen readout as fitted without the held-out stretch (None: the ESN's)
+    W_start_head: object = None
 
 
 def _held_out(est, settings, lengths):
@@ -158,18 +164,14 @@ def fit_physics_informed(est, U, Y, u_colloc):
     trust = _trust_stage(est, U_seq, held, phys, coll, rows)
     physics_network = (trust.chosen is not None or settings.start == "ridge"
                        or not coll.solvable)
-    # ---- 5. refinement
-    history, n_iter, s_pair = {}, 0, None
     residual_scale = _residual_scale(settings, est, n_components)
-    W_start = trust.W_start
     max_iter = settings.iterations(physics_pretrained=coll.solvable)
-    _warn_ignored(est, max_iter > 0 and physics_network)
-    if max_iter > 0 and physics_network:
-        held_rows = (rows.U_s[-1], rows.X_full_s[-1], held.n_head) if held.validate else None
-        W_start, history, n_iter, s_pair, residual_scale = _refine(
-            settings, est, rows.net, phys.residual, rows.pi_rows, trust.segs_final, coll.traj_final,
-            W_start, residual_scale, held_rows, coll.plans, rows.lo_s, rows.hi_s, max_iter)
-    _assign(est, phys, rows, trust, W_start, history, n_iter, s_pair, residual_scale)
+    runs = max_iter > 0 and physics_network
+    _warn_ignored(est, runs)
+    refined = (refinement_stage(settings, est, held, phys, coll, rows, trust, residual_scale,
+                                 max_iter) if runs else
+               Refined(trust.W_start, {}, 0, None, residual_scale))
+    _assign(est, phys, rows, trust, refined)
 
 
 def _warn_ignored(est, runs):
@@ -240,7 +242,7 @@ def _collocation_stage(est, settings, spec, n_components, U_cat, Y_cat, U_seq, c
     plans = _segment_plans(est, U_seq, colloc, held.n_head if validate else None)
     # solving forward needs no gradients: a plant residual's numpy view is faster
     solver, solver_head = for_solving(phys.residual), for_solving(phys.residual_head)
-    traj_final, traj_val = None, None
+    traj_final, traj_val, traj_others = None, None, None
     if solvable:
         try:
             traj_final = [solve_forward(solver, phys.states_full[p.seq][p.start_row], p.drive,
@@ -249,12 +251,20 @@ def _collocation_stage(est, settings, spec, n_components, U_cat, Y_cat, U_seq, c
                 p = plans.validation
                 traj_val = solve_forward(solver_head, phys.states_head[p.seq][p.start_row],
                                          p.drive, phys.scale)
+                # the validation must not see the physics estimated on the held-out
+                # stretch, on any sequence: with an estimate of its own, the head's
+                # parameters and states solve the other sequences' segments too
+                if phys.residual_head is not phys.residual:
+                    traj_others = [
+                        solve_forward(solver_head, phys.states_head[p.seq][p.start_row],
+                                      p.drive, phys.scale)
+                        for p in plans.final if p.seq != len(U_seq) - 1]
         except (PhysicsSolveError, ValueError) as exc:
             warnings.warn(f"The physics teacher forcing fell back to Algorithm 1 from the "
                           f"ridge readout: {exc}. {_FALLBACK_ADVICE}", RuntimeWarning,
                           stacklevel=user_stacklevel())
-            solvable, traj_final, traj_val = False, None, None
-    return _Collocation(solvable, plans, traj_final, traj_val)
+            solvable, traj_final, traj_val, traj_others = False, None, None, None
+    return _Collocation(solvable, plans, traj_final, traj_val, traj_others)
 
 
 def _rows_stage(est, spec, U_cat, Y_cat, U_seq, Y_seq, held, phys, coll):
@@ -287,7 +297,7 @@ def _rows_stage(est, spec, U_cat, Y_cat, U_seq, Y_seq, held, phys, coll):
     W_fb[:, obs] = est.W_fb_
     est.W_fb_ = W_fb
     pi_rows = [stack_targets(r, x[est.washout:]) for r, x in zip(esn_rows, X_full_s)]
-    return _Rows(rng, est._network(), U_s, X_full_s, X_head_s, pi_rows, _ridge(est, pi_rows),
+    return _Rows(rng, est._network(), U_s, X_full_s, X_head_s, pi_rows, ridge_readout(pi_rows, est.ridge, est.fit_intercept),
                  lo_s, hi_s)
 
 
@@ -301,7 +311,7 @@ def _trust_stage(est, U_seq, held, phys, coll, rows):
     segs_final = [_segment(p, pi_rows, X_full_s, est) for p in plans.final]
     phys_final = ([physics_rows(net, s, sc.transform(t), est._feedback_noise(rng, t.shape))
                    for s, t in zip(segs_final, coll.traj_final)] if coll.solvable else [])
-    selection, chosen, W_start = None, None, W_esn
+    selection, chosen, W_start, head = None, None, W_esn, None
     # the physics earns trust by explaining the record within 1% of the range
     # beyond the noise, or at least as well as the ESN's own free run does
     esn_error = _record_error(net, W_esn, rows.U_s, X_full_s, obs,
@@ -319,7 +329,7 @@ def _trust_stage(est, U_seq, held, phys, coll, rows):
             PhysicsNotUsedWarning, stacklevel=user_stacklevel())
     elif coll.solvable:
         if held.validate:
-            selection, chosen = _held_out_selection(est, U_seq, held, phys, coll, rows,
+            selection, chosen, head = _held_out_selection(est, U_seq, held, phys, coll, rows,
                                                     segs_final, phys_final)
         else:
             cands = candidate_readouts(pi_rows, phys_final, est.ridge, est.fit_intercept)
@@ -335,7 +345,8 @@ def _trust_stage(est, U_seq, held, phys, coll, rows):
                 PhysicsNotUsedWarning, stacklevel=user_stacklevel())
         else:
             W_start = chosen.W_out
-    return _Trust(selection, chosen, W_start, segs_final, phys_final)
+    return _Trust(selection, chosen, W_start, segs_final, phys_final,
+                  head.W_out if head is not None else None)
 
 
 def _held_out_selection(est, U_seq, held, phys, coll, rows, segs_final, phys_final):
@@ -347,7 +358,7 @@ def _held_out_selection(est, U_seq, held, phys, coll, rows, segs_final, phys_fin
     plans, n_head, n_last = coll.plans, held.n_head, held.n_last
     last = len(U_seq) - 1
     pi_head = _prefix(pi_rows, n_head, w, X_head_s)
-    W_esn_head = _ridge(est, pi_head)
+    W_esn_head = ridge_readout(pi_head, est.ridge, est.fit_intercept)
     seg_val = _segment(plans.validation, pi_head, X_head_s, est)
     traj_val_s = sc.transform(coll.traj_val)
     rows_val = physics_rows(net, seg_val, traj_val_s,
@@ -357,7 +368,13 @@ def _held_out_selection(est, U_seq, held, phys, coll, rows, segs_final, phys_fin
     n_tail = n_last - n_head
     cut = plans.validation.n_fit
     phys_val = [_first_rows(rows_val, cut)]
-    phys_val += [r for p, r in zip(plans.final, phys_final) if p.seq != last]
+    if coll.traj_val_others is None:   # no estimate of the head's own
+        phys_val += [r for p, r in zip(plans.final, phys_final) if p.seq != last]
+    else:
+        others = [p for p in plans.final if p.seq != last]
+        phys_val += [physics_rows(net, _segment(p, pi_head, X_head_s, est), sc.transform(t),
+                                  est._feedback_noise(rng, t.shape))
+                     for p, t in zip(others, coll.traj_val_others)]
     cands = candidate_readouts(pi_head, phys_val, est.ridge, est.fit_intercept)
     pi_check, esn_check = _held_out_checks(net, rows.U_s[-1], X_head_s[-1], X_full_s[-1],
                                            n_head, plans, est, lo_s, hi_s,
@@ -383,12 +400,14 @@ def _held_out_selection(est, U_seq, held, phys, coll, rows, segs_final, phys_fin
             continue
         final = refit(cand, pi_rows, phys_final, est.ridge, est.fit_intercept)
         if _envelope_excess(net, segs_final, final.W_out, lo_s, hi_s) <= tolerance:
-            return selection, final
-    return selection, None
+            return selection, final, cand
+    return selection, None, None
 
 
-def _assign(est, phys, rows, trust, W_start, history, n_iter, s_pair, residual_scale):
+def _assign(est, phys, rows, trust, refined):
     """The fitted attributes."""
+    W_start, history, n_iter = refined.W_out, refined.history, refined.n_iter
+    s_pair, residual_scale = refined.s_pair, refined.residual_scale
     selection, chosen, check = trust.selection, trust.chosen, phys.check
     est.W_out_ridge_ = rows.W_esn
     est.W_out_ = W_start
@@ -451,12 +470,6 @@ def _teacher_force(est, reservoir, U_s, X_s, rng, x0=None, y0=None, skip=None):
     X = teacher_forced_states(U_s, X_s, reservoir, x0, y0, est._feedback_noise(rng, X_s.shape))
     return TeacherForcedSequence(est._features(X[skip:], U_s[skip:]), X_s[skip:], X[-1],
                                  X_s[-1], X)
-
-
-def _ridge(est, rows):
-    """The ridge readout of teacher-forced rows (eq. 23) with the user's ridge."""
-    gram, cross = normal_equations(rows)
-    return solve_ridge(gram, cross, ridge_penalty(len(gram), est.ridge, est.fit_intercept))
 
 
 def _assign_plain(est, settings, U_cat, Y_cat, lengths, spec, k):

@@ -297,9 +297,9 @@ def test_physics_alone_is_exact_on_euler_data_and_not_with_a_wrong_mu(tiny_four_
     assert wrong and all(r["mean"] > 1e-12 for r in wrong)
 
 
-def _fit(model, steps, kept, ridge, ok=True):
-    return dict(model=model, ok=ok, refinement_steps=steps, refinement_kept=kept,
-                ridge_readout=ridge)
+def _fit(model, steps, kept, ridge, ok=True, ran=None):
+    return dict(model=model, ok=ok, algorithm_1="Alg. 1" in model if ran is None else ran,
+                refinement_steps=steps, refinement_kept=kept, ridge_readout=ridge)
 
 
 def test_refinement_notes_count_the_kept_steps():
@@ -313,16 +313,23 @@ def test_refinement_notes_count_the_kept_steps():
     assert "1 of the 2 fits kept none (1 returned the ESN's ridge readout" in note
     # no refinement ran (the package's default training): nothing to say
     assert refinement_notes([_fit("PI-ESN-a", 0, 0, False)]) == []
+    # Algorithm 1 ran, but the held-out check admitted no step
+    (note,) = refinement_notes([_fit(alg1, 0, 0, True), _fit(alg1, 0, 0, True)])
+    assert note.startswith(f"refinement: {alg1} ran no step in its 2 fits")
+    assert note.endswith("its rows repeat the ESN's).")
 
 
 def test_the_headline_table_says_when_algorithm_1_kept_no_step(tiny_four_tank):
     recs = {r["model"]: r for r in tiny_four_tank.records}
     alg1, esn = recs["PI-ESN-a, Alg. 1 (L-BFGS)"], recs["ESN"]
-    assert alg1["refinement_steps"] == alg1["n_iter"] - 1 >= 1
+    assert alg1["algorithm_1"] and alg1["refinement_steps"] == alg1["n_iter"] - 1 >= 0
+    assert not recs["PI-ESN-a"]["algorithm_1"]   # the default runs no refinement
     notes = [n for n in tiny_four_tank.notes if n.startswith("refinement: PI-ESN-a, Alg. 1")]
     assert len(notes) == 1 and notes[0] in tiny_four_tank.report()
-    kept = alg1["refinement_kept"]
-    assert f"kept {'none' if kept == 0 else kept} of the {alg1['refinement_steps']}" in notes[0]
+    kept, steps = alg1["refinement_kept"], alg1["refinement_steps"]
+    said = ("ran no step in its 1 fit" if steps == 0 else
+            f"kept {'none' if kept == 0 else kept} of the {steps}")
+    assert said in notes[0]
     if alg1["ridge_readout"]:  # the ESN's readout: its free run, to the last digit
         assert (alg1["mse_colloc"], alg1["mse_test"]) == (esn["mse_colloc"], esn["mse_test"])
         assert "its rows repeat the ESN's" in notes[0]

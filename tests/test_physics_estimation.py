@@ -392,3 +392,35 @@ def test_frames_of_outputs_and_collocation_inputs_are_checked_by_name():
     with pytest.raises(ValueError, match=r"^The columns of u_colloc\[0\] are not the input "
                                          r"columns of fit"):
         clone(est).fit(Ud[:400], Xd[:400], u_colloc=[renamed[400:]])
+
+
+def test_the_validation_of_several_sequences_sees_only_the_heads_estimate(tank, monkeypatch):
+    """The held-out check's physics rows of every sequence come from the head's estimate.
+
+    With parameters estimated, the estimate on the whole record has seen the
+    held-out stretch; the candidates scored on it must not be taught by it,
+    on the last sequence or on the others.
+    """
+    import sklearn_piesn._piesn_fit as fit_module
+
+    d = tank
+    U, Y = d.U_train, d.Y_train
+    seqs_U, seqs_Y = [U[:400], U[400:]], [Y[:400], Y[400:]]
+    colloc = [d.u_colloc[:300], d.u_colloc[300:600]]
+    solves = []
+    real = fit_module.solve_forward
+
+    def spy(solver, x0, drive, scale):
+        solves.append((solver, np.array(drive)))
+        return real(solver, x0, drive, scale)
+
+    monkeypatch.setattr(fit_module, "solve_forward", spy)
+    wrong = FourTank(a1=0.9 * FourTank().a1, a2=1.1 * FourTank().a2)
+    est = PhysicsInformedESNRegressor(**tank_kwargs(d, n_reservoir=40),
+                                      residual=wrong.residual(d.dt, estimate=("a1", "a2")))
+    est.fit(seqs_U, seqs_Y, u_colloc=colloc)
+    # the first sequence's collocation segment starts after its last input
+    first = [s for s, drive in solves if drive.shape[0] == 300
+             and np.allclose(drive[0], seqs_U[0][-1])]
+    assert len({id(s) for s in first}) == 2, "solved once by each estimate"
+    assert est.physics_params_ and np.isfinite(est.W_out_).all()

@@ -293,6 +293,33 @@ def test_algorithm_1_steps_never_worsen_the_held_out_run(tank):
     assert np.all(np.isnan(h["deviation"]))  # ridge pretraining: no physics trajectory
 
 
+def test_algorithm_1_checks_on_held_out_rows_a_readout_not_fitted_on_them(tank, monkeypatch):
+    """The held-out acceptance runs on the head's rows; the final run on all, unchecked."""
+    import sklearn_piesn._refinement as ref
+
+    d = tank
+    problems, orig = [], ref.refine
+
+    def spy(problem, W0, step, **kws):
+        out = orig(problem, W0, step, **kws)
+        problems.append((problem, kws["max_iter"], out))
+        return out
+
+    monkeypatch.setattr(ref, "refine", spy)
+    kw = tank_kwargs(d, n_reservoir=30)
+    pi = PhysicsLossESNRegressor(**kw, residual=d.plant.residual(d.dt), max_iter=4)
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    n, w = len(d.U_train), kw["washout"]
+    n_head = n - int(round(pi.validation_fraction * n))
+    (choose, _, first), (final, n_final, _) = problems
+    assert choose.held_out is not None and final.held_out is None
+    assert choose.data.Phi.shape[0] == n_head - w      # fitted without the stretch
+    assert final.data.Phi.shape[0] == n - w            # the whole record
+    # the final run has as many outer iterations as the choice's last accepted step
+    assert n_final == int(np.flatnonzero(first.history["accepted"])[-1])
+    assert_allclose(pi.history_["held_out_error"][:1], first.history["held_out_error"][:1])
+
+
 def test_history_keys_are_the_documented_ones(tank):
     d = tank
     calls = []
@@ -379,11 +406,12 @@ class BoxedResidual:
 def test_steps_into_a_nan_region_are_rejected(tank):
     # The box is just above the ridge readout's collocation free run, so that
     # Gauss-Newton steps with almost no damping do step into it.
+    # Without a held-out stretch Algorithm 1 runs once, from that readout.
     d = tank
     esn = ESNRegressor(**tank_kwargs(d)).fit(d.U_train, d.Y_train)
     top = esn.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train).max() + 0.05
     residual = BoxedResidual(d.plant.residual(d.dt), top)
-    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=residual,
+    pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=residual, validation_fraction=0,
                                  pretraining="ridge", damping=1e-12, max_iter=6)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     assert not np.all(pi.history_["accepted"][1:])       # some step was rejected

@@ -301,8 +301,10 @@ def refinement_notes(records):
     """One note per model whose fits ran Algorithm 1's refinement: the steps it kept.
 
     A refinement step is kept only if, on the regenerated free run, it lowers
-    the total loss without raising the physics loss or the held-out error; a
-    fit that keeps none returns the readout it started from.  Started from
+    the total loss without raising the physics loss; the held-out end of the
+    record, checked with a readout fitted without it, sets how many steps the
+    final run proposes.  A fit that keeps none returns the readout it started
+    from.  Started from
     the ridge readout (Algorithm 1 as published), that is the ESN's, and the
     model's rows then repeat the ESN's to the last digit: the note says so
     rather than leave the reader to wonder at two identical rows.
@@ -321,14 +323,14 @@ def refinement_notes(records):
     Examples
     --------
     >>> from sklearn_piesn._experiments._core import refinement_notes
-    >>> rec = dict(model="PI-ESN-a, Alg. 1 (L-BFGS)", ok=True, refinement_steps=2,
-    ...            refinement_kept=0, ridge_readout=True)
+    >>> rec = dict(model="PI-ESN-a, Alg. 1 (L-BFGS)", ok=True, algorithm_1=True,
+    ...            refinement_steps=2, refinement_kept=0, ridge_readout=True)
     >>> print(refinement_notes([rec])[0][:74])
     refinement: PI-ESN-a, Alg. 1 (L-BFGS) kept none of the 2 steps it proposed
     """
     groups = {}
     for r in records:
-        if r.get("ok") and r.get("refinement_steps", 0) > 0:
+        if r.get("ok") and r.get("algorithm_1"):
             groups.setdefault(r["model"], []).append(r)
     notes = []
     for model in sorted(groups, key=_model_key):
@@ -338,6 +340,14 @@ def refinement_notes(records):
         none = [r for r in recs if r["refinement_kept"] == 0]
         as_esn = sum(bool(r.get("ridge_readout")) for r in none)
         fits = f"{n} fit{'s' if n > 1 else ''}"
+        if proposed == 0:
+            notes.append(
+                f"refinement: {model} ran no step in its {fits}: the held-out end of the "
+                "record, checked with the start readout fitted without it, admitted none, "
+                "so the fit keeps the readout it started from"
+                + (" (the ESN's ridge readout: its rows repeat the ESN's)." if as_esn == n
+                   else "."))
+            continue
         text = (f"refinement: {model} kept {'none' if kept == 0 else kept} of the {proposed} "
                 f"steps it proposed ({fits}; column refinement_kept of runs.csv, from the "
                 "estimator's history_['accepted'])")
@@ -350,7 +360,8 @@ def refinement_notes(records):
             text += (f" ({as_esn} returned the ESN's ridge readout they started from: the "
                      "ESN's free run)")
         notes.append(text + ". A step is kept only if, on the regenerated free run, it lowers "
-                     "the total loss without raising the physics loss or the held-out error.")
+                     "the total loss without raising the physics loss; the held-out end of "
+                     "the record set how many steps each final run proposed.")
     return notes
 
 

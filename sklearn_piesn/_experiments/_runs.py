@@ -201,14 +201,16 @@ def refinement_record(est):
     Returns
     -------
     dict
-        ``refinement_steps``: the outer iterations run (``n_iter_ - 1``, one
-        proposed step each); ``refinement_kept``: how many of them were
-        accepted (``history_["accepted"]`` after row 0, the start);
-        ``ridge_readout``: whether the final readout is the ridge readout
-        ``W_out_ridge_`` exactly, whose free run is then the ESN's.
+        ``algorithm_1``: whether the fit ran Algorithm 1 (its ``history_``
+        has rows); ``refinement_steps``: the outer iterations of its final
+        run (``n_iter_ - 1``, one proposed step each, as many as the held-out
+        check admitted); ``refinement_kept``: how many of them were accepted
+        (``history_["accepted"]`` after row 0, the start); ``ridge_readout``:
+        whether the final readout is the ridge readout ``W_out_ridge_``
+        exactly, whose free run is then the ESN's.
     """
     accepted = np.asarray(est.history_.get("accepted", []), dtype=bool)
-    return dict(refinement_steps=int(est.n_iter_) - 1,
+    return dict(algorithm_1=bool(len(accepted)), refinement_steps=int(est.n_iter_) - 1,
                 refinement_kept=int(accepted[1:].sum()),
                 ridge_readout=bool(np.array_equal(est.W_out_, est.W_out_ridge_)))
 

@@ -1,10 +1,13 @@
 r"""Algorithm 1 (the dissertation's refinement) wired to a physics-informed fit.
 
-:func:`_refine` builds the refinement's problem from the fit's stages (the
-teacher-forced rows as the data term, the collocation segments and the
-residual as the physics term, the held-out end of the record as the
-acceptance check) and runs :func:`sklearn_piesn._refinement.refine` with the
-estimator's optimizer settings:
+:func:`refinement_stage` is the fit's last stage: it chooses the number of
+outer iterations on the held-out end of the record, with a readout fitted
+without it, then runs them on the whole record.  :func:`_refine` builds one
+refinement problem (the teacher-forced rows as the data term, the
+collocation segments and the residual as the physics term, a held-out
+stretch as an optional acceptance check) and runs
+:func:`sklearn_piesn._refinement.refine` with the estimator's optimizer
+settings:
 
 .. math::
 
@@ -16,11 +19,16 @@ estimator's optimizer settings:
 """
 
 import inspect
-from dataclasses import dataclass, fields
+import warnings
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-__all__ = ["Algorithm1Settings", "_refine", "_residual_scale"]
+from .._pretraining import ridge_readout
+from .._warn import user_stacklevel
+from ._pi_segments import _prefix, _segment
+
+__all__ = ["Algorithm1Settings", "Refined", "_refine", "_residual_scale", "refinement_stage"]
 
 
 @dataclass(frozen=True)
@@ -151,6 +159,76 @@ def _refine(settings, est, net, residual, rows, segments, trajectories, W_start,
     if settings.loss_weighting == "adaptive":
         s_pair = out.s if out.s is not None else (out.history["s_d"][-1], out.history["s_f"][-1])
     return out.W, out.history, out.n_iter, s_pair, residual_scale
+
+
+@dataclass(frozen=True)
+class Refined:
+    """Stage 5: Algorithm 1's readout and its record (the start when it did not run)."""
+
+    W_out: np.ndarray
+    history: dict
+    n_iter: int
+    s_pair: object
+    residual_scale: object
+
+
+def refinement_stage(settings, est, held, phys, coll, rows, trust, residual_scale, max_iter):
+    """5. Algorithm 1: its iterations chosen on the held-out stretch, then run on the record.
+
+    The held-out check of a refinement is honest only if the readout it
+    checks was fitted without the stretch: a first run refines the start
+    readout fitted on the head (its data rows, and the physics solved from
+    the head's estimate), accepting only steps that do not raise the
+    held-out error; the final run refines the whole record's start readout
+    for as many outer iterations as the first one's last accepted step.
+    """
+    net, w = rows.net, est.washout
+    if held.validate:
+        pi_head = _prefix(rows.pi_rows, held.n_head, w, rows.X_head_s)
+        W_head = (trust.W_start_head if trust.W_start_head is not None else
+                  ridge_readout(pi_head, est.ridge, est.fit_intercept))
+        segs, trajs = _head_segments(est, held, phys, coll, pi_head, rows.X_head_s)
+        check = (rows.U_s[-1], rows.X_full_s[-1], held.n_head)
+        quiet = replace(settings, verbose=False, callback=None)
+        try:
+            _, chosen, *_ = _refine(quiet, est, net, phys.residual_head, pi_head, segs, trajs,
+                                    W_head, residual_scale, check, coll.plans, rows.lo_s,
+                                    rows.hi_s, max_iter)
+            max_iter = int(np.flatnonzero(chosen["accepted"])[-1])
+        except FloatingPointError as exc:
+            # no step can be validated: the fit keeps the start readout
+            warnings.warn(f"Algorithm 1 ran no refinement step: the held-out check, run "
+                          f"from the readout fitted without the held-out stretch, failed: "
+                          f"{exc}", RuntimeWarning, stacklevel=user_stacklevel())
+            chosen, max_iter = {"held_out_error": []}, 0
+    W, history, n_iter, s_pair, scale = _refine(
+        settings, est, net, phys.residual, rows.pi_rows, trust.segs_final, coll.traj_final,
+        trust.W_start, residual_scale, None, coll.plans, rows.lo_s, rows.hi_s, max_iter)
+    if held.validate:
+        errors = list(chosen["held_out_error"])
+        history["held_out_error"] = [errors[i] if i < len(errors) else np.nan
+                                     for i in range(len(history["iteration"]))]
+    return Refined(W, history, n_iter, s_pair, scale)
+
+
+def _head_segments(est, held, phys, coll, pi_head, X_head_s):
+    """The physics segments and their solved trajectories as the head's estimate sees them.
+
+    The validation plan's fitted part (the held-out stretch and the
+    collocation inputs after it) on the last sequence, the final plans on
+    the others; no trajectories where the physics is not solved forward.
+    """
+    plans = coll.plans
+    last = len(X_head_s) - 1
+    val = plans.validation
+    fitted = replace(val, U_phys=val.U_phys[:val.n_fit], n_fit=None)
+    others = [p for p in plans.final if p.seq != last]
+    segs = [_segment(p, pi_head, X_head_s, est) for p in [fitted] + others]
+    if not coll.solvable:
+        return segs, None
+    trajs_others = (coll.traj_val_others if coll.traj_val_others is not None else
+                    [t for p, t in zip(plans.final, coll.traj_final) if p.seq != last])
+    return segs, [coll.traj_val[:val.n_fit]] + list(trajs_others)
 
 
 def ignored_settings(est, runs):

@@ -33,14 +33,18 @@ def _prefix(rows, n_head, washout, X_head_s):
 
     The fed-back values of the kept steps are those of the full sequence, so
     their teacher-forced states are the full sequence's (causality): the
-    prefix, with the targets of the head's states.
+    prefix, with the targets of the head's states, on every sequence (the
+    unmeasured states of the others too are the head estimate's, not those
+    reconstructed with the held-out stretch's help).
     """
     last = rows[-1]
     k = n_head - washout
     head = TeacherForcedSequence(last.features[:k], X_head_s[-1][washout:n_head],
                                  last.states[n_head - 1], last.targets[k - 1],
                                  last.states[:n_head])
-    return list(rows[:-1]) + [head]
+    others = [TeacherForcedSequence(r.features, x[washout:], r.end_state, r.last_output,
+                                    r.states, r.weight) for r, x in zip(rows[:-1], X_head_s)]
+    return others + [head]
 
 
 @dataclass(frozen=True)
