@@ -291,6 +291,8 @@ def plot_training_history(history, *, curves=None, title=None, axes=None):
     for ax in axes:
         ax.set_xlabel("outer iteration (0 = start)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        # a lone start (no step run) would get fractional ticks around 0
+        ax.set_xlim(-0.3, max(len(it) - 1, 1) + 0.3)
         ax.grid(alpha=0.3)
     if acc is not None and (~acc).any():
         from matplotlib.lines import Line2D

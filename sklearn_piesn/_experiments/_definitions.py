@@ -215,7 +215,8 @@ def _figures(kept, prediction, history):
         time_unit="s", title=title,
     )}
     file, model, title = history
-    if k["history"].get(model):
+    # a history of the start alone (no step run) has no curve to draw
+    if len(k["history"].get(model, {}).get("iteration", ())) > 1:
         figs[file] = plot_training_history(k["history"][model], title=title)
     return figs
 
