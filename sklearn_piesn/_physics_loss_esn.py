@@ -38,11 +38,12 @@ class PhysicsLossESNRegressor(PhysicsInformedESNRegressor):
     residual over the collocation free run (eq. 29-30).  A step is kept only
     if it lowers the loss without raising ``J_phy`` or the free run's
     deviation from the physics-solved trajectory.  The held-out end of the
-    record chooses how many outer iterations to run: a first run refines
-    the start readout fitted without that stretch and also rejects any step
-    that raises the error there; the final run refines the whole record's
-    start readout for as many iterations as the first run's last accepted
-    step (early stopping on data the checked readout was not fitted on).
+    record chooses how many outer iterations to run (early stopping): a
+    first run refines the start readout fitted without that stretch and
+    records its error there after every iteration; the final run refines
+    the whole record's start readout for as many iterations as the first
+    run took to its lowest held-out error.  So the stretch judges readouts
+    that were not fitted on it.
 
     Everything else (estimation of the physics and of unmeasured states, the
     physics check, scaling, the network, prediction and export) is

@@ -312,10 +312,13 @@ class TrainingProblem:
         Scaled physics-solved trajectory over the collocation segments
         (stacked as :meth:`CollocationRunner.outputs`), or None.
     held_out : HeldOutCheck or None
+    held_out_gates : bool, default=True
+        Whether a step that raises the held-out error is rejected; False
+        only records the error (early stopping chooses on it afterwards).
     """
 
     def __init__(self, data, physics, collocation, weighting, lambda_data, lambda_physics,
-                 s_init, data_floor=0.0, reference=None, held_out=None):
+                 s_init, data_floor=0.0, reference=None, held_out=None, held_out_gates=True):
         self.data = data
         self.physics = physics
         self.collocation = collocation
@@ -326,6 +329,7 @@ class TrainingProblem:
         self.data_floor = data_floor
         self.reference = reference
         self.held_out = held_out
+        self.held_out_gates = held_out_gates
         self._recent = []  # the last two (W, Evaluation), newest first
 
     def evaluate(self, W):
@@ -625,7 +629,7 @@ def refine(problem, W0, step, *, max_iter, tol, n_iter_no_change, verbose=False,
             if accepted and problem.reference is not None:
                 dev_new = problem.deviation(W_new)
                 accepted = dev_new <= dev * (1 + 1e-12)
-            if accepted and problem.held_out is not None:
+            if accepted and problem.held_out is not None and problem.held_out_gates:
                 held_new = problem.held_out_error(W_new)
                 accepted = held_new <= held * (1 + 1e-12)
         if accepted:

@@ -281,14 +281,16 @@ def test_zero_physics_weight_is_the_plain_esn(tank):
     assert_array_equal(pi.W_out_, esn.W_out_)
 
 
-def test_algorithm_1_steps_never_worsen_the_held_out_run(tank):
+def test_algorithm_1_steps_never_raise_the_loss_or_the_physics_loss(tank):
+    # (the held-out error chooses the number of steps instead: see the next test)
     d = tank
     pi = PhysicsLossESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt),
-                                 pretraining="ridge", max_iter=6)
+                                 pretraining="ridge", max_iter=6, validation_fraction=0)
     pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     h = pi.history_
     kept = h["accepted"].astype(bool)
-    for key in ("held_out_error", "j_physics", "loss"):
+    assert kept[1:].any()   # some step was taken, so the property is tested
+    for key in ("j_physics", "loss"):
         assert np.all(np.diff(h[key][kept]) <= 1e-12 * np.abs(h[key][kept][:-1]))
     assert np.all(np.isnan(h["deviation"]))  # ridge pretraining: no physics trajectory
 
@@ -315,8 +317,11 @@ def test_algorithm_1_checks_on_held_out_rows_a_readout_not_fitted_on_them(tank, 
     assert choose.held_out is not None and final.held_out is None
     assert choose.data.Phi.shape[0] == n_head - w      # fitted without the stretch
     assert final.data.Phi.shape[0] == n - w            # the whole record
-    # the final run has as many outer iterations as the choice's last accepted step
-    assert n_final == int(np.flatnonzero(first.history["accepted"])[-1])
+    # the final run has as many outer iterations as the choice took to its lowest
+    # held-out error (early stopping); the choice's steps are not gated by it
+    errors = np.asarray(first.history["held_out_error"])
+    assert n_final == int(first.history["iteration"][int(np.argmin(errors))])
+    assert not choose.held_out_gates and final.held_out is None
     assert_allclose(pi.history_["held_out_error"][:1], first.history["held_out_error"][:1])
 
 

@@ -302,8 +302,8 @@ def refinement_notes(records):
 
     A refinement step is kept only if, on the regenerated free run, it lowers
     the total loss without raising the physics loss; the held-out end of the
-    record, checked with a readout fitted without it, sets how many steps the
-    final run proposes.  A fit that keeps none returns the readout it started
+    record, checked with readouts fitted without it, sets how many steps the
+    final run proposes (early stopping).  A fit that keeps none returns the readout it started
     from.  Started from
     the ridge readout (Algorithm 1 as published), that is the ESN's, and the
     model's rows then repeat the ESN's to the last digit: the note says so
@@ -342,9 +342,9 @@ def refinement_notes(records):
         fits = f"{n} fit{'s' if n > 1 else ''}"
         if proposed == 0:
             notes.append(
-                f"refinement: {model} ran no step in its {fits}: the held-out end of the "
-                "record, checked with the start readout fitted without it, admitted none, "
-                "so the fit keeps the readout it started from"
+                f"refinement: {model} ran no step in its {fits}: on the held-out end of the "
+                "record, checked with readouts fitted without it, no iteration beat the "
+                "start, so the fit keeps the readout it started from"
                 + (" (the ESN's ridge readout: its rows repeat the ESN's)." if as_esn == n
                    else "."))
             continue

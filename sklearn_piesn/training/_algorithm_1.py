@@ -107,8 +107,12 @@ def _residual_scale(settings, est, k):
 
 
 def _refine(settings, est, net, residual, rows, segments, trajectories, W_start,
-            residual_scale, held, plans, lo_s, hi_s, max_iter):
-    """Algorithm 1's refinement from ``W_start``; returns it and its record."""
+            residual_scale, held, plans, lo_s, hi_s, max_iter, gate=True):
+    """Algorithm 1's refinement from ``W_start``; returns it and its record.
+
+    ``held`` (history and held-out stretch) adds the held-out check; with
+    ``gate=False`` it is only recorded, not a condition of acceptance.
+    """
     import torch
 
     from .._physics import PhysicsLoss
@@ -146,7 +150,7 @@ def _refine(settings, est, net, residual, rows, segments, trajectories, W_start,
                               settings.lambda_data, settings.lambda_physics,
                               tuple(float(v) for v in settings.s_init),
                               data_floor=data.mse(W_start), reference=reference,
-                              held_out=held_out)
+                              held_out=held_out, held_out_gates=gate)
     if settings.optimizer == "gauss-newton":
         step = GaussNewtonStep(settings.damping)
     else:
@@ -178,9 +182,10 @@ def refinement_stage(settings, est, held, phys, coll, rows, trust, residual_scal
     The held-out check of a refinement is honest only if the readout it
     checks was fitted without the stretch: a first run refines the start
     readout fitted on the head (its data rows, and the physics solved from
-    the head's estimate), accepting only steps that do not raise the
-    held-out error; the final run refines the whole record's start readout
-    for as many outer iterations as the first one's last accepted step.
+    the head's estimate) and records the held-out error of every iteration;
+    the final run refines the whole record's start readout for as many outer
+    iterations as the first one took to its lowest held-out error (early
+    stopping, with the count refitted on all the data).
     """
     net, w = rows.net, est.washout
     if held.validate:
@@ -193,8 +198,11 @@ def refinement_stage(settings, est, held, phys, coll, rows, trust, residual_scal
         try:
             _, chosen, *_ = _refine(quiet, est, net, phys.residual_head, pi_head, segs, trajs,
                                     W_head, residual_scale, check, coll.plans, rows.lo_s,
-                                    rows.hi_s, max_iter)
-            max_iter = int(np.flatnonzero(chosen["accepted"])[-1])
+                                    rows.hi_s, max_iter, gate=False)
+            # early stopping: as many iterations as the lowest held-out error took
+            errors = np.asarray(chosen["held_out_error"], dtype=float)
+            best = int(np.argmin(np.where(np.isfinite(errors), errors, np.inf)))
+            max_iter = int(chosen["iteration"][best])
         except FloatingPointError as exc:
             # no step can be validated: the fit keeps the start readout
             warnings.warn(f"Algorithm 1 ran no refinement step: the held-out check, run "
