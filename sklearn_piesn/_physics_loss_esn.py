@@ -48,7 +48,11 @@ class PhysicsLossESNRegressor(PhysicsInformedESNRegressor):
     Everything else (estimation of the physics and of unmeasured states, the
     physics check, scaling, the network, prediction and export) is
     :class:`PhysicsInformedESNRegressor`'s, whose default training (physics
-    teacher forcing, no refinement) this class replaces.  The package's
+    teacher forcing, no refinement) this class replaces; so are its methods
+    (:meth:`~PhysicsInformedESNRegressor.fit`, ``predict``,
+    :meth:`~PhysicsInformedESNRegressor.predict_states`,
+    :meth:`~PhysicsInformedESNRegressor.predict_physics`, ``score``, the
+    exports), documented there.  The package's
     studies (``reproduce``) report both, beside the plain ESN and the physics
     alone, in the rows "PI-ESN-a" and "PI-ESN-a, Alg. 1 (L-BFGS)".
 
