@@ -81,8 +81,10 @@ class PhysicsLossESNRegressor(PhysicsInformedESNRegressor):
         the training inputs.
     pretraining : {"ridge", "physics"}, default="ridge"
         The readout Algorithm 1 starts from: the plain ESN's ridge readout
-        (as published), or the readout of the physics teacher forcing, when
-        the held-out check confirms it.
+        (as published), or the readout of the physics teacher forcing.  With
+        "physics", a readout the held-out check does not confirm is not
+        refined: the fit keeps the plain ESN readout, and warns that
+        Algorithm 1 did not run.
     loss_weighting : {"adaptive", "fixed"}, default="adaptive"
         Self-adaptive weights ``s_d, s_f`` (PI-ESN-a, eq. 37) or fixed
         weights ``lambda_data, lambda_phy`` (PI-ESN, eq. 31).
@@ -141,8 +143,12 @@ class PhysicsLossESNRegressor(PhysicsInformedESNRegressor):
     n_iter_ : int
         Outer iterations run, plus one for the starting readout.
     history_ : dict of ndarray
-        One entry per outer iteration, as described in
+        One entry per outer iteration of the final run, as described in
         :class:`PhysicsInformedESNRegressor`.
+    held_out_errors_ : ndarray
+        The held-out error after each iteration of the run that chose the
+        number of iterations (its minimum sets ``n_iter_ - 1``); empty
+        without a held-out stretch.
     n_states_, observed_states_, reconstructed_states_, physics_params_ : object
         As in :class:`PhysicsInformedESNRegressor`, and so are the other
         fitted attributes.

@@ -17,10 +17,11 @@ from .training._algorithm_1 import Algorithm1Settings
 class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Echo state network whose readout is trained with the plant's physics.
 
-    Implements the dissertation's PI-ESN with external inputs and its
-    self-adaptive variant PI-ESN-a (sec. 4.5-4.6, Algorithm 1), for physics
-    that may be wrong or partly unknown and plants whose states are partly
-    unmeasured.  A fit runs four stages:
+    The package's physics-informed training of the dissertation's PI-ESN
+    with external inputs (sec. 4.5-4.6), for physics that may be wrong or
+    partly unknown and plants whose states are partly unmeasured: the
+    readout is taught by the physics solved forward, and kept only where
+    held-out measurements confirm it.  A fit runs four stages:
 
     1. **Estimation** (when the residual has trainable parameters or some
        states are unmeasured): the residual's trainable ``nn.Parameter``\ s and
@@ -29,7 +30,7 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
        fitted copy is :attr:`residual_`, the values :attr:`physics_params_`.
        :attr:`physics_check_` then says how well the physics explains the
        record, one step ahead and solved forward; a poor fit warns.
-    2. **Physics teacher forcing** (``pretraining="physics"``): the residual
+    2. **Physics teacher forcing**: the residual
        is solved forward from the last measured state over the collocation
        inputs ``u_colloc`` (inputs with no measured output), the reservoir is
        driven along that trajectory, and readouts are fitted on measured and
@@ -162,7 +163,9 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     output_envelope_ : OutputEnvelope
         The same for the measured outputs, as in :class:`ESNRegressor`.
     s_d_, s_f_ : float
-        Final adaptive weights (``loss_weighting="adaptive"`` with refinement).
+        Final adaptive weights, set only when Algorithm 1 ran with them (the
+        fallback above, or :class:`PhysicsLossESNRegressor` with
+        ``loss_weighting="adaptive"``).
     residual_scale_ : ndarray of shape (k,)
         The residual normalisation used.
     n_iter_ : int
@@ -177,12 +180,16 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "gauss-newton", the learning rate of "adam" and "lbfgs"),
         ``deviation`` (mean squared deviation, scaled, of the collocation free
         run from the physics-solved trajectory; NaN without one),
-        ``held_out_error`` (at the same iteration of the run that chose the
-        number of iterations, fitted without the held-out stretch; NaN
-        without one), ``time`` (cumulative seconds), and the physics check of the
+        ``held_out_error`` (NaN: the final run has no held-out check; see
+        :attr:`held_out_errors_`), ``time`` (cumulative seconds), and the physics check of the
         residual used, ``physics_one_step_error`` and
         ``physics_simulation_error`` (worst measured output).  Empty when no
         refinement ran.
+    held_out_errors_ : ndarray of shape (n_rows,)
+        When Algorithm 1 ran with a held-out stretch: the held-out error
+        after each iteration (row 0: the start) of the run that chose the
+        number of iterations, refined from a readout fitted without the
+        stretch; empty otherwise.
     W_, W_in_, W_fb_, W_b_, input_scaler_, output_scaler_ : ndarray or AffineScaler
         As in :class:`ESNRegressor`; ``W_fb_`` and ``output_scaler_`` cover
         the ``n_states_`` network outputs.  Only measured outputs are fed
@@ -349,11 +356,12 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "observed_states needs a residual: without physics the network has "
                 "no equations for the unmeasured states."
             )
-        if self.residual is None or Algorithm1Settings.of(self).ignores_physics:
+        settings = Algorithm1Settings.of(self)
+        if self.residual is None or settings.ignores_physics:
             super()._fit(U, Y)
             self._finish_plain()
             return
-        fit_physics_informed(self, U, Y, u_colloc)
+        fit_physics_informed(self, settings, U, Y, u_colloc)
 
     def _finish_plain(self):
         """Attributes of a fit that uses no physics (a plain ESN)."""
@@ -371,6 +379,7 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.residual_scale_ = None
         self.n_iter_ = 1
         self.history_ = {}
+        self.held_out_errors_ = np.empty(0)
 
     # ---------------------------------------------------------- physics
     def predict_physics(self, U, *, U_past, Y_past, estimated=True):

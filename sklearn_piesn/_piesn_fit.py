@@ -35,7 +35,7 @@ from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
 from .exceptions import PhysicsNotUsedWarning
 from .training._rule import MIN_HELD_OUT
-from .training._algorithm_1 import (Algorithm1Settings, Refined, _residual_scale,
+from .training._algorithm_1 import (Refined, _residual_scale,
                                    ignored_settings, refinement_stage)
 from .training._state_scaling import (_embed, _fit_state_scalers, _rescale_hidden, _span,
                                       _state_envelope, _state_scale, _with_measured)
@@ -133,14 +133,16 @@ def _held_out(est, settings, lengths):
     return _Held(validate, n_last - n_held if validate else n_last, n_last)
 
 
-def fit_physics_informed(est, U, Y, u_colloc):
+def fit_physics_informed(est, settings, U, Y, u_colloc):
     """Fit ``est`` (a PhysicsInformedESNRegressor) with its physics; sets attributes.
+
+    ``settings`` are Algorithm 1's (an ``Algorithm1Settings``), read from the
+    estimator once by its ``fit``.
 
     The stages run in order, each passing a dataclass to the next; the
     scalers, the state envelope and the feedback matrix are set on ``est``
     where later stages read them through its network.
     """
-    settings = Algorithm1Settings.of(est)
     U_cat, Y_cat, lengths = est._validate_training_data(U, Y)
     spec = est._residual_spec(Y_cat)
     n_components = est._check_residual_output(spec, U_cat, Y_cat)
@@ -157,7 +159,7 @@ def fit_physics_informed(est, U, Y, u_colloc):
     held = _held_out(est, settings, lengths)
     if held is None:
         return _assign_plain(est, settings, U_cat, Y_cat, lengths, spec, n_components)
-    phys = _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held)
+    phys = _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held, n_components)
     coll = _collocation_stage(est, settings, spec, n_components, U_cat, Y_cat, U_seq, colloc,
                               held, phys)
     rows = _rows_stage(est, spec, U_cat, Y_cat, U_seq, Y_seq, held, phys, coll)
@@ -185,7 +187,7 @@ def _warn_ignored(est, runs):
                       UserWarning, stacklevel=user_stacklevel())
 
 
-def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held):
+def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held, n_components):
     """1. Estimation (where asked, or to reconstruct hidden states) and the physics check."""
     n_obs, n = Y_cat.shape[1], spec.n_states
     obs, hid = spec.observed, spec.hidden
@@ -219,9 +221,11 @@ def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held):
         noise = noise_level(Y_cat, obs_span)
         states_head = states_full[:-1] + [states_full[-1][:n_head]]
         residual_head = residual
-    check = check_physics(for_solving(residual), list(zip(U_seq, Y_seq)), states_full, obs,
-                          obs_span, scale, noise)
-    warn_if_mismatch(check, None)
+    # the check solves the physics forward: it needs one residual component per state
+    check = (check_physics(for_solving(residual), list(zip(U_seq, Y_seq)), states_full, obs,
+                           obs_span, scale, noise) if n_components == n else None)
+    if check is not None:
+        warn_if_mismatch(check, None)
     return _Physics(residual, params, states_full, noise, states_head, residual_head, scale,
                     obs_range, state_range, obs_span, check)
 
@@ -316,7 +320,8 @@ def _trust_stage(est, U_seq, held, phys, coll, rows):
     # beyond the noise, or at least as well as the ESN's own free run does
     esn_error = _record_error(net, W_esn, rows.U_s, X_full_s, obs,
                               phys.obs_span / sc.scale_[obs], w)
-    trusted = check.consistent or np.max(check.excess_error) <= np.max(esn_error)
+    trusted = check is not None and (check.consistent
+                                     or np.max(check.excess_error) <= np.max(esn_error))
     if coll.solvable and not trusted:
         warnings.warn(
             "The physics is not accurate enough to trust: solved forward over the "
@@ -407,6 +412,7 @@ def _held_out_selection(est, U_seq, held, phys, coll, rows, segs_final, phys_fin
 def _assign(est, phys, rows, trust, refined):
     """The fitted attributes."""
     W_start, history, n_iter = refined.W_out, refined.history, refined.n_iter
+    est.held_out_errors_ = refined.held_out_errors
     s_pair, residual_scale = refined.s_pair, refined.residual_scale
     selection, chosen, check = trust.selection, trust.chosen, phys.check
     est.W_out_ridge_ = rows.W_esn
@@ -424,7 +430,7 @@ def _assign(est, phys, rows, trust, refined):
                                 reason=None if chosen is not None else selection.explain()))
     est.residual_scale_ = residual_scale
     est.n_iter_ = 1 + n_iter
-    if history:
+    if history and check is not None:
         n_rows = len(history["iteration"])
         history["physics_one_step_error"] = [float(np.max(check.one_step_error))] * n_rows
         history["physics_simulation_error"] = [float(np.max(check.simulation_error))] * n_rows

@@ -93,3 +93,30 @@ def test_extended_parameters_cannot_shadow_the_parent():
     assert est.get_params()["n_reservoir"] == 10 and est.get_params()["extra"] == 4
     with pytest.raises(TypeError):
         Cls(10, 0.5)   # the ESN's parameters after n_reservoir stay keyword-only
+
+
+def _four_and_their_sum(residual):
+    import torch
+
+    def extra(x_next, x, u):   # k = 5 components for 4 states: not solvable forward
+        r = residual(x_next, x, u)
+        return torch.cat([r, r.sum(dim=1, keepdim=True)], dim=1)
+    return extra
+
+
+def test_a_residual_with_more_components_than_states_trains_by_algorithm_1():
+    from sklearn_piesn.datasets import make_four_tank
+
+    d = make_four_tank(n_train=500, n_val=0, n_colloc=300, n_test=100)
+    kw = dict(n_reservoir=40, washout=30, input_range=d.input_range,
+              output_range=d.output_range, random_state=0,
+              residual=_four_and_their_sum(d.plant.residual(d.dt)))
+    alg1 = PhysicsLossESNRegressor(**kw, max_iter=2).fit(d.U_train, d.Y_train,
+                                                        u_colloc=[d.u_colloc])
+    # no forward solve, so no physics check; the residual scale is the start's RMS
+    assert alg1.physics_check_ is None and alg1.residual_scale_.shape == (5,)
+    assert alg1.history_ and np.isfinite(alg1.W_out_).all()
+    with pytest.warns(RuntimeWarning, match="PhysicsLossESNRegressor"):
+        default = PhysicsInformedESNRegressor(**kw).fit(d.U_train, d.Y_train,
+                                                        u_colloc=[d.u_colloc])
+    assert default.history_ and default.physics_weight_ == 0.0

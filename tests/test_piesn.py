@@ -322,7 +322,8 @@ def test_algorithm_1_checks_on_held_out_rows_a_readout_not_fitted_on_them(tank, 
     errors = np.asarray(first.history["held_out_error"])
     assert n_final == int(first.history["iteration"][int(np.argmin(errors))])
     assert not choose.held_out_gates and final.held_out is None
-    assert_allclose(pi.history_["held_out_error"][:1], first.history["held_out_error"][:1])
+    assert_allclose(pi.held_out_errors_, first.history["held_out_error"])
+    assert np.all(np.isnan(pi.history_["held_out_error"]))   # no check in the final run
 
 
 def test_history_keys_are_the_documented_ones(tank):
@@ -674,3 +675,16 @@ def test_the_trust_warning_states_the_rule_and_the_numbers_that_decided():
         assert f"{d[key]:.3g}" in message, key
     assert d["reason"] in message
     assert rec[-1].filename == __file__
+
+
+def test_algorithm_1_from_a_rejected_physics_start_says_it_did_not_run():
+    U, Y = first_order_data(1200, seed=4)
+    kw = dict(n_reservoir=40, washout=20, random_state=0, input_range=(0, 1),
+              output_range=(0, 1), residual=wrong_first_order_residual)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        pi = PhysicsLossESNRegressor(**kw, pretraining="physics", max_iter=3).fit(
+            U[:400], Y[:400], u_colloc=[U[400:900]])
+    said = [str(w.message) for w in caught if w.category is UserWarning]
+    assert pi.physics_weight_ == 0.0 and pi.history_ == {}
+    assert any("max_iter=3" in s and "refinement does not run" in s for s in said)

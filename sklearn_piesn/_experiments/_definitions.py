@@ -250,10 +250,12 @@ def vdp_unforced(ctx):
          "PI-ESN, Algorithm 1 (Adam) training (fig. 22)"))
     notes = [
         "u = 0 (the plant's single input held at zero) and input_scaling = 0: no input weights.",
-        "PI-ESN with fixed weights lambda_data = 1, lambda_phy = 0.01 as in the dissertation; "
-        "Alg. 1 (Adam) uses its learning rate 1e-5 (sec. 5.1.1.2), which moves the readout "
-        "little in the package's max_iter x inner_iter = 10 x 50 steps (the dissertation does "
-        "not state its number of epochs).",
+        "PI-ESN, Alg. 1 (Adam): fixed weights lambda_data = 1, lambda_phy = 0.01 as in the "
+        "dissertation, and its learning rate 1e-5 (sec. 5.1.1.2), which moves the readout "
+        "little in at most max_iter x inner_iter = 10 x 50 steps (the held-out end of the "
+        "training data may stop it earlier; the dissertation does not state its number of "
+        "epochs). The PI-ESN row is the package's default training, which has no loss "
+        "weights.",
         f"test region: the {sizes['n_test']} steps after the {sizes['n_colloc']} collocation "
         "steps (the dissertation does not state its test length). The published figures are "
         "one run; measured ones are over several reservoirs on the same data.",

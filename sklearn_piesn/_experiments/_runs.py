@@ -29,11 +29,10 @@ from ._search import FULL_GRID, QUICK_GRID, grid_search_esn
 #: Output scaling of the reported MSE per plant: None for physical units,
 #: "minmax" for the min-max scaled outputs (the ESP; see notes).
 MSE_SCALING = {"vdp-unforced": None, "vdp-forced": None, "four-tank": None, "esp": "minmax"}
-#: Fraction of the training data the search validates on (300 of 800; 2000 of 6000).
 #: The estimator of each kind of model setting (key "estimator"; default: the package's).
 _ESTIMATORS = {"default": PhysicsInformedESNRegressor, "algorithm-1": PhysicsLossESNRegressor,
                "hybrid": HybridESNRegressor}
-
+#: Fraction of the training data the search validates on (300 of 800; 2000 of 6000).
 SEARCH_VAL_FRACTION = {"vdp-unforced": 0.375, "vdp-forced": 0.375, "four-tank": 0.375,
                        "esp": 1 / 3}
 

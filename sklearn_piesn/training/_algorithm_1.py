@@ -20,7 +20,7 @@ settings:
 
 import inspect
 import warnings
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -174,6 +174,8 @@ class Refined:
     n_iter: int
     s_pair: object
     residual_scale: object
+    #: the held-out error after each iteration of the run that chose the count
+    held_out_errors: np.ndarray = field(default_factory=lambda: np.empty(0))
 
 
 def refinement_stage(settings, est, held, phys, coll, rows, trust, residual_scale, max_iter):
@@ -205,18 +207,16 @@ def refinement_stage(settings, est, held, phys, coll, rows, trust, residual_scal
             max_iter = int(chosen["iteration"][best])
         except FloatingPointError as exc:
             # no step can be validated: the fit keeps the start readout
-            warnings.warn(f"Algorithm 1 ran no refinement step: the held-out check, run "
-                          f"from the readout fitted without the held-out stretch, failed: "
-                          f"{exc}", RuntimeWarning, stacklevel=user_stacklevel())
+            warnings.warn(f"Algorithm 1 ran no refinement step: the run that chooses the "
+                          f"number of steps, from the readout fitted without the held-out "
+                          f"stretch, could not start: {exc}", RuntimeWarning,
+                          stacklevel=user_stacklevel())
             chosen, max_iter = {"held_out_error": []}, 0
     W, history, n_iter, s_pair, scale = _refine(
         settings, est, net, phys.residual, rows.pi_rows, trust.segs_final, coll.traj_final,
         trust.W_start, residual_scale, None, coll.plans, rows.lo_s, rows.hi_s, max_iter)
-    if held.validate:
-        errors = list(chosen["held_out_error"])
-        history["held_out_error"] = [errors[i] if i < len(errors) else np.nan
-                                     for i in range(len(history["iteration"]))]
-    return Refined(W, history, n_iter, s_pair, scale)
+    errors = np.asarray(chosen["held_out_error"], dtype=float) if held.validate else np.empty(0)
+    return Refined(W, history, n_iter, s_pair, scale, errors)
 
 
 def _head_segments(est, held, phys, coll, pi_head, X_head_s):
@@ -283,9 +283,12 @@ def ignored_settings(est, runs):
                "Algorithm 1's refinement does not run in this fit (pretraining='physics' "
                "starts it only from a readout that the held-out check confirmed, and none "
                "was)")
+        # a positive max_iter asked for steps that did not run: say so even at
+        # its default
+        named = settings | ({"max_iter"} if est.max_iter else set())
         return [(f"{n}={getattr(est, n)!r}", why)
-                for n in (f.name for f in fields(Algorithm1Settings)) if n in settings
-                and changed(n)]
+                for n in (f.name for f in fields(Algorithm1Settings)) if n in named
+                and (changed(n) or n == "max_iter")]
     out = []
     if est.optimizer == "gauss-newton":
         for n in ("learning_rate", "inner_iter", "s_init"):
