@@ -44,8 +44,8 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
        the ESN's is used, refitted on the whole record; otherwise ``fit``
        keeps the plain ESN readout and says so in a warning.
     4. **Refinement** (Algorithm 1), only where the physics cannot be solved
-       forward (a residual with fewer components than states, or a solve that
-       fails): the fit then warns and refines the ridge readout with the
+       forward (a residual without exactly one component per state, e.g.
+       extra algebraic equations, or a solve that fails): the fit then warns and refines the ridge readout with the
        default settings of :class:`PhysicsLossESNRegressor`, which runs
        Algorithm 1 by design and exposes its settings.
 
