@@ -19,10 +19,10 @@ from ._envelope import OutputEnvelope, warn_if_far
 from ._free_run import evaluate_free_run, penalised_score
 from ._input_checks import PredictionInputsMixin, check_dense_finite, names_of_sequences
 from ._network import Network
-from ._readout import readout_features, ridge_penalty, solve_ridge, split_readout
+from ._readout import readout_features, ridge_readout, split_readout
 from ._reservoir import Reservoir, initialize_weights, teacher_forced_states
 from ._scaling import AffineScaler, check_range
-from ._teacher_forcing import TeacherForcedSequence, normal_equations
+from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
 from .exceptions import ShortHistoryWarning
 
@@ -393,9 +393,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
                                      X[-1], Y_s[-1], X)
 
     def _ridge_readout(self, sequences, ridge=None):
-        gram, cross = normal_equations(sequences)
-        ridge = self.ridge if ridge is None else ridge
-        return solve_ridge(gram, cross, ridge_penalty(len(gram), ridge, self.fit_intercept))
+        return ridge_readout(sequences, self.ridge if ridge is None else ridge,
+                             self.fit_intercept)
 
     def _fit(self, U, Y):
         U_cat, Y_cat, lengths = self._validate_training_data(U, Y)

@@ -25,8 +25,8 @@ import numpy as np
 from . import _sequences
 from ._estimation import estimate_physics, noise_level
 from ._physics_check import check_physics, warn_if_mismatch
-from ._pretraining import (candidate_readouts, physics_rows, refit, ridge_readout,
-                           stack_targets)
+from ._pretraining import candidate_readouts, physics_rows, refit, stack_targets
+from ._readout import ridge_readout
 from ._reservoir import teacher_forced_states
 from ._rollout import PhysicsSolveError, for_solving, solve_forward
 from ._scaling import check_range
@@ -262,7 +262,7 @@ def _collocation_stage(est, settings, spec, n_components, U_cat, Y_cat, U_seq, c
                     traj_others = [
                         solve_forward(solver_head, phys.states_head[p.seq][p.start_row],
                                       p.drive, phys.scale)
-                        for p in plans.final if p.seq != len(U_seq) - 1]
+                        for p in plans.others(len(U_seq) - 1)]
         except (PhysicsSolveError, ValueError) as exc:
             warnings.warn(f"The physics teacher forcing fell back to Algorithm 1 from the "
                           f"ridge readout: {exc}. {_FALLBACK_ADVICE}", RuntimeWarning,
@@ -301,7 +301,8 @@ def _rows_stage(est, spec, U_cat, Y_cat, U_seq, Y_seq, held, phys, coll):
     W_fb[:, obs] = est.W_fb_
     est.W_fb_ = W_fb
     pi_rows = [stack_targets(r, x[est.washout:]) for r, x in zip(esn_rows, X_full_s)]
-    return _Rows(rng, est._network(), U_s, X_full_s, X_head_s, pi_rows, ridge_readout(pi_rows, est.ridge, est.fit_intercept),
+    W_esn = ridge_readout(pi_rows, est.ridge, est.fit_intercept)
+    return _Rows(rng, est._network(), U_s, X_full_s, X_head_s, pi_rows, W_esn,
                  lo_s, hi_s)
 
 
@@ -374,9 +375,9 @@ def _held_out_selection(est, U_seq, held, phys, coll, rows, segs_final, phys_fin
     cut = plans.validation.n_fit
     phys_val = [_first_rows(rows_val, cut)]
     if coll.traj_val_others is None:   # no estimate of the head's own
-        phys_val += [r for p, r in zip(plans.final, phys_final) if p.seq != last]
+        phys_val += plans.others(last, phys_final)
     else:
-        others = [p for p in plans.final if p.seq != last]
+        others = plans.others(last)
         phys_val += [physics_rows(net, _segment(p, pi_head, X_head_s, est), sc.transform(t),
                                   est._feedback_noise(rng, t.shape))
                      for p, t in zip(others, coll.traj_val_others)]

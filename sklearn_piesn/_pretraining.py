@@ -27,7 +27,7 @@ import numpy as np
 from ._readout import ridge_penalty, solve_ridge
 from ._teacher_forcing import TeacherForcedSequence, normal_equations
 
-__all__ = ["Candidate", "PHYSICS_WEIGHTS", "RIDGE_FACTORS", "physics_rows", "ridge_readout",
+__all__ = ["Candidate", "PHYSICS_WEIGHTS", "RIDGE_FACTORS", "physics_rows",
            "candidate_readouts"]
 
 #: Weights ``w`` of a physics-solved row against a measured row.
@@ -117,23 +117,6 @@ def refit(candidate, measured, physics, ridge, fit_intercept):
     W = solve_ridge(g_m + w * w * g_p, c_m + w * w * c_p,
                     ridge_penalty(len(g_m), f * ridge, fit_intercept))
     return Candidate(candidate.label, w, f, W)
-
-
-def ridge_readout(rows, ridge, fit_intercept):
-    """The ridge readout of teacher-forced rows (eq. 23).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from sklearn_piesn._pretraining import ridge_readout
-    >>> from sklearn_piesn._teacher_forcing import TeacherForcedSequence
-    >>> Phi = np.eye(3)
-    >>> rows = [TeacherForcedSequence(Phi, 2 * Phi[:, :1], None, None, None)]
-    >>> ridge_readout(rows, 0.0, False).round(6).tolist()
-    [[2.0, 0.0, 0.0]]
-    """
-    gram, cross = normal_equations(rows)
-    return solve_ridge(gram, cross, ridge_penalty(len(gram), ridge, fit_intercept))
 
 
 def stack_targets(sequence, targets):

@@ -6,6 +6,7 @@ import numpy as np
 from scipy import linalg
 
 from ._reservoir import Readout
+from ._teacher_forcing import normal_equations
 from ._warn import user_stacklevel
 
 
@@ -79,3 +80,20 @@ def solve_ridge(gram, cross, penalty):
             "check the training data for extreme values."
         )
     return W_t.T
+
+
+def ridge_readout(rows, ridge, fit_intercept):
+    """The ridge readout of teacher-forced rows (eq. 23).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn._readout import ridge_readout
+    >>> from sklearn_piesn._teacher_forcing import TeacherForcedSequence
+    >>> Phi = np.eye(3)
+    >>> rows = [TeacherForcedSequence(Phi, 2 * Phi[:, :1], None, None, None)]
+    >>> ridge_readout(rows, 0.0, False).round(6).tolist()
+    [[2.0, 0.0, 0.0]]
+    """
+    gram, cross = normal_equations(rows)
+    return solve_ridge(gram, cross, ridge_penalty(len(gram), ridge, fit_intercept))

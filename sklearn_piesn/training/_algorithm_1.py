@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from .._pretraining import ridge_readout
+from .._readout import ridge_readout
 from .._warn import user_stacklevel
 from ._pi_segments import _prefix, _segment
 
@@ -230,12 +230,12 @@ def _head_segments(est, held, phys, coll, pi_head, X_head_s):
     last = len(X_head_s) - 1
     val = plans.validation
     fitted = replace(val, U_phys=val.U_phys[:val.n_fit], n_fit=None)
-    others = [p for p in plans.final if p.seq != last]
+    others = plans.others(last)
     segs = [_segment(p, pi_head, X_head_s, est) for p in [fitted] + others]
     if not coll.solvable:
         return segs, None
     trajs_others = (coll.traj_val_others if coll.traj_val_others is not None else
-                    [t for p, t in zip(plans.final, coll.traj_final) if p.seq != last])
+                    plans.others(last, coll.traj_final))
     return segs, [coll.traj_val[:val.n_fit]] + list(trajs_others)
 
 

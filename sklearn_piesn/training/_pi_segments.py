@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._pretraining import stack_targets
 from .._teacher_forcing import TeacherForcedSequence
 
 __all__ = ["ENVELOPE_TOLERANCE"]
@@ -42,8 +43,7 @@ def _prefix(rows, n_head, washout, X_head_s):
     head = TeacherForcedSequence(last.features[:k], X_head_s[-1][washout:n_head],
                                  last.states[n_head - 1], last.targets[k - 1],
                                  last.states[:n_head])
-    others = [TeacherForcedSequence(r.features, x[washout:], r.end_state, r.last_output,
-                                    r.states, r.weight) for r, x in zip(rows[:-1], X_head_s)]
+    others = [stack_targets(r, x[washout:]) for r, x in zip(rows[:-1], X_head_s)]
     return others + [head]
 
 
@@ -71,6 +71,11 @@ class _Plan:
 class _Plans:
     final: list
     validation: object
+
+    def others(self, last, items=None):
+        """The final plans, or ``items`` aligned with them, of every sequence but ``last``."""
+        items = self.final if items is None else items
+        return [x for p, x in zip(self.final, items) if p.seq != last]
 
 
 def _segment_plans(est, U_seq, colloc, n_head):
