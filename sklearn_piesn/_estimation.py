@@ -110,6 +110,12 @@ def trainable_parameters(residual):
     return [(n, p) for n, p in named() if p.requires_grad]
 
 
+#: The noise floor of :func:`noise_level`, as a fraction of each output's span:
+#: below it, noise is indistinguishable from the physics' own discretisation
+#: error on noise-free data.
+NOISE_FLOOR = 1e-3
+
+
 def noise_level(Y, span):
     """Measurement noise per column from second differences, floored.
 
@@ -119,7 +125,7 @@ def noise_level(Y, span):
     ``1e-3`` of the span, stands for the physics' own discretisation error
     on noise-free data.
     """
-    floor = 1e-3 * span
+    floor = NOISE_FLOOR * span
     if len(Y) < 5:
         return floor
     d2 = Y[2:] - 2 * Y[1:-1] + Y[:-2]

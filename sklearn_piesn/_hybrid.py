@@ -157,7 +157,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     ----------
     model_choice_ : ModelChoice
         The winner (``winner.kind`` is ``"hybrid"``, ``"physics"`` or
-        ``"esn"``), every candidate's held-out scores, and the rule.
+        ``"esn"``), every candidate's held-out scores, the rule, and where
+        free runs start after a history (``start``: the last measured state,
+        or the physics' smoothed reconstruction of it, whichever let the
+        physics alone predict the held-out end better).
     W_out_ : ndarray of shape (n_outputs, n_readout_features)
         The plain ESN's readout on the whole record (the baseline, and the
         model when the ESN wins).
@@ -303,7 +306,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         # ---- the rule, and the winner refitted on the whole record
         if split.validated:
             data = HybridData(U_seq, Y_seq, obs, n, split, u_sc[0], u_sc[0] + u_sc[1],
-                              np.vstack(colloc) if colloc else None, esn, step_of)
+                              np.vstack(colloc) if colloc else None, esn, step_of, scale)
             choice = score_candidates(build, settings, data, head, self.residual,
                                       self.output_envelope_, rng)
         else:
@@ -449,7 +452,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             estimated = not (kind == "physics" and winner.variant == "user")
         residual = self.residual_ if estimated else self.residual
         net = self.hybrid_network_ if kind == "hybrid" else None
-        return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale)
+        return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
+                            self.model_choice_.start == "smoothed")
 
     def _start(self, U, U_past, Y_past, start):
         """The batch's start (one row per scenario) from its measured history."""

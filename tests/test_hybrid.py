@@ -405,3 +405,51 @@ def test_lazy_probing_chooses_as_probing_every_candidate():
         full = choose([replace(c, probe_penalty=p) for c, p in zip(cands, pens)],
                       step_errors=steps)
         assert lazy.winner.name == full.winner.name, trial
+
+
+# ------------------------------------------------------------ where runs start
+def _noisy_oscillator(seed):
+    from sklearn_piesn.datasets import make_van_der_pol
+
+    return make_van_der_pol(n_train=800, n_val=0, n_colloc=0, n_test=1000, noise=0.05,
+                            random_state=seed)
+
+
+def test_history_states_of_clean_data_are_the_measurements():
+    # exact physics, no noise: the smoothed reconstruction is the measured
+    # trajectory, to the estimate's convergence (two paths, one answer)
+    from sklearn_piesn.training._hybrid_start import SMOOTHING_STEPS, history_states
+
+    d = make_four_tank(**SMALL)
+    obs = np.arange(4)
+    S = history_states(FourTank().residual(d.dt), d.U_train, d.Y_train, obs, 4,
+                       np.ptp(d.Y_train, axis=0), smoothed=True)
+    assert_allclose(S, d.Y_train, rtol=0, atol=1e-6 * np.ptp(d.Y_train))
+    raw = history_states(FourTank().residual(d.dt), d.U_train, d.Y_train, obs, 4,
+                         np.ptp(d.Y_train, axis=0))
+    assert_array_equal(raw, d.Y_train)
+    assert SMOOTHING_STEPS < len(d.U_train)  # only the tail was reconstructed
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_a_noisy_oscillator_starts_from_the_physics_smoothed_state(seed):
+    # 5% noise on a Van der Pol limit cycle: a noisy start puts the physics on
+    # the wrong phase for good; the smoothed start must be chosen, and over the
+    # test it must be far better than the last measurement
+    from dataclasses import replace
+
+    from sklearn_piesn.systems import VanDerPol
+
+    d = _noisy_oscillator(seed)
+    est = _fit(d, n_reservoir=60, washout=50, residual=VanDerPol().residual(d.dt),
+               random_state=seed)
+    choice = est.model_choice_
+    assert choice.start == "smoothed"
+    measured, smoothed = choice.start_scores
+    assert smoothed.held_out_error < measured.held_out_error
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    truth = d.Y_true[len(d.U_train):]
+    P_smoothed = est.predict_physics(d.U_test, **hist)
+    est.model_choice_ = replace(choice, start="measured")
+    P_measured = est.predict_physics(d.U_test, **hist)
+    assert _mse(P_smoothed, truth) < 0.2 * _mse(P_measured, truth)

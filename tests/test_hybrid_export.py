@@ -310,3 +310,22 @@ def test_predictor_of_the_physics_alone_is_the_physics_predictor():
     a[:, 0].sum().backward()
     b[:, 0].sum().backward()
     assert_allclose(V.grad.numpy(), W.grad.numpy(), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("hybrid", ["output", "parallel"])
+def test_exports_start_from_the_smoothed_state_as_predict_does(hybrid):
+    # 2% noise: the smoothed start differs from the last measurement, and
+    # torch, CasADi and predict must all start from it
+    from dataclasses import replace
+
+    d = make_four_tank(plant=FourTankWithLeaks(leak=0.006), noise=0.02, **DATA)
+    est = _fit(d, hybrid=hybrid, validation_fraction=0)
+    assert est.model_choice_.start == "measured"  # nothing held out: nothing chosen
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    measured = est.predict(d.U_test, **hist)
+    est.model_choice_ = replace(est.model_choice_, start="smoothed")
+    expected = est.predict(d.U_test, **hist)
+    assert np.abs(expected - measured).max() > 1e-3
+    Y = est.to_torch().rollout(torch.tensor(d.U_test)[None], d.U_train, d.Y_train)[0]
+    assert_allclose(Y.numpy(), expected, rtol=0, atol=1e-8)
+    assert_allclose(_casadi_run(est, d, 100), expected[:100], rtol=0, atol=1e-8)

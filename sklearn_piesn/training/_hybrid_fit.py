@@ -4,8 +4,9 @@
 2. :func:`reconstruct`: the physics' parameters and every state along the
    record (multiple shooting, :mod:`sklearn_piesn._estimation`), on the head
    for the candidates and on the whole record for the refit;
-3. :func:`score_candidates`: every candidate fitted on the head and scored
-   on the held-out end (:mod:`~sklearn_piesn.training._rule`);
+3. :func:`score_candidates`: where the free runs start (:func:`choose_start`),
+   then every candidate fitted on the head and scored on the held-out end
+   (:mod:`~sklearn_piesn.training._rule`);
 4. :func:`fit_readout`: the winner's readout on the whole record.
 
 :class:`HybridSettings` holds what the estimator's parameters say; nothing
@@ -16,18 +17,19 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .._estimation import estimate_physics
+from .._estimation import NOISE_FLOOR, estimate_physics, noise_level
 from .._free_run import _hold_lengths, _probe_segments
 from .._network import Network
 from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
 from ._hybrid_network import RunState
+from ._hybrid_start import history_states
 from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "physics_run", "esn_network",
-           "esn_readout", "make_step", "unvalidated_choice"]
+           "esn_readout", "make_step", "unvalidated_choice", "choose_start"]
 
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
 #: the best ridge of a correction spans 10^4 between clean and noisy data, and
@@ -307,6 +309,97 @@ def _hybrid_family(hybrid, W_batch, ridges, U_head, S_head, U_held, probe_inputs
     return _Family(cands, S[..., obs].transpose(1, 0, 2), probe)
 
 
+def _step_errors(Y_pred, Y, lo, hi):
+    """Normalised squared error per step (mean over the outputs); non-finite is inf."""
+    with np.errstate(all="ignore"):
+        steps = np.mean((Y_pred - Y) ** 2 / (hi - lo) ** 2, axis=-1)
+    return np.where(np.isfinite(steps), steps, np.inf)
+
+
+def choose_start(data, held_out, residual, envelope):
+    """Where free runs start after a measured history, chosen on the held-out end.
+
+    Where the measurements show no noise above :func:`noise_level`'s floor
+    (the physics' own discretisation error on noise-free data), there is
+    nothing to smooth, and a wrong model could only bias the start: the start
+    is the last measurement, untested.  Otherwise the physics alone
+    (``residual``, the hybrids' backbone) free-runs over each held-out
+    stretch twice: from the last measured state of the head,
+    and from its own smoothed reconstruction of it
+    (:func:`~sklearn_piesn.training._hybrid_start.history_states`).  The
+    lower held-out error decides (a tie keeps the measured start).  Both
+    starts are estimates of one state for one model, neither more complex
+    than the other, so the one-standard-error rule's preference for the
+    simpler model has nothing to prefer here: on a noisy Van der Pol record
+    with exact physics the smoothed start was the better one over the test in
+    six of six records (1e-5 against 1e-3), but within one standard error of
+    the measured start on the short held-out stretch in four.  The physics
+    alone decides because it has no correction to hide a bad start: with 5%
+    noise a correction at the strongest ridge learned to cancel the transient
+    from the noisy start and won the held-out stretch, then drifted over the
+    test.
+
+    Parameters
+    ----------
+    data : HybridData
+    held_out : list of (U_head, S_head, U_held, Y_held)
+        One per held-out sequence; ``S_head`` every state of the head.
+    residual : callable
+    envelope : OutputEnvelope
+
+    Returns
+    -------
+    start : {"measured", "smoothed"}
+    scores : tuple of CandidateScore
+        The two runs' scores (empty when untested).
+    """
+    obs, step = data.observed, data.step_of(residual)
+    span = data.scale[obs]
+    heads = np.vstack([S[:, obs] for _, S, _, _ in held_out])
+    if np.all(noise_level(heads, span) <= NOISE_FLOOR * span):
+        return "measured", ()
+    Y = np.concatenate([Yh for *_, Yh in held_out])
+    runs = []
+    for smoothed in (False, True):
+        pred = []
+        for U, S, Uh, _ in held_out:
+            if smoothed:
+                S = history_states(residual, U, S[:, obs], obs, data.n_states, data.scale,
+                                   smoothed=True)
+            drive = np.vstack([U[-1:], Uh[:-1]])[:, None, :]
+            pred.append(physics_run(step, S[-1:], drive)[:, 0, obs])
+        runs.append(np.concatenate(pred))
+    held, _ = penalised_error(Y, np.stack(runs), np.empty((2, 0, len(obs))),
+                              envelope.lo, envelope.hi)
+    cands = [CandidateScore(f"physics from the {name} state", "physics", "start", None,
+                            float(h), 0.0) for name, h in zip(("measured", "smoothed"), held)]
+    return ("smoothed" if held[1] < held[0] else "measured"), tuple(cands)
+
+
+def _probe_envelope(families, lo, hi):
+    """The envelope the probes are charged against, and the physics' probe runs.
+
+    It takes in where the physics itself goes on the probe: held at a corner
+    of the input box, the plant may leave the range that the record and
+    ``output_range`` know (the ESP does), and a model that follows its
+    equations there must not lose to one that stays in by being wrong.
+    """
+    probe_lo, probe_hi = lo.copy(), hi.copy()
+    physics_probes = {}
+    for f, fam in enumerate(families):
+        if fam[0].candidates[0].kind != "physics":
+            continue
+        physics_probes[f] = [part.probe([0]) for part in fam]
+        runs = [r for parts in physics_probes[f] for r in parts if r is not None]
+        if runs:
+            out = np.concatenate(runs)
+            with np.errstate(invalid="ignore"):
+                out = np.where(np.isfinite(out), out, np.nan)
+                probe_lo = np.fmin(probe_lo, np.nanmin(out, axis=0, initial=np.inf))
+                probe_hi = np.fmax(probe_hi, np.nanmax(out, axis=0, initial=-np.inf))
+    return probe_lo, probe_hi, physics_probes
+
+
 def score_candidates(build, settings, data, physics_head, physics_user, envelope, rng):
     """Fit every candidate on the head and score it on the held-out end.
 
@@ -343,6 +436,15 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     U_head = [U[:h] for U, h in zip(data.U_seq, data.split.head)]
     S_head = [S[:h] for S, h in zip(physics_head.states, data.split.head)]
     probes = [_probe(Uh, data.u_lo, data.u_hi, data.u_colloc) for _, _, Uh, _ in held_out]
+    start, start_scores = choose_start(data, held_out, physics_head.residual, envelope)
+
+    def starts(residual):
+        # each held-out run's history, as the chosen start sees it
+        if start == "measured":
+            return [S for _, S, _, _ in held_out]
+        return [history_states(residual, U, S[:, obs], obs, data.n_states, data.scale, True)
+                for U, S, _, _ in held_out]
+
     # each family: one _Family per held-out sequence
     families = []
     W_esn = esn_readout(data.esn, settings, U_head, [S[:, obs] for S in S_head], rng)
@@ -354,36 +456,20 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     for which, residual in physics:
         step = data.step_of(residual)
         families.append([_physics_family(f"physics ({which})", which, step, S, U, Uh, p, obs)
-                         for (U, S, Uh, _), p in zip(held_out, probes)])
+                         for (U, _, Uh, _), S, p in zip(held_out, starts(residual), probes)])
+    S_backbone = starts(physics_head.residual)
     for variant in settings.variants:
         hybrid = build(variant, physics_head.residual)
         W_batch = fit_readout(hybrid, settings, U_head, S_head, settings.ridges, rng)
         families.append([_hybrid_family(hybrid, W_batch, settings.ridges, U, S, Uh, p)
-                         for (U, S, Uh, _), p in zip(held_out, probes)])
+                         for (U, _, Uh, _), S, p in zip(held_out, S_backbone, probes)])
     Y_held = np.concatenate([Yh for *_, Yh in held_out])
     lo, hi = envelope.lo, envelope.hi
     index = [(f, j) for f, fam in enumerate(families) for j in range(len(fam[0].candidates))]
     held_pred = np.concatenate([np.concatenate([part.held for part in fam], axis=1)
                                 for fam in families])
     held, _ = penalised_error(Y_held, held_pred, np.empty((len(index), 0, len(obs))), lo, hi)
-    # The probe's envelope takes in where the physics itself goes on it: held
-    # at a corner of the input box, the plant may leave the range that the
-    # record and output_range know (the ESP does), and a model that follows
-    # its equations there must not lose to one that stays in by being wrong.
-    probe_lo, probe_hi = lo.copy(), hi.copy()
-    physics_probes = {}
-    for f, fam in enumerate(families):
-        if fam[0].candidates[0].kind != "physics":
-            continue
-        physics_probes[f] = [part.probe([0]) for part in fam]
-        runs = [r for parts in physics_probes[f] for r in parts if r is not None]
-        if runs:
-            out = np.concatenate(runs)
-            with np.errstate(invalid="ignore"):
-                out = np.where(np.isfinite(out), out, np.nan)
-                probe_lo = np.fmin(probe_lo, np.nanmin(out, axis=0, initial=np.inf))
-                probe_hi = np.fmax(probe_hi, np.nanmax(out, axis=0, initial=-np.inf))
-
+    probe_lo, probe_hi, physics_probes = _probe_envelope(families, lo, hi)
     cache = {}
 
     def penalty(i):
@@ -406,10 +492,9 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
 
     candidates = [replace(families[f][0].candidates[j], held_out_error=float(h))
                   for (f, j), h in zip(index, held)]
-    with np.errstate(all="ignore"):
-        steps = np.mean((held_pred - Y_held) ** 2 / (hi - lo) ** 2, axis=-1)
     hold = max(_hold_lengths(np.concatenate([Uh for _, _, Uh, _ in held_out])))
-    return choose(candidates, penalty, np.where(np.isfinite(steps), steps, np.inf), hold)
+    choice = choose(candidates, penalty, _step_errors(held_pred, Y_held, lo, hi), hold)
+    return replace(choice, start=start, start_scores=start_scores)
 
 
 @dataclass(frozen=True)
@@ -431,6 +516,8 @@ class HybridData:
         The plain ESN on the model's reservoir (no readout).
     step_of : callable
         ``step_of(residual)`` gives the :class:`PhysicsStep` of a residual.
+    scale : ndarray of shape (n_states,)
+        Typical magnitude of each state (the physics estimates' tolerances).
     """
 
     U_seq: list
@@ -443,6 +530,7 @@ class HybridData:
     u_colloc: object
     esn: Network
     step_of: object
+    scale: np.ndarray
 
 
 def unvalidated_choice(settings):

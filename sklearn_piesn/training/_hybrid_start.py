@@ -13,6 +13,13 @@ shooting at fixed parameters, as ``predict_physics`` does), and the start is
 
     s[-1] = (C^\\top y[-1] + (I - C^\\top C)\\, \\hat s[-1]), \\qquad
     x[-1] = \\text{teacher forcing of the reservoir over the history}.
+
+Where the fit's rule chose the *smoothed* start (``model_choice_.start``), the
+measured components are the physics' reconstruction too, ``s[-1] = \\hat
+s[-1]``: a noisy last measurement puts an oscillator on the wrong phase for
+good, while the multiple-shooting trajectory through the last
+:data:`SMOOTHING_STEPS` measurements averages the noise out (and, with a
+wrong model, is biased; hence the rule decides on held-out data).
 """
 
 from dataclasses import dataclass
@@ -23,7 +30,13 @@ from .._estimation import estimate_physics
 from ..physics._step import PhysicsStep
 from ._hybrid_network import RunState
 
-__all__ = ["HistoryStart", "require_history"]
+__all__ = ["HistoryStart", "history_states", "require_history", "SMOOTHING_STEPS"]
+
+#: Steps at the end of a fully measured history that the smoothed start is
+#: reconstructed from: enough windows of multiple shooting to average the
+#: noise over many samples, few enough that a wrong model's drift over them
+#: stays small (and that the estimate costs milliseconds per history).
+SMOOTHING_STEPS = 200
 
 
 def require_history(U_past, Y_past):
@@ -31,6 +44,62 @@ def require_history(U_past, Y_past):
     if U_past is None or Y_past is None:
         raise ValueError("The hybrid steps the physics from the last measured state: pass "
                          "the measured history (U_past and Y_past).")
+
+
+def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed=False):
+    """Every state over a measured history, as a free run's start sees it.
+
+    With every state measured and ``smoothed=False`` the states are the
+    measurements.  Otherwise the physics reconstructs them by multiple
+    shooting at fixed parameters (:func:`~sklearn_piesn._estimation.estimate_physics`):
+    over the whole history where states are unmeasured, over its last
+    :data:`SMOOTHING_STEPS` steps otherwise.  Unsmoothed, the measured
+    columns are then put back exactly.
+
+    Parameters
+    ----------
+    residual : callable
+    U_past : ndarray of shape (n_past, n_inputs)
+    Y_past : ndarray of shape (n_past, n_observed)
+    observed : ndarray of int
+    n_states : int
+    scale : ndarray of shape (n_states,)
+    smoothed : bool, default=False
+
+    Returns
+    -------
+    S_past : ndarray of shape (n_past, n_states)
+
+    Examples
+    --------
+    A first-order plant measured with noise: the smoothed last state is
+    nearer the truth than the last measurement.
+
+    >>> import numpy as np
+    >>> from sklearn_piesn.training._hybrid_start import history_states
+    >>> def residual(y_next, y, u):
+    ...     return y_next - 0.9 * y - 0.1 * u
+    >>> rng = np.random.default_rng(0)
+    >>> U = np.ones((300, 1)); x = np.zeros((300, 1))
+    >>> for n in range(299):
+    ...     x[n + 1] = 0.9 * x[n] + 0.1 * U[n]
+    >>> Y = x + rng.normal(0, 0.05, x.shape)
+    >>> S = history_states(residual, U, Y, np.array([0]), 1, np.ones(1), smoothed=True)
+    >>> bool(abs(S[-1, 0] - x[-1, 0]) < abs(Y[-1, 0] - x[-1, 0]))
+    True
+    """
+    S = np.zeros(Y_past.shape[:-1] + (n_states,))
+    S[:, observed] = Y_past
+    hidden = n_states > len(observed)
+    if not hidden and not smoothed:
+        return S
+    lo = 0 if hidden else max(len(Y_past) - SMOOTHING_STEPS, 0)
+    fit = estimate_physics(residual, [(U_past[lo:], Y_past[lo:])], observed, n_states, scale,
+                           estimate=False)
+    S[lo:] = np.asarray(fit.states[0][:len(Y_past) - lo], dtype=float)
+    if not smoothed:
+        S[:, observed] = Y_past
+    return S
 
 
 @dataclass(frozen=True)
@@ -49,6 +118,9 @@ class HistoryStart:
     n_states : int
     scale : ndarray of shape (n_states,)
         Typical magnitude of each state (the estimate's tolerances).
+    smoothed : bool, default=False
+        Start from the physics' reconstruction of the last state instead of
+        the last measurement (:func:`history_states`).
 
     Examples
     --------
@@ -70,6 +142,7 @@ class HistoryStart:
     observed: np.ndarray
     n_states: int
     scale: np.ndarray
+    smoothed: bool = False
 
     def embed(self, Y):
         """Measured outputs as full states, the unmeasured ones zero."""
@@ -110,15 +183,10 @@ class HistoryStart:
         Returns
         -------
         S_past : ndarray of shape (n_past, n_states)
-            The measured columns are ``Y_past`` exactly.
+            The measured columns are ``Y_past`` exactly, unless smoothed.
         """
-        if self.n_states == len(self.observed):
-            return self.embed(Y_past)
-        fit = estimate_physics(self.residual, [(U_past, Y_past)], self.observed,
-                               self.n_states, self.scale, estimate=False)
-        S = np.array(fit.states[0][:len(Y_past)], dtype=float)
-        S[:, self.observed] = Y_past
-        return S
+        return history_states(self.residual, U_past, Y_past, self.observed, self.n_states,
+                              self.scale, self.smoothed)
 
     def __call__(self, U_past, Y_past):
         """The run state (one row) after the history ``(U_past, Y_past)``.

@@ -126,6 +126,17 @@ class ModelChoice:
         short a record): the model is then the one the parameters name.
     rule : str
         The rule, in words.
+    start : {"measured", "smoothed"}, default="measured"
+        Where the free runs of the physics and of the hybrids start after a
+        measured history: the last measured state, or the physics' own
+        reconstruction of it
+        (:func:`~sklearn_piesn.training._hybrid_start.history_states`).
+    start_scores : tuple of CandidateScore
+        The physics alone from each start on the held-out end; the lower
+        held-out error decided ``start``
+        (:func:`~sklearn_piesn.training._hybrid_fit.choose_start`).  Empty
+        without validation, and where the measurements show no noise (the
+        measured start is then exact).
 
     Examples
     --------
@@ -140,6 +151,8 @@ class ModelChoice:
     candidates: tuple
     validated: bool
     rule: str = RULE
+    start: str = "measured"
+    start_scores: tuple = ()
 
     def best(self, kind, variant=None):
         """The best-scoring candidate of a kind (and variant), or None."""
