@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .exceptions import OutputRangeWarning
+from ._warn import user_stacklevel
 
 __all__ = ["OutputEnvelope", "RangeExcursion", "OutputRangeWarning", "FAR_OUTSIDE",
            "TRAINING_MARGIN"]
@@ -144,7 +145,7 @@ class OutputEnvelope:
         return RangeExcursion(e.max(axis=0), np.mean(e > 0, axis=0), first, self.lo, self.hi)
 
 
-def warn_if_far(excursion, what, names, stacklevel=3):
+def warn_if_far(excursion, what, names):
     """Warn with :class:`OutputRangeWarning` when ``excursion.far``.
 
     The message names the run (``what``), the worst output and the
@@ -162,5 +163,5 @@ def warn_if_far(excursion, what, names, stacklevel=3):
         "unstable; try a larger ridge, a smaller feedback_scaling, or "
         "feedback_noise > 0 (noise on the fed-back outputs while training), and "
         "pass output_range if the physical range is known.",
-        OutputRangeWarning, stacklevel=stacklevel,
+        OutputRangeWarning, stacklevel=user_stacklevel(),
     )

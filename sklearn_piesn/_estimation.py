@@ -48,6 +48,7 @@ import numpy as np
 
 from .physics._shooting import _Problem
 from .exceptions import IdentifiabilityWarning
+from ._warn import user_stacklevel
 
 __all__ = ["ParameterEstimate", "PhysicsEstimate", "IdentifiabilityWarning",
            "trainable_parameters", "estimate_physics", "noise_level"]
@@ -492,7 +493,7 @@ def _unidentified(problem, info, cov):
             "scale or they lie along a flat direction of the Gauss-Newton Jacobian. "
             "Freeze them at a known value (requires_grad_(False), or leave them out of "
             "estimate=), measure more states, or excite the plant more.",
-            IdentifiabilityWarning, stacklevel=4,
+            IdentifiabilityWarning, stacklevel=user_stacklevel(),
         )
     return tuple(names)
 

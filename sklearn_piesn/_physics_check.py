@@ -25,6 +25,7 @@ import numpy as np
 
 from ._rollout import solve_forward
 from .exceptions import PhysicsMismatchWarning
+from ._warn import user_stacklevel
 
 __all__ = ["PhysicsCheck", "PhysicsMismatchWarning", "check_physics", "MISMATCH"]
 
@@ -151,5 +152,5 @@ def warn_if_mismatch(check, names):
         "equations, let the fit estimate its uncertain parameters (e.g. "
         "plant.residual(dt, estimate=(...)) ), or expect the fit to keep the plain "
         "ESN readout where held-out data show the physics does not help.",
-        PhysicsMismatchWarning, stacklevel=4,
+        PhysicsMismatchWarning, stacklevel=user_stacklevel(),
     )

@@ -209,7 +209,11 @@ def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held, n_components):
         residual, params, states_full, noise = full.residual, full.parameters, full.states, full.noise_std
         if held.validate:
             head_seqs = seqs[:-1] + [(U_seq[-1][:n_head], Y_seq[-1][:n_head])]
-            with warnings.catch_warnings(record=True):
+            with warnings.catch_warnings():
+                # the head is part of the record, whose estimate above has
+                # said what there is to say (a repeat would name the same
+                # parameters on less data)
+                warnings.simplefilter("ignore")
                 head = estimate_physics(est.residual, head_seqs, obs, n, scale,
                                         estimate=spec.estimate, start=full)
             states_head = head.states

@@ -44,7 +44,7 @@ measures at once, and never returns NaN weights.
 """
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import linalg
@@ -209,16 +209,17 @@ class HeldOutCheck:
     reference: object = None
     U_restarts: object = None
     restart_at: int = 0
+    # the warm-up, once: with every output measured it does not depend on the
+    # readout (teacher forcing), so every candidate's run starts from it
+    _warm: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def _start(self, W_out):
         """State after the history: readout-independent when all is measured."""
         net = self.network
         if net.all_measured:
-            cached = self.__dict__.get("_cached_start")
-            if cached is None:
-                cached = net.warm_up(self.U_history, self.Y_history, W_out)
-                object.__setattr__(self, "_cached_start", cached)
-            return cached
+            if "start" not in self._warm:
+                self._warm["start"] = net.warm_up(self.U_history, self.Y_history, W_out)
+            return self._warm["start"]
         return net.warm_up(self.U_history, self.Y_history, W_out)
 
     def run(self, W_out, with_probe=True):

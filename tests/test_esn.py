@@ -508,8 +508,9 @@ def test_range_warning_fires_on_an_unstable_readout_only():
     with warnings.catch_warnings():
         warnings.simplefilter("error", OutputRangeWarning)
         P_stable = stable.predict(U[820:3820], U_past=U[800:820], Y_past=Y[800:820])
-    with pytest.warns(OutputRangeWarning, match="ridge.*feedback_scaling.*feedback_noise"):
+    with pytest.warns(OutputRangeWarning, match="ridge.*feedback_scaling.*feedback_noise") as rec:
         P = late.predict(U[820:3820], U_past=U[800:820], Y_past=Y[800:820])
+    assert rec[0].filename == __file__
     assert late.output_excursion(P).far
     assert late.output_excursion(P).first_far_step > 100
     assert not stable.output_excursion(P_stable).far

@@ -175,8 +175,10 @@ def test_a_flat_direction_warns_and_names_the_parameters():
     U, Y = first_order_data()
     est = PhysicsInformedESNRegressor(n_reservoir=30, washout=20, random_state=0,
                                       residual=ProductResidual())
-    with pytest.warns(IdentifiabilityWarning, match="'k'.*'c'|'c'.*'k'"):
+    with pytest.warns(IdentifiabilityWarning, match="'k'.*'c'|'c'.*'k'") as rec:
         est.fit(U[:500], Y[:500], u_colloc=[U[500:]])
+    # at the user's call, whatever the depth of the estimate inside the fit
+    assert all(w.filename == __file__ for w in rec if w.category is IdentifiabilityWarning)
     # the product is determined even though the factors are not
     kc = est.physics_params_["k"].value * est.physics_params_["c"].value
     assert kc == pytest.approx(1.0, rel=1e-6)
@@ -424,3 +426,15 @@ def test_the_validation_of_several_sequences_sees_only_the_heads_estimate(tank, 
              and np.allclose(drive[0], seqs_U[0][-1])]
     assert len({id(s) for s in first}) == 2, "solved once by each estimate"
     assert est.physics_params_ and np.isfinite(est.W_out_).all()
+
+
+def test_the_hybrid_names_the_user_line_too():
+    # the same estimate, one call deeper than in the PI estimator
+    from sklearn_piesn import HybridESNRegressor
+
+    U, Y = first_order_data()
+    est = HybridESNRegressor(n_reservoir=30, washout=20, random_state=0,
+                             residual=ProductResidual())
+    with pytest.warns(IdentifiabilityWarning) as rec:
+        est.fit(U[:500], Y[:500])
+    assert all(w.filename == __file__ for w in rec if w.category is IdentifiabilityWarning)

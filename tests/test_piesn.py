@@ -246,11 +246,12 @@ def test_wrong_physics_is_never_worse_than_the_esn_on_held_out_data():
     kw = dict(n_reservoir=40, washout=20, random_state=0, input_range=(0, 1),
               output_range=(0, 1))
     esn = ESNRegressor(**kw).fit(U[:400], Y[:400])
-    with pytest.warns(PhysicsMismatchWarning):
+    with pytest.warns(PhysicsMismatchWarning) as rec:
         pi = PhysicsInformedESNRegressor(**kw, residual=wrong_first_order_residual)
         with pytest.warns(PhysicsNotUsedWarning):
             pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
     assert pi.physics_weight_ == 0.0
+    assert all(w.filename == __file__ for w in rec)   # the user's line, not the package's
     # the fallback is the plain ESN, bit for bit
     assert_array_equal(pi.predict(U[400:], U_past=U[:400], Y_past=Y[:400]),
                        esn.predict(U[400:], U_past=U[:400], Y_past=Y[:400]))
