@@ -319,26 +319,36 @@ def mismatch(ctx):
                             targets=mismatch_targets(records) + hybrid_targets(records))
 
 
+def _scenario_label(name):
+    """A scenario's name on two short lines, e.g. ``(c) missing`` / ``noise 1%``."""
+    short = name.replace("term missing", "missing").replace("parameters off", "params off")
+    return short.replace(", noise ", "\nnoise ")
+
+
 def _mismatch_figure(records, plants, scenarios):
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(plants), figsize=(5.2 * len(plants), 4.2), squeeze=False)
-    width = 0.8 / len(MISMATCH_MODELS)
+    models = MISMATCH_MODELS + ("hybrid",)
+    fig, axes = plt.subplots(1, len(plants), figsize=(5.6 * len(plants), 4.6), squeeze=False)
+    width = 0.84 / len(models)
     for ax, plant in zip(axes[0], plants):
         x = np.arange(len(scenarios))
-        for j, model in enumerate(MISMATCH_MODELS):
+        for j, model in enumerate(models):
             vals = [_mean(records, plant, s, model) for s in scenarios]
-            ax.bar(x + (j - 2) * width, vals, width, label=model)
+            ax.bar(x + (j - (len(models) - 1) / 2) * width, vals, width, label=model,
+                   color="black" if model == "hybrid" else None)
         ax.set_yscale("log")
         ax.set_xticks(x)
-        ax.set_xticklabels([s.split(")")[0] + ")" + s.split(")")[1][:14] for s in scenarios],
-                           rotation=30, ha="right", fontsize=8)
+        ax.set_xticklabels([_scenario_label(s) for s in scenarios], rotation=35, ha="right",
+                           fontsize=8)
         ax.set_ylabel(f"mean test MSE [{_UNITS[plant]}]")
         ax.set_title(plant)
         ax.grid(axis="y", alpha=0.3)
-    axes[0][0].legend(fontsize=7, loc="upper left")
-    fig.suptitle("Imperfect physics: ESN, physics alone and PI-ESN-a on the same test data")
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.suptitle("Imperfect physics: ESN, physics alone, PI-ESN-a and hybrid on the same test "
+                 "data (a mean of exactly 0 has no bar on the log scale)")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.legend(handles, labels, loc="lower center", ncol=len(models), fontsize=8)
     return fig
 
 
