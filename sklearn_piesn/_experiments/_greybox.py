@@ -31,6 +31,7 @@ from ._hybrid_targets import _mean, _pct, hybrid_targets
 from .._piesn import PhysicsInformedESNRegressor
 from ..exceptions import (IdentifiabilityWarning, OutputRangeWarning, PhysicsMismatchWarning,
                           PhysicsNotUsedWarning)
+from ._greybox_figures import NOISE_SWEEP, hidden_figure, mismatch_figure, noise_figure, sweep
 from ._mismatch_setup import (MISMATCH_PLANTS, SCENARIOS, _UNITS, ESPWithChokeOffset,
                               FourTankWithLeaks, VanDerPolWithFriction, _scale_of)
 
@@ -227,15 +228,12 @@ def hidden_run(task):
                full.U[:nt], full.Y[:nt], u_colloc=[full.u_colloc])
     records.append(dict(base, model="PI-ESN-a (all measured)", ok=True,
                         fit_time_s=time.perf_counter() - t0))
-    return dict(records=records, kept=dict(data=data, pred=P, states=S, esn=esn)
+    return dict(records=records, kept=dict(data=data, pred=P, states=S, esn=esn, hybrid_pred=P_h,
+                                           hybrid_states=S_h)
                 if task.get("keep") else {})
 
 
 # ---------------------------------------------------------------- experiments
-MISMATCH_MODELS = ("ESN", "physics (user's)", "physics (estimated)", "PI-ESN-a (frozen)",
-                   "PI-ESN-a (estimated)")
-
-
 def mismatch_targets(records):
     """The issue's targets on a list of mismatch records: lines of text, one per check."""
     lines = []
@@ -313,43 +311,10 @@ def mismatch(ctx):
         notes.append(f"four-tank PI-ESN-a fit with estimated parameters (Nx 400, 2000 "
                      f"collocation steps): median {np.median(fits):.2f} s over {len(fits)} fits "
                      "(target: at most 2 s).")
-    figures = {"mismatch.png": _mismatch_figure(records, plants, scenarios)}
+    figures = {"mismatch.png": mismatch_figure(records, plants, scenarios)}
     return ExperimentResult("mismatch", rows, records, dict(profile=ctx.profile, seed=ctx.seed,
                                                             n_runs=n_runs), notes, figures,
                             targets=mismatch_targets(records) + hybrid_targets(records))
-
-
-def _scenario_label(name):
-    """A scenario's name on two short lines, e.g. ``(c) missing`` / ``noise 1%``."""
-    short = name.replace("term missing", "missing").replace("parameters off", "params off")
-    return short.replace(", noise ", "\nnoise ")
-
-
-def _mismatch_figure(records, plants, scenarios):
-    import matplotlib.pyplot as plt
-
-    models = MISMATCH_MODELS + ("hybrid",)
-    fig, axes = plt.subplots(1, len(plants), figsize=(5.6 * len(plants), 4.6), squeeze=False)
-    width = 0.84 / len(models)
-    for ax, plant in zip(axes[0], plants):
-        x = np.arange(len(scenarios))
-        for j, model in enumerate(models):
-            vals = [_mean(records, plant, s, model) for s in scenarios]
-            ax.bar(x + (j - (len(models) - 1) / 2) * width, vals, width, label=model,
-                   color="black" if model == "hybrid" else None)
-        ax.set_yscale("log")
-        ax.set_xticks(x)
-        ax.set_xticklabels([_scenario_label(s) for s in scenarios], rotation=35, ha="right",
-                           fontsize=8)
-        ax.set_ylabel(f"mean test MSE [{_UNITS[plant]}]")
-        ax.set_title(plant)
-        ax.grid(axis="y", alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.suptitle("Imperfect physics: ESN, physics alone, PI-ESN-a and hybrid on the same test "
-                 "data (a mean of exactly 0 has no bar on the log scale)")
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
-    fig.legend(handles, labels, loc="lower center", ncol=len(models), fontsize=8)
-    return fig
 
 
 def hidden_states(ctx):
@@ -376,35 +341,19 @@ def hidden_states(ctx):
         "observed_states with the plant's exact residual. test MSE of the measured outputs "
         "against the noise-free truth (units as in 'mismatch').",
     ]
-    figures = {"noise_four_tank.png": _noise_figure(records)}
+    figures = {"noise_four_tank.png": noise_figure(records)}
     kept = [out["kept"] for out in results if out.get("kept")]
     if kept:
-        figures["hidden_four_tank.png"] = _hidden_figure(kept[0])
+        figures["hidden_four_tank.png"] = hidden_figure(kept[0])
     targets = hidden_targets(main) + noise_targets(records)
     return ExperimentResult("hidden-states", rows, records,
                             dict(profile=ctx.profile, seed=ctx.seed, n_runs=n_runs),
                             notes, figures, targets=targets)
 
 
-#: Noise levels of the four-tank's error-against-noise figure.
-NOISE_SWEEP = (0.0, 0.01, 0.02, 0.05, 0.1)
-
-
-def _sweep(records, model):
-    levels = sorted({float(r["condition"].split()[1].rstrip("%")) / 100 for r in records
-                     if r["table"] == "four-tank" and "mse_test" in r})
-    out = []
-    for z in levels:
-        vals = [r["mse_test"] for r in records if r["table"] == "four-tank"
-                and r["model"] == model and r["condition"] == f"noise {z:.0%}"
-                and "mse_test" in r]
-        out.append((z, vals))
-    return out
-
-
 def noise_targets(records):
     """Whether the PI-ESN-a's error grows more slowly with noise than the ESN's."""
-    esn, pi = _sweep(records, "ESN"), _sweep(records, "PI-ESN-a")
+    esn, pi = sweep(records, "ESN"), sweep(records, "PI-ESN-a")
     if len(esn) < 2:
         return []
     growth = lambda s: np.median(s[-1][1]) / max(np.median(s[0][1]), 1e-300)  # noqa: E731
@@ -412,26 +361,6 @@ def noise_targets(records):
     return [f"four-tank, noise {esn[0][0]:.0%} to {esn[-1][0]:.0%}: median test MSE grows "
             f"x{ge:.3g} for the ESN and x{gp:.3g} for the PI-ESN-a (the physics as a "
             f"denoiser: {'met' if gp < ge else 'MISSED'})"]
-
-
-def _noise_figure(records):
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for model, color in (("ESN", "tab:orange"), ("PI-ESN-a", "tab:blue")):
-        sweep = _sweep(records, model)
-        for z, vals in sweep:
-            ax.plot([100 * z] * len(vals), vals, "o", color=color, alpha=0.35, ms=4)
-        ax.plot([100 * z for z, _ in sweep], [np.median(v) for _, v in sweep], "-",
-                color=color, lw=2, label=f"{model} (median; points: runs)")
-    ax.set_yscale("log")
-    ax.set_xlabel("measurement noise [% of each level's range]")
-    ax.set_ylabel("test MSE of h1, h2 against the truth [cm^2]")
-    ax.set_title("Four-tank, h3 and h4 unmeasured: error against noise")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
 
 
 def hidden_targets(records):
@@ -466,34 +395,3 @@ def hidden_targets(records):
                              f"measured, x{t_h / t_f:.1f} (target <= x3: "
                              f"{'met' if t_h <= 3 * t_f else 'MISSED'})")
     return lines
-
-
-def _hidden_figure(kept):
-    import matplotlib.pyplot as plt
-
-    data, S, P = kept["data"], kept["states"], kept["pred"]
-    nt = len(data.U_train)
-    t = data.t[nt:]
-    E = kept["esn"].predict(data.U[nt:], U_past=data.U[:nt], Y_past=data.Y[:nt])
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
-    observed = list(data.observed_states)
-    for i, ax in enumerate(axes):
-        name, unit = data.state_names[i], data.state_units[i]
-        ax.plot(t, data.states[nt:, i], color="k", lw=1.2, label="truth")
-        if i in observed:
-            j = observed.index(i)
-            ax.plot(t, data.Y[nt:, j], color="0.6", lw=0.5, label="measured")
-            ax.plot(t, E[:, j], color="tab:orange", lw=1, label="ESN")
-            ax.plot(t, P[:, j], color="tab:blue", lw=1, ls="--", label="PI-ESN-a")
-        else:
-            ax.plot(t, S[:, i], color="tab:blue", lw=1, ls="--",
-                    label="PI-ESN-a reconstruction (unmeasured)")
-        ax.axvline(t[len(data.u_colloc)], color="0.3", ls=":", lw=1)
-        ax.text(t[len(data.u_colloc)], ax.get_ylim()[1], " collocation | test", va="top",
-                fontsize=7)
-        ax.set_ylabel(f"{name} [{unit}]")
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle("Four-tank with h3, h4 unmeasured: free run from the end of the training data")
-    fig.tight_layout()
-    return fig

@@ -29,7 +29,7 @@ from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "physics_run", "esn_network",
-           "esn_readout", "make_step", "unvalidated_choice", "choose_start"]
+           "esn_readout", "make_step", "unvalidated_choice", "choose_start", "smoothed_heads"]
 
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
 #: the best ridge of a correction spans 10^4 between clean and noisy data, and
@@ -316,7 +316,28 @@ def _step_errors(Y_pred, Y, lo, hi):
     return np.where(np.isfinite(steps), steps, np.inf)
 
 
-def choose_start(data, held_out, residual, envelope):
+def smoothed_heads(held_out, data):
+    """The heads' states as the smoothed start sees them, once per residual.
+
+    Returns ``heads(residual)``: each held-out sequence's head states
+    reconstructed by that residual's physics
+    (:func:`~sklearn_piesn.training._hybrid_start.history_states`), computed
+    on the first call for a residual and kept for the next.
+    """
+    kept = {}
+
+    def heads(residual):
+        if id(residual) not in kept:
+            kept[id(residual)] = [
+                history_states(residual, U, S[:, data.observed], data.observed,
+                               data.n_states, data.scale, smoothed=True)
+                for U, S, _, _ in held_out]
+        return kept[id(residual)]
+
+    return heads
+
+
+def choose_start(data, held_out, residual, envelope, heads):
     """Where free runs start after a measured history, chosen on the held-out end.
 
     Where the measurements show no noise above :func:`noise_level`'s floor
@@ -346,6 +367,8 @@ def choose_start(data, held_out, residual, envelope):
         One per held-out sequence; ``S_head`` every state of the head.
     residual : callable
     envelope : OutputEnvelope
+    heads : callable
+        ``heads(residual)``, the smoothed head states (:func:`smoothed_heads`).
 
     Returns
     -------
@@ -355,17 +378,14 @@ def choose_start(data, held_out, residual, envelope):
     """
     obs, step = data.observed, data.step_of(residual)
     span = data.scale[obs]
-    heads = np.vstack([S[:, obs] for _, S, _, _ in held_out])
-    if np.all(noise_level(heads, span) <= NOISE_FLOOR * span):
+    measured = np.vstack([S[:, obs] for _, S, _, _ in held_out])
+    if np.all(noise_level(measured, span) <= NOISE_FLOOR * span):
         return "measured", ()
     Y = np.concatenate([Yh for *_, Yh in held_out])
     runs = []
-    for smoothed in (False, True):
+    for states in ([S for _, S, _, _ in held_out], heads(residual)):
         pred = []
-        for U, S, Uh, _ in held_out:
-            if smoothed:
-                S = history_states(residual, U, S[:, obs], obs, data.n_states, data.scale,
-                                   smoothed=True)
+        for (U, _, Uh, _), S in zip(held_out, states):
             drive = np.vstack([U[-1:], Uh[:-1]])[:, None, :]
             pred.append(physics_run(step, S[-1:], drive)[:, 0, obs])
         runs.append(np.concatenate(pred))
@@ -436,14 +456,12 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     U_head = [U[:h] for U, h in zip(data.U_seq, data.split.head)]
     S_head = [S[:h] for S, h in zip(physics_head.states, data.split.head)]
     probes = [_probe(Uh, data.u_lo, data.u_hi, data.u_colloc) for _, _, Uh, _ in held_out]
-    start, start_scores = choose_start(data, held_out, physics_head.residual, envelope)
+    heads = smoothed_heads(held_out, data)
+    start, start_scores = choose_start(data, held_out, physics_head.residual, envelope, heads)
 
     def starts(residual):
         # each held-out run's history, as the chosen start sees it
-        if start == "measured":
-            return [S for _, S, _, _ in held_out]
-        return [history_states(residual, U, S[:, obs], obs, data.n_states, data.scale, True)
-                for U, S, _, _ in held_out]
+        return [S for _, S, _, _ in held_out] if start == "measured" else heads(residual)
 
     # each family: one _Family per held-out sequence
     families = []
