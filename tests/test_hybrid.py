@@ -453,3 +453,17 @@ def test_a_noisy_oscillator_starts_from_the_physics_smoothed_state(seed):
     est.model_choice_ = replace(choice, start="measured")
     P_measured = est.predict_physics(d.U_test, **hist)
     assert _mse(P_smoothed, truth) < 0.2 * _mse(P_measured, truth)
+
+
+def test_few_blocks_cannot_make_the_standard_error_smaller_than_the_iid_one():
+    # two blocks of 80 steps whose means happen to agree: the block estimate
+    # is ~0, but the steps themselves scatter, so the mean is not known better
+    # than std / sqrt(n)
+    rng = np.random.default_rng(0)
+    diff = rng.normal(0.0, 1.0, 160)
+    diff[80:] += diff[:80].mean() - diff[80:].mean()   # equal block means
+    iid = np.std(diff, ddof=1) / np.sqrt(160)
+    assert standard_error(diff, min_block=80) == pytest.approx(iid)
+    # many correlated blocks: the block estimate, larger, stands
+    slow = np.repeat(rng.normal(0.0, 1.0, 10), 16)
+    assert standard_error(slow, min_block=16) > 2 * np.std(slow, ddof=1) / np.sqrt(160)

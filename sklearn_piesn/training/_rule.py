@@ -26,9 +26,11 @@ score is within one standard error of the lowest wins, and is refitted on
 the whole record.  The standard error is the larger of two, each from
 :data:`N_BLOCKS` contiguous blocks of the held-out stretch (the errors of a
 free run are correlated in time, so single steps would overstate the
-evidence): that of the best candidate's own mean error (Breiman's, the
-uncertainty of the lowest score itself), and that of the mean difference
-between the candidate's and the best candidate's per-step errors.  The first
+evidence, and never below the i.i.d. estimate, which the few blocks of a short
+stretch can undercut by orders of magnitude): that of the best candidate's
+own mean error (Breiman's, the uncertainty of the lowest score itself), and
+that of the mean difference between the candidate's and the best candidate's
+per-step errors.  The first
 keeps two models whose runs differ by a hair from being told apart by the
 hair's consistency: with 1% noise on a Van der Pol record every candidate
 scored within 0.3% of the noise floor, the paired error of the estimated
@@ -211,9 +213,17 @@ def standard_error(diff, min_block=1):
     Returns
     -------
     float
-        ``std(block means, ddof=1) / sqrt(n_blocks)`` over up to
-        :data:`N_BLOCKS` blocks of at least ``min_block`` steps (two at the
-        least; 0 with fewer than two steps).
+        The larger of ``std(block means, ddof=1) / sqrt(n_blocks)``, over up
+        to :data:`N_BLOCKS` blocks of at least ``min_block`` steps (two at
+        the least), and the i.i.d. estimate ``std(diff, ddof=1) / sqrt(n)``;
+        0 with fewer than two steps.  The errors of a free run are positively
+        correlated, which only raises the true standard error above the
+        i.i.d. one, so that is a floor; and with two or three blocks the
+        block estimate has one or two degrees of freedom and can be far too
+        small: on a four-tank held-out stretch of 160 steps at 2% noise two
+        blocks gave 1.1e-7 where the noise alone gives about 1e-5, and a
+        correction 0.5% below the exact physics was taken for evidence
+        (0.005 against 5e-7 over the test).
 
     Examples
     --------
@@ -228,6 +238,8 @@ def standard_error(diff, min_block=1):
     means = np.array([b.mean() for b in np.array_split(diff, n_blocks)])
     with np.errstate(invalid="ignore"):
         se = float(np.std(means, ddof=1) / np.sqrt(n_blocks))
+        iid = float(np.std(diff, ddof=1) / np.sqrt(len(diff)))
+    se = max(se, iid)
     return se if np.isfinite(se) else np.inf
 
 
