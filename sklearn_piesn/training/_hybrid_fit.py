@@ -269,9 +269,14 @@ def _esn_family(net, W, U_head, Y_head, U_held, probe_inputs, settings):
     return _Family([c], net.to_physical_outputs(Yp)[None], probe)
 
 
-def _physics_family(name, which, step, S_head, U_head, U_held, probe_inputs, observed):
+def _held_out_physics(step, S_head, U_head, U_held):
+    """The physics alone over a held-out stretch from the head's last state: (T, 1, n_states)."""
     drive = np.vstack([U_head[-1:], U_held[:-1]])[:, None, :]
-    X = physics_run(step, S_head[-1:], drive)
+    return physics_run(step, S_head[-1:], drive)
+
+
+def _physics_family(name, which, step, S_head, U_head, U_held, probe_inputs, observed):
+    X = _held_out_physics(step, S_head, U_head, U_held)
 
     def probe(rows):
         runs = []
@@ -384,11 +389,8 @@ def choose_start(data, held_out, residual, envelope, heads):
     Y = np.concatenate([Yh for *_, Yh in held_out])
     runs = []
     for states in ([S for _, S, _, _ in held_out], heads(residual)):
-        pred = []
-        for (U, _, Uh, _), S in zip(held_out, states):
-            drive = np.vstack([U[-1:], Uh[:-1]])[:, None, :]
-            pred.append(physics_run(step, S[-1:], drive)[:, 0, obs])
-        runs.append(np.concatenate(pred))
+        runs.append(np.concatenate([_held_out_physics(step, S, U, Uh)[:, 0, obs]
+                                    for (U, _, Uh, _), S in zip(held_out, states)]))
     held, _ = penalised_error(Y, np.stack(runs), np.empty((2, 0, len(obs))),
                               envelope.lo, envelope.hi)
     cands = [CandidateScore(f"physics from the {name} state", "physics", "start", None,
