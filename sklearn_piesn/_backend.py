@@ -117,12 +117,18 @@ class _NumpyNamespace:
     def stack(components):
         """Stack the components of dy/dt along a new last axis."""
         components = [np.asarray(c) for c in components]
-        shapes = {c.shape for c in components}
-        if len(shapes) > 1:
+        shape = components[0].shape
+        if any(c.shape != shape for c in components):
             # a component may not depend on every batched argument
             # (dh1/dt = h2 ignores u), so broadcast before stacking
             components = np.broadcast_arrays(*components)
-        return np.stack(components, axis=-1)
+            shape = components[0].shape
+        # filled column by column: the values of np.stack, without its
+        # per-call overhead, which a physics step per network step pays
+        out = np.empty(shape + (len(components),), dtype=np.result_type(*components))
+        for i, c in enumerate(components):
+            out[..., i] = c
+        return out
 
     def __repr__(self):
         return "namespace('numpy')"
@@ -234,6 +240,9 @@ def namespace(*arrays):
     (3, 2)
     """
     global _TORCH, _CASADI
+    if all(type(a) is np.ndarray and a.dtype.kind == "f" for a in arrays):
+        # the simulator's case, once per step: no tensor or symbol to look for
+        return _NUMPY
     if any(is_symbolic(a) for a in arrays):
         if _CASADI is None:
             _CASADI = _CasadiNamespace()

@@ -302,6 +302,30 @@ def test_four_tank_levels_never_negative(method):
     assert plant.simulate(U, [2.0, 2.0, 2.0, 2.0], 1.0, method=method).min() >= 0.0
 
 
+@pytest.mark.parametrize("components", [
+    [np.arange(6.0).reshape(2, 3), -np.arange(6.0).reshape(2, 3)],   # same shapes
+    [np.arange(6.0).reshape(2, 3), np.arange(3.0), 2.5],             # broadcast
+    [np.arange(3), np.arange(3.0) / 3],                               # int and float
+    [np.float64(1.5), 2.0],                                           # scalars
+])
+def test_numpy_stack_is_np_stack_of_the_broadcast_components(components):
+    # the namespace fills the stacked array column by column, not with
+    # np.stack: same values and dtype, to the bit
+    expected = np.stack(np.broadcast_arrays(*map(np.asarray, components)), axis=-1)
+    got = namespace(np.zeros(1)).stack(components)
+    assert got.dtype == expected.dtype and got.shape == expected.shape
+    assert np.array_equal(got, expected)
+
+
+def test_namespace_of_float_arrays_is_numpy_and_of_a_tensor_is_torch():
+    # the float-array shortcut must not hide a tensor or an object array
+    # among the arguments
+    x = np.zeros((2, 2))
+    assert namespace(x, x).name == "numpy"
+    assert namespace(x, torch.zeros(2)).name == "torch"
+    assert namespace(np.arange(3), x).name == "numpy"
+
+
 def test_four_tank_guard_shared_by_simulation_and_residual():
     plant = FourTank()
     # negative levels: no outflow, exactly as an empty tank

@@ -17,6 +17,7 @@ once for an explicit scheme (Euler, RK4: ``F = x_next - G(x_n, u_n)``, so
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -148,7 +149,7 @@ class PhysicsStep:
             u, shape[:-1] + u.shape[-1:])).reshape(-1, u.shape[-1])
         with np.errstate(all="ignore"):
             if self.explicit:
-                plant_step = _plant_step(self.residual)
+                plant_step = self._plant_step
                 if plant_step is not None:
                     # a plant's explicit scheme is its own step: no residual to subtract
                     return plant_step(x2, u2).reshape(shape)
@@ -165,6 +166,12 @@ class PhysicsStep:
                 # slow contraction: a full solve of the rows, fresh chord matrices
                 nxt = self._solve_rows(x2, u2)
         return nxt.reshape(shape)
+
+    @cached_property
+    def _plant_step(self):
+        # looked up once, not at every step (cached_property writes the
+        # instance's __dict__, which a frozen dataclass allows)
+        return _plant_step(self.residual)
 
     def _solve_rows(self, x, u):
         out = np.empty_like(x)

@@ -322,12 +322,16 @@ class HybridNetwork:
                                                    self.readout_input, self.fit_intercept),
                           per_row) if W_rest.shape[-1] else None)
         o_off, o_sc = self.s_offset[obs], self.s_scale[obs]
+        # every state measured, in order: the outputs are the whole state, and
+        # the per-step fancy indexing below is a plain view (the same values)
+        every = np.array_equal(obs, np.arange(len(self.s_scale)))
         # the fed-back measured states, scaled: the model's own at the last step
         z_fed = (s[:, obs] - o_off) / o_sc
         with np.errstate(all="ignore"):
             for n in range(n_steps):
                 p = self.physics(s, u)
                 z_p = (p - self.s_offset) / self.s_scale
+                z_obs = z_p if every else z_p[:, obs]
                 drive = x @ W_T
                 drive += U_drive[n] if small else U_s[n] @ res.W_in.T + res.W_b
                 if self.feedback:
@@ -342,10 +346,14 @@ class HybridNetwork:
                 if rest is not None:
                     corr += rest[n]
                 if self.backbone:
-                    corr += z_p[:, obs]
+                    corr += z_obs
                 out = S[n]
-                out[:] = p
-                out[:, obs] = corr * o_sc + o_off
+                if every:
+                    np.multiply(corr, o_sc, out=out)
+                    out += o_off
+                else:
+                    out[:] = p
+                    out[:, obs] = corr * o_sc + o_off
                 P[n] = p
                 if self.feedback:
                     s, z_fed = out, corr
