@@ -7,7 +7,7 @@ figure with units, a legend and the collocation/test boundary labelled.
 import numpy as np
 
 from ._hybrid_targets import _mean
-from ._mismatch_setup import _UNITS
+from ._mismatch_setup import _UNITS, PLANT_TITLES
 
 __all__ = ["MISMATCH_MODELS", "NOISE_SWEEP", "mismatch_figure", "noise_figure",
            "hidden_figure", "sweep"]
@@ -44,7 +44,7 @@ def mismatch_figure(records, plants, scenarios):
         ax.set_xticklabels([_scenario_label(s) for s in scenarios], rotation=35, ha="right",
                            fontsize=8)
         ax.set_ylabel(f"mean test MSE [{_UNITS[plant]}]")
-        ax.set_title(plant)
+        ax.set_title(PLANT_TITLES.get(plant, plant))
         ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.suptitle("Imperfect physics: ESN, physics alone, PI-ESN-a and hybrid on the same test "

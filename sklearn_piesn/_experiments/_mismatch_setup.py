@@ -11,7 +11,7 @@ from ..datasets import make_esp, make_four_tank, make_van_der_pol
 from ..systems import ElectricSubmersiblePump, FourTank, VanDerPol, namespace
 
 __all__ = ["FourTankWithLeaks", "VanDerPolWithFriction", "ESPWithChokeOffset",
-           "MISMATCH_PLANTS", "SCENARIOS"]
+           "MISMATCH_PLANTS", "SCENARIOS", "PLANT_TITLES"]
 
 
 class FourTankWithLeaks(FourTank):
@@ -84,6 +84,9 @@ MISMATCH_PLANTS = {
 
 #: The unit of each plant's test MSE.
 _UNITS = {"four-tank": "cm^2", "vdp-forced": "dimensionless", "esp": "min-max scaled"}
+#: How the figures name each plant (the table keys are command-line spellings).
+PLANT_TITLES = {"four-tank": "Four-tank", "vdp-forced": "Forced Van der Pol",
+                "esp": "Electric submersible pump (ESP)"}
 
 #: Scenario name -> (wrong parameters, missing term, noise).
 SCENARIOS = {
