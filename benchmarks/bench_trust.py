@@ -1,6 +1,12 @@
-"""Trust and speed of the PI-ESN-a against its plain ESN (issue 10's targets).
+"""Trust and speed of the PI-ESN-a and the hybrid against their baselines.
 
-Three tables:
+Issue 10's targets for the PI-ESN-a, with issue 19's hybrid
+(``HybridESNRegressor``, default settings, the same reservoir and residual)
+beside it in every table, and the physics alone (simulated from the last
+measured state over the same inputs) as the second baseline.  A hybrid run
+counts as worse when it ends more than 1.1 x the better of its ESN and the
+physics alone, or, where the physics alone is exact (a normalised MSE of at
+most 1e-6), above a normalised MSE of 1e-6.  Three tables:
 
 1. **Exact physics, many reservoirs** (four-tank, the README setting: 800
    training steps, 2000 collocation steps, 2000 test steps, Nx 200 and 400,
@@ -11,8 +17,9 @@ Three tables:
    refinement steps were accepted (a ``PhysicsLossESNRegressor`` that starts
    Algorithm 1 from the physics teacher forcing, ``pretraining="physics"``,
    ``max_iter=10``; the default ``PhysicsInformedESNRegressor`` runs no
-   refinement after it).
-2. **Speed**: the PI-ESN-a fit on the four-tank at Nx 400 with 2000
+   refinement after it); the hybrid's mean, the physics alone's, and the
+   hybrid's worse runs.
+2. **Speed**: the PI-ESN-a and the hybrid fit on the four-tank at Nx 400 with 2000
    collocation steps, the physics' four parameters (a1, a2, k1, k2, from 10-20%
    off) estimated (target: median at most 2 s), beside the same fit with the
    physics exact and frozen.
@@ -23,10 +30,12 @@ Three tables:
    the ESN's); beside it, the PI-ESN-a with its own hyperparameters (the same
    grid, feedback scaling up to 1) chosen by ``grid_search`` with
    ``make_physics_scorer`` on the same split: scored by how its free run
-   follows the physics from the validation block's measured history.
+   follows the physics from the validation block's measured history; and the
+   hybrid with the ESN's searched hyperparameters.
 
 Run: ``python benchmarks/bench_trust.py`` (``--runs 40`` for the issue's
-count; about 25 minutes on 2 quiet cores), ``--quick`` for a look.  BLAS runs
+count; about 25 minutes on 2 quiet cores before the hybrid joined it), ``--quick``
+for a look.  BLAS runs
 on one thread (``threadpoolctl``), which is faster for these sizes on 2
 cores; ``--n-jobs 2`` runs reservoirs in two processes (fit times then
 include the contention).
@@ -39,7 +48,12 @@ import warnings
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor, PhysicsLossESNRegressor
+from sklearn_piesn import (
+    ESNRegressor,
+    HybridESNRegressor,
+    PhysicsInformedESNRegressor,
+    PhysicsLossESNRegressor,
+)
 from sklearn_piesn._experiments._core import run_tasks
 from sklearn_piesn.datasets import make_four_tank, make_van_der_pol
 from sklearn_piesn.model_selection import ContiguousSplit, grid_search, make_physics_scorer
@@ -50,6 +64,25 @@ FOUR_TANK = dict(spectral_radius=0.8, leak_rate=1.0, input_scaling=0.1, feedback
 VDP_GRID = {"input_scaling": [0.05, 0.1, 0.2, 0.4], "feedback_scaling": [0.05, 0.1, 0.2, 0.4],
             "ridge": [1e-7, 1e-5, 1e-3]}
 VDP_PI_GRID = dict(VDP_GRID, feedback_scaling=[0.05, 0.1, 0.2, 0.4, 1.0])
+
+
+def _hybrid_scores(hyb, U_test, truth, test, hist):
+    """Test MSE and normalised MSE of a fitted hybrid, and of its physics alone."""
+    P = hyb.predict(U_test, **hist)[test]
+    phys = hyb.predict_physics(U_test, **hist)[test]
+    var = truth.var(axis=0)
+    return dict(hyb=float(np.mean((P - truth) ** 2)),
+                hyb_nmse=float(np.mean((P - truth) ** 2 / var)),
+                phys=float(np.mean((phys - truth) ** 2)),
+                phys_nmse=float(np.mean((phys - truth) ** 2 / var)),
+                winner=hyb.model_choice_.winner.label)
+
+
+def hybrid_worse(r):
+    """Whether a run's hybrid ends worse than 1.1 x its better baseline (see above)."""
+    if r["phys_nmse"] <= 1e-6:
+        return r["hyb_nmse"] > 1e-6
+    return r["hyb"] > 1.1 * min(r["esn"], r["phys"])
 
 
 def exact_run(task):
@@ -74,8 +107,11 @@ def exact_run(task):
         P = pi.predict(d.U[800:], U_past=U, Y_past=Y)
         p = np.mean((P[test] - d.Y[2800:]) ** 2)
         acc = int(np.sum(pi.history_["accepted"][1:])) if pi.history_ else 0
+        hyb = HybridESNRegressor(**kw, residual=d.plant.residual(d.dt))
+        hyb.fit(U, Y, u_colloc=[d.u_colloc])
+        scores = _hybrid_scores(hyb, d.U[800:], d.Y[2800:], test, dict(U_past=U, Y_past=Y))
     return dict(seed=seed, nx=nx, esn=float(e), pi=float(p), weight=pi.physics_weight_,
-                accepted=acc, fit=fit, min_level=float(P.min()))
+                accepted=acc, fit=fit, min_level=float(P.min()), **scores)
 
 
 def table_exact(runs, n_jobs):
@@ -84,7 +120,7 @@ def table_exact(runs, n_jobs):
     print(f"\n1. Four-tank, exact physics, {runs} reservoirs per size (test MSE, cm^2)")
     head = (f"{'Nx':>4} {'ESN mean':>9} {'PI mean':>9} {'reduction':>9} {'PI median ratio':>15} "
             f"{'runs >10% worse':>15} {'physics kept':>12} {'refinement steps':>16} "
-            f"{'fit s (med)':>11}")
+            f"{'fit s (med)':>11} {'physics':>9} {'hybrid':>9} {'hybrid worse':>12}")
     print(head)
     print("-" * len(head))
     for nx in (200, 400):
@@ -95,10 +131,16 @@ def table_exact(runs, n_jobs):
         print(f"{nx:>4} {e:>9.4g} {p:>9.4g} {100 * (1 - p / e):>8.1f}% {ratio:>15.3g} "
               f"{len(worse):>7} of {len(rs):<5} {sum(r['weight'] > 0 for r in rs):>7} of "
               f"{len(rs):<3} {sum(r['accepted'] for r in rs):>16} "
-              f"{np.median([r['fit'] for r in rs]):>11.2f}")
+              f"{np.median([r['fit'] for r in rs]):>11.2f} "
+              f"{np.mean([r['phys'] for r in rs]):>9.3g} {np.mean([r['hyb'] for r in rs]):>9.3g} "
+              f"{sum(map(hybrid_worse, rs)):>5} of {len(rs):<3}")
         if worse:
-            print(f"     worse runs: {worse}")
-    print("targets: no run more than 10% worse than its ESN; mean reduction >= 80%.")
+            print(f"     PI-ESN-a worse runs: {worse}")
+        hw = [(r["seed"], r["winner"]) for r in rs if hybrid_worse(r)]
+        if hw:
+            print(f"     hybrid worse runs: {hw}")
+    print("targets: no PI-ESN-a run more than 10% worse than its ESN; mean reduction >= 80%; "
+          "no hybrid run worse than its better baseline.")
     return out
 
 
@@ -113,20 +155,26 @@ def table_speed(repeats):
         "a1, a2, k1, k2 estimated": lambda: wrong.residual(d.dt,
                                                            estimate=("a1", "a2", "k1", "k2")),
     }
-    print(f"\n2. PI-ESN-a fit time, four-tank, Nx 400, 800 training + 2000 collocation steps, "
-          f"{repeats} reservoirs (s)")
+    print(f"\n2. Fit time, four-tank, Nx 400, 800 training + 2000 collocation steps, "
+          f"{repeats} reservoirs (s); the two models fit in turn on each reservoir")
     with threadpool_limits(1), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for name, make in cases.items():
-            times = []
+            times = {"PI-ESN-a": [], "hybrid": []}
             for k in range(repeats):
-                est = PhysicsInformedESNRegressor(**kw, residual=make(), random_state=k)
-                t0 = time.perf_counter()
-                est.fit(U, Y, u_colloc=[d.u_colloc])
-                times.append(time.perf_counter() - t0)
-            print(f"  {name:<26} median {np.median(times):.2f}  min {np.min(times):.2f}  "
-                  f"max {np.max(times):.2f}")
-    print("target: median at most 2 s with the parameters estimated.")
+                for model, cls in (("PI-ESN-a", PhysicsInformedESNRegressor),
+                                   ("hybrid", HybridESNRegressor)):
+                    est = cls(**kw, residual=make(), random_state=k)
+                    t0 = time.perf_counter()
+                    est.fit(U, Y, u_colloc=[d.u_colloc])
+                    times[model].append(time.perf_counter() - t0)
+            for model, ts in times.items():
+                print(f"  {name:<26} {model:<9} median {np.median(ts):.2f}  "
+                      f"min {np.min(ts):.2f}  max {np.max(ts):.2f}")
+            print(f"  {name:<26} hybrid / PI-ESN-a (medians): "
+                  f"{np.median(times['hybrid']) / np.median(times['PI-ESN-a']):.2f}")
+    print("targets: PI-ESN-a median at most 2 s with the parameters estimated; "
+          "the hybrid no slower than the PI-ESN-a.")
 
 
 def vdp_run(task):
@@ -150,13 +198,18 @@ def vdp_run(task):
             cv=ContiguousSplit(500, 300, history=50), scoring=make_physics_scorer(),
             fit_params={"u_colloc": [d.u_colloc]})
         test = slice(2000, None)
+        hyb = HybridESNRegressor(200, washout=50, input_range=d.input_range,
+                                 output_range=d.output_range, random_state=seed,
+                                 residual=d.plant.residual(d.dt), **search.best_params_)
+        hyb.fit(U, Y, u_colloc=[d.u_colloc])
+        scores = _hybrid_scores(hyb, d.U[800:], d.Y[2800:], test, dict(U_past=U, Y_past=Y))
 
         def mse(est):
             P = est.predict(d.U[800:], U_past=U, Y_past=Y)
             return float(np.mean((P[test] - d.Y[2800:]) ** 2))
     return dict(seed=seed, esn=mse(esn), pi=mse(pi), weight=pi.physics_weight_,
                 params=search.best_params_, own=mse(own.best_estimator_),
-                own_params=own.best_params_)
+                own_params=own.best_params_, **scores)
 
 
 def table_vdp(runs, n_jobs):
@@ -170,7 +223,8 @@ def table_vdp(runs, n_jobs):
               f"[input {p['input_scaling']}, feedback {p['feedback_scaling']}, "
               f"ridge {p['ridge']:g}]  | own search: {r['own']:.4g} "
               f"({100 * (1 - r['own'] / r['esn']):+.0f}%) [input {q['input_scaling']}, "
-              f"feedback {q['feedback_scaling']}, ridge {q['ridge']:g}]")
+              f"feedback {q['feedback_scaling']}, ridge {q['ridge']:g}]  | hybrid "
+              f"{r['hyb']:.3g} ({r['winner']}), physics alone {r['phys']:.3g}")
     e = np.mean([r["esn"] for r in out])
     p, o = np.mean([r["pi"] for r in out]), np.mean([r["own"] for r in out])
     worse = sum(r["pi"] > 1.1 * r["esn"] for r in out)
@@ -178,6 +232,10 @@ def table_vdp(runs, n_jobs):
           f"(reduction {100 * (1 - p / e):.1f}%, target >= 50%; {worse} of {len(out)} runs "
           f"more than 10% worse); with its own, searched by make_physics_scorer, {o:.4g} "
           f"(reduction {100 * (1 - o / e):.1f}%)")
+    h, ph = np.mean([r["hyb"] for r in out]), np.mean([r["phys"] for r in out])
+    print(f"  hybrid with the ESN's hyperparameters {h:.3g}, physics alone {ph:.3g}; "
+          f"{sum(map(hybrid_worse, out))} of {len(out)} hybrid runs worse than the better "
+          "baseline")
 
 
 def main(argv=None):
