@@ -34,11 +34,10 @@ most 1e-6), above a normalised MSE of 1e-6.  Three tables:
    hybrid with the ESN's searched hyperparameters.
 
 Run: ``python benchmarks/bench_trust.py`` (``--runs 40`` for the issue's
-count; about 25 minutes on 2 quiet cores before the hybrid joined it), ``--quick``
-for a look.  BLAS runs
-on one thread (``threadpoolctl``), which is faster for these sizes on 2
-cores; ``--n-jobs 2`` runs reservoirs in two processes (fit times then
-include the contention).
+count; about 25 minutes on 2 quiet cores before the hybrid joined it),
+``--quick`` for a look.  BLAS runs on one thread (``threadpoolctl``), which
+is faster for these sizes on 2 cores; ``--n-jobs 2`` runs reservoirs in two
+processes (fit times then include the contention).
 """
 
 import argparse
