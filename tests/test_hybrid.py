@@ -1,5 +1,6 @@
 """The hybrid model: the physics step, the hybrid network, the rule, the estimator."""
 
+import pickle
 import warnings
 
 import numpy as np
@@ -467,3 +468,14 @@ def test_few_blocks_cannot_make_the_standard_error_smaller_than_the_iid_one():
     # many correlated blocks: the block estimate, larger, stands
     slow = np.repeat(rng.normal(0.0, 1.0, 10), 16)
     assert standard_error(slow, min_block=16) > 2 * np.std(slow, ddof=1) / np.sqrt(160)
+
+
+def test_a_hybrid_that_has_predicted_still_pickles_and_predicts_the_same():
+    # a physics step keeps its plant's explicit step after the first call; a
+    # lambda there made every fitted hybrid unpicklable once it had predicted
+    d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=50)
+    est = HybridESNRegressor(30, random_state=0, hybrid="output", validation_fraction=0,
+                             residual=d.plant.residual(d.dt)).fit(d.U_train, d.Y_train)
+    P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    again = pickle.loads(pickle.dumps(est))
+    assert_array_equal(again.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train), P)

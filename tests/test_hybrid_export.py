@@ -1,6 +1,7 @@
 """The hybrid in the loop: torch and CasADi exports that carry the physics step."""
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -154,10 +155,8 @@ def test_torch_export_of_a_residual_without_tensor_support_says_how_to_fix(leaky
     def numpy_only(x_next, x, u):
         return FourTank().residual(leaky.dt)(*(np.asarray(a) for a in (x_next, x, u)))
 
-    est.hybrid_network_ = est.hybrid_network_.__class__(
-        **{**est.hybrid_network_.__dict__,
-           "physics": est.hybrid_network_.physics.__class__(
-               **{**est.hybrid_network_.physics.__dict__, "residual": numpy_only})})
+    net = est.hybrid_network_
+    est.hybrid_network_ = replace(net, physics=replace(net.physics, residual=numpy_only))
     with pytest.raises(TypeError, match="namespace"):
         est.to_torch().rollout(torch.tensor(leaky.U_test[:3]), leaky.U_train, leaky.Y_train)
 

@@ -17,7 +17,7 @@ once for an explicit scheme (Euler, RK4: ``F = x_next - G(x_n, u_n)``, so
 """
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 
 import numpy as np
 
@@ -59,8 +59,9 @@ def _plant_step(residual):
     scheme = getattr(residual, "scheme", None)
     if plant is None or scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "step"):
         return None
-    dt = residual.dt
-    return lambda x, u: plant.step(x, u, dt, scheme)
+    # a partial, not a lambda: a fitted model that has stepped keeps it, and
+    # must still pickle
+    return partial(plant.step, dt=residual.dt, scheme=scheme)
 
 
 @dataclass(frozen=True)
