@@ -9,6 +9,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from sklearn_piesn import ESNRegressor, HybridESNRegressor
 from sklearn_piesn._experiments._mismatch_setup import FourTankWithLeaks
+from sklearn_piesn._experiments._rig import rig_run
 from sklearn_piesn._rollout import solve_forward
 from sklearn_piesn.exceptions import ModelChoiceWarning
 from sklearn_piesn.datasets import make_four_tank
@@ -91,8 +92,8 @@ def test_penalised_error_closed_form():
     held, pen = penalised_error(Y, pred, probe, lo, hi)
     # SSE per output (1, 4), spans (4, 2): mean(1/(2*16), 4/(2*4))
     assert held[0] == pytest.approx(np.mean([1 / 32, 4 / 8]))
-    # charges (d^2 + var): output 0: 2^2 + 1, output 1: 3^2 + 0
-    assert pen[0] == pytest.approx(np.mean([5 / 32, 9 / 8]))
+    # charges d^2: output 0 2^2, output 1 3^2
+    assert pen[0] == pytest.approx(np.mean([4 / 32, 9 / 8]))
     # the probe charged against a wider envelope (where the physics goes):
     # nothing outside, nothing charged; the held-out error keeps its spans
     held_w, pen_w = penalised_error(Y, pred, probe, lo, hi, np.array([-3.0, 0.0]),
@@ -100,6 +101,19 @@ def test_penalised_error_closed_form():
     assert pen_w[0] == 0.0 and held_w[0] == held[0]
     held, pen = penalised_error(Y, np.full((1, 2, 2), np.nan), probe, lo, hi)
     assert held[0] == np.inf
+
+
+def test_probe_charge_grows_from_zero_with_the_excursion():
+    # a model parked a hair below an empty tank is charged that hair squared,
+    # not the output's variance: the charge is continuous at the bound
+    Y = np.array([[0.0], [5.0], [10.0]])          # variance 16.7
+    pred = Y[None].copy()
+    lo, hi = np.array([0.0]), np.array([10.0])
+    pens = [penalised_error(Y, pred, np.full((1, 50, 1), -d), lo, hi)[1][0]
+            for d in (0.0, 1e-3, 1e-2, 1e-1, 1.0)]
+    assert pens[0] == 0.0
+    assert pens[1] == pytest.approx(50 * 1e-6 / (3 * 100))
+    assert np.allclose(np.diff(np.log10(pens[1:])), 2.0)   # d^2: two decades a decade
 
 
 def test_split_holds_out_the_end_of_each_long_enough_sequence():
@@ -479,3 +493,15 @@ def test_a_hybrid_that_has_predicted_still_pickles_and_predicts_the_same():
     P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
     again = pickle.loads(pickle.dumps(est))
     assert_array_equal(again.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train), P)
+
+
+def test_a_rig_at_its_bounds_is_not_charged_for_a_hair_below_empty():
+    # the simulated cascaded tanks (hidden upper tank, overflow the equations
+    # lack, a sensor that saturates at 10 V): the tank sits empty at a held
+    # input of 0 V, where every model dips a few hundredths of a volt below
+    # 0.  Charging each such probe step the output's variance (the free-run
+    # scorers' rule) chose a hybrid with 1.8 x the ESN's validation RMSE
+    # here; the squared distance alone keeps the models' held-out ranking
+    r = rig_run(dict(seed=0, noise=0.02))
+    assert r["hybrid"] <= 1.1 * min(r["esn"], r["user"], r["estimated"])
+    assert r["hybrid"] < 0.5 * r["estimated"]       # the correction learns the overflow

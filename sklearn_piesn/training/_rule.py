@@ -7,18 +7,27 @@ held-out end from the measured history before it.  Its score is the
 normalised mean squared error of that free run, charged for every step that
 a stability probe (held corners of the input box and random levels, each
 restarted from the end of the held-out run) spends outside the plant's
-envelope, exactly as :mod:`sklearn_piesn._free_run` charges a scored block:
+envelope:
 
 .. math::
 
     E = \\frac{1}{m} \\sum_{j=1}^{m} \\frac{1}{n\\, c_j^2} \\Big(
         \\sum_{t \\in \\text{held out}} (y_{tj} - \\hat y_{tj})^2
-        + \\sum_{t \\in \\text{probe},\\, d_{tj} > 0} (d_{tj}^2 + \\sigma_j^2) \\Big)
+        + \\sum_{t \\in \\text{probe}} d_{tj}^2 \\Big)
 
-with ``c_j`` the span of output ``j``'s envelope, ``sigma_j^2`` its variance
-over the held-out rows and ``d`` the distance outside the envelope, widened on
-the probe to where the physics alone goes there (held at a corner of the
-input box a plant may leave the range its record knows).
+with ``c_j`` the span of output ``j``'s envelope and ``d`` the distance
+outside the envelope, widened on the probe to where the physics alone goes
+there (held at a corner of the input box a plant may leave the range its
+record knows).  ``d^2`` is the least squared error a probe step can have,
+whatever the plant does inside its envelope, so the charge grows from zero
+with the excursion: a free run that diverges loses, one that dips a hair
+below an empty tank does not.  (The free-run scorers of
+:mod:`sklearn_piesn._free_run` also add the block's variance at every step
+outside.  Here that charged a model the output's whole variance for each
+probe step a few hundredths of a volt below an empty tank, at a bound where
+a saturating sensor's record sits: on a simulated cascaded-tanks rig the
+plain ESN, the best model over the held-out end and the validation run,
+lost to hybrids 1.8 x worse in validation.)
 
 **The rule is the one-standard-error rule** (Breiman et al. 1984; Hastie,
 Tibshirani and Friedman 2009, sec. 7.10): the *simplest* candidate whose
@@ -327,7 +336,7 @@ def penalised_error(Y, Y_pred, probe, lo, hi, probe_lo=None, probe_hi=None):
     >>> pred = np.full((1, 4, 1), 0.5)
     >>> probe = np.array([[[0.0], [3.0]]])     # one probe step 2 above hi = 1
     >>> held, pen = penalised_error(Y, pred, probe, np.array([-1.0]), np.array([1.0]))
-    >>> float(held[0]), float(pen[0])          # 0.25 / 2**2; (2**2 + 0) / (4 * 2**2)
+    >>> float(held[0]), float(pen[0])          # 0.25 / 2**2; 2**2 / (4 * 2**2)
     (0.0625, 0.25)
     """
     span2 = (hi - lo) ** 2
@@ -338,7 +347,7 @@ def penalised_error(Y, Y_pred, probe, lo, hi, probe_lo=None, probe_hi=None):
         p_hi = hi if probe_hi is None else probe_hi
         d = np.maximum(np.maximum(p_lo - probe, probe - p_hi), 0.0)
         d = np.where(np.isfinite(probe), d, np.inf)
-        charge = np.sum(np.where(d > 0, d ** 2 + Y.var(axis=0), 0.0), axis=1)
+        charge = np.sum(d ** 2, axis=1)
         held = np.mean(sse / (n * span2), axis=-1)
         pen = np.mean(charge / (n * span2), axis=-1)
     held = np.where(np.isfinite(held), held, np.inf)

@@ -1,0 +1,70 @@
+"""A simulated cascaded-tanks rig: the hybrid where the equations miss overflow and the sensor saturates.
+
+The rig (:mod:`sklearn_piesn._experiments._rig`, after the cascaded-tanks
+benchmark of Schoukens, Mattson, Wigren and Noël 2016) is a pump filling an
+upper tank that drains into a lower one, whose level sensor is the only
+measurement.  The upper tank overflows, the lower tank too, and the sensor
+saturates at 10 V.  The user's equations are the two tanks without any of
+that,
+
+.. math::
+
+    \\dot x_1 = -k_1 \\sqrt{x_1} + k_4 u, \\qquad
+    \\dot x_2 = k_2 \\sqrt{x_1} - k_3 \\sqrt{x_2},
+
+with every coefficient guessed 0.7-1.3 x its true value (drawn per run) and
+``k1, k3, k4`` estimated from the data.  The upper tank is hidden
+(``observed_states=[1]``).
+
+Each run (one reservoir and one draw of the guess and of the input signals)
+trains on 1024 samples of an APRBS pump signal and predicts the next 1024
+samples of a different one in free run from the training record.
+The table gives the validation RMSE in V against the measured output (the
+benchmark's figure) for the plain ESN on the same reservoir, the physics
+alone with the user's and with the estimated coefficients, and the default
+:class:`~sklearn_piesn.HybridESNRegressor`; and how many hybrid runs end more
+than 1.1 x the better of the ESN and the physics alone.
+
+Run: ``python benchmarks/bench_rig.py`` (``--runs 10 --n-jobs 2``, about two
+minutes on two cores); ``--noise`` sets the sensor noise's standard deviation
+in V.
+"""
+
+import argparse
+
+import numpy as np
+
+from sklearn_piesn._experiments._core import run_tasks
+from sklearn_piesn._experiments._rig import rig_run
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--n-jobs", type=int, default=1)
+    parser.add_argument("--noise", type=float, nargs="+", default=[0.02, 0.1],
+                        help="sensor noise standard deviations to run, V")
+    args = parser.parse_args()
+    tasks = [dict(seed=s, noise=e) for e in args.noise for s in range(args.runs)]
+    runs = run_tasks(rig_run, tasks, n_jobs=args.n_jobs, desc="rig")
+    print("Simulated cascaded tanks: validation RMSE (V) over 1024 free-run samples, "
+          f"{args.runs} runs per noise level\n")
+    print(f"{'noise V':>7} {'model':<20} {'median':>7} {'min':>7} {'max':>7}")
+    models = (("esn", "ESN"), ("user", "physics (user's)"),
+              ("estimated", "physics (estimated)"), ("hybrid", "hybrid"))
+    for e in args.noise:
+        rows = [r for r in runs if r["noise"] == e]
+        for key, name in models:
+            v = np.array([r[key] for r in rows])
+            print(f"{e:>7g} {name:<20} {np.median(v):>7.3f} {v.min():>7.3f} {v.max():>7.3f}")
+        worse = sum(r["hybrid"] > 1.1 * min(r["esn"], r["user"], r["estimated"]) for r in rows)
+        print(f"{'':>7} hybrid worse than 1.1 x the better baseline: {worse} of {len(rows)}")
+        wins = {}
+        for r in rows:
+            wins[r["winner"]] = wins.get(r["winner"], 0) + 1
+        print(f"{'':>7} the rule chose: "
+              + ", ".join(f"{k} x{n}" for k, n in sorted(wins.items())) + "\n")
+
+
+if __name__ == "__main__":
+    main()
