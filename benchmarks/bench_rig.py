@@ -1,4 +1,4 @@
-"""A simulated cascaded-tanks rig: the hybrid where the equations miss overflow and the sensor saturates.
+"""A simulated cascaded-tanks rig: hybrid, ESN and physics where overflow and saturation are missed.
 
 The rig (:mod:`sklearn_piesn._experiments._rig`, after the cascaded-tanks
 benchmark of Schoukens, Mattson, Wigren and Noël 2016) is a pump filling an
@@ -57,8 +57,11 @@ def main():
         for key, name in models:
             v = np.array([r[key] for r in rows])
             print(f"{e:>7g} {name:<20} {np.median(v):>7.3f} {v.min():>7.3f} {v.max():>7.3f}")
-        worse = sum(r["hybrid"] > 1.1 * min(r["esn"], r["user"], r["estimated"]) for r in rows)
-        print(f"{'':>7} hybrid worse than 1.1 x the better baseline: {worse} of {len(rows)}")
+        ratio = {r["seed"]: r["hybrid"] / min(r["esn"], r["user"], r["estimated"]) for r in rows}
+        worse = [r for r in rows if ratio[r["seed"]] > 1.1]
+        print(f"{'':>7} hybrid worse than 1.1 x the better baseline: {len(worse)} of {len(rows)}"
+              + "".join(f"; run {r['seed']} {ratio[r['seed']]:.2f} x ({r['winner']})"
+                        for r in worse))
         wins = {}
         for r in rows:
             wins[r["winner"]] = wins.get(r["winner"], 0) + 1

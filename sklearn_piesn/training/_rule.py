@@ -23,11 +23,12 @@ whatever the plant does inside its envelope, so the charge grows from zero
 with the excursion: a free run that diverges loses, one that dips a hair
 below an empty tank does not.  (The free-run scorers of
 :mod:`sklearn_piesn._free_run` also add the block's variance at every step
-outside.  Here that charged a model the output's whole variance for each
-probe step a few hundredths of a volt below an empty tank, at a bound where
-a saturating sensor's record sits: on a simulated cascaded-tanks rig the
-plain ESN, the best model over the held-out end and the validation run,
-lost to hybrids 1.8 x worse in validation.)
+outside.  Here that charged a model the output's whole variance for every
+probe step it spent a few hundredths of a volt below an empty tank: on the
+simulated cascaded-tanks rig of :mod:`sklearn_piesn._experiments._rig` the
+plain ESN, the best model over the held-out end and over the validation run,
+lost to a hybrid with 1.8 x its validation RMSE, and the hybrid ended worse
+than 1.1 x the better baseline in 9 of 10 runs, against 1 of 10 now.)
 
 **The rule is the one-standard-error rule** (Breiman et al. 1984; Hastie,
 Tibshirani and Friedman 2009, sec. 7.10): the *simplest* candidate whose
