@@ -9,7 +9,8 @@ Two tables:
    the estimated, the better taken), the PI-ESN-a and the default
    ``HybridESNRegressor``, and how many hybrid runs end more than 1.1 x the
    better of their ESN and the physics alone (or, where the physics alone is
-   exact, above a normalised MSE of 1e-6).
+   exact, a normalised MSE of at most 1e-6, above that:
+   :func:`~sklearn_piesn._experiments._hybrid_targets.worse_than_baselines`).
 2. **Speed**, side by side in one process on one BLAS thread: the fit of the
    PI-ESN-a and of the hybrid on the four-tank (N_x 400, 800 training steps,
    2000 collocation steps, a1 and a2 estimated, the term missing), and the
@@ -30,6 +31,7 @@ from threadpoolctl import threadpool_limits
 from sklearn_piesn import ESNRegressor, HybridESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn._experiments._core import run_tasks
 from sklearn_piesn._experiments._greybox import MISMATCH_PLANTS, SCENARIOS, _scale_of, _sizes
+from sklearn_piesn._experiments._hybrid_targets import worse_than_baselines
 
 
 def _mse(P, T, scale):
@@ -71,7 +73,9 @@ def never_worse_run(task):
         out["hybrid_nmse"] = float(np.mean((P - truth) ** 2 / truth.var(axis=0)))
         out["winner"] = hyb.model_choice_.winner.label
         phys = [hyb.predict_physics(U[nt:], **hist, estimated=e)[nf:] for e in (False, True)]
-        out["physics"] = min(_mse(p, truth, scale) for p in phys)
+        best = min(phys, key=lambda p: _mse(p, truth, scale))
+        out["physics"] = _mse(best, truth, scale)
+        out["physics_nmse"] = float(np.mean((best - truth) ** 2 / truth.var(axis=0)))
     return out
 
 
@@ -94,8 +98,8 @@ def never_worse(args):
                 rs = [r for r in rows if r["plant"] == p and r["scenario"] == s
                       and r["n_reservoir"] == n]
                 worse = [r["seed"] for r in rs
-                         if r["hybrid"] > 1.1 * min(r["ESN"], r["physics"])
-                         and not (r["physics"] < 1e-12 and r["hybrid_nmse"] <= 1e-6)]
+                         if worse_than_baselines(r["hybrid"], r["ESN"], r["physics"],
+                                                 r["hybrid_nmse"], r["physics_nmse"])]
                 kinds = {}
                 for r in rs:
                     key = r["winner"].split(" (")[0]

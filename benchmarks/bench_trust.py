@@ -54,6 +54,7 @@ from sklearn_piesn import (
     PhysicsLossESNRegressor,
 )
 from sklearn_piesn._experiments._core import run_tasks
+from sklearn_piesn._experiments._hybrid_targets import worse_than_baselines
 from sklearn_piesn.datasets import make_four_tank, make_van_der_pol
 from sklearn_piesn.model_selection import ContiguousSplit, grid_search, make_physics_scorer
 from sklearn_piesn.systems import FourTank
@@ -79,9 +80,7 @@ def _hybrid_scores(hyb, U_test, truth, test, hist):
 
 def hybrid_worse(r):
     """Whether a run's hybrid ends worse than 1.1 x its better baseline (see above)."""
-    if r["phys_nmse"] <= 1e-6:
-        return r["hyb_nmse"] > 1e-6
-    return r["hyb"] > 1.1 * min(r["esn"], r["phys"])
+    return worse_than_baselines(r["hyb"], r["esn"], r["phys"], r["hyb_nmse"], r["phys_nmse"])
 
 
 def exact_run(task):

@@ -2,7 +2,44 @@
 
 import numpy as np
 
-__all__ = ["HYBRID_TARGETS", "hybrid_targets"]
+__all__ = ["HYBRID_TARGETS", "hybrid_targets", "worse_than_baselines", "EXACT_NMSE"]
+
+
+#: A normalised MSE at or below which the physics alone counts as exact
+#: (issue 19's never-worse target): a ratio to a model exact to rounding says
+#: nothing, so the hybrid then passes at or below this too.
+EXACT_NMSE = 1e-6
+
+
+def worse_than_baselines(hybrid, esn, physics, hybrid_nmse, physics_nmse, factor=1.1):
+    """Whether a run's hybrid ends worse than ``factor`` x its better baseline.
+
+    The never-worse criterion of issue 19, one run at a time:
+
+    .. math::
+
+        \\text{worse} = \\begin{cases}
+            \\mathrm{nMSE}_{hyb} > 10^{-6} & \\mathrm{nMSE}_{phys} \\le 10^{-6}
+            \\text{ (the physics alone exact)}, \\\\
+            \\mathrm{MSE}_{hyb} > f \\min(\\mathrm{MSE}_{ESN}, \\mathrm{MSE}_{phys})
+            & \\text{otherwise,}
+        \\end{cases}
+
+    with the normalised MSE divided by each output's variance over the test
+    region and averaged over the outputs, and the physics alone the better of
+    the user's and the estimated.
+
+    Examples
+    --------
+    >>> from sklearn_piesn._experiments._hybrid_targets import worse_than_baselines
+    >>> worse_than_baselines(0.12, esn=0.5, physics=0.1, hybrid_nmse=0.01, physics_nmse=0.008)
+    True
+    >>> worse_than_baselines(3e-7, esn=0.5, physics=1e-9, hybrid_nmse=4e-8, physics_nmse=1e-10)
+    False
+    """
+    if physics_nmse <= EXACT_NMSE:
+        return hybrid_nmse > EXACT_NMSE
+    return hybrid > factor * min(esn, physics)
 
 
 def _mean(records, plant, scenario, model, key="mse_test"):
