@@ -23,6 +23,8 @@ derivatives of the trajectory with respect to the initial states and the
 residual's parameters come out of it.
 """
 
+from functools import partial
+
 import numpy as np
 
 # defined with the public warnings; kept importable from here for the callers
@@ -35,6 +37,8 @@ __all__ = ["solve_forward", "rollout_torch", "chord_matrix", "numpy_view", "Phys
 TOLERANCE = 1e-9
 #: Most chord updates per step before full Newton takes over.
 MAX_CHORD = 8
+#: Schemes whose residual is ``x_next - G(x, u)``: one chord update is exact.
+EXPLICIT_SCHEMES = ("euler", "rk4")
 
 
 def _torch():
@@ -64,6 +68,29 @@ def for_solving(residual):
     """The fastest equivalent of ``residual`` at fixed parameters, to solve forward."""
     view = numpy_view(residual)
     return residual if view is None else view
+
+
+def plant_step(residual):
+    """The plant's own step of an explicit plant residual, projected; else None.
+
+    For a :class:`~sklearn_piesn.systems.StepResidual` (or a plant residual
+    with trainable parameters, at their current values) of an explicit
+    scheme, solving ``F(x_next, x, u) = 0`` is the plant's
+    :meth:`~sklearn_piesn.systems.Plant.step`; the forward solve takes
+    :meth:`~sklearn_piesn.systems.Plant.advance` instead, the step followed by
+    the plant's projection into its domain, as the simulator does.  A solve
+    of the residual could not project: where a tank runs empty the projected
+    state does not zero the unprojected residual.  Other residuals have no
+    such step (None) and are solved.
+    """
+    view = for_solving(residual)
+    plant = getattr(view, "plant", None)
+    scheme = getattr(view, "scheme", None)
+    if plant is None or scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "advance"):
+        return None
+    # a partial, not a lambda: a fitted model that has stepped keeps it, and
+    # must still pickle
+    return partial(plant.advance, dt=view.dt, scheme=scheme)
 
 
 def call_residual(residual, x_next, x, u, backend):
@@ -289,6 +316,9 @@ def solve_forward(residual, x0, U_drive, scale):
     scale = np.asarray(scale, dtype=float)
     backend = numpy_backend(residual, x[:1], U[0, :1])
     A_inv = chord_matrix(residual, x[:1].copy(), U[0, :1], scale, backend)
+    step = plant_step(residual)
+    if step is not None:
+        return _advance(step, residual, x, U, X, scale, backend, single)
     updates = 1
     with np.errstate(all="ignore"):
         for n in range(n_steps):
@@ -319,6 +349,18 @@ def solve_forward(residual, x0, U_drive, scale):
             X[n] = x
         X = _verify(residual, X, x0_rows=np.atleast_2d(np.asarray(x0, float)), U=U,
                     A_inv=A_inv, scale=scale, backend=backend)
+    return X[:, 0] if single else X
+
+
+def _advance(step, residual, x, U, X, scale, backend, single):
+    """The forward solve of an explicit plant residual: its projected step, row-wise."""
+    with np.errstate(all="ignore"):
+        for n in range(U.shape[0]):
+            prev = x
+            x = step(prev, U[n])
+            if not np.all(np.isfinite(x)):
+                raise _non_finite_error(residual, prev, U[n], scale, backend, n)
+            X[n] = x
     return X[:, 0] if single else X
 
 

@@ -346,6 +346,48 @@ def test_four_tank_guard_shared_by_simulation_and_residual():
     np.testing.assert_allclose(r[clipped], -unclipped[clipped], rtol=1e-12)
 
 
+def test_every_forward_solve_of_the_physics_reproduces_the_simulator_where_a_tank_empties():
+    # The simulator clips an emptying tank at 0 (FourTank.project).  The
+    # forward solves of the physics (the physics alone, the hybrid's physics
+    # step) take the same projected step (Plant.advance), so the "exact"
+    # physics reproduces its own simulator's data exactly; before, they
+    # solved the unprojected residual and drifted by the clipped amount.
+    from sklearn_piesn._rollout import solve_forward
+    from sklearn_piesn.physics._step import PhysicsStep
+
+    plant = FourTank()
+    U = np.zeros((300, 2))
+    U[:, 1] = 0.02
+    scale = np.ones(4)
+    for scheme in ("euler", "rk4"):
+        Y = plant.simulate(U, [2.0, 2.0, 0.3, 0.3], 1.0, method=scheme)
+        unclipped = Y[:-1] + plant.rhs(Y[:-1], U[:-1])
+        assert scheme == "rk4" or (unclipped < 0).any()
+        assert (Y == 0).any()
+        for residual in (plant.residual(1.0, scheme),
+                         plant.residual(1.0, scheme, estimate=("a1",))):
+            # (the trainable residual's a1 passes through its logistic map)
+            X = solve_forward(residual, Y[0], U[:-1], scale)
+            np.testing.assert_allclose(X, Y[1:], rtol=1e-12, atol=1e-14)
+            step = PhysicsStep.of(residual, Y[0], U[0], scale)
+            np.testing.assert_allclose(step(Y[:-1], U[:-1]), Y[1:], rtol=1e-12, atol=1e-14)
+    # the same projection on torch tensors and CasADi symbols, for the exports
+    import casadi as ca
+
+    from sklearn_piesn._backend import symbolic
+
+    y = np.array([0.05, 0.0, 3.0, 0.01])
+    u = np.zeros(2)
+    ref = plant.advance(y, u, 5.0)
+    assert ref.min() == 0.0 and plant.step(y, u, 5.0).min() < 0
+    t = plant.advance(torch.as_tensor(y), torch.as_tensor(u), 5.0)
+    np.testing.assert_allclose(t.numpy(), ref, rtol=1e-12, atol=1e-15)
+    s = ca.SX.sym("s", 4)
+    sym = np.asarray(plant.advance(symbolic(s), np.zeros(2), 5.0)).reshape(-1).tolist()
+    f = ca.Function("f", [s], [ca.vertcat(*sym)])
+    np.testing.assert_allclose(np.asarray(f(y)).ravel(), ref, rtol=1e-12, atol=1e-15)
+
+
 def test_van_der_pol_limit_cycle_amplitude():
     plant = VanDerPol()
     U = np.zeros(4000)

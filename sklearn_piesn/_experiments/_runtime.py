@@ -63,7 +63,7 @@ def euler_rollout(plant, U, y0, dt):
     y = Y[:, 0]
     with np.errstate(all="ignore"):
         for n in range(n_steps - 1):
-            y = plant.project(plant.step(y, U[:, n], dt, "euler"))
+            y = plant.advance(y, U[:, n], dt, "euler")
             Y[:, n + 1] = y
     return Y
 

@@ -40,7 +40,7 @@ def _physics_function(step, n_states, n_inputs, ca):
     plant = getattr(step.residual, "plant", None)
     scheme = getattr(step.residual, "scheme", None)
     if step.explicit and plant is not None and scheme in ("euler", "rk4"):
-        nxt = np.asarray(plant.step(symbolic(s), symbolic(u), step.residual.dt, scheme))
+        nxt = np.asarray(plant.advance(symbolic(s), symbolic(u), step.residual.dt, scheme))
         return ca.Function("physics", [s, u], [ca.vertcat(*nxt.reshape(-1).tolist())],
                            ["s", "u"], ["s_next"])
     if step.explicit:

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 from sklearn.utils.validation import check_is_fitted
 
-from .._rollout import MAX_CHORD
-from ..physics._step import _TOL, _plant_step
+from .._rollout import MAX_CHORD, plant_step
+from ..physics._step import _TOL
 from ..training._hybrid_start import require_history
 
 __all__ = ["HybridModule", "HybridState"]
@@ -77,7 +77,7 @@ class _TorchPhysics:
     def __init__(self, step, dtype, device):
         self.residual = step.residual
         self.explicit = step.explicit
-        self.plant_step = _plant_step(step.residual) if step.explicit else None
+        self.plant_step = plant_step(step.residual) if step.explicit else None
         self.A_inv_T = torch.as_tensor(step.A_inv.T, dtype=dtype, device=device).clone()
         self.scale = torch.as_tensor(step.scale, dtype=dtype, device=device).clone()
 

@@ -67,8 +67,9 @@ class PhysicsPredictor(_Predictor):
         Sampling time :math:`\Delta t` of the controller, in the plant's time
         unit (s for the built-in plants).
     scheme : {"euler", "rk4"}, default="euler"
-        The one-step map of :meth:`~sklearn_piesn.systems.Plant.step`:
-        explicit Euler, as above, or the classical Runge-Kutta step.
+        The one-step map of :meth:`~sklearn_piesn.systems.Plant.advance`:
+        explicit Euler, as above, or the classical Runge-Kutta step, projected
+        into the plant's domain as the simulator does.
     disturbance : bool, default=False
         Add the constant disturbance estimate ``d`` (output units) to every
         predicted step; False predicts with ``d = 0``.
@@ -100,14 +101,14 @@ class PhysicsPredictor(_Predictor):
         self.scheme = scheme
 
     def _step(self, y, u):
-        return self.plant.step(y, u, self.dt, self.scheme)
+        return self.plant.advance(y, u, self.dt, self.scheme)
 
     def reset(self, U_past, Y_past):
         r"""Start from a measured history; its last row sets the first disturbance estimate.
 
         With the history ending at row ``k - 1``, the next :meth:`predict`
         from ``y[k]`` uses
-        :math:`d = y[k] - \mathrm{step}(y[k-1], u[k-1])` (when
+        :math:`d = y[k] - \mathrm{advance}(y[k-1], u[k-1])` (when
         ``disturbance`` is set; ``step`` is the ``scheme``'s, for Euler
         :math:`y + \Delta t\, f(y, u)`); the earlier rows are only checked,
         the physics needs no more.

@@ -17,24 +17,24 @@ once for an explicit scheme (Euler, RK4: ``F = x_next - G(x_n, u_n)``, so
 """
 
 from dataclasses import dataclass
-from functools import cached_property, partial
+from functools import cached_property
 
 import numpy as np
 
 from .._rollout import (
+    EXPLICIT_SCHEMES,
     MAX_CHORD,
     PhysicsSolveError,
     call_residual,
     chord_matrix,
     for_solving,
     numpy_backend,
+    plant_step,
     solve_forward,
 )
 
 __all__ = ["PhysicsStep"]
 
-#: Schemes whose residual is ``x_next - G(x, u)``: one chord update is exact.
-EXPLICIT_SCHEMES = ("euler", "rk4")
 #: Relative tolerance of an implicit step (that of the forward solve).
 _TOL = 1e-9
 
@@ -51,17 +51,6 @@ def _unit_slope_in_x_next(residual, x, u, scale, backend):
         g1 = far - call_residual(residual, far, x, u, backend)
     return bool(np.all(np.isfinite(g0)) and np.allclose(g0, g1, rtol=1e-12,
                                                         atol=1e-12 * float(np.max(scale))))
-
-
-def _plant_step(residual):
-    """``plant.step`` of an explicit plant residual (a ``StepResidual``), else None."""
-    plant = getattr(residual, "plant", None)
-    scheme = getattr(residual, "scheme", None)
-    if plant is None or scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "step"):
-        return None
-    # a partial, not a lambda: a fitted model that has stepped keeps it, and
-    # must still pickle
-    return partial(plant.step, dt=residual.dt, scheme=scheme)
 
 
 @dataclass(frozen=True)
@@ -152,7 +141,8 @@ class PhysicsStep:
             if self.explicit:
                 plant_step = self._plant_step
                 if plant_step is not None:
-                    # a plant's explicit scheme is its own step: no residual to subtract
+                    # a plant's explicit scheme is its own step, projected into
+                    # its domain as the simulator does (Plant.advance)
                     return plant_step(x2, u2).reshape(shape)
                 r = call_residual(self.residual, x2, x2, u2, self.backend)
                 return (x2 - r).reshape(shape)
@@ -172,7 +162,7 @@ class PhysicsStep:
     def _plant_step(self):
         # looked up once, not at every step (cached_property writes the
         # instance's __dict__, which a frozen dataclass allows)
-        return _plant_step(self.residual)
+        return plant_step(self.residual)
 
     def _solve_rows(self, x, u):
         out = np.empty_like(x)

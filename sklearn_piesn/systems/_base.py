@@ -228,21 +228,70 @@ class Plant(BaseEstimator):
             return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         raise ValueError(f"step() supports the explicit schemes {_FIXED_STEP}, got {scheme!r}.")
 
-    def project(self, y):
-        """Map a simulated numpy state back into the plant's domain.
+    def advance(self, y, u, dt, scheme="euler"):
+        r"""One step of the plant as the simulator takes it: :meth:`step`, then :meth:`project`.
 
-        Applied by :meth:`simulate` after every step (and every integrator
-        segment). The default is the identity; a plant with a hard physical
-        limit (tank levels cannot be negative) overrides it and documents it.
+        :math:`y_{n+1} = \mathrm{project}(\mathrm{step}(y_n, u_n))`.  Every
+        forward solve of the physics takes its steps with it: :meth:`simulate`
+        with a fixed-step method, the physics alone and the physics step of
+        the hybrid models, the physics-solved trajectories of the PI-ESN, and
+        the torch and CasADi exports.  So the physics alone reproduces its own
+        simulator's data exactly, also where a tank runs empty.  The
+        residual (:meth:`residual`) stays the unprojected equation
+        ``y_next - step(y, u)``: the physics loss and the parameter
+        estimation differentiate it, and a clipped step's derivative is 0.
 
         Parameters
         ----------
-        y : ndarray of shape (..., n_states)
-            States just simulated.
+        y : ndarray, torch.Tensor or CasADi object array of shape (..., n_states)
+            State at the start of the step.
+        u : same type, shape (..., n_inputs)
+            Input, held over the step.
+        dt : float
+            Step length, s.
+        scheme : {"euler", "rk4"}, default="euler"
+            As in :meth:`step`.
 
         Returns
         -------
-        y : ndarray of shape (..., n_states)
+        y_next : same type and shape as ``y``
+            The state after ``dt``, within the plant's domain.
+
+        Examples
+        --------
+        A four-tank whose pumps are off: Euler at ``dt = 5`` s would take the
+        nearly empty tanks below 0, and the plant's projection stops them at 0:
+
+        >>> import numpy as np
+        >>> from sklearn_piesn.systems import FourTank
+        >>> plant = FourTank()
+        >>> y = np.array([0.05, 0.05, 0.05, 0.05])
+        >>> bool((plant.step(y, np.zeros(2), 5.0) < 0).any())
+        True
+        >>> plant.advance(y, np.zeros(2), 5.0).min()
+        np.float64(0.0)
+        """
+        return self.project(self.step(y, u, dt, scheme))
+
+    def project(self, y):
+        """Map a state just stepped back into the plant's domain.
+
+        Applied by :meth:`advance` after every fixed step and by
+        :meth:`simulate` after every integrator segment. The default is the
+        identity; a plant with a hard physical limit (tank levels cannot be
+        negative) overrides it and documents it, written like :meth:`rhs`
+        with :func:`~sklearn_piesn.systems.namespace`, so that it holds on
+        numpy arrays, torch tensors and CasADi symbols alike (the exports
+        step the plant on them).
+
+        Parameters
+        ----------
+        y : ndarray, torch.Tensor or CasADi object array of shape (..., n_states)
+            States just stepped.
+
+        Returns
+        -------
+        y : same type and shape as ``y``
             The states within the plant's domain; here ``y`` itself.
 
         Examples
@@ -431,7 +480,7 @@ class Plant(BaseEstimator):
     def _simulate_fixed(self, U, Y, dt, method):
         y = Y[0]
         for n in range(U.shape[0] - 1):
-            y = self.project(self.step(y, U[n], dt, method))
+            y = self.advance(y, U[n], dt, method)
             Y[n + 1] = y
             if not np.isfinite(y).all():
                 Y[n + 2 :] = np.nan  # let _check_trajectory report step n + 1

@@ -230,12 +230,12 @@ class FourTank(Plant):
 
         Parameters
         ----------
-        y : ndarray of shape (..., 4)
-            Levels just simulated, cm.
+        y : ndarray, torch.Tensor or CasADi object array of shape (..., 4)
+            Levels just stepped, cm.
 
         Returns
         -------
-        y : ndarray of shape (..., 4)
+        y : same type and shape as ``y``
             :math:`\max(h_i, 0)` for each level.
 
         Examples
@@ -245,7 +245,7 @@ class FourTank(Plant):
         >>> FourTank().project(np.array([-0.01, 3.0, 0.0, 1.5]))
         array([0. , 3. , 0. , 1.5])
         """
-        return np.maximum(y, 0.0)
+        return namespace(y).relu(y)
 
     def steady_state(self, V1, V2):
         r"""Compute the levels in equilibrium with constant voltages (closed form).
