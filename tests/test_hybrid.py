@@ -505,3 +505,20 @@ def test_a_rig_at_its_bounds_is_not_charged_for_a_hair_below_empty():
     r = rig_run(dict(seed=0, noise=0.02))
     assert r["hybrid"] <= 1.1 * min(r["esn"], r["user"], r["estimated"])
     assert r["hybrid"] < 0.5 * r["estimated"]       # the correction learns the overflow
+
+
+def test_exact_physics_stays_exact_where_a_tank_empties():
+    # Low pump voltages: tanks run empty in the training and the test region,
+    # where the simulator clips them at 0.  The physics alone steps the plant
+    # as the simulator does (Plant.advance), so it reproduces the data to
+    # rounding and the rule keeps it; solving the unprojected residual, it went
+    # below 0 there and a correction that learned the gap drifted (four-tank
+    # (a) run 29 of the never-worse study).
+    d = make_four_tank(n_train=600, n_val=0, n_colloc=0, n_test=300, input_low=0.0,
+                       input_high=1.0, random_state=2)
+    assert (d.Y_train == 0).any() and (d.Y_test == 0).any()
+    est = _fit(d)
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(est.predict_physics(d.U_test, **hist), d.Y_test, rtol=1e-12, atol=1e-12)
+    assert est.model_choice_.winner.kind == "physics"
+    assert_allclose(est.predict(d.U_test, **hist), d.Y_test, rtol=1e-12, atol=1e-12)

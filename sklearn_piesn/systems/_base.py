@@ -42,7 +42,9 @@ class Plant(BaseEstimator):
 
     A subclass writes only :meth:`rhs` and its metadata (the class
     attributes below and, if the bounds depend on parameters, the
-    ``state_bounds``/``input_bounds`` properties). Constructor arguments are
+    ``state_bounds``/``input_bounds`` properties), and :meth:`project` if
+    the plant has a hard limit (a level that cannot go below 0): every
+    forward solve of the physics then steps with :meth:`advance`. Constructor arguments are
     the plant's parameters, stored verbatim under their own names and never
     used as metadata names, so :class:`sklearn.base.BaseEstimator` provides
     ``get_params``, ``set_params``, ``repr`` (the parameters that differ from
