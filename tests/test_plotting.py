@@ -107,3 +107,22 @@ def test_plot_error_vs_size_with_baselines_published_and_nans():
 def test_plot_training_history_of_a_fit_without_refinement_names_the_fix():
     with pytest.raises(ValueError, match="PhysicsLossESNRegressor"):
         plot_training_history({})
+
+
+def test_noise_figure_draws_exact_runs_on_a_labelled_floor():
+    # an exact 0 has no place on a log axis: the hybrid that keeps exact
+    # physics vanished from the figure; it now sits on a floor line that says so
+    from sklearn_piesn._experiments._greybox_figures import noise_figure
+
+    records = [dict(table="four-tank", condition=f"noise {z:.0%}", model=m, run=k,
+                    mse_test=v * (1 + k))
+               for z in (0.0, 0.05) for k in range(3)
+               for m, v in (("ESN", 10.0), ("PI-ESN-a", 0.1), ("hybrid", 0.0))]
+    fig = noise_figure(records)
+    ax = fig.axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    floor = 1e-12 * 20.0          # the largest median, the ESN's 10 * 2
+    hybrid = lines["hybrid (median; points: runs)"]
+    np.testing.assert_allclose(hybrid.get_ydata(), floor)
+    assert any("exact to rounding" in t.get_text() for t in ax.texts)
+    plt.close(fig)

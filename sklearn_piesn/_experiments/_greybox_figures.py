@@ -68,16 +68,30 @@ def sweep(records, model):
 
 
 def noise_figure(records):
-    """Four-tank test MSE against the measurement noise: each run, and the median line."""
+    """Four-tank test MSE against the measurement noise: each run, and the median line.
+
+    A log axis cannot show an exact 0 (the physics alone, which the hybrid
+    keeps, reproduces noise-free levels to rounding): runs below
+    ``1e-12`` times the largest median are drawn on a labelled floor line.
+    """
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for model, color in (("ESN", "tab:orange"), ("PI-ESN-a", "tab:blue"), ("hybrid", "k")):
-        runs = sweep(records, model)
-        for z, vals in runs:
-            ax.plot([100 * z] * len(vals), vals, "o", color=color, alpha=0.35, ms=4)
-        ax.plot([100 * z for z, _ in runs], [np.median(v) for _, v in runs], "-",
+    models = (("ESN", "tab:orange"), ("PI-ESN-a", "tab:blue"), ("hybrid", "k"))
+    runs = {m: sweep(records, m) for m, _ in models}
+    medians = [np.median(v) for r in runs.values() for _, v in r if len(v)]
+    floor = 1e-12 * max(max(medians, default=1.0), 1e-300)
+    for model, color in models:
+        for z, vals in runs[model]:
+            v = np.maximum(np.asarray(vals, float), floor)
+            ax.plot([100 * z] * len(v), v, "o", color=color, alpha=0.35, ms=4)
+        ax.plot([100 * z for z, _ in runs[model]],
+                [max(np.median(v), floor) for _, v in runs[model]], "-",
                 color=color, lw=2, label=f"{model} (median; points: runs)")
+    ax.axhline(floor, color="0.5", ls=":", lw=1)
+    ax.annotate(f"at or below {floor:.0e}: exact to rounding (0 included)", (0.02, floor),
+                xycoords=("axes fraction", "data"), xytext=(0, 4),
+                textcoords="offset points", fontsize=7, color="0.3")
     ax.set_yscale("log")
     ax.set_xlabel("measurement noise [% of each level's range]")
     ax.set_ylabel("test MSE of h1, h2 against the truth [cm^2]")
