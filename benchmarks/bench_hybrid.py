@@ -76,7 +76,24 @@ def never_worse_run(task):
         best = min(phys, key=lambda p: _mse(p, truth, scale))
         out["physics"] = _mse(best, truth, scale)
         out["physics_nmse"] = float(np.mean((best - truth) ** 2 / truth.var(axis=0)))
+        out["physics_user"], out["physics_estimated"] = (_mse(p, truth, scale) for p in phys)
+        # what the rule saw: the held-out errors of the winner and of each physics alone
+        choice = hyb.model_choice_
+        out["held_out"] = {"winner": choice.winner.held_out_error}
+        for which in ("user", "estimated"):
+            c = choice.best("physics", which)
+            out["held_out"][which] = c.held_out_error if c is not None else np.nan
     return out
+
+
+def _worse_run_line(r):
+    """One worse run: the test errors of every model and the held-out errors that chose."""
+    h = r["held_out"]
+    return (f"    {r['plant']} {r['scenario']} N_x {r['n_reservoir']} seed {r['seed']}: "
+            f"hybrid {r['hybrid']:.3g} ({r['winner']}), ESN {r['ESN']:.3g}, physics user's "
+            f"{r['physics_user']:.3g}, estimated {r['physics_estimated']:.3g}; held-out "
+            f"normalised MSE: winner {h['winner']:.2g}, physics user's {h['user']:.2g}, "
+            f"estimated {h['estimated']:.2g}")
 
 
 def never_worse(args):
@@ -111,6 +128,9 @@ def never_worse(args):
                       f"{mean['hybrid']:>10.3g} {len(worse):>6}  "
                       + ", ".join(f"{k} {v}" for k, v in sorted(kinds.items()))
                       + (f"  (worse: seeds {worse})" if worse else ""))
+                for r in rs:
+                    if r["seed"] in worse:
+                        print(_worse_run_line(r))
 
 
 def _median_time(fn, repeats):
