@@ -4,9 +4,10 @@ The dissertation's method (:func:`sklearn_piesn._piesn_fit.fit_physics_informed`
 solves the physics forward over the collocation inputs in segments, each
 started from a state of the record (:class:`_Plan`), teacher-forces the
 reservoir along them (:func:`_segment`) and judges a readout by its free run
-over them: how far it leaves the envelope of the states
-(:func:`_envelope_excess`) and, on the held-out end of the record, the
-checks of :func:`_held_out_checks`.
+over them: without a held-out stretch, how far it leaves the envelope of
+the states (:func:`_envelope_excess`) and how closely it follows the
+physics-solved trajectory (:func:`_best_by_physics`); with one, the rule of
+:mod:`~sklearn_piesn.training._pi_rule` decides.
 """
 
 from dataclasses import dataclass
@@ -18,8 +19,8 @@ from .._teacher_forcing import TeacherForcedSequence
 
 __all__ = ["ENVELOPE_TOLERANCE"]
 
-#: Largest excursion (in spans) outside the envelope that a chosen readout's
-#: collocation free run may reach.
+#: Largest excursion (in spans) outside the envelope that the collocation free
+#: run of a readout chosen without held-out data may reach.
 ENVELOPE_TOLERANCE = 0.25
 
 
@@ -116,30 +117,6 @@ def _segment(plan, rows, X_s, est):
         x0, y0 = np.zeros_like(x0), np.zeros_like(y0)
     return Segment(x0, y0, None, plan.u_before, est.input_scaler_.transform(plan.U_phys),
                    plan.U_phys)
-
-
-def _held_out_checks(net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_s, reference):
-    """Held-out checks of the physics candidates and of the plain ESN.
-
-    The history is the head of the last sequence; the held-out stretch its
-    end (measured outputs; unmeasured columns are not scored); the probe the
-    collocation inputs that follow, forwards and backwards.
-    """
-    from .._refinement import HeldOutCheck
-
-    from .._free_run import _probe_segments
-
-    tail_U, tail_X = U_s[n_head:], X_full_s[n_head:]
-    probe = est.input_scaler_.transform(plans.validation.U_phys[len(tail_U):])
-    hist_U, hist_X = U_s[:n_head], X_head_s[:n_head]
-    # restarted segments of the probe, from the state after the collocation inputs
-    at = plans.validation.n_fit - len(tail_U)
-    n = probe.shape[1]
-    restarts = _probe_segments(probe[:at] if at > 0 else tail_U, np.zeros(n), np.ones(n))
-    common = dict(U_restarts=restarts, restart_at=at)
-    return (HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, reference,
-                         **common),
-            HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, **common))
 
 
 def _probe(U_s):

@@ -50,8 +50,10 @@ estimated physics' 0.011).  Simplicity orders the models by how far they depart 
 user's equations: the physics alone with the estimated parameters (the user
 marked them uncertain), then with the user's, then the hybrids with the physics as their backbone from the
 strongest ridge to the weakest (a strong ridge is the physics alone), then
-the input hybrid (the physics only drives its reservoir), then the plain ESN,
-which keeps none of the physics.  So a correction that predicts a short, noisy held-out
+the input hybrid (the physics only drives its reservoir), then the PI-ESN-a's
+readouts, taught by the physics (the heavier the physics rows, the simpler;
+:mod:`~sklearn_piesn.training._pi_rule`), then the plain ESN, which keeps none
+of the physics.  So a correction that predicts a short, noisy held-out
 stretch insignificantly better than the physics does not replace it, while a
 missing term that the physics cannot explain is corrected.
 """
@@ -71,7 +73,7 @@ N_BLOCKS = 10
 #: Fewest held-out steps of a sequence, and fewest steps before them beyond
 #: the washout: below 20 steps, the 10 blocks of the standard error hold one
 #: or two steps each and the error of a free run is mostly its first steps'.
-#: (The PI-ESN-a's trust decision uses the same floor.)
+#: (The PI-ESN-a's fit uses the same floor.)
 MIN_HELD_OUT = 20
 #: The hybrid variants from the one closest to the physics to the farthest.
 _VARIANT_ORDER = ("output", "parallel", "full", "input")
@@ -85,10 +87,13 @@ class CandidateScore:
     ----------
     name : str
         E.g. ``"ESN"``, ``"physics (estimated)"``, ``"output hybrid"``.
-    kind : {"esn", "physics", "hybrid"}
-    variant : str or None
+    kind : {"esn", "physics", "hybrid", "pi"}
+        ``"pi"``: a readout of the PI-ESN-a, taught by the physics-solved
+        rows (:class:`~sklearn_piesn.PhysicsInformedESNRegressor`).
+    variant : str, float or None
         The hybrid variant; for ``kind="physics"`` ``"user"`` or
-        ``"estimated"``.
+        ``"estimated"``; for ``kind="pi"`` the weight ``w`` of the physics
+        rows.
     ridge : float or None
         The readout's ridge (None for the physics alone).
     held_out_error : float
@@ -176,7 +181,7 @@ class ModelChoice:
         """A line per kind: the best candidate of each and its score."""
         rows = []
         for kind, variant in [("esn", None), ("physics", "user"), ("physics", "estimated"),
-                              ("hybrid", None)]:
+                              ("hybrid", None), ("pi", None)]:
             c = self.best(kind, variant)
             if c is not None:
                 bound = "" if c.probed else ">= "
@@ -207,7 +212,11 @@ def simplicity(c):
     if c.kind == "hybrid":
         # no physics backbone: a strong ridge is no physics either
         return (2, -float(np.log10(max(c.ridge, 1e-300))), 0)
-    return (3, 0.0, 0)
+    if c.kind == "pi":
+        # taught by the physics, not built on it: the heavier its physics
+        # rows, the closer a readout keeps to the equations
+        return (3, -float(c.variant), -float(np.log10(max(c.ridge, 1e-300))))
+    return (4, 0.0, 0)
 
 
 def standard_error(diff, min_block=1):

@@ -1,0 +1,126 @@
+"""The PI-ESN-a's readouts through the one rule (``training._pi_rule``).
+
+The rule itself (``training._rule.choose``) is tested in test_hybrid.py; here,
+how the PI-ESN-a's candidates enter it: their order of simplicity, their
+held-out free runs against a direct computation, and the probe's charge.
+"""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from sklearn_piesn import PhysicsInformedESNRegressor
+from sklearn_piesn._pretraining import Candidate
+from sklearn_piesn.training._pi_rule import HeldOutEnd, choose_readout, readout_candidates
+from sklearn_piesn.training._rule import CandidateScore, choose, simplicity
+
+from test_piesn import DT, first_order_data, first_order_residual
+
+
+def _pi(weight, ridge, score):
+    return CandidateScore(f"PI-ESN-a w={weight:g}", "pi", weight, ridge, score, 0.0)
+
+
+def test_a_heavier_physics_weight_is_simpler_and_the_esn_is_the_last():
+    esn = CandidateScore("ESN", "esn", None, 1e-6, 0.0, 0.0)
+    light, heavy = _pi(0.3, 1e-6, 0.0), _pi(3.0, 1e-6, 0.0)
+    strong = _pi(3.0, 1e-4, 0.0)
+    order = sorted([esn, light, heavy, strong], key=simplicity)
+    assert order == [strong, heavy, light, esn]
+    # every hybrid and the physics alone are simpler than a PI-ESN-a readout
+    input_hybrid = CandidateScore("input hybrid", "hybrid", "input", 1e-6, 0.0, 0.0)
+    assert simplicity(input_hybrid) < simplicity(strong)
+
+
+def test_the_esn_wins_only_beyond_the_standard_error():
+    rng = np.random.default_rng(0)
+    noise = rng.normal(1.0, 0.3, 400) ** 2
+    esn = CandidateScore("ESN", "esn", None, 1e-6, float(noise.mean()), 0.0)
+    # a physics-taught readout 1% worse than the ESN, within the noise: kept
+    pi = _pi(1.0, 1e-6, float(1.01 * noise.mean()))
+    assert choose([esn, pi], step_errors=np.stack([noise, 1.01 * noise])).winner is pi
+    # twice as bad, far outside it: the ESN
+    pi2 = _pi(1.0, 1e-6, float(2.0 * noise.mean()))
+    assert choose([esn, pi2], step_errors=np.stack([noise, 2.0 * noise])).winner is esn
+
+
+def test_the_readout_candidates_carry_their_weight_and_ridge():
+    cands = [Candidate("physics w=0.3, ridge x10", 0.3, 10.0, np.ones((1, 2))),
+             Candidate("physics w=3, ridge x0.1", 3.0, 0.1, np.zeros((1, 2)))]
+    out = readout_candidates(np.full((1, 2), 2.0), cands, 1e-5)
+    assert [(r.score.kind, r.score.variant) for r in out] == [("esn", None), ("pi", 0.3),
+                                                              ("pi", 3.0)]
+    assert [r.score.ridge for r in out] == pytest.approx([1e-5, 1e-4, 1e-6])
+    assert out[0].W_out[0, 0] == 2.0 and out[2].W_out is cands[1].W_out
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    U, Y = first_order_data(1200, seed=4)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
+                                     input_range=(0, 1), output_range=(0, 1),
+                                     residual=first_order_residual)
+    pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
+    return pi, U, Y
+
+
+def test_exact_physics_wins_with_a_physics_taught_readout(fitted):
+    pi, _, _ = fitted
+    choice = pi.model_choice_
+    assert choice.validated and choice.winner.kind == "pi"
+    assert pi.physics_weight_ == choice.winner.variant
+    # one candidate per readout of the grid, and the ESN
+    assert len(choice.candidates) == 1 + 12
+    # the winner is the simplest of those within reach of the best score
+    best = min(c.score for c in choice.candidates if c.probed)
+    assert choice.winner.score >= best
+    simpler = [c for c in choice.candidates if simplicity(c) < simplicity(choice.winner)]
+    assert all(not c.probed or c.score > choice.winner.score or c.score > best for c in simpler)
+
+
+def _end(pi, U, Y, hi=1.0, n_head=320, n=400, **kw):
+    net = pi._network()
+    X_s = pi.output_scaler_.transform(Y[:n])
+    return net, HeldOutEnd(U[:n_head], X_s[:n_head], U[n_head:n], Y[n_head:n],
+                           np.zeros(1), np.full(1, hi), np.zeros(1), np.ones(1), **kw)
+
+
+def test_the_held_out_error_is_the_normalised_mse_of_the_free_run(fitted):
+    pi, U, Y = fitted
+    net, end = _end(pi, U, Y)
+    choice = choose_readout(net, readout_candidates(pi.W_out_, [], 1e-6), end, np.array([0]))
+    # the same free run through the estimator's own predict (span 1: no scaling)
+    P = pi.predict(U[320:400], U_past=U[:320], Y_past=Y[:320])
+    assert_allclose(choice.winner.held_out_error, np.mean((P - Y[320:400]) ** 2),
+                    rtol=1e-9)
+
+
+def test_a_readout_whose_loop_diverges_loses(fitted):
+    pi, U, Y = fitted
+    net, end = _end(pi, U, Y)
+    W = pi.W_out_
+    # the fitted readout scaled up 40 x: its feedback loop is unstable
+    unstable = Candidate("physics w=3, ridge x1", 3.0, 1.0, 40.0 * W)
+    choice = choose_readout(net, readout_candidates(W, [unstable], 1e-6), end,
+                            np.array([0]))
+    bad = choice.best("pi")
+    assert not bad.score < 1.0
+    assert choice.winner.kind == "esn"
+
+
+def test_the_physics_alone_widens_the_probe_envelope(fitted):
+    # a readout that follows the physics beyond the record's range is not
+    # charged for it: the probe's envelope takes in where the physics goes
+    pi, U, Y = fitted
+
+    def step(s, u):
+        return s + DT * (-s + u)
+
+    net, narrow = _end(pi, U, Y, hi=0.5)
+    _, wide = _end(pi, U, Y, hi=0.5, physics_step=step, physics_end=Y[399])
+    readouts = readout_candidates(pi.W_out_, [], 1e-6)
+    charged = choose_readout(net, readouts, narrow, np.array([0])).winner
+    free = choose_readout(net, readouts, wide, np.array([0])).winner
+    # held at u = 1 the plant settles at 1, above the envelope's 0.5
+    assert charged.probe_penalty > 0
+    assert free.probe_penalty < 1e-3 * charged.probe_penalty
