@@ -385,11 +385,13 @@ def _rule_choice(est, U_seq, held, phys, coll, rows, phys_final):
     cands = candidate_readouts(pi_head, phys_val, est.ridge, est.fit_intercept)
     n_tail = n_last - n_head
     U_last = U_seq[-1]
-    env = est.state_envelope_
+    # the measured outputs' envelope, as the hybrid's rule scores: the state
+    # envelope takes in the physics solved with the whole record's estimate
+    env = est.output_envelope_
     u_sc = est.input_scaler_
     end = HeldOutEnd(U_last[:n_head], X_head_s[-1][:n_head], U_last[n_head:],
                      net.to_physical_outputs(rows.X_full_s[-1][n_head:])[:, obs],
-                     env.lo[obs], env.hi[obs], u_sc.offset_, u_sc.offset_ + u_sc.scale_,
+                     env.lo, env.hi, u_sc.offset_, u_sc.offset_ + u_sc.scale_,
                      plans.validation.U_phys[n_tail:cut] if cut > n_tail else None,
                      make_step(phys.residual_head, U_seq, phys.states_full, phys.scale),
                      coll.traj_val[n_tail - 1])
@@ -397,8 +399,8 @@ def _rule_choice(est, U_seq, held, phys, coll, rows, phys_final):
     choice = choose_readout(net, readouts, end, obs)
     if choice.winner.kind != "pi":
         return choice, None, None
-    head = next(c for c in cands if (c.weight, c.ridge_factor * est.ridge)
-                == (choice.winner.variant, choice.winner.ridge))
+    # the readouts are the ESN's, then the candidates', in order
+    head = cands[choice.candidates.index(choice.winner) - 1]
     return choice, refit(head, pi_rows, phys_final, est.ridge, est.fit_intercept), head
 
 
@@ -437,7 +439,7 @@ def _warn_too_short(est, n_last, n_held):
         f"training sequence has {n_last} steps; validation_fraction="
         f"{est.validation_fraction} holds out {n_held}, and at least {MIN_HELD_OUT} "
         f"held-out steps after washout + {MIN_HELD_OUT} are needed). Keeping the plain "
-        "ESN readout; pass more data, or validation_fraction=0 to trust the physics "
+        "ESN readout; pass more data, or validation_fraction=0 to use the physics "
         "without a check.", PhysicsNotUsedWarning, stacklevel=user_stacklevel())
 
 
@@ -452,7 +454,7 @@ def _teacher_force(est, reservoir, U_s, X_s, rng, x0=None, y0=None, skip=None):
 
 
 def _assign_plain(est, settings, U_cat, Y_cat, lengths, spec, k):
-    """Attributes of a fit that keeps the plain ESN (no trust decision possible)."""
+    """Attributes of a fit that keeps the plain ESN (too little data for the rule)."""
     if not spec.fully_observed:
         raise ValueError(
             "observed_states leaves states unmeasured, but the training data are too "

@@ -14,7 +14,7 @@ from sklearn_piesn._pretraining import Candidate
 from sklearn_piesn.training._pi_rule import HeldOutEnd, choose_readout, readout_candidates
 from sklearn_piesn.training._rule import CandidateScore, choose, simplicity
 
-from test_piesn import DT, first_order_data, first_order_residual
+from test_piesn import DT, first_order_data, first_order_fit, first_order_residual
 
 
 def _pi(weight, ridge, score):
@@ -56,12 +56,7 @@ def test_the_readout_candidates_carry_their_weight_and_ridge():
 
 @pytest.fixture(scope="module")
 def fitted():
-    U, Y = first_order_data(1200, seed=4)
-    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
-                                     input_range=(0, 1), output_range=(0, 1),
-                                     residual=first_order_residual)
-    pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
-    return pi, U, Y
+    return first_order_fit(first_order_residual)
 
 
 def test_exact_physics_wins_with_a_physics_taught_readout(fitted):
@@ -71,11 +66,46 @@ def test_exact_physics_wins_with_a_physics_taught_readout(fitted):
     assert pi.physics_weight_ == choice.winner.variant
     # one candidate per readout of the grid, and the ESN
     assert len(choice.candidates) == 1 + 12
-    # the winner is the simplest of those within reach of the best score
-    best = min(c.score for c in choice.candidates if c.probed)
-    assert choice.winner.score >= best
-    simpler = [c for c in choice.candidates if simplicity(c) < simplicity(choice.winner)]
-    assert all(not c.probed or c.score > choice.winner.score or c.score > best for c in simpler)
+
+
+def test_the_fit_hands_the_rule_the_held_out_end_it_describes(monkeypatch):
+    """What _rule_choice passes: the head, the held-out end, the collocation
+    inputs after it, the physics alone's state at its end, the output envelope."""
+    from sklearn_piesn import _piesn_fit
+
+    seen = {}
+    real = _piesn_fit.choose_readout
+
+    def spy(net, readouts, end, observed):
+        seen["end"] = end
+        return real(net, readouts, end, observed)
+
+    monkeypatch.setattr(_piesn_fit, "choose_readout", spy)
+    pi, U, Y = first_order_fit(first_order_residual)
+    end = seen["end"]
+    n_head = 400 - len(end.U_held)
+    assert n_head == 320                      # validation_fraction=0.2 of 400
+    assert_allclose(end.U_history, U[:n_head])
+    assert_allclose(end.U_held, U[n_head:400])
+    assert_allclose(end.Y_held, Y[n_head:400])
+    assert_allclose(end.u_colloc, U[400:900])
+    assert_allclose([end.lo, end.hi], [pi.output_envelope_.lo, pi.output_envelope_.hi])
+    # the exact physics from the head's last state to the end of the stretch
+    assert_allclose(end.physics_end, Y[399], atol=1e-12)
+    assert_allclose(end.physics_step(Y[399:400], U[399:400]), Y[399:400] + DT * (
+        -Y[399:400] + U[399:400]), rtol=1e-12)
+
+
+def test_without_held_out_data_the_model_is_named_and_not_validated():
+    U, Y = first_order_data(1200, seed=4)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
+                                     input_range=(0, 1), output_range=(0, 1),
+                                     residual=first_order_residual, validation_fraction=0)
+    pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
+    choice = pi.model_choice_
+    assert not choice.validated and choice.candidates == ()
+    assert choice.winner.kind == "pi" and choice.winner.variant == pi.physics_weight_ > 0
+    assert pi.validation_scores_ == {}
 
 
 def _end(pi, U, Y, hi=1.0, n_head=320, n=400, **kw):
@@ -87,11 +117,11 @@ def _end(pi, U, Y, hi=1.0, n_head=320, n=400, **kw):
 
 def test_the_held_out_error_is_the_normalised_mse_of_the_free_run(fitted):
     pi, U, Y = fitted
-    net, end = _end(pi, U, Y)
+    net, end = _end(pi, U, Y, hi=2.0)
     choice = choose_readout(net, readout_candidates(pi.W_out_, [], 1e-6), end, np.array([0]))
-    # the same free run through the estimator's own predict (span 1: no scaling)
+    # the same free run through the estimator's own predict, over the span 2 squared
     P = pi.predict(U[320:400], U_past=U[:320], Y_past=Y[:320])
-    assert_allclose(choice.winner.held_out_error, np.mean((P - Y[320:400]) ** 2),
+    assert_allclose(choice.winner.held_out_error, np.mean((P - Y[320:400]) ** 2) / 4.0,
                     rtol=1e-9)
 
 

@@ -41,6 +41,16 @@ def first_order_data(n_steps=900, seed=0):
     return U, Y
 
 
+def first_order_fit(residual, n_steps=1200, seed=4, colloc_end=900):
+    """A 40-unit PI-ESN-a fitted on the first 400 steps, collocated up to ``colloc_end``."""
+    U, Y = first_order_data(n_steps, seed=seed)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
+                                     input_range=(0, 1), output_range=(0, 1),
+                                     residual=residual)
+    pi.fit(U[:400], Y[:400], u_colloc=[U[400:colloc_end]])
+    return pi, U, Y
+
+
 @pytest.fixture(scope="module")
 def tank():
     return make_four_tank(n_train=350, n_val=0, n_colloc=500, n_test=400, random_state=2)
@@ -230,9 +240,7 @@ def test_exact_physics_beats_the_esn_and_is_trusted(tank):
     E = esn.predict(np.vstack([d.u_colloc, d.U_test]), U_past=d.U_train, Y_past=d.Y_train)
     truth = np.vstack([d.Y_colloc, d.Y_test])
     assert pi.physics_weight_ > 0
-    # at most half the ESN's error (0.38 against 0.95 cm^2): the best-ranked
-    # candidate left the envelope by 0.26 spans at a corner of the input box
-    # where the ESN stays in, so the gate keeps the next one
+    # at most half the ESN's error (0.38 against 0.95 cm^2; the physics alone is exact)
     assert mse(P, truth) < 0.5 * mse(E, truth)
     # the ESN inside the PI model is the plain ESN, exactly
     assert_array_equal(pi.W_out_ridge_, esn.W_out_)
@@ -256,7 +264,7 @@ def test_wrong_physics_is_never_worse_than_the_esn_on_held_out_data():
     assert_array_equal(pi.predict(U[400:], U_past=U[:400], Y_past=Y[:400]),
                        esn.predict(U[400:], U_past=U[:400], Y_past=Y[:400]))
     # the physics check says why: solved forward it misses the record by far
-    # more than the 1% a trusted physics may
+    # more than the 1% of a consistent physics
     assert not pi.physics_check_.consistent
     assert np.max(pi.physics_check_.excess_error) > 0.01
 
@@ -656,12 +664,8 @@ def test_the_rule_warning_states_the_rule_and_the_scores_that_decided():
     # which model_choice_ holds, and points at the caller's line
     from sklearn_piesn.training._rule import RULE
 
-    U, Y = first_order_data(1200, seed=4)
-    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
-                                     input_range=(0, 1), output_range=(0, 1),
-                                     residual=wrong_first_order_residual)
     with pytest.warns(PhysicsNotUsedWarning, match="chose the plain ESN") as rec:
-        pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
+        pi, _, _ = first_order_fit(wrong_first_order_residual)
     choice = pi.model_choice_
     assert choice.validated and choice.winner.kind == "esn"
     esn, best_pi = choice.best("esn"), choice.best("pi")

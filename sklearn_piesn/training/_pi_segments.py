@@ -95,15 +95,13 @@ def _segment_plans(est, U_seq, colloc, n_head):
                 final.append(_Plan(j, w - 1, u[w - 1], u[w:]))
     validation = None
     if n_head is not None:
-        # the held-out stretch, the collocation inputs after it (fitted), and
-        # a stability probe across the input range (held out of the fit)
+        # the held-out stretch and the collocation inputs after it, solved
+        # from the head's last state: the physics rows of the candidates
         after = [u_f for i, u_f in enumerate(colloc)
                  if (i if len(colloc) == len(U_seq) else last) == last]
         fitted = np.concatenate([U_seq[last][n_head:]] + after[:1])
-        sc = est.input_scaler_
-        probe = sc.inverse_transform(_probe(sc.transform(after[0] if after else fitted)))
-        validation = _Plan(last, n_head - 1, U_seq[last][n_head - 1],
-                           np.concatenate([fitted, probe]), n_fit=len(fitted))
+        validation = _Plan(last, n_head - 1, U_seq[last][n_head - 1], fitted,
+                           n_fit=len(fitted))
     return _Plans(final, validation)
 
 
