@@ -203,7 +203,7 @@ def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
         # outputs reproduces the free run's state at the block's end.
         Y_cont = np.vstack([Y[:w], Y_pred]) if w else Y_pred
         sc = estimator.input_scaler_
-        U_probe = _probe_inputs(U[w:], n_probe, sc.offset_, sc.offset_ + sc.scale_)
+        U_probe = _probe_inputs(U[w:], n_probe, sc.lo_, sc.hi_)
         probe = estimator._predict(U_probe, U, Y_cont, validated=True)
     else:
         probe = np.empty((0, Y.shape[1]))

@@ -305,7 +305,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
         # ---- the rule, and the winner refitted on the whole record
         if split.validated:
-            data = HybridData(U_seq, Y_seq, obs, n, split, u_sc[0], u_sc[0] + u_sc[1],
+            data = HybridData(U_seq, Y_seq, obs, n, split, self.input_scaler_.lo_,
+                              self.input_scaler_.hi_,
                               np.vstack(colloc) if colloc else None, esn, step_of, scale)
             choice = score_candidates(build, settings, data, head, self.residual,
                                       self.output_envelope_, rng)

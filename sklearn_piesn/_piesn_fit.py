@@ -336,7 +336,10 @@ def _trust_stage(est, U_seq, held, phys, coll, rows):
         # nothing held out: no choice on data; the readout whose collocation
         # free run follows the physics best
         cands = candidate_readouts(pi_rows, phys_final, est.ridge, est.fit_intercept)
-        chosen = _best_by_physics(net, segs_final, cands, coll.traj_final, sc, lo_s, hi_s)
+        u_sc = est.input_scaler_
+        box_s = (u_sc.transform(u_sc.lo_), u_sc.transform(u_sc.hi_))
+        chosen = _best_by_physics(net, segs_final, cands, coll.traj_final, sc, lo_s, hi_s,
+                                  box_s)
         winner = readout_candidates(W_esn, [chosen] if chosen is not None else [],
                                     est.ridge)[-1].score
         choice = ModelChoice(winner, (), False)
@@ -391,7 +394,7 @@ def _rule_choice(est, U_seq, held, phys, coll, rows, phys_final):
     u_sc = est.input_scaler_
     end = HeldOutEnd(U_last[:n_head], X_head_s[-1][:n_head], U_last[n_head:],
                      net.to_physical_outputs(rows.X_full_s[-1][n_head:])[:, obs],
-                     env.lo, env.hi, u_sc.offset_, u_sc.offset_ + u_sc.scale_,
+                     env.lo, env.hi, u_sc.lo_, u_sc.hi_,
                      plans.validation.U_phys[n_tail:cut] if cut > n_tail else None,
                      make_step(phys.residual_head, U_seq, phys.states_full, phys.scale),
                      coll.traj_val[n_tail - 1])

@@ -13,7 +13,17 @@ class AffineScaler:
     map to zero instead of dividing by zero.
 
     The map is kept as two plain arrays so that the physics loss can apply it to
-    torch tensors without importing this class.
+    torch tensors without importing this class.  ``lo_`` and ``hi_`` keep the
+    box the data span (the ``bounds`` given, else each column's minimum and
+    maximum) whatever the method: the stability probes hold its corners.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn._scaling import AffineScaler
+    >>> sc = AffineScaler("standard").fit(np.array([[0.0], [1.0], [5.0]]))
+    >>> sc.transform(np.array([[2.0]])).round(3).tolist(), sc.lo_.tolist(), sc.hi_.tolist()
+    ([[0.0]], [0.0], [5.0])
     """
 
     def __init__(self, method="minmax"):
@@ -28,6 +38,8 @@ class AffineScaler:
         """
         V = np.asarray(V, dtype=float)
         n = V.shape[1]
+        self.lo_, self.hi_ = ((np.asarray(bounds[0], float), np.asarray(bounds[1], float))
+                              if bounds is not None else (V.min(axis=0), V.max(axis=0)))
         if bounds is not None:
             offset, scale = bounds[0], bounds[1] - bounds[0]
         elif self.method == "minmax":

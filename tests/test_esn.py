@@ -597,6 +597,26 @@ def test_stability_probe_visits_every_corner_of_the_input_box():
     assert len(probe) == 4 * 30 + 200
 
 
+@pytest.mark.parametrize("scaling", ["minmax", "standard", None])
+def test_the_probe_box_is_the_training_inputs_range_whatever_the_scaling(
+        mimo_data, scaling, monkeypatch):
+    # with standard scaling the offset and scale are the mean and the standard
+    # deviation, not the box: the probe's corners must still be the range
+    from sklearn_piesn import _free_run
+
+    seen = []
+    real = _free_run._probe_inputs
+    monkeypatch.setattr(_free_run, "_probe_inputs",
+                        lambda U, n, lo, hi, **kw: seen.append((lo, hi)) or real(U, n, lo, hi, **kw))
+    U, Y = mimo_data
+    est = ESNRegressor(n_reservoir=20, washout=20, scaling=scaling, random_state=0)
+    est.fit(U[:400], Y[:400])
+    est.score(U[400:600], Y[400:600])   # a free run charged along the probe
+    lo, hi = seen[-1]
+    assert_allclose(lo, U[:400].min(axis=0))
+    assert_allclose(hi, U[:400].max(axis=0))
+
+
 @pytest.mark.parametrize("batch", [None, 7])
 def test_free_run_in_time_blocks_continues_exactly(mimo_data, batch):
     # predict keeps only the outputs, block by block: a block must continue

@@ -117,22 +117,21 @@ def _segment(plan, rows, X_s, est):
                    plan.U_phys)
 
 
-def _probe(U_s):
+def _probe(U_s, box_s):
     """Scaled inputs of a stability probe after a segment: every corner of the
-    input range (scaled [0, 1]), then 1000 steps of random levels across it,
-    each input held for its typical hold in the segment, as the second half
-    of the scorers' probe (:func:`sklearn_piesn._free_run._probe_inputs`)."""
+    input box ``box_s = (lo, hi)`` (scaled), then 1000 steps of random levels
+    across it, each input held for its typical hold in the segment, as the
+    second half of the scorers' probe (:func:`sklearn_piesn._free_run._probe_inputs`)."""
     from .._free_run import _probe_inputs
 
-    n = U_s.shape[1]
-    return _probe_inputs(U_s, 1000, np.zeros(n), np.ones(n), replay=False)
+    return _probe_inputs(U_s, 1000, box_s[0], box_s[1], replay=False)
 
 
-def _envelope_excess(net, segments, W_out, lo_s, hi_s):
+def _envelope_excess(net, segments, W_out, lo_s, hi_s, box_s):
     """Largest excursion (in spans) of the collocation free runs and their probes."""
     worst = 0.0
     for seg in segments:
-        U = np.concatenate([seg.U_s, _probe(seg.U_s)])
+        U = np.concatenate([seg.U_s, _probe(seg.U_s, box_s)])
         _, Y = net.free_run(U, seg.x0, seg.y0, W_out)
         with np.errstate(all="ignore"):
             e = np.maximum(np.maximum(lo_s - Y, Y - hi_s), 0.0) / (hi_s - lo_s)
@@ -142,16 +141,15 @@ def _envelope_excess(net, segments, W_out, lo_s, hi_s):
     return worst
 
 
-def _stays_in_envelope(net, segments, W_out, lo_s, hi_s):
-    """Whether the collocation free runs and their probes stay within the tolerance."""
-    return _envelope_excess(net, segments, W_out, lo_s, hi_s) <= ENVELOPE_TOLERANCE
+def _best_by_physics(net, segments, candidates, trajectories, scaler, lo_s, hi_s, box_s):
+    """Without held-out data: the candidate whose free run follows the physics best.
 
-
-def _best_by_physics(net, segments, candidates, trajectories, scaler, lo_s, hi_s):
-    """Without held-out data: the candidate whose free run follows the physics best."""
+    Among those whose collocation free runs and their probes over the scaled
+    input box ``box_s`` stay within :data:`ENVELOPE_TOLERANCE` of the envelope.
+    """
     best, best_dev = None, np.inf
     for cand in candidates:
-        if not _stays_in_envelope(net, segments, cand.W_out, lo_s, hi_s):
+        if _envelope_excess(net, segments, cand.W_out, lo_s, hi_s, box_s) > ENVELOPE_TOLERANCE:
             continue
         dev = np.mean(np.concatenate([
             ((net.free_run(s.U_s, s.x0, s.y0, cand.W_out)[1] - scaler.transform(t)) ** 2).ravel()
