@@ -164,8 +164,12 @@ def choose_readout(net, readouts, end, observed):
     U_hist_s = net.to_scaled_inputs(end.U_history)
     U_held_s = net.to_scaled_inputs(end.U_held)
     ends, preds = [], []
+    # with every output measured the warm-up is teacher forcing, the same for
+    # every readout: run once
+    shared = (net.warm_up(U_hist_s, end.X_history_s, readouts[0].W_out)
+              if net.all_measured else None)
     for r in readouts:
-        x, y = net.warm_up(U_hist_s, end.X_history_s, r.W_out)
+        x, y = shared or net.warm_up(U_hist_s, end.X_history_s, r.W_out)
         with np.errstate(all="ignore"):
             X, Y = net.free_run(U_held_s, x, y, r.W_out)
         ends.append((X[-1], Y[-1]))
