@@ -43,9 +43,9 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
        the collocation inputs after the record).  Each is scored by its
        normalised held-out error, charged for every probe step outside the
        plant's envelope, and the simplest readout within one standard error
-       of the best wins (the heavier its physics rows, the simpler; the
-       plain ESN is the last), refitted on the whole record: the one rule of
-       :class:`HybridESNRegressor` (:attr:`model_choice_`).  When the ESN
+       of the best wins (the plain ESN is the simplest, a lighter physics
+       weight simpler than a heavier one), refitted on the whole record: the
+       one rule of :class:`HybridESNRegressor` (:attr:`model_choice_`).  When the ESN
        wins, ``fit`` says so in a warning.
     4. **Refinement** (Algorithm 1), only where the physics cannot be solved
        forward (a residual without exactly one component per state, e.g.

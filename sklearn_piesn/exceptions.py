@@ -85,8 +85,8 @@ class PhysicsNotUsedWarning(UserWarning):
     """The fit kept the plain ESN readout: the physics did not earn its place.
 
     Raised when the one rule chose the plain ESN readout on the held-out end
-    of the training record (every physics-taught readout scored more than one
-    standard error above it), or when the record is too short to check.
+    of the training record (no physics-taught readout scored more than one
+    standard error below it), or when the record is too short to check.
 
     Examples
     --------

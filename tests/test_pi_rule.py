@@ -21,27 +21,27 @@ def _pi(weight, ridge, score):
     return CandidateScore(f"PI-ESN-a w={weight:g}", "pi", weight, ridge, score, 0.0)
 
 
-def test_a_heavier_physics_weight_is_simpler_and_the_esn_is_the_last():
+def test_the_esn_is_simplest_and_a_lighter_physics_weight_simpler():
     esn = CandidateScore("ESN", "esn", None, 1e-6, 0.0, 0.0)
     light, heavy = _pi(0.3, 1e-6, 0.0), _pi(3.0, 1e-6, 0.0)
     strong = _pi(3.0, 1e-4, 0.0)
-    order = sorted([esn, light, heavy, strong], key=simplicity)
-    assert order == [strong, heavy, light, esn]
-    # every hybrid and the physics alone are simpler than a PI-ESN-a readout
+    order = sorted([heavy, strong, light, esn], key=simplicity)
+    assert order == [esn, light, strong, heavy]
+    # every hybrid and the physics alone are simpler than the ESN
     input_hybrid = CandidateScore("input hybrid", "hybrid", "input", 1e-6, 0.0, 0.0)
-    assert simplicity(input_hybrid) < simplicity(strong)
+    assert simplicity(input_hybrid) < simplicity(esn)
 
 
-def test_the_esn_wins_only_beyond_the_standard_error():
+def test_a_physics_taught_readout_replaces_the_esn_only_beyond_the_standard_error():
     rng = np.random.default_rng(0)
     noise = rng.normal(1.0, 0.3, 400) ** 2
     esn = CandidateScore("ESN", "esn", None, 1e-6, float(noise.mean()), 0.0)
-    # a physics-taught readout 1% worse than the ESN, within the noise: kept
-    pi = _pi(1.0, 1e-6, float(1.01 * noise.mean()))
-    assert choose([esn, pi], step_errors=np.stack([noise, 1.01 * noise])).winner is pi
-    # twice as bad, far outside it: the ESN
-    pi2 = _pi(1.0, 1e-6, float(2.0 * noise.mean()))
-    assert choose([esn, pi2], step_errors=np.stack([noise, 2.0 * noise])).winner is esn
+    # a physics-taught readout 1% better than the ESN, within the noise: the ESN
+    pi = _pi(1.0, 1e-6, float(0.99 * noise.mean()))
+    assert choose([esn, pi], step_errors=np.stack([noise, 0.99 * noise])).winner is esn
+    # half as bad, far beyond it: the physics-taught readout
+    pi2 = _pi(1.0, 1e-6, float(0.5 * noise.mean()))
+    assert choose([esn, pi2], step_errors=np.stack([noise, 0.5 * noise])).winner is pi2
 
 
 def test_the_readout_candidates_carry_their_weight_and_ridge():

@@ -669,8 +669,8 @@ def test_the_rule_warning_states_the_rule_and_the_scores_that_decided():
     choice = pi.model_choice_
     assert choice.validated and choice.winner.kind == "esn"
     esn, best_pi = choice.best("esn"), choice.best("pi")
-    # the ESN is the farthest from the equations, so it wins only beyond the
-    # standard error: the best physics-taught readout scores worse than it
+    # the ESN is the simplest: a physics-taught readout would need a score more
+    # than one standard error below it, and the best one scores worse
     assert best_pi.score > esn.score
     message = str(rec[-1].message)
     assert RULE in message and f"{esn.score:.3g}" in message

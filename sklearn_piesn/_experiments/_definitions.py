@@ -83,7 +83,7 @@ COMMON_NOTES = [
     "fitted to the trajectory the physics gives over the colloc inputs with several "
     "weights and ridges, and the ESN's readout, scored on the held-out end of the training "
     "data and a stability probe; the simplest within one standard error of the best is "
-    "kept (the heavier the physics weight, the simpler; the ESN the least simple), with no "
+    "kept (the ESN the simplest, a lighter physics weight simpler than a heavier), with no "
     "refinement after it (so the loss weighting, "
     "fixed as in eq. 31 or self-adaptive as in eq. 37, has nothing to act on). "
     "'..., Alg. 1 (L-BFGS)' or '(Adam)' = the dissertation's Algorithm 1 "

@@ -10,9 +10,11 @@ levels, then the collocation inputs after the sequence, each started where the
 held-out run ended).  Their scores are the rule's ``E``
 (:func:`~sklearn_piesn.training._rule.penalised_error`) and the rule picks
 the simplest readout within one standard error of the best
-(:func:`~sklearn_piesn.training._rule.choose`): a readout taught more by the
-physics is closer to the user's equations, and the plain ESN keeps none of
-them, so it wins only where it predicts the held-out end significantly
+(:func:`~sklearn_piesn.training._rule.choose`).  A physics-taught readout is
+the ESN's ridge regression with the physics-solved rows added at a weight
+``w``, an assumption beyond the measured data: the plain ESN (``w = 0``) is
+the simplest, a lighter weight simpler than a heavier one, so the physics
+replaces the ESN only where it predicts the held-out end significantly
 better.  The probe's envelope is widened to where the physics alone goes on
 the probe, as in the hybrid's rule: a readout that follows the equations
 beyond the record's range is not charged for it.

@@ -50,10 +50,13 @@ estimated physics' 0.011).  Simplicity orders the models by how far they depart 
 user's equations: the physics alone with the estimated parameters (the user
 marked them uncertain), then with the user's, then the hybrids with the physics as their backbone from the
 strongest ridge to the weakest (a strong ridge is the physics alone), then
-the input hybrid (the physics only drives its reservoir), then the PI-ESN-a's
-readouts, taught by the physics (the heavier the physics rows, the simpler;
-:mod:`~sklearn_piesn.training._pi_rule`), then the plain ESN, which keeps none
-of the physics.  So a correction that predicts a short, noisy held-out
+the input hybrid (the physics only drives its reservoir), then the plain ESN,
+which keeps none of the physics.  The PI-ESN-a's readouts
+(:mod:`~sklearn_piesn.training._pi_rule`) come after the plain ESN: each is
+the ESN's ridge regression with physics-solved rows added, an assumption
+beyond the measured data, so the lighter the physics rows, the simpler, and
+a physics-taught readout replaces the ESN only where it predicts the held-out
+end significantly better.  So a correction that predicts a short, noisy held-out
 stretch insignificantly better than the physics does not replace it, while a
 missing term that the physics cannot explain is corrected.
 """
@@ -213,10 +216,15 @@ def simplicity(c):
         # no physics backbone: a strong ridge is no physics either
         return (2, -float(np.log10(max(c.ridge, 1e-300))), 0)
     if c.kind == "pi":
-        # taught by the physics, not built on it: the heavier its physics
-        # rows, the closer a readout keeps to the equations
-        return (3, -float(c.variant), -float(np.log10(max(c.ridge, 1e-300))))
-    return (4, 0.0, 0)
+        # a PI-ESN-a readout is the plain ESN's ridge regression with the
+        # physics-solved rows added at weight w: the less weight, the fewer
+        # assumptions beyond the measured data (w = 0 is the ESN).  With the
+        # heavier readouts first, a physics 15% off that the short held-out
+        # stretch could not tell from the ESN won, and ended more than 10%
+        # worse than the ESN over the test in 4-7 of 10 runs of the mismatch
+        # study's frozen scenarios
+        return (4, float(c.variant), -float(np.log10(max(c.ridge, 1e-300))))
+    return (3, 0.0, 0)
 
 
 def standard_error(diff, min_block=1):
