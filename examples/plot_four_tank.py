@@ -90,12 +90,10 @@ plt.show()
 # How the physics earned its place
 # --------------------------------
 # The fit tried readouts taught by the physics-solved trajectory with several
-# weights, and the plain ESN, each on a held-out stretch of the measured
-# record and a stability probe (``validation_scores_``: normalised MSE plus
-# the probe's charge).  The rule kept the simplest within one standard error
-# of the best (``model_choice_``); ``physics_weight_`` is the weight kept, 0
-# when the plain ESN readout won.
+# weights and kept one only if its free run beat the ESN's on a held-out
+# stretch of the measured record (``validation_scores_``, scaled MSE; ``inf``
+# marks a candidate ruled out before its probe).  ``physics_weight_`` is the
+# weight kept, 0 when the plain ESN readout won.
 for name, score in pi.validation_scores_.items():
     print(f"  {str(name):36s} held-out error {score:.3g}")
-print(f"the rule chose: {pi.model_choice_.winner.label}")
 print(f"weight of the physics-solved rows kept: {pi.physics_weight_:g}")

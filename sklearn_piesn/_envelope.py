@@ -6,8 +6,8 @@ unstable it can leave the physical range of the plant by orders of magnitude
 short validation split still looks fine.  This module holds the one
 definition of the range (:class:`OutputEnvelope`) and of the excursion from
 it (:class:`RangeExcursion`), used by the estimators' warnings, by
-:meth:`ESNRegressor.output_excursion <sklearn_piesn.ESNRegressor.output_excursion>`
-and by the free-run scorers' stability probe.
+:meth:`ESNRegressor.output_excursion <sklearn_piesn.ESNRegressor.output_excursion>`,
+by the free-run scorers' stability probe and by the PI-ESN's candidate checks.
 
 The excursion of an output value ``y`` from an envelope ``[lo, hi]`` is
 measured in units of the envelope's span:

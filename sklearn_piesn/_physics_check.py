@@ -10,10 +10,10 @@ Two figures per measured output, as a fraction of the output's span
 
 On exact physics and noise-free data both are near zero; measurement noise
 sets a floor (about the noise level, relative to the span).  Beyond the noise,
-a solved-forward error within :data:`TRUSTED` (1% of the range) marks a
-physics that explains the record (:attr:`PhysicsCheck.consistent`, a
-diagnostic: which model is used is decided on held-out data by the one rule
-of :mod:`sklearn_piesn.training._rule`); above :data:`MISMATCH` (20%) the
+a solved-forward error above :data:`TRUSTED` (1% of the range), and above
+the error of the plain ESN's own free run over the same record, means the
+physics is not accurate enough to teach the network where there are no data,
+and the fit keeps the plain ESN readout; above :data:`MISMATCH` (20%) the
 physics contradicts the data and the PI-ESN warns
 (:class:`~sklearn_piesn.exceptions.PhysicsMismatchWarning`).
 """

@@ -36,17 +36,13 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
        driven along that trajectory, and readouts are fitted on measured and
        physics-solved rows for a grid of physics weights ``w``
        (:data:`~sklearn_piesn._pretraining.PHYSICS_WEIGHTS`) and ridge factors.
-    3. **The rule**: the last ``validation_fraction`` of the training record
-       is held out; the plain ESN readout and each candidate, fitted without
-       it, free-run over it from the history before it, and on over a
-       stability probe (every corner of the input box held, random levels,
-       the collocation inputs after the record).  Each is scored by its
-       normalised held-out error, charged for every probe step outside the
-       plant's envelope, and the simplest readout within one standard error
-       of the best wins (the plain ESN is the simplest, a lighter physics
-       weight simpler than a heavier one), refitted on the whole record: the
-       one rule of :class:`HybridESNRegressor` (:attr:`model_choice_`).  When the ESN
-       wins, ``fit`` says so in a warning.
+    3. **Trust**: the last ``validation_fraction`` of the training record is
+       held out; the plain ESN readout and each candidate, fitted without it,
+       free-run over it from the history before it and on through the
+       collocation inputs.  Only a candidate whose held-out error (charged for
+       leaving the plant's envelope, :attr:`state_envelope_`) is no worse than
+       the ESN's is used, refitted on the whole record; otherwise ``fit``
+       keeps the plain ESN readout and says so in a warning.
     4. **Refinement** (Algorithm 1), only where the physics cannot be solved
        forward (a residual without exactly one component per state, e.g.
        extra algebraic equations, or a solve that fails): the fit then warns and refines the ridge readout with the
@@ -113,11 +109,10 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         has any; True requires some (an error otherwise); False keeps them at
         their values (the physics frozen).
     validation_fraction : float in [0, 0.5), default=0.2
-        Fraction of the last training sequence held out for the rule (at
-        least 20 steps; with less data the fit keeps the ESN readout with a
-        warning; ``validation_fraction=0`` chooses without held-out data: the
-        physics-taught readout whose collocation free run follows the
-        physics best).
+        Fraction of the last training sequence held out for the trust
+        decision (at least 20 steps; with less data, or 0, the physics is not
+        validated and the fit keeps the ESN readout with a warning, unless
+        ``validation_fraction=0``, which trusts the physics without check).
     collocate_training : bool, default=False
         Also use the physics over the training inputs (after the washout), so
         a physics prior acts even without ``u_colloc``.
@@ -151,18 +146,18 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     physics_weight_ : float
         Weight ``w`` of the physics-solved rows in the chosen readout; 0 when
         the plain ESN readout was kept.
-    model_choice_ : ModelChoice or None
-        Which readout the rule chose and the scores that decided: the plain
-        ESN (``kind="esn"``) and each physics-taught readout (``kind="pi"``,
-        ``variant`` its weight ``w``, with its ridge), each with its
-        ``held_out_error`` and ``probe_penalty``
-        (:mod:`~sklearn_piesn.training._rule`).  ``validated=False`` when
-        nothing was held out; None when the physics was not used at all.
     validation_scores_ : dict of str to float
-        The same scores by candidate label (``"ESN (ridge 1e-06)"``,
-        ``"PI-ESN-a w=3 (ridge 1e-05)"``, ...): the held-out error plus the
-        probe's charge, or the held-out error alone where the rule did not
-        need the probe.
+        Held-out error of the ESN (key ``"ESN"``) and of each physics
+        candidate (``inf`` when ruled out without a probe).
+    trust_decision_ : dict
+        The numbers of the trust decision: ``esn_error`` and
+        ``physics_error`` (the physics alone) on the held-out stretch, the
+        measurement ``noise_floor``, the ``margin`` and the ``bar``
+        (``noise_floor + margin * (esn_error - noise_floor)``) that the
+        physics alone and a candidate must reach, the ``confirmed``
+        candidates, whether the physics was ``trusted``, and the ``reason``
+        when it was not (the sentence of the warning).  Empty without a
+        held-out check.
     state_envelope_ : OutputEnvelope
         The range of every state that free runs are checked against.
     output_envelope_ : OutputEnvelope
@@ -378,7 +373,7 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.physics_params_ = {}
         self.physics_weight_ = 0.0
         self.validation_scores_ = {}
-        self.model_choice_ = None
+        self.trust_decision_ = {}
         self.state_envelope_ = self.output_envelope_
         self.physics_check_ = None
         self.residual_scale_ = None

@@ -9,9 +9,8 @@
    envelope;
 3. the reservoir and the teacher-forced rows, measured and physics-solved
    (:mod:`~sklearn_piesn._pretraining`);
-4. the one rule on the held-out end of the record
-   (:mod:`~sklearn_piesn.training._pi_rule`), and the refit of the chosen
-   readout;
+4. the trust decision on the held-out end of the record
+   (:mod:`~sklearn_piesn._selection`), and the refit of the chosen readout;
 5. Algorithm 1's refinement (:mod:`~sklearn_piesn._refinement`).
 
 Each stage receives data and returns data; the estimator only reads its
@@ -31,18 +30,18 @@ from ._readout import ridge_readout
 from ._reservoir import teacher_forced_states
 from ._rollout import PhysicsSolveError, for_solving, solve_forward
 from ._scaling import check_range
+from ._selection import select
 from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
 from .exceptions import PhysicsNotUsedWarning
+from .training._rule import MIN_HELD_OUT
 from .training._algorithm_1 import (Refined, _residual_scale,
                                    ignored_settings, refinement_stage)
 from .training._state_scaling import (_embed, _fit_state_scalers, _rescale_hidden, _span,
                                       _state_envelope, _state_scale, _with_measured)
-from .training._hybrid_fit import make_step
-from .training._pi_rule import HeldOutEnd, choose_readout, readout_candidates
-from .training._pi_segments import (_best_by_physics, _first_rows, _prefix, _segment,
+from .training._pi_segments import (ENVELOPE_TOLERANCE, _best_by_physics, _envelope_excess,
+                                    _first_rows, _held_out_checks, _prefix, _segment,
                                     _segment_plans)
-from .training._rule import MIN_HELD_OUT, RULE, ModelChoice
 
 __all__ = ["fit_physics_informed", "PhysicsNotUsedWarning"]
 
@@ -109,9 +108,9 @@ class _Rows:
 
 @dataclass(frozen=True)
 class _Trust:
-    """Stage 4: the rule's choice and the readout it chose (None: the ESN's)."""
+    """Stage 4: the trust decision and the readout it chose (None: the ESN's)."""
 
-    choice: object
+    selection: object
     chosen: object
     W_start: np.ndarray
     segs_final: list
@@ -312,70 +311,71 @@ def _rows_stage(est, spec, U_cat, Y_cat, U_seq, Y_seq, held, phys, coll):
 
 
 def _trust_stage(est, U_seq, held, phys, coll, rows):
-    """4. The one rule on the held-out end, and the winner refitted on the whole record."""
+    """4. Trust on held-out measurements, and the refit of the chosen readout."""
     net, rng, sc = rows.net, rows.rng, est.output_scaler_
+    obs = est.observed_states_
     pi_rows, X_full_s = rows.pi_rows, rows.X_full_s
-    lo_s, hi_s, W_esn = rows.lo_s, rows.hi_s, rows.W_esn
-    plans = coll.plans
+    lo_s, hi_s, W_esn, w = rows.lo_s, rows.hi_s, rows.W_esn, est.washout
+    plans, check = coll.plans, phys.check
     segs_final = [_segment(p, pi_rows, X_full_s, est) for p in plans.final]
     phys_final = ([physics_rows(net, s, sc.transform(t), est._feedback_noise(rng, t.shape))
                    for s, t in zip(segs_final, coll.traj_final)] if coll.solvable else [])
-    choice, chosen, W_start, head = None, None, W_esn, None
-    if not coll.solvable:
-        return _Trust(choice, chosen, W_start, segs_final, phys_final)
-    if held.validate:
-        choice, chosen, head = _rule_choice(est, U_seq, held, phys, coll, rows, phys_final)
+    selection, chosen, W_start, head = None, None, W_esn, None
+    # the physics earns trust by explaining the record within 1% of the range
+    # beyond the noise, or at least as well as the ESN's own free run does
+    esn_error = _record_error(net, W_esn, rows.U_s, X_full_s, obs,
+                              phys.obs_span / sc.scale_[obs], w)
+    trusted = check is not None and (check.consistent
+                                     or np.max(check.excess_error) <= np.max(esn_error))
+    if coll.solvable and not trusted:
+        warnings.warn(
+            "The physics is not accurate enough to trust: solved forward over the "
+            "training inputs it misses the measurements by up to "
+            f"{np.max(check.excess_error):.1%} of the range beyond the measurement noise "
+            f"(physics_check_), more than 1% and more than the ESN's own free run "
+            f"({np.max(esn_error):.1%}). The fit keeps the plain ESN readout "
+            "(physics_weight_ = 0); estimate the residual's uncertain parameters "
+            "(e.g. plant.residual(dt, estimate=(...))) to let the physics in.",
+            PhysicsNotUsedWarning, stacklevel=user_stacklevel())
+    elif coll.solvable:
+        if held.validate:
+            selection, chosen, head = _held_out_selection(est, U_seq, held, phys, coll, rows,
+                                                    segs_final, phys_final)
+        else:
+            cands = candidate_readouts(pi_rows, phys_final, est.ridge, est.fit_intercept)
+            chosen = _best_by_physics(net, segs_final, cands, coll.traj_final, sc, lo_s, hi_s)
         if chosen is None:
+            reason = (selection.explain() if selection is not None else
+                      "no candidate kept the collocation free run near the physics")
             warnings.warn(
-                f"The rule chose the plain ESN readout, not one taught by the physics "
-                f"(physics_weight_ = 0): {RULE}. Scores (best of each kind): "
-                f"{choice.summary()}. See model_choice_; HybridESNRegressor keeps the "
-                "physics as the backbone instead.",
+                f"The fit keeps the plain ESN readout (physics_weight_ = 0): {reason}. "
+                "trust_decision_ and validation_scores_ hold the numbers; "
+                "validation_fraction=0 trusts the physics without this check, and "
+                "HybridESNRegressor keeps the physics as the backbone instead.",
                 PhysicsNotUsedWarning, stacklevel=user_stacklevel())
-    else:
-        # nothing held out: no choice on data; the readout whose collocation
-        # free run follows the physics best
-        cands = candidate_readouts(pi_rows, phys_final, est.ridge, est.fit_intercept)
-        u_sc = est.input_scaler_
-        box_s = (u_sc.transform(u_sc.lo_), u_sc.transform(u_sc.hi_))
-        chosen = _best_by_physics(net, segs_final, cands, coll.traj_final, sc, lo_s, hi_s,
-                                  box_s)
-        winner = readout_candidates(W_esn, [chosen] if chosen is not None else [],
-                                    est.ridge)[-1].score
-        choice = ModelChoice(winner, (), False)
-        if chosen is None:
-            warnings.warn(
-                "The fit keeps the plain ESN readout (physics_weight_ = 0): with "
-                "validation_fraction=0 the readout is the physics-taught one whose "
-                "collocation free run follows the physics best, and none kept it near "
-                "the plant's envelope. HybridESNRegressor keeps the physics as the "
-                "backbone instead.", PhysicsNotUsedWarning, stacklevel=user_stacklevel())
-    if chosen is not None:
-        W_start = chosen.W_out
-    return _Trust(choice, chosen, W_start, segs_final, phys_final,
+        else:
+            W_start = chosen.W_out
+    return _Trust(selection, chosen, W_start, segs_final, phys_final,
                   head.W_out if head is not None else None)
 
 
-def _rule_choice(est, U_seq, held, phys, coll, rows, phys_final):
-    """The ESN's and the physics-taught readouts through the rule (:mod:`.training._pi_rule`).
-
-    Every candidate is fitted without the held-out end: the measured rows of
-    the head, and physics-solved rows from the head's estimate (over the
-    held-out stretch's inputs, the collocation inputs after it and the other
-    sequences' collocation segments).  Returns the choice, the winner
-    refitted on the whole record (None for the ESN) and as fitted on the head.
-    """
+def _held_out_selection(est, U_seq, held, phys, coll, rows, segs_final, phys_final):
+    """The candidates scored on the held-out stretch; the first that passes every check."""
     net, rng, sc = rows.net, rows.rng, est.output_scaler_
     obs = est.observed_states_
-    pi_rows, X_head_s = rows.pi_rows, rows.X_head_s
-    w = est.washout
+    pi_rows, X_full_s, X_head_s = rows.pi_rows, rows.X_full_s, rows.X_head_s
+    lo_s, hi_s, W_esn, w = rows.lo_s, rows.hi_s, rows.W_esn, est.washout
     plans, n_head, n_last = coll.plans, held.n_head, held.n_last
     last = len(U_seq) - 1
     pi_head = _prefix(pi_rows, n_head, w, X_head_s)
     W_esn_head = ridge_readout(pi_head, est.ridge, est.fit_intercept)
     seg_val = _segment(plans.validation, pi_head, X_head_s, est)
-    rows_val = physics_rows(net, seg_val, sc.transform(coll.traj_val),
+    traj_val_s = sc.transform(coll.traj_val)
+    rows_val = physics_rows(net, seg_val, traj_val_s,
                             est._feedback_noise(rng, coll.traj_val.shape))
+    # the probe's physics-solved rows are held out of the fit: they
+    # test how each candidate extrapolates across the input range
+    n_tail = n_last - n_head
     cut = plans.validation.n_fit
     phys_val = [_first_rows(rows_val, cut)]
     if coll.traj_val_others is None:   # no estimate of the head's own
@@ -386,25 +386,32 @@ def _rule_choice(est, U_seq, held, phys, coll, rows, phys_final):
                                   est._feedback_noise(rng, t.shape))
                      for p, t in zip(others, coll.traj_val_others)]
     cands = candidate_readouts(pi_head, phys_val, est.ridge, est.fit_intercept)
-    n_tail = n_last - n_head
-    U_last = U_seq[-1]
-    # the measured outputs' envelope, as the hybrid's rule scores: the state
-    # envelope takes in the physics solved with the whole record's estimate
-    env = est.output_envelope_
-    u_sc = est.input_scaler_
-    end = HeldOutEnd(U_last[:n_head], X_head_s[-1][:n_head], U_last[n_head:],
-                     net.to_physical_outputs(rows.X_full_s[-1][n_head:])[:, obs],
-                     env.lo, env.hi, u_sc.lo_, u_sc.hi_,
-                     plans.validation.U_phys[n_tail:cut] if cut > n_tail else None,
-                     make_step(phys.residual_head, U_seq, phys.states_full, phys.scale),
-                     coll.traj_val[n_tail - 1])
-    readouts = readout_candidates(W_esn_head, cands, est.ridge)
-    choice = choose_readout(net, readouts, end, obs)
-    if choice.winner.kind != "pi":
-        return choice, None, None
-    # the readouts are the ESN's, then the candidates', in order
-    head = cands[choice.candidates.index(choice.winner) - 1]
-    return choice, refit(head, pi_rows, phys_final, est.ridge, est.fit_intercept), head
+    pi_check, esn_check = _held_out_checks(net, rows.U_s[-1], X_head_s[-1], X_full_s[-1],
+                                           n_head, plans, est, lo_s, hi_s,
+                                           sc.transform(coll.traj_val))
+    # the physics alone over the held-out stretch, from the state before it
+    m = net.measured
+    phys_err = float(np.mean((traj_val_s[:n_tail, m] - X_full_s[-1][n_head:, m]) ** 2))
+    noise_floor = float(np.mean((phys.noise / sc.scale_[obs]) ** 2))
+    selection = select(cands, W_esn_head, esn_check, pi_check, phys_err, noise_floor)
+    # the final readout may leave the envelope no more than the ESN does
+    tolerance = max(ENVELOPE_TOLERANCE, _envelope_excess(net, segs_final, W_esn, lo_s, hi_s))
+    # In ranking order: the continuous probe, then the restarted probe
+    # segments: a candidate must stay in the envelope wherever the
+    # ESN does (see Selection.stable_where_the_esn_is).
+    for cand in selection.ranking:
+        run = selection.runs.get(cand.label) or pi_check.run(cand.W_out)
+        selection.scores[cand.label + " (probed)"] = run.error
+        if not selection.accepts(run):
+            continue
+        restarts = pi_check.restart_excess(cand.W_out, run)
+        selection.scores[cand.label + " (restarts)"] = float(np.max(restarts, initial=0.0))
+        if not selection.stable_where_the_esn_is(restarts, ENVELOPE_TOLERANCE):
+            continue
+        final = refit(cand, pi_rows, phys_final, est.ridge, est.fit_intercept)
+        if _envelope_excess(net, segs_final, final.W_out, lo_s, hi_s) <= tolerance:
+            return selection, final, cand
+    return selection, None, None
 
 
 def _assign(est, phys, rows, trust, refined):
@@ -412,7 +419,7 @@ def _assign(est, phys, rows, trust, refined):
     W_start, history, n_iter = refined.W_out, refined.history, refined.n_iter
     est.held_out_errors_ = refined.held_out_errors
     s_pair, residual_scale = refined.s_pair, refined.residual_scale
-    choice, chosen, check = trust.choice, trust.chosen, phys.check
+    selection, chosen, check = trust.selection, trust.chosen, phys.check
     est.W_out_ridge_ = rows.W_esn
     est.W_out_ = W_start
     est.residual_ = phys.residual
@@ -421,9 +428,11 @@ def _assign(est, phys, rows, trust, refined):
     est.physics_params_ = phys.params
     est.physics_check_ = check
     est.physics_weight_ = float(chosen.weight) if chosen is not None else 0.0
-    est.model_choice_ = choice
-    est.validation_scores_ = ({} if choice is None else
-                              {c.label: c.score for c in choice.candidates})
+    est.validation_scores_ = ({} if selection is None else
+                              {"ESN": selection.esn_score, **selection.scores})
+    est.trust_decision_ = ({} if selection is None else
+                           dict(selection.decision(), trusted=chosen is not None,
+                                reason=None if chosen is not None else selection.explain()))
     est.residual_scale_ = residual_scale
     est.n_iter_ = 1 + n_iter
     if history and check is not None:
@@ -436,13 +445,31 @@ def _assign(est, phys, rows, trust, refined):
 
 
 # ------------------------------------------------------------------ helpers
+def _record_error(net, W_out, U_s, X_s, observed, span_s, washout):
+    """Normalised RMS error of a readout's free run over the training record.
+
+    Per measured output, over every sequence after its washout (warmed up by
+    teacher forcing over the washout), as a fraction of the output's span.
+    """
+    sq, n = 0.0, 0
+    for u, x in zip(U_s, X_s):
+        h = max(washout, 1)
+        x0, y0 = net.warm_up(u[:h], x[:h], W_out)
+        _, Y = net.free_run(u[h:], x0, y0, W_out)
+        with np.errstate(all="ignore"):
+            sq = sq + np.sum((Y[:, observed] - x[h:, observed]) ** 2, axis=0)
+        n += len(u) - h
+    err = np.sqrt(sq / max(n, 1)) / span_s
+    return np.where(np.isfinite(err), err, np.inf)
+
+
 def _warn_too_short(est, n_last, n_held):
     warnings.warn(
         f"Too little data to check the physics on held-out measurements (the last "
         f"training sequence has {n_last} steps; validation_fraction="
         f"{est.validation_fraction} holds out {n_held}, and at least {MIN_HELD_OUT} "
         f"held-out steps after washout + {MIN_HELD_OUT} are needed). Keeping the plain "
-        "ESN readout; pass more data, or validation_fraction=0 to use the physics "
+        "ESN readout; pass more data, or validation_fraction=0 to trust the physics "
         "without a check.", PhysicsNotUsedWarning, stacklevel=user_stacklevel())
 
 
@@ -457,7 +484,7 @@ def _teacher_force(est, reservoir, U_s, X_s, rng, x0=None, y0=None, skip=None):
 
 
 def _assign_plain(est, settings, U_cat, Y_cat, lengths, spec, k):
-    """Attributes of a fit that keeps the plain ESN (too little data for the rule)."""
+    """Attributes of a fit that keeps the plain ESN (no trust decision possible)."""
     if not spec.fully_observed:
         raise ValueError(
             "observed_states leaves states unmeasured, but the training data are too "

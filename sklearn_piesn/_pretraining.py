@@ -16,9 +16,8 @@ physics rows appended):
 with ``Phi_d, Y_d`` the measured rows, ``Phi_f, Y_f^*`` the physics-solved
 rows, ``w`` the weight of a physics row against a measured one and ``f`` a
 factor on the user's ridge ``gamma`` (the physics rows are many more than the
-measured ones).  This module builds the candidates ``(w, f)``; which one
-is used is decided on measured data by the one rule
-(:mod:`sklearn_piesn.training._pi_rule`).
+measured ones).  This module builds the candidates ``(w, f)``; which one is
+trusted is decided on measured data in :mod:`sklearn_piesn._selection`.
 """
 
 from dataclasses import dataclass

@@ -155,12 +155,17 @@ class HeldOutRun:
         steps it covers (NaN without one).
     max_excess : float
         Largest excursion outside the envelope, in spans.
+    restart_from : tuple of ndarray or None
+        Reservoir state and fed-back output where the restarted probe
+        segments begin (:meth:`HeldOutCheck.restart_excess`); None for a run
+        without the probe or a check without restarts.
     """
 
     stretch_error: float
     error: float
     deviation: float
     max_excess: float
+    restart_from: object = None
 
 
 @dataclass(frozen=True)
@@ -185,6 +190,12 @@ class HeldOutCheck:
     reference : ndarray or None
         Scaled physics-solved trajectory over the first steps of the stretch
         and the probe.
+    U_restarts : ndarray of shape (n_steps, n_segments, n_inputs) or None
+        Scaled probe segments, each run from the state after the stretch and
+        the first ``restart_at`` rows of ``U_probe``
+        (:func:`~sklearn_piesn._free_run._probe_segments`).
+    restart_at : int
+        Where in ``U_probe`` the restarts begin (after the collocation inputs).
     """
 
     network: object
@@ -196,6 +207,8 @@ class HeldOutCheck:
     lo: np.ndarray
     hi: np.ndarray
     reference: object = None
+    U_restarts: object = None
+    restart_at: int = 0
     # the warm-up, once: with every output measured it does not depend on the
     # readout (teacher forcing), so every candidate's run starts from it
     _warm: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -213,13 +226,43 @@ class HeldOutCheck:
         """The :class:`HeldOutRun` of a readout (the probe skipped on request)."""
         x, y = self._start(W_out)
         X, Y = self.network.free_run(self._inputs(with_probe), x, y, W_out)
-        return self._scored(Y, with_probe)
+        restart_from = None
+        if with_probe and self.U_restarts is not None:
+            k = len(self.U_held_out) + self.restart_at - 1
+            restart_from = (X[k], Y[k]) if k >= 0 else (x, y)
+        return self._scored(Y, with_probe, restart_from)
+
+    def restart_excess(self, W_out, run):
+        """Largest excursion (in spans) of each restarted probe segment's free run.
+
+        Every segment of :attr:`U_restarts` starts from the state that
+        ``run`` (the readout's :meth:`run` with its probe) reached after the
+        stretch and the first :attr:`restart_at` probe rows; the segments run
+        one after another (stepped together as one matrix-matrix product,
+        BLAS threads it, and on busy cores that took many times as long).
+        ``inf`` where a run is not finite.
+
+        Returns
+        -------
+        excess : ndarray of shape (n_segments,)
+        """
+        if run.restart_from is None or self.U_restarts.shape[1] == 0:
+            return np.zeros(0)
+        x, y = run.restart_from
+        excess = []
+        for k in range(self.U_restarts.shape[1]):
+            _, Y = self.network.free_run(self.U_restarts[:, k], x, y, W_out)
+            with np.errstate(all="ignore"):
+                outside = np.maximum(np.maximum(self.lo - Y, Y - self.hi), 0.0)
+                excess.append(float(np.max(outside / (self.hi - self.lo))))
+        excess = np.array(excess)
+        return np.where(np.isfinite(excess), excess, np.inf)
 
     def _inputs(self, with_probe):
         return (np.concatenate([self.U_held_out, self.U_probe]) if with_probe
                 else self.U_held_out)
 
-    def _scored(self, Y, with_probe):
+    def _scored(self, Y, with_probe, restart_from=None):
         """The :class:`HeldOutRun` of a free run's outputs ``Y`` over the stretch (and probe)."""
         n = len(self.U_held_out)
         m = self.network.measured
@@ -235,7 +278,7 @@ class HeldOutCheck:
                 dev = float(np.mean((Y[:k] - self.reference[:k]) ** 2))
         fin = lambda v: v if np.isfinite(v) else np.inf  # noqa: E731
         return HeldOutRun(fin(stretch), fin(error), dev if np.isnan(dev) else fin(dev),
-                          fin(excess))
+                          fin(excess), restart_from)
 
     def error(self, W_out, with_probe=True):
         """The penalised held-out error of a readout (see :class:`HeldOutRun`)."""

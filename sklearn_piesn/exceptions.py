@@ -84,36 +84,30 @@ class PhysicsMismatchWarning(UserWarning):
 class PhysicsNotUsedWarning(UserWarning):
     """The fit kept the plain ESN readout: the physics did not earn its place.
 
-    Raised when the one rule chose the plain ESN readout on the held-out end
-    of the training record (no physics-taught readout scored more than one
-    standard error below it), or when the record is too short to check.
+    Raised when no physics-informed candidate was at least as good as the
+    plain ESN on the held-out end of the training record, or when the record
+    is too short to check.
 
     Examples
     --------
-    A first-order plant ``dy/dt = -y + u`` whose physics has twice its gain:
-    every readout taught by it predicts the held-out end worse than the plain
-    ESN, so the rule keeps the ESN; made an error, the warning stops the fit:
+    Van der Pol physics with twice the plant's damping stays within 20% of
+    the measurements (no mismatch) but is not accurate enough to teach the
+    network; made an error, the warning stops the fit:
 
     >>> import warnings
-    >>> import numpy as np
     >>> from sklearn_piesn import PhysicsInformedESNRegressor
+    >>> from sklearn_piesn.datasets import make_van_der_pol
     >>> from sklearn_piesn.exceptions import PhysicsNotUsedWarning
-    >>> def twice_the_gain(y_next, y, u):
-    ...     return y_next - y - 0.1 * (-y + 2.0 * u)
-    >>> U = np.repeat(np.random.default_rng(4).uniform(0, 1, 41), 30)[:1200, None]
-    >>> Y = np.zeros((1200, 1))
-    >>> for n in range(1199):
-    ...     Y[n + 1] = Y[n] + 0.1 * (-Y[n] + U[n])
-    >>> est = PhysicsInformedESNRegressor(40, washout=20, random_state=0,
-    ...                                   input_range=(0, 1), output_range=(0, 1),
-    ...                                   residual=twice_the_gain)
+    >>> from sklearn_piesn.systems import VanDerPol
+    >>> d = make_van_der_pol(n_train=400, n_val=0, n_colloc=400, n_test=0, washout=20)
+    >>> est = PhysicsInformedESNRegressor(50, washout=20, random_state=0,
+    ...                                   residual=VanDerPol(mu=2.0).residual(d.dt))
     >>> with warnings.catch_warnings():
-    ...     warnings.simplefilter("ignore", UserWarning)   # the physics check's own
     ...     warnings.simplefilter("error", PhysicsNotUsedWarning)
-    ...     est.fit(U[:400], Y[:400], u_colloc=[U[400:900]])  # doctest: +ELLIPSIS
+    ...     est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    sklearn_piesn.exceptions.PhysicsNotUsedWarning: The rule chose the plain ESN readout, ...
+    sklearn_piesn.exceptions.PhysicsNotUsedWarning: The physics is not accurate enough to trust: ...
     """
 
 

@@ -23,7 +23,7 @@ from sklearn.model_selection import (
     cross_validate,
 )
 
-from sklearn_piesn import ESNRegressor, PhysicsLossESNRegressor
+from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor, PhysicsLossESNRegressor
 from sklearn_piesn.datasets import make_van_der_pol
 from sklearn_piesn.model_selection import (
     ContiguousSplit,
@@ -619,9 +619,13 @@ def test_physics_scorer_rewards_following_the_physics():
     # the physics over the scored block better than the same network with
     # the plain ESN readout, and the score is minus that deviation.
     from sklearn_piesn.model_selection import make_physics_scorer
-    from test_piesn import first_order_fit, first_order_residual
+    from test_piesn import first_order_data, first_order_residual
 
-    pi, U, Y = first_order_fit(first_order_residual, 1500, seed=2, colloc_end=1000)
+    U, Y = first_order_data(1500, seed=2)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
+                                     input_range=(0, 1), output_range=(0, 1),
+                                     residual=first_order_residual)
+    pi.fit(U[:400], Y[:400], u_colloc=[U[400:1000]])
     assert pi.physics_weight_ > 0
     scorer = make_physics_scorer()
     block_U, block_Y = U[1000:1300], Y[1000:1300]

@@ -382,7 +382,7 @@ def test_frames_of_outputs_and_collocation_inputs_are_checked_by_name():
     est = PhysicsInformedESNRegressor(20, washout=20, residual=CASCADE.residual(DT),
                                       random_state=0)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the rule's and the physics check's, not under test
+        warnings.simplefilter("ignore")  # the trust decision's, not under test
         est.fit(Ud[:400], Xd[:400], u_colloc=[Ud[400:]])
     assert_array_equal(est.output_names_in_, ["x1", "x2"])
     for method in (est.predict_states, est.predict_physics):

@@ -41,16 +41,6 @@ def first_order_data(n_steps=900, seed=0):
     return U, Y
 
 
-def first_order_fit(residual, n_steps=1200, seed=4, colloc_end=900):
-    """A 40-unit PI-ESN-a fitted on the first 400 steps, collocated up to ``colloc_end``."""
-    U, Y = first_order_data(n_steps, seed=seed)
-    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
-                                     input_range=(0, 1), output_range=(0, 1),
-                                     residual=residual)
-    pi.fit(U[:400], Y[:400], u_colloc=[U[400:colloc_end]])
-    return pi, U, Y
-
-
 @pytest.fixture(scope="module")
 def tank():
     return make_four_tank(n_train=350, n_val=0, n_colloc=500, n_test=400, random_state=2)
@@ -240,11 +230,13 @@ def test_exact_physics_beats_the_esn_and_is_trusted(tank):
     E = esn.predict(np.vstack([d.u_colloc, d.U_test]), U_past=d.U_train, Y_past=d.Y_train)
     truth = np.vstack([d.Y_colloc, d.Y_test])
     assert pi.physics_weight_ > 0
-    # at most half the ESN's error (0.38 against 0.95 cm^2; the physics alone is exact)
+    # at most half the ESN's error (0.38 against 0.95 cm^2): the best-ranked
+    # candidate left the envelope by 0.26 spans at a corner of the input box
+    # where the ESN stays in, so the gate keeps the next one
     assert mse(P, truth) < 0.5 * mse(E, truth)
     # the ESN inside the PI model is the plain ESN, exactly
     assert_array_equal(pi.W_out_ridge_, esn.W_out_)
-    assert pi.model_choice_.best("esn").score > 0
+    assert pi.validation_scores_["ESN"] > 0
     # exact physics on Euler data: the physics check is at the noise floor
     assert np.all(pi.physics_check_.simulation_error < 1e-6)
 
@@ -264,7 +256,7 @@ def test_wrong_physics_is_never_worse_than_the_esn_on_held_out_data():
     assert_array_equal(pi.predict(U[400:], U_past=U[:400], Y_past=Y[:400]),
                        esn.predict(U[400:], U_past=U[:400], Y_past=Y[:400]))
     # the physics check says why: solved forward it misses the record by far
-    # more than the 1% of a consistent physics
+    # more than the 1% a trusted physics may
     assert not pi.physics_check_.consistent
     assert np.max(pi.physics_check_.excess_error) > 0.01
 
@@ -641,9 +633,14 @@ def test_grid_search_cannot_slice_u_colloc_by_accident(tank):
     assert search.best_estimator_.physics_weight_ >= 0
 
 
-def test_the_probe_segments_hold_every_corner_then_random_levels():
+def test_a_candidate_must_stay_in_the_envelope_wherever_the_esn_does():
     from sklearn_piesn._free_run import _probe_segments
+    from sklearn_piesn._selection import Selection
 
+    sel = Selection(esn_score=1.0, esn_restart_excess=np.array([0.0, 3.0, 0.1]))
+    assert sel.stable_where_the_esn_is([0.2, 50.0, 0.0], 0.25)     # out only where the ESN is
+    assert not sel.stable_where_the_esn_is([0.0, 0.0, 0.4], 0.25)  # out where the ESN stays in
+    assert not sel.stable_where_the_esn_is([np.inf, 0.0, 0.0], 0.25)
     # the segments: every corner held twice the longest hold, then the random levels
     U = np.repeat(np.random.default_rng(0).uniform(0.2, 0.8, (40, 2)), 25, axis=0)
     seg = _probe_segments(U, np.zeros(2), np.ones(2), n_random=500)
@@ -658,25 +655,27 @@ def _slightly_wrong_residual(y_next, y, u):
     return y_next - y - DT * (-y + 1.01 * u)
 
 
-def test_the_rule_warning_states_the_rule_and_the_scores_that_decided():
-    # a wrong physics (pole and gain off): the rule keeps the plain ESN, and
-    # the warning says so with the rule and the best score of each kind,
-    # which model_choice_ holds, and points at the caller's line
-    from sklearn_piesn.training._rule import RULE
-
-    with pytest.warns(PhysicsNotUsedWarning, match="chose the plain ESN") as rec:
-        pi, _, _ = first_order_fit(wrong_first_order_residual)
-    choice = pi.model_choice_
-    assert choice.validated and choice.winner.kind == "esn"
-    esn, best_pi = choice.best("esn"), choice.best("pi")
-    # the ESN is the simplest: a physics-taught readout would need a score more
-    # than one standard error below it, and the best one scores worse
-    assert best_pi.score > esn.score
+def test_the_trust_warning_states_the_rule_and_the_numbers_that_decided():
+    # 1% noise on a plant whose physics has its gain 1% off: the physics
+    # alone misses the bar (noise floor plus half the ESN's excess), so no
+    # candidate is considered; the warning says so with the numbers, which
+    # trust_decision_ holds, and points at the caller's line.
+    U, Y = first_order_data(1200, seed=4)
+    Y = Y + np.random.default_rng(1).normal(0, 0.01, Y.shape)
+    pi = PhysicsInformedESNRegressor(n_reservoir=40, washout=20, random_state=0,
+                                     input_range=(0, 1), output_range=(-0.1, 1.1),
+                                     residual=_slightly_wrong_residual)
+    with pytest.warns(PhysicsNotUsedWarning, match="physics alone scored") as rec:
+        pi.fit(U[:400], Y[:400], u_colloc=[U[400:900]])
+    d = pi.trust_decision_
+    assert not d["trusted"] and d["physics_error"] > d["bar"]
+    assert d["bar"] == pytest.approx(d["noise_floor"]
+                                     + d["margin"] * (d["esn_error"] - d["noise_floor"]))
     message = str(rec[-1].message)
-    assert RULE in message and f"{esn.score:.3g}" in message
-    assert f"{best_pi.score:.3g}" in message
+    for key in ("physics_error", "bar", "esn_error", "noise_floor"):
+        assert f"{d[key]:.3g}" in message, key
+    assert d["reason"] in message
     assert rec[-1].filename == __file__
-    assert pi.validation_scores_ == {c.label: c.score for c in choice.candidates}
 
 
 def test_algorithm_1_from_a_rejected_physics_start_says_it_did_not_run():

@@ -305,7 +305,7 @@ def mismatch(ctx):
         "default rule: the ESN, the physics alone (estimated and nominal) and the output, "
         "full and parallel hybrids at every ridge scored on the held-out end of the record, "
         "the simplest within one standard error of the best refitted; the PI-ESN-a is the "
-        "dissertation's model (physics teacher forcing), its readouts and the ESN's through the same rule.",
+        "dissertation's model (physics teacher forcing, trust gate).",
     ]
     if fits:
         notes.append(f"four-tank PI-ESN-a fit with estimated parameters (Nx 400, 2000 "

@@ -4,10 +4,9 @@ The dissertation's method (:func:`sklearn_piesn._piesn_fit.fit_physics_informed`
 solves the physics forward over the collocation inputs in segments, each
 started from a state of the record (:class:`_Plan`), teacher-forces the
 reservoir along them (:func:`_segment`) and judges a readout by its free run
-over them: without a held-out stretch, how far it leaves the envelope of
-the states (:func:`_envelope_excess`) and how closely it follows the
-physics-solved trajectory (:func:`_best_by_physics`); with one, the rule of
-:mod:`~sklearn_piesn.training._pi_rule` decides.
+over them: how far it leaves the envelope of the states
+(:func:`_envelope_excess`) and, on the held-out end of the record, the
+checks of :func:`_held_out_checks`.
 """
 
 from dataclasses import dataclass
@@ -19,8 +18,8 @@ from .._teacher_forcing import TeacherForcedSequence
 
 __all__ = ["ENVELOPE_TOLERANCE"]
 
-#: Largest excursion (in spans) outside the envelope that the collocation free
-#: run of a readout chosen without held-out data may reach.
+#: Largest excursion (in spans) outside the envelope that a chosen readout's
+#: collocation free run may reach.
 ENVELOPE_TOLERANCE = 0.25
 
 
@@ -95,13 +94,15 @@ def _segment_plans(est, U_seq, colloc, n_head):
                 final.append(_Plan(j, w - 1, u[w - 1], u[w:]))
     validation = None
     if n_head is not None:
-        # the held-out stretch and the collocation inputs after it, solved
-        # from the head's last state: the physics rows of the candidates
+        # the held-out stretch, the collocation inputs after it (fitted), and
+        # a stability probe across the input range (held out of the fit)
         after = [u_f for i, u_f in enumerate(colloc)
                  if (i if len(colloc) == len(U_seq) else last) == last]
         fitted = np.concatenate([U_seq[last][n_head:]] + after[:1])
-        validation = _Plan(last, n_head - 1, U_seq[last][n_head - 1], fitted,
-                           n_fit=len(fitted))
+        sc = est.input_scaler_
+        probe = sc.inverse_transform(_probe(sc.transform(after[0] if after else fitted)))
+        validation = _Plan(last, n_head - 1, U_seq[last][n_head - 1],
+                           np.concatenate([fitted, probe]), n_fit=len(fitted))
     return _Plans(final, validation)
 
 
@@ -117,21 +118,46 @@ def _segment(plan, rows, X_s, est):
                    plan.U_phys)
 
 
-def _probe(U_s, box_s):
+def _held_out_checks(net, U_s, X_head_s, X_full_s, n_head, plans, est, lo_s, hi_s, reference):
+    """Held-out checks of the physics candidates and of the plain ESN.
+
+    The history is the head of the last sequence; the held-out stretch its
+    end (measured outputs; unmeasured columns are not scored); the probe the
+    collocation inputs that follow, forwards and backwards.
+    """
+    from .._refinement import HeldOutCheck
+
+    from .._free_run import _probe_segments
+
+    tail_U, tail_X = U_s[n_head:], X_full_s[n_head:]
+    probe = est.input_scaler_.transform(plans.validation.U_phys[len(tail_U):])
+    hist_U, hist_X = U_s[:n_head], X_head_s[:n_head]
+    # restarted segments of the probe, from the state after the collocation inputs
+    at = plans.validation.n_fit - len(tail_U)
+    n = probe.shape[1]
+    restarts = _probe_segments(probe[:at] if at > 0 else tail_U, np.zeros(n), np.ones(n))
+    common = dict(U_restarts=restarts, restart_at=at)
+    return (HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, reference,
+                         **common),
+            HeldOutCheck(net, hist_U, hist_X, tail_U, tail_X, probe, lo_s, hi_s, **common))
+
+
+def _probe(U_s):
     """Scaled inputs of a stability probe after a segment: every corner of the
-    input box ``box_s = (lo, hi)`` (scaled), then 1000 steps of random levels
-    across it, each input held for its typical hold in the segment, as the
-    second half of the scorers' probe (:func:`sklearn_piesn._free_run._probe_inputs`)."""
+    input range (scaled [0, 1]), then 1000 steps of random levels across it,
+    each input held for its typical hold in the segment, as the second half
+    of the scorers' probe (:func:`sklearn_piesn._free_run._probe_inputs`)."""
     from .._free_run import _probe_inputs
 
-    return _probe_inputs(U_s, 1000, box_s[0], box_s[1], replay=False)
+    n = U_s.shape[1]
+    return _probe_inputs(U_s, 1000, np.zeros(n), np.ones(n), replay=False)
 
 
-def _envelope_excess(net, segments, W_out, lo_s, hi_s, box_s):
+def _envelope_excess(net, segments, W_out, lo_s, hi_s):
     """Largest excursion (in spans) of the collocation free runs and their probes."""
     worst = 0.0
     for seg in segments:
-        U = np.concatenate([seg.U_s, _probe(seg.U_s, box_s)])
+        U = np.concatenate([seg.U_s, _probe(seg.U_s)])
         _, Y = net.free_run(U, seg.x0, seg.y0, W_out)
         with np.errstate(all="ignore"):
             e = np.maximum(np.maximum(lo_s - Y, Y - hi_s), 0.0) / (hi_s - lo_s)
@@ -141,15 +167,16 @@ def _envelope_excess(net, segments, W_out, lo_s, hi_s, box_s):
     return worst
 
 
-def _best_by_physics(net, segments, candidates, trajectories, scaler, lo_s, hi_s, box_s):
-    """Without held-out data: the candidate whose free run follows the physics best.
+def _stays_in_envelope(net, segments, W_out, lo_s, hi_s):
+    """Whether the collocation free runs and their probes stay within the tolerance."""
+    return _envelope_excess(net, segments, W_out, lo_s, hi_s) <= ENVELOPE_TOLERANCE
 
-    Among those whose collocation free runs and their probes over the scaled
-    input box ``box_s`` stay within :data:`ENVELOPE_TOLERANCE` of the envelope.
-    """
+
+def _best_by_physics(net, segments, candidates, trajectories, scaler, lo_s, hi_s):
+    """Without held-out data: the candidate whose free run follows the physics best."""
     best, best_dev = None, np.inf
     for cand in candidates:
-        if _envelope_excess(net, segments, cand.W_out, lo_s, hi_s, box_s) > ENVELOPE_TOLERANCE:
+        if not _stays_in_envelope(net, segments, cand.W_out, lo_s, hi_s):
             continue
         dev = np.mean(np.concatenate([
             ((net.free_run(s.U_s, s.x0, s.y0, cand.W_out)[1] - scaler.transform(t)) ** 2).ravel()

@@ -51,12 +51,7 @@ user's equations: the physics alone with the estimated parameters (the user
 marked them uncertain), then with the user's, then the hybrids with the physics as their backbone from the
 strongest ridge to the weakest (a strong ridge is the physics alone), then
 the input hybrid (the physics only drives its reservoir), then the plain ESN,
-which keeps none of the physics.  The PI-ESN-a's readouts
-(:mod:`~sklearn_piesn.training._pi_rule`) come after the plain ESN: each is
-the ESN's ridge regression with physics-solved rows added, an assumption
-beyond the measured data, so the lighter the physics rows, the simpler, and
-a physics-taught readout replaces the ESN only where it predicts the held-out
-end significantly better.  So a correction that predicts a short, noisy held-out
+which keeps none of the physics.  So a correction that predicts a short, noisy held-out
 stretch insignificantly better than the physics does not replace it, while a
 missing term that the physics cannot explain is corrected.
 """
@@ -76,7 +71,7 @@ N_BLOCKS = 10
 #: Fewest held-out steps of a sequence, and fewest steps before them beyond
 #: the washout: below 20 steps, the 10 blocks of the standard error hold one
 #: or two steps each and the error of a free run is mostly its first steps'.
-#: (The PI-ESN-a's fit uses the same floor.)
+#: (The PI-ESN-a's trust decision uses the same floor.)
 MIN_HELD_OUT = 20
 #: The hybrid variants from the one closest to the physics to the farthest.
 _VARIANT_ORDER = ("output", "parallel", "full", "input")
@@ -90,13 +85,10 @@ class CandidateScore:
     ----------
     name : str
         E.g. ``"ESN"``, ``"physics (estimated)"``, ``"output hybrid"``.
-    kind : {"esn", "physics", "hybrid", "pi"}
-        ``"pi"``: a readout of the PI-ESN-a, taught by the physics-solved
-        rows (:class:`~sklearn_piesn.PhysicsInformedESNRegressor`).
-    variant : str, float or None
+    kind : {"esn", "physics", "hybrid"}
+    variant : str or None
         The hybrid variant; for ``kind="physics"`` ``"user"`` or
-        ``"estimated"``; for ``kind="pi"`` the weight ``w`` of the physics
-        rows.
+        ``"estimated"``.
     ridge : float or None
         The readout's ridge (None for the physics alone).
     held_out_error : float
@@ -184,7 +176,7 @@ class ModelChoice:
         """A line per kind: the best candidate of each and its score."""
         rows = []
         for kind, variant in [("esn", None), ("physics", "user"), ("physics", "estimated"),
-                              ("hybrid", None), ("pi", None)]:
+                              ("hybrid", None)]:
             c = self.best(kind, variant)
             if c is not None:
                 bound = "" if c.probed else ">= "
@@ -215,15 +207,6 @@ def simplicity(c):
     if c.kind == "hybrid":
         # no physics backbone: a strong ridge is no physics either
         return (2, -float(np.log10(max(c.ridge, 1e-300))), 0)
-    if c.kind == "pi":
-        # a PI-ESN-a readout is the plain ESN's ridge regression with the
-        # physics-solved rows added at weight w: the less weight, the fewer
-        # assumptions beyond the measured data (w = 0 is the ESN).  With the
-        # heavier readouts first, a physics 15% off that the short held-out
-        # stretch could not tell from the ESN won, and ended more than 10%
-        # worse than the ESN over the test in 4-7 of 10 runs of the mismatch
-        # study's frozen scenarios
-        return (4, float(c.variant), -float(np.log10(max(c.ridge, 1e-300))))
     return (3, 0.0, 0)
 
 
