@@ -315,10 +315,11 @@ def solve_forward(residual, x0, U_drive, scale):
         return X[:, 0] if single else X
     scale = np.asarray(scale, dtype=float)
     backend = numpy_backend(residual, x[:1], U[0, :1])
-    A_inv = chord_matrix(residual, x[:1].copy(), U[0, :1], scale, backend)
     step = plant_step(residual)
     if step is not None:
+        # the plant's own step needs no chord matrix
         return _advance(step, residual, x, U, X, scale, backend, single)
+    A_inv = chord_matrix(residual, x[:1].copy(), U[0, :1], scale, backend)
     updates = 1
     with np.errstate(all="ignore"):
         for n in range(n_steps):

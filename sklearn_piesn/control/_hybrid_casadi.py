@@ -14,6 +14,7 @@ import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
 from .._backend import symbolic
+from .._rollout import EXPLICIT_SCHEMES
 from ..training._hybrid_start import require_history
 from ._common import import_casadi
 
@@ -39,7 +40,7 @@ def _physics_function(step, n_states, n_inputs, ca):
     s, u = ca.SX.sym("s", n_states), ca.SX.sym("u", n_inputs)
     plant = getattr(step.residual, "plant", None)
     scheme = getattr(step.residual, "scheme", None)
-    if step.explicit and plant is not None and scheme in ("euler", "rk4"):
+    if step.explicit and plant is not None and scheme in EXPLICIT_SCHEMES:
         nxt = np.asarray(plant.advance(symbolic(s), symbolic(u), step.residual.dt, scheme))
         return ca.Function("physics", [s, u], [ca.vertcat(*nxt.reshape(-1).tolist())],
                            ["s", "u"], ["s_next"])
