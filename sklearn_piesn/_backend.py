@@ -111,21 +111,34 @@ class _NumpyNamespace:
     @staticmethod
     def cast(*arrays):
         """Convert every argument to a float numpy array."""
-        return tuple(np.asarray(a, dtype=float) for a in arrays)
+        # float arrays pass through untouched (a list, not a generator: a
+        # physics step per network step pays this call)
+        return tuple([a if type(a) is np.ndarray and a.dtype is _FLOAT
+                      else np.asarray(a, dtype=float) for a in arrays])
 
     @staticmethod
     def stack(components):
         """Stack the components of dy/dt along a new last axis."""
-        components = [np.asarray(c) for c in components]
-        shape = components[0].shape
-        if any(c.shape != shape for c in components):
-            # a component may not depend on every batched argument
-            # (dh1/dt = h2 ignores u), so broadcast before stacking
-            components = np.broadcast_arrays(*components)
+        first = components[0]
+        alike = type(first) is np.ndarray
+        if alike:
+            shape, dtype = first.shape, first.dtype
+            for c in components:
+                if type(c) is not np.ndarray or c.shape != shape or c.dtype is not dtype:
+                    alike = False
+                    break
+        if not alike:
+            components = [np.asarray(c) for c in components]
             shape = components[0].shape
+            if any(c.shape != shape for c in components):
+                # a component may not depend on every batched argument
+                # (dh1/dt = h2 ignores u), so broadcast before stacking
+                components = np.broadcast_arrays(*components)
+                shape = components[0].shape
+            dtype = np.result_type(*components)
         # filled column by column: the values of np.stack, without its
         # per-call overhead, which a physics step per network step pays
-        out = np.empty(shape + (len(components),), dtype=np.result_type(*components))
+        out = np.empty(shape + (len(components),), dtype=dtype)
         for i, c in enumerate(components):
             out[..., i] = c
         return out
@@ -207,6 +220,7 @@ class _CasadiNamespace:
 
 
 _NUMPY = _NumpyNamespace()
+_FLOAT = np.dtype(float)
 _TORCH = None
 _CASADI = None
 
@@ -240,7 +254,10 @@ def namespace(*arrays):
     (3, 2)
     """
     global _TORCH, _CASADI
-    if all(type(a) is np.ndarray and a.dtype.kind == "f" for a in arrays):
+    for a in arrays:
+        if type(a) is not np.ndarray or a.dtype.kind != "f":
+            break
+    else:
         # the simulator's case, once per step: no tensor or symbol to look for
         return _NUMPY
     if any(is_symbolic(a) for a in arrays):

@@ -149,6 +149,54 @@ def test_batched_rows_run_as_each_row_alone(variant):
         assert_allclose(batch[k], one, rtol=1e-10, atol=1e-10)
 
 
+def _run_by_the_equations(net, W_out, x0, s0, u0, U):
+    """The free run of one row, transcribed from the module's equations in scaled units."""
+    res, obs = net.reservoir, net.observed
+    z = lambda s: (s - net.s_offset) / net.s_scale          # noqa: E731
+    x, s, u, out = x0.copy(), s0.copy(), u0.copy(), []
+    for u_n in U:
+        p = net.physics(s[None], u[None])[0]
+        u_s = (u_n - net.u_offset) / net.u_scale
+        pre = res.W_in @ u_s + res.W @ x + res.W_b
+        if net.feedback:
+            pre += res.W_fb @ z(s)[obs]
+        if net.physics_drives_reservoir:
+            pre += net.W_p @ z(p)
+        x = (1 - res.leak_rate) * x + res.leak_rate * np.tanh(pre)
+        phi = np.concatenate([x, z(p) if net.backbone else [], u_s if net.readout_input else [],
+                              [1.0] if net.fit_intercept else []])
+        z_obs = W_out @ phi + (z(p)[obs] if net.backbone else 0.0)
+        s_new = p.copy()
+        s_new[obs] = z_obs * net.s_scale[obs] + net.s_offset[obs]
+        out.append(s_new)
+        s, u = (s_new if net.feedback else p), u_n
+    return np.array(out)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_the_free_run_is_the_modules_equations_for_shared_and_per_row_readouts(variant):
+    # The run folds the scalings into its matrices and steps one row vector;
+    # a line-by-line transcription of the equations must give the same
+    # states, with one readout for every row and with one readout per row.
+    d = _leaky_tank(observed=("h1", "h2"))
+    est = _fit(d, hybrid=variant, correction_ridge=1e-3, readout_input=True,
+               fit_intercept=True, validation_fraction=0.0, observed_states=[0, 1])
+    net, W = est.hybrid_network_, est.W_correction_
+    start = net.warm_up(d.U_train, est.reconstructed_states_[0]).repeat(3)
+    rng = np.random.default_rng(1)
+    W_rows = W * (1.0 + 0.3 * rng.standard_normal((3,) + W.shape))
+    U = np.stack([d.U_test[:60], d.U_test[60:120], d.U_test[120:180]], axis=1)
+    S_shared = net.run(W, start, U)[0]
+    S_rows = net.run(W_rows, start, U)[0]
+    for k in range(3):
+        args = (start.x[k], start.s[k], start.u[k], U[:, k])
+        assert_allclose(S_shared[:, k], _run_by_the_equations(net, W, *args),
+                        rtol=1e-9, atol=1e-9)
+        assert_allclose(S_rows[:, k], _run_by_the_equations(net, W_rows[k], *args),
+                        rtol=1e-9, atol=1e-9)
+    assert np.abs(S_rows[:, 0] - S_shared[:, 0]).max() > 1e-6
+
+
 @pytest.mark.parametrize("variant, readout_input, fit_intercept",
                          [("full", False, False), ("output", True, True),
                           ("input", True, False), ("full", False, True)])

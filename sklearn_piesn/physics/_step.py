@@ -138,25 +138,42 @@ class PhysicsStep:
         u2 = (u if u.shape[:-1] == shape[:-1] else np.broadcast_to(
             u, shape[:-1] + u.shape[-1:])).reshape(-1, u.shape[-1])
         with np.errstate(all="ignore"):
-            if self.explicit:
-                plant_step = self._plant_step
-                if plant_step is not None:
-                    # a plant's explicit scheme is its own step, projected into
-                    # its domain as the simulator does (Plant.advance)
-                    return plant_step(x2, u2).reshape(shape)
-                r = call_residual(self.residual, x2, x2, u2, self.backend)
-                return (x2 - r).reshape(shape)
-            nxt = x2.copy()
-            for _ in range(MAX_CHORD):
-                r = call_residual(self.residual, nxt, x2, u2, self.backend)
-                done = np.abs(r) <= _TOL * (np.abs(nxt) + self.scale)
-                if np.all(done | ~np.isfinite(r)):
-                    break
-                nxt = nxt - r @ self.A_inv.T
-            else:
-                # slow contraction: a full solve of the rows, fresh chord matrices
-                nxt = self._solve_rows(x2, u2)
-        return nxt.reshape(shape)
+            return self.rows(x2, u2).reshape(shape)
+
+    def rows(self, x, u):
+        """:meth:`__call__` on rows, for a caller that steps them many times.
+
+        It leaves out what a free run does once for all its steps: the
+        reshaping to rows, and the floating-point error state, which the
+        caller holds at ``np.errstate(all="ignore")`` (a state outside the
+        residual's domain steps to non-finite values, which the caller
+        scores).
+
+        Parameters
+        ----------
+        x : ndarray of shape (n_rows, n_states)
+        u : ndarray of shape (n_rows, n_inputs)
+
+        Returns
+        -------
+        x_next : ndarray of shape (n_rows, n_states)
+        """
+        if self.explicit:
+            plant_step = self._plant_step
+            if plant_step is not None:
+                # a plant's explicit scheme is its own step, projected into
+                # its domain as the simulator does (Plant.advance)
+                return plant_step(x, u)
+            return x - call_residual(self.residual, x, x, u, self.backend)
+        nxt = x.copy()
+        for _ in range(MAX_CHORD):
+            r = call_residual(self.residual, nxt, x, u, self.backend)
+            done = np.abs(r) <= _TOL * (np.abs(nxt) + self.scale)
+            if np.all(done | ~np.isfinite(r)):
+                return nxt
+            nxt = nxt - r @ self.A_inv.T
+        # slow contraction: a full solve of the rows, fresh chord matrices
+        return self._solve_rows(x, u)
 
     @cached_property
     def _plant_step(self):

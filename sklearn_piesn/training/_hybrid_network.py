@@ -291,73 +291,175 @@ class HybridNetwork:
         n_steps = U.shape[0]
         shape = (n_steps,) + state.s.shape
         S, P = np.empty(shape), np.empty(shape)
-        x, s, u = state.x.copy(), state.s.copy(), state.u.copy()
-        res = self.reservoir
-        keep, leak = 1.0 - res.leak_rate, res.leak_rate
-        per_row = W_out.ndim == 3
-        obs = self.observed
-        n_x = res.n_units
-        # the readout split by feature: the state, the physics prediction, the rest
-        W_x = W_out[..., :n_x]
-        W_z = W_out[..., n_x:n_x + len(self.s_scale)] if self.backbone else None
-        W_rest = W_out[..., n_x + (len(self.s_scale) if self.backbone else 0):]
-        W_T = np.ascontiguousarray(res.W.T)
-        W_fb_T = np.ascontiguousarray(res.W_fb.T)
-        W_p_T = np.ascontiguousarray(self.W_p.T)
+        lay = _RunLayout.of(self, W_out)
         U_s = (U - self.u_offset) / self.u_scale
-
-        def apply(Wpart, v):
-            return np.einsum("rof,rf->ro", Wpart, v) if per_row else v @ Wpart.T
-
-        def apply_all(Wpart, V, per_row):
-            return np.einsum("rof,trf->tro", Wpart, V) if per_row else V @ Wpart.T
-
         # what does not depend on the state, for every step at once (the
-        # input's drive and the readout's input and intercept terms)
-        # (per step instead when that would be large: a batch's drive is
-        # steps x rows x N_x floats)
-        small = U_s.shape[0] * U_s.shape[1] * n_x <= 2 ** 21
-        U_drive = U_s @ res.W_in.T + res.W_b if small else None
-        rest = (apply_all(W_rest, readout_features(np.zeros(U_s.shape[:-1] + (0,)), U_s,
-                                                   self.readout_input, self.fit_intercept),
-                          per_row) if W_rest.shape[-1] else None)
-        o_off, o_sc = self.s_offset[obs], self.s_scale[obs]
-        # every state measured, in order: the outputs are the whole state, and
-        # the per-step fancy indexing below is a plain view (the same values)
-        every = np.array_equal(obs, np.arange(len(self.s_scale)))
-        # the fed-back measured states, scaled: the model's own at the last step
-        z_fed = (s[:, obs] - o_off) / o_sc
+        # input's drive, the readout's input and intercept terms and the
+        # scalings' offsets), per step instead where a batch's drive
+        # (steps x rows x N_x floats) would be large
+        small = U_s.shape[0] * U_s.shape[1] * lay.n_x <= 2 ** 21
+        W_in_T = self.reservoir.W_in.T
+        U_drive = U_s @ W_in_T + lay.drive_offset if small else None
+        out_offset = lay.output_offset(U_s)
+        obs, every = self.observed, lay.every
+        keep, leak = lay.keep, lay.leak
+        # the run's whole state in one row vector per row: the reservoir, the
+        # physics prediction and the fed-back measured states side by side,
+        # so that the reservoir's drive and the readout are one product each
+        v = np.zeros((state.s.shape[0], lay.width))
+        x = v[:, lay.x]
+        x[...] = state.x
+        if lay.fed is not None:
+            v[:, lay.fed] = state.s[:, obs]
+        v_drive, v_read = v[:, lay.drive], v[:, lay.read]
+        v_p = v[:, lay.p]
+        v_fed = None if lay.fed is None else v[:, lay.fed]
+        v_read_col = v_read[:, :, None]
+        M_drive, W_read, W_read_T, per_row = lay.M_drive, lay.W_read, lay.W_read_T, lay.per_row
+        drive = np.empty(x.shape)
+        y_obs = None if every else np.empty(state.s.shape[:1] + (len(obs),))
+        step = self.physics.rows
+        s = state.s.copy()
+        u = np.broadcast_to(state.u, state.s.shape[:1] + state.u.shape[1:]).copy()
         with np.errstate(all="ignore"):
             for n in range(n_steps):
-                p = self.physics(s, u)
-                z_p = (p - self.s_offset) / self.s_scale
-                z_obs = z_p if every else z_p[:, obs]
-                drive = x @ W_T
-                drive += U_drive[n] if small else U_s[n] @ res.W_in.T + res.W_b
-                if self.feedback:
-                    drive += z_fed @ W_fb_T
-                if self.physics_drives_reservoir:
-                    drive += z_p @ W_p_T
-                np.tanh(drive, out=drive)
-                x = keep * x + leak * drive if keep else drive
-                corr = apply(W_x, x)
-                if W_z is not None:
-                    corr += apply(W_z, z_p)
-                if rest is not None:
-                    corr += rest[n]
-                if self.backbone:
-                    corr += z_obs
-                out = S[n]
-                if every:
-                    np.multiply(corr, o_sc, out=out)
-                    out += o_off
-                else:
-                    out[:] = p
-                    out[:, obs] = corr * o_sc + o_off
+                p = step(s, u)
                 P[n] = p
-                if self.feedback:
-                    s, z_fed = out, corr
+                v_p[...] = p
+                np.dot(v_drive, M_drive, out=drive)
+                drive += U_drive[n] if small else U_s[n] @ W_in_T + lay.drive_offset
+                np.tanh(drive, out=drive)
+                if keep:
+                    x *= keep
+                    drive *= leak
+                    x += drive
+                else:
+                    x[...] = drive
+                out = S[n]
+                y = out if every else y_obs
+                if per_row:
+                    np.matmul(W_read, v_read_col, out=y[:, :, None])
+                else:
+                    np.dot(v_read, W_read_T, out=y)
+                y += out_offset[n]
+                if not every:
+                    out[...] = p
+                    out[:, obs] = y
+                if v_fed is not None:
+                    v_fed[...] = y
+                    s = out
                 else:
                     s = p
                 u = U[n]
-        return S, P, RunState(x, s.copy(), u.copy())
+        return S, P, RunState(x.copy(), s.copy(), u.copy())
+
+
+@dataclass(frozen=True)
+class _RunLayout:
+    """A free run's matrices in physical units, and where each part of its state lies.
+
+    The run keeps one row vector ``v`` per row that holds the reservoir state
+    ``x``, the physics prediction ``p`` and, for the feedback variants, the
+    fed-back measured states ``y``, all in the units they are stepped in.  The
+    scalings ``z = (s - o) / c`` are folded into the matrices and constant
+    terms (:math:`W^p z(p) = (W^p / c) p - W^p o / c`, and the backbone's
+    :math:`C z(p)` returns as :math:`C p` in physical units), so one step is
+    the physics, one product for the drive of ``x`` and one for the readout:
+    the same equations as the module's, to rounding.  The blocks are ordered
+    so that both products read one contiguous slice of ``v``: the drive's
+    blocks that the readout does not read, then those both read (``x``, and
+    ``p`` when it drives the reservoir and is the backbone), then the
+    readout's own.
+    """
+
+    n_x: int
+    width: int
+    x: slice
+    p: slice
+    fed: object
+    drive: slice
+    read: slice
+    M_drive: np.ndarray
+    drive_offset: np.ndarray
+    W_read: np.ndarray
+    W_read_T: object
+    read_offset: np.ndarray
+    W_rest: object
+    out_scale: np.ndarray
+    readout_input: bool
+    fit_intercept: bool
+    per_row: bool
+    every: bool
+    keep: float
+    leak: float
+
+    @classmethod
+    def of(cls, net, W_out):
+        res = net.reservoir
+        n_x, n_s = res.n_units, len(net.s_scale)
+        obs = net.observed
+        o_sc, o_off = net.s_scale[obs], net.s_offset[obs]
+        per_row = W_out.ndim == 3
+        W_x = W_out[..., :n_x] * o_sc[:, None]
+        n_z = n_s if net.backbone else 0
+        W_rest = W_out[..., n_x + n_z:]
+        # blocks: (name, width, drive weights (width, N_x) or None, readout
+        # weights (..., n_obs, width) or None)
+        blocks = {"x": (n_x, res.W.T, W_x)}
+        drive_offset = res.W_b.copy()
+        if net.feedback:
+            blocks["fed"] = (len(obs), (res.W_fb / o_sc).T, None)
+            drive_offset = drive_offset - res.W_fb @ (o_off / o_sc)
+        W_pd = None
+        if net.physics_drives_reservoir:
+            W_pd = (net.W_p / net.s_scale).T
+            drive_offset = drive_offset - net.W_p @ (net.s_offset / net.s_scale)
+        W_pr = None
+        read_offset = o_off * np.ones(W_out.shape[:-1])
+        if net.backbone:
+            W_z = W_out[..., n_x:n_x + n_s]
+            W_pr = W_z * (o_sc[:, None] / net.s_scale)
+            W_pr[..., np.arange(len(obs)), obs] += 1.0
+            read_offset = -o_sc * (W_z @ (net.s_offset / net.s_scale))
+        blocks["p"] = (n_s, W_pd, W_pr)
+        only_drive = [b for b, (_, d, r) in blocks.items() if d is not None and r is None]
+        both = [b for b, (_, d, r) in blocks.items() if d is not None and r is not None]
+        only_read = [b for b, (_, d, r) in blocks.items() if d is None and r is not None]
+        order = only_drive + both + only_read
+        at, slots = 0, {}
+        for b in order:
+            slots[b] = slice(at, at + blocks[b][0])
+            at += blocks[b][0]
+        drive_blocks, read_blocks = only_drive + both, both + only_read
+        n_drive = sum(blocks[b][0] for b in drive_blocks)
+        M_drive = np.ascontiguousarray(np.vstack([blocks[b][1] for b in drive_blocks]))
+        W_read = np.concatenate([blocks[b][2] for b in read_blocks], axis=-1)
+        return cls(
+            n_x=n_x, width=at, x=slots["x"], p=slots["p"], fed=slots.get("fed"),
+            drive=slice(0, n_drive), read=slice(n_drive - sum(blocks[b][0] for b in both),
+                                                n_drive + sum(blocks[b][0]
+                                                              for b in only_read)),
+            M_drive=M_drive, drive_offset=drive_offset,
+            W_read=np.ascontiguousarray(W_read),
+            W_read_T=None if per_row else np.ascontiguousarray(W_read.T),
+            read_offset=read_offset, W_rest=W_rest if W_rest.shape[-1] else None,
+            out_scale=o_sc, readout_input=net.readout_input,
+            fit_intercept=net.fit_intercept, per_row=per_row,
+            every=bool(np.array_equal(obs, np.arange(n_s))),
+            keep=1.0 - res.leak_rate, leak=res.leak_rate)
+
+    def output_offset(self, U_s):
+        """The readout's state-independent part at each step, physical units.
+
+        Shape (n_steps, n_rows or 1, n_observed): the scalings' offsets, and
+        the scaled input and intercept terms where the readout has them.
+        """
+        off = self.read_offset
+        if self.W_rest is None:
+            rows = off.shape if off.ndim == 2 else (1,) + off.shape
+            return np.broadcast_to(off, (U_s.shape[0],) + rows)
+        feats = readout_features(np.zeros(U_s.shape[:-1] + (0,)), U_s, self.readout_input,
+                                 self.fit_intercept)
+        rest = (np.einsum("rof,trf->tro", self.W_rest, feats) if self.per_row
+                else feats @ self.W_rest.T)
+        return rest * self.out_scale + off
