@@ -215,10 +215,11 @@ def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng):
 def physics_run(step, s0, U_drive):
     """The physics alone from ``s0`` (n_rows, n_states) under ``U_drive`` (T, n_rows, n_u)."""
     X = np.empty(U_drive.shape[:2] + s0.shape[-1:])
-    s = s0
+    s = np.broadcast_to(s0, X.shape[1:])
+    rows = step.rows
     with np.errstate(all="ignore"):
         for n in range(len(U_drive)):
-            s = step(s, U_drive[n])
+            s = rows(s, U_drive[n])
             X[n] = s
     return X
 

@@ -317,6 +317,11 @@ class HybridNetwork:
         v_read_col = v_read[:, :, None]
         M_drive, W_read, W_read_T, per_row = lay.M_drive, lay.W_read, lay.W_read_T, lay.per_row
         drive = np.empty(x.shape)
+        # two or three rows (the rule's probes of its closest candidates):
+        # one matrix-vector product per row, which measured 1.3-1.8 x faster
+        # than OpenBLAS's matrix product of so few rows at N_x 200-400
+        n_rows = x.shape[0]
+        by_row = n_rows in (2, 3)
         y_obs = None if every else np.empty(state.s.shape[:1] + (len(obs),))
         step = self.physics.rows
         s = state.s.copy()
@@ -326,7 +331,11 @@ class HybridNetwork:
                 p = step(s, u)
                 P[n] = p
                 v_p[...] = p
-                np.dot(v_drive, M_drive, out=drive)
+                if by_row:
+                    for r in range(n_rows):
+                        np.dot(v_drive[r], M_drive, out=drive[r])
+                else:
+                    np.dot(v_drive, M_drive, out=drive)
                 drive += U_drive[n] if small else U_s[n] @ W_in_T + lay.drive_offset
                 np.tanh(drive, out=drive)
                 if keep:
