@@ -315,7 +315,8 @@ class HybridNetwork:
         v_p = v[:, lay.p]
         v_fed = None if lay.fed is None else v[:, lay.fed]
         v_read_col = v_read[:, :, None]
-        M_drive, W_read, W_read_T, per_row = lay.M_drive, lay.W_read, lay.W_read_T, lay.per_row
+        M_drive, W_read, per_row = lay.M_drive, lay.W_read, lay.per_row
+        W_read_T = None if per_row else np.ascontiguousarray(W_read.T)
         drive = np.empty(x.shape)
         # two or three rows (the rule's probes of its closest candidates):
         # one matrix-vector product per row, which measured 1.3-1.8 x faster
@@ -391,7 +392,6 @@ class _RunLayout:
     M_drive: np.ndarray
     drive_offset: np.ndarray
     W_read: np.ndarray
-    W_read_T: object
     read_offset: np.ndarray
     W_rest: object
     out_scale: np.ndarray
@@ -440,17 +440,14 @@ class _RunLayout:
             slots[b] = slice(at, at + blocks[b][0])
             at += blocks[b][0]
         drive_blocks, read_blocks = only_drive + both, both + only_read
-        n_drive = sum(blocks[b][0] for b in drive_blocks)
         M_drive = np.ascontiguousarray(np.vstack([blocks[b][1] for b in drive_blocks]))
         W_read = np.concatenate([blocks[b][2] for b in read_blocks], axis=-1)
         return cls(
             n_x=n_x, width=at, x=slots["x"], p=slots["p"], fed=slots.get("fed"),
-            drive=slice(0, n_drive), read=slice(n_drive - sum(blocks[b][0] for b in both),
-                                                n_drive + sum(blocks[b][0]
-                                                              for b in only_read)),
+            drive=slice(0, slots[drive_blocks[-1]].stop),
+            read=slice(slots[read_blocks[0]].start, at),
             M_drive=M_drive, drive_offset=drive_offset,
             W_read=np.ascontiguousarray(W_read),
-            W_read_T=None if per_row else np.ascontiguousarray(W_read.T),
             read_offset=read_offset, W_rest=W_rest if W_rest.shape[-1] else None,
             out_scale=o_sc, readout_input=net.readout_input,
             fit_intercept=net.fit_intercept, per_row=per_row,
