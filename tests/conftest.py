@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pytest
 
@@ -35,3 +37,26 @@ def linear_data():
 @pytest.fixture
 def mimo_data():
     return nonlinear_plant(1500)
+
+
+def pytest_configure(config):
+    """One BLAS and one torch thread in each pytest-xdist worker.
+
+    The default run spreads the tests over one worker process per core
+    (``-n auto`` in pyproject.toml).  Each worker's libraries would start a
+    thread per core as well, so that two workers on two cores ran four busy
+    threads: the run took 397 s that way against 506 s in one process.  The
+    environment variables reach the subprocesses the tests start (the CLI,
+    dask's workers, PostgreSQL's clients); threadpoolctl and torch limit the
+    libraries this worker has already loaded.
+    """
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    import torch
+
+    torch.set_num_threads(1)

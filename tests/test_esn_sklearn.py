@@ -18,9 +18,22 @@ SEQUENCE_XFAILS = {
     ),
 }
 
-def decay_residual(y_next, y, u):
-    """Euler residual of dy/dt = -y at dt = 0.1: defined for any output count."""
-    return y_next - 0.9 * y
+class DecayResidual:
+    """Euler residual of dy/dt = -y at dt = 0.1: defined for any output count.
+
+    A class rather than a function so that its repr, and with it the test ids
+    that ``parametrize_with_checks`` builds from the estimators' reprs, holds
+    no memory address: pytest-xdist's workers must collect the same ids.
+    """
+
+    def __call__(self, y_next, y, u):
+        return y_next - 0.9 * y
+
+    def __repr__(self):
+        return "decay_residual"
+
+
+decay_residual = DecayResidual()
 
 
 def _expected_failed_checks(estimator):
