@@ -86,9 +86,11 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     ``fit`` decides by **one rule** which model to use: the plain ESN on the
     same reservoir, the physics alone (the user's parameters and the
     estimated ones) and every hybrid variant at every ridge of the grid are
-    fitted on the head of the record and free-run over its held-out end,
-    each scored by its normalised error, charged for leaving the plant's
-    envelope on a stability probe.  The simplest candidate within one
+    fitted on the record without a held-out block and free-run over it, in
+    four blocked folds (the end of each sequence and the blocks of its length
+    before it, :mod:`sklearn_piesn.training._folds`), each scored by its
+    normalised error, charged for leaving the plant's envelope on a
+    stability probe.  The simplest candidate within one
     standard error of the best (the one-standard-error rule; simplest: the
     estimated physics, the user's physics, the backbone hybrids from the
     strongest ridge to the weakest, the input hybrid, the ESN) wins and is
@@ -139,7 +141,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     estimate_parameters : {"auto", True, False}, default="auto"
         Whether to estimate the residual's trainable parameters.
     validation_fraction : float in [0, 0.5), default=0.2
-        Fraction of each sequence held out for the rule (at least 20 steps).
+        Fraction of each sequence held out for the rule (at least 20 steps):
+        its end, and in the rule's later folds the blocks of that length
+        before it.
         0 holds nothing out: the model is then the ``hybrid`` variant named
         (``"auto"``: ``"output"``) at ``correction_ridge`` (``"auto"``: 1e-1,
         the middle of the grid), and :attr:`model_choice_` says so; so is it,
@@ -308,7 +312,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             data = HybridData(U_seq, Y_seq, obs, n, split, self.input_scaler_.lo_,
                               self.input_scaler_.hi_,
                               np.vstack(colloc) if colloc else None, esn, step_of, scale)
-            choice = score_candidates(build, settings, data, head, self.residual,
+            choice = score_candidates(build, settings, data, head, full, self.residual,
                                       self.output_envelope_, rng)
         else:
             choice = unvalidated_choice(settings)

@@ -5,8 +5,9 @@
    record (multiple shooting, :mod:`sklearn_piesn._estimation`), on the head
    for the candidates and on the whole record for the refit;
 3. :func:`score_candidates`: where the free runs start (:func:`choose_start`),
-   then every candidate fitted on the head and scored on the held-out end
-   (:mod:`~sklearn_piesn.training._rule`);
+   then every candidate fitted without each fold's blocks and scored on them,
+   the held-out ends and the blocks before them
+   (:mod:`~sklearn_piesn.training._folds`, :mod:`~sklearn_piesn.training._rule`);
 4. :func:`fit_readout`: the winner's readout on the whole record.
 
 :class:`HybridSettings` holds what the estimator's parameters say; nothing
@@ -24,12 +25,14 @@ from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
 from ._hybrid_network import RunState
+from ._folds import blocked_folds
 from ._hybrid_start import history_states
 from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "physics_run", "esn_network",
-           "esn_readout", "make_step", "unvalidated_choice", "choose_start", "smoothed_heads"]
+           "esn_readout", "make_step", "unvalidated_choice", "choose_start", "smoothed_heads",
+           "RecordRows"]
 
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
 #: the best ridge of a correction spans 10^4 between clean and noisy data, and
@@ -186,13 +189,19 @@ def esn_readout(net, settings, U_seq, Y_seq, rng):
                                                   settings.fit_intercept))
 
 
+def _feedback_noise(hybrid, settings, n_steps, rng):
+    """Scaled noise on a sequence's fed-back states (``feedback_noise``), or None."""
+    if not (settings.feedback_noise and hybrid.feedback):
+        return None
+    return rng.normal(0.0, settings.feedback_noise, size=(n_steps, len(hybrid.observed)))
+
+
 def _normal_equations(hybrid, settings, U_seq, S_seq, rng):
     gram = np.zeros((hybrid.n_features, hybrid.n_features))
     cross = np.zeros((hybrid.n_features, len(hybrid.observed)))
     for U, S in zip(U_seq, S_seq):
-        noise = (rng.normal(0.0, settings.feedback_noise, size=(len(U), len(hybrid.observed)))
-                 if settings.feedback_noise and hybrid.feedback else None)
-        rows = hybrid.teacher_forced_rows(U, S, settings.washout, noise)
+        rows = hybrid.teacher_forced_rows(U, S, settings.washout,
+                                          _feedback_noise(hybrid, settings, len(U), rng))
         gram += rows.features.T @ rows.features
         cross += rows.features.T @ rows.targets
     return gram, cross
@@ -423,13 +432,93 @@ def _probe_envelope(families, lo, hi):
     return probe_lo, probe_hi, physics_probes
 
 
-def score_candidates(build, settings, data, physics_head, physics_user, envelope, rng):
-    """Fit every candidate on the head and score it on the held-out end.
+@dataclass(frozen=True)
+class RecordRows:
+    """A hybrid's teacher-forced rows over the whole record, for blocked folds.
 
-    The held-out runs of all candidates come first; the probes then run in
-    order of held-out error, and stop once the next held-out error alone is
-    no lower than the best score so far (a probe only adds to a score), so
-    the winner is the rule's without probing every candidate.
+    A fold's readout is the ridge regression on the record's rows without
+    those of its blocks: the normal equations of the whole record less the
+    blocks' (the rows after a block keep the reservoir state that ran
+    through it, as they do in the record; no block's targets enter).
+
+    Attributes
+    ----------
+    rows : list of TrainingRows
+        One per sequence.
+    skip : int
+        Leading steps of each sequence without a row.
+    gram, cross : ndarray
+        ``F^T F`` and ``F^T T`` over every row.
+    """
+
+    rows: list
+    skip: int
+    gram: np.ndarray
+    cross: np.ndarray
+
+    @classmethod
+    def of(cls, hybrid, settings, U_seq, S_seq, rng):
+        """The rows of every sequence, with ``settings.feedback_noise`` drawn from ``rng``."""
+        rows = [hybrid.teacher_forced_rows(U, S, settings.washout,
+                                           _feedback_noise(hybrid, settings, len(U), rng))
+                for U, S in zip(U_seq, S_seq)]
+        gram = sum(r.features.T @ r.features for r in rows)
+        cross = sum(r.features.T @ r.targets for r in rows)
+        return cls(rows, max(int(settings.washout), 1), gram, cross)
+
+    def readouts(self, fold, ridges, fit_intercept):
+        """The fold's readouts at each ridge: (n_ridges, n_observed, n_features)."""
+        gram, cross = self.gram.copy(), self.cross.copy()
+        for i, a, b in fold.blocks:
+            lo, hi = max(a - self.skip, 0), max(b - self.skip, 0)
+            F, T = self.rows[i].features[lo:hi], self.rows[i].targets[lo:hi]
+            gram -= F.T @ F
+            cross -= F.T @ T
+        return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r, fit_intercept))
+                         for r in ridges])
+
+
+def _fold_families(settings, data, physics, backbone, hybrids, readouts, W_esn, held_out,
+                   probes, starts):
+    """Every candidate of one fold, run over its blocks.
+
+    ``hybrids`` and ``readouts`` give each variant's network (on the
+    ``backbone`` residual) and readouts (at every ridge) as fitted without the
+    fold's blocks; ``W_esn`` the ESN's.
+    Returns one list per family (the ESN, each physics, each hybrid variant)
+    of :class:`_Family`, one per held-out block.
+    """
+    obs = data.observed
+    families = [[_esn_family(data.esn, W_esn, U, S[:, obs], Uh, p, settings)
+                 for (U, S, Uh, _), p in zip(held_out, probes)]]
+    for which, residual in physics:
+        step = data.step_of(residual)
+        families.append([_physics_family(f"physics ({which})", which, step, S, U, Uh, p, obs)
+                         for (U, _, Uh, _), S, p in zip(held_out, starts(residual), probes)])
+    S_backbone = starts(backbone)
+    for variant in settings.variants:
+        families.append([_hybrid_family(hybrids[variant], readouts[variant], settings.ridges,
+                                        U, S, Uh, p)
+                         for (U, _, Uh, _), S, p in zip(held_out, S_backbone, probes)])
+    return families
+
+
+def score_candidates(build, settings, data, physics_head, physics_full, physics_user,
+                     envelope, rng):
+    """Fit every candidate without each fold's blocks and score it on them.
+
+    The folds (:func:`~sklearn_piesn.training._folds.blocked_folds`) are the
+    held-out ends of the sequences and the blocks of their length before
+    them.  In each fold the physics is estimated without its blocks (the
+    first fold's is ``physics_head``), every candidate is fitted on the rest
+    and free-runs over each block from the measured history before it; a
+    candidate's held-out error is over all the blocks.  The held-out runs of
+    all candidates come first; the probes, from the end of the first fold's
+    runs, then run in order of held-out error, and stop once the next
+    held-out error alone is no lower than the best score so far (a probe only
+    adds to a score), so the winner is the rule's without probing every
+    candidate.  The probe's charge is per step of the first fold, as it was
+    when that fold was all that was held out.
 
     Parameters
     ----------
@@ -441,6 +530,9 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     data : HybridData
     physics_head : PhysicsFit
         The physics estimated on the head.
+    physics_full : PhysicsFit
+        The physics estimated on the whole record: where each later fold's
+        estimate starts from.
     physics_user : callable
         The residual as passed.
     envelope : OutputEnvelope
@@ -453,38 +545,52 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
     ModelChoice
     """
     obs = data.observed
-    held_out = [(U[:h], S[:h], U[h:], Y[h:]) for U, Y, S, h in
-                zip(data.U_seq, data.Y_seq, physics_head.states, data.split.head)
-                if h < len(U)]
-    U_head = [U[:h] for U, h in zip(data.U_seq, data.split.head)]
-    S_head = [S[:h] for S, h in zip(physics_head.states, data.split.head)]
-    probes = [_probe(Uh, data.u_lo, data.u_hi, data.u_colloc) for _, _, Uh, _ in held_out]
-    heads = smoothed_heads(held_out, data)
-    start, start_scores = choose_start(data, held_out, physics_head.residual, envelope, heads)
+    lengths = [len(U) for U in data.U_seq]
+    folds = blocked_folds(data.split.head, lengths, settings.washout)
+    # the first fold (the held-out ends) is scored with the physics estimated
+    # on the heads; the others with the whole record's, whose few parameters
+    # have seen their blocks (estimated per fold, without them, they chose the
+    # same model in ten noisy Van der Pol records, with each fit's multiple
+    # shootings once more per fold)
+    fits = [physics_head] + [physics_full] * (len(folds) - 1)
+    per_fold = [fold.held_out(data.U_seq, data.Y_seq, fit.states)
+                for fold, fit in zip(folds, fits)]
+    fold_heads = [smoothed_heads(entries, data) for entries in per_fold]
+    start, start_scores = choose_start(data, per_fold[0], physics_head.residual, envelope,
+                                       fold_heads[0])
+    record = None
+    families = None
+    for k, (fold, fit, entries) in enumerate(zip(folds, fits, per_fold)):
+        # the probes start from the end of the record only (the first fold)
+        probes = [_probe(Uh, data.u_lo, data.u_hi, data.u_colloc) if k == 0 else []
+                  for _, _, Uh, _ in entries]
+        physics = [("user", physics_user)] + ([("estimated", fit.residual)]
+                                              if settings.estimate else [])
+        hybrids = {v: build(v, fit.residual) for v in settings.variants}
+        U_tr, Y_tr = fold.training(lengths, data.U_seq, data.Y_seq)
+        W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)
+        if k == 0:
+            S_tr = [S[:h] for S, h in zip(fit.states, data.split.head)]
+            readouts = {v: fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng)
+                        for v, h in hybrids.items()}
+        else:
+            if record is None:
+                record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng)
+                          for v, h in hybrids.items()}
+            readouts = {v: record[v].readouts(fold, settings.ridges, settings.fit_intercept)
+                        for v in settings.variants}
 
-    def starts(residual):
-        # each held-out run's history, as the chosen start sees it
-        return [S for _, S, _, _ in held_out] if start == "measured" else heads(residual)
+        def starts(residual, entries=entries, heads=fold_heads[k]):
+            # each held-out run's history, as the chosen start sees it
+            return [S for _, S, _, _ in entries] if start == "measured" else heads(residual)
 
-    # each family: one _Family per held-out sequence
-    families = []
-    W_esn = esn_readout(data.esn, settings, U_head, [S[:, obs] for S in S_head], rng)
-    families.append([_esn_family(data.esn, W_esn, U, S[:, obs], Uh, p, settings)
-                     for (U, S, Uh, _), p in zip(held_out, probes)])
-    physics = [("user", physics_user)]
-    if settings.estimate:
-        physics.append(("estimated", physics_head.residual))
-    for which, residual in physics:
-        step = data.step_of(residual)
-        families.append([_physics_family(f"physics ({which})", which, step, S, U, Uh, p, obs)
-                         for (U, _, Uh, _), S, p in zip(held_out, starts(residual), probes)])
-    S_backbone = starts(physics_head.residual)
-    for variant in settings.variants:
-        hybrid = build(variant, physics_head.residual)
-        W_batch = fit_readout(hybrid, settings, U_head, S_head, settings.ridges, rng)
-        families.append([_hybrid_family(hybrid, W_batch, settings.ridges, U, S, Uh, p)
-                         for (U, _, Uh, _), S, p in zip(held_out, S_backbone, probes)])
+        fold_families = _fold_families(settings, data, physics, fit.residual, hybrids,
+                                       readouts, W_esn, entries, probes, starts)
+        families = fold_families if families is None else [
+            f + g for f, g in zip(families, fold_families)]
+    held_out = [e for entries in per_fold for e in entries]
     Y_held = np.concatenate([Yh for *_, Yh in held_out])
+    n_end = sum(len(Yh) for *_, Yh in per_fold[0])
     lo, hi = envelope.lo, envelope.hi
     index = [(f, j) for f, fam in enumerate(families) for j in range(len(fam[0].candidates))]
     held_pred = np.concatenate([np.concatenate([part.held for part in fam], axis=1)
@@ -507,8 +613,9 @@ def score_candidates(build, settings, data, physics_head, physics_user, envelope
             for n, k in enumerate(members):
                 runs = [p[n] for p in parts if p[n] is not None]
                 probe = np.concatenate(runs)[None] if runs else np.empty((1, 0, len(obs)))
-                cache[k] = float(penalised_error(Y_held, held_pred[k:k + 1], probe,
-                                                 lo, hi, probe_lo, probe_hi)[1][0])
+                # charged per step of the first fold, whose end the probes start from
+                cache[k] = float(penalised_error(Y_held[:n_end], held_pred[k:k + 1, :n_end],
+                                                 probe, lo, hi, probe_lo, probe_hi)[1][0])
         return cache[i]
 
     candidates = [replace(families[f][0].candidates[j], held_out_error=float(h))

@@ -2,20 +2,24 @@
 
 Every candidate (the plain ESN on the same reservoir, the physics alone with
 the user's and with the estimated parameters, each hybrid variant at each
-ridge) is fitted on the head of the training record and free-runs over its
-held-out end from the measured history before it.  Its score is the
-normalised mean squared error of that free run, charged for every step that
-a stability probe (held corners of the input box and random levels, each
-restarted from the end of the held-out run) spends outside the plant's
-envelope:
+ridge) is fitted on the training record without a held-out block and
+free-runs over the block from the measured history before it, for each fold
+of :mod:`~sklearn_piesn.training._folds` (the held-out end of each sequence
+and the blocks before it).  Its score is the normalised mean squared error of
+those free runs, charged for every step that a stability probe (held corners
+of the input box and random levels, each restarted from the end of the
+held-out end's run) spends outside the plant's envelope:
 
 .. math::
 
-    E = \\frac{1}{m} \\sum_{j=1}^{m} \\frac{1}{n\\, c_j^2} \\Big(
-        \\sum_{t \\in \\text{held out}} (y_{tj} - \\hat y_{tj})^2
-        + \\sum_{t \\in \\text{probe}} d_{tj}^2 \\Big)
+    E = \frac{1}{m} \sum_{j=1}^{m} \frac{1}{c_j^2} \Big(
+        \frac{1}{n} \sum_{t \in \text{held out}} (y_{tj} - \hat y_{tj})^2
+        + \frac{1}{n_0} \sum_{t \in \text{probe}} d_{tj}^2 \Big)
 
-with ``c_j`` the span of output ``j``'s envelope and ``d`` the distance
+over the ``n`` held-out steps of every fold, ``n_0`` of them the ends' (the
+probe's charge per step of the end it starts from, as when the end was all
+that was held out),
+``c_j`` the span of output ``j``'s envelope and ``d`` the distance
 outside the envelope, widened on the probe to where the physics alone goes
 there (held at a corner of the input box a plant may leave the range its
 record knows).  ``d^2`` is the least squared error a probe step can have,
@@ -34,7 +38,7 @@ than 1.1 x the better baseline in 9 of 10 runs, against 1 of 10 now.)
 Tibshirani and Friedman 2009, sec. 7.10): the *simplest* candidate whose
 score is within one standard error of the lowest wins, and is refitted on
 the whole record.  The standard error is the larger of two, each from
-:data:`N_BLOCKS` contiguous blocks of the held-out stretch (the errors of a
+:data:`N_BLOCKS` contiguous blocks of the held-out steps (the errors of a
 free run are correlated in time, so single steps would overstate the
 evidence, and never below the i.i.d. estimate, which the few blocks of a short
 stretch can undercut by orders of magnitude): that of the best candidate's
