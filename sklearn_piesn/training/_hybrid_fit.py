@@ -24,8 +24,8 @@ from .._network import Network
 from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
-from ._hybrid_network import RunState
 from ._folds import blocked_folds
+from ._hybrid_network import RunState
 from ._hybrid_start import history_states
 from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
 
@@ -509,9 +509,11 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
 
     The folds (:func:`~sklearn_piesn.training._folds.blocked_folds`) are the
     held-out ends of the sequences and the blocks of their length before
-    them.  In each fold the physics is estimated without its blocks (the
-    first fold's is ``physics_head``), every candidate is fitted on the rest
-    and free-runs over each block from the measured history before it; a
+    them.  The first fold takes the physics estimated on the heads, the
+    later ones the whole record's (a few parameters that have seen their
+    blocks).  In each fold every candidate is fitted without the blocks (the
+    hybrids' readouts from :class:`RecordRows` in the later folds) and
+    free-runs over each block from the measured history before it; a
     candidate's held-out error is over all the blocks.  The held-out runs of
     all candidates come first; the probes, from the end of the first fold's
     runs, then run in order of held-out error, and stop once the next
@@ -531,8 +533,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
     physics_head : PhysicsFit
         The physics estimated on the head.
     physics_full : PhysicsFit
-        The physics estimated on the whole record: where each later fold's
-        estimate starts from.
+        The physics estimated on the whole record, for the later folds.
     physics_user : callable
         The residual as passed.
     envelope : OutputEnvelope
