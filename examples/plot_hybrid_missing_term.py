@@ -16,8 +16,9 @@ steps to learn the whole plant from.
 :class:`~sklearn_piesn.HybridESNRegressor` keeps the user's equations as the
 backbone of every step, ``h_hat[n] = Phi(h_hat[n-1], u[n-1]) + correction``,
 and trains the network only on what they miss.  Its ``fit`` compares the
-plain ESN, the physics alone and each hybrid variant on the held-out end of
-the record and keeps the best (``model_choice_``).  Every number below is
+plain ESN, the physics alone and each hybrid variant on held-out blocks of
+the record (its end and the blocks before it) and keeps the simplest within
+one standard error of the best (``model_choice_``).  Every number below is
 computed when the page is built.
 """
 
@@ -84,7 +85,7 @@ for name, value in test.items():
     print(f"{name:14s} test MSE against the noise-free level: {value:.3g} cm^2")
 choice = hybrid.model_choice_
 print(f"The rule chose: {choice.winner.label} (best of each kind on the held-out "
-      f"end: {choice.summary()}).")
+      f"blocks: {choice.summary()}).")
 for w in caught:
     print("Warning:", w.message)
 best = min(test, key=test.get)

@@ -352,7 +352,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         heads = ([u[:h] for u, h in zip(U_seq, split.head)],
                  [y[:h] for y, h in zip(Y_seq, split.head)])
         # the head first, then the whole record from it: the candidates are
-        # scored with physics that has not seen the held-out end
+        # scored with physics that has not seen the held-out end (the rule's
+        # first fold; its later folds take the whole record's)
         with warnings.catch_warnings():
             if split.validated:
                 # the head is part of the record: its warnings repeat the record's

@@ -159,7 +159,7 @@ class ModelChoiceWarning(UserWarning):
 
     Raised by :meth:`HybridESNRegressor.fit
     <sklearn_piesn.HybridESNRegressor.fit>` when the plain ESN or the physics
-    alone predicted the held-out end of the record better than every hybrid;
+    alone won the rule on the held-out blocks of the record;
     the message names the rule and the scores, which
     :attr:`~sklearn_piesn.HybridESNRegressor.model_choice_` holds.
 
