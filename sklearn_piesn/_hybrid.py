@@ -26,7 +26,6 @@ from .training._hybrid_fit import (
     esn_readout,
     fit_readout,
     make_step,
-    physics_run,
     reconstruct,
     score_candidates,
     split_record,
@@ -163,8 +162,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         The winner (``winner.kind`` is ``"hybrid"``, ``"physics"`` or
         ``"esn"``), every candidate's held-out scores, the rule, and where
         free runs start after a history (``start``: the last measured state,
-        or the physics' smoothed reconstruction of it, whichever let the
-        physics alone predict the held-out end better).
+        the physics' smoothed reconstruction of it, or the physics simulated
+        over the last steps from the state measured or smoothed there,
+        whichever let the physics alone predict the held-out blocks best).
     W_out_ : ndarray of shape (n_outputs, n_readout_features)
         The plain ESN's readout on the whole record (the baseline, and the
         model when the ESN wins).
@@ -459,7 +459,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         residual = self.residual_ if estimated else self.residual
         net = self.hybrid_network_ if kind == "hybrid" else None
         return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
-                            self.model_choice_.start == "smoothed")
+                            self.model_choice_.start)
 
     def _start(self, U, U_past, Y_past, start):
         """The batch's start (one row per scenario) from its measured history."""
@@ -493,7 +493,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         else:
             step = hs.physics_step(U.reshape(-1, U.shape[-1])[0], self.output_scaler_.offset_)
             drive = np.concatenate([start.u[None], U_t[:-1]])
-            S = physics_run(step, start.s, drive)
+            S = step.run(start.s, drive)
             P = S
         S, P = (S.transpose(1, 0, 2), P.transpose(1, 0, 2)) if U.ndim == 3 else (S[:, 0], P[:, 0])
         if not np.all(np.isfinite(S)):

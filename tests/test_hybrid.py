@@ -497,25 +497,60 @@ def test_history_states_of_clean_data_are_the_measurements():
 @pytest.mark.parametrize("seed", [0, 2])
 def test_a_noisy_oscillator_starts_from_the_physics_smoothed_state(seed):
     # 5% noise on a Van der Pol limit cycle: a noisy start puts the physics on
-    # the wrong phase for good; the smoothed start must be chosen, and over the
+    # the wrong phase for good; a smoothed start (the reconstruction's end, or
+    # the physics run on from it a warm-up back) must be chosen, and over the
     # test it must be far better than the last measurement
     from dataclasses import replace
 
     from sklearn_piesn.systems import VanDerPol
+    from sklearn_piesn.training._hybrid_start import STARTS
 
     d = _noisy_oscillator(seed)
     est = _fit(d, n_reservoir=60, washout=50, residual=VanDerPol().residual(d.dt),
                random_state=seed)
     choice = est.model_choice_
-    assert choice.start == "smoothed"
-    measured, smoothed = choice.start_scores
-    assert smoothed.held_out_error < measured.held_out_error
+    assert choice.start.startswith("smoothed")
+    scores = dict(zip(STARTS, choice.start_scores))
+    assert scores[choice.start].held_out_error == min(
+        c.held_out_error for c in choice.start_scores)
+    assert scores[choice.start].held_out_error < scores["measured"].held_out_error
     hist = dict(U_past=d.U_train, Y_past=d.Y_train)
     truth = d.Y_true[len(d.U_train):]
     P_smoothed = est.predict_physics(d.U_test, **hist)
     est.model_choice_ = replace(choice, start="measured")
     P_measured = est.predict_physics(d.U_test, **hist)
     assert _mse(P_smoothed, truth) < 0.2 * _mse(P_measured, truth)
+
+
+@pytest.mark.parametrize("start", ["simulated", "smoothed-simulated"])
+def test_a_simulated_start_is_the_physics_run_on_from_a_warm_up_back(start):
+    # two paths: from the simulated start, the physics' prediction over U is
+    # the tail of a prediction from the state a warm-up back (measured, or
+    # smoothed there) over the last inputs of the history and then U
+    from dataclasses import replace
+
+    from sklearn_piesn.training._hybrid_network import WARM_UP_STEPS as k
+    from sklearn_piesn.training._hybrid_start import HistoryStart
+
+    d = make_four_tank(noise=0.02, random_state=0, **SMALL)  # exact physics
+    est = _fit(d, validation_fraction=0.0)
+    est.model_choice_ = replace(est.model_choice_, start=start)
+    U_p, Y_p = d.U_train, d.Y_train
+    P = est.predict_physics(d.U_test, U_past=U_p, Y_past=Y_p)
+    base = "smoothed" if start.startswith("smoothed") else "measured"
+    S = HistoryStart(None, est.residual_, est.observed_states_, est.n_states_, est._scale,
+                     base).states(U_p, Y_p)
+    # the state a warm-up back, as the chosen start sees it, then the physics
+    est.model_choice_ = replace(est.model_choice_, start="measured")
+    P_long = est.predict_physics(np.vstack([U_p[-k + 1:], d.U_test]),
+                                 U_past=U_p[:-k + 1], Y_past=S[:-k + 1])
+    assert_allclose(P, P_long[k - 1:], rtol=1e-12, atol=1e-12 * np.ptp(d.Y_train))
+    # with exact physics, a stable plant forgets the noisy measured state
+    # over the warm-up
+    truth = d.Y_true[len(U_p):]
+    est.model_choice_ = replace(est.model_choice_, start="measured")
+    P_measured = est.predict_physics(d.U_test[:20], U_past=U_p, Y_past=Y_p)
+    assert _mse(P[:20], truth[:20]) < _mse(P_measured, truth[:20])
 
 
 def test_few_blocks_cannot_make_the_standard_error_smaller_than_the_iid_one():

@@ -175,6 +175,40 @@ class PhysicsStep:
         # slow contraction: a full solve of the rows, fresh chord matrices
         return self._solve_rows(x, u)
 
+    def run(self, s0, U_drive):
+        """Free run from ``s0``: ``s[n+1] = Phi(s[n], u[n])`` for every row at once.
+
+        Parameters
+        ----------
+        s0 : ndarray of shape (n_rows, n_states) or (n_states,)
+            The state before the first step (broadcast over the rows).
+        U_drive : ndarray of shape (n_steps, n_rows, n_inputs)
+            The input of each step, the one that moves ``s[n]`` to ``s[n+1]``.
+
+        Returns
+        -------
+        S : ndarray of shape (n_steps, n_rows, n_states)
+            The states after each step; non-finite once a row leaves the
+            residual's domain.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn.physics._step import PhysicsStep
+        >>> def residual(x_next, x, u):
+        ...     return x_next - 0.5 * x - u
+        >>> step = PhysicsStep.of(residual, np.zeros(1), np.zeros(1), np.ones(1))
+        >>> step.run(np.array([[4.0]]), np.zeros((2, 1, 1))).ravel().tolist()
+        [2.0, 1.0]
+        """
+        S = np.empty(U_drive.shape[:2] + np.shape(s0)[-1:])
+        s = np.broadcast_to(s0, S.shape[1:])
+        with np.errstate(all="ignore"):
+            for n in range(len(U_drive)):
+                s = self.rows(s, U_drive[n])
+                S[n] = s
+        return S
+
     @cached_property
     def _plant_step(self):
         # looked up once, not at every step (cached_property writes the

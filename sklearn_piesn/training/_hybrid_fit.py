@@ -26,12 +26,12 @@ from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
 from ._folds import blocked_folds
 from ._hybrid_network import RunState
-from ._hybrid_start import history_states
+from ._hybrid_start import STARTS, history_states, measured_columns, simulated_tail
 from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
-           "reconstruct", "score_candidates", "fit_readout", "physics_run", "esn_network",
-           "esn_readout", "make_step", "unvalidated_choice", "choose_start", "smoothed_heads",
+           "reconstruct", "score_candidates", "fit_readout", "esn_network",
+           "esn_readout", "make_step", "unvalidated_choice", "choose_start", "head_starts",
            "RecordRows"]
 
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
@@ -221,18 +221,6 @@ def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng):
 
 
 # ---------------------------------------------------------------- free runs
-def physics_run(step, s0, U_drive):
-    """The physics alone from ``s0`` (n_rows, n_states) under ``U_drive`` (T, n_rows, n_u)."""
-    X = np.empty(U_drive.shape[:2] + s0.shape[-1:])
-    s = np.broadcast_to(s0, X.shape[1:])
-    rows = step.rows
-    with np.errstate(all="ignore"):
-        for n in range(len(U_drive)):
-            s = rows(s, U_drive[n])
-            X[n] = s
-    return X
-
-
 def _probe(U_held, u_lo, u_hi, u_colloc):
     """The probe's input segments, time first: (L, n_segments, n_inputs) each.
 
@@ -282,7 +270,7 @@ def _esn_family(net, W, U_head, Y_head, U_held, probe_inputs, settings):
 def _held_out_physics(step, S_head, U_head, U_held):
     """The physics alone over a held-out stretch from the head's last state: (T, 1, n_states)."""
     drive = np.vstack([U_head[-1:], U_held[:-1]])[:, None, :]
-    return physics_run(step, S_head[-1:], drive)
+    return step.run(S_head[-1:], drive)
 
 
 def _physics_family(name, which, step, S_head, U_head, U_held, probe_inputs, observed):
@@ -293,7 +281,7 @@ def _physics_family(name, which, step, S_head, U_head, U_held, probe_inputs, obs
         for seg in probe_inputs:
             k = seg.shape[1]
             d = np.concatenate([np.broadcast_to(U_held[-1], (1, k, U_held.shape[1])), seg[:-1]])
-            runs.append(physics_run(step, np.tile(X[-1], (k, 1)), d)[..., observed])
+            runs.append(step.run(np.tile(X[-1], (k, 1)), d)[..., observed])
         return [_flat(runs)]
 
     c = CandidateScore(name, "physics", which, None, np.nan, np.nan)
@@ -331,81 +319,118 @@ def _step_errors(Y_pred, Y, lo, hi):
     return np.where(np.isfinite(steps), steps, np.inf)
 
 
-def smoothed_heads(held_out, data):
-    """The heads' states as the smoothed start sees them, once per residual.
+def head_starts(held_out, data):
+    """The heads' states as each start sees them, once per residual and start.
 
-    Returns ``heads(residual)``: each held-out sequence's head states
-    reconstructed by that residual's physics
-    (:func:`~sklearn_piesn.training._hybrid_start.history_states`), computed
-    on the first call for a residual and kept for the next.
+    Returns ``starts(residual, start)``: each held-out block's history
+    states, as a prediction from that history sees them
+    (:class:`~sklearn_piesn.training._hybrid_start.HistoryStart`).
+    ``start="smoothed"`` reconstructed by that residual's physics
+    (:func:`~sklearn_piesn.training._hybrid_start.history_states`);
+    ``"measured"`` the measurements with the unmeasured states from the same
+    reconstruction over the head alone (the record's own reconstruction, in
+    ``held_out``, has seen the block and what follows it, which no prediction
+    has); ``"simulated"`` and ``"smoothed-simulated"`` those of the measured
+    and smoothed start with the last steps simulated by the physics
+    (:func:`~sklearn_piesn.training._hybrid_start.simulated_tail`).  The
+    reconstructions are computed on the first call and kept for the next.
     """
     kept = {}
+    hidden = data.n_states > len(data.observed)
 
-    def heads(residual):
+    def starts(residual, start):
+        if start.endswith("simulated"):
+            step = data.step_of(residual)
+            base = "smoothed" if start.startswith("smoothed") else "measured"
+            return [simulated_tail(step, U, S)
+                    for (U, _, _, _), S in zip(held_out, starts(residual, base))]
+        if start == "measured" and not hidden:
+            return [S for _, S, _, _ in held_out]
         if id(residual) not in kept:
             kept[id(residual)] = [
                 history_states(residual, U, S[:, data.observed], data.observed,
                                data.n_states, data.scale, smoothed=True)
                 for U, S, _, _ in held_out]
-        return kept[id(residual)]
+        smoothed = kept[id(residual)]
+        if start == "smoothed":
+            return smoothed
+        return [measured_columns(S_s, S[:, data.observed], data.observed)
+                for S_s, (_, S, _, _) in zip(smoothed, held_out)]
 
-    return heads
+    return starts
 
 
-def choose_start(data, held_out, residual, envelope, heads):
-    """Where free runs start after a measured history, chosen on the held-out end.
+def choose_start(data, folds, envelope):
+    """Where free runs start after a measured history, chosen on every fold.
 
     Where the measurements show no noise above :func:`noise_level`'s floor
     (the physics' own discretisation error on noise-free data), there is
     nothing to smooth, and a wrong model could only bias the start: the start
-    is the last measurement, untested.  Otherwise the physics alone
-    (``residual``, the hybrids' backbone) free-runs over each held-out
-    stretch twice: from the last measured state of the head,
-    and from its own smoothed reconstruction of it
-    (:func:`~sklearn_piesn.training._hybrid_start.history_states`).  The
-    lower held-out error decides (a tie keeps the measured start).  Both
-    starts are estimates of one state for one model, neither more complex
-    than the other, so the one-standard-error rule's preference for the
-    simpler model has nothing to prefer here: on a noisy Van der Pol record
-    with exact physics the smoothed start was the better one over the test in
-    six of six records (1e-5 against 1e-3), but within one standard error of
-    the measured start on the short held-out stretch in four.  The physics
-    alone decides because it has no correction to hide a bad start: with 5%
-    noise a correction at the strongest ridge learned to cancel the transient
-    from the noisy start and won the held-out stretch, then drifted over the
-    test.
+    is the last measurement, untested.  Otherwise the physics alone (each
+    fold's backbone residual) free-runs over every held-out block from each of
+    :data:`~sklearn_piesn.training._hybrid_start.STARTS`: the last measured
+    state before it, its own smoothed reconstruction of it
+    (:func:`~sklearn_piesn.training._hybrid_start.history_states`), and its
+    own simulation over the last steps from either
+    (:func:`~sklearn_piesn.training._hybrid_start.simulated_tail`).  The
+    lowest held-out error over all the blocks decides (a tie keeps the
+    earlier start).  The starts are estimates of one state for one model,
+    none more complex than the others, so the one-standard-error rule's
+    preference for the simpler model has nothing to prefer here: on a noisy
+    Van der Pol record with exact physics the smoothed start was the better
+    one over the test in six of six records (1e-5 against 1e-3), but within
+    one standard error of the measured start on the short held-out stretch
+    in four.  The physics alone decides because it has no correction to hide
+    a bad start: with 5% noise a correction at the strongest ridge learned to
+    cancel the transient from the noisy start and won the held-out stretch,
+    then drifted over the test.  Every fold counts, not the end alone: on a
+    four-tank with two of its four states hidden and 2% noise, the measured
+    start tied with the smoothed one over the end, and on the block before it
+    put the exact physics 1.6 x above a parallel hybrid (whose simulated
+    physics starts a warm-up back and so forgets the noisy state), which then
+    won the rule and ended at 1.6e-4 cm^2 over the test, where the physics
+    alone is exact.  The simulated start is the parallel hybrid's own, offered
+    to every model: on a forced Van der Pol with its parameters estimated and
+    1% noise, the physics alone from the smoothed start scored 3.4e-4 over
+    the end, where the parallel hybrid at its strongest ridge (its correction
+    under 0.3% of the range) scored 7.5e-5 from its physics simulated from
+    the smoothed state a warm-up back.  It
+    won the rule, and its correction, fitted to the noise, doubled the
+    estimated physics' error over the test (1.8e-4 against 8.2e-5).
 
     Parameters
     ----------
     data : HybridData
-    held_out : list of (U_head, S_head, U_held, Y_held)
-        One per held-out sequence; ``S_head`` every state of the head.
-    residual : callable
+    folds : list of (held_out, residual, starts)
+        Per fold: its blocks ``(U_head, S_head, U_held, Y_held)``, the
+        physics residual it is scored with and its :func:`head_starts`.
     envelope : OutputEnvelope
-    heads : callable
-        ``heads(residual)``, the smoothed head states (:func:`smoothed_heads`).
 
     Returns
     -------
-    start : {"measured", "smoothed"}
+    start : str
+        One of :data:`~sklearn_piesn.training._hybrid_start.STARTS`.
     scores : tuple of CandidateScore
-        The two runs' scores (empty when untested).
+        The runs' scores, one per start (empty when untested).
     """
-    obs, step = data.observed, data.step_of(residual)
+    obs = data.observed
     span = data.scale[obs]
-    measured = np.vstack([S[:, obs] for _, S, _, _ in held_out])
+    measured = np.vstack([S[:, obs] for held_out, _, _ in folds for _, S, _, _ in held_out])
     if np.all(noise_level(measured, span) <= NOISE_FLOOR * span):
         return "measured", ()
-    Y = np.concatenate([Yh for *_, Yh in held_out])
+    Y = np.concatenate([Yh for held_out, _, _ in folds for *_, Yh in held_out])
     runs = []
-    for states in ([S for _, S, _, _ in held_out], heads(residual)):
-        runs.append(np.concatenate([_held_out_physics(step, S, U, Uh)[:, 0, obs]
-                                    for (U, _, Uh, _), S in zip(held_out, states)]))
-    held, _ = penalised_error(Y, np.stack(runs), np.empty((2, 0, len(obs))),
+    for name in STARTS:
+        runs.append(np.concatenate([
+            _held_out_physics(data.step_of(residual), S, U, Uh)[:, 0, obs]
+            for held_out, residual, starts in folds
+            for (U, _, Uh, _), S in zip(held_out, starts(residual, name))]))
+    held, _ = penalised_error(Y, np.stack(runs), np.empty((len(STARTS), 0, len(obs))),
                               envelope.lo, envelope.hi)
     cands = [CandidateScore(f"physics from the {name} state", "physics", "start", None,
-                            float(h), 0.0) for name, h in zip(("measured", "smoothed"), held)]
-    return ("smoothed" if held[1] < held[0] else "measured"), tuple(cands)
+                            float(h), 0.0) for name, h in zip(STARTS, held)]
+    # argmin keeps the first of equal errors: the earlier start
+    return STARTS[int(np.argmin(np.where(np.isfinite(held), held, np.inf)))], tuple(cands)
 
 
 def _probe_envelope(families, lo, hi):
@@ -556,9 +581,9 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
     fits = [physics_head] + [physics_full] * (len(folds) - 1)
     per_fold = [fold.held_out(data.U_seq, data.Y_seq, fit.states)
                 for fold, fit in zip(folds, fits)]
-    fold_heads = [smoothed_heads(entries, data) for entries in per_fold]
-    start, start_scores = choose_start(data, per_fold[0], physics_head.residual, envelope,
-                                       fold_heads[0])
+    fold_starts = [head_starts(entries, data) for entries in per_fold]
+    start, start_scores = choose_start(
+        data, [(e, fit.residual, s) for e, fit, s in zip(per_fold, fits, fold_starts)], envelope)
     record = None
     families = None
     for k, (fold, fit, entries) in enumerate(zip(folds, fits, per_fold)):
@@ -581,9 +606,9 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
             readouts = {v: record[v].readouts(fold, settings.ridges, settings.fit_intercept)
                         for v in settings.variants}
 
-        def starts(residual, entries=entries, heads=fold_heads[k]):
+        def starts(residual, of=fold_starts[k]):
             # each held-out run's history, as the chosen start sees it
-            return [S for _, S, _, _ in entries] if start == "measured" else heads(residual)
+            return of(residual, start)
 
         fold_families = _fold_families(settings, data, physics, fit.residual, hybrids,
                                        readouts, W_esn, entries, probes, starts)

@@ -14,12 +14,25 @@ shooting at fixed parameters, as ``predict_physics`` does), and the start is
     s[-1] = (C^\\top y[-1] + (I - C^\\top C)\\, \\hat s[-1]), \\qquad
     x[-1] = \\text{teacher forcing of the reservoir over the history}.
 
-Where the fit's rule chose the *smoothed* start (``model_choice_.start``), the
-measured components are the physics' reconstruction too, ``s[-1] = \\hat
-s[-1]``: a noisy last measurement puts an oscillator on the wrong phase for
-good, while the multiple-shooting trajectory through the last
-:data:`SMOOTHING_STEPS` measurements averages the noise out (and, with a
-wrong model, is biased; hence the rule decides on held-out data).
+The fit's rule chooses one of four starts (``model_choice_.start``), on
+held-out data, since each is right somewhere:
+
+- ``"measured"``: the last measured state, as above;
+- ``"smoothed"``: the measured components are the physics' reconstruction
+  too, ``s[-1] = \\hat s[-1]``: a noisy last measurement puts an oscillator
+  on the wrong phase for good, while the multiple-shooting trajectory through
+  the last :data:`SMOOTHING_STEPS` measurements averages the noise out (and,
+  with a wrong model, is biased);
+- ``"simulated"``: the physics simulated over the last
+  :data:`~sklearn_piesn.training._hybrid_network.WARM_UP_STEPS` steps from
+  the measured state there, ``s[n+1] = Phi(s[n], u[n])`` from
+  ``s[-k]``: a stable plant forgets the noise of that state, and the parallel
+  hybrid starts so by construction (its reservoir is driven by the simulated
+  physics, never by a measurement);
+- ``"smoothed-simulated"``: the same from the smoothed state ``k`` steps
+  back.  The end of a smoothed trajectory has only the data before it; ``k``
+  steps back the smoother has seen ``k`` more measurements after it, so this
+  is a fixed-lag smoother, run forward by the physics.
 """
 
 from dataclasses import dataclass
@@ -28,9 +41,13 @@ import numpy as np
 
 from .._estimation import estimate_physics
 from ..physics._step import PhysicsStep
-from ._hybrid_network import RunState
+from ._hybrid_network import WARM_UP_STEPS, RunState
 
-__all__ = ["HistoryStart", "history_states", "require_history", "SMOOTHING_STEPS"]
+__all__ = ["HistoryStart", "history_states", "measured_columns", "simulated_tail",
+           "require_history", "SMOOTHING_STEPS", "STARTS"]
+
+#: The starts the rule chooses from, the first preferred on a tie.
+STARTS = ("measured", "smoothed", "simulated", "smoothed-simulated")
 
 #: Steps at the end of a fully measured history that the smoothed start is
 #: reconstructed from: enough windows of multiple shooting to average the
@@ -44,6 +61,76 @@ def require_history(U_past, Y_past):
     if U_past is None or Y_past is None:
         raise ValueError("The hybrid steps the physics from the last measured state: pass "
                          "the measured history (U_past and Y_past).")
+
+
+def measured_columns(S, Y, observed):
+    """The states ``S`` with the measured ones put back: ``C^T y + (I - C^T C) s``.
+
+    Parameters
+    ----------
+    S : ndarray of shape (n_steps, n_states)
+    Y : ndarray of shape (n_steps, n_observed)
+    observed : ndarray of int
+
+    Returns
+    -------
+    ndarray of shape (n_steps, n_states)
+        A copy.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn.training._hybrid_start import measured_columns
+    >>> measured_columns(np.zeros((1, 3)), np.array([[1.0, 2.0]]), np.array([2, 0])).tolist()
+    [[2.0, 0.0, 1.0]]
+    """
+    out = np.array(S, dtype=float)
+    out[:, observed] = Y
+    return out
+
+
+def simulated_tail(step, U_past, S_past, k=WARM_UP_STEPS):
+    """The history with its last ``k`` states simulated by the physics from the first of them.
+
+    ``s[n+1] = Phi(s[n], u[n])`` from ``s[-k]`` (as measured), so the last
+    state is where the physics alone is after ``k - 1`` steps: the
+    ``"simulated"`` start.
+
+    Parameters
+    ----------
+    step : PhysicsStep
+    U_past : ndarray of shape (n_past, n_inputs)
+    S_past : ndarray of shape (n_past, n_states)
+    k : int, default=WARM_UP_STEPS
+        At most the history's length.
+
+    Returns
+    -------
+    ndarray of shape (n_past, n_states)
+        A copy; the rows before the last ``k`` as given.
+
+    Examples
+    --------
+    A noisy first-order plant: the simulated last state is nearer the
+    truth than the last measurement.
+
+    >>> import numpy as np
+    >>> from sklearn_piesn.physics._step import PhysicsStep
+    >>> from sklearn_piesn.training._hybrid_start import simulated_tail
+    >>> def residual(y_next, y, u):
+    ...     return y_next - 0.9 * y - 0.1 * u
+    >>> step = PhysicsStep.of(residual, np.zeros(1), np.zeros(1), np.ones(1))
+    >>> U, x = np.ones((100, 1)), np.ones((100, 1))  # at rest at y = u = 1
+    >>> Y = x + np.random.default_rng(0).normal(0, 0.1, x.shape)
+    >>> S = simulated_tail(step, U, Y)
+    >>> bool(abs(S[-1, 0] - 1) < 0.1 * abs(Y[-1, 0] - 1))
+    True
+    """
+    S = np.array(S_past, dtype=float)
+    k = min(max(int(k), 1), len(S))
+    if k > 1:
+        S[-k + 1:] = step.run(S[-k][None], U_past[-k:-1][:, None, :])[:, 0]
+    return S
 
 
 def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed=False):
@@ -97,9 +184,7 @@ def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed
     fit = estimate_physics(residual, [(U_past[lo:], Y_past[lo:])], observed, n_states, scale,
                            estimate=False)
     S[lo:] = np.asarray(fit.states[0][:len(Y_past) - lo], dtype=float)
-    if not smoothed:
-        S[:, observed] = Y_past
-    return S
+    return S if smoothed else measured_columns(S, Y_past, observed)
 
 
 @dataclass(frozen=True)
@@ -118,9 +203,11 @@ class HistoryStart:
     n_states : int
     scale : ndarray of shape (n_states,)
         Typical magnitude of each state (the estimate's tolerances).
-    smoothed : bool, default=False
-        Start from the physics' reconstruction of the last state instead of
-        the last measurement (:func:`history_states`).
+    start : {"measured", "smoothed", "simulated", "smoothed-simulated"}, default="measured"
+        Where the run starts (see the module): the last measurement, the
+        physics' reconstruction of the last state (:func:`history_states`),
+        or the physics simulated over the last steps (:func:`simulated_tail`)
+        from the measured or the smoothed state.
 
     Examples
     --------
@@ -142,7 +229,7 @@ class HistoryStart:
     observed: np.ndarray
     n_states: int
     scale: np.ndarray
-    smoothed: bool = False
+    start: str = "measured"
 
     def embed(self, Y):
         """Measured outputs as full states, the unmeasured ones zero."""
@@ -183,10 +270,15 @@ class HistoryStart:
         Returns
         -------
         S_past : ndarray of shape (n_past, n_states)
-            The measured columns are ``Y_past`` exactly, unless smoothed.
+            The measured columns are ``Y_past`` exactly, unless the start is
+            smoothed; the last steps are simulated for the simulated start.
         """
-        return history_states(self.residual, U_past, Y_past, self.observed, self.n_states,
-                              self.scale, self.smoothed)
+        S = history_states(self.residual, U_past, Y_past, self.observed, self.n_states,
+                           self.scale, self.start.startswith("smoothed"))
+        if not self.start.endswith("simulated"):
+            return S
+        k = min(WARM_UP_STEPS, len(S))
+        return simulated_tail(self.physics_step(U_past[-k], Y_past[-k]), U_past, S, k)
 
     def __call__(self, U_past, Y_past):
         """The run state (one row) after the history ``(U_past, Y_past)``.

@@ -1,4 +1,4 @@
-"""The one rule that picks a physics-informed model on held-out data.
+r"""The one rule that picks a physics-informed model on held-out data.
 
 Every candidate (the plain ESN on the same reservoir, the physics alone with
 the user's and with the estimated parameters, each hybrid variant at each
@@ -67,8 +67,8 @@ import numpy as np
 __all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error"]
 
 #: The rule, as stated in warnings and in :attr:`ModelChoice.rule`.
-RULE = ("the simplest model whose normalised mean squared error over the held-out end of "
-        "the training record (each probe step outside the envelope charged as error) is "
+RULE = ("the simplest model whose normalised mean squared error over the held-out blocks "
+        "of the training record (each probe step outside the envelope charged as error) is "
         "within one standard error of the lowest")
 #: Contiguous blocks of the held-out stretch for the standard error.
 N_BLOCKS = 10
@@ -142,13 +142,13 @@ class ModelChoice:
         short a record): the model is then the one the parameters name.
     rule : str
         The rule, in words.
-    start : {"measured", "smoothed"}, default="measured"
+    start : {"measured", "smoothed", "simulated", "smoothed-simulated"}, default="measured"
         Where the free runs of the physics and of the hybrids start after a
-        measured history: the last measured state, or the physics' own
-        reconstruction of it
-        (:func:`~sklearn_piesn.training._hybrid_start.history_states`).
+        measured history: the last measured state, the physics' own
+        reconstruction of it, or the physics simulated over the last steps
+        from either (:mod:`~sklearn_piesn.training._hybrid_start`).
     start_scores : tuple of CandidateScore
-        The physics alone from each start on the held-out end; the lower
+        The physics alone from each start on the held-out blocks; the lowest
         held-out error decided ``start``
         (:func:`~sklearn_piesn.training._hybrid_fit.choose_start`).  Empty
         without validation, and where the measurements show no noise (the
