@@ -605,3 +605,30 @@ def test_exact_physics_stays_exact_where_a_tank_empties():
     assert_allclose(est.predict_physics(d.U_test, **hist), d.Y_test, rtol=1e-12, atol=1e-12)
     assert est.model_choice_.winner.kind == "physics"
     assert_allclose(est.predict(d.U_test, **hist), d.Y_test, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_hidden_tank_levels_with_noise_keep_the_exact_physics():
+    # the hidden-state study's four-tank, 2% noise, the reservoir on which the
+    # start was once chosen on the held-out end alone: there the measured and
+    # the smoothed start tied, the measured one lost the block before it, and
+    # a parallel hybrid won the rule and ended at 1.6e-4 cm^2 where the exact
+    # physics alone is exact.  Chosen on every fold, the start lets the exact
+    # physics win, and the default estimator is no worse than it over the test
+    d = make_four_tank(observed=("h1", "h2"), noise=0.02, random_state=3, n_train=800,
+                       n_val=0, n_colloc=2000, n_test=2000)
+    est = HybridESNRegressor(n_reservoir=400, spectral_radius=0.8, leak_rate=1.0,
+                             input_scaling=0.1, feedback_scaling=0.2, bias_scaling=0.0,
+                             ridge=1e-5, washout=50, input_range=d.input_range,
+                             output_range=d.output_range, residual=FourTank().residual(d.dt),
+                             observed_states=list(d.observed_states), random_state=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelChoiceWarning)
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    truth = d.Y_true[len(d.U_train) + len(d.u_colloc):]
+    U_after = np.vstack([d.u_colloc, d.U_test])
+    P = est.predict(U_after, **hist)[len(d.u_colloc):]
+    P_phys = est.predict_physics(U_after, **hist)[len(d.u_colloc):]
+    assert est.model_choice_.winner.kind == "physics"
+    assert _mse(P, truth) <= 1.1 * _mse(P_phys, truth) + 1e-12
