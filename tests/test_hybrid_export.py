@@ -311,10 +311,13 @@ def test_predictor_of_the_physics_alone_is_the_physics_predictor():
     assert_allclose(V.grad.numpy(), W.grad.numpy(), rtol=1e-6, atol=1e-9)
 
 
-@pytest.mark.parametrize("hybrid", ["output", "parallel"])
-def test_exports_start_from_the_smoothed_state_as_predict_does(hybrid):
-    # 2% noise: the smoothed start differs from the last measurement, and
-    # torch, CasADi and predict must all start from it
+@pytest.mark.parametrize("hybrid, start", [("output", "smoothed"), ("output", "simulated"),
+                                           ("output", "smoothed-simulated"),
+                                           ("parallel", "smoothed")])
+def test_exports_start_from_the_chosen_start_as_predict_does(hybrid, start):
+    # 2% noise: the smoothed and the simulated starts differ from the last
+    # measurement, and torch, CasADi and predict must all start from the one
+    # chosen (the parallel hybrid's simulated start is its measured one)
     from dataclasses import replace
 
     d = make_four_tank(plant=FourTankWithLeaks(leak=0.006), noise=0.02, **DATA)
@@ -322,7 +325,7 @@ def test_exports_start_from_the_smoothed_state_as_predict_does(hybrid):
     assert est.model_choice_.start == "measured"  # nothing held out: nothing chosen
     hist = dict(U_past=d.U_train, Y_past=d.Y_train)
     measured = est.predict(d.U_test, **hist)
-    est.model_choice_ = replace(est.model_choice_, start="smoothed")
+    est.model_choice_ = replace(est.model_choice_, start=start)
     expected = est.predict(d.U_test, **hist)
     assert np.abs(expected - measured).max() > 1e-3
     Y = est.to_torch().rollout(torch.tensor(d.U_test)[None], d.U_train, d.Y_train)[0]
