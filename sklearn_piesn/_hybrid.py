@@ -459,7 +459,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         residual = self.residual_ if estimated else self.residual
         net = self.hybrid_network_ if kind == "hybrid" else None
         return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
-                            self.model_choice_.start)
+                            self.model_choice_.start, self.washout)
 
     def _start(self, U, U_past, Y_past, start):
         """The batch's start (one row per scenario) from its measured history."""

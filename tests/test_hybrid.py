@@ -529,11 +529,11 @@ def test_a_simulated_start_is_the_physics_run_on_from_a_warm_up_back(start):
     # smoothed there) over the last inputs of the history and then U
     from dataclasses import replace
 
-    from sklearn_piesn.training._hybrid_network import WARM_UP_STEPS as k
     from sklearn_piesn.training._hybrid_start import HistoryStart
 
     d = make_four_tank(noise=0.02, random_state=0, **SMALL)  # exact physics
-    est = _fit(d, validation_fraction=0.0)
+    est = _fit(d, validation_fraction=0.0, washout=40)
+    k = est.washout  # the simulated tail: a warm-up, the washout's steps
     est.model_choice_ = replace(est.model_choice_, start=start)
     U_p, Y_p = d.U_train, d.Y_train
     P = est.predict_physics(d.U_test, U_past=U_p, Y_past=Y_p)

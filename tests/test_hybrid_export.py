@@ -317,7 +317,8 @@ def test_predictor_of_the_physics_alone_is_the_physics_predictor():
 def test_exports_start_from_the_chosen_start_as_predict_does(hybrid, start):
     # 2% noise: the smoothed and the simulated starts differ from the last
     # measurement, and torch, CasADi and predict must all start from the one
-    # chosen (the parallel hybrid's simulated start is its measured one)
+    # chosen (the parallel hybrid's simulated starts are its measured and
+    # smoothed ones: it is simulated over its warm-up anyway)
     from dataclasses import replace
 
     d = make_four_tank(plant=FourTankWithLeaks(leak=0.006), noise=0.02, **DATA)
@@ -331,3 +332,24 @@ def test_exports_start_from_the_chosen_start_as_predict_does(hybrid, start):
     Y = est.to_torch().rollout(torch.tensor(d.U_test)[None], d.U_train, d.Y_train)[0]
     assert_allclose(Y.numpy(), expected, rtol=0, atol=1e-8)
     assert_allclose(_casadi_run(est, d, 100), expected[:100], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("start", ["smoothed", "smoothed-simulated"])
+def test_parallel_predictor_keeps_the_rows_a_smoothed_start_needs(start, leaky):
+    # the parallel hybrid's predictor warms up again on the newest rows it
+    # keeps; with a smoothed start it must keep the reconstruction's rows, so
+    # that it starts where the estimator's predict does from the whole history
+    from dataclasses import replace
+
+    from sklearn_piesn.control import HybridPredictor
+
+    d = make_four_tank(plant=FourTankWithLeaks(leak=0.006), noise=0.02, **DATA)
+    est = _fit(d, hybrid="parallel", validation_fraction=0)
+    est.model_choice_ = replace(est.model_choice_, start=start)
+    net = est.to_torch()
+    pred = HybridPredictor(net)
+    pred.reset(d.U_train, d.Y_train)
+    ours = net.initial_state(np.array(pred._recent[0]), np.array(pred._recent[1]))
+    whole = net.initial_state(d.U_train, d.Y_train)
+    for a, b in zip(ours, whole):
+        assert_allclose(a.numpy(), b.numpy(), rtol=0, atol=1e-9)

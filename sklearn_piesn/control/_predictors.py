@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from ._hybrid_horizon import HorizonModel, horizon_prediction
+from ..training._hybrid_start import SMOOTHING_STEPS
 
 __all__ = ["NetworkPredictor", "PhysicsPredictor", "HybridPredictor"]
 
@@ -555,8 +556,13 @@ class HybridPredictor(_Predictor):
         with torch.no_grad():
             self._state = self.module.initial_state(U, Y)
         # the parallel hybrid warms up again before each prediction, over
-        # the newest rows: keep as many as its warm-up needs
-        keep = getattr(self.module._history.network, "warm_up_steps", 1)
+        # the newest rows: keep as many as its warm-up needs, and a smoothed
+        # start the rows its reconstruction takes (all measured: the last
+        # SMOOTHING_STEPS, so it starts as predict does)
+        history = self.module._history
+        keep = getattr(history.network, "warm_up_steps", 1)
+        if history.start.startswith("smoothed"):
+            keep = max(keep, SMOOTHING_STEPS)
         self._recent = (list(U[-keep:]), list(Y[-keep:]), keep)
 
     def advance(self, u, y):

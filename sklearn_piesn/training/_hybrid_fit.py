@@ -319,7 +319,7 @@ def _step_errors(Y_pred, Y, lo, hi):
     return np.where(np.isfinite(steps), steps, np.inf)
 
 
-def head_starts(held_out, data):
+def head_starts(held_out, data, warm_up_steps):
     """The heads' states as each start sees them, once per residual and start.
 
     Returns ``starts(residual, start)``: each held-out block's history
@@ -331,19 +331,23 @@ def head_starts(held_out, data):
     reconstruction over the head alone (the record's own reconstruction, in
     ``held_out``, has seen the block and what follows it, which no prediction
     has); ``"simulated"`` and ``"smoothed-simulated"`` those of the measured
-    and smoothed start with the last steps simulated by the physics
-    (:func:`~sklearn_piesn.training._hybrid_start.simulated_tail`).  The
-    reconstructions are computed on the first call and kept for the next.
+    and smoothed start with the last ``warm_up_steps`` steps simulated by the
+    physics (:func:`~sklearn_piesn.training._hybrid_start.simulated_tail`).
+    Each is computed on the first call for a residual and kept for the next.
     """
     kept = {}
+    tails = {}
     hidden = data.n_states > len(data.observed)
 
     def starts(residual, start):
         if start.endswith("simulated"):
-            step = data.step_of(residual)
-            base = "smoothed" if start.startswith("smoothed") else "measured"
-            return [simulated_tail(step, U, S)
+            if (id(residual), start) not in tails:
+                step = data.step_of(residual)
+                base = "smoothed" if start.startswith("smoothed") else "measured"
+                tails[id(residual), start] = [
+                    simulated_tail(step, U, S, warm_up_steps)
                     for (U, _, _, _), S in zip(held_out, starts(residual, base))]
+            return tails[id(residual), start]
         if start == "measured" and not hidden:
             return [S for _, S, _, _ in held_out]
         if id(residual) not in kept:
@@ -394,9 +398,12 @@ def choose_start(data, folds, envelope):
     1% noise, the physics alone from the smoothed start scored 3.4e-4 over
     the end, where the parallel hybrid at its strongest ridge (its correction
     under 0.3% of the range) scored 7.5e-5 from its physics simulated from
-    the smoothed state a warm-up back.  It
-    won the rule, and its correction, fitted to the noise, doubled the
-    estimated physics' error over the test (1.8e-4 against 8.2e-5).
+    the smoothed state a warm-up back.  It won the rule, and its correction,
+    fitted to the noise, doubled the estimated physics' error over the test
+    (1.8e-4 against 8.2e-5).  (A warm-up is the estimator's ``washout``; for
+    the parallel hybrid the simulated starts are its measured and smoothed
+    ones.)  The physics of the later folds is the whole record's estimate,
+    as for the candidates (:func:`score_candidates`).
 
     Parameters
     ----------
@@ -419,11 +426,12 @@ def choose_start(data, folds, envelope):
     if np.all(noise_level(measured, span) <= NOISE_FLOOR * span):
         return "measured", ()
     Y = np.concatenate([Yh for held_out, _, _ in folds for *_, Yh in held_out])
+    steps = [data.step_of(residual) for _, residual, _ in folds]
     runs = []
     for name in STARTS:
         runs.append(np.concatenate([
-            _held_out_physics(data.step_of(residual), S, U, Uh)[:, 0, obs]
-            for held_out, residual, starts in folds
+            _held_out_physics(step, S, U, Uh)[:, 0, obs]
+            for (held_out, residual, starts), step in zip(folds, steps)
             for (U, _, Uh, _), S in zip(held_out, starts(residual, name))]))
     held, _ = penalised_error(Y, np.stack(runs), np.empty((len(STARTS), 0, len(obs))),
                               envelope.lo, envelope.hi)
@@ -581,7 +589,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
     fits = [physics_head] + [physics_full] * (len(folds) - 1)
     per_fold = [fold.held_out(data.U_seq, data.Y_seq, fit.states)
                 for fold, fit in zip(folds, fits)]
-    fold_starts = [head_starts(entries, data) for entries in per_fold]
+    fold_starts = [head_starts(entries, data, settings.washout) for entries in per_fold]
     start, start_scores = choose_start(
         data, [(e, fit.residual, s) for e, fit, s in zip(per_fold, fits, fold_starts)], envelope)
     record = None

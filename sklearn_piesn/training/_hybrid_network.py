@@ -47,8 +47,7 @@ import numpy as np
 from .._readout import readout_features
 from .._reservoir import Reservoir, run_states
 
-__all__ = ["VARIANTS", "AUTO_VARIANTS", "HybridNetwork", "RunState", "TrainingRows",
-           "WARM_UP_STEPS"]
+__all__ = ["VARIANTS", "AUTO_VARIANTS", "HybridNetwork", "RunState", "TrainingRows"]
 
 #: The hybrid variants, in the order the selection rule lists them.
 VARIANTS = ("output", "full", "input", "parallel")
@@ -59,11 +58,6 @@ VARIANTS = ("output", "full", "input", "parallel")
 #: against 0.0016 (Duncan et al. 2023 find it degrades the same way where
 #: the physics is wrong).  It stays available by name.
 AUTO_VARIANTS = ("output", "full", "parallel")
-#: Steps of a history that the parallel variant's physics is simulated over
-#: before a free run (and the ``"simulated"`` start of the other models): long
-#: enough for a stable plant to forget most of a noisy measured state, short
-#: enough that a wrong model's drift over them stays small.
-WARM_UP_STEPS = 50
 
 
 @dataclass(frozen=True)
@@ -130,7 +124,7 @@ class HybridNetwork:
         The scalings ``z = (v - offset) / scale`` of inputs and states.
     readout_input, fit_intercept : bool
         Whether ``phi`` holds the scaled input and a constant.
-    warm_up_steps : int, default=WARM_UP_STEPS
+    warm_up_steps : int, default=50
         Steps of a history the parallel variant warms up over (the washout:
         what its training sequences drop before their first row).
     """
@@ -146,7 +140,7 @@ class HybridNetwork:
     s_scale: np.ndarray
     readout_input: bool
     fit_intercept: bool
-    warm_up_steps: int = WARM_UP_STEPS
+    warm_up_steps: int = 50
 
     # ------------------------------------------------------------ pieces
     @property

@@ -23,12 +23,12 @@ held-out data, since each is right somewhere:
   on the wrong phase for good, while the multiple-shooting trajectory through
   the last :data:`SMOOTHING_STEPS` measurements averages the noise out (and,
   with a wrong model, is biased);
-- ``"simulated"``: the physics simulated over the last
-  :data:`~sklearn_piesn.training._hybrid_network.WARM_UP_STEPS` steps from
-  the measured state there, ``s[n+1] = Phi(s[n], u[n])`` from
-  ``s[-k]``: a stable plant forgets the noise of that state, and the parallel
-  hybrid starts so by construction (its reservoir is driven by the simulated
-  physics, never by a measurement);
+- ``"simulated"``: the physics simulated over the last ``k`` steps of the
+  history (``k`` the estimator's ``washout``) from the measured state there,
+  ``s[n+1] = Phi(s[n], u[n])`` from ``s[-k]``: a stable plant forgets the
+  noise of that state, and the parallel hybrid starts so by construction (its
+  reservoir is driven by the physics simulated over its warm-up of ``k``
+  steps, never by a measurement);
 - ``"smoothed-simulated"``: the same from the smoothed state ``k`` steps
   back.  The end of a smoothed trajectory has only the data before it; ``k``
   steps back the smoother has seen ``k`` more measurements after it, so this
@@ -41,7 +41,7 @@ import numpy as np
 
 from .._estimation import estimate_physics
 from ..physics._step import PhysicsStep
-from ._hybrid_network import WARM_UP_STEPS, RunState
+from ._hybrid_network import RunState
 
 __all__ = ["HistoryStart", "history_states", "measured_columns", "simulated_tail",
            "require_history", "SMOOTHING_STEPS", "STARTS"]
@@ -89,20 +89,21 @@ def measured_columns(S, Y, observed):
     return out
 
 
-def simulated_tail(step, U_past, S_past, k=WARM_UP_STEPS):
+def simulated_tail(step, U_past, S_past, k):
     """The history with its last ``k`` states simulated by the physics from the first of them.
 
-    ``s[n+1] = Phi(s[n], u[n])`` from ``s[-k]`` (as measured), so the last
-    state is where the physics alone is after ``k - 1`` steps: the
-    ``"simulated"`` start.
+    ``s[n+1] = Phi(s[n], u[n])`` from ``s[-k]`` (as given: measured, or
+    smoothed), so the last state is where the physics alone is after
+    ``k - 1`` steps: the ``"simulated"`` and ``"smoothed-simulated"`` starts.
 
     Parameters
     ----------
     step : PhysicsStep
     U_past : ndarray of shape (n_past, n_inputs)
     S_past : ndarray of shape (n_past, n_states)
-    k : int, default=WARM_UP_STEPS
-        At most the history's length.
+    k : int
+        Steps of the tail, the estimator's ``washout`` (clipped to the
+        history's length).
 
     Returns
     -------
@@ -122,7 +123,7 @@ def simulated_tail(step, U_past, S_past, k=WARM_UP_STEPS):
     >>> step = PhysicsStep.of(residual, np.zeros(1), np.zeros(1), np.ones(1))
     >>> U, x = np.ones((100, 1)), np.ones((100, 1))  # at rest at y = u = 1
     >>> Y = x + np.random.default_rng(0).normal(0, 0.1, x.shape)
-    >>> S = simulated_tail(step, U, Y)
+    >>> S = simulated_tail(step, U, Y, 50)
     >>> bool(abs(S[-1, 0] - 1) < 0.1 * abs(Y[-1, 0] - 1))
     True
     """
@@ -206,8 +207,11 @@ class HistoryStart:
     start : {"measured", "smoothed", "simulated", "smoothed-simulated"}, default="measured"
         Where the run starts (see the module): the last measurement, the
         physics' reconstruction of the last state (:func:`history_states`),
-        or the physics simulated over the last steps (:func:`simulated_tail`)
-        from the measured or the smoothed state.
+        or the physics simulated over the last ``warm_up_steps`` steps
+        (:func:`simulated_tail`) from the measured or the smoothed state.
+    warm_up_steps : int, default=50
+        The tail of a simulated start, the estimator's ``washout`` (the
+        parallel hybrid's warm-up, which its network holds too).
 
     Examples
     --------
@@ -230,6 +234,11 @@ class HistoryStart:
     n_states: int
     scale: np.ndarray
     start: str = "measured"
+    warm_up_steps: int = 50
+
+    def __post_init__(self):
+        if self.start not in STARTS:
+            raise ValueError(f"start must be one of {STARTS}, got {self.start!r}.")
 
     def embed(self, Y):
         """Measured outputs as full states, the unmeasured ones zero."""
@@ -277,8 +286,10 @@ class HistoryStart:
                            self.scale, self.start.startswith("smoothed"))
         if not self.start.endswith("simulated"):
             return S
-        k = min(WARM_UP_STEPS, len(S))
-        return simulated_tail(self.physics_step(U_past[-k], Y_past[-k]), U_past, S, k)
+        k = min(max(int(self.warm_up_steps), 1), len(S))
+        step = (self.network.physics if self.network is not None
+                else PhysicsStep.of(self.residual, S[-k], U_past[-k], self.scale))
+        return simulated_tail(step, U_past, S, k)
 
     def __call__(self, U_past, Y_past):
         """The run state (one row) after the history ``(U_past, Y_past)``.
