@@ -57,7 +57,8 @@ class HybridComponents(NamedTuple):
     prediction: np.ndarray
 
 
-@extend_parameters(ESNRegressor, **PHYSICS_PARAMETERS, hybrid="auto", correction_ridge="auto")
+@extend_parameters(ESNRegressor, **PHYSICS_PARAMETERS, hybrid="auto", correction_ridge="auto",
+                   collocation_weight=0.0)
 class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Hybrid model: the physics steps the plant, an echo state network corrects it.
 
@@ -155,6 +156,19 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     correction_ridge : float or "auto", default="auto"
         Ridge of the correction readout; "auto" lets the rule try
         ``1e-6 ... 1e4``.
+    collocation_weight : float >= 0, default=0.0
+        Weight :math:`w` of the physics loss over the collocation inputs
+        passed to :meth:`fit`: each step of the physics' own run over
+        ``u_colloc`` (from the record's last state), where the physics'
+        residual vanishes, enters the correction's ridge regression as a row
+        whose correction is zero, weighted ``w`` against a measured step
+        (:func:`~sklearn_piesn.training._hybrid_fit.collocation_rows`).  It
+        pulls the correction towards the physics where the record has no
+        data.  0 (the default) leaves the collocation inputs to the rule's
+        stability probe: on the mismatch study's four-tank with a term
+        missing, weights of 1e-3 to 1 made 8 of 10 runs worse (the
+        correction the missing term needs is shrunk where the collocation
+        inputs overlap the record), see the user guide's hybrid page.
 
     Attributes
     ----------
@@ -231,6 +245,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "validation_fraction": [Interval(Real, 0, 0.5, closed="left")],
         "hybrid": [StrOptions({"auto", *VARIANTS})],
         "correction_ridge": [StrOptions({"auto"}), Interval(Real, 0, None, closed="left")],
+        "collocation_weight": [Interval(Real, 0, None, closed="left")],
     }
 
     # ------------------------------------------------------------ fit
@@ -246,7 +261,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             Measured outputs (the states ``observed_states``).
         u_colloc : list of array-like of shape (n_colloc, n_inputs), optional
             Inputs with no measured output; the candidates' free runs continue
-            over them as part of the stability probe.
+            over them as part of the stability probe, and with a
+            ``collocation_weight`` the physics loss over them joins the
+            correction's regression.
 
         Returns
         -------
@@ -279,6 +296,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         spec = self._residual_spec(Y_cat)
         self._check_residual_output(spec, U_cat, Y_cat)
         colloc = self._validate_colloc(u_colloc, lengths)
+        colloc = np.vstack(colloc) if colloc else None
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
         split, settings = self._split(lengths, spec)
@@ -311,7 +329,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if split.validated:
             data = HybridData(U_seq, Y_seq, obs, n, split, self.input_scaler_.lo_,
                               self.input_scaler_.hi_,
-                              np.vstack(colloc) if colloc else None, esn, step_of, scale)
+                              colloc, esn, step_of, scale)
             choice = score_candidates(build, settings, data, head, full, self.residual,
                                       self.output_envelope_, rng)
         else:
@@ -321,7 +339,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if winner.kind == "hybrid":
             hybrid_net = build(winner.variant, full.residual)
             W_corr = fit_readout(hybrid_net, settings, U_seq, full.states, [winner.ridge],
-                                 rng)[0]
+                                 rng, colloc)[0]
         self.n_states_ = n
         self.observed_states_ = obs.copy()
         self.residual_ = full.residual
@@ -397,7 +415,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             variants = ("output",)
         return HybridSettings(variants, ridges, float(self.ridge), int(self.washout),
                               float(self.feedback_noise), bool(self.readout_input),
-                              bool(self.fit_intercept), bool(spec.estimate))
+                              bool(self.fit_intercept), bool(spec.estimate),
+                              float(self.collocation_weight))
 
     def _state_scaling(self, spec, states, state_range):
         """Offsets and scales of every state: measured ones as the ESN scales ``Y``."""

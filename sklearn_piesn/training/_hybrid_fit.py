@@ -25,14 +25,14 @@ from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
 from ._folds import blocked_folds
-from ._hybrid_network import RunState
+from ._hybrid_network import RunState, TrainingRows
 from ._hybrid_start import STARTS, history_states, measured_columns, simulated_tail
 from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "esn_network",
            "esn_readout", "make_step", "unvalidated_choice", "choose_start", "head_starts",
-           "RecordRows"]
+           "RecordRows", "collocation_rows"]
 
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
 #: the best ridge of a correction spans 10^4 between clean and noisy data, and
@@ -60,6 +60,10 @@ class HybridSettings:
     readout_input, fit_intercept : bool
     estimate : bool
         Whether the residual's trainable parameters are estimated.
+    collocation_weight : float
+        Weight of a collocation step in the correction's regression
+        (:func:`collocation_rows`); 0 leaves the collocation inputs to the
+        stability probe.
     """
 
     variants: tuple
@@ -70,6 +74,7 @@ class HybridSettings:
     readout_input: bool
     fit_intercept: bool
     estimate: bool
+    collocation_weight: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -196,7 +201,75 @@ def _feedback_noise(hybrid, settings, n_steps, rng):
     return rng.normal(0.0, settings.feedback_noise, size=(n_steps, len(hybrid.observed)))
 
 
-def _normal_equations(hybrid, settings, U_seq, S_seq, rng):
+def collocation_rows(hybrid, u_colloc, start, washout):
+    r"""The physics loss over the collocation inputs, as regression rows.
+
+    The physics alone is run from ``start`` over ``u_colloc``; along that
+    run, :math:`s_c[n+1] = \Phi(s_c[n], u_c[n])`, the physics' residual is
+    zero, and so is the correction it needs.  The hybrid is teacher-forced
+    along it, and its rows (targets: a zero correction for the variants with
+    the physics as backbone, the physics' own states for the input hybrid)
+    join the record's with the weight :math:`w` of ``collocation_weight``:
+
+    .. math::
+
+        \min_W \sum_{n \in \text{record}} \lVert t_n - W f_n \rVert^2
+        + w \sum_{n \in \text{colloc}} \lVert t_{c,n} - W f_{c,n} \rVert^2
+        + \beta \lVert W \rVert^2
+
+    This is the physics loss :math:`J_{phy}` of the dissertation's PI-ESN
+    (the residual of the equations on the network's free run over the
+    collocation inputs), taken along the trajectory on which it vanishes, as
+    its first stage does, so that it stays one ridge solve.  Steps where the
+    physics leaves its domain (non-finite) give no row.
+
+    Parameters
+    ----------
+    hybrid : HybridNetwork
+    u_colloc : ndarray of shape (n_colloc, n_inputs)
+    start : ndarray of shape (n_states,)
+        The state the physics' run starts from (the record's last).
+    washout : int
+
+    Returns
+    -------
+    TrainingRows
+
+    Examples
+    --------
+    Along the physics' own run a backbone variant's targets are zero:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn import HybridESNRegressor
+    >>> from sklearn_piesn.datasets import make_four_tank
+    >>> from sklearn_piesn.systems import FourTank
+    >>> from sklearn_piesn.training._hybrid_fit import collocation_rows
+    >>> d = make_four_tank(n_train=300, n_val=0, n_colloc=100, n_test=0, random_state=0)
+    >>> est = HybridESNRegressor(50, washout=20, hybrid="full", correction_ridge=1.0,
+    ...                          validation_fraction=0, random_state=0,
+    ...                          residual=FourTank().residual(d.dt)).fit(d.U, d.Y)
+    >>> rows = collocation_rows(est.hybrid_network_, d.u_colloc, d.Y[-1], 20)
+    >>> rows.features.shape[0], float(np.abs(rows.targets).max())
+    (80, 0.0)
+    """
+    s = np.asarray(start, dtype=float)
+    run = hybrid.physics.run(s[None], u_colloc[:-1, None, :])[:, 0]
+    rows = hybrid.teacher_forced_rows(u_colloc, np.vstack([s[None], run]), washout)
+    ok = (np.all(np.isfinite(rows.features), axis=1)
+          & np.all(np.isfinite(rows.targets), axis=1))
+    return TrainingRows(rows.features[ok], rows.targets[ok], rows.physics[ok])
+
+
+def _collocation_terms(hybrid, settings, u_colloc, start):
+    """``w F_c^T F_c`` and ``w F_c^T T_c`` of :func:`collocation_rows` (0 without)."""
+    if not settings.collocation_weight or u_colloc is None or len(u_colloc) < 2:
+        return 0.0, 0.0
+    rows = collocation_rows(hybrid, u_colloc, start, settings.washout)
+    w = settings.collocation_weight
+    return w * (rows.features.T @ rows.features), w * (rows.features.T @ rows.targets)
+
+
+def _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc=None):
     gram = np.zeros((hybrid.n_features, hybrid.n_features))
     cross = np.zeros((hybrid.n_features, len(hybrid.observed)))
     for U, S in zip(U_seq, S_seq):
@@ -204,17 +277,21 @@ def _normal_equations(hybrid, settings, U_seq, S_seq, rng):
                                           _feedback_noise(hybrid, settings, len(U), rng))
         gram += rows.features.T @ rows.features
         cross += rows.features.T @ rows.targets
-    return gram, cross
+    g, c = _collocation_terms(hybrid, settings, u_colloc, S_seq[-1][-1])
+    return gram + g, cross + c
 
 
-def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng):
+def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng, u_colloc=None):
     """Correction readouts of ``hybrid`` for each ridge, from one set of rows.
+
+    With ``u_colloc`` and a ``settings.collocation_weight``, the rows of
+    :func:`collocation_rows` (run from the last state of ``S_seq``) join them.
 
     Returns
     -------
     W_out : ndarray of shape (n_ridges, n_observed, n_features)
     """
-    gram, cross = _normal_equations(hybrid, settings, U_seq, S_seq, rng)
+    gram, cross = _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc)
     return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r,
                                                              settings.fit_intercept))
                      for r in ridges])
@@ -490,13 +567,18 @@ class RecordRows:
     cross: np.ndarray
 
     @classmethod
-    def of(cls, hybrid, settings, U_seq, S_seq, rng):
-        """The rows of every sequence, with ``settings.feedback_noise`` drawn from ``rng``."""
+    def of(cls, hybrid, settings, U_seq, S_seq, rng, u_colloc=None):
+        """The rows of every sequence, with ``settings.feedback_noise`` drawn from ``rng``.
+
+        The collocation rows (:func:`collocation_rows`), where weighted, are
+        in ``gram`` and ``cross``: no fold holds them out.
+        """
         rows = [hybrid.teacher_forced_rows(U, S, settings.washout,
                                            _feedback_noise(hybrid, settings, len(U), rng))
                 for U, S in zip(U_seq, S_seq)]
-        gram = sum(r.features.T @ r.features for r in rows)
-        cross = sum(r.features.T @ r.targets for r in rows)
+        g, c = _collocation_terms(hybrid, settings, u_colloc, S_seq[-1][-1])
+        gram = sum(r.features.T @ r.features for r in rows) + g
+        cross = sum(r.features.T @ r.targets for r in rows) + c
         return cls(rows, max(int(settings.washout), 1), gram, cross)
 
     def readouts(self, fold, ridges, fit_intercept):
@@ -605,11 +687,13 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)
         if k == 0:
             S_tr = [S[:h] for S, h in zip(fit.states, data.split.head)]
-            readouts = {v: fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng)
+            readouts = {v: fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng,
+                                       data.u_colloc)
                         for v, h in hybrids.items()}
         else:
             if record is None:
-                record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng)
+                record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng,
+                                           data.u_colloc)
                           for v, h in hybrids.items()}
             readouts = {v: record[v].readouts(fold, settings.ridges, settings.fit_intercept)
                         for v in settings.variants}
