@@ -22,6 +22,7 @@ The plants and scenarios are in :mod:`._mismatch_setup`.
 
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,7 +37,7 @@ from ._mismatch_setup import (MISMATCH_PLANTS, SCENARIOS, _UNITS, ESPWithChokeOf
                               FourTankWithLeaks, VanDerPolWithFriction, _scale_of)
 
 __all__ = ["FourTankWithLeaks", "VanDerPolWithFriction", "ESPWithChokeOffset",
-           "MISMATCH_PLANTS", "mismatch_run", "hidden_run", "SCENARIOS"]
+           "MISMATCH_PLANTS", "MismatchCase", "mismatch_run", "hidden_run", "SCENARIOS"]
 
 
 def _mse(P, T, scale):
@@ -77,33 +78,80 @@ def _predict(est, U, U_past, Y_past):
     return P, any(w.category is OutputRangeWarning for w in caught)
 
 
+@dataclass(frozen=True)
+class MismatchCase:
+    """One reservoir of one scenario of one plant: its data, physics and settings.
+
+    Attributes
+    ----------
+    cfg : dict
+        The plant's entry of ``MISMATCH_PLANTS``.
+    data : Bunch
+        Training, collocation and test steps in one record.
+    seed, n_train, n_colloc : int
+    truth : ndarray
+        The noise-free outputs over the test steps.
+    scale : ndarray or None
+        What the test MSE divides the errors by (None: physical units).
+    user : Plant
+        The user's physics: the plant without the missing term, its
+        parameters off in scenario (b).
+    estimate : tuple of str
+        The parameters the user marks uncertain.
+    esn_kw : dict
+        The reservoir's settings, shared by every model of the run.
+    """
+
+    cfg: dict
+    data: object
+    seed: int
+    n_train: int
+    n_colloc: int
+    truth: np.ndarray
+    scale: object
+    user: object
+    estimate: tuple
+    esn_kw: dict
+
+    @classmethod
+    def of(cls, task):
+        """The case of ``task`` (``plant, scenario, seed, profile``)."""
+        cfg = MISMATCH_PLANTS[task["plant"]]
+        wrong, missing, noise = SCENARIOS[task["scenario"]]
+        sizes = _sizes(cfg, task["profile"])
+        seed = int(task["seed"])
+        true_plant = cfg["missing"]() if missing else cfg["plant"]()
+        data = cfg["make"](plant=true_plant, random_state=seed, noise=noise, **sizes)
+        nt, nf = sizes["n_train"], sizes["n_colloc"]
+        user = cfg["plant"]()  # the user's physics: the plant without the missing term
+        if wrong:
+            base = cfg["plant"]().get_params()
+            user = cfg["plant"](**{k: base[k] * f for k, f in cfg["wrong"].items()})
+        esn_kw = dict(cfg["esn"], input_range=data.input_range,
+                      output_range=data.output_range, random_state=seed)
+        if task["profile"] == "tiny":
+            esn_kw["n_reservoir"] = min(esn_kw["n_reservoir"], 60)
+        return cls(cfg, data, seed, nt, nf, data.Y_true[nt + nf:],
+                   _scale_of(data.Y_true[:nt], cfg["scaled"]), user,
+                   tuple(cfg["wrong"]) if not missing else tuple(cfg["missing_estimate"]),
+                   esn_kw)
+
+    def test_mse(self, P):
+        """Test MSE of a prediction over the collocation and test steps (the test's part)."""
+        return _mse(P[self.n_colloc:], self.truth, self.scale)
+
+
 def mismatch_run(task):
     """One reservoir of one scenario of one plant (a picklable joblib task).
 
     ``task``: ``plant, scenario, seed, profile`` (``"full"``, ``"quick"`` or
     ``"tiny"``).  Returns ``dict(records=[...])``, one record per model.
     """
-    cfg = MISMATCH_PLANTS[task["plant"]]
-    wrong, missing, noise = SCENARIOS[task["scenario"]]
-    sizes = _sizes(cfg, task["profile"])
-    seed = int(task["seed"])
-    true_plant = cfg["missing"]() if missing else cfg["plant"]()
-    data = cfg["make"](plant=true_plant, random_state=seed, noise=noise, **sizes)
-    nt = sizes["n_train"]
-    nf = sizes["n_colloc"]
+    case = MismatchCase.of(task)
+    cfg, data, user, estimate, esn_kw = case.cfg, case.data, case.user, case.estimate, case.esn_kw
+    seed, nt, nf, truth = case.seed, case.n_train, case.n_colloc, case.truth
     U, Y = data.U, data.Y
     U_tr, Y_tr = U[:nt], Y[:nt]
-    truth = data.Y_true[nt + nf:]
-    scale = _scale_of(data.Y_true[:nt], cfg["scaled"])
-    user = cfg["plant"]()  # the user's physics: the plant without the missing term
-    if wrong:
-        base = cfg["plant"]().get_params()
-        user = cfg["plant"](**{k: base[k] * f for k, f in cfg["wrong"].items()})
-    estimate = tuple(cfg["wrong"]) if not missing else cfg["missing_estimate"]
-    esn_kw = dict(cfg["esn"], input_range=data.input_range, output_range=data.output_range,
-                  random_state=seed)
-    if task["profile"] == "tiny":
-        esn_kw["n_reservoir"] = min(esn_kw["n_reservoir"], 60)
     base = dict(table=task["plant"], condition=task["scenario"], run=seed,
                 unit=_UNITS[task["plant"]])
     records = []
@@ -111,7 +159,7 @@ def mismatch_run(task):
     def record(model, P=None, fit_time=np.nan, flags=None, extra=None):
         rec = dict(base, model=model, ok=P is not None, fit_time_s=fit_time)
         if P is not None:
-            rec["mse_test"] = _mse(P[nf:], truth, scale)
+            rec["mse_test"] = case.test_mse(P)
             rec["nmse_test"] = float(np.mean((P[nf:] - truth) ** 2 / truth.var(axis=0)))
         rec.update(flags or {})
         rec.update(extra or {})
