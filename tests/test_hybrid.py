@@ -17,7 +17,8 @@ from sklearn_piesn.physics._step import PhysicsStep
 from sklearn_piesn.systems import FourTank
 from sklearn_piesn.training._hybrid_fit import split_record
 from sklearn_piesn.training._hybrid_network import VARIANTS
-from sklearn_piesn.training._rule import CandidateScore, choose, penalised_error, standard_error
+from sklearn_piesn.training._rule import (EXACT_SCORE, CandidateScore, choose, penalised_error,
+                                          standard_error)
 
 SMALL = dict(n_train=600, n_val=0, n_colloc=0, n_test=300)
 
@@ -359,6 +360,23 @@ def test_a_hair_within_the_best_scores_own_error_is_no_evidence():
     assert standard_error(hair - best) < hair.mean() - best.mean() < standard_error(best)
     assert 0 < noisy.mean() - best.mean() < standard_error(noisy - best)
     assert choose(cands, step_errors=errors).winner.variant == "estimated"
+
+
+def test_scores_exact_to_rounding_tie_and_the_simplest_wins():
+    # the physics alone and a hybrid fitted to its rounding: the hybrid's lead
+    # is consistent (a tiny standard error) but below EXACT_SCORE, so no evidence
+    rng = np.random.default_rng(2)
+    rounding = rng.uniform(0.5, 1.5, 200)
+    for level, expected in ((1e-10 * EXACT_SCORE, "physics"), (0.1 * EXACT_SCORE, "physics"),
+                            (1e10 * EXACT_SCORE, "hybrid")):
+        physics_err, hybrid_err = level * rounding, 0.03 * level * rounding
+        cands = [CandidateScore("physics (estimated)", "physics", "estimated", None,
+                                float(physics_err.mean()), 0.0),
+                 CandidateScore("output hybrid", "hybrid", "output", 1e-3,
+                                float(hybrid_err.mean()), 0.0)]
+        errors = np.stack([physics_err, hybrid_err])
+        assert standard_error(physics_err - hybrid_err) < 0.1 * physics_err.mean()
+        assert choose(cands, step_errors=errors).winner.kind == expected, level
 
 
 def replace_score(c, held):

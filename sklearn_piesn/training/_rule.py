@@ -57,7 +57,10 @@ strongest ridge to the weakest (a strong ridge is the physics alone), then
 the input hybrid (the physics only drives its reservoir), then the plain ESN,
 which keeps none of the physics.  So a correction that predicts a short, noisy held-out
 stretch insignificantly better than the physics does not replace it, while a
-missing term that the physics cannot explain is corrected.
+missing term that the physics cannot explain is corrected.  Scores at or
+below :data:`EXACT_SCORE` (1e-20, an RMS error of 1e-10 of each span) tie
+whatever their standard errors: there every candidate is exact to rounding,
+and the simplest wins.
 """
 
 from dataclasses import dataclass, replace
@@ -69,9 +72,18 @@ __all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error"]
 #: The rule, as stated in warnings and in :attr:`ModelChoice.rule`.
 RULE = ("the simplest model whose normalised mean squared error over the held-out blocks "
         "of the training record (each probe step outside the envelope charged as error) is "
-        "within one standard error of the lowest")
+        "within one standard error of the lowest (scores below 1e-20, exact to rounding, "
+        "tie)")
 #: Contiguous blocks of the held-out stretch for the standard error.
 N_BLOCKS = 10
+#: Scores at or below this tie: a normalised MSE of 1e-20 is an RMS error of
+#: 1e-10 of each output's span, where a free run of exact equations differs
+#: from another only by rounding and by the parameter estimate's tolerance.
+#: Below it, a lower score is no evidence (on the mismatch study's Van der Pol
+#: with its parameters estimated, the physics alone scored 8.9e-31 and a full
+#: hybrid, fitted to the rounding, 3.0e-32; over the test the physics was
+#: 9 x better, 2.4e-24 against 2.2e-23).
+EXACT_SCORE = 1e-20
 #: Fewest held-out steps of a sequence, and fewest steps before them beyond
 #: the washout: below 20 steps, the 10 blocks of the standard error hold one
 #: or two steps each and the error of a free run is mostly its first steps'.
@@ -260,6 +272,9 @@ def standard_error(diff, min_block=1):
 def choose(candidates, penalty=None, step_errors=None, min_block=1):
     """Apply the rule: the simplest candidate within one standard error of the best.
 
+    The bar is the best score plus the candidate's standard error, and at
+    least :data:`EXACT_SCORE`.
+
     Parameters
     ----------
     candidates : sequence of CandidateScore
@@ -301,7 +316,7 @@ def choose(candidates, penalty=None, step_errors=None, min_block=1):
     se_best = standard_error(step_errors[i_best], min_block)
     se = np.array([max(standard_error(step_errors[i] - step_errors[i_best], min_block), se_best)
                    for i in range(len(candidates))])
-    bar = scores[i_best] + se
+    bar = np.maximum(scores[i_best] + se, EXACT_SCORE)
     for i in np.flatnonzero(np.isfinite(held) & (held <= bar)):
         if penalty is not None and not candidates[i].probed:
             candidates[i] = replace(candidates[i], probe_penalty=float(penalty(i)))
