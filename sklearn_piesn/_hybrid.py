@@ -165,10 +165,13 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         (:func:`~sklearn_piesn.training._hybrid_fit.collocation_rows`).  It
         pulls the correction towards the physics where the record has no
         data.  0 (the default) leaves the collocation inputs to the rule's
-        stability probe: on the mismatch study's four-tank with a term
-        missing, weights of 1e-3 to 1 made 8 of 10 runs worse (the
-        correction the missing term needs is shrunk where the collocation
-        inputs overlap the record), see the user guide's hybrid page.
+        stability probe: in the mismatch study with a term missing, a weight
+        of 1e-3 ended 6, 8 and 8 of 10 runs worse than without on the
+        four-tank, Van der Pol and the ESP (the correction the missing term
+        needs is shrunk where the physics' run stays near the record), and
+        doubled Van der Pol's mean, while it lowered the means of the other
+        two by taming one run each that extrapolates (see the user guide's
+        hybrid page, and ``benchmarks/bench_collocation.py``).
 
     Attributes
     ----------
