@@ -687,8 +687,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)
         if k == 0:
             S_tr = [S[:h] for S, h in zip(fit.states, data.split.head)]
-            readouts = {v: fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng,
-                                       data.u_colloc)
+            readouts = {v: fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng, data.u_colloc)
                         for v, h in hybrids.items()}
         else:
             if record is None:
