@@ -158,11 +158,14 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         ``1e-6 ... 1e4``.
     collocation_weight : float >= 0, default=0.0
         Weight :math:`w` of the physics loss over the collocation inputs
-        passed to :meth:`fit`: each step of the physics' own run over
-        ``u_colloc`` (from the record's last state), where the physics'
-        residual vanishes, enters the correction's ridge regression as a row
-        whose correction is zero, weighted ``w`` against a measured step
-        (:func:`~sklearn_piesn.training._hybrid_fit.collocation_rows`).  It
+        passed to :meth:`fit`.  The physics alone continues the record over
+        ``u_colloc``, where its residual vanishes, and each of its steps
+        enters the correction's ridge regression as a row whose correction is
+        zero, weighted ``w`` against a measured step:
+        :math:`\min_W \sum_{rec} \lVert t - W f \rVert^2 + w \sum_{colloc}
+        \lVert t_c - W f_c \rVert^2 + \beta \lVert W \rVert^2`
+        (:func:`~sklearn_piesn.training._hybrid_fit.collocation_rows`; per row,
+        so it weighs ``w n_colloc / n_record`` against the record).  It
         pulls the correction towards the physics where the record has no
         data.  0 (the default) leaves the collocation inputs to the rule's
         stability probe: in the mismatch study with a term missing, a weight
@@ -300,6 +303,12 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self._check_residual_output(spec, U_cat, Y_cat)
         colloc = self._validate_colloc(u_colloc, lengths)
         colloc = np.vstack(colloc) if colloc else None
+        if self.collocation_weight and colloc is None:
+            warnings.warn(
+                f"collocation_weight={self.collocation_weight:g} has no effect: the physics "
+                "loss runs over collocation inputs, and fit was given none; pass "
+                "u_colloc=[U_f] (inputs without measured outputs).",
+                UserWarning, stacklevel=user_stacklevel())
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
         split, settings = self._split(lengths, spec)

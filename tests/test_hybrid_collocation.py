@@ -1,5 +1,6 @@
 """The hybrid's opt-in physics loss over the collocation inputs (``collocation_weight``)."""
 
+import inspect
 import warnings
 from dataclasses import replace
 
@@ -41,7 +42,7 @@ def _rows(est, d):
     record = est.hybrid_network_.teacher_forced_rows(d.U_train, est.reconstructed_states_[0],
                                                      WASHOUT)
     colloc = collocation_rows(est.hybrid_network_, d.u_colloc,
-                              est.reconstructed_states_[0][-1], WASHOUT)
+                              est.reconstructed_states_[0][-1], d.U_train[-1], WASHOUT)
     return record, colloc
 
 
@@ -88,19 +89,33 @@ def test_a_heavier_collocation_weight_pulls_the_correction_to_the_physics(leaky)
 def test_the_rule_scores_readouts_fitted_with_the_collocation_rows(leaky):
     # with the rule on, every fold's readouts and the refit take the rows:
     # the winner's correction along the collocation run shrinks as above
-    sizes = []
+    sizes, held = [], []
     for w in (0.0, 10.0):
         est = _fit(leaky, w, validation_fraction=0.2)
         assert est.model_choice_.winner.kind == "hybrid"
         sizes.append(np.sqrt(np.mean((_rows(est, leaky)[1].features
                                       @ est.W_correction_.T) ** 2)))
+        held.append({c.label: c.held_out_error for c in est.model_choice_.candidates})
     assert sizes[1] < 0.2 * sizes[0]
+    # the folds' hybrid readouts take the rows (its held-out error moves:
+    # with the rows, it fits the record less closely); the ESN and the
+    # physics alone, which have no correction, score as without them
+    for label, err in held[0].items():
+        if label.startswith(("ESN", "physics")):
+            assert held[1][label] == err, label
+        else:
+            assert held[1][label] > 10 * err, label
+
+
+def test_a_collocation_weight_without_collocation_inputs_warns(leaky):
+    with pytest.warns(UserWarning, match="collocation_weight=0.5 has no effect"):
+        _fit(leaky, 0.5, colloc=False)
 
 
 def test_the_later_folds_take_the_collocation_rows_that_no_fold_holds_out(leaky):
     est = _fit(leaky, 0.0)
     net, S = est.hybrid_network_, est.reconstructed_states_
-    rows = collocation_rows(net, leaky.u_colloc, S[0][-1], WASHOUT)
+    rows = collocation_rows(net, leaky.u_colloc, S[0][-1], leaky.U_train[-1], WASHOUT)
     fold = blocked_folds([480], [600], WASHOUT)[1]
     grams, readouts = [], []
     for w in (0.0, 2.0):
@@ -120,3 +135,32 @@ def test_the_later_folds_take_the_collocation_rows_that_no_fold_holds_out(leaky)
 def test_a_negative_collocation_weight_is_refused_by_name(leaky):
     with pytest.raises(InvalidParameterError, match="collocation_weight"):
         _fit(leaky, -1.0)
+
+
+def test_every_readout_of_the_fit_takes_the_collocation_inputs(leaky, monkeypatch):
+    # wiring: the first fold's readouts and the refit go through fit_readout,
+    # the later folds' through RecordRows.of; each must be handed u_colloc
+    import sklearn_piesn._hybrid as hybrid_module
+    import sklearn_piesn.training._hybrid_fit as fit_module
+    seen = []
+
+    def spy(name, original, skip=0):
+        signature = inspect.signature(original)
+
+        def wrapped(*args, **kwargs):
+            bound = signature.bind(*args[skip:], **kwargs)
+            seen.append((name, bound.arguments.get("u_colloc")))
+            return original(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(fit_module, "fit_readout", spy("fit_readout", fit_module.fit_readout))
+    monkeypatch.setattr(hybrid_module, "fit_readout",
+                        spy("fit_readout", hybrid_module.fit_readout))
+    of = fit_module.RecordRows.of.__func__
+    monkeypatch.setattr(fit_module.RecordRows, "of",
+                        classmethod(spy("RecordRows.of", of)))
+    _fit(leaky, 1.0, validation_fraction=0.2)
+    names = {name for name, _ in seen}
+    assert names == {"fit_readout", "RecordRows.of"}
+    for name, u_colloc in seen:
+        assert u_colloc is not None and len(u_colloc) == len(leaky.u_colloc), name

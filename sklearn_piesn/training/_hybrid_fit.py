@@ -201,12 +201,14 @@ def _feedback_noise(hybrid, settings, n_steps, rng):
     return rng.normal(0.0, settings.feedback_noise, size=(n_steps, len(hybrid.observed)))
 
 
-def collocation_rows(hybrid, u_colloc, start, washout):
+def collocation_rows(hybrid, u_colloc, last_state, last_input, washout):
     r"""The physics loss over the collocation inputs, as regression rows.
 
-    The physics alone is run from ``start`` over ``u_colloc``; along that
-    run, :math:`s_c[n+1] = \Phi(s_c[n], u_c[n])`, the physics' residual is
-    zero, and so is the correction it needs.  The hybrid is teacher-forced
+    The physics alone continues the record over ``u_colloc``: it steps the
+    record's last state with its last input to the first collocation step,
+    :math:`s_c[0] = \Phi(s[N-1], u[N-1])`, as the stability probe does, and
+    runs on, :math:`s_c[n+1] = \Phi(s_c[n], u_c[n])`.  Along that run the
+    physics' residual is zero, and so is the correction it needs.  The hybrid is teacher-forced
     along it, and its rows (targets: a zero correction for the variants with
     the physics as backbone, the physics' own states for the input hybrid)
     join the record's with the weight :math:`w` of ``collocation_weight``:
@@ -220,15 +222,22 @@ def collocation_rows(hybrid, u_colloc, start, washout):
     This is the physics loss :math:`J_{phy}` of the dissertation's PI-ESN
     (the residual of the equations on the network's free run over the
     collocation inputs), taken along the trajectory on which it vanishes, as
-    its first stage does, so that it stays one ridge solve.  Steps where the
-    physics leaves its domain (non-finite) give no row.
+    its first stage does, so that it stays one ridge solve.  The weight is
+    per row, so the collocation loss weighs ``w n_colloc / n_record`` against
+    the record's.  The reservoir starts the collocation run from rest, and
+    its first ``washout`` rows are left out, as for a measured sequence.
+    Steps where the physics leaves its domain (non-finite) give no row.
 
     Parameters
     ----------
     hybrid : HybridNetwork
     u_colloc : ndarray of shape (n_colloc, n_inputs)
-    start : ndarray of shape (n_states,)
-        The state the physics' run starts from (the record's last).
+        Several collocation sequences come concatenated: one physics run.
+    last_state : ndarray of shape (n_states,)
+        The last state of the rows the readout is fitted on (the record's in
+        the refit and the later folds, the head's in the first fold).
+    last_input : ndarray of shape (n_inputs,)
+        The input that moves it to the first collocation step.
     washout : int
 
     Returns
@@ -247,24 +256,30 @@ def collocation_rows(hybrid, u_colloc, start, washout):
     >>> d = make_four_tank(n_train=300, n_val=0, n_colloc=100, n_test=0, random_state=0)
     >>> est = HybridESNRegressor(50, washout=20, hybrid="full", correction_ridge=1.0,
     ...                          validation_fraction=0, random_state=0,
-    ...                          residual=FourTank().residual(d.dt)).fit(d.U, d.Y)
-    >>> rows = collocation_rows(est.hybrid_network_, d.u_colloc, d.Y[-1], 20)
+    ...                          residual=FourTank().residual(d.dt))
+    >>> est = est.fit(d.U_train, d.Y_train)
+    >>> rows = collocation_rows(est.hybrid_network_, d.u_colloc, d.Y_train[-1],
+    ...                         d.U_train[-1], 20)
     >>> rows.features.shape[0], float(np.abs(rows.targets).max())
     (80, 0.0)
     """
-    s = np.asarray(start, dtype=float)
-    run = hybrid.physics.run(s[None], u_colloc[:-1, None, :])[:, 0]
-    rows = hybrid.teacher_forced_rows(u_colloc, np.vstack([s[None], run]), washout)
+    s = np.asarray(last_state, dtype=float)
+    drive = np.vstack([np.asarray(last_input, dtype=float)[None], u_colloc[:-1]])
+    S_c = hybrid.physics.run(s[None], drive[:, None, :])[:, 0]
+    rows = hybrid.teacher_forced_rows(u_colloc, S_c, washout)
     ok = (np.all(np.isfinite(rows.features), axis=1)
           & np.all(np.isfinite(rows.targets), axis=1))
     return TrainingRows(rows.features[ok], rows.targets[ok], rows.physics[ok])
 
 
-def _collocation_terms(hybrid, settings, u_colloc, start):
-    """``w F_c^T F_c`` and ``w F_c^T T_c`` of :func:`collocation_rows` (0 without)."""
+def _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq):
+    """``w F_c^T F_c`` and ``w F_c^T T_c`` of :func:`collocation_rows` (0 without).
+
+    The physics continues the last of the sequences ``U_seq, S_seq``.
+    """
     if not settings.collocation_weight or u_colloc is None or len(u_colloc) < 2:
         return 0.0, 0.0
-    rows = collocation_rows(hybrid, u_colloc, start, settings.washout)
+    rows = collocation_rows(hybrid, u_colloc, S_seq[-1][-1], U_seq[-1][-1], settings.washout)
     w = settings.collocation_weight
     return w * (rows.features.T @ rows.features), w * (rows.features.T @ rows.targets)
 
@@ -277,7 +292,7 @@ def _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc=None):
                                           _feedback_noise(hybrid, settings, len(U), rng))
         gram += rows.features.T @ rows.features
         cross += rows.features.T @ rows.targets
-    g, c = _collocation_terms(hybrid, settings, u_colloc, S_seq[-1][-1])
+    g, c = _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq)
     return gram + g, cross + c
 
 
@@ -285,7 +300,7 @@ def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng, u_colloc=None):
     """Correction readouts of ``hybrid`` for each ridge, from one set of rows.
 
     With ``u_colloc`` and a ``settings.collocation_weight``, the rows of
-    :func:`collocation_rows` (run from the last state of ``S_seq``) join them.
+    :func:`collocation_rows` (continuing the last of the sequences) join them.
 
     Returns
     -------
@@ -576,7 +591,7 @@ class RecordRows:
         rows = [hybrid.teacher_forced_rows(U, S, settings.washout,
                                            _feedback_noise(hybrid, settings, len(U), rng))
                 for U, S in zip(U_seq, S_seq)]
-        g, c = _collocation_terms(hybrid, settings, u_colloc, S_seq[-1][-1])
+        g, c = _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq)
         gram = sum(r.features.T @ r.features for r in rows) + g
         cross = sum(r.features.T @ r.targets for r in rows) + c
         return cls(rows, max(int(settings.washout), 1), gram, cross)
@@ -756,7 +771,8 @@ class HybridData:
     u_lo, u_hi : ndarray
         The input box (probe levels).
     u_colloc : ndarray or None
-        Collocation inputs, run as a probe after the held-out stretch.
+        Collocation inputs, run as a probe after the held-out stretch, and
+        the rows of the physics loss where ``collocation_weight`` asks.
     esn : Network
         The plain ESN on the model's reservoir (no readout).
     step_of : callable

@@ -72,8 +72,8 @@ __all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error"]
 #: The rule, as stated in warnings and in :attr:`ModelChoice.rule`.
 RULE = ("the simplest model whose normalised mean squared error over the held-out blocks "
         "of the training record (each probe step outside the envelope charged as error) is "
-        "within one standard error of the lowest (scores below 1e-20, exact to rounding, "
-        "tie)")
+        "within one standard error of the lowest (scores at or below 1e-20, exact to "
+        "rounding, tie)")
 #: Contiguous blocks of the held-out stretch for the standard error.
 N_BLOCKS = 10
 #: Scores at or below this tie: a normalised MSE of 1e-20 is an RMS error of
