@@ -254,14 +254,22 @@ def _previous_run(folder, experiment):
     return (folder / "results.json").read_bytes()
 
 
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt_after_first_line(cmd, cwd, pause):
     """Start ``cmd``, wait for its first line on stdout, then send Ctrl-C.
 
     The SIGINT goes to the whole process group, as a terminal's Ctrl-C does,
     so joblib's worker processes receive it too.
     """
+    # a shell that starts pytest in the background (``cmd &`` without job
+    # control, nohup) hands it SIGINT ignored; Python then installs no
+    # KeyboardInterrupt handler in the child, and the Ctrl-C would be lost
     proc = subprocess.Popen(cmd, cwd=cwd, env=_quiet_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_default_sigint)
     try:
         first = proc.stdout.readline()
         time.sleep(pause)
