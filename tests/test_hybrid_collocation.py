@@ -27,12 +27,21 @@ def leaky():
                           n_val=0, n_colloc=400, n_test=0)
 
 
+@pytest.fixture(scope="module")
+def leaky_hidden():
+    """The same plant with the upper tanks unmeasured."""
+    return make_four_tank(plant=FourTankWithLeaks(leak=0.006), random_state=0, n_train=600,
+                          n_val=0, n_colloc=400, n_test=0, observed=("h1", "h2"))
+
+
 def _fit(d, weight, colloc=True, variant="full", validation_fraction=0.0):
+    observed = getattr(d, "observed_states", None)
     est = HybridESNRegressor(80, feedback_scaling=0.2, washout=WASHOUT,
                              input_range=d.input_range, output_range=d.output_range,
                              residual=FourTank().residual(d.dt), hybrid=variant,
                              correction_ridge=1e-2, validation_fraction=validation_fraction,
-                             collocation_weight=weight, random_state=0)
+                             collocation_weight=weight, random_state=0,
+                             observed_states=None if observed is None else list(observed))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ModelChoiceWarning)
         return est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc] if colloc else None)
@@ -46,14 +55,25 @@ def _rows(est, d):
     return record, colloc
 
 
-@pytest.mark.parametrize("variant", ["output", "full", "parallel"])
-def test_weighted_collocation_is_the_ridge_regression_on_the_stacked_rows(leaky, variant):
+@pytest.mark.parametrize("variant, hidden", [("output", False), ("full", False),
+                                             ("parallel", False), ("input", False),
+                                             ("full", True), ("parallel", True)])
+def test_weighted_collocation_is_the_ridge_regression_on_the_stacked_rows(
+        leaky, leaky_hidden, variant, hidden):
     w = 0.5
-    est = _fit(leaky, w, variant=variant)
-    record, colloc = _rows(est, leaky)
-    # along the physics' own run the correction it needs is zero
-    assert_array_equal(colloc.targets, 0.0)
-    assert len(colloc.features) == len(leaky.u_colloc) - WASHOUT
+    d = leaky_hidden if hidden else leaky
+    est = _fit(d, w, variant=variant)
+    record, colloc = _rows(est, d)
+    assert colloc.targets.shape[1] == d.Y_train.shape[1] == (2 if hidden else 4)
+    if variant == "input":
+        # no backbone: the targets are the physics' own measured states, which
+        # its one-step prediction along its own run reproduces
+        assert_allclose(colloc.targets, colloc.physics, rtol=0, atol=1e-12)
+        assert np.abs(colloc.targets).max() > 0.1
+    else:
+        # along the physics' own run the correction it needs is zero
+        assert_array_equal(colloc.targets, 0.0)
+    assert len(colloc.features) == len(d.u_colloc) - WASHOUT
     # the other path: least squares on the record's rows, the collocation rows
     # scaled by sqrt(w) and the ridge as rows of its own (no intercept here)
     assert not est.fit_intercept
