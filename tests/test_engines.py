@@ -158,6 +158,10 @@ def test_postgres_url_without_driver_name(postgres_url):
         assert open_storage(plain) is not None
 
 
+# the guide's commands as written (about 20 s: every worker a fresh process
+# that imports the package); the real server's sharing of one study is
+# test_postgres_two_worker_processes_share_one_study's, in the default run
+@pytest.mark.slow
 @pytest.mark.postgres
 def test_postgres_documented_commands(postgres_url, tmp_path):
     """The user guide's PostgreSQL commands, run as written against the test server."""
@@ -223,6 +227,11 @@ def _wait_for_port(port, process, seconds=60):
     pytest.fail(f"nothing listens on port {port} after {seconds} s")
 
 
+# the guide's commands as written (about 35 s: a scheduler, a worker per core
+# and the search, each a fresh process, then the same search here); a real
+# dask cluster is test_dask_local_cluster_grid_search_equals_serial's, in the
+# default run
+@pytest.mark.slow
 @pytest.mark.dask
 def test_dask_documented_commands(tmp_path):
     """The user guide's scheduler, worker and search commands, run as written."""

@@ -246,7 +246,13 @@ def test_search_covers_the_leak_rate_and_keeps_the_experiments_own():
     assert best["leak_rate"] in set(QUICK_GRID["leak_rate"]) | {0.15}
 
 
-@pytest.mark.parametrize("name", DISSERTATION_EXPERIMENTS)
+# the three longest (8 to 12 s each on 2 cores) run with -m slow; the default
+# run keeps the others, which go through the same runner, tables and files
+_LONG_TINY = ("reservoir-size", "data-size", "esp")
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in _LONG_TINY
+                                  else n for n in DISSERTATION_EXPERIMENTS])
 def test_tiny_run_of_each_experiment_writes_its_files(name, tmp_path):
     ctx = Context(profile="tiny", seed=0, progress=False)
     result = run_experiment(name, ctx)

@@ -1,5 +1,7 @@
 """The hybrid in the loop: torch and CasADi exports that carry the physics step."""
 
+import copy
+import hashlib
 import warnings
 from dataclasses import replace
 
@@ -23,15 +25,29 @@ def _leaky(observed=None):
     return make_four_tank(plant=FourTankWithLeaks(leak=0.006), observed=observed, **DATA)
 
 
+_FITTED = {}
+
+
 def _fit(d, hidden=False, **kw):
-    kw = dict(dict(n_reservoir=60, feedback_scaling=0.2, washout=30, input_range=d.input_range,
-                   residual=FourTank().residual(d.dt, estimate=("a1", "a2")),
-                   random_state=0), **kw)
-    if hidden:
-        kw["observed_states"] = [0, 1]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ModelChoiceWarning)
-        return HybridESNRegressor(**kw).fit(d.U_train, d.Y_train)
+    # the tests of the torch, CasADi and predictor paths fit the same models:
+    # each is fitted once per process, and every test gets a copy of its own
+    simple = all(isinstance(v, (str, int, float)) for v in kw.values())
+    key = (hashlib.sha1(d.U_train.tobytes() + d.Y_train.tobytes()).hexdigest(), hidden,
+           tuple(sorted(kw.items()))) if simple else None
+    if key not in _FITTED:
+        kw = dict(dict(n_reservoir=60, feedback_scaling=0.2, washout=30,
+                       input_range=d.input_range,
+                       residual=FourTank().residual(d.dt, estimate=("a1", "a2")),
+                       random_state=0), **kw)
+        if hidden:
+            kw["observed_states"] = [0, 1]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ModelChoiceWarning)
+            est = HybridESNRegressor(**kw).fit(d.U_train, d.Y_train)
+        if key is None:
+            return est
+        _FITTED[key] = est
+    return copy.deepcopy(_FITTED[key])
 
 
 @pytest.fixture(scope="module")

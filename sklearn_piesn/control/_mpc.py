@@ -91,7 +91,7 @@ class TrackingMPC:
     >>> mpc = TrackingMPC(PhysicsPredictor(plant, 1.0), plant.input_bounds,
     ...                   horizon=10, controlled=(0, 1))
     >>> target = plant.steady_state(3.0, 2.5)[:2]
-    >>> res = closed_loop(plant, mpc, np.tile(target, (300, 1)), U0, Y0, dt=1.0)
+    >>> res = closed_loop(plant, mpc, np.tile(target, (80, 1)), U0, Y0, dt=1.0)
     >>> bool(np.all(np.abs(res.Y[-1, :2] - target) < 0.1))
     True
     """
