@@ -256,6 +256,7 @@ def _previous_run(folder, experiment):
 
 def _default_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _interrupt_after_first_line(cmd, cwd, pause):
@@ -264,9 +265,10 @@ def _interrupt_after_first_line(cmd, cwd, pause):
     The SIGINT goes to the whole process group, as a terminal's Ctrl-C does,
     so joblib's worker processes receive it too.
     """
-    # a shell that starts pytest in the background (``cmd &`` without job
-    # control, nohup) hands it SIGINT ignored; Python then installs no
-    # KeyboardInterrupt handler in the child, and the Ctrl-C would be lost
+    # a shell without job control that starts pytest in the background
+    # (``cmd &``, also ``nohup cmd &``) hands it SIGINT ignored; Python then
+    # installs no KeyboardInterrupt handler in the child, and the Ctrl-C
+    # would be lost
     proc = subprocess.Popen(cmd, cwd=cwd, env=_quiet_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=_default_sigint)

@@ -246,9 +246,10 @@ def test_search_covers_the_leak_rate_and_keeps_the_experiments_own():
     assert best["leak_rate"] in set(QUICK_GRID["leak_rate"]) | {0.15}
 
 
-# the three longest (8 to 12 s each on 2 cores) run with -m slow; the default
-# run keeps the others, which go through the same runner, tables and files
-_LONG_TINY = ("reservoir-size", "data-size", "esp")
+# the two longest sweeps (8 to 12 s each on 2 cores) run with -m slow; the
+# default run keeps the others, which go through the same runner, tables and
+# files (the ESP's too, whose speed-up rows only it checks)
+_LONG_TINY = ("reservoir-size", "data-size")
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in _LONG_TINY

@@ -597,7 +597,8 @@ def test_a_hybrid_that_has_predicted_still_pickles_and_predicts_the_same():
 
 
 # a whole run of the rig benchmark (about 35 s); the charge itself, the squared
-# distance outside the envelope, is test_penalised_error_closed_form's
+# distance outside the envelope, is test_penalised_error_closed_form's, and a
+# hair outside costing next to nothing test_probe_charge_grows_from_zero_with_the_excursion's
 @pytest.mark.slow
 def test_a_rig_at_its_bounds_is_not_charged_for_a_hair_below_empty():
     # the simulated cascaded tanks (hidden upper tank, overflow the equations

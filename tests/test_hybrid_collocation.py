@@ -70,6 +70,8 @@ def test_weighted_collocation_is_the_ridge_regression_on_the_stacked_rows(
         # its one-step prediction along its own run reproduces
         assert_allclose(colloc.targets, colloc.physics, rtol=0, atol=1e-12)
         assert np.abs(colloc.targets).max() > 0.1
+        # on the record they are the measured states, which the physics misses
+        assert np.abs(record.targets - record.physics).max() > 1e-3
     else:
         # along the physics' own run the correction it needs is zero
         assert_array_equal(colloc.targets, 0.0)

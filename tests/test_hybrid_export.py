@@ -32,8 +32,9 @@ def _fit(d, hidden=False, **kw):
     # the tests of the torch, CasADi and predictor paths fit the same models:
     # each is fitted once per process, and every test gets a copy of its own
     simple = all(isinstance(v, (str, int, float)) for v in kw.values())
-    key = (hashlib.sha1(d.U_train.tobytes() + d.Y_train.tobytes()).hexdigest(), hidden,
-           tuple(sorted(kw.items()))) if simple else None
+    data = (d.U_train.tobytes(), d.Y_train.tobytes(), np.asarray(d.input_range).tobytes())
+    key = (hashlib.sha1(b"".join(data)).hexdigest(), d.U_train.shape, d.Y_train.shape, d.dt,
+           hidden, tuple(sorted(kw.items()))) if simple else None
     if key not in _FITTED:
         kw = dict(dict(n_reservoir=60, feedback_scaling=0.2, washout=30,
                        input_range=d.input_range,
