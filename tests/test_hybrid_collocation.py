@@ -35,13 +35,12 @@ def leaky_hidden():
 
 
 def _fit(d, weight, colloc=True, variant="full", validation_fraction=0.0):
-    observed = getattr(d, "observed_states", None)
     est = HybridESNRegressor(80, feedback_scaling=0.2, washout=WASHOUT,
                              input_range=d.input_range, output_range=d.output_range,
                              residual=FourTank().residual(d.dt), hybrid=variant,
                              correction_ridge=1e-2, validation_fraction=validation_fraction,
                              collocation_weight=weight, random_state=0,
-                             observed_states=None if observed is None else list(observed))
+                             observed_states=list(d.observed_states))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ModelChoiceWarning)
         return est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc] if colloc else None)
