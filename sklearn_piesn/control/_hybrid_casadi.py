@@ -13,8 +13,7 @@ of matrix-vector nodes.
 import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
-from .._backend import symbolic
-from .._rollout import EXPLICIT_SCHEMES
+from ..physics._compiled import explicit_step_function, symbolic_residual
 from ..training._hybrid_start import require_history
 from ._common import import_casadi
 
@@ -22,32 +21,22 @@ __all__ = ["hybrid_casadi_step", "hybrid_state"]
 
 
 def _symbolic_residual(residual, x_next, x, u, ca):
-    """``F(x_next, x, u)`` on CasADi symbols, as one SX column (rows as a batch of one)."""
+    """``F(x_next, x, u)`` on CasADi symbols, as one SX column."""
     try:
-        r = residual(symbolic(x_next)[None], symbolic(x)[None], symbolic(u)[None])
-    except Exception as err:  # noqa: BLE001 - any failure means: not written for CasADi
-        raise TypeError(
-            "to_casadi() evaluates the physics on CasADi symbols, and the residual "
-            f"failed on them ({type(err).__name__}: {err}). Write its equations with the "
-            "functions of sklearn_piesn.systems.namespace (xp.sqrt, xp.relu, xp.stack, ...), "
-            "as the built-in plants do, so that numpy, torch and CasADi share them.") from err
-    r = np.asarray(r, dtype=object).reshape(-1)
-    return ca.vertcat(*r.tolist())
+        return ca.vertcat(*symbolic_residual(residual, x_next, x, u).tolist())
+    except TypeError as err:
+        raise TypeError(f"to_casadi(): {err}") from err.__cause__
 
 
 def _physics_function(step, n_states, n_inputs, ca):
     """The physics step ``(s, u) -> Phi(s, u)`` as a CasADi function (SX)."""
-    s, u = ca.SX.sym("s", n_states), ca.SX.sym("u", n_inputs)
-    plant = getattr(step.residual, "plant", None)
-    scheme = getattr(step.residual, "scheme", None)
-    if step.explicit and plant is not None and scheme in EXPLICIT_SCHEMES:
-        nxt = np.asarray(plant.advance(symbolic(s), symbolic(u), step.residual.dt, scheme))
-        return ca.Function("physics", [s, u], [ca.vertcat(*nxt.reshape(-1).tolist())],
-                           ["s", "u"], ["s_next"])
     if step.explicit:
-        return ca.Function("physics", [s, u],
-                           [s - _symbolic_residual(step.residual, s, s, u, ca)],
-                           ["s", "u"], ["s_next"])
+        # the function predict's compiled physics step evaluates, too
+        try:
+            return explicit_step_function(step.residual, n_states, n_inputs, ca)
+        except TypeError as err:
+            raise TypeError(f"to_casadi(): {err}") from err.__cause__
+    s, u = ca.SX.sym("s", n_states), ca.SX.sym("u", n_inputs)
     # implicit: Newton on F(s_next, s, u) = 0, from s (as predict's chord solve starts)
     s_next = ca.SX.sym("s_next", n_states)
     F = ca.Function("F", [s_next, ca.vertcat(s, u)],

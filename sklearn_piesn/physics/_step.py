@@ -33,6 +33,8 @@ from .._rollout import (
     solve_forward,
 )
 
+from ._compiled import compiled_step
+
 __all__ = ["PhysicsStep"]
 
 #: Relative tolerance of an implicit step (that of the forward solve).
@@ -72,6 +74,9 @@ class PhysicsStep:
         Whether one chord update solves a step exactly.
     scale : ndarray of shape (n_states,)
         Typical magnitude of each state (tolerances).
+    x_row, u_row : ndarray of shape (n_states,) and (n_inputs,), optional
+        The row it was linearised at, around which an explicit step is
+        checked before it is compiled (:mod:`~sklearn_piesn.physics._compiled`).
 
     Examples
     --------
@@ -91,6 +96,8 @@ class PhysicsStep:
     A_inv: np.ndarray
     explicit: bool
     scale: np.ndarray
+    x_row: np.ndarray = None
+    u_row: np.ndarray = None
 
     @classmethod
     def of(cls, residual, x, u, scale):
@@ -117,7 +124,7 @@ class PhysicsStep:
         explicit = (getattr(solver, "scheme", None) in EXPLICIT_SCHEMES
                     or _unit_slope_in_x_next(solver, x, u, scale, backend))
         return cls(solver, backend, np.eye(len(A_inv)) if explicit else A_inv, explicit,
-                   scale)
+                   scale, x[0].copy(), u[0].copy())
 
     def __call__(self, x, u):
         """The states one step after ``x`` under ``u``.
@@ -159,12 +166,8 @@ class PhysicsStep:
         x_next : ndarray of shape (n_rows, n_states)
         """
         if self.explicit:
-            plant_step = self._plant_step
-            if plant_step is not None:
-                # a plant's explicit scheme is its own step, projected into
-                # its domain as the simulator does (Plant.advance)
-                return plant_step(x, u)
-            return x - call_residual(self.residual, x, x, u, self.backend)
+            compiled = self._compiled
+            return compiled(x, u) if compiled is not None else self._numpy_rows(x, u)
         nxt = x.copy()
         for _ in range(MAX_CHORD):
             r = call_residual(self.residual, nxt, x, u, self.backend)
@@ -208,6 +211,24 @@ class PhysicsStep:
                 s = self.rows(s, U_drive[n])
                 S[n] = s
         return S
+
+    def _numpy_rows(self, x, u):
+        """The explicit step in numpy (what the compiled one reproduces)."""
+        plant_step = self._plant_step
+        if plant_step is not None:
+            # a plant's explicit scheme is its own step, projected into its
+            # domain as the simulator does (Plant.advance)
+            return plant_step(x, u)
+        return x - call_residual(self.residual, x, x, u, self.backend)
+
+    @cached_property
+    def _compiled(self):
+        # the same equations as _numpy_rows, compiled by CasADi where they
+        # trace and agree; a step pickled without its row is not compiled
+        if not self.explicit or self.x_row is None or self.backend != "numpy":
+            return None
+        return compiled_step(self.residual, self._numpy_rows, self.x_row, self.u_row,
+                             self.scale)
 
     @cached_property
     def _plant_step(self):
