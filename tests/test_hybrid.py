@@ -198,6 +198,36 @@ def test_the_free_run_is_the_modules_equations_for_shared_and_per_row_readouts(v
     assert np.abs(S_rows[:, 0] - S_shared[:, 0]).max() > 1e-6
 
 
+def test_a_parallel_run_shares_the_runs_of_rows_alike_and_reads_them_out_in_blocks(
+        monkeypatch):
+    # Nothing is fed back, so rows that start alike under the same inputs are
+    # one run whatever their readouts; the readout comes after, in blocks of
+    # steps (forced here to 7 steps).  Each row must still be its equations.
+    from sklearn_piesn.training import _hybrid_network
+
+    d = _leaky_tank(observed=("h1", "h2"))
+    est = _fit(d, hybrid="parallel", correction_ridge=1e-3, readout_input=True,
+               fit_intercept=True, validation_fraction=0.0, observed_states=[0, 1])
+    net, W = est.hybrid_network_, est.W_correction_
+    start = net.warm_up(d.U_train, est.reconstructed_states_[0]).repeat(4)
+    W_rows = W * (1.0 + 0.3 * np.random.default_rng(2).standard_normal((4,) + W.shape))
+    # rows 0 and 2, and 1 and 3, see the same inputs
+    U = np.stack([d.U_test[:50], d.U_test[50:100]] * 2, axis=1)
+    monkeypatch.setattr(_hybrid_network, "_READ_BLOCK", 7 * 4 * net.n_features)
+    S, P, end = net.run(W_rows, start, U)
+    for k in range(4):
+        ref = _run_by_the_equations(net, W_rows[k], start.x[k], start.s[k], start.u[k], U[:, k])
+        assert_allclose(S[:, k], ref, rtol=1e-9, atol=1e-9)
+    assert_array_equal(P[:, 0], P[:, 2])
+    assert np.abs(S[:, 0] - S[:, 2]).max() > 1e-6
+    assert_array_equal(end.x[1], end.x[3])
+    assert_array_equal(end.u, U[-1])
+    # the end carries on as the run would have: the second half from it
+    # continues the run over the whole
+    S_half = net.run(W_rows, net.run(W_rows, start, U[:20])[2], U[20:])[0]
+    assert_allclose(S_half, S[20:], rtol=1e-9, atol=1e-9)
+
+
 @pytest.mark.parametrize("variant, readout_input, fit_intercept",
                          [("full", False, False), ("output", True, True),
                           ("input", True, False), ("full", False, True)])

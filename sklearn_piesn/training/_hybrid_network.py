@@ -58,6 +58,9 @@ VARIANTS = ("output", "full", "input", "parallel")
 #: against 0.0016 (Duncan et al. 2023 find it degrades the same way where
 #: the physics is wrong).  It stays available by name.
 AUTO_VARIANTS = ("output", "full", "parallel")
+#: Floats of run states a parallel run stores before it applies the readout
+#: to them (8 MB).
+_READ_BLOCK = 2 ** 20
 
 
 @dataclass(frozen=True)
@@ -288,6 +291,8 @@ class HybridNetwork:
             The physics prediction of each step.
         end : RunState
         """
+        if not self.feedback:
+            return self._run_parallel(W_out, state, U)
         n_steps = U.shape[0]
         shape = (n_steps,) + state.s.shape
         S, P = np.empty(shape), np.empty(shape)
@@ -318,9 +323,6 @@ class HybridNetwork:
         M_drive, W_read, per_row = lay.M_drive, lay.W_read, lay.per_row
         W_read_T = None if per_row else np.ascontiguousarray(W_read.T)
         drive = np.empty(x.shape)
-        # two or three rows (the rule's probes of its closest candidates):
-        # one matrix-vector product per row, which measured 1.3-1.8 x faster
-        # than OpenBLAS's matrix product of so few rows at N_x 200-400
         n_rows = x.shape[0]
         by_row = n_rows in (2, 3)
         y_obs = None if every else np.empty(state.s.shape[:1] + (len(obs),))
@@ -332,19 +334,8 @@ class HybridNetwork:
                 p = step(s, u)
                 P[n] = p
                 v_p[...] = p
-                if by_row:
-                    for r in range(n_rows):
-                        np.dot(v_drive[r], M_drive, out=drive[r])
-                else:
-                    np.dot(v_drive, M_drive, out=drive)
-                drive += U_drive[n] if small else U_s[n] @ W_in_T + lay.drive_offset
-                np.tanh(drive, out=drive)
-                if keep:
-                    x *= keep
-                    drive *= leak
-                    x += drive
-                else:
-                    x[...] = drive
+                _reservoir_step(x, v_drive, M_drive, drive, by_row, keep, leak,
+                                U_drive[n] if small else U_s[n] @ W_in_T + lay.drive_offset)
                 out = S[n]
                 y = out if every else y_obs
                 if per_row:
@@ -363,6 +354,106 @@ class HybridNetwork:
                 u = U[n]
         return S, P, RunState(x.copy(), s.copy(), u.copy())
 
+
+    def _run_parallel(self, W_out, state, U):
+        """:meth:`run` of the parallel variant: the readout after the runs, shared runs once.
+
+        Nothing measured is fed back, so the reservoir and the physics do not
+        depend on the readout: rows that start alike and see the same inputs
+        (one run scored at every ridge, or probed for several readouts) are
+        one run, and the readout is applied to the stored run states in
+        blocks of steps, one product per block instead of one per step.
+        """
+        n_steps, n_rows = U.shape[0], state.s.shape[0]
+        if n_steps == 0:
+            empty = np.empty((0,) + state.s.shape)
+            return empty, empty.copy(), RunState(state.x.copy(), state.s.copy(),
+                                                 state.u.copy())
+        lay = _RunLayout.of(self, W_out)
+        x0, s0, u0 = (np.broadcast_to(a, (n_rows,) + a.shape[1:])
+                      for a in (state.x, state.s, state.u))
+        key = np.concatenate([x0, s0, u0, U.transpose(1, 0, 2).reshape(n_rows, -1)], axis=1)
+        first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)[1:]
+        inverse = inverse.reshape(-1)
+        if len(first) == n_rows:
+            first, inverse = np.arange(n_rows), np.arange(n_rows)
+        n_run = len(first)
+        U_s = (U - self.u_offset) / self.u_scale
+        v = np.zeros((n_run, lay.width))
+        x, v_p = v[:, lay.x], v[:, lay.p]
+        x[...] = x0[first]
+        v_drive = v[:, lay.drive]
+        drive = np.empty(x.shape)
+        by_row = n_run in (2, 3)
+        s, u = s0[first].copy(), u0[first].copy()
+        U_run = U[:, first]
+        W_in_T = self.reservoir.W_in.T
+        # the input's drive for every step at once, per step where that
+        # would be large (as in the feedback run)
+        small = n_steps * n_run * lay.n_x <= 2 ** 21
+        U_drive = U_s[:, first] @ W_in_T + lay.drive_offset if small else None
+        step = self.physics.rows
+        keep, leak = lay.keep, lay.leak
+        # the run states of a block of steps, then its readout for every row
+        block = max(1, min(n_steps, _READ_BLOCK // max(n_rows * lay.width, 1)))
+        V = np.empty((block, n_run, lay.width))
+        P_run = np.empty((n_steps, n_run, len(self.s_scale)))
+        S = np.empty((n_steps,) + state.s.shape)
+        with np.errstate(all="ignore"):
+            for n in range(n_steps):
+                p = step(s, u)
+                P_run[n] = p
+                v_p[...] = p
+                _reservoir_step(x, v_drive, lay.M_drive, drive, by_row, keep, leak,
+                                U_drive[n] if small
+                                else U_s[n, first] @ W_in_T + lay.drive_offset)
+                V[n % block] = v
+                s, u = p, U_run[n]
+                if n % block == block - 1 or n == n_steps - 1:
+                    t0 = n - n % block
+                    self._read_block(lay, V[:n - t0 + 1], inverse, U_s[t0:n + 1],
+                                     P_run[t0:n + 1], S[t0:n + 1])
+        P = P_run[:, inverse]
+        return S, P, RunState(x[inverse].copy(), s[inverse].copy(), U[-1].copy())
+
+    def _read_block(self, lay, V, inverse, U_s, P, out):
+        """The readout of a block of a parallel run's steps into ``out``, row by row."""
+        V_rows = V[:, inverse, lay.read]
+        if lay.per_row:
+            # (rows, steps, width) @ (rows, width, observed)
+            y = np.matmul(V_rows.transpose(1, 0, 2),
+                          lay.W_read.transpose(0, 2, 1)).transpose(1, 0, 2)
+        else:
+            y = V_rows @ lay.W_read.T
+        y = y + lay.output_offset(U_s)
+        if lay.every:
+            out[...] = y
+        else:
+            out[...] = P[:, inverse]
+            out[..., self.observed] = y
+
+def _reservoir_step(x, v_drive, M_drive, drive, by_row, keep, leak, u_drive):
+    """``x <- keep x + leak tanh(v_drive M_drive + u_drive)``, in place on ``x``.
+
+    ``v_drive`` holds what drives the reservoir (``x`` itself among it),
+    ``drive`` is scratch of the shape of ``x``.  With two or three rows (the
+    rule's probes of its closest candidates) one matrix-vector product per
+    row measured 1.3-1.8 x faster than OpenBLAS's matrix product of so few
+    rows at N_x 200-400.
+    """
+    if by_row:
+        for r in range(len(drive)):
+            np.dot(v_drive[r], M_drive, out=drive[r])
+    else:
+        np.dot(v_drive, M_drive, out=drive)
+    drive += u_drive
+    np.tanh(drive, out=drive)
+    if keep:
+        x *= keep
+        drive *= leak
+        x += drive
+    else:
+        x[...] = drive
 
 @dataclass(frozen=True)
 class _RunLayout:
