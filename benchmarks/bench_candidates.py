@@ -27,14 +27,18 @@ import numpy as np
 from sklearn_piesn import HybridESNRegressor
 from sklearn_piesn._experiments._core import run_tasks
 from sklearn_piesn._experiments._greybox import SCENARIOS, MismatchCase
+from sklearn_piesn.training._hybrid_fit import RIDGE_GRID
 from sklearn_piesn.training._hybrid_network import AUTO_VARIANTS
-
-RIDGES = tuple(10.0 ** k for k in range(-6, 5))
 
 
 def candidates_run(task):
     """One run: the rule's model, the estimated physics and every candidate, over the test."""
-    warnings.simplefilter("ignore")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return _candidates(task)
+
+
+def _candidates(task):
     case = MismatchCase.of(dict(task, profile="full"))
     d, nt = case.data, case.n_train
     U, Y = d.U, d.Y
@@ -46,7 +50,7 @@ def candidates_run(task):
                rule=case.test_mse(rule.predict(U[nt:], **hist)),
                physics=case.test_mse(rule.predict_physics(U[nt:], **hist, estimated=True)))
     for variant in AUTO_VARIANTS:
-        for ridge in RIDGES:
+        for ridge in RIDGE_GRID:
             model = HybridESNRegressor(**case.esn_kw, residual=residual,
                                        validation_fraction=0.0, hybrid=variant,
                                        correction_ridge=ridge)
@@ -67,13 +71,17 @@ def main():
     args = parser.parse_args()
     tasks = [dict(plant=args.plant, scenario=args.scenario, seed=k) for k in range(args.runs)]
     runs = run_tasks(candidates_run, tasks, args.n_jobs)
-    keys = [(v, r) for v in AUTO_VARIANTS for r in RIDGES]
+    keys = [(v, r) for v in AUTO_VARIANTS for r in RIDGE_GRID]
     print(f"{args.plant}, {args.scenario}: test MSE, {args.runs} runs")
     print(f"  {'run':>3}  {'rule':>9}  {'physics':>9}  {'best':>9}  best candidate    rule's winner")
     for r in runs:
+        # the estimated physics alone is a candidate of the rule too
         best = min(keys, key=lambda k: r[k])
+        label = f"{best[0]:>8} {best[1]:<8g}"
+        if r["physics"] <= r[best]:
+            best, label = "physics", f"{'physics':>8} {'':<8}"
         print(f"  {r['seed']:>3}  {r['rule']:>9.4g}  {r['physics']:>9.4g}  {r[best]:>9.4g}  "
-              f"{best[0]:>8} {best[1]:<8g} {r['winner']}")
+              f"{label} {r['winner']}")
     physics = np.mean([r["physics"] for r in runs])
     rule = np.mean([r["rule"] for r in runs])
     fixed = {k: np.mean([r[k] for r in runs]) for k in keys}

@@ -42,20 +42,35 @@ def _rows(name, n, seed=0):
 def test_the_compiled_step_is_the_plants_own_step(name, scheme, monkeypatch):
     plant, dt, x, u, scale = PLANTS[name]
     step = PhysicsStep.of(plant.residual(dt, scheme=scheme), x, u, scale)
-    assert isinstance(step._compiled, CompiledStep)
+    compiled = step._compiled
+    assert isinstance(compiled, CompiledStep)
     X, U = _rows(name, _compiled._MAX_ROWS)
     want = plant.advance(X, U, dt, scheme)
     calls = []
-    monkeypatch.setattr(step._compiled, "fallback", lambda *a: calls.append(a))
+    monkeypatch.setattr(compiled, "fallback", lambda *a: calls.append(a))
     # the same IEEE operations: rounding apart (libm may differ in a last bit)
-    assert_allclose(step(X, U), want, rtol=1e-13, atol=0)
+    assert_allclose(compiled(X, U), want, rtol=1e-13, atol=0)
     # one row and a mapped batch of rows are the same function
-    singles = np.vstack([step(X[i:i + 1], U[i:i + 1]) for i in range(len(X))])
-    assert_array_equal(singles, step(X, U))
+    singles = np.vstack([compiled(X[i:i + 1], U[i:i + 1]) for i in range(len(X))])
+    assert_array_equal(singles, compiled(X, U))
     assert not calls                      # none of it went to numpy
-    # more rows than that are numpy's
+    # more rows than that, and none, are numpy's
     X2, U2 = _rows(name, _compiled._MAX_ROWS + 1)
-    assert step.rows(X2, U2) is None and len(calls) == 1
+    assert compiled(X2, U2) is None and compiled(X2[:0], U2[:0]) is None
+    assert [len(a[0]) for a in calls] == [len(X2), 0]
+
+
+def test_a_step_compiles_once_it_has_taken_enough_steps_in_numpy():
+    # tracing and checking cost some hundred numpy steps: a short run, as a
+    # prediction of the physics alone from its own fresh step, stays in numpy
+    plant, dt, x, u, scale = PLANTS["four-tank"]
+    step = PhysicsStep.of(plant.residual(dt), x, u, scale)
+    X, U = _rows("four-tank", 3)
+    for _ in range(_step.COMPILE_AFTER):
+        step.rows(X, U)
+    assert "_compiled" not in step.__dict__
+    step.rows(X, U)
+    assert isinstance(step.__dict__["_compiled"], CompiledStep)
 
 
 def test_a_non_finite_row_steps_as_numpy_steps_it():
@@ -64,14 +79,32 @@ def test_a_non_finite_row_steps_as_numpy_steps_it():
     plant = FourTank()
     step = PhysicsStep.of(plant.residual(1.0), PLANTS["four-tank"][2], [3.0, 2.0],
                           np.full(4, 10.0))
-    X = np.array([[np.nan, 8.0, 3.0, 2.0], [10.0, 8.0, 3.0, 2.0]])
-    U = np.array([[3.0, 2.0], [3.0, np.inf]])
+    compiled = step._compiled
+    X = np.array([[np.nan, 8.0, 3.0, 2.0], [10.0, 8.0, 3.0, 2.0], [12.0, 7.0, 2.0, 1.0]])
+    U = np.array([[3.0, 2.0], [3.0, np.inf], [2.0, 2.5]])
     with np.errstate(all="ignore"):
         want = plant.advance(X, U, 1.0)
-        got = step(X, U)
+        got = compiled(X, U)
     assert np.isnan(want[0, 0]) and np.isnan(got[0, 0])
     assert_array_equal(np.isfinite(got), np.isfinite(want))
     assert_allclose(got[np.isfinite(want)], want[np.isfinite(want)], rtol=1e-13)
+    # only the non-finite rows go to numpy: the finite one is the compiled row
+    assert_array_equal(got[2], compiled(X[2:], U[2:])[0])
+
+
+def test_equations_whose_nan_a_clip_would_hide_are_not_compiled():
+    # sqrt of a negative level is NaN in both, but the clip of the projection
+    # keeps NaN in numpy (np.maximum) and makes it 0 in C (fmax); the check's
+    # samples take the level below 0 and see the difference
+    from sklearn_piesn.systems import namespace
+
+    def residual(x_next, x, u):
+        xp = namespace(x_next, x, u)
+        return x_next - xp.relu(x - 0.1 * xp.sqrt(x) + u)
+
+    one = np.ones(1)
+    rows = lambda x, u: x - residual(x, x, u)      # noqa: E731
+    assert compiled_step(residual, rows, one, one, one) is None
 
 
 def test_equations_that_do_not_trace_or_disagree_stay_in_numpy():
@@ -95,7 +128,8 @@ def test_equations_that_do_not_trace_or_disagree_stay_in_numpy():
 
     step = PhysicsStep.of(euler, one, one, one)
     assert isinstance(step._compiled, CompiledStep)
-    assert_allclose(step(np.array([[0.0], [1.0]]), np.ones((2, 1))), [[0.1], [1.0]])
+    assert_allclose(step._compiled(np.array([[0.0], [1.0]]), np.ones((2, 1))),
+                    [[0.1], [1.0]])
 
 
 def test_without_casadi_the_numpy_step_gives_the_same_numbers(monkeypatch):
@@ -108,22 +142,39 @@ def test_without_casadi_the_numpy_step_gives_the_same_numbers(monkeypatch):
     assert_allclose(step(X, U), fast, rtol=1e-13, atol=0)
 
 
-def test_a_used_step_pickles_copies_and_serves_several_threads():
+def test_a_used_step_pickles_and_copies_without_its_compiled_form(monkeypatch):
     plant, dt, x, u, scale = PLANTS["esp"]
     step = PhysicsStep.of(plant.residual(dt), x, u, scale)
     X, U = _rows("esp", 8)
-    want = step(X, U)
+    want = step._compiled(X, U)
     for clone in (pickle.loads(pickle.dumps(step)), copy.deepcopy(step)):
-        assert isinstance(clone._compiled, CompiledStep)
-        assert_array_equal(clone(X, U), want)
-    # each thread binds its own buffers: concurrent calls of different sizes
-    # and inputs do not see each other's rows
+        # rebuilt, and checked again, where it is loaded
+        assert "_compiled" not in clone.__dict__
+        assert_array_equal(clone._compiled(X, U), want)
+    # loaded where casadi is missing: numpy steps, and nothing fails
+    blob = pickle.dumps(step)
+    compiled_blob = pickle.dumps(step._compiled)
+    monkeypatch.setattr(_compiled, "_import_casadi", lambda: None)
+    loaded = pickle.loads(blob)
+    assert loaded._compiled is None
+    assert_allclose(loaded(X, U), want, rtol=1e-13, atol=0)
+    bare = pickle.loads(compiled_blob)
+    assert_allclose(bare(X, U), want, rtol=1e-13, atol=0)
+
+
+def test_each_thread_binds_its_own_buffers():
+    plant, dt, x, u, scale = PLANTS["esp"]
+    compiled = PhysicsStep.of(plant.residual(dt), x, u, scale)._compiled
+    # concurrent calls of the same size with different rows: buffers shared
+    # between threads would hand one thread another's rows
     results, errors = {}, []
+    start = threading.Barrier(4)
 
     def work(k):
         try:
-            Xk, Uk = _rows("esp", 1 + k, seed=k)
-            results[k] = [step(Xk, Uk) for _ in range(200)], plant.advance(Xk, Uk, dt)
+            Xk, Uk = _rows("esp", 3, seed=k)
+            start.wait()
+            results[k] = [compiled(Xk, Uk) for _ in range(300)], plant.advance(Xk, Uk, dt)
         except Exception as err:  # noqa: BLE001 - reported below
             errors.append(err)
 
@@ -152,8 +203,8 @@ def test_the_compiled_step_is_several_times_faster_on_one_row():
             times.append(time.perf_counter() - t0)
         return min(times)
 
-    # measured about 8 us against 66 us on a 2-core machine
-    assert best(step._numpy_rows) > 3.0 * best(step.rows)
+    # measured about 8 us against 66-90 us on a 2-core machine
+    assert best(step._numpy_rows) > 3.0 * best(step._compiled)
 
 
 def test_a_hybrid_predicts_the_same_with_and_without_the_compiled_step(monkeypatch):
@@ -172,6 +223,9 @@ def test_a_hybrid_predicts_the_same_with_and_without_the_compiled_step(monkeypat
             model = HybridESNRegressor(**kw).fit(d.U_train, d.Y_train)
         preds.append((model.model_choice_.winner.label, model.predict(d.U_test, **hist),
                       model.predict_physics(d.U_test, **hist)))
+        # the prediction's 200 steps compiled the winner's step after 100
+        used = model.hybrid_network_.physics.__dict__.get("_compiled")
+        assert isinstance(used, CompiledStep) if compiled else used is None
     assert preds[0][0] == preds[1][0]
     for a, b in zip(preds[0][1:], preds[1][1:]):
         assert_allclose(a, b, rtol=1e-10, atol=1e-10)

@@ -213,8 +213,18 @@ def test_a_parallel_run_shares_the_runs_of_rows_alike_and_reads_them_out_in_bloc
     W_rows = W * (1.0 + 0.3 * np.random.default_rng(2).standard_normal((4,) + W.shape))
     # rows 0 and 2, and 1 and 3, see the same inputs
     U = np.stack([d.U_test[:50], d.U_test[50:100]] * 2, axis=1)
-    monkeypatch.setattr(_hybrid_network, "_READ_BLOCK", 7 * 4 * net.n_features)
+    width = net.reservoir.n_units + len(net.s_scale)    # the run's row: x and p
+    monkeypatch.setattr(_hybrid_network, "_READ_BLOCK", 7 * 4 * width)
+    stepped, blocks = [], []
+    step, read = PhysicsStep.rows, _hybrid_network.HybridNetwork._read_block
+    monkeypatch.setattr(PhysicsStep, "rows",
+                        lambda self, x, u: stepped.append(len(x)) or step(self, x, u))
+    monkeypatch.setattr(_hybrid_network.HybridNetwork, "_read_block",
+                        lambda self, lay, V, *a: blocks.append(len(V)) or read(self, lay, V, *a))
     S, P, end = net.run(W_rows, start, U)
+    assert stepped == [2] * 50                           # two runs for four rows
+    assert blocks == [7] * 7 + [1]                       # 50 steps in blocks of 7
+    monkeypatch.undo()
     for k in range(4):
         ref = _run_by_the_equations(net, W_rows[k], start.x[k], start.s[k], start.u[k], U[:, k])
         assert_allclose(S[:, k], ref, rtol=1e-9, atol=1e-9)

@@ -6,6 +6,9 @@ estimators.
 
 - :mod:`~sklearn_piesn.physics._step`: one step of the physics from a batch of
   states, the building block of the hybrid models' free runs;
+- :mod:`~sklearn_piesn.physics._compiled`: that step, where explicit, traced
+  by CasADi and checked against numpy, for the few rows of a free run (and
+  the controller export's physics function);
 - :mod:`~sklearn_piesn.physics._inputs`: the residual's validation, shared by
   the physics-informed estimators;
 - :mod:`~sklearn_piesn.physics._shooting`: the multiple-shooting problem that

@@ -19,14 +19,32 @@ The step is the explicit scheme's closed form,
 for a plant (:meth:`~sklearn_piesn.systems.Plant.advance`), or
 :math:`x_{n+1} = x_n - F(x_n, x_n, u_n)` for an explicit residual written
 with the namespace's functions.  It is used only where it reproduces the
-numpy step: :func:`compiled_step` evaluates both on rows spread over several
-state spans around the linearisation row and keeps the compiled one only if
-every value agrees to a relative 1e-12 and every non-finite value is
-non-finite in both.  It steps up to 32 rows at a time (more rows share
-numpy's call overhead, and numpy is the faster there).  Rows with a
-non-finite state or input are stepped by numpy, because C's ``fmax`` maps NaN to the other argument where
-``np.maximum`` keeps it (an empty-tank clip would turn a diverged level into
-0).  Without casadi installed, or where the equations do not trace, the numpy
+numpy step: :func:`compiled_step` evaluates both on 32 rows around the
+linearisation row (spread over two state spans each way, a few over ten) and
+keeps the compiled one only if every value agrees to a relative 1e-12 and
+every non-finite value is non-finite in both.  It steps up to 32 rows at a
+time: a mapped call costs about a microsecond per row and numpy a fixed
+overhead, so from some 30 to 100 rows on numpy is as fast or faster.
+
+Where it differs from numpy:
+
+- a row with a non-finite state or input is stepped by numpy, because C's
+  ``fmax`` maps NaN to the other argument where ``np.maximum`` keeps it (an
+  empty-tank clip would turn a diverged level into 0);
+- a NaN or infinity that arises *inside* the step from a finite row, and
+  that a ``relu`` or a product by a constant 0 then hides, comes out finite
+  here and NaN in numpy (CasADi also simplifies ``0 * x`` to 0 as it traces).
+  The check rejects equations that do this within its samples' range (a
+  square root of a level that the samples take below 0, say); beyond it the
+  difference would remain;
+- a row's last bits can depend on whether its call went here or to numpy
+  (the number of rows, a non-finite neighbour, the first
+  :data:`~sklearn_piesn.physics._step.COMPILE_AFTER` steps of a run), as a
+  reservoir's products already depend on the number of rows: 1 ulp per step
+  on the ESP, bit for bit on the four-tank and Van der Pol on the machine
+  measured.
+
+Without casadi installed, or where the equations do not trace, the numpy
 step is used: the same numbers, to rounding, more slowly.
 """
 
@@ -46,16 +64,15 @@ __all__ = ["CompiledStep", "compiled_step", "explicit_step_function", "on_symbol
 #: the same IEEE operations, so rounding apart (libm's ``pow`` and ``exp`` may
 #: differ in the last bit between builds).
 _RTOL = 1e-12
-#: Sample rows of the check besides the linearisation row (so that all of
-#: them fit one compiled call), and how many state spans they spread over.
-_N_SAMPLES, _SPREAD = 31, 2.0
+#: Sample rows of the check besides the linearisation row, near and far
+#: (all of them fit one compiled call), and the state spans they spread over.
+_N_NEAR, _N_FAR, _NEAR, _FAR = 23, 8, 2.0, 10.0
 #: Row counts whose mapped functions a thread keeps (a fit uses a handful).
 _MAX_SIZES = 16
 #: Most rows stepped compiled: a mapped call costs about a microsecond per
 #: row, numpy's a fixed overhead of its few dozen array operations, and the
 #: two cost about the same at 30 to 100 rows (four-tank, Van der Pol, ESP).
 _MAX_ROWS = 32
-assert _N_SAMPLES + 1 <= _MAX_ROWS
 
 
 def _import_casadi():
@@ -69,11 +86,33 @@ def _import_casadi():
 def on_symbols(equations):
     """``equations()``, evaluated on CasADi symbols, as a flat object array.
 
+    Parameters
+    ----------
+    equations : callable
+        Takes no argument; evaluates the physics on symbols it closes over.
+
+    Returns
+    -------
+    ndarray of dtype object and shape (n,)
+
     Raises
     ------
     TypeError
         If they fail there: they are not written with
         :func:`sklearn_piesn.systems.namespace`.
+
+    Examples
+    --------
+    >>> import casadi
+    >>> from sklearn_piesn.physics._compiled import on_symbols
+    >>> h = casadi.SX.sym("h")
+    >>> f = casadi.Function("f", [h], [casadi.vertcat(*on_symbols(lambda: [2 * h, h + 1]))])
+    >>> f(3.0).full().ravel().tolist()
+    [6.0, 4.0]
+    >>> on_symbols(lambda: [h if h > 0 else 0.0])   # a branch needs a number
+    Traceback (most recent call last):
+    ...
+    TypeError: The physics failed on CasADi symbols ...
     """
     try:
         return np.asarray(equations(), dtype=object).reshape(-1)
@@ -88,10 +127,30 @@ def on_symbols(equations):
 def symbolic_residual(residual, x_next, x, u):
     """``F(x_next, x, u)`` on CasADi column symbols (rows as a batch of one), flat.
 
+    Parameters
+    ----------
+    residual : callable
+        ``F(x_next, x, u)`` on rows, written with
+        :func:`sklearn_piesn.systems.namespace`.
+    x_next, x, u : casadi.SX column vectors
+
+    Returns
+    -------
+    ndarray of dtype object and shape (n_states,)
+
     Raises
     ------
     TypeError
         As :func:`on_symbols`.
+
+    Examples
+    --------
+    >>> import casadi
+    >>> from sklearn_piesn.physics._compiled import symbolic_residual
+    >>> x_next, x, u = (casadi.SX.sym(n) for n in ("x_next", "x", "u"))
+    >>> r = symbolic_residual(lambda a, b, c: a - 0.5 * b - c, x_next, x, u)
+    >>> float(casadi.Function("F", [x_next, x, u], [r[0]])(1.0, 2.0, 3.0))
+    -3.0
     """
     return on_symbols(lambda: residual(symbolic(x_next)[None], symbolic(x)[None],
                                        symbolic(u)[None]))
@@ -111,6 +170,7 @@ def explicit_step_function(residual, n_states, n_inputs, ca):
         The residual as the numpy step evaluates it (a plant residual's numpy
         view where it has one).
     n_states, n_inputs : int
+        Sizes of the state and the input.
     ca : module
         casadi.
 
@@ -142,10 +202,11 @@ def explicit_step_function(residual, n_states, n_inputs, ca):
     if plant is not None and scheme in EXPLICIT_SCHEMES and hasattr(plant, "advance"):
         nxt = on_symbols(lambda: plant.advance(symbolic(s), symbolic(u), residual.dt, scheme))
     else:
-        r = symbolic_residual(residual, s, s, u)
-        nxt = symbolic(s) - r if len(r) == n_states else r
+        nxt = symbolic_residual(residual, s, s, u)
     if len(nxt) != n_states:
         raise TypeError(f"The physics step gave {len(nxt)} components for {n_states} states.")
+    if plant is None or scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "advance"):
+        nxt = symbolic(s) - nxt
     out = ca.vertcat(*nxt.tolist())
     return ca.Function("physics", [s, u], [out], ["s", "u"], ["s_next"])
 
@@ -174,8 +235,10 @@ class CompiledStep:
     residual : callable
         As for :func:`explicit_step_function`.
     n_states, n_inputs : int
+        Sizes of the state and the input.
     fallback : callable
-        The numpy step ``fallback(x, u)``, for rows with non-finite values.
+        The numpy step ``fallback(x, u)``: for rows with non-finite values,
+        for more than :data:`_MAX_ROWS` rows, and where casadi is missing.
 
     Examples
     --------
@@ -214,12 +277,23 @@ class CompiledStep:
     def function(self):
         """The CasADi function of one row (built once).
 
-        Its second output, the sum of the row's states and inputs, is
-        non-finite exactly when one of them is: the finiteness test costs
-        no numpy call.
+        Returns
+        -------
+        casadi.Function
+            ``(s, u) -> (s_next, check)``: ``check``, the sum of the row's
+            states and inputs, is non-finite exactly when one of them is (a
+            finite overflow only sends the row to numpy), which costs no
+            numpy call per row.
+
+        Raises
+        ------
+        ImportError
+            Without casadi (a step loaded where it is not installed).
         """
         if self._function is None:
             ca = _import_casadi()
+            if ca is None:
+                raise ImportError("casadi is not installed")
             f = explicit_step_function(self.residual, self.n_states, self.n_inputs, ca)
             s, u = ca.SX.sym("s", self.n_states), ca.SX.sym("u", self.n_inputs)
             self._function = ca.Function("physics_checked", [s, u],
@@ -260,25 +334,33 @@ class CompiledStep:
             A new array.
         """
         n = x.shape[0]
-        if n > _MAX_ROWS:
+        if n == 0 or n > _MAX_ROWS or self._local is None:
             return self.fallback(x, u)
-        ev = self._evaluator(n)
+        try:
+            ev = self._evaluator(n)
+        except ImportError:
+            self._local = None
+            return self.fallback(x, u)
         np.copyto(ev.x, x)
         np.copyto(ev.u, u)
         ev.call()
-        # a row's sum is non-finite where a value is (a finite overflow only
-        # sends the call to numpy)
+        out = ev.out.copy()
+        # one float test per call where every row is finite, the usual case
         if not math.isfinite(ev.check[0] if n == 1 else ev.check.sum()):
-            return self.fallback(x, np.broadcast_to(u, x.shape[:1] + u.shape[-1:]))
-        return ev.out.copy()
+            bad = ~np.isfinite(ev.check)
+            u_rows = np.broadcast_to(u, x.shape[:1] + u.shape[-1:])
+            out[bad] = self.fallback(x[bad], u_rows[bad])
+        return out
 
 
-def _samples(x, u, scale, n, rng):
-    """Rows around ``(x, u)``: states over ``_SPREAD`` spans each way, inputs likewise."""
+def _samples(x, u, scale, rng):
+    """The row ``(x, u)`` and rows around it, near and far (states in spans, inputs alike)."""
     x = np.asarray(x, dtype=float).reshape(-1)
     u = np.asarray(u, dtype=float).reshape(-1)
-    X = x + _SPREAD * np.asarray(scale, dtype=float) * rng.uniform(-1.0, 1.0, (n, len(x)))
-    U = u + _SPREAD * (np.abs(u) + 1.0) * rng.uniform(-1.0, 1.0, (n, len(u)))
+    reach = np.repeat([_NEAR, _FAR], [_N_NEAR, _N_FAR])[:, None]
+    n = len(reach)
+    X = x + reach * np.asarray(scale, dtype=float) * rng.uniform(-1.0, 1.0, (n, len(x)))
+    U = u + reach * (np.abs(u) + 1.0) * rng.uniform(-1.0, 1.0, (n, len(u)))
     return np.vstack([x, X]), np.vstack([u, U])
 
 
@@ -333,7 +415,7 @@ def compiled_step(residual, numpy_rows, x, u, scale):
     step = CompiledStep(residual, len(x), len(u), numpy_rows)
     # a fixed generator: the check must not draw from, or depend on, the
     # caller's random state
-    X, U = _samples(x, u, scale, _N_SAMPLES, np.random.RandomState(0))
+    X, U = _samples(x, u, scale, np.random.RandomState(0))
     try:
         step.function()
         with np.errstate(all="ignore"):

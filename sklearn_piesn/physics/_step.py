@@ -39,6 +39,10 @@ __all__ = ["PhysicsStep"]
 
 #: Relative tolerance of an implicit step (that of the forward solve).
 _TOL = 1e-9
+#: Calls of :meth:`PhysicsStep.rows` in numpy before an explicit step is
+#: compiled (:mod:`~sklearn_piesn.physics._compiled`): its tracing and check
+#: cost about as many numpy steps.
+COMPILE_AFTER = 100
 
 
 def _unit_slope_in_x_next(residual, x, u, scale, backend):
@@ -166,7 +170,7 @@ class PhysicsStep:
         x_next : ndarray of shape (n_rows, n_states)
         """
         if self.explicit:
-            compiled = self._compiled
+            compiled = self._compiled_after_warm_up()
             return compiled(x, u) if compiled is not None else self._numpy_rows(x, u)
         nxt = x.copy()
         for _ in range(MAX_CHORD):
@@ -221,6 +225,16 @@ class PhysicsStep:
             return plant_step(x, u)
         return x - call_residual(self.residual, x, x, u, self.backend)
 
+    def _compiled_after_warm_up(self):
+        # tracing and checking take 5-25 ms, a few hundred numpy steps: a
+        # short run (a prediction of the physics alone builds its own step)
+        # stays in numpy, a long one compiles once it has taken that many
+        calls = self.__dict__.get("_calls", 0)
+        if calls < COMPILE_AFTER:
+            self.__dict__["_calls"] = calls + 1
+            return None
+        return self._compiled
+
     @cached_property
     def _compiled(self):
         # the same equations as _numpy_rows, compiled by CasADi where they
@@ -229,6 +243,17 @@ class PhysicsStep:
             return None
         return compiled_step(self.residual, self._numpy_rows, self.x_row, self.u_row,
                              self.scale)
+
+    def __getstate__(self):
+        # the compiled step is rebuilt, and checked again, where the model is
+        # loaded: casadi may be missing there, or another version
+        state = self.__dict__.copy()
+        state.pop("_compiled", None)
+        state.pop("_calls", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     @cached_property
     def _plant_step(self):

@@ -354,7 +354,6 @@ class HybridNetwork:
                 u = U[n]
         return S, P, RunState(x.copy(), s.copy(), u.copy())
 
-
     def _run_parallel(self, W_out, state, U):
         """:meth:`run` of the parallel variant: the readout after the runs, shared runs once.
 
@@ -365,13 +364,12 @@ class HybridNetwork:
         blocks of steps, one product per block instead of one per step.
         """
         n_steps, n_rows = U.shape[0], state.s.shape[0]
-        if n_steps == 0:
-            empty = np.empty((0,) + state.s.shape)
-            return empty, empty.copy(), RunState(state.x.copy(), state.s.copy(),
-                                                 state.u.copy())
-        lay = _RunLayout.of(self, W_out)
         x0, s0, u0 = (np.broadcast_to(a, (n_rows,) + a.shape[1:])
                       for a in (state.x, state.s, state.u))
+        if n_steps == 0:
+            empty = np.empty((0,) + state.s.shape)
+            return empty, empty.copy(), RunState(x0.copy(), s0.copy(), u0.copy())
+        lay = _RunLayout.of(self, W_out)
         key = np.concatenate([x0, s0, u0, U.transpose(1, 0, 2).reshape(n_rows, -1)], axis=1)
         first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)[1:]
         inverse = inverse.reshape(-1)
@@ -394,7 +392,8 @@ class HybridNetwork:
         U_drive = U_s[:, first] @ W_in_T + lay.drive_offset if small else None
         step = self.physics.rows
         keep, leak = lay.keep, lay.leak
-        # the run states of a block of steps, then its readout for every row
+        # the readout waits for a block of steps (one product for all of
+        # them), but a whole long batch's run states would not fit in memory
         block = max(1, min(n_steps, _READ_BLOCK // max(n_rows * lay.width, 1)))
         V = np.empty((block, n_run, lay.width))
         P_run = np.empty((n_steps, n_run, len(self.s_scale)))
@@ -432,6 +431,7 @@ class HybridNetwork:
             out[...] = P[:, inverse]
             out[..., self.observed] = y
 
+
 def _reservoir_step(x, v_drive, M_drive, drive, by_row, keep, leak, u_drive):
     """``x <- keep x + leak tanh(v_drive M_drive + u_drive)``, in place on ``x``.
 
@@ -454,6 +454,7 @@ def _reservoir_step(x, v_drive, M_drive, drive, by_row, keep, leak, u_drive):
         x += drive
     else:
         x[...] = drive
+
 
 @dataclass(frozen=True)
 class _RunLayout:
