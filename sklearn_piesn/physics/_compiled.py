@@ -199,13 +199,14 @@ def explicit_step_function(residual, n_states, n_inputs, ca):
     s, u = ca.SX.sym("s", n_states), ca.SX.sym("u", n_inputs)
     plant = getattr(residual, "plant", None)
     scheme = getattr(residual, "scheme", None)
-    if plant is not None and scheme in EXPLICIT_SCHEMES and hasattr(plant, "advance"):
+    by_plant = plant is not None and scheme in EXPLICIT_SCHEMES and hasattr(plant, "advance")
+    if by_plant:
         nxt = on_symbols(lambda: plant.advance(symbolic(s), symbolic(u), residual.dt, scheme))
     else:
         nxt = symbolic_residual(residual, s, s, u)
     if len(nxt) != n_states:
         raise TypeError(f"The physics step gave {len(nxt)} components for {n_states} states.")
-    if plant is None or scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "advance"):
+    if not by_plant:
         nxt = symbolic(s) - nxt
     out = ca.vertcat(*nxt.tolist())
     return ca.Function("physics", [s, u], [out], ["s", "u"], ["s_next"])

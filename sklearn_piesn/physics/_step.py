@@ -252,9 +252,6 @@ class PhysicsStep:
         state.pop("_calls", None)
         return state
 
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-
     @cached_property
     def _plant_step(self):
         # looked up once, not at every step (cached_property writes the

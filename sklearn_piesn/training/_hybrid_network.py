@@ -61,6 +61,9 @@ AUTO_VARIANTS = ("output", "full", "parallel")
 #: Floats of run states a parallel run stores before it applies the readout
 #: to them (8 MB).
 _READ_BLOCK = 2 ** 20
+#: Largest input drive (steps x rows x N_x floats, 16 MB) a free run
+#: computes for all its steps at once; above it, step by step.
+_DRIVE_FLOATS = 2 ** 21
 
 
 @dataclass(frozen=True)
@@ -302,7 +305,7 @@ class HybridNetwork:
         # input's drive, the readout's input and intercept terms and the
         # scalings' offsets), per step instead where a batch's drive
         # (steps x rows x N_x floats) would be large
-        small = U_s.shape[0] * U_s.shape[1] * lay.n_x <= 2 ** 21
+        small = U_s.shape[0] * U_s.shape[1] * lay.n_x <= _DRIVE_FLOATS
         W_in_T = self.reservoir.W_in.T
         U_drive = U_s @ W_in_T + lay.drive_offset if small else None
         out_offset = lay.output_offset(U_s)
@@ -311,14 +314,14 @@ class HybridNetwork:
         # the run's whole state in one row vector per row: the reservoir, the
         # physics prediction and the fed-back measured states side by side,
         # so that the reservoir's drive and the readout are one product each
+        # (the parallel variant, which feeds nothing back, has its own run)
         v = np.zeros((state.s.shape[0], lay.width))
         x = v[:, lay.x]
         x[...] = state.x
-        if lay.fed is not None:
-            v[:, lay.fed] = state.s[:, obs]
+        v_fed = v[:, lay.fed]
+        v_fed[...] = state.s[:, obs]
         v_drive, v_read = v[:, lay.drive], v[:, lay.read]
         v_p = v[:, lay.p]
-        v_fed = None if lay.fed is None else v[:, lay.fed]
         v_read_col = v_read[:, :, None]
         M_drive, W_read, per_row = lay.M_drive, lay.W_read, lay.per_row
         W_read_T = None if per_row else np.ascontiguousarray(W_read.T)
@@ -346,11 +349,8 @@ class HybridNetwork:
                 if not every:
                     out[...] = p
                     out[:, obs] = y
-                if v_fed is not None:
-                    v_fed[...] = y
-                    s = out
-                else:
-                    s = p
+                v_fed[...] = y
+                s = out
                 u = U[n]
         return S, P, RunState(x.copy(), s.copy(), u.copy())
 
@@ -388,7 +388,7 @@ class HybridNetwork:
         W_in_T = self.reservoir.W_in.T
         # the input's drive for every step at once, per step where that
         # would be large (as in the feedback run)
-        small = n_steps * n_run * lay.n_x <= 2 ** 21
+        small = n_steps * n_run * lay.n_x <= _DRIVE_FLOATS
         U_drive = U_s[:, first] @ W_in_T + lay.drive_offset if small else None
         step = self.physics.rows
         keep, leak = lay.keep, lay.leak
