@@ -294,6 +294,32 @@ def test_estimate_physics_with_noise_recovers_parameters_and_hidden_states(tank)
     assert np.all(rmse[2:] < 0.02)
 
 
+def test_states_at_fixed_trainable_parameters_are_reconstructed_in_numpy(tank, monkeypatch):
+    # With the parameters kept (a hybrid reconstructing hidden states at its
+    # estimate, at every fold and every prediction), a trainable plant
+    # residual is the plain plant residual at its values: it must run in
+    # numpy, not step by step through torch (37 s instead of 8 s for one fit
+    # of the cascaded-tanks rig), and reconstruct what the plain one does.
+    from sklearn_piesn.systems._trainable import PlantResidual
+
+    d = tank
+    rng = np.random.default_rng(1)
+    Y = d.states[:300, :2] + rng.normal(0, 0.01, (300, 2))
+    scale = np.ptp(d.states, axis=0)
+    seqs = [(d.U[:300], Y)]
+    plain = estimate_physics(FourTank(a1=0.08).residual(d.dt), seqs, [0, 1], 4, scale)
+
+    def no_torch(self, *args):
+        raise AssertionError("the reconstruction stepped the residual through torch")
+
+    monkeypatch.setattr(PlantResidual, "forward", no_torch)
+    trainable = FourTank(a1=0.08).residual(d.dt, estimate=("a1",))
+    est = estimate_physics(trainable, seqs, [0, 1], 4, scale, estimate=False)
+    # the same equations in the same arithmetic; only the chord matrix's
+    # finite differences see the parameter's log-scale round trip
+    assert_allclose(est.states[0], plain.states[0], rtol=1e-9, atol=1e-9 * scale.max())
+
+
 # ------------------------------------------------- residuals that give NaN
 def unguarded_four_tank(h_next, h, u):
     """The four-tank's explicit Euler step (dt = 1 s) with a bare torch.sqrt."""

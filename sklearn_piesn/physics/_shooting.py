@@ -91,6 +91,12 @@ class _Problem:
     def function(self, theta):
         """``F(x_next, x, u)`` on numpy arrays with the parameters ``theta``."""
         if not self.params:
+            # a plant residual with trainable parameters that are all fixed
+            # here (the states reconstructed at the estimate) still evaluates
+            # in numpy at its current values, 10-20 x faster than through torch
+            fast = _numpy_view(self.residual) if self._fast else None
+            if fast is not None:
+                return fast
             backend = getattr(self, "_backend", None)
             if backend is None:
                 x = np.zeros((1, self.n))
