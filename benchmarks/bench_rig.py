@@ -28,6 +28,15 @@ than 1.1 x the better of the ESN and the physics alone.
 Run: ``python benchmarks/bench_rig.py`` (``--runs 10 --n-jobs 2``, about two
 minutes on two cores); ``--noise`` sets the sensor noise's standard deviation
 in V.
+
+``--rig reactor`` runs the second rig instead
+(:mod:`sklearn_piesn._experiments._reactor`): a cooled stirred-tank reactor
+whose temperature is the only measurement (its concentration hidden), whose
+equations miss the wall's heat loss and would let it ignite, whose sensor
+saturates at 325 K, and whose cooling coefficient is guessed 0.8-1.2 x and
+estimated.  Its RMSE (K) is against the sensor's noise-free reading over
+2000 free-run samples; a physics alone that diverges scores infinite
+(``--noise`` in K, default 0.1 and 0.5; about two minutes).
 """
 
 import argparse
@@ -35,24 +44,36 @@ import argparse
 import numpy as np
 
 from sklearn_piesn._experiments._core import run_tasks
+from sklearn_piesn._experiments._reactor import reactor_run
 from sklearn_piesn._experiments._rig import rig_run
+
+#: Each rig's run, its description, its unit and its default noise levels.
+RIGS = {
+    "tanks": (rig_run, "Simulated cascaded tanks: validation RMSE (V) over 1024 free-run "
+              "samples", "V", [0.02, 0.1]),
+    "reactor": (reactor_run, "Simulated stirred-tank reactor: RMSE (K) against the sensor's "
+                "noise-free reading over 2000 free-run samples", "K", [0.1, 0.5]),
+}
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--n-jobs", type=int, default=1)
-    parser.add_argument("--noise", type=float, nargs="+", default=[0.02, 0.1],
-                        help="sensor noise standard deviations to run, V")
+    parser.add_argument("--rig", choices=sorted(RIGS), default="tanks")
+    parser.add_argument("--noise", type=float, nargs="+", default=None,
+                        help="sensor noise standard deviations to run, in the rig's unit "
+                             "(default: tanks 0.02 0.1 V, reactor 0.1 0.5 K)")
     args = parser.parse_args()
-    tasks = [dict(seed=s, noise=e) for e in args.noise for s in range(args.runs)]
-    runs = run_tasks(rig_run, tasks, n_jobs=args.n_jobs, desc="rig")
-    print("Simulated cascaded tanks: validation RMSE (V) over 1024 free-run samples, "
-          f"{args.runs} runs per noise level\n")
-    print(f"{'noise V':>7} {'model':<20} {'median':>7} {'min':>7} {'max':>7}")
+    run, title, unit, default_noise = RIGS[args.rig]
+    noise = default_noise if args.noise is None else args.noise
+    tasks = [dict(seed=s, noise=e) for e in noise for s in range(args.runs)]
+    runs = run_tasks(run, tasks, n_jobs=args.n_jobs, desc=args.rig)
+    print(f"{title}, {args.runs} runs per noise level\n")
+    print(f"{'noise ' + unit:>7} {'model':<20} {'median':>7} {'min':>7} {'max':>7}")
     models = (("esn", "ESN"), ("user", "physics (user's)"),
               ("estimated", "physics (estimated)"), ("hybrid", "hybrid"))
-    for e in args.noise:
+    for e in noise:
         rows = [r for r in runs if r["noise"] == e]
         for key, name in models:
             v = np.array([r[key] for r in rows])

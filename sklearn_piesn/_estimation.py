@@ -285,8 +285,6 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
     Y_all = np.vstack([Y for _, Y in sequences])
     span_obs = np.asarray(scale, float)[observed]
     noise = noise_level(Y_all, span_obs)
-    problem = _Problem(residual, sequences, observed, n_states, scale, params, window,
-                       noise, dtype, device)
     theta0 = (np.concatenate([p.detach().cpu().numpy().reshape(-1) for _, p in params])
               if params else np.zeros(0))
     initial = [p.detach().cpu().numpy().copy() if p.ndim else float(p.detach())
@@ -296,12 +294,9 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
         raise ValueError(f"The residual's trainable parameter {bad[0]!r} is NaN or infinite; "
                          "give it a finite initial value.")
     theta = theta0 if start is None or not start.parameters else _theta_of(start, params)
-    full = len(observed) == n_states and np.array_equal(np.sort(observed), np.arange(n_states))
-    candidates = [theta]
-    if params and full and start is None:
-        candidates.insert(0, _equation_error_start(problem, sequences, theta))
-    z = _best_start(problem, sequences, candidates, start)
-    z, n_iter, cost, J = _levenberg_marquardt(problem, z, max_iter)
+    problem, z, e, J = _finite_start(residual, sequences, observed, n_states, scale, params,
+                                     window, noise, dtype, device, theta, start)
+    z, n_iter, cost, J = _levenberg_marquardt(problem, z, e, J, max_iter)
     theta, S = problem.split(z)
     dof = max(J.shape[0] - J.shape[1], 1)
     info = _parameter_information(J, problem.n_theta)
@@ -336,6 +331,83 @@ def _theta_of(start, params):
 _NON_FINITE_START = (
     "The physics gives non-finite values on the training data at the starting parameters; "
     "check the residual's domain guards and initial parameter values.")
+_RUNS_AWAY = (
+    "The physics at the starting parameters runs away from the data even over windows of "
+    "{window} steps (a run ends more than 100 spans of a measured state off its data): "
+    "check the initial parameter values and units, and the scheme (explicit steps on stiff "
+    "equations diverge: a shorter dt, or scheme='trapezoidal').")
+#: Shortest shooting window the estimate halves its windows down to where the
+#: physics diverges within them at the starting point.
+MIN_WINDOW = 5
+#: Most Jacobian entries (rows x columns) a halving may reach: 1 GB of floats.
+MAX_JACOBIAN = 2 ** 27
+#: A window whose run at the start ends farther than this many spans of a
+#: measured state from its data has run away: its finite numbers near the
+#: largest float (a reactor's explicit steps after ignition) would only lead
+#: the estimate astray.
+RUNAWAY_SPANS = 100.0
+
+
+def _finite_start(residual, sequences, observed, n_states, scale, params, window, noise,
+                  dtype, device, theta, start):
+    """The multiple-shooting problem and its starting point, with windows the physics survives.
+
+    Multiple shooting bounds how far a wrong model can run from the data by
+    a window's length.  Where the physics at the starting parameters still
+    leaves every finite number within a window (a reactor that the user's
+    equations let ignite, whose explicit scheme then grows without bound), no
+    cost can be evaluated, and shorter windows give the wrong model less time
+    to run away: the window is halved until the start's residuals and their
+    Jacobian are finite and no window's run ends more than
+    :data:`RUNAWAY_SPANS` spans off its data, down to :data:`MIN_WINDOW`
+    steps and while the Jacobian stays below :data:`MAX_JACOBIAN` entries.
+    The shortest window raises where its start is still not finite or runs
+    away: an estimate started there would only be led astray.
+
+    Returns
+    -------
+    problem : _Problem
+    z : ndarray
+        The starting point (:func:`_best_start` of the equation-error
+        parameters, where every state is measured, and ``theta``).
+    e, J : ndarray
+        The residual vector and its Jacobian there.
+    """
+    full = len(observed) == n_states and np.array_equal(np.sort(observed), np.arange(n_states))
+    while True:
+        problem = _Problem(residual, sequences, observed, n_states, scale, params, window,
+                           noise, dtype, device)
+        candidates = [theta]
+        if params and full and start is None:
+            candidates.insert(0, _equation_error_start(problem, sequences, theta))
+        shorter = max(MIN_WINDOW, window // 2)
+        n_cols = problem.n_theta + problem.n * problem.K * window / shorter
+        n_rows = len(problem.t_idx) * len(problem.observed) + n_cols
+        last = shorter >= window or n_rows * n_cols > MAX_JACOBIAN
+        try:
+            z = _best_start(problem, sequences, candidates, start)
+            with np.errstate(all="ignore"):
+                e, J = problem.jacobian(z)
+                finite = np.isfinite(float(e @ e)) and np.isfinite(np.sum(J * J))
+            if not finite:
+                raise FloatingPointError(_NON_FINITE_START)
+            if not _runs_away(problem, z):
+                return problem, z, e, J
+            if last:
+                raise FloatingPointError(_RUNS_AWAY.format(window=window))
+        except FloatingPointError:
+            if last:
+                raise
+        window = shorter
+
+
+def _runs_away(problem, z):
+    """Whether a window's run from ``z`` ends :data:`RUNAWAY_SPANS` spans off its data."""
+    theta, S = problem.split(z)
+    with np.errstate(all="ignore"):
+        X = problem.simulate(problem.function(theta), S)
+        off = np.abs(X[:, :, problem.observed] - problem.Y_w)[problem.mask]
+    return bool(np.max(off / problem.scale[problem.observed], initial=0.0) > RUNAWAY_SPANS)
 
 
 def _best_start(problem, sequences, candidates, start):
@@ -357,8 +429,10 @@ def _best_start(problem, sequences, candidates, start):
                 e = problem.residual_vector(z)
         except (ValueError, FloatingPointError):  # no chord matrix there
             continue
-        cost = float(e @ e) if np.all(np.isfinite(e)) else np.inf
-        if best is None or cost < best_cost:
+        with np.errstate(over="ignore"):
+            # a run that diverges while staying finite overflows the sum instead
+            cost = float(e @ e) if np.all(np.isfinite(e)) else np.inf
+        if cost < best_cost:
             best, best_cost, best_theta = z, cost, theta
     if best is None:
         raise FloatingPointError(_NON_FINITE_START)
@@ -410,13 +484,11 @@ def _clamped_physics(problem, U, Y, theta, hidden):
     return x
 
 
-def _levenberg_marquardt(problem, z, max_iter):
-    e, J = problem.jacobian(z)
+def _levenberg_marquardt(problem, z, e, J, max_iter):
+    """Levenberg-Marquardt from ``z``, where the residual vector is ``e`` and its Jacobian ``J``."""
     if problem.n_theta:
         _check_dependence(problem, J)
     cost = float(e @ e)
-    if not np.isfinite(cost):
-        raise FloatingPointError(_NON_FINITE_START)
     mu, n_iter = 1e-3, 0
     for n_iter in range(1, max_iter + 1):
         H = J.T @ J

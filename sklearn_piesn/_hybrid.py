@@ -526,15 +526,25 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             drive = np.concatenate([start.u[None], U_t[:-1]])
             S = step.run(start.s, drive)
             P = S
-        S, P = (S.transpose(1, 0, 2), P.transpose(1, 0, 2)) if U.ndim == 3 else (S[:, 0], P[:, 0])
         if not np.all(np.isfinite(S)):
-            raise FloatingPointError(
-                f"The free run of the {self.model_choice_.winner.label} model left the "
-                "finite numbers: the residual returned NaN or infinity for a state outside "
-                "its domain (clamp it inside the residual, e.g. torch.clamp(h, min=0) "
-                "under a square root), or the correction is unstable (set "
-                "correction_ridge higher).")
+            raise FloatingPointError(self._diverged(S, kind, estimated))
+        S, P = (S.transpose(1, 0, 2), P.transpose(1, 0, 2)) if U.ndim == 3 else (S[:, 0], P[:, 0])
         return S, P
+
+    def _diverged(self, S, kind, estimated):
+        """What a free run ``S`` (steps, rows, states) that left the finite numbers says."""
+        step = int(np.flatnonzero(~np.isfinite(S).all(axis=(1, 2)))[0])
+        if kind == "physics":
+            which = "estimated parameters" if estimated else "the residual as passed"
+            name, fix = f"physics alone ({which})", ""
+        else:
+            name = f"{self.model_choice_.winner.label} model"
+            fix = ", or the correction is unstable (set correction_ridge higher)"
+        return (f"The free run of the {name} left the finite numbers at step {step} of "
+                f"{len(S)}: the residual returned NaN or infinity for a state outside its "
+                "domain (clamp it inside the residual, e.g. torch.clamp(h, min=0) under a "
+                "square root), or an explicit scheme ran away on stiff equations (a "
+                "shorter dt, or an implicit scheme such as scheme='trapezoidal')" + fix + ".")
 
     def _predict_network(self, U, U_past, Y_past, validated=False):
         check_is_fitted(self)

@@ -14,7 +14,8 @@ from sklearn_piesn._rollout import solve_forward
 from sklearn_piesn.exceptions import ModelChoiceWarning
 from sklearn_piesn.datasets import make_four_tank
 from sklearn_piesn.physics._step import PhysicsStep
-from sklearn_piesn.systems import FourTank
+from sklearn_piesn.datasets import aprbs
+from sklearn_piesn.systems import FourTank, Plant
 from sklearn_piesn.training._hybrid_fit import split_record
 from sklearn_piesn.training._hybrid_network import VARIANTS
 from sklearn_piesn.training._rule import (EXACT_SCORE, CandidateScore, choose, penalised_error,
@@ -694,3 +695,45 @@ def test_hidden_tank_levels_with_noise_keep_the_exact_physics():
     P_phys = est.predict_physics(U_after, **hist)[len(d.u_colloc):]
     assert est.model_choice_.winner.kind == "physics"
     assert _mse(P, truth) <= 1.1 * _mse(P_phys, truth) + 1e-12
+
+
+class _Runaway(Plant):
+    """``x' = c x^2 - x + u``: for ``c`` above ``1 / (4 u)`` the level runs away."""
+
+    state_names, state_units = ("x",), ("m",)
+    input_names, input_units = ("u",), ("m/s",)
+    state_bounds = np.array([[0.0], [2.0]])
+    input_bounds = np.array([[0.5], [1.5]])
+    default_dt = 0.1
+
+    def __init__(self, c=0.05):
+        self.c = c
+
+    def rhs(self, y, u):
+        return self.c * y ** 2 - y + u
+
+
+def test_a_variant_whose_physics_runs_away_over_the_record_is_passed_over():
+    # The user's c = 0.5 lets the level run away under every input the record
+    # holds, where the plant (c = 0.05) settles.  The parallel hybrid runs
+    # that physics alone over the record, so its readout's rows are not
+    # finite: it must score infinite and lose, not abort the fit (it raised
+    # "The ridge solution for W_out is not finite" on a stirred-tank reactor
+    # whose equations let it ignite), and the physics alone, asked for
+    # anyway, must say that it is what diverged and where.
+    U = aprbs(600, 0.5, 1.5, 20, 60, random_state=0)
+    X = _Runaway().simulate(U, y0=[1.0], method="rk4")
+    est = HybridESNRegressor(30, random_state=0, washout=30,
+                             residual=_Runaway(c=0.5).residual(0.1, scheme="rk4"),
+                             input_range=(0.5, 1.5), output_range=(0.0, 2.0))
+    est.fit(U[:400], X[:400])
+    choice = est.model_choice_
+    parallel = [c for c in choice.candidates if c.variant == "parallel"]
+    assert parallel and all(np.isinf(c.held_out_error) for c in parallel)
+    assert np.isfinite(choice.winner.score) and choice.winner.variant != "parallel"
+    P = est.predict(U[400:], U_past=U[:400], Y_past=X[:400])
+    assert np.all(np.isfinite(P))
+    with pytest.raises(FloatingPointError,
+                       match=r"physics alone \(the residual as passed\) left the finite "
+                             r"numbers at step \d+ of 200"):
+        est.predict_physics(U[400:], U_past=U[:400], Y_past=X[:400], estimated=False)

@@ -464,3 +464,49 @@ def test_the_hybrid_names_the_user_line_too():
     with pytest.warns(IdentifiabilityWarning) as rec:
         est.fit(U[:500], Y[:500])
     assert all(w.filename == __file__ for w in rec if w.category is IdentifiabilityWarning)
+
+
+def test_windows_are_halved_where_the_starting_physics_runs_away(monkeypatch):
+    # A stirred-tank reactor: with the cooling coefficient guessed at 1.0
+    # (the truth 2.6) the user's equations ignite within the default 50-step
+    # windows, and their explicit steps then leave the finite numbers.  Every
+    # hybrid fit of such a reactor raised "The physics gives non-finite
+    # values"; shorter windows give the guess no time to ignite, and the
+    # estimate then finds the truth (the concentration hidden).
+    import sklearn_piesn.physics._shooting as shooting
+    from sklearn_piesn._experiments._reactor import StirredTank
+
+    windows = []
+    init = shooting._Problem.__init__
+
+    def spy(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        windows.append(self.L)
+
+    monkeypatch.setattr(shooting._Problem, "__init__", spy)
+    U = aprbs(800, 290.0, 305.0, 20, 80, random_state=0)
+    X = StirredTank(ua=2.6).simulate(U, y0=[0.9, 320.0], method="rk4")
+    residual = StirredTank(ua=1.0).residual(0.05, scheme="rk4", estimate=("ua",))
+    est = estimate_physics(residual, [(U, X[:, 1:])], [1], 2, np.array([1.0, 25.0]))
+    assert windows[0] == 50 and windows[-1] < 50
+    assert est.parameters["ua"].value == pytest.approx(2.6, rel=1e-6)
+    assert_allclose(est.states[0], X, atol=1e-6)
+
+
+def test_physics_that_runs_away_over_the_shortest_windows_says_so():
+    # x2' = c x2^2 - x2 + u with c = 0.5: blows up in a few steps from any
+    # level the hidden state's first guess takes; no window is short enough
+    U = aprbs(800, 0.5, 1.5, 20, 60, random_state=0)
+
+    def runaway(c):
+        def rhs(y, u):
+            xp = namespace(y, u)
+            return xp.stack([-y[..., 0] + y[..., 1], c * y[..., 1] ** 2 - y[..., 1] + u[..., 0]])
+        return rhs
+
+    X = ODEPlant(runaway(0.05), ("x1", "x2"), ("u",), default_dt=0.1).simulate(
+        U, y0=[1.0, 1.0], method="rk4")
+    user = ODEPlant(runaway(0.5), ("x1", "x2"), ("u",), default_dt=0.1)
+    with pytest.raises(FloatingPointError, match="physics"):
+        estimate_physics(user.residual(0.1, scheme="rk4"), [(U, X[:, :1])], [0], 2,
+                         np.array([1.0, 1.0]), estimate=False)

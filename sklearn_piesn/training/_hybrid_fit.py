@@ -290,8 +290,10 @@ def _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc=None):
     for U, S in zip(U_seq, S_seq):
         rows = hybrid.teacher_forced_rows(U, S, settings.washout,
                                           _feedback_noise(hybrid, settings, len(U), rng))
-        gram += rows.features.T @ rows.features
-        cross += rows.features.T @ rows.targets
+        # rows that ran away overflow here; the solve refuses what is not finite
+        with np.errstate(over="ignore", invalid="ignore"):
+            gram += rows.features.T @ rows.features
+            cross += rows.features.T @ rows.targets
     g, c = _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq)
     return gram + g, cross + c
 
@@ -592,18 +594,20 @@ class RecordRows:
                                            _feedback_noise(hybrid, settings, len(U), rng))
                 for U, S in zip(U_seq, S_seq)]
         g, c = _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq)
-        gram = sum(r.features.T @ r.features for r in rows) + g
-        cross = sum(r.features.T @ r.targets for r in rows) + c
+        with np.errstate(over="ignore", invalid="ignore"):  # as in fit_readout's rows
+            gram = sum(r.features.T @ r.features for r in rows) + g
+            cross = sum(r.features.T @ r.targets for r in rows) + c
         return cls(rows, max(int(settings.washout), 1), gram, cross)
 
     def readouts(self, fold, ridges, fit_intercept):
         """The fold's readouts at each ridge: (n_ridges, n_observed, n_features)."""
         gram, cross = self.gram.copy(), self.cross.copy()
-        for i, a, b in fold.blocks:
-            lo, hi = max(a - self.skip, 0), max(b - self.skip, 0)
-            F, T = self.rows[i].features[lo:hi], self.rows[i].targets[lo:hi]
-            gram -= F.T @ F
-            cross -= F.T @ T
+        with np.errstate(over="ignore", invalid="ignore"):
+            for i, a, b in fold.blocks:
+                lo, hi = max(a - self.skip, 0), max(b - self.skip, 0)
+                F, T = self.rows[i].features[lo:hi], self.rows[i].targets[lo:hi]
+                gram -= F.T @ F
+                cross -= F.T @ T
         return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r, fit_intercept))
                          for r in ridges])
 
@@ -700,17 +704,23 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         hybrids = {v: build(v, fit.residual) for v in settings.variants}
         U_tr, Y_tr = fold.training(lengths, data.U_seq, data.Y_seq)
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)
+        readouts = {}
         if k == 0:
             S_tr = [S[:h] for S, h in zip(fit.states, data.split.head)]
-            readouts = {v: fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng, data.u_colloc)
-                        for v, h in hybrids.items()}
-        else:
-            if record is None:
-                record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng,
-                                           data.u_colloc)
-                          for v, h in hybrids.items()}
-            readouts = {v: record[v].readouts(fold, settings.ridges, settings.fit_intercept)
-                        for v in settings.variants}
+        elif record is None:
+            record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng, data.u_colloc)
+                      for v, h in hybrids.items()}
+        for v, h in hybrids.items():
+            try:
+                readouts[v] = (fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng,
+                                           data.u_colloc) if k == 0 else
+                               record[v].readouts(fold, settings.ridges, settings.fit_intercept))
+            except FloatingPointError:
+                # its rows are not finite (a parallel hybrid's physics, run
+                # alone over the record, ran away where the plant did not):
+                # its held-out runs score infinite, and the rule passes it over
+                readouts[v] = np.full((len(settings.ridges), len(h.observed), h.n_features),
+                                      np.nan)
 
         def starts(residual, of=fold_starts[k]):
             # each held-out run's history, as the chosen start sees it
