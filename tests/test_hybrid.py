@@ -637,10 +637,11 @@ def test_a_hybrid_that_has_predicted_still_pickles_and_predicts_the_same():
     assert_array_equal(again.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train), P)
 
 
-# a whole run of the rig benchmark (about 35 s); the charge itself, the squared
-# distance outside the envelope, is test_penalised_error_closed_form's, and a
-# hair outside costing next to nothing test_probe_charge_grows_from_zero_with_the_excursion's
-@pytest.mark.slow
+# a whole run of the rig benchmark (about 13 s since its hidden tank is
+# reconstructed in numpy; 35 s before, and marked slow); the charge itself,
+# the squared distance outside the envelope, is also
+# test_penalised_error_closed_form's, and a hair outside costing next to
+# nothing test_probe_charge_grows_from_zero_with_the_excursion's
 def test_a_rig_at_its_bounds_is_not_charged_for_a_hair_below_empty():
     # the simulated cascaded tanks (hidden upper tank, overflow the equations
     # lack, a sensor that saturates at 10 V): the tank sits empty at a held
