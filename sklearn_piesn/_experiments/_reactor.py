@@ -21,14 +21,11 @@ The user's cooling coefficient ``ua`` is a guess 0.8-1.2 x the truth and is
 estimated from the data; every other coefficient is the truth.
 """
 
-import warnings
-
 import numpy as np
-from threadpoolctl import threadpool_limits
 
-from .. import ESNRegressor, HybridESNRegressor
 from ..datasets import aprbs
 from ..systems import Plant, namespace
+from ._rig import rig_scores
 
 __all__ = ["StirredTank", "simulate_reactor", "reactor_run"]
 
@@ -67,10 +64,14 @@ class StirredTank(Plant):
 
     Examples
     --------
+    Half the feed converted at 350 K with the coolant at 300 K is the
+    textbook's (unstable) steady state: both derivatives vanish, to the
+    three digits of its coefficients.
+
     >>> import numpy as np
     >>> from sklearn_piesn._experiments._reactor import StirredTank
     >>> StirredTank().rhs(np.array([0.5, 350.0]), np.array([300.0])).round(3)
-    array([ -3.124, -34.453])
+    array([ 0.   , -0.007])
     """
 
     state_names, state_units = ("C", "T"), ("mol/L", "K")
@@ -102,6 +103,7 @@ def simulate_reactor(U, noise, rng):
     noise : float
         Standard deviation of the sensor noise, K.
     rng : numpy.random.Generator
+        Draws the noise.
 
     Returns
     -------
@@ -114,20 +116,6 @@ def simulate_reactor(U, noise, rng):
     X = StirredTank(heat_loss=HEAT_LOSS).simulate(U, y0=X0, method="LSODA")
     y = np.minimum(X[:, 1:] + rng.normal(0.0, noise, (len(U), 1)), SENSOR_MAX)
     return X, y
-
-
-def _rmse(predict, Y):
-    """RMSE of ``predict()`` against ``Y``; infinite where its free run diverged.
-
-    The user's equations, which lack the heat loss, let the reactor ignite
-    under some coolant sequences, and their explicit steps then run away: the
-    physics alone raises, and as a baseline it is worth nothing there.
-    """
-    try:
-        P = predict()
-    except FloatingPointError:
-        return np.inf
-    return float(np.sqrt(np.mean((np.asarray(P) - Y) ** 2)))
 
 
 def reactor_run(task):
@@ -146,9 +134,10 @@ def reactor_run(task):
         The task; the validation RMSE (K, against the sensor's noise-free
         reading ``min(T, SENSOR_MAX)``, over the ``n_val`` samples after the
         training record, predicted in free run from it; infinite for a free
-        run that diverged) of ``esn``, ``user``, ``estimated`` and ``hybrid``; the rule's ``winner``; ``ua``, the
-        user's guess as a multiple of the truth, and ``ua_estimated``; and
-        ``saturated``, the share of training samples at the sensor's top.
+        run that diverged) of ``esn``, ``user``, ``estimated`` and
+        ``hybrid``; the rule's ``winner``; ``ua``, the user's guess as a
+        multiple of the truth, and ``ua_estimated``; and ``saturated``, the
+        share of training samples at the sensor's top.
     """
     seed, noise = task["seed"], task["noise"]
     n_train, n_val = task.get("n_train", 1000), task.get("n_val", 2000)
@@ -161,20 +150,8 @@ def reactor_run(task):
     guess = StirredTank(ua=2.092 * factor)
     kw = dict(ESN, input_range=StirredTank.input_bounds,
               output_range=np.array([[300.0], [SENSOR_MAX]]), random_state=seed)
-    U_tr, Y_tr, U_va = U[:n_train], Y[:n_train], U[n_train:]
-    hist = dict(U_past=U_tr, Y_past=Y_tr)
-    with warnings.catch_warnings(), threadpool_limits(1):
-        warnings.simplefilter("ignore")
-        esn = ESNRegressor(**kw).fit(U_tr, Y_tr)
-        hyb = HybridESNRegressor(**kw, residual=guess.residual(DT, scheme="rk4",
-                                                                estimate=ESTIMATE),
-                                 observed_states=[1]).fit(U_tr, Y_tr)
-        return dict(task,
-                    esn=_rmse(lambda: esn.predict(U_va, **hist), truth),
-                    user=_rmse(lambda: hyb.predict_physics(U_va, **hist, estimated=False),
-                               truth),
-                    estimated=_rmse(lambda: hyb.predict_physics(U_va, **hist), truth),
-                    hybrid=_rmse(lambda: hyb.predict(U_va, **hist), truth),
-                    winner=hyb.model_choice_.winner.label, ua=factor,
-                    ua_estimated=hyb.physics_params_["ua"].value / 2.092,
-                    saturated=float(np.mean(Y_tr >= SENSOR_MAX)))
+    scores, hyb = rig_scores(kw, guess.residual(DT, scheme="rk4", estimate=ESTIMATE), [1],
+                             U[:n_train], Y[:n_train], U[n_train:], truth)
+    return dict(task, **scores, ua=factor,
+                ua_estimated=hyb.physics_params_["ua"].value / 2.092,
+                saturated=float(np.mean(Y[:n_train] >= SENSOR_MAX)))

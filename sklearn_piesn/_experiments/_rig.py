@@ -26,7 +26,7 @@ from .. import ESNRegressor, HybridESNRegressor
 from ..datasets import aprbs
 from ..systems import Plant, namespace
 
-__all__ = ["CascadedTanks", "simulate_rig", "rig_run", "TRUE_K"]
+__all__ = ["CascadedTanks", "simulate_rig", "rig_run", "rig_scores", "TRUE_K"]
 
 #: Sampling time of the benchmark, s.
 DT = 4.0
@@ -123,8 +123,58 @@ def simulate_rig(U, x0, noise, rng):
     return X, y
 
 
-def _rmse(P, Y):
+def _rmse(predict, Y):
+    """RMSE of ``predict()`` against ``Y``; infinite where its free run diverged.
+
+    A physics alone whose equations run away (the stirred-tank reactor's,
+    which let it ignite) raises; as a baseline it is worth nothing there.
+    """
+    try:
+        P = predict()
+    except FloatingPointError:
+        return np.inf
     return float(np.sqrt(np.mean((np.asarray(P) - Y) ** 2)))
+
+
+def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth):
+    """The ESN and the default hybrid on one rig record, and each model's free-run RMSE.
+
+    Parameters
+    ----------
+    kw : dict
+        The networks' parameters (the same reservoir for both).
+    residual : callable
+        The user's physics, its uncertain parameters trainable.
+    observed_states : list of int
+    U_tr, Y_tr : ndarray
+        The training record.
+    U_va : ndarray
+        The inputs after it, predicted in free run from the record.
+    truth : ndarray
+        What the predictions are scored against.
+
+    Returns
+    -------
+    scores : dict
+        RMSE of ``esn``, ``user`` and ``estimated`` (the physics alone with
+        the user's and the estimated parameters) and ``hybrid``, and the
+        rule's ``winner``.
+    hybrid : HybridESNRegressor
+        Fitted.
+    """
+    hist = dict(U_past=U_tr, Y_past=Y_tr)
+    with warnings.catch_warnings(), threadpool_limits(1):
+        warnings.simplefilter("ignore")
+        esn = ESNRegressor(**kw).fit(U_tr, Y_tr)
+        hyb = HybridESNRegressor(**kw, residual=residual,
+                                 observed_states=observed_states).fit(U_tr, Y_tr)
+        scores = dict(
+            esn=_rmse(lambda: esn.predict(U_va, **hist), truth),
+            user=_rmse(lambda: hyb.predict_physics(U_va, **hist, estimated=False), truth),
+            estimated=_rmse(lambda: hyb.predict_physics(U_va, **hist), truth),
+            hybrid=_rmse(lambda: hyb.predict(U_va, **hist), truth),
+            winner=hyb.model_choice_.winner.label)
+    return scores, hyb
 
 
 def rig_run(task):
@@ -156,17 +206,6 @@ def rig_run(task):
     kw = dict(ESN, input_range=CascadedTanks.input_bounds,
               output_range=np.array([[0.0], [SENSOR_MAX]]), random_state=seed)
     kw["n_reservoir"] = task.get("n_reservoir", kw["n_reservoir"])
-    U_tr, Y_tr, U_va, Y_va = U[:n_train], Y[:n_train], U[n_train:], Y[n_train:]
-    hist = dict(U_past=U_tr, Y_past=Y_tr)
-    with warnings.catch_warnings(), threadpool_limits(1):
-        warnings.simplefilter("ignore")
-        esn = ESNRegressor(**kw).fit(U_tr, Y_tr)
-        hyb = HybridESNRegressor(**kw, residual=guess.residual(DT, scheme="rk4",
-                                                                estimate=ESTIMATE),
-                                 observed_states=[1]).fit(U_tr, Y_tr)
-        return dict(task,
-                    esn=_rmse(esn.predict(U_va, **hist), Y_va),
-                    user=_rmse(hyb.predict_physics(U_va, **hist, estimated=False), Y_va),
-                    estimated=_rmse(hyb.predict_physics(U_va, **hist), Y_va),
-                    hybrid=_rmse(hyb.predict(U_va, **hist), Y_va),
-                    winner=hyb.model_choice_.winner.label)
+    scores, _ = rig_scores(kw, guess.residual(DT, scheme="rk4", estimate=ESTIMATE), [1],
+                           U[:n_train], Y[:n_train], U[n_train:], Y[n_train:])
+    return dict(task, **scores)

@@ -15,6 +15,7 @@ here reads the estimator.
 """
 
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -637,6 +638,19 @@ def _fold_families(settings, data, physics, backbone, hybrids, readouts, W_esn, 
     return families
 
 
+def _candidate_readouts(hybrid, settings, solve):
+    """``solve()``, the readouts of a variant at every ridge, or NaN where they are not finite.
+
+    Rows that are not finite (a parallel hybrid's physics, run alone over the
+    record, ran away where the plant did not) give no readout: the variant's
+    held-out runs then score infinite, and the rule passes it over.
+    """
+    try:
+        return solve()
+    except FloatingPointError:
+        return np.full((len(settings.ridges), len(hybrid.observed), hybrid.n_features), np.nan)
+
+
 def score_candidates(build, settings, data, physics_head, physics_full, physics_user,
                      envelope, rng):
     """Fit every candidate without each fold's blocks and score it on them.
@@ -704,23 +718,16 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         hybrids = {v: build(v, fit.residual) for v in settings.variants}
         U_tr, Y_tr = fold.training(lengths, data.U_seq, data.Y_seq)
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)
-        readouts = {}
         if k == 0:
             S_tr = [S[:h] for S, h in zip(fit.states, data.split.head)]
-        elif record is None:
-            record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng, data.u_colloc)
-                      for v, h in hybrids.items()}
-        for v, h in hybrids.items():
-            try:
-                readouts[v] = (fit_readout(h, settings, U_tr, S_tr, settings.ridges, rng,
-                                           data.u_colloc) if k == 0 else
-                               record[v].readouts(fold, settings.ridges, settings.fit_intercept))
-            except FloatingPointError:
-                # its rows are not finite (a parallel hybrid's physics, run
-                # alone over the record, ran away where the plant did not):
-                # its held-out runs score infinite, and the rule passes it over
-                readouts[v] = np.full((len(settings.ridges), len(h.observed), h.n_features),
-                                      np.nan)
+            solve = {v: partial(fit_readout, h, settings, U_tr, S_tr, settings.ridges, rng,
+                                data.u_colloc) for v, h in hybrids.items()}
+        else:
+            record = record or {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng,
+                                                 data.u_colloc) for v, h in hybrids.items()}
+            solve = {v: partial(record[v].readouts, fold, settings.ridges,
+                                settings.fit_intercept) for v in hybrids}
+        readouts = {v: _candidate_readouts(h, settings, solve[v]) for v, h in hybrids.items()}
 
         def starts(residual, of=fold_starts[k]):
             # each held-out run's history, as the chosen start sees it
