@@ -260,6 +260,8 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
         Estimate the module's trainable parameters; False keeps them.
     window : int, optional
         Window length in steps; default ``clip(n_steps / 16, 10, 50)``.
+        Halved, down to :data:`MIN_WINDOW`, where the physics at the
+        starting point diverges within it (:func:`_finite_start`).
     start : PhysicsEstimate, optional
         A previous estimate to start from (its parameters, and its states
         where the sequences agree).
@@ -331,20 +333,26 @@ def _theta_of(start, params):
 _NON_FINITE_START = (
     "The physics gives non-finite values on the training data at the starting parameters; "
     "check the residual's domain guards and initial parameter values.")
+_DIVERGES = (
+    "The physics at the starting parameters leaves the finite numbers on the data even over "
+    "shooting windows of {window} steps{why}: check the initial parameter values and units, "
+    "the residual's domain guards, and the scheme (explicit steps on stiff equations "
+    "diverge: a shorter dt, or scheme='trapezoidal').")
 _RUNS_AWAY = (
-    "The physics at the starting parameters runs away from the data even over windows of "
-    "{window} steps (a run ends more than 100 spans of a measured state off its data): "
-    "check the initial parameter values and units, and the scheme (explicit steps on stiff "
-    "equations diverge: a shorter dt, or scheme='trapezoidal').")
+    "The physics at the starting parameters runs away from the data even over shooting "
+    "windows of {window} steps{why} (a window's run ends more than {spans:g} spans of a "
+    "measured state off it), so the estimate may be poor: check the initial parameter values "
+    "and units, and the scheme (a shorter dt, or scheme='trapezoidal').")
 #: Shortest shooting window the estimate halves its windows down to where the
 #: physics diverges within them at the starting point.
 MIN_WINDOW = 5
 #: Most Jacobian entries (rows x columns) a halving may reach: 1 GB of floats.
 MAX_JACOBIAN = 2 ** 27
 #: A window whose run at the start ends farther than this many spans of a
-#: measured state from its data has run away: its finite numbers near the
-#: largest float (a reactor's explicit steps after ignition) would only lead
-#: the estimate astray.
+#: measured state from its data has run away, finite as its numbers may be
+#: (on a stirred-tank reactor that the equations let ignite, a halving that
+#: stopped at the first finite start kept runs that reached 1e47, and the
+#: estimate stayed at the guess).
 RUNAWAY_SPANS = 100.0
 
 
@@ -361,8 +369,9 @@ def _finite_start(residual, sequences, observed, n_states, scale, params, window
     Jacobian are finite and no window's run ends more than
     :data:`RUNAWAY_SPANS` spans off its data, down to :data:`MIN_WINDOW`
     steps and while the Jacobian stays below :data:`MAX_JACOBIAN` entries.
-    The shortest window raises where its start is still not finite or runs
-    away: an estimate started there would only be led astray.
+    The shortest window raises where its start is still not finite, and
+    warns where it runs away (the estimate goes on from there, as it did
+    before windows were halved).
 
     Returns
     -------
@@ -374,40 +383,49 @@ def _finite_start(residual, sequences, observed, n_states, scale, params, window
         The residual vector and its Jacobian there.
     """
     full = len(observed) == n_states and np.array_equal(np.sort(observed), np.arange(n_states))
+    first_guess = None  # the equation-error parameters do not depend on the window
     while True:
         problem = _Problem(residual, sequences, observed, n_states, scale, params, window,
                            noise, dtype, device)
         candidates = [theta]
         if params and full and start is None:
-            candidates.insert(0, _equation_error_start(problem, sequences, theta))
+            if first_guess is None:
+                first_guess = _equation_error_start(problem, sequences, theta)
+            candidates.insert(0, first_guess)
         shorter = max(MIN_WINDOW, window // 2)
         n_cols = problem.n_theta + problem.n * problem.K * window / shorter
         n_rows = len(problem.t_idx) * len(problem.observed) + n_cols
-        last = shorter >= window or n_rows * n_cols > MAX_JACOBIAN
+        capped = shorter < window and n_rows * n_cols > MAX_JACOBIAN
+        last = shorter >= window or capped
         try:
             z = _best_start(problem, sequences, candidates, start)
             with np.errstate(all="ignore"):
                 e, J = problem.jacobian(z)
-                finite = np.isfinite(float(e @ e)) and np.isfinite(np.sum(J * J))
-            if not finite:
-                raise FloatingPointError(_NON_FINITE_START)
-            if not _runs_away(problem, z):
-                return problem, z, e, J
-            if last:
-                raise FloatingPointError(_RUNS_AWAY.format(window=window))
+                finite = bool(np.isfinite(e).all() and np.isfinite(J).all()
+                              and np.isfinite(e @ e))
         except FloatingPointError:
-            if last:
-                raise
+            finite = False
+        away = finite and _runs_away(problem, e)
+        if finite and (last or not away):
+            if away:
+                warnings.warn(_RUNS_AWAY.format(window=window, why=_why(capped),
+                                                spans=RUNAWAY_SPANS),
+                              RuntimeWarning, stacklevel=user_stacklevel())
+            return problem, z, e, J
+        if last:
+            raise FloatingPointError(_DIVERGES.format(window=window, why=_why(capped)))
         window = shorter
 
 
-def _runs_away(problem, z):
-    """Whether a window's run from ``z`` ends :data:`RUNAWAY_SPANS` spans off its data."""
-    theta, S = problem.split(z)
-    with np.errstate(all="ignore"):
-        X = problem.simulate(problem.function(theta), S)
-        off = np.abs(X[:, :, problem.observed] - problem.Y_w)[problem.mask]
-    return bool(np.max(off / problem.scale[problem.observed], initial=0.0) > RUNAWAY_SPANS)
+def _why(capped):
+    return " (shorter windows would make the Jacobian too large)" if capped else ""
+
+
+def _runs_away(problem, e):
+    """Whether a window's run ends :data:`RUNAWAY_SPANS` spans off its data (``e``: the residuals)."""
+    n_obs = len(problem.observed)
+    meas = np.abs(e[:len(problem.t_idx) * n_obs]).reshape(-1, n_obs) * problem.sig_y
+    return bool(np.max(meas / problem.scale[problem.observed], initial=0.0) > RUNAWAY_SPANS)
 
 
 def _best_start(problem, sequences, candidates, start):

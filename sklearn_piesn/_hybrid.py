@@ -533,13 +533,15 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
     def _diverged(self, S, kind, estimated):
         """What a free run ``S`` (steps, rows, states) that left the finite numbers says."""
-        step = int(np.flatnonzero(~np.isfinite(S).all(axis=(1, 2)))[0])
+        step = int(np.flatnonzero(~np.isfinite(S).all(axis=(1, 2)))[0]) + 1
+        winner = self.model_choice_.winner
         if kind == "physics":
             which = "estimated parameters" if estimated else "the residual as passed"
-            name, fix = f"physics alone ({which})", ""
+            name = f"physics alone ({which})"
         else:
-            name = f"{self.model_choice_.winner.label} model"
-            fix = ", or the correction is unstable (set correction_ridge higher)"
+            name = f"{winner.label} model"
+        fix = (", or the correction is unstable (set correction_ridge higher)"
+               if kind != "physics" and winner.kind == "hybrid" else "")
         return (f"The free run of the {name} left the finite numbers at step {step} of "
                 f"{len(S)}: the residual returned NaN or infinity for a state outside its "
                 "domain (clamp it inside the residual, e.g. torch.clamp(h, min=0) under a "

@@ -12,9 +12,8 @@ from sklearn_piesn._experiments._mismatch_setup import FourTankWithLeaks
 from sklearn_piesn._experiments._rig import rig_run
 from sklearn_piesn._rollout import solve_forward
 from sklearn_piesn.exceptions import ModelChoiceWarning
-from sklearn_piesn.datasets import make_four_tank
+from sklearn_piesn.datasets import aprbs, make_four_tank
 from sklearn_piesn.physics._step import PhysicsStep
-from sklearn_piesn.datasets import aprbs
 from sklearn_piesn.systems import FourTank, Plant
 from sklearn_piesn.training._hybrid_fit import split_record
 from sklearn_piesn.training._hybrid_network import VARIANTS
@@ -637,11 +636,12 @@ def test_a_hybrid_that_has_predicted_still_pickles_and_predicts_the_same():
     assert_array_equal(again.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train), P)
 
 
-# a whole run of the rig benchmark (about 13 s since its hidden tank is
-# reconstructed in numpy; 35 s before, and marked slow); the charge itself,
-# the squared distance outside the envelope, is also
-# test_penalised_error_closed_form's, and a hair outside costing next to
-# nothing test_probe_charge_grows_from_zero_with_the_excursion's
+# a whole run of the rig benchmark (13 s since its hidden tank is
+# reconstructed in numpy, 35 s before); the charge itself, the squared
+# distance outside the envelope, is test_penalised_error_closed_form's, and a
+# hair outside costing next to nothing
+# test_probe_charge_grows_from_zero_with_the_excursion's
+@pytest.mark.slow
 def test_a_rig_at_its_bounds_is_not_charged_for_a_hair_below_empty():
     # the simulated cascaded tanks (hidden upper tank, overflow the equations
     # lack, a sensor that saturates at 10 V): the tank sits empty at a held

@@ -474,6 +474,7 @@ def test_windows_are_halved_where_the_starting_physics_runs_away(monkeypatch):
     # values"; shorter windows give the guess no time to ignite, and the
     # estimate then finds the truth (the concentration hidden).
     import sklearn_piesn.physics._shooting as shooting
+    from sklearn_piesn._estimation import MIN_WINDOW
     from sklearn_piesn._experiments._reactor import StirredTank
 
     windows = []
@@ -488,7 +489,7 @@ def test_windows_are_halved_where_the_starting_physics_runs_away(monkeypatch):
     X = StirredTank(ua=2.6).simulate(U, y0=[0.9, 320.0], method="rk4")
     residual = StirredTank(ua=1.0).residual(0.05, scheme="rk4", estimate=("ua",))
     est = estimate_physics(residual, [(U, X[:, 1:])], [1], 2, np.array([1.0, 25.0]))
-    assert windows[0] == 50 and windows[-1] < 50
+    assert windows[0] == 50 and MIN_WINDOW <= windows[-1] < 50
     assert est.parameters["ua"].value == pytest.approx(2.6, rel=1e-6)
     assert_allclose(est.states[0], X, atol=1e-6)
 
@@ -507,6 +508,6 @@ def test_physics_that_runs_away_over_the_shortest_windows_says_so():
     X = ODEPlant(runaway(0.05), ("x1", "x2"), ("u",), default_dt=0.1).simulate(
         U, y0=[1.0, 1.0], method="rk4")
     user = ODEPlant(runaway(0.5), ("x1", "x2"), ("u",), default_dt=0.1)
-    with pytest.raises(FloatingPointError, match="physics"):
+    with pytest.raises(FloatingPointError, match=r"windows of 5 steps.*scheme='trapezoidal'"):
         estimate_physics(user.residual(0.1, scheme="rk4"), [(U, X[:, :1])], [0], 2,
                          np.array([1.0, 1.0]), estimate=False)

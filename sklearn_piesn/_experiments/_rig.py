@@ -123,17 +123,20 @@ def simulate_rig(U, x0, noise, rng):
     return X, y
 
 
-def _rmse(predict, Y):
-    """RMSE of ``predict()`` against ``Y``; infinite where its free run diverged.
+def _rmse(P, Y):
+    return float(np.sqrt(np.mean((np.asarray(P) - Y) ** 2)))
+
+
+def _physics_rmse(hybrid, U, hist, Y, estimated):
+    """RMSE of the physics alone; infinite where its free run diverged.
 
     A physics alone whose equations run away (the stirred-tank reactor's,
     which let it ignite) raises; as a baseline it is worth nothing there.
     """
     try:
-        P = predict()
+        return _rmse(hybrid.predict_physics(U, **hist, estimated=estimated), Y)
     except FloatingPointError:
         return np.inf
-    return float(np.sqrt(np.mean((np.asarray(P) - Y) ** 2)))
 
 
 def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth):
@@ -157,8 +160,8 @@ def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth):
     -------
     scores : dict
         RMSE of ``esn``, ``user`` and ``estimated`` (the physics alone with
-        the user's and the estimated parameters) and ``hybrid``, and the
-        rule's ``winner``.
+        the user's and the estimated parameters; infinite where it diverged)
+        and ``hybrid``, and the rule's ``winner``.
     hybrid : HybridESNRegressor
         Fitted.
     """
@@ -168,12 +171,11 @@ def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth):
         esn = ESNRegressor(**kw).fit(U_tr, Y_tr)
         hyb = HybridESNRegressor(**kw, residual=residual,
                                  observed_states=observed_states).fit(U_tr, Y_tr)
-        scores = dict(
-            esn=_rmse(lambda: esn.predict(U_va, **hist), truth),
-            user=_rmse(lambda: hyb.predict_physics(U_va, **hist, estimated=False), truth),
-            estimated=_rmse(lambda: hyb.predict_physics(U_va, **hist), truth),
-            hybrid=_rmse(lambda: hyb.predict(U_va, **hist), truth),
-            winner=hyb.model_choice_.winner.label)
+        scores = dict(esn=_rmse(esn.predict(U_va, **hist), truth),
+                      user=_physics_rmse(hyb, U_va, hist, truth, estimated=False),
+                      estimated=_physics_rmse(hyb, U_va, hist, truth, estimated=True),
+                      hybrid=_rmse(hyb.predict(U_va, **hist), truth),
+                      winner=hyb.model_choice_.winner.label)
     return scores, hyb
 
 

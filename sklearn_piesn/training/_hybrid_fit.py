@@ -291,12 +291,28 @@ def _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc=None):
     for U, S in zip(U_seq, S_seq):
         rows = hybrid.teacher_forced_rows(U, S, settings.washout,
                                           _feedback_noise(hybrid, settings, len(U), rng))
-        # rows that ran away overflow here; the solve refuses what is not finite
+        # rows that ran away overflow here; _check_rows refuses what is not finite
         with np.errstate(over="ignore", invalid="ignore"):
             gram += rows.features.T @ rows.features
             cross += rows.features.T @ rows.targets
     g, c = _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq)
     return gram + g, cross + c
+
+
+class _RowsNotFinite(FloatingPointError):
+    """A hybrid's readout rows over the record are not finite: its physics ran away there."""
+
+
+_ROWS_NOT_FINITE = (
+    "The {what} rows over the training record are not finite: its physics ran away there "
+    "(the parallel hybrid runs it alone over the record). Check the residual's parameters "
+    "and scheme (a shorter dt, or scheme='trapezoidal' for stiff equations), or choose "
+    "another hybrid variant.")
+
+
+def _check_rows(gram, cross, what):
+    if not (np.isfinite(gram).all() and np.isfinite(cross).all()):
+        raise _RowsNotFinite(_ROWS_NOT_FINITE.format(what=what))
 
 
 def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng, u_colloc=None):
@@ -310,6 +326,7 @@ def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng, u_colloc=None):
     W_out : ndarray of shape (n_ridges, n_observed, n_features)
     """
     gram, cross = _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc)
+    _check_rows(gram, cross, f"{hybrid.variant} hybrid's")
     return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r,
                                                              settings.fit_intercept))
                      for r in ridges])
@@ -609,6 +626,7 @@ class RecordRows:
                 F, T = self.rows[i].features[lo:hi], self.rows[i].targets[lo:hi]
                 gram -= F.T @ F
                 cross -= F.T @ T
+        _check_rows(gram, cross, "hybrid's")
         return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r, fit_intercept))
                          for r in ridges])
 
@@ -643,11 +661,12 @@ def _candidate_readouts(hybrid, settings, solve):
 
     Rows that are not finite (a parallel hybrid's physics, run alone over the
     record, ran away where the plant did not) give no readout: the variant's
-    held-out runs then score infinite, and the rule passes it over.
+    held-out runs then score infinite, and the rule passes it over.  (Checked
+    before the solve: a least-squares fallback on such rows can take minutes.)
     """
     try:
         return solve()
-    except FloatingPointError:
+    except _RowsNotFinite:
         return np.full((len(settings.ridges), len(hybrid.observed), hybrid.n_features), np.nan)
 
 
@@ -723,8 +742,9 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
             solve = {v: partial(fit_readout, h, settings, U_tr, S_tr, settings.ridges, rng,
                                 data.u_colloc) for v, h in hybrids.items()}
         else:
-            record = record or {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng,
-                                                 data.u_colloc) for v, h in hybrids.items()}
+            if record is None:
+                record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng,
+                                           data.u_colloc) for v, h in hybrids.items()}
             solve = {v: partial(record[v].readouts, fold, settings.ridges,
                                 settings.fit_intercept) for v in hybrids}
         readouts = {v: _candidate_readouts(h, settings, solve[v]) for v, h in hybrids.items()}
