@@ -16,6 +16,7 @@ import platform
 import signal
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -648,9 +649,26 @@ def run_tasks(func, tasks, n_jobs=1, desc="runs", progress=True):
             with _workers_deaf_to_ctrl_c():
                 gen = Parallel(n_jobs=n_jobs, return_as="generator")(
                     delayed(func)(t) for t in tasks)
-            for res in gen:
-                out.append(res)
-                bar.update(1)
+            try:
+                for res in gen:
+                    out.append(res)
+                    bar.update(1)
+            finally:
+                _close_quietly(gen)
     finally:
         bar.close()
     return out
+
+
+def _close_quietly(gen):
+    """Close a joblib generator now, without its warning about the tasks left unused.
+
+    After a Ctrl-C the generator holds tasks that will not be used.  Left to
+    the garbage collector, joblib warns about them whenever it collects it,
+    which can be after the command's own last line (``interrupted; ...``),
+    and the user was told already why the run stopped.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*(but not used|have been cancelled)",
+                                category=UserWarning)
+        gen.close()
