@@ -54,10 +54,15 @@ def numpy_view(residual):
     residual with some parameters as tensors; at fixed values it is the
     plain :class:`~sklearn_piesn.systems.StepResidual` of the plant with those
     values, which evaluates in numpy several times faster.  Other residuals
-    have no such view (None).
+    have no such view (None), nor has a subclass that overrides ``forward``:
+    its equations are no longer only the plant's.
     """
     to_plant = getattr(residual, "to_plant", None)
     if to_plant is None or not hasattr(residual, "scheme") or not hasattr(residual, "dt"):
+        return None
+    from .systems._trainable import PlantResidual  # torch is loaded: residual is a module
+
+    if type(residual).forward is not PlantResidual.forward:
         return None
     from .systems import StepResidual
 

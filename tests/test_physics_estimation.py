@@ -320,6 +320,37 @@ def test_states_at_fixed_trainable_parameters_are_reconstructed_in_numpy(tank, m
     assert_allclose(est.states[0], plain.states[0], rtol=1e-9, atol=1e-9 * scale.max())
 
 
+class _LeakyEquations(FourTank):
+    """The four-tank with a leak of 0.01 h (1/s) from every tank."""
+
+    def rhs(self, y, u):
+        return super().rhs(y, u) - 0.01 * namespace(y, u).cast(y, u)[0]
+
+
+def test_a_plant_residual_whose_forward_is_overridden_keeps_its_own_equations(tank):
+    # The numpy view is the plant's plain residual; a subclass that changes
+    # forward has other equations, so it must be solved as it is written.
+    from sklearn_piesn._rollout import for_solving
+    from sklearn_piesn.systems._trainable import PlantResidual
+
+    class LeakyResidual(PlantResidual):
+        def forward(self, y_next, y, u):
+            r = super().forward(y_next, y, u)
+            return r + self.dt * 0.01 * torch.as_tensor(y, dtype=r.dtype)
+
+    d = tank
+    Y = d.states[:200, :2]
+    scale = np.ptp(d.states, axis=0)
+    seqs = [(d.U[:200], Y)]
+    leaky = LeakyResidual(FourTank(a1=0.08), d.dt, estimate=("a1",))
+    assert for_solving(leaky) is leaky
+    est = estimate_physics(leaky, seqs, [0, 1], 4, scale, estimate=False)
+    same = estimate_physics(_LeakyEquations(a1=0.08).residual(d.dt), seqs, [0, 1], 4, scale)
+    without = estimate_physics(FourTank(a1=0.08).residual(d.dt), seqs, [0, 1], 4, scale)
+    assert_allclose(est.states[0], same.states[0], rtol=1e-7, atol=1e-7 * scale.max())
+    assert np.abs(est.states[0] - without.states[0]).max() > 1e-3 * scale.max()
+
+
 # ------------------------------------------------- residuals that give NaN
 def unguarded_four_tank(h_next, h, u):
     """The four-tank's explicit Euler step (dt = 1 s) with a bare torch.sqrt."""
