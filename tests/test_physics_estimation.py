@@ -542,3 +542,24 @@ def test_physics_that_runs_away_over_the_shortest_windows_says_so():
     with pytest.raises(FloatingPointError, match=r"windows of 5 steps.*scheme='trapezoidal'"):
         estimate_physics(user.residual(0.1, scheme="rk4"), [(U, X[:, :1])], [0], 2,
                          np.array([1.0, 1.0]), estimate=False)
+
+
+def test_physics_that_stays_finite_but_runs_away_over_the_shortest_windows_warns():
+    # x2 settles on 1000 u within a few steps where the plant's settles on u:
+    # the runs stay finite but end hundreds of spans off the data in every
+    # window, so the estimate warns, goes on from there, and returns states
+    U = aprbs(800, 0.5, 1.5, 20, 60, random_state=0)
+
+    def first_order(gain):
+        def rhs(y, u):
+            xp = namespace(y, u)
+            return xp.stack([-y[..., 0] + y[..., 1], 5.0 * (gain * u[..., 0] - y[..., 1])])
+        return rhs
+
+    X = ODEPlant(first_order(1.0), ("x1", "x2"), ("u",), default_dt=0.1).simulate(
+        U, y0=[1.0, 1.0], method="rk4")
+    user = ODEPlant(first_order(1e3), ("x1", "x2"), ("u",), default_dt=0.1)
+    with pytest.warns(RuntimeWarning, match=r"runs away .* windows of 5 steps"):
+        est = estimate_physics(user.residual(0.1), [(U, X[:, :1])], [0], 2,
+                               np.ptp(X, axis=0), estimate=False)
+    assert np.isfinite(est.states[0]).all()
