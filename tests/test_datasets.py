@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sklearn_piesn.datasets import aprbs, make_esp, make_four_tank, make_van_der_pol, operating_envelope
-from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, VanDerPol
+from sklearn_piesn.systems import ElectricSubmersiblePump, FourTank, ODEPlant, VanDerPol, namespace
 
 SPLITS = ("train", "validation", "collocation", "test")
 
@@ -263,6 +263,38 @@ def test_operating_envelope_does_not_depend_on_the_sampling_time():
     fine = operating_envelope(vdp, (2, 2), 0.003, 0.0, 0.0, method="rk4")
     np.testing.assert_allclose(fine[0], coarse[0], rtol=0.02)
     np.testing.assert_allclose(fine[1], coarse[1], rtol=0.02)
+
+
+
+def test_operating_envelope_steps_its_responses_together_as_each_alone():
+    # Fixed-step responses advance as one batch, each frozen once settled;
+    # one response after the other (the scipy integrators' path) must give
+    # the same ranges: the same steps, row by row.  At dt = 0.2 s these
+    # responses settle after 2, 4 and 5 chunks (the empty tanks at once, the
+    # full ones last).
+    from sklearn_piesn.datasets._plants import _response_range, _response_ranges
+
+    tank = FourTank()
+    rows = np.array([[0.0, 0.0], [5.0, 0.5], [0.2, 5.0], [5.0, 5.0]])
+    together = _response_ranges(tank, rows, (2, 2, 2, 2), 0.2, "rk4")
+    for levels, (lo, hi) in zip(rows, together):
+        alone = _response_range(tank, levels, (2, 2, 2, 2), 0.2, "rk4")
+        np.testing.assert_allclose(lo, alone[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(hi, alone[1], rtol=1e-12, atol=1e-12)
+
+
+def test_operating_envelope_names_the_step_where_a_response_diverges():
+    # x' = u x^2 - x leaves every finite number from x = 2 at u = 1 (Euler)
+    # and settles at u = 0: the simulator's own error, as for that response
+    def rhs(y, u):
+        return namespace(y, u).stack([u[..., 0] * y[..., 0] ** 2 - y[..., 0]])
+
+    plant = ODEPlant(rhs, ("x",), ("u",), default_dt=0.1)
+    with pytest.raises(RuntimeError) as alone:
+        plant.simulate(np.ones((500, 1)), [2.0], 0.1, method="euler")
+    with pytest.raises(RuntimeError) as envelope:
+        operating_envelope(plant, [2.0], 0.1, 0.0, 1.0, method="euler")
+    assert str(envelope.value) == str(alone.value) and "at step" in str(alone.value)
 
 
 # ------------------------------------------------ measured outputs and noise

@@ -7,6 +7,7 @@ import numpy as np
 from sklearn.utils import Bunch, check_random_state
 
 from ..systems import ElectricSubmersiblePump, FourTank, VanDerPol
+from ..systems._base import _FIXED_STEP
 from ._aprbs import aprbs
 
 __all__ = ["make_van_der_pol", "make_four_tank", "make_esp", "operating_envelope"]
@@ -43,12 +44,66 @@ def _response_range(plant, levels, y0, dt, method):
     while 2 * n <= _ENVELOPE_MAX_STEPS:
         Y = plant.simulate(np.tile(levels, (n + 1, 1)), Y[-1], dt, method=method)
         new_lo, new_hi = np.minimum(lo, Y.min(axis=0)), np.maximum(hi, Y.max(axis=0))
-        span = np.where(new_hi > new_lo, new_hi - new_lo, 1.0)
-        grown = np.max(((lo - new_lo) + (new_hi - hi)) / span)
-        lo, hi, n = new_lo, new_hi, 2 * n
+        lo, hi, grown = new_lo, new_hi, _growth(lo, hi, new_lo, new_hi)
+        n = 2 * n
         if grown < _ENVELOPE_SETTLED:
             break
     return lo, hi
+
+
+def _growth(lo, hi, new_lo, new_hi):
+    """How much a chunk widened a range, as a fraction of the new span (per row)."""
+    span = np.where(new_hi > new_lo, new_hi - new_lo, 1.0)
+    return np.max(((lo - new_lo) + (new_hi - hi)) / span, axis=-1)
+
+
+def _response_ranges(plant, level_rows, y0, dt, method):
+    """:func:`_response_range` of every row of ``level_rows``, stepped together.
+
+    With a fixed-step method every response takes the same steps
+    (:meth:`~sklearn_piesn.systems.Plant.advance`, row-wise), so the rows
+    still running advance as one batch, and a row's range is frozen once it
+    has settled: the same chunks and ranges as one response after the other,
+    in a fraction of the Python calls (the envelope was two thirds of
+    ``make_four_tank``'s time).  Where a response leaves the valid domain,
+    the responses run one after the other, so that the simulator's own error
+    names the step; the adaptive scipy integrators always do.
+    """
+    if method not in _FIXED_STEP:
+        return [_response_range(plant, levels, y0, dt, method) for levels in level_rows]
+    u = np.asarray(level_rows, dtype=float)
+    y = np.tile(np.asarray(y0, dtype=float), (len(u), 1))
+    lo, hi = y.copy(), y.copy()
+    running, n, first = np.arange(len(u)), _ENVELOPE_CHUNK, True
+    while True:
+        steps = n - 1 if first else n
+        chunk = _advance_rows(plant, u[running], y[running], lo[running], hi[running], steps,
+                              dt, method)
+        if chunk is None:
+            return [_response_range(plant, levels, y0, dt, method) for levels in u]
+        settled = np.zeros(running.size, dtype=bool)
+        if not first:
+            settled = _growth(lo[running], hi[running], chunk[1], chunk[2]) < _ENVELOPE_SETTLED
+            n = 2 * n
+        y[running], lo[running], hi[running] = chunk
+        running, first = running[~settled], False
+        if not running.size or 2 * n > _ENVELOPE_MAX_STEPS:
+            return list(zip(lo, hi))
+
+
+def _advance_rows(plant, u, y, lo, hi, n_steps, dt, method):
+    """Step every row ``n_steps`` times, widening its range; None if one left the valid domain."""
+    with np.errstate(all="ignore"):
+        for _ in range(n_steps):
+            y = plant.advance(y, u, dt, method)
+            lo, hi = np.minimum(lo, y), np.maximum(hi, y)
+            if not np.isfinite(y).all():
+                return None
+    try:  # the simulator's own test of a trajectory, on its extremes
+        plant._check_trajectory(np.vstack([lo, hi]), method, dt)
+    except RuntimeError:
+        return None
+    return y, lo, hi
 
 
 def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
@@ -97,12 +152,10 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     lo_u = np.broadcast_to(np.asarray(input_low, dtype=float), (n_in,))
     hi_u = np.broadcast_to(np.asarray(input_high, dtype=float), (n_in,))
     grids = [np.unique(g) for g in np.linspace(lo_u, hi_u, _ENVELOPE_LEVELS).T]
-    lows, highs = [], []
-    for levels in np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, len(grids)):
-        lo, hi = _response_range(plant, levels, y0, dt, method)
-        lows.append(lo)
-        highs.append(hi)
-    lo, hi = np.min(lows, axis=0), np.max(highs, axis=0)
+    level_rows = np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, len(grids))
+    method = plant.default_method if method is None else method
+    ranges = _response_ranges(plant, level_rows, y0, dt, method)
+    lo, hi = np.min([r[0] for r in ranges], axis=0), np.max([r[1] for r in ranges], axis=0)
     pad = _ENVELOPE_MARGIN * np.where(hi > lo, hi - lo, np.abs(hi) + 1.0)
     return np.stack([lo - pad, hi + pad])
 
