@@ -7,7 +7,8 @@ Build (no network needed)::
 Environment variables:
 
 - ``PIESN_EXAMPLES_FAST=1``: the gallery examples shrink themselves (smaller
-  reservoirs and data) so the build takes about a minute or two;
+  reservoirs and data, two MPC loops a minute each) so the build takes about
+  three minutes on 2 cores, the examples run one per core;
 - ``PIESN_DOCS_INTERSPHINX=1``: link to the numpy, scipy, scikit-learn, torch
   and matplotlib docs (needs network; off by default);
 - ``PIESN_DOCS_NO_GALLERY=1``: do not run the examples at all;
@@ -76,6 +77,9 @@ if WITH_GALLERY:
         "plot_gallery": "True",
         # results are printed; an estimator's HTML repr after fit() is noise
         "capture_repr": (),
+        # the examples in worker processes, one per core: each is mostly
+        # single-threaded, and the two MPC examples take a minute each
+        "parallel": max(1, min(len(os.sched_getaffinity(0)), 4)),
     }
 
 autosummary_generate = True
