@@ -46,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .physics._shooting import _Problem
+from .physics._shooting import ShootingRecord, _Problem
 from .exceptions import IdentifiabilityWarning
 from ._warn import user_stacklevel
 
@@ -296,8 +296,10 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
         raise ValueError(f"The residual's trainable parameter {bad[0]!r} is NaN or infinite; "
                          "give it a finite initial value.")
     theta = theta0 if start is None or not start.parameters else _theta_of(start, params)
-    problem, z, e, J = _finite_start(residual, sequences, observed, n_states, scale, params,
-                                     window, noise, dtype, device, theta, start)
+    record = ShootingRecord(residual=residual, sequences=sequences, observed=observed,
+                            n_states=n_states, scale=scale, params=params, noise=noise,
+                            dtype=dtype, device=device)
+    problem, z, e, J = _finite_start(record, window, theta, start)
     z, n_iter, cost, J = _levenberg_marquardt(problem, z, e, J, max_iter)
     theta, S = problem.split(z)
     dof = max(J.shape[0] - J.shape[1], 1)
@@ -356,8 +358,7 @@ MAX_JACOBIAN = 2 ** 27
 RUNAWAY_SPANS = 100.0
 
 
-def _finite_start(residual, sequences, observed, n_states, scale, params, window, noise,
-                  dtype, device, theta, start):
+def _finite_start(record, window, theta, start):
     """The multiple-shooting problem and its starting point, with windows the physics survives.
 
     Multiple shooting bounds how far a wrong model can run from the data by
@@ -373,6 +374,17 @@ def _finite_start(residual, sequences, observed, n_states, scale, params, window
     warns where it runs away (the estimate goes on from there, as it did
     before windows were halved).
 
+    Parameters
+    ----------
+    record : ShootingRecord
+        The residual, the measured sequences and what normalises them.
+    window : int
+        The first window length tried, in steps.
+    theta : ndarray
+        The user's (or the previous estimate's) unconstrained parameters.
+    start : PhysicsEstimate or None
+        A previous estimate to start from (see :func:`estimate_physics`).
+
     Returns
     -------
     problem : _Problem
@@ -382,13 +394,13 @@ def _finite_start(residual, sequences, observed, n_states, scale, params, window
     e, J : ndarray
         The residual vector and its Jacobian there.
     """
+    observed, n_states, sequences = record.observed, record.n_states, record.sequences
     full = len(observed) == n_states and np.array_equal(np.sort(observed), np.arange(n_states))
     first_guess = None  # the equation-error parameters do not depend on the window
     while True:
-        problem = _Problem(residual, sequences, observed, n_states, scale, params, window,
-                           noise, dtype, device)
+        problem = _Problem(record, window)
         candidates = [theta]
-        if params and full and start is None:
+        if record.params and full and start is None:
             if first_guess is None:
                 first_guess = _equation_error_start(problem, sequences, theta)
             candidates.insert(0, first_guess)

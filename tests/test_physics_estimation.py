@@ -77,14 +77,16 @@ def test_start_of_lowest_finite_cost_is_taken(tank):
     # The start must then fall back to the user's values: never a non-finite
     # one, and of two finite ones the cheaper.
     from sklearn_piesn._estimation import _best_start, _Problem, trainable_parameters
+    from sklearn_piesn.physics._shooting import ShootingRecord
 
     d = tank
     residual = FourTank(a1=0.08).residual(d.dt, estimate=("a1",))
     params = trainable_parameters(residual)
     seqs = [(d.U_train, d.Y_train)]
     scale = d.Y_train.max(0) - d.Y_train.min(0)
-    problem = _Problem(residual, seqs, np.arange(4), 4, scale, params, 30, np.full(4, 1e-3),
-                       torch.float64, torch.device("cpu"))
+    record = ShootingRecord(residual, seqs, np.arange(4), 4, scale, params, np.full(4, 1e-3),
+                            torch.float64, torch.device("cpu"))
+    problem = _Problem(record, 30)
     wrong = np.array([float(params[0][1].detach())])
     true = np.array([np.log(0.071)])
     assert np.isclose(np.exp(wrong[0]), 0.08)  # the parameter is log-scaled

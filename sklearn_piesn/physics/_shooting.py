@@ -15,12 +15,47 @@ and its Jacobian (batched forward differences) for Levenberg-Marquardt.
 """
 
 import copy
+from dataclasses import dataclass
 
 import numpy as np
 
 from .._rollout import chord_matrix, numpy_backend, numpy_view as _numpy_view
 
-__all__ = ["_Problem"]
+__all__ = ["ShootingRecord", "_Problem"]
+
+
+@dataclass(frozen=True)
+class ShootingRecord:
+    r"""What a multiple-shooting problem is posed on, whatever its window length.
+
+    Attributes
+    ----------
+    residual : callable or torch.nn.Module
+        The physics ``F(x_next, x, u)``, physical units, over the full state.
+    sequences : list of (U, Y)
+        Each sequence's physical inputs and measured outputs.
+    observed : ndarray of int
+        The state index of each column of ``Y``.
+    n_states : int
+    scale : ndarray of shape (n_states,)
+        Typical span of each state.
+    params : list of (str, torch.nn.Parameter)
+        The trainable parameters (empty: the states alone are estimated).
+    noise : ndarray of shape (n_observed,)
+        The measurement noise of each output, :math:`\sigma_y`.
+    dtype, device
+        Torch's, for residuals evaluated through torch.
+    """
+
+    residual: object
+    sequences: list
+    observed: np.ndarray
+    n_states: int
+    scale: np.ndarray
+    params: list
+    noise: np.ndarray
+    dtype: object
+    device: object
 
 
 def _windows(lengths, window):
@@ -44,18 +79,19 @@ class _Problem:
     at once (``(1 + n) K`` rows), and one per parameter.
     """
 
-    def __init__(self, residual, sequences, observed, n_states, scale, params, window,
-                 noise, dtype, device):
+    def __init__(self, record, window):
+        residual, sequences, params = record.residual, record.sequences, record.params
+        n_states, noise = record.n_states, record.noise
         self.residual = residual
         self.params = params  # [(name, parameter)] trainable
         self.shapes = [tuple(p.shape) for _, p in params]
         self.sizes = [int(np.prod(s)) for s in self.shapes]
         self.n_theta = int(sum(self.sizes))
         self.n = n_states
-        self.observed = np.asarray(observed)
-        self.scale = np.asarray(scale, float)
+        self.observed = np.asarray(record.observed)
+        self.scale = np.asarray(record.scale, float)
         self.L = window
-        self.dtype, self.device = dtype, device
+        self.dtype, self.device = record.dtype, record.device
         lengths = [len(U) for U, _ in sequences]
         self.windows = _windows(lengths, window)
         K = len(self.windows)
