@@ -481,9 +481,9 @@ def _initial_states(problem, sequences, theta, start):
             guesses.append(start.states[i])
             continue
         guesses.append(_clamped_physics(problem, U, Y, theta, hidden))
-    for k, (i, a, _, _) in enumerate(problem.windows):
-        S[k] = guesses[i][a]
-        S[k, problem.observed] = sequences[i][1][a]
+    for k, w in enumerate(problem.windows):
+        S[k] = guesses[w.sequence][w.start]
+        S[k, problem.observed] = sequences[w.sequence][1][w.start]
     return S
 
 
@@ -604,6 +604,6 @@ def _stitch(problem, sequences, theta, S):
     """The window trajectories joined into one state sequence per training sequence."""
     X = problem.simulate(problem.function(theta), S)  # (L+1, K, n)
     out = [np.zeros((len(U), problem.n)) for U, _ in sequences]
-    for k, (i, a, n_valid, _) in enumerate(problem.windows):
-        out[i][a:a + n_valid] = X[:n_valid, k]
+    for k, w in enumerate(problem.windows):
+        out[w.sequence][w.start:w.start + w.n_valid] = X[:w.n_valid, k]
     return out

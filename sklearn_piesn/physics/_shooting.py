@@ -16,6 +16,7 @@ and its Jacobian (batched forward differences) for Levenberg-Marquardt.
 
 import copy
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -58,14 +59,22 @@ class ShootingRecord:
     device: object
 
 
+class _Window(NamedTuple):
+    """One shooting window: its sequence, first step, measured states and whether it ends one."""
+
+    sequence: int
+    start: int
+    n_valid: int
+    last: bool
+
+
 def _windows(lengths, window):
-    """(sequence, start, n_valid_states, is_last) of every window."""
+    """Every window of every sequence, in order."""
     out = []
     for i, T in enumerate(lengths):
         starts = list(range(0, max(T - 1, 1), window))
         for j, a in enumerate(starts):
-            last = j == len(starts) - 1
-            out.append((i, a, min(window + 1, T - a), last))
+            out.append(_Window(i, a, min(window + 1, T - a), j == len(starts) - 1))
     return out
 
 
@@ -116,7 +125,7 @@ class _Problem:
         sig_c = np.full(n_states, 1.0) * np.median(noise / self.scale[self.observed])
         self.sig_c = np.maximum(sig_c / 3.0, 1e-6) * self.scale
         self.links = [k for k, w in enumerate(self.windows)
-                      if not w[3] and k + 1 < K and self.windows[k + 1][0] == w[0]]
+                      if not w.last and k + 1 < K and self.windows[k + 1].sequence == w.sequence]
         self.next_of_links = [k + 1 for k in self.links]
         self.A_inv, self.updates = None, 1
         self.t_idx, self.k_idx = np.nonzero(mask)
