@@ -80,7 +80,8 @@ class TrackingMPC:
 
     Examples
     --------
-    Hold a level of the four-tank with the true physics as the model:
+    Take the four-tank's lower levels to a new steady state with the true
+    physics as the model; after 40 steps of 1 s both are within 0.05 cm:
 
     >>> import numpy as np
     >>> from sklearn_piesn.systems import FourTank
@@ -91,8 +92,8 @@ class TrackingMPC:
     >>> mpc = TrackingMPC(PhysicsPredictor(plant, 1.0), plant.input_bounds,
     ...                   horizon=10, controlled=(0, 1))
     >>> target = plant.steady_state(3.0, 2.5)[:2]
-    >>> res = closed_loop(plant, mpc, np.tile(target, (80, 1)), U0, Y0, dt=1.0)
-    >>> bool(np.all(np.abs(res.Y[-1, :2] - target) < 0.1))
+    >>> res = closed_loop(plant, mpc, np.tile(target, (40, 1)), U0, Y0, dt=1.0)
+    >>> bool(np.all(np.abs(res.Y[-1, :2] - target) < 0.05))
     True
     """
 
