@@ -30,8 +30,8 @@ import numpy as np
 # defined with the public warnings; kept importable from here for the callers
 from .exceptions import PhysicsSolveError
 
-__all__ = ["solve_forward", "rollout_torch", "chord_matrix", "numpy_view", "PhysicsSolveError",
-           "explain_non_finite"]
+__all__ = ["solve_forward", "rollout_torch", "chord_matrix", "numpy_view", "stepping_plant",
+           "PhysicsSolveError", "explain_non_finite"]
 
 #: Relative tolerance of a solved step, ``|F| <= tol (|x| + scale)``.
 TOLERANCE = 1e-9
@@ -62,7 +62,7 @@ def numpy_view(residual):
         return None
     from .systems._trainable import PlantResidual  # torch is loaded: residual is a module
 
-    if type(residual).forward is not PlantResidual.forward:
+    if getattr(type(residual), "forward", None) is not PlantResidual.forward:
         return None
     from .systems import StepResidual
 
@@ -89,13 +89,32 @@ def plant_step(residual):
     such step (None) and are solved.
     """
     view = for_solving(residual)
-    plant = getattr(view, "plant", None)
-    scheme = getattr(view, "scheme", None)
-    if plant is None or scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "advance"):
+    plant = stepping_plant(view)
+    if plant is None:
         return None
     # a partial, not a lambda: a fitted model that has stepped keeps it, and
     # must still pickle
-    return partial(plant.advance, dt=view.dt, scheme=scheme)
+    return partial(plant.advance, dt=view.dt, scheme=view.scheme)
+
+
+def stepping_plant(residual):
+    """The plant whose own explicit step ``residual`` is, or None.
+
+    Only a :class:`~sklearn_piesn.systems.StepResidual` of an explicit scheme
+    as the package writes it is its plant's step.  A subclass that overrides
+    ``__call__`` has other equations, and a plant residual that overrides
+    ``forward`` has no numpy view (:func:`numpy_view`) and reaches here
+    itself: its ``plant`` is the one it was built from, without the override
+    and at the initial parameter values.
+    """
+    from .systems import StepResidual
+
+    if not isinstance(residual, StepResidual) or type(residual).__call__ is not StepResidual.__call__:
+        return None
+    plant = residual.plant
+    if residual.scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "advance"):
+        return None
+    return plant
 
 
 def call_residual(residual, x_next, x, u, backend):

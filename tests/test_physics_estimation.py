@@ -13,6 +13,7 @@ from sklearn.model_selection import GridSearchCV
 
 from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn._estimation import estimate_physics
+from sklearn_piesn._rollout import for_solving, plant_step, solve_forward
 from sklearn_piesn.datasets import aprbs, make_four_tank
 from sklearn_piesn.exceptions import IdentifiabilityWarning
 from sklearn_piesn.model_selection import ContiguousSplit
@@ -332,7 +333,6 @@ class _LeakyEquations(FourTank):
 def test_a_plant_residual_whose_forward_is_overridden_keeps_its_own_equations(tank):
     # The numpy view is the plant's plain residual; a subclass that changes
     # forward has other equations, so it must be solved as it is written.
-    from sklearn_piesn._rollout import for_solving
     from sklearn_piesn.systems._trainable import PlantResidual
 
     class LeakyResidual(PlantResidual):
@@ -351,6 +351,30 @@ def test_a_plant_residual_whose_forward_is_overridden_keeps_its_own_equations(ta
     without = estimate_physics(FourTank(a1=0.08).residual(d.dt), seqs, [0, 1], 4, scale)
     assert_allclose(est.states[0], same.states[0], rtol=1e-7, atol=1e-7 * scale.max())
     assert np.abs(est.states[0] - without.states[0]).max() > 1e-3 * scale.max()
+    # the forward solve (the physics alone, the hybrid's physics step) too: it
+    # took the plant's own step, without the leak and at a1 as built
+    with torch.no_grad():
+        leaky.unconstrained["a1"].fill_(np.log(0.05))
+    assert plant_step(leaky) is None
+    X = solve_forward(for_solving(leaky), d.states[0], d.U[:200], scale)
+    with torch.no_grad():
+        r = leaky(X[1:], X[:-1], d.U[1:200]).numpy()
+    assert np.abs(r).max() < 1e-8 * scale.max()
+
+
+def test_a_step_residual_that_overrides_its_call_is_solved_not_stepped(tank):
+    from sklearn_piesn.systems import StepResidual
+
+    class Damped(StepResidual):
+        def __call__(self, y_next, y, u):
+            return super().__call__(y_next, y, u) + 0.01 * self.dt * y
+
+    d = tank
+    damped = Damped(FourTank(), d.dt)
+    assert plant_step(damped) is None and plant_step(FourTank().residual(d.dt)) is not None
+    scale = np.ptp(d.states, axis=0)
+    X = solve_forward(damped, d.states[0], d.U[:100], scale)
+    assert np.abs(damped(X[1:], X[:-1], d.U[1:100])).max() < 1e-8 * scale.max()
 
 
 # ------------------------------------------------- residuals that give NaN

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._backend import symbolic
-from .._rollout import EXPLICIT_SCHEMES
+from .._rollout import stepping_plant
 
 __all__ = ["CompiledStep", "compiled_step", "explicit_step_function", "on_symbols",
            "symbolic_residual"]
@@ -197,11 +197,11 @@ def explicit_step_function(residual, n_states, n_inputs, ca):
     [2.0, -0.2]
     """
     s, u = ca.SX.sym("s", n_states), ca.SX.sym("u", n_inputs)
-    plant = getattr(residual, "plant", None)
-    scheme = getattr(residual, "scheme", None)
-    by_plant = plant is not None and scheme in EXPLICIT_SCHEMES and hasattr(plant, "advance")
+    plant = stepping_plant(residual)
+    by_plant = plant is not None
     if by_plant:
-        nxt = on_symbols(lambda: plant.advance(symbolic(s), symbolic(u), residual.dt, scheme))
+        nxt = on_symbols(lambda: plant.advance(symbolic(s), symbolic(u), residual.dt,
+                                               residual.scheme))
     else:
         nxt = symbolic_residual(residual, s, s, u)
     if len(nxt) != n_states:
