@@ -265,7 +265,6 @@ def test_operating_envelope_does_not_depend_on_the_sampling_time():
     np.testing.assert_allclose(fine[1], coarse[1], rtol=0.02)
 
 
-
 def test_operating_envelope_steps_its_responses_together_as_each_alone():
     # Fixed-step responses advance as one batch, each frozen once settled;
     # one response after the other (the scipy integrators' path) must give
@@ -283,6 +282,19 @@ def test_operating_envelope_steps_its_responses_together_as_each_alone():
         np.testing.assert_allclose(hi, alone[1], rtol=1e-12, atol=1e-12)
 
 
+def _integrator(y, u):
+    return namespace(y, u).stack([u[..., 0] + 0.0 * y[..., 0]])
+
+
+def test_operating_envelope_of_a_response_that_never_settles_stops_at_the_cap():
+    # x' = u grows by u dt a step and never settles: the first 499 steps and
+    # the chunks of 500 to 32000 (63,999 in all), as one response alone runs
+    plant = ODEPlant(_integrator, ("x",), ("u",), default_dt=0.1)
+    lo, hi = operating_envelope(plant, [0.0], 0.1, -1.0, 1.0, method="euler")
+    span = 2 * 0.1 * 63999
+    np.testing.assert_allclose([lo[0], hi[0]], [-0.6 * span, 0.6 * span], rtol=1e-9)
+
+
 def test_operating_envelope_names_the_step_where_a_response_diverges():
     # x' = u x^2 - x leaves every finite number from x = 2 at u = 1 (Euler)
     # and settles at u = 0: the simulator's own error, as for that response
@@ -295,6 +307,30 @@ def test_operating_envelope_names_the_step_where_a_response_diverges():
     with pytest.raises(RuntimeError) as envelope:
         operating_envelope(plant, [2.0], 0.1, 0.0, 1.0, method="euler")
     assert str(envelope.value) == str(alone.value) and "at step" in str(alone.value)
+    # finite but far outside the declared state bounds (x above 1001): the
+    # simulator's check, and the message of the first response that fails
+    # it when each runs alone (u = 0.5; u = 0 stays, u = 1 fails later in line)
+    from sklearn_piesn.datasets._plants import _response_range
+
+    bounded = ODEPlant(_integrator, ("x",), ("u",), bounds={"x": (0.0, 1.0)})
+    with pytest.raises(RuntimeError, match="diverged far outside state_bounds") as alone:
+        _response_range(bounded, np.array([0.5]), [0.0], 0.1, "euler")
+    with pytest.raises(RuntimeError) as envelope:
+        operating_envelope(bounded, [0.0], 0.1, 0.0, 1.0, method="euler")
+    assert str(envelope.value) == str(alone.value)
+
+
+def test_operating_envelope_of_an_rhs_for_one_state_vector_takes_one_response_at_a_time():
+    # y[0], not y[..., 0]: on a batch of three rows of three states this
+    # indexes rows, and a batch would give a wrong envelope without an error
+    def rhs(y, u):
+        return namespace(y, u).stack([u[0] - y[0], u[0] - y[1], -y[2]])
+
+    plant = ODEPlant(rhs, ("a", "b", "c"), ("u",), default_dt=0.1)
+    lo, hi = operating_envelope(plant, [1.0, 1.0, 1.0], 0.1, 0.0, 2.0, method="euler")
+    pad = 0.1 * 2.0
+    np.testing.assert_allclose(lo, [-pad, -pad, -0.1], atol=1e-6)
+    np.testing.assert_allclose(hi, [2 + pad, 2 + pad, 1.1], atol=1e-6)
 
 
 # ------------------------------------------------ measured outputs and noise

@@ -65,14 +65,32 @@ def _response_ranges(plant, level_rows, y0, dt, method):
     still running advance as one batch, and a row's range is frozen once it
     has settled: the same chunks and ranges as one response after the other,
     in a fraction of the Python calls (the envelope was two thirds of
-    ``make_four_tank``'s time).  Where a response leaves the valid domain,
-    the responses run one after the other, so that the simulator's own error
-    names the step; the adaptive scipy integrators always do.
+    ``make_four_tank``'s time).  The responses run one after the other
+    instead where a response leaves the valid domain (so that the
+    simulator's own error names the step), where the batch's first step is
+    not each response's own to the last bit (an rhs written for a single
+    state vector, or one whose rounding depends on the batch), and with the
+    adaptive scipy integrators.
     """
-    if method not in _FIXED_STEP:
+    one_by_one = method not in _FIXED_STEP
+    if not one_by_one:
+        # the simulator's own checks of dt, y0 and the bounds, and its first
+        # step of each response: an rhs that does not treat every row alike
+        # (written for one state vector, not broadcast over leading axes)
+        # steps the batch differently, and the responses then run one by one
+        first = np.array([plant.simulate(np.tile(levels, (2, 1)), y0, dt, method=method)[1]
+                          for levels in level_rows])
+        dt = plant.default_dt if dt is None else dt
+        u = np.asarray(level_rows, dtype=float)
+        y = np.tile(plant._check_U_y0(u[:1], y0)[1], (len(u), 1))
+        try:
+            with np.errstate(all="ignore"):
+                batched = plant.advance(y, u, dt, method)
+        except (ValueError, IndexError, TypeError):
+            batched = None
+        one_by_one = np.shape(batched) != first.shape or not np.array_equal(batched, first)
+    if one_by_one:
         return [_response_range(plant, levels, y0, dt, method) for levels in level_rows]
-    u = np.asarray(level_rows, dtype=float)
-    y = np.tile(np.asarray(y0, dtype=float), (len(u), 1))
     lo, hi = y.copy(), y.copy()
     running, n, first = np.arange(len(u)), _ENVELOPE_CHUNK, True
     while True:
@@ -110,7 +128,8 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     """Approximate output range of a plant over a box of constant inputs.
 
     Every combination of 3 levels per input (low, middle, high) is held from
-    ``y0`` until the response settles (a steady state or a limit cycle; at
+    ``y0`` (fixed-step methods step these responses together, row by row)
+    until the response settles (a steady state or a limit cycle; at
     most 64,000 steps); the envelope is the minimum and maximum over these
     responses, widened by 10% of its span on each side (switching transients
     can overshoot the constant-input responses, so the data may still stray
@@ -121,7 +140,9 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     Parameters
     ----------
     plant : Plant
-        The plant, simulated with :meth:`~sklearn_piesn.systems.Plant.simulate`.
+        The plant, simulated with :meth:`~sklearn_piesn.systems.Plant.simulate`
+        (or stepped with :meth:`~sklearn_piesn.systems.Plant.advance`, as
+        ``simulate`` steps it).
     y0 : array-like of shape (n_states,)
         Initial state of every response.
     dt : float
