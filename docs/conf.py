@@ -12,6 +12,9 @@ Environment variables:
 - ``PIESN_DOCS_INTERSPHINX=1``: link to the numpy, scipy, scikit-learn, torch
   and matplotlib docs (needs network; off by default);
 - ``PIESN_DOCS_NO_GALLERY=1``: do not run the examples at all;
+- ``PIESN_DOCS_GALLERY_JOBS=N``: run the examples in N processes (default:
+  one per usable core, at most 4; 1 runs them in the build's own process,
+  where sphinx-gallery's warnings also fail ``-W``);
 - ``PIESN_RESULTS=DIR``: fill the "measured" columns of the results page from
   the ``summary.csv`` written by ``python -m sklearn_piesn reproduce all
   --output DIR``.
@@ -59,6 +62,15 @@ if os.environ.get("PIESN_DOCS_INTERSPHINX") == "1":
     }
 
 WITH_GALLERY = os.environ.get("PIESN_DOCS_NO_GALLERY") != "1"
+
+
+def _gallery_jobs():
+    """Processes for the gallery: ``PIESN_DOCS_GALLERY_JOBS``, else the usable cores (at most 4)."""
+    if os.environ.get("PIESN_DOCS_GALLERY_JOBS"):
+        return max(1, int(os.environ["PIESN_DOCS_GALLERY_JOBS"]))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(cores or 1, 4))
+
 if WITH_GALLERY:
     extensions.append("sphinx_gallery.gen_gallery")
     sphinx_gallery_conf = {
@@ -78,8 +90,11 @@ if WITH_GALLERY:
         # results are printed; an estimator's HTML repr after fit() is noise
         "capture_repr": (),
         # the examples in worker processes, one per core: each is mostly
-        # single-threaded, and the two MPC examples take a minute each
-        "parallel": max(1, min(len(os.sched_getaffinity(0)), 4)),
+        # single-threaded, and the two MPC examples take a minute each.  A
+        # failing example still aborts the build, but sphinx-gallery's own
+        # warnings from a worker (a missing thumbnail) do not fail -W there:
+        # PIESN_DOCS_GALLERY_JOBS=1 runs them here, as a strict check
+        "parallel": _gallery_jobs(),
     }
 
 autosummary_generate = True
