@@ -25,7 +25,7 @@ from .._rollout import chord_matrix, numpy_backend, numpy_view as _numpy_view
 __all__ = ["ShootingRecord", "_Problem"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: equality would be ambiguous
 class ShootingRecord:
     r"""What a multiple-shooting problem is posed on, whatever its window length.
 
@@ -38,6 +38,7 @@ class ShootingRecord:
     observed : ndarray of int
         The state index of each column of ``Y``.
     n_states : int
+        Number of states of the physics, measured or not.
     scale : ndarray of shape (n_states,)
         Typical span of each state.
     params : list of (str, torch.nn.Parameter)
