@@ -72,25 +72,11 @@ def _response_ranges(plant, level_rows, y0, dt, method):
     state vector, or one whose rounding depends on the batch), and with the
     adaptive scipy integrators.
     """
-    one_by_one = method not in _FIXED_STEP
-    if not one_by_one:
-        # the simulator's own checks of dt, y0 and the bounds, and its first
-        # step of each response: an rhs that does not treat every row alike
-        # (written for one state vector, not broadcast over leading axes)
-        # steps the batch differently, and the responses then run one by one
-        first = np.array([plant.simulate(np.tile(levels, (2, 1)), y0, dt, method=method)[1]
-                          for levels in level_rows])
-        dt = plant.default_dt if dt is None else dt
-        u = np.asarray(level_rows, dtype=float)
-        y = np.tile(plant._check_U_y0(u[:1], y0)[1], (len(u), 1))
-        try:
-            with np.errstate(all="ignore"):
-                batched = plant.advance(y, u, dt, method)
-        except (ValueError, IndexError, TypeError):
-            batched = None
-        one_by_one = np.shape(batched) != first.shape or not np.array_equal(batched, first)
-    if one_by_one:
-        return [_response_range(plant, levels, y0, dt, method) for levels in level_rows]
+    u = np.asarray(level_rows, dtype=float)
+    y = _batch_start(plant, u, y0, dt, method) if method in _FIXED_STEP else None
+    if y is None:
+        return _one_by_one(plant, u, y0, dt, method)
+    dt = plant.default_dt if dt is None else dt
     lo, hi = y.copy(), y.copy()
     running, n, first = np.arange(len(u)), _ENVELOPE_CHUNK, True
     while True:
@@ -98,7 +84,7 @@ def _response_ranges(plant, level_rows, y0, dt, method):
         chunk = _advance_rows(plant, u[running], y[running], lo[running], hi[running], steps,
                               dt, method)
         if chunk is None:
-            return [_response_range(plant, levels, y0, dt, method) for levels in u]
+            return _one_by_one(plant, u, y0, dt, method)
         settled = np.zeros(running.size, dtype=bool)
         if not first:
             settled = _growth(lo[running], hi[running], chunk[1], chunk[2]) < _ENVELOPE_SETTLED
@@ -107,6 +93,29 @@ def _response_ranges(plant, level_rows, y0, dt, method):
         running, first = running[~settled], False
         if not running.size or 2 * n > _ENVELOPE_MAX_STEPS:
             return list(zip(lo, hi))
+
+
+def _one_by_one(plant, level_rows, y0, dt, method):
+    return [_response_range(plant, levels, y0, dt, method) for levels in level_rows]
+
+
+def _batch_start(plant, u, y0, dt, method):
+    """The batch's starting states, or None where a batch would not step as each row alone.
+
+    The simulator's own checks of ``dt``, ``y0`` and the bounds run first,
+    with its first step of each response: an rhs that does not treat every
+    row alike (written for one state vector, not broadcast over leading
+    axes) steps the batch differently, and the responses then run one by one.
+    """
+    alone = np.array([plant.simulate(np.tile(levels, (2, 1)), y0, dt, method=method)[1]
+                      for levels in u])
+    y = np.tile(plant._check_U_y0(u[:1], y0)[1], (len(u), 1))
+    try:
+        with np.errstate(all="ignore"):
+            batched = plant.advance(y, u, plant.default_dt if dt is None else dt, method)
+    except (ValueError, IndexError, TypeError):
+        return None
+    return y if np.shape(batched) == alone.shape and np.array_equal(batched, alone) else None
 
 
 def _advance_rows(plant, u, y, lo, hi, n_steps, dt, method):
