@@ -134,7 +134,7 @@ def _advance_rows(plant, u, y, lo, hi, n_steps, dt, method):
 
 
 def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
-    """Approximate output range of a plant over a box of constant inputs.
+    r"""Approximate output range of a plant over a box of constant inputs.
 
     Every combination of 3 levels per input (low, middle, high) is held from
     ``y0`` (fixed-step methods step these responses together, row by row)
@@ -145,6 +145,16 @@ def operating_envelope(plant, y0, dt, input_low, input_high, method=None):
     slightly beyond it).  It is what an engineer knows of a plant before any
     experiment -- the range of levels, pressures or amplitudes it can reach
     -- and serves as ``output_range`` of the estimators.
+
+    With :math:`y^{(l)}[n]` the response to the constant input level
+    :math:`u^{(l)} \in \{u_{lo}, (u_{lo} + u_{hi})/2, u_{hi}\}^{n_u}` and
+    :math:`m_j = \min_{l, n} y^{(l)}_j[n]`, :math:`M_j = \max_{l, n}
+    y^{(l)}_j[n]`, the envelope of state ``j`` is
+
+    .. math::
+
+        [\, m_j - 0.1 c_j,\; M_j + 0.1 c_j \,], \qquad
+        c_j = M_j - m_j \ \text{(or } |M_j| + 1 \text{ where } M_j = m_j).
 
     Parameters
     ----------
