@@ -72,8 +72,11 @@ def test_weighted_collocation_is_the_ridge_regression_on_the_stacked_rows(
         # on the record they are the measured states, which the physics misses
         assert np.abs(record.targets - record.physics).max() > 1e-3
     else:
-        # along the physics' own run the correction it needs is zero
-        assert_array_equal(colloc.targets, 0.0)
+        # along the physics' own run the correction it needs is zero, to the
+        # rounding of two evaluations of one step (the run's, and the one-step
+        # prediction's, which may be the numpy or the compiled step: scaled units)
+        assert_allclose(colloc.targets, 0.0, rtol=0, atol=1e-12)
+        assert np.abs(record.targets).max() > 1e-3   # the record's are not
     assert len(colloc.features) == len(d.u_colloc) - WASHOUT
     # the other path: least squares on the record's rows, the collocation rows
     # scaled by sqrt(w) and the ridge as rows of its own (no intercept here)
