@@ -196,6 +196,11 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         The winning hybrid's fixed part.
     residual_ : callable
         The residual with the estimated parameters.
+    nominal_residual_ : callable or None
+        The residual as passed when the model was fitted (the user's
+        parameters): what :meth:`predict_physics` with ``estimated=False``
+        and the rule's ``physics (user)`` candidate step, so that a later
+        ``set_params(residual=...)`` changes no fitted model.
     physics_params_ : dict of str to ParameterEstimate
     n_states_ : int
     observed_states_ : ndarray of int
@@ -269,7 +274,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             Inputs with no measured output; the candidates' free runs continue
             over them as part of the stability probe, and with a
             ``collocation_weight`` the physics loss over them joins the
-            correction's regression.
+            correction's regression.  Several sequences are run one after
+            the other, as one continuation of the last training sequence
+            (any number of them, whatever the number of training sequences).
 
         Returns
         -------
@@ -296,18 +303,28 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 raise ValueError("observed_states needs a residual: without physics the "
                                  "network has no equations for the unmeasured states.")
             super()._fit(U, Y)
+            # checked all the same, so that a bad u_colloc is refused with or without physics
+            lengths = ([len(u) for u in U] if _sequences.is_sequence_collection(U, "U")
+                       else [len(U)])
+            self._validate_colloc(u_colloc, lengths, per_sequence=False)
+            self._warn_without_physics(u_colloc)
             self._finish_plain()
             return
         U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
         spec = self._residual_spec(Y_cat)
         self._check_residual_output(spec, U_cat, Y_cat)
-        colloc = self._validate_colloc(u_colloc, lengths)
+        # several collocation sequences are one run of the physics, one after the
+        # other, continuing the last training sequence (see fit)
+        colloc = self._validate_colloc(u_colloc, lengths, per_sequence=False)
         colloc = np.vstack(colloc) if colloc else None
-        if self.collocation_weight and colloc is None:
+        if self.collocation_weight and (colloc is None or len(colloc) <= self.washout):
+            given = ("fit was given none" if colloc is None else
+                     f"u_colloc has {len(colloc)} steps, and the first washout={self.washout} "
+                     "of them warm the reservoir up")
             warnings.warn(
                 f"collocation_weight={self.collocation_weight:g} has no effect: the physics "
-                "loss runs over collocation inputs, and fit was given none; pass "
-                "u_colloc=[U_f] (inputs without measured outputs).",
+                f"loss runs over collocation inputs, and {given}; pass "
+                "u_colloc=[U_f] (inputs without measured outputs) longer than washout.",
                 UserWarning, stacklevel=user_stacklevel())
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
@@ -355,6 +372,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.n_states_ = n
         self.observed_states_ = obs.copy()
         self.residual_ = full.residual
+        self.nominal_residual_ = self.residual
+        self._warm_up_steps = int(self.washout)
         self.physics_params_ = full.parameters
         self.reconstructed_states_ = full.states
         self.state_scaler_ = AffineScaler.from_parts(self.scaling, s_offset, s_scale)
@@ -375,7 +394,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         """The physics estimated on the whole record and on its head, and the state scale."""
         obs, n = spec.observed, spec.n_states
         obs_range = check_range(self.output_range, len(obs), "output_range", self.scaling)
-        state_range = check_range(self.state_range, n, "state_range", self.scaling)
+        state_range = check_range(self.state_range, n, "state_range", self.scaling, per="state")
         obs_span = (_span(*obs_range) if obs_range is not None
                     else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
         scale, hidden_known = _state_scale(self, spec, obs_span, state_range)
@@ -458,10 +477,28 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         spread = np.sqrt(np.mean((total - total.mean(axis=0)) ** 2, axis=0))
         return np.sqrt(np.mean(corr ** 2, axis=0)) / np.where(spread > 0, spread, 1.0)
 
+    def _warn_without_physics(self, u_colloc):
+        """Warn that the settings which only act on the physics do nothing without it."""
+        set_here = {"hybrid": self.hybrid != "auto",
+                    "correction_ridge": not (isinstance(self.correction_ridge, str)
+                                             and self.correction_ridge == "auto"),
+                    "collocation_weight": bool(self.collocation_weight),
+                    "state_range": self.state_range is not None}
+        unused = [f"{name}={getattr(self, name)!r}" for name, given in set_here.items() if given]
+        if u_colloc is not None:
+            unused.append("u_colloc")
+        if unused:
+            warnings.warn(
+                f"residual=None: the model is the plain ESN, so {', '.join(unused)} "
+                "have no effect; pass residual=... (the plant's one-step residual) to "
+                "use the physics.", UserWarning, stacklevel=user_stacklevel())
+
     def _finish_plain(self):
         self.n_states_ = self.n_outputs_
         self.observed_states_ = np.arange(self.n_outputs_)
         self.residual_ = None
+        self.nominal_residual_ = None
+        self._warm_up_steps = int(self.washout)
         self.physics_params_ = {}
         self.reconstructed_states_ = None
         self.state_scaler_ = self.output_scaler_
@@ -487,21 +524,28 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             kind = winner.kind
             # the physics the rule chose: the user's parameters or the estimated ones
             estimated = not (kind == "physics" and winner.variant == "user")
-        residual = self.residual_ if estimated else self.residual
+        residual = self.residual_ if estimated else self.nominal_residual_
         net = self.hybrid_network_ if kind == "hybrid" else None
         return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
-                            self.model_choice_.start, self.washout)
+                            self.model_choice_.start, self._warm_up_steps)
 
-    def _start(self, U, U_past, Y_past, start):
-        """The batch's start (one row per scenario) from its measured history."""
+    def _start(self, U, U_past, Y_past, start, validated=False):
+        """The batch's start (one row per scenario) from its measured history.
+
+        ``validated=True``: the history passed the checks already (a scored
+        block's), as in :meth:`ESNRegressor._history`.
+        """
         if U_past is None or Y_past is None:
             raise ValueError(
                 f"The {self.model_choice_.winner.label} model steps the physics from the "
                 "last measured state: pass the measured history with U_past= and Y_past= "
                 "(at least washout steps of inputs and measured outputs before U).")
-        U_past = self._validate_inputs(U_past, "U_past")
-        Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
-        self._warn_if_short_history(U_past.shape[-2])
+        if not validated:
+            U_past = self._validate_inputs(U_past, "U_past")
+            Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+            if start.network is not None:
+                # the physics alone has no reservoir to remember a cut history
+                self._warn_if_short_history(U_past.shape[-2])
         batched = U.ndim == 3
         if U_past.ndim == 3 and (not batched or len(U_past) != len(U)):
             raise ValueError(
@@ -510,14 +554,14 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "scenario (3-D) or one shared history (2-D).")
         return start.batch(U_past, Y_past, len(U)) if batched else start(U_past, Y_past)
 
-    def _run(self, U, U_past, Y_past, kind=None, estimated=True):
+    def _run(self, U, U_past, Y_past, kind=None, estimated=True, validated=False):
         """States and physics predictions (physical units) of a free run.
 
         ``kind`` is the winner's by default; ``"physics"`` runs the physics
         alone.
         """
         hs = self._history_start(kind, estimated)
-        start = self._start(U, U_past, Y_past, hs)
+        start = self._start(U, U_past, Y_past, hs, validated)
         U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
         if hs.network is not None:
             S, P, _ = hs.network.run(self.W_correction_, start, U_t)
@@ -553,7 +597,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if not self._uses_physics:
             return super()._predict_network(U, U_past, Y_past, validated)
         U = U if validated else self._validate_inputs(U)
-        return self._run(U, U_past, Y_past)[0]
+        return self._run(U, U_past, Y_past, validated=validated)[0]
 
     def _predict(self, U, U_past=None, Y_past=None, validated=False):
         Y = self._predict_network(U, U_past, Y_past, validated)
@@ -629,7 +673,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                              "part (see model_choice_).")
         S, P = self._run(self._validate_inputs(U), U_past, Y_past)
         obs = self.observed_states_
-        return HybridComponents(P[..., obs], S[..., obs] - P[..., obs], S[..., obs])
+        # shaped as predict's output (1-D for a model fitted on a 1-D Y)
+        return HybridComponents(*(self._format_output(a) for a in
+                                  (P[..., obs], S[..., obs] - P[..., obs], S[..., obs])))
 
     def predict_physics(self, U, *, U_past, Y_past, estimated=True):
         """The physics alone, stepped from the last state of a measured history.
@@ -662,8 +708,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         True
         """
         check_is_fitted(self)
-        if self.residual is None:
-            raise ValueError("This estimator has no residual; set residual=... to use it.")
+        if self.nominal_residual_ is None:
+            raise ValueError("This estimator was fitted without a residual; set "
+                             "residual=... and fit again to use it.")
         S, _ = self._run(self._validate_inputs(U), U_past, Y_past, "physics", estimated)
         return self._format_output(S[..., self.observed_states_])
 

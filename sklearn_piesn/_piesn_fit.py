@@ -193,7 +193,7 @@ def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held, n_components):
     obs, hid = spec.observed, spec.hidden
     n_head = held.n_head
     obs_range = check_range(est.output_range, n_obs, "output_range", est.scaling)
-    state_range = check_range(est.state_range, n, "state_range", est.scaling)
+    state_range = check_range(est.state_range, n, "state_range", est.scaling, per="state")
     obs_span = (_span(*obs_range) if obs_range is not None
                 else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
     scale, hidden_known = _state_scale(est, spec, obs_span, state_range)

@@ -71,11 +71,12 @@ class AffineScaler:
         return Z * self.scale_ + self.offset_
 
 
-def check_range(value, n_columns, name, method):
+def check_range(value, n_columns, name, method, per="column"):
     """Validate a user's ``(lo, hi)`` range of ``n_columns`` columns.
 
     Returns the pair as two float arrays of shape (n_columns,), or None when
-    ``value`` is None.
+    ``value`` is None.  ``per`` names what each value bounds in messages
+    (``"state"`` for a range over every state, measured or not).
     """
     if value is None:
         return None
@@ -90,11 +91,11 @@ def check_range(value, n_columns, name, method):
     except (TypeError, ValueError):
         raise ValueError(
             f"{name} must be a pair (lo, hi) of scalars or of arrays with one value "
-            f"per column ({n_columns}); got {value!r}."
+            f"per {per} ({n_columns}); got {value!r}."
         ) from None
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         raise ValueError(
-            f"{name} needs finite bounds with hi > lo in every column; got "
+            f"{name} needs finite bounds with hi > lo in every {per}; got "
             f"lo={lo.tolist()}, hi={hi.tolist()}."
         )
     return lo, hi

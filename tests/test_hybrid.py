@@ -738,3 +738,125 @@ def test_a_variant_whose_physics_runs_away_over_the_record_is_passed_over():
                        match=r"physics alone \(the residual as passed\) left the finite "
                              r"numbers at step \d+ of 200"):
         est.predict_physics(U[400:], U_past=U[:400], Y_past=X[:400], estimated=False)
+
+
+# ------------------------------------------------------------ what a fitted model holds
+def test_a_fitted_model_steps_the_residual_it_was_fitted_with():
+    d = make_four_tank(**SMALL)
+    est = _fit(d)
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    nominal = est.predict_physics(d.U_test, **hist, estimated=False)
+    assert_allclose(nominal, d.Y_test, atol=1e-9)      # Euler data, exact physics
+    wrong = FourTank(a1=0.06, gamma1=0.6).residual(d.dt)
+    # a new residual, then a fit that fails: the fitted model is untouched
+    est.set_params(residual=wrong)
+    with pytest.raises(ValueError):
+        est.fit(d.U_train, d.Y_train[:-1])
+    assert_array_equal(est.predict_physics(d.U_test, **hist, estimated=False), nominal)
+    assert est.nominal_residual_ == FourTank().residual(d.dt)
+    # and a refit takes it
+    refit = _fit(d, residual=wrong)
+    assert _mse(refit.predict_physics(d.U_test, **hist, estimated=False), d.Y_test) > 1.0
+
+
+def test_a_collocation_weight_without_collocation_rows_says_so():
+    d = make_four_tank(n_train=600, n_val=0, n_colloc=100, n_test=0)
+    for u_colloc, why in ((None, "fit was given none"),
+                          ([d.u_colloc[:30]], "u_colloc has 30 steps")):
+        with pytest.warns(UserWarning, match=f"collocation_weight=10 has no effect.*{why}"):
+            _fit_colloc(d, u_colloc, validation_fraction=0, collocation_weight=10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        _fit_colloc(d, [d.u_colloc[:31]], validation_fraction=0, collocation_weight=10.0)
+
+
+def _colloc_est(d, **kw):
+    return HybridESNRegressor(60, washout=30, residual=FourTank().residual(d.dt),
+                              hybrid="output", correction_ridge=1.0, random_state=0, **kw)
+
+
+def _fit_colloc(d, u_colloc, **kw):
+    return _colloc_est(d, **kw).fit(d.U_train, d.Y_train, u_colloc=u_colloc)
+
+
+def test_several_collocation_sequences_are_one_run_after_the_last_training_sequence():
+    d = _leaky_tank()
+    U, Y, A = d.U_train, d.Y_train, aprbs(120, 0.0, 5.0, 10, 30, n_inputs=2, random_state=1)
+    U_seq, Y_seq = [U[:300], U[300:]], [Y[:300], Y[300:]]
+    kw = dict(validation_fraction=0, collocation_weight=0.5)
+    split = _colloc_est(d, **kw).fit(U_seq, Y_seq, u_colloc=[A[:40], A[40:]])
+    # cut elsewhere, or in three: the same run of the physics, the same readout
+    for parts in ([A[:10], A[10:]], [A[:20], A[20:70], A[70:]]):
+        other = _colloc_est(d, **kw).fit(U_seq, Y_seq, u_colloc=parts)
+        assert_array_equal(other.W_correction_, split.W_correction_)
+    whole = _colloc_est(d, **kw).fit(U_seq, Y_seq, u_colloc=[A])
+    assert_array_equal(whole.W_correction_, split.W_correction_)
+
+
+def test_without_a_residual_the_physics_settings_warn_and_u_colloc_is_still_checked():
+    d = make_four_tank(n_train=400, n_val=0, n_colloc=50, n_test=0)
+    est = HybridESNRegressor(40, washout=20, collocation_weight=5.0, hybrid="parallel",
+                             random_state=0)
+    with pytest.warns(UserWarning, match=r"residual=None.*hybrid='parallel', "
+                                         r"collocation_weight=5\.0, u_colloc have no effect"):
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    assert est.model_choice_.winner.kind == "esn"
+    with pytest.raises(ValueError, match=r"u_colloc\[0\] contains NaN"):
+        est.fit(d.U_train, d.Y_train, u_colloc=[np.full((10, 2), np.nan)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        HybridESNRegressor(40, washout=20, random_state=0).fit(d.U_train, d.Y_train)
+
+
+def test_the_physics_alone_needs_no_history_to_warm_a_reservoir():
+    from sklearn_piesn.exceptions import ShortHistoryWarning
+    d = _leaky_tank()
+    est = _fit(d, validation_fraction=0, hybrid="output", correction_ridge=1.0)
+    full = est.predict_physics(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ShortHistoryWarning)
+        short = est.predict_physics(d.U_test, U_past=d.U_train[-1:], Y_past=d.Y_train[-1:])
+    # the measured start: the last state and input are all the physics needs
+    assert_array_equal(short, full)
+    # the hybrid's reservoir does remember where a short history was cut
+    with pytest.warns(ShortHistoryWarning, match="fewer than washout=30"):
+        est.predict(d.U_test, U_past=d.U_train[-5:], Y_past=d.Y_train[-5:])
+
+
+def test_scoring_data_frames_raises_no_feature_name_warning():
+    pd = pytest.importorskip("pandas")
+    d = _leaky_tank()
+    U = pd.DataFrame(d.U_train, columns=["v1", "v2"])
+    Y = pd.DataFrame(d.Y_train, columns=["h1", "h2", "h3", "h4"])
+    est = _fit(d, validation_fraction=0, hybrid="output", correction_ridge=1.0)
+    est = est.fit(U, Y)
+    U_t = pd.DataFrame(d.U_test, columns=["v1", "v2"])
+    Y_t = pd.DataFrame(d.Y_test, columns=["h1", "h2", "h3", "h4"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        score = est.score(U_t, Y_t)
+    assert score == est.score(d.U_test, d.Y_test)
+
+
+def test_the_components_have_the_shape_of_the_prediction():
+    d = make_four_tank(observed=("h1",), **SMALL)
+    est = _fit(d, observed_states=[0], validation_fraction=0, hybrid="output",
+               correction_ridge=1.0)
+    y = d.Y_train[:, 0]
+    est = est.fit(d.U_train, y)
+    hist = dict(U_past=d.U_train, Y_past=y)
+    c = est.predict_components(d.U_test, **hist)
+    P = est.predict(d.U_test, **hist)
+    assert P.shape == c.physics.shape == c.correction.shape == c.prediction.shape == (300,)
+    assert_array_equal(c.prediction, P)
+
+
+def test_a_residual_over_more_states_than_y_has_columns_asks_for_observed_states():
+    d = make_four_tank(observed=("h1", "h2"), **SMALL)
+    with pytest.raises(ValueError, match=r"Y has 2 columns but the residual covers 4 states.*"
+                                         r"observed_states=\[0, 1\]"):
+        HybridESNRegressor(40, residual=FourTank().residual(d.dt)).fit(d.U_train, d.Y_train)
+    with pytest.raises(ValueError, match=r"one value per state \(4\)"):
+        HybridESNRegressor(40, residual=FourTank().residual(d.dt), observed_states=[0, 1],
+                           state_range=((0, 0, 0), (1, 1, 1))).fit(d.U_train, d.Y_train)
+

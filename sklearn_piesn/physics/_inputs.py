@@ -61,6 +61,14 @@ class PhysicsInputsMixin:
         if self.observed_states is None:
             n_states = n_obs
             observed = np.arange(n_obs)
+            covered = getattr(res, "n_states", None)
+            if isinstance(covered, Integral) and covered != n_obs:
+                raise ValueError(
+                    f"Y has {n_obs} columns but the residual covers {covered} states: with "
+                    "observed_states=None Y must hold every state, in order. Pass "
+                    "observed_states=[...], the state each column of Y measures (e.g. "
+                    f"observed_states={list(range(min(n_obs, covered)))})."
+                )
         else:
             n_states = getattr(res, "n_states", None)
             if not isinstance(n_states, Integral):
@@ -153,7 +161,12 @@ class PhysicsInputsMixin:
             )
         return int(r.shape[1])
 
-    def _validate_colloc(self, u_colloc, lengths):
+    def _validate_colloc(self, u_colloc, lengths, per_sequence=True):
+        """The collocation sequences as float arrays, each checked like ``U``.
+
+        ``per_sequence=True``: each follows its own training sequence, so
+        their numbers must match (or training is on one sequence).
+        """
         if u_colloc is None:
             return []
         if sp.issparse(u_colloc):
@@ -205,7 +218,7 @@ class PhysicsInputsMixin:
             if not np.all(np.isfinite(s)):
                 raise ValueError(f"Input {where} contains NaN or infinity.")
             out.append(s)
-        if len(out) != len(lengths) and len(lengths) != 1:
+        if per_sequence and len(out) != len(lengths) and len(lengths) != 1:
             raise ValueError(
                 f"Got {len(out)} collocation sequences for {len(lengths)} training "
                 "sequences: pass one per training sequence (each follows its own "
