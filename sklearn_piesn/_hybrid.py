@@ -566,7 +566,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if hs.network is not None:
             S, P, _ = hs.network.run(self.W_correction_, start, U_t)
         else:
-            step = hs.physics_step(U.reshape(-1, U.shape[-1])[0], self.output_scaler_.offset_)
+            # linearised where no scenario is: a scenario's run is its own in a batch
+            u_mid = 0.5 * (self.input_scaler_.lo_ + self.input_scaler_.hi_)
+            step = hs.physics_step(u_mid, self.output_scaler_.offset_)
             drive = np.concatenate([start.u[None], U_t[:-1]])
             S = step.run(start.s, drive)
             P = S

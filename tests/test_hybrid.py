@@ -860,3 +860,25 @@ def test_a_residual_over_more_states_than_y_has_columns_asks_for_observed_states
         HybridESNRegressor(40, residual=FourTank().residual(d.dt), observed_states=[0, 1],
                            state_range=((0, 0, 0), (1, 1, 1))).fit(d.U_train, d.Y_train)
 
+
+def test_an_implicit_step_solves_each_row_as_it_would_alone():
+    residual = FourTank().residual(1.0, scheme="trapezoidal")
+    rng = np.random.default_rng(1)
+    X, U = rng.uniform(0.5, 20, (9, 4)), rng.uniform(0, 5, (9, 2))
+    step = PhysicsStep.of(residual, X[0], U[0], np.full(4, 10.0))
+    together = step(X, U)
+    alone = np.vstack([step(X[i:i + 1], U[i:i + 1]) for i in range(len(X))])
+    # each row iterates until it has converged, whatever the others need
+    assert_allclose(together, alone, rtol=1e-14, atol=0)
+
+
+def test_a_batch_of_implicit_physics_runs_is_each_scenario_alone():
+    d = make_four_tank(**SMALL)
+    est = _fit(d, residual=FourTank().residual(d.dt, scheme="trapezoidal"))
+    B = np.stack([d.U_test[:100], d.U_test[100:200], d.U_test[200:300]])
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    batch = est.predict_physics(B, **hist)
+    alone = np.stack([est.predict_physics(b, **hist) for b in B])
+    # one chord matrix for all of them, each row converged on its own: the
+    # same solve, to rounding (the tolerance of a step is 1e-9 of the state)
+    assert_allclose(batch, alone, rtol=1e-12, atol=0)

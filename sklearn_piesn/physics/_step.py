@@ -173,14 +173,20 @@ class PhysicsStep:
             compiled = self._compiled_after_warm_up()
             return compiled(x, u) if compiled is not None else self._numpy_rows(x, u)
         nxt = x.copy()
+        rows = np.arange(len(x))
         for _ in range(MAX_CHORD):
-            r = call_residual(self.residual, nxt, x, u, self.backend)
-            done = np.abs(r) <= _TOL * (np.abs(nxt) + self.scale)
-            if np.all(done | ~np.isfinite(r)):
+            r = call_residual(self.residual, nxt[rows], x[rows], u[rows], self.backend)
+            # a row stops once it has converged (or left the domain), so that its
+            # step does not depend on the rows solved with it
+            going = ~np.all((np.abs(r) <= _TOL * (np.abs(nxt[rows]) + self.scale))
+                            | ~np.isfinite(r), axis=1)
+            if not going.any():
                 return nxt
-            nxt = nxt - r @ self.A_inv.T
-        # slow contraction: a full solve of the rows, fresh chord matrices
-        return self._solve_rows(x, u)
+            rows = rows[going]
+            nxt[rows] = nxt[rows] - r[going] @ self.A_inv.T
+        # slow contraction: a full solve of those rows, fresh chord matrices
+        nxt[rows] = self._solve_rows(x[rows], u[rows])
+        return nxt
 
     def run(self, s0, U_drive):
         """Free run from ``s0``: ``s[n+1] = Phi(s[n], u[n])`` for every row at once.
