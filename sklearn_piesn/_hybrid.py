@@ -304,8 +304,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                                  "network has no equations for the unmeasured states.")
             super()._fit(U, Y)
             # checked all the same, so that a bad u_colloc is refused with or without physics
-            lengths = ([len(u) for u in U] if _sequences.is_sequence_collection(U, "U")
-                       else [len(U)])
+            seqs = U if _sequences.is_sequence_collection(U, "U") else [U]
+            lengths = [len(np.asarray(u)) for u in seqs]
             self._validate_colloc(u_colloc, lengths, per_sequence=False)
             self._warn_without_physics(u_colloc)
             self._finish_plain()

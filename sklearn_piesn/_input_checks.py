@@ -140,7 +140,12 @@ class PredictionInputsMixin:
             else:
                 flat = validate_data(self, flat, dtype=np.float64, reset=False)
             return flat.reshape(batch.shape)
-        check_dense_finite(U, name)
+        shape = check_dense_finite(U, name)
+        if len(shape) == 2 and shape[0] == 0:
+            # scikit-learn's own message speaks of "samples" and names no argument
+            raise ValueError(
+                f"{name} has no steps (shape {shape}); pass at least one step"
+                + (" of measured history." if name == "U_past" else "."))
         self._check_input_names(U, name)
         U = np.asarray(U) if not hasattr(U, "columns") else U
         n_cols = U.shape[1] if getattr(U, "ndim", 0) == 2 else None

@@ -882,3 +882,11 @@ def test_a_batch_of_implicit_physics_runs_is_each_scenario_alone():
     # one chord matrix for all of them, each row converged on its own: the
     # same solve, to rounding (the tolerance of a step is 1e-9 of the state)
     assert_allclose(batch, alone, rtol=1e-12, atol=0)
+
+
+def test_an_empty_history_names_u_past():
+    d = make_four_tank(**SMALL)
+    for est in (ESNRegressor(40, washout=20, random_state=0).fit(d.U_train, d.Y_train),
+                _fit(d)):
+        with pytest.raises(ValueError, match=r"U_past has no steps \(shape \(0, 2\)\)"):
+            est.predict(d.U_test, U_past=d.U_train[:0], Y_past=d.Y_train[:0])
