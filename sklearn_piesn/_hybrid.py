@@ -299,33 +299,12 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
     def _fit(self, U, Y, u_colloc):
         if self.residual is None:
-            if self.observed_states is not None:
-                raise ValueError("observed_states needs a residual: without physics the "
-                                 "network has no equations for the unmeasured states.")
-            super()._fit(U, Y)
-            # checked all the same, so that a bad u_colloc is refused with or without physics
-            seqs = U if _sequences.is_sequence_collection(U, "U") else [U]
-            lengths = [len(np.asarray(u)) for u in seqs]
-            self._validate_colloc(u_colloc, lengths, per_sequence=False)
-            self._warn_without_physics(u_colloc)
-            self._finish_plain()
+            self._fit_plain(U, Y, u_colloc)
             return
         U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
         spec = self._residual_spec(Y_cat)
         self._check_residual_output(spec, U_cat, Y_cat)
-        # several collocation sequences are one run of the physics, one after the
-        # other, continuing the last training sequence (see fit)
-        colloc = self._validate_colloc(u_colloc, lengths, per_sequence=False)
-        colloc = np.vstack(colloc) if colloc else None
-        if self.collocation_weight and (colloc is None or len(colloc) <= self.washout):
-            given = ("fit was given none" if colloc is None else
-                     f"u_colloc has {len(colloc)} steps, and the first washout={self.washout} "
-                     "of them warm the reservoir up")
-            warnings.warn(
-                f"collocation_weight={self.collocation_weight:g} has no effect: the physics "
-                f"loss runs over collocation inputs, and {given}; pass "
-                "u_colloc=[U_f] (inputs without measured outputs) longer than washout.",
-                UserWarning, stacklevel=user_stacklevel())
+        colloc = self._collocation_run(u_colloc, lengths)
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
         split, settings = self._split(lengths, spec)
@@ -476,6 +455,37 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         corr, total = np.vstack(corr), np.vstack(total)
         spread = np.sqrt(np.mean((total - total.mean(axis=0)) ** 2, axis=0))
         return np.sqrt(np.mean(corr ** 2, axis=0)) / np.where(spread > 0, spread, 1.0)
+
+    def _fit_plain(self, U, Y, u_colloc):
+        """``residual=None``: the plain ESN, and what then has no effect said."""
+        if self.observed_states is not None:
+            raise ValueError("observed_states needs a residual: without physics the "
+                             "network has no equations for the unmeasured states.")
+        super()._fit(U, Y)
+        # checked all the same, so that a bad u_colloc is refused with or without physics
+        seqs = U if _sequences.is_sequence_collection(U, "U") else [U]
+        self._validate_colloc(u_colloc, [len(np.asarray(u)) for u in seqs], per_sequence=False)
+        self._warn_without_physics(u_colloc)
+        self._finish_plain()
+
+    def _collocation_run(self, u_colloc, lengths):
+        """The collocation inputs as one run (None without), with a useless weight said.
+
+        Several sequences are one run of the physics, one after the other,
+        continuing the last training sequence (see :meth:`fit`).
+        """
+        colloc = self._validate_colloc(u_colloc, lengths, per_sequence=False)
+        colloc = np.vstack(colloc) if colloc else None
+        if self.collocation_weight and (colloc is None or len(colloc) <= self.washout):
+            given = ("fit was given none" if colloc is None else
+                     f"u_colloc has {len(colloc)} steps, and the first washout={self.washout} "
+                     "of them warm the reservoir up")
+            warnings.warn(
+                f"collocation_weight={self.collocation_weight:g} has no effect: the physics "
+                f"loss runs over collocation inputs, and {given}; pass "
+                "u_colloc=[U_f] (inputs without measured outputs) longer than washout.",
+                UserWarning, stacklevel=user_stacklevel())
+        return colloc
 
     def _warn_without_physics(self, u_colloc):
         """Warn that the settings which only act on the physics do nothing without it."""
