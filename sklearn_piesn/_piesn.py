@@ -131,6 +131,10 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     residual_ : callable
         The residual used: a fitted copy of a module with estimated
         parameters, else the residual passed.
+    nominal_residual_ : callable or None
+        The residual as passed when the model was fitted (the user's
+        parameters), which :meth:`predict_physics` with ``estimated=False``
+        steps: a later ``set_params(residual=...)`` changes no fitted model.
     reconstructed_states_ : ndarray of shape (n_steps, n_states), or a list of them
         Every state along the training record (one array per training
         sequence): the multiple-shooting reconstruction when some states are
@@ -369,6 +373,7 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.observed_states_ = np.arange(self.n_outputs_)
         self.W_out_ridge_ = self.W_out_.copy()
         self.residual_ = self.residual
+        self.nominal_residual_ = self.residual
         self.reconstructed_states_ = None
         self.physics_params_ = {}
         self.physics_weight_ = 0.0
@@ -430,12 +435,13 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         from ._rollout import for_solving, solve_forward
 
         check_is_fitted(self)
-        if self.residual is None:
-            raise ValueError("This estimator has no residual; set residual=... to use it.")
+        if self.nominal_residual_ is None:
+            raise ValueError("This estimator was fitted without a residual; set "
+                             "residual=... and fit again to use it.")
         U = self._validate_inputs(U)
         U_past = self._validate_inputs(U_past, "U_past")
         Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
-        residual = self.residual_ if estimated else self.residual
+        residual = self.residual_ if estimated else self.nominal_residual_
         scale = self.output_scaler_.scale_
         if len(np.setdiff1d(np.arange(self.n_states_), self.observed_states_)):
             est = estimate_physics(residual, [(U_past, Y_past)], self.observed_states_,
@@ -484,8 +490,9 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         import torch
 
         check_is_fitted(self)
-        if self.residual is None:
-            raise ValueError("This estimator has no residual; set residual=... to use it.")
+        if self.residual_ is None:
+            raise ValueError("This estimator was fitted without a residual; set "
+                             "residual=... and fit again to use it.")
         if Y_pred is None:
             Y_pred = self.predict_states(U, U_past=U_past, Y_past=Y_past)
         U = np.asarray(U, dtype=float)

@@ -423,6 +423,7 @@ def _assign(est, phys, rows, trust, refined):
     est.W_out_ridge_ = rows.W_esn
     est.W_out_ = W_start
     est.residual_ = phys.residual
+    est.nominal_residual_ = est.residual
     states_full = phys.states_full
     est.reconstructed_states_ = states_full[0] if len(states_full) == 1 else states_full
     est.physics_params_ = phys.params

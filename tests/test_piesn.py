@@ -689,3 +689,20 @@ def test_algorithm_1_from_a_rejected_physics_start_says_it_did_not_run():
     said = [str(w.message) for w in caught if w.category is UserWarning]
     assert pi.physics_weight_ == 0.0 and pi.history_ == {}
     assert any("max_iter=3" in s and "refinement does not run" in s for s in said)
+
+
+def test_a_fitted_piesn_steps_the_residual_it_was_fitted_with():
+    d = make_four_tank(n_train=400, n_val=0, n_colloc=200, n_test=100, random_state=0)
+    est = PhysicsInformedESNRegressor(40, washout=20, residual=FourTank().residual(d.dt),
+                                      random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    hist = dict(U_past=d.U[:600], Y_past=d.Y[:600])    # the test follows the collocation
+    nominal = est.predict_physics(d.U_test, **hist, estimated=False)
+    assert_allclose(nominal, d.Y_test, atol=1e-9)      # Euler data, exact physics
+    # a new residual and a fit that fails: the fitted model is as it was
+    est.set_params(residual=FourTank(a1=0.06, gamma1=0.6).residual(d.dt))
+    with pytest.raises(ValueError):
+        est.fit(d.U_train, d.Y_train[:-1], u_colloc=[d.u_colloc])
+    assert_array_equal(est.predict_physics(d.U_test, **hist, estimated=False), nominal)
