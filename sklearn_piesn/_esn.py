@@ -2,6 +2,7 @@
 
 import warnings
 from numbers import Integral, Real
+from typing import NamedTuple
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
@@ -25,6 +26,31 @@ from ._scaling import AffineScaler, check_range
 from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
 from .exceptions import ShortHistoryWarning
+
+
+class FittedStructure(NamedTuple):
+    """The settings a fitted network was built with, frozen by ``fit``.
+
+    Predictions, scores and exports read these, not the constructor's
+    parameters, so that ``set_params`` without a refit changes no fitted
+    model (``leak_rate`` enters every state update, ``readout_input`` and
+    ``fit_intercept`` the layout of ``W_out_``, ``washout`` the history of a
+    scored block).
+
+    Attributes
+    ----------
+    leak_rate : float
+        ``alpha`` of eq. 20.
+    readout_input, fit_intercept : bool
+        Whether ``W_out_`` reads the scaled inputs and a constant.
+    washout : int
+        Rows of history before a scored block's free run.
+    """
+
+    leak_rate: float
+    readout_input: bool
+    fit_intercept: bool
+    washout: int
 
 
 class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
@@ -342,7 +368,13 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
             if output_range is not None else OutputEnvelope.from_training(Y_cat))
 
     def _init_reservoir(self):
-        """Draw the reservoir; returns the generator, to draw feedback noise next."""
+        """Draw the reservoir; returns the generator, to draw feedback noise next.
+
+        Every fit starts here, so here the settings the network is built with
+        are frozen (:class:`FittedStructure`).
+        """
+        self._structure = FittedStructure(float(self.leak_rate), bool(self.readout_input),
+                                          bool(self.fit_intercept), int(self.washout))
         rng = check_random_state(self.random_state)
         self.W_, self.W_in_, self.W_fb_, self.W_b_ = initialize_weights(
             rng,
@@ -360,16 +392,23 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
 
     @property
     def _reservoir(self):
-        return Reservoir(self.W_, self.W_in_, self.W_fb_, self.W_b_, self.leak_rate)
+        return Reservoir(self.W_, self.W_in_, self.W_fb_, self.W_b_, self._structure.leak_rate)
+
+    @property
+    def _fitted_washout(self):
+        """Rows of history before a scored block, as fitted."""
+        return self._structure.washout
 
     def _features(self, X, U_s):
-        return readout_features(X, U_s, self.readout_input, self.fit_intercept)
+        st = self._structure
+        return readout_features(X, U_s, st.readout_input, st.fit_intercept)
 
     def _readout(self, W_out=None):
+        st = self._structure
         return split_readout(
             self.W_out_ if W_out is None else W_out,
-            self.n_reservoir, self.n_features_in_,
-            self.readout_input, self.fit_intercept,
+            self.W_.shape[0], self.n_features_in_,
+            st.readout_input, st.fit_intercept,
         )
 
     def _feedback_noise(self, rng, shape):
@@ -384,7 +423,7 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         The first ``skip`` rows (default ``washout``) are dropped from the
         regression; the sequence starts from ``x0, y0`` (default zero).
         """
-        x0 = np.zeros(self.n_reservoir) if x0 is None else x0
+        x0 = np.zeros(self.W_.shape[0]) if x0 is None else x0
         y0 = np.zeros(Y_s.shape[1]) if y0 is None else y0
         skip = self.washout if skip is None else skip
         X = teacher_forced_states(U_s, Y_s, self._reservoir, x0, y0,
@@ -446,7 +485,7 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         ``washout`` rows of a scored block or the whole block.
         """
         if U_past is None and Y_past is None:
-            x, y = np.zeros(self.n_reservoir), np.zeros(self._n_network_outputs)
+            x, y = np.zeros(self.W_.shape[0]), np.zeros(self._n_network_outputs)
         elif U_past is None:
             raise ValueError(
                 "Y_past was given without U_past: pass the inputs of the history "
@@ -486,12 +525,13 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
 
     def _warn_if_short_history(self, n_past):
         """Warn (:class:`ShortHistoryWarning`) when a history is shorter than washout."""
-        if n_past >= self.washout:
+        washout = self._fitted_washout
+        if n_past >= washout:
             return
         warnings.warn(
-            f"U_past has {n_past} steps, fewer than washout={self.washout}: the reservoir "
+            f"U_past has {n_past} steps, fewer than washout={washout}: the reservoir "
             "still remembers its zero initial state at the end of it, so the prediction "
-            f"depends on where the history was cut. Pass at least {self.washout} steps of "
+            f"depends on where the history was cut. Pass at least {washout} steps of "
             "measured history (fit discarded the first washout states of every sequence "
             "for the same reason), or fit with a smaller washout.",
             ShortHistoryWarning, stacklevel=user_stacklevel(),
@@ -514,7 +554,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
     def _network(self):
         """The fitted network as plain data (see :class:`~sklearn_piesn._network.Network`)."""
         check_is_fitted(self)
-        return Network(self._reservoir, self.readout_input, self.fit_intercept,
+        st = self._structure
+        return Network(self._reservoir, st.readout_input, st.fit_intercept,
                        self.n_features_in_, self._measured_outputs,
                        self.input_scaler_.offset_, self.input_scaler_.scale_,
                        self.output_scaler_.offset_, self.output_scaler_.scale_)
@@ -693,9 +734,9 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         if U.ndim != 2:
             raise ValueError("score takes one sequence U of shape (n_steps, n_inputs).")
         Y = self._validate_outputs(Y, (len(U),), "y", "U")
-        if len(U) <= self.washout:
+        if len(U) <= self._fitted_washout:
             raise ValueError(
-                f"Scoring needs more than washout={self.washout} steps of U and Y "
+                f"Scoring needs more than washout={self._fitted_washout} steps of U and Y "
                 f"(the first washout rows are history); got {len(U)}."
             )
         return evaluate_free_run(self, U, Y)

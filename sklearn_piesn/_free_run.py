@@ -192,7 +192,7 @@ def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
     -------
     FreeRunEvaluation
     """
-    w = int(estimator.washout)
+    w = int(estimator._fitted_washout)
     history = (U[:w], Y[:w]) if w else (None, None)
     Y_pred = estimator._predict(U[w:], *history, validated=True)
     n_probe = (min(max(int(round(probe_factor * (len(U) - w))), MIN_PROBE), MAX_PROBE)

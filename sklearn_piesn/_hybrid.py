@@ -352,7 +352,6 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.observed_states_ = obs.copy()
         self.residual_ = full.residual
         self.nominal_residual_ = self.residual
-        self._warm_up_steps = int(self.washout)
         self.physics_params_ = full.parameters
         self.reconstructed_states_ = full.states
         self.state_scaler_ = AffineScaler.from_parts(self.scaling, s_offset, s_scale)
@@ -508,7 +507,6 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.observed_states_ = np.arange(self.n_outputs_)
         self.residual_ = None
         self.nominal_residual_ = None
-        self._warm_up_steps = int(self.washout)
         self.physics_params_ = {}
         self.reconstructed_states_ = None
         self.state_scaler_ = self.output_scaler_
@@ -537,7 +535,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         residual = self.residual_ if estimated else self.nominal_residual_
         net = self.hybrid_network_ if kind == "hybrid" else None
         return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
-                            self.model_choice_.start, self._warm_up_steps)
+                            self.model_choice_.start, self._fitted_washout)
 
     def _start(self, U, U_past, Y_past, start, validated=False):
         """The batch's start (one row per scenario) from its measured history.

@@ -778,3 +778,30 @@ def test_a_history_shorter_than_washout_warns_at_the_users_line(linear_data):
         make_free_run_scorer(r2_score)(est, U[600:900], Y[600:900])
         ESNRegressor(n_reservoir=30, washout=0, random_state=0).fit(U[:600], Y[:600]).predict(
             U[600:700], U_past=U[599:600], Y_past=Y[599:600])
+
+
+@pytest.mark.parametrize("change", [dict(leak_rate=0.5), dict(readout_input=True),
+                                    dict(fit_intercept=True), dict(n_reservoir=30),
+                                    dict(washout=60)])
+def test_set_params_without_a_refit_changes_no_fitted_model(change):
+    from sklearn_piesn.datasets import make_four_tank
+    d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=100, random_state=0)
+    est = ESNRegressor(40, washout=20, random_state=0).fit(d.U_train, d.Y_train)
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    P, score = est.predict(d.U_test, **hist), est.score(d.U_test, d.Y_test)
+    P_rest = est.predict(d.U_test)          # from rest: no history
+    net = est.to_torch()
+    est.set_params(**change)
+    assert_array_equal(est.predict(d.U_test, **hist), P)
+    assert_array_equal(est.predict(d.U_test), P_rest)
+    assert est.score(d.U_test, d.Y_test) == score
+    # an export after set_params is still the fitted network
+    import torch
+    out = est.to_torch().rollout(torch.as_tensor(d.U_test[None]), torch.as_tensor(d.U_train),
+                                 torch.as_tensor(d.Y_train))
+    ref = net.rollout(torch.as_tensor(d.U_test[None]), torch.as_tensor(d.U_train),
+                      torch.as_tensor(d.Y_train))
+    assert torch.equal(out, ref)
+    # and a refit takes the new settings
+    refit = est.fit(d.U_train, d.Y_train).predict(d.U_test, **hist)
+    assert not np.array_equal(refit, P) or change == dict(washout=60)

@@ -97,7 +97,7 @@ class _PhysicsScorer:
 
         U = np.asarray(U, dtype=float)
         Y = np.asarray(y, dtype=float).reshape(len(U), -1)
-        w = int(estimator.washout)
+        w = int(estimator._fitted_washout)
         if len(U) <= max(w, 1):
             raise ValueError(
                 f"The scored fold has {len(U)} rows but washout={w} of them are history; "
