@@ -44,6 +44,7 @@ from sklearn.metrics import (
     r2_score,
     root_mean_squared_error,
 )
+from sklearn.utils.validation import _check_sample_weight
 
 __all__ = ["FreeRunEvaluation", "evaluate_free_run", "penalised_score", "PROBE_FACTOR"]
 
@@ -235,9 +236,13 @@ def penalised_score(ev, score_func=r2_score, sample_weight=None, **kwargs):
         The metric's value (not negated).
     """
     Y_true, Y_pred = ev.Y_true, ev.Y_pred
+    if sample_weight is not None:
+        # checked here for both paths: the penalty's own arithmetic would take
+        # NaN, negative or misshapen weights without a word
+        sample_weight = _check_sample_weight(sample_weight, Y_true, ensure_non_negative=True)
     if not ev.unstable:
         return float(score_func(Y_true, Y_pred, sample_weight=sample_weight, **kwargs))
-    w = np.ones(len(Y_true)) if sample_weight is None else np.asarray(sample_weight, float)
+    w = np.ones(len(Y_true)) if sample_weight is None else sample_weight
     w_probe = float(np.mean(w)) if len(w) else 1.0
     if not kwargs and (score_func in _SQUARED or score_func is mean_absolute_error):
         power = 1 if score_func is mean_absolute_error else 2

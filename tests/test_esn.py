@@ -805,3 +805,26 @@ def test_set_params_without_a_refit_changes_no_fitted_model(change):
     # and a refit takes the new settings
     refit = est.fit(d.U_train, d.Y_train).predict(d.U_test, **hist)
     assert not np.array_equal(refit, P) or change == dict(washout=60)
+
+
+def test_score_checks_its_sample_weight_on_every_path():
+    from sklearn_piesn.datasets import make_four_tank
+    d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=100, random_state=0)
+    est = ESNRegressor(40, washout=20, random_state=0).fit(d.U_train, d.Y_train)
+    n = len(d.U_test) - 20
+    assert est.score(d.U_test, d.Y_test, sample_weight=np.ones(n)) == pytest.approx(
+        est.score(d.U_test, d.Y_test), rel=1e-12)
+    # the probe's path too: an evaluation whose probe left the envelope
+    from dataclasses import replace
+
+    from sklearn_piesn._free_run import evaluate_free_run, penalised_score
+    ev = evaluate_free_run(est, d.U_test, d.Y_test)
+    ev = replace(ev, probe_outside=np.ones((3, ev.Y_true.shape[1])))
+    assert ev.unstable
+    for w, match in ((np.full(n, np.nan), "NaN"), (-np.ones(n), "Negative values"),
+                     (np.ones(n + 20), r"sample_weight\.shape"),
+                     (np.zeros(n), "at least one non-zero")):
+        with pytest.raises(ValueError, match=match):
+            est.score(d.U_test, d.Y_test, sample_weight=w)
+        with pytest.raises(ValueError, match=match):
+            penalised_score(ev, sample_weight=w)
