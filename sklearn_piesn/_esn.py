@@ -305,11 +305,17 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         else:
             Y_seqs, y_many = _sequences.as_sequence_list(Y, "Y")
         if u_many or y_many:
-            if not (u_many and y_many) or len(U_seqs) != len(Y_seqs):
+            if not (u_many and y_many):
+                many, one = ("U", "Y") if u_many else ("Y", "U")
                 raise ValueError(
-                    "U and Y must both be single sequences or lists of the same "
-                    f"number of sequences; got {len(U_seqs)} input and "
-                    f"{len(Y_seqs)} output sequence(s)."
+                    f"{many} holds a collection of sequences (a list of them or a 3-D "
+                    f"array) but {one} is a single sequence; pass both as one sequence "
+                    "(2-D) or both as lists of the same number of sequences."
+                )
+            if len(U_seqs) != len(Y_seqs):
+                raise ValueError(
+                    "U and Y must hold the same number of sequences; got "
+                    f"{len(U_seqs)} input and {len(Y_seqs)} output sequences."
                 )
             for i, (u, y) in enumerate(zip(U_seqs, Y_seqs)):
                 n_u = check_dense_finite(u, f"U[{i}]")[:1]

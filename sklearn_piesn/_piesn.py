@@ -397,17 +397,18 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
         Parameters
         ----------
-        U : array-like of shape (n_steps, n_inputs)
-            Future inputs.
+        U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+            Future inputs: one sequence or a batch of scenarios.
         U_past, Y_past : array-like
-            Measured history (needed: the physics starts from its last state).
+            Measured history (needed: the physics starts from its last state):
+            one shared, or one per scenario (3-D).
         estimated : bool, default=True
             Use the fitted residual :attr:`residual_` (estimated parameters);
             False uses the residual as passed.
 
         Returns
         -------
-        Y : ndarray of shape (n_steps, n_outputs)
+        Y : ndarray of shape (n_steps, n_outputs), with a leading n_scenarios axis for a batch
             The measured outputs of the physics' trajectory; row ``n`` is the
             state after the inputs ``U_past[-1], U[0], ..., U[n-1]``.
 
@@ -438,9 +439,25 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if self.nominal_residual_ is None:
             raise ValueError("This estimator was fitted without a residual; set "
                              "residual=... and fit again to use it.")
+        if U_past is None or Y_past is None:
+            raise ValueError("predict_physics steps the physics from the last measured "
+                             "state: pass the measured history with U_past= and Y_past=.")
         U = self._validate_inputs(U)
         U_past = self._validate_inputs(U_past, "U_past")
         Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+        if U.ndim == 3 or U_past.ndim == 3:
+            # a batch of scenarios, one history each or one shared: one solve each
+            n = len(U) if U.ndim == 3 else None
+            if U.ndim != 3 or (U_past.ndim == 3 and len(U_past) != n):
+                raise ValueError(
+                    f"U holds {n if n is not None else 'a single sequence'} scenarios but "
+                    f"U_past {len(U_past) if U_past.ndim == 3 else 'one'} history; pass one "
+                    "history per scenario (3-D) or one shared history (2-D).")
+            hist = (zip(U_past, Y_past) if U_past.ndim == 3
+                    else [(U_past, Y_past)] * n)
+            return np.stack([self.predict_physics(u, U_past=up, Y_past=yp,
+                                                  estimated=estimated)
+                             for u, (up, yp) in zip(U, hist)])
         residual = self.residual_ if estimated else self.nominal_residual_
         scale = self.output_scaler_.scale_
         if len(np.setdiff1d(np.arange(self.n_states_), self.observed_states_)):
@@ -495,8 +512,19 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
                              "residual=... and fit again to use it.")
         if Y_pred is None:
             Y_pred = self.predict_states(U, U_past=U_past, Y_past=Y_past)
-        U = np.asarray(U, dtype=float)
-        X = np.asarray(Y_pred, dtype=float).reshape(len(U), -1)
+        U = self._validate_inputs(U)
+        if U.ndim != 2:
+            raise ValueError("physics_residual takes one sequence U of shape "
+                             "(n_steps, n_inputs).")
+        X = np.asarray(Y_pred, dtype=float)
+        if X.ndim == 1 and self.n_states_ == 1:
+            X = X[:, None]
+        if X.shape != (len(U), self.n_states_):
+            raise ValueError(
+                f"Y_pred must hold every state at every step of U, shape "
+                f"({len(U)}, {self.n_states_}); got {X.shape}.")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("Input Y_pred contains NaN or infinity.")
         t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
         with torch.no_grad():
             r = self.residual_(t(X[1:]), t(X[:-1]), t(U[:-1]))

@@ -258,6 +258,10 @@ def test_bad_inputs(linear_data, mimo_data):
         ESNRegressor().fit([U[:100], U[:0]], [Y[:100], Y[:0]])
     with pytest.raises(ValueError, match="same number of sequences"):
         ESNRegressor(washout=5).fit([U[:100], U[100:200]], [Y[:100]])
+    # a 3-D U with a 2-D Y: the message says which is which
+    with pytest.raises(ValueError, match="U holds a collection of sequences .* but Y is a "
+                                         "single sequence"):
+        ESNRegressor(washout=5).fit(U[None, :100], Y[:100])
     est = ESNRegressor(n_reservoir=20, random_state=0).fit(U[:500], Y[:500])
     with pytest.raises(ValueError, match="expecting 1 features"):
         est.predict(np.zeros((10, 3)))

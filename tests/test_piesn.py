@@ -706,3 +706,28 @@ def test_a_fitted_piesn_steps_the_residual_it_was_fitted_with():
     with pytest.raises(ValueError):
         est.fit(d.U_train, d.Y_train[:-1], u_colloc=[d.u_colloc])
     assert_array_equal(est.predict_physics(d.U_test, **hist, estimated=False), nominal)
+
+
+def test_predict_physics_names_what_it_needs_and_takes_a_batch():
+    d = make_four_tank(n_train=400, n_val=0, n_colloc=200, n_test=100, random_state=0)
+    est = PhysicsInformedESNRegressor(40, washout=20, residual=FourTank().residual(d.dt),
+                                      random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    with pytest.raises(ValueError, match="pass the measured history with U_past= and Y_past="):
+        est.predict_physics(d.U_test, U_past=None, Y_past=None)
+    hist = dict(U_past=d.U[:600], Y_past=d.Y[:600])
+    B = np.stack([d.U_test[:50], d.U_test[50:]])
+    batch = est.predict_physics(B, **hist)
+    assert batch.shape == (2, 50, 4)
+    assert_array_equal(batch[1], est.predict_physics(d.U_test[50:], **hist))
+    # Y_pred of the wrong shape, or not finite, is refused naming it
+    with pytest.raises(ValueError, match=r"Y_pred must hold every state.*\(100, 4\)"):
+        est.physics_residual(d.U_test, np.zeros((90, 4)))
+    with pytest.raises(ValueError, match="Y_pred contains NaN"):
+        est.physics_residual(d.U_test, np.full((100, 4), np.nan))
+    U_nan = d.U_test.copy()
+    U_nan[3] = np.nan
+    with pytest.raises(ValueError, match="U contains NaN"):
+        est.physics_residual(U_nan, np.zeros((100, 4)))
