@@ -159,6 +159,23 @@ def test_torch_export_of_an_implicit_scheme_differentiates_the_solved_step():
     assert abs(U.grad[30, 0].item() - fd) <= 1e-5 * abs(fd)
 
 
+@pytest.mark.parametrize("hybrid", ["output", "full"])
+def test_torch_export_of_an_implicit_scheme_solves_each_row_as_predict_does(hybrid):
+    # a batch, the tanks 2 and 4 hidden: rows converge after different numbers
+    # of chord steps, and some need the full solve; each row as predict has it
+    d = make_four_tank(**dict(DATA, n_test=100), observed=("h1", "h3"))
+    est = _fit(d, hybrid=hybrid, validation_fraction=0, observed_states=[0, 2],
+               residual=FourTank().residual(d.dt, scheme="trapezoidal"))
+    B = np.stack([d.U_test[:50], d.U_test[50:]])
+    net = est.to_torch()
+    U = torch.tensor(B, requires_grad=True)
+    Y = net.rollout(U, d.U_train, d.Y_train)
+    assert_allclose(Y.detach().numpy(), est.predict(B, U_past=d.U_train, Y_past=d.Y_train),
+                    rtol=0, atol=1e-10)
+    Y.sum().backward()
+    assert torch.isfinite(U.grad).all() and U.grad.abs().sum() > 0
+
+
 def test_torch_export_of_the_esn_winner_is_the_network_module():
     d = make_four_tank(n_train=400, n_val=0, n_colloc=0, n_test=20)
     est = HybridESNRegressor(20, random_state=0).fit(d.U_train, d.Y_train)

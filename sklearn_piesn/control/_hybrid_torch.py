@@ -70,11 +70,16 @@ class _TorchPhysics:
 
     Explicit schemes: the plant's own step (or ``x - F(x, x, u)``), one
     evaluation.  Implicit ones: the chord iteration of ``predict`` with its
-    matrix ``A^{-1}`` and its stopping rule, unrolled, so that autograd
-    differentiates the converged step.
+    matrix ``A^{-1}`` and its stopping rule per row, unrolled, so that
+    autograd differentiates the converged step; a row that ``predict``
+    solves in full after ``MAX_CHORD`` chord steps takes that solve's value
+    ``s*`` and the derivative of the implicit function there,
+    :math:`ds^*/d(x, u) = -J^{-1}\, \partial F / \partial (x, u)`,
+    :math:`J = \partial F / \partial x_{next}` at ``s*``.
     """
 
     def __init__(self, step, dtype, device):
+        self.step = step
         self.residual = step.residual
         self.explicit = step.explicit
         self.plant_step = plant_step(step.residual) if step.explicit else None
@@ -95,15 +100,42 @@ class _TorchPhysics:
             return self.plant_step(x, u)
         if self.explicit:
             return x - self._residual(x, x, u)
+        # PhysicsStep.rows on tensors: each row stops once converged (the others
+        # may need more), and rows the chord iteration leaves unconverged take
+        # the full solve's value, with one Newton step there for the gradient
         nxt = x
+        going = torch.ones(x.shape[:-1], dtype=torch.bool, device=x.device)
         for _ in range(MAX_CHORD):
             r = self._residual(nxt, x, u)
             with torch.no_grad():
-                done = (r.abs() <= _TOL * (nxt.abs() + self.scale)) | ~torch.isfinite(r)
-            if bool(done.all()):
-                break
-            nxt = nxt - r @ self.A_inv_T
-        return nxt
+                done = ((r.abs() <= _TOL * (nxt.abs() + self.scale))
+                        | ~torch.isfinite(r)).all(dim=-1)
+                going = going & ~done
+            if not bool(going.any()):
+                return nxt
+            nxt = torch.where(going[..., None], nxt - r @ self.A_inv_T, nxt)
+        with torch.no_grad():
+            rows = going.reshape(-1).nonzero().reshape(-1).cpu().numpy()
+            flat = lambda a: a.detach().reshape(-1, a.shape[-1]).cpu().numpy()  # noqa: E731
+            solved = self.step._solve_rows(flat(x)[rows], flat(u)[rows])
+            star = flat(nxt).copy()
+            star[rows] = solved
+            star = torch.as_tensor(star, dtype=x.dtype, device=x.device).reshape(x.shape)
+        # the solve's value, and the implicit function's derivative through x
+        # and u: one Newton step at the solution, with the Jacobian there (the
+        # chord matrix is the Jacobian at another state, and an unrolled chord
+        # iteration differentiates to the exact derivative only as it converges)
+        n = x.shape[-1]
+        x2, u2, s2 = x.reshape(-1, n), u.reshape(-1, u.shape[-1]), star.reshape(-1, n)
+        out = nxt.reshape(-1, n)
+        for i in rows:
+            xi, ui, si = x2[i:i + 1], u2[i:i + 1], s2[i:i + 1]
+            J = torch.autograd.functional.jacobian(
+                lambda z: self._residual(z, xi.detach(), ui.detach())[0], si[0])
+            r = self._residual(si, xi, ui)
+            step = torch.linalg.solve(J, (r - r.detach())[0])
+            out = torch.cat([out[:i], (si[0] - step)[None], out[i + 1:]])
+        return out.reshape(x.shape)
 
 
 class HybridModule(torch.nn.Module):
