@@ -387,3 +387,20 @@ def test_parallel_predictor_keeps_the_rows_a_smoothed_start_needs(start, leaky):
     whole = net.initial_state(d.U_train, d.Y_train)
     for a, b in zip(ours, whole):
         assert_allclose(a.numpy(), b.numpy(), rtol=0, atol=1e-9)
+
+
+def test_the_torch_module_names_what_is_wrong_with_its_arguments(leaky):
+    est = _fit(leaky, hybrid="output", validation_fraction=0)
+    net = est.to_torch()
+    U, Y, U_t = leaky.U_train, leaky.Y_train, torch.as_tensor(leaky.U_test)
+    s0 = net.initial_state(U, Y)
+    with pytest.raises(ValueError, match=r"u must have shape \(B, 2\)"):
+        net.step(torch.tensor([[2.0]], dtype=torch.float64), s0)
+    with pytest.raises(ValueError, match=r"y_measured must hold the 4 measured outputs"):
+        net.step(U_t[:1], s0, y_measured=torch.zeros(1, 3))
+    with pytest.raises(ValueError, match="U_past has no steps"):
+        net.rollout(U_t, U[:0], Y[:0])
+    with pytest.raises(ValueError, match="U has no steps"):
+        net.rollout(U_t[:0], U, Y)
+    with pytest.raises(ValueError, match=r"state holds 2 scenario\(s\) but U holds 3"):
+        net.rollout(torch.stack([U_t] * 3), state=net.initial_state(U, Y, batch_size=2))

@@ -294,7 +294,17 @@ class HybridModule(torch.nn.Module):
             raise ValueError(
                 f"{name} must have shape (B, T, {self.n_inputs}) or (T, {self.n_inputs}) "
                 f"(n_inputs={self.n_inputs}); got {tuple(U.shape)}.")
+        if U.shape[-2] == 0:
+            raise ValueError(f"{name} has no steps (shape {tuple(U.shape)}); pass at least one.")
         return U
+
+    def _check_state(self, state, n_rows, what):
+        """A state of ``n_rows`` rows, or an error naming ``what`` it must match."""
+        rows = state.states.shape[0] if state.states.ndim == 2 else 1
+        if rows != n_rows:
+            raise ValueError(
+                f"state holds {rows} scenario(s) but {what} {n_rows}; build it with "
+                f"initial_state(U_past, Y_past, batch_size={n_rows}).")
 
     # ------------------------------------------------------------- steps
     def physics_step(self, s, u):
@@ -373,10 +383,19 @@ class HybridModule(torch.nn.Module):
         True
         """
         u = self._tensor(u, "u")
+        if u.ndim != 2 or u.shape[-1] != self.n_inputs:
+            raise ValueError(f"u must have shape (B, {self.n_inputs}) (n_inputs="
+                             f"{self.n_inputs}); got {tuple(u.shape)}.")
+        self._check_state(state, u.shape[0], "u holds")
         s, out = self._advance(u, state)
         y = out[..., self.observed]
         if y_measured is not None and self.feedback:
-            y_measured = self._tensor(y_measured, "y_measured").reshape(y.shape)
+            y_measured = self._tensor(y_measured, "y_measured")
+            if y_measured.numel() != y.numel():
+                raise ValueError(
+                    f"y_measured must hold the {self.n_outputs} measured outputs of each "
+                    f"scenario, shape {tuple(y.shape)}; got {tuple(y_measured.shape)}.")
+            y_measured = y_measured.reshape(y.shape)
             s = HybridState(s.reservoir, s.states.index_copy(-1, self.observed, y_measured),
                             s.input)
         return y, s
@@ -505,6 +524,8 @@ class HybridModule(torch.nn.Module):
             state = self.initial_state(U_past, Y_past, batch_size=U.shape[0])
         elif U_past is not None or Y_past is not None:
             raise ValueError("Give either a history (U_past, Y_past) or a state, not both.")
+        else:
+            self._check_state(state, U.shape[0], "U holds")
         out = []
         for u in U.unbind(1):
             state, s = self._advance(u, state)
