@@ -404,3 +404,8 @@ def test_the_torch_module_names_what_is_wrong_with_its_arguments(leaky):
         net.rollout(U_t[:0], U, Y)
     with pytest.raises(ValueError, match=r"state holds 2 scenario\(s\) but U holds 3"):
         net.rollout(torch.stack([U_t] * 3), state=net.initial_state(U, Y, batch_size=2))
+    # the network module too: one column is not broadcast to both pumps
+    from sklearn_piesn import ESNRegressor
+    esn = ESNRegressor(30, washout=20, random_state=0).fit(U, Y).to_torch()
+    with pytest.raises(ValueError, match=r"u must have shape \(B, 2\)"):
+        esn.step(torch.tensor([[2.0]], dtype=torch.float64), esn.initial_state(U, Y))

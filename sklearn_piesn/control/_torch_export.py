@@ -355,6 +355,10 @@ class NetworkModule(torch.nn.Module):
         True
         """
         u = self._tensor(u, "u")
+        if u.ndim not in (1, 2) or u.shape[-1] != self.n_inputs:
+            # broadcasting would take one column for every input
+            raise ValueError(f"u must have shape (B, {self.n_inputs}) (n_inputs="
+                             f"{self.n_inputs}); got {tuple(u.shape)}.")
         u_s = (u - self.u_offset) / self.u_scale
         x, y_s = self._advance(u_s, state.reservoir, self._scaled(state.output))
         state = NetworkState(x, self._physical(y_s))
