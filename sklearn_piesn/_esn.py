@@ -22,7 +22,7 @@ from ._input_checks import PredictionInputsMixin, check_dense_finite, names_of_s
 from ._network import Network
 from ._readout import readout_features, ridge_readout, split_readout
 from ._reservoir import Reservoir, initialize_weights, teacher_forced_states
-from ._scaling import AffineScaler, check_range
+from ._scaling import AffineScaler, check_range, warn_if_far_outside
 from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
 from .exceptions import ShortHistoryWarning
@@ -367,6 +367,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         input_range = check_range(self.input_range, U_cat.shape[1], "input_range", self.scaling)
         output_range = check_range(self.output_range, Y_cat.shape[1], "output_range",
                                    self.scaling)
+        warn_if_far_outside(U_cat, input_range, "input_range", "U")
+        warn_if_far_outside(Y_cat, output_range, "output_range", "Y")
         self.input_scaler_ = AffineScaler(self.scaling).fit(U_cat, input_range)
         self.output_scaler_ = AffineScaler(self.scaling).fit(Y_cat, output_range)
         self.output_envelope_ = (

@@ -1,6 +1,10 @@
 """Affine scaling of inputs and outputs inside the estimators (dissertation eq. 28)."""
 
+import warnings
+
 import numpy as np
+
+from ._warn import user_stacklevel
 
 
 class AffineScaler:
@@ -99,3 +103,49 @@ def check_range(value, n_columns, name, method, per="column"):
             f"lo={lo.tolist()}, hi={hi.tolist()}."
         )
     return lo, hi
+
+
+def warn_if_far_outside(V, bounds, name, data_name, far=0.5):
+    """Warn when the data lie far outside a declared ``(lo, hi)`` range.
+
+    A declared range fixes the scaling, so data far outside it reach the
+    reservoir far outside [0, 1]; more than ``far`` spans outside (outside
+    the range doubled about its centre, as for :class:`OutputRangeWarning`'s
+    predictions) is more likely a range in other units than a plant that
+    strayed.
+
+    Parameters
+    ----------
+    V : ndarray of shape (n_rows, n_columns)
+    bounds : pair of ndarray of shape (n_columns,) or None
+        The validated range (:func:`check_range`); None: nothing to check.
+    name, data_name : str
+        The range's parameter and the data's argument, for the message.
+    far : float, default=0.5
+
+    Examples
+    --------
+    >>> import warnings
+    >>> import numpy as np
+    >>> from sklearn_piesn._scaling import warn_if_far_outside
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     warn_if_far_outside(np.array([[0.5], [37.0]]), (np.zeros(1), np.ones(1)),
+    ...                         "output_range", "Y")
+    >>> "36.0 spans outside output_range" in str(caught[0].message)
+    True
+    """
+    if bounds is None or len(V) == 0:
+        return
+    lo, hi = bounds
+    span = hi - lo
+    below, above = (lo - V.min(axis=0)) / span, (V.max(axis=0) - hi) / span
+    out = np.maximum(below, above)
+    j = int(np.argmax(out))
+    if out[j] > far:
+        value = V[:, j].min() if below[j] >= above[j] else V[:, j].max()
+        warnings.warn(
+            f"{data_name} reaches {value:g} in column {j}, {out[j]:.1f} spans outside "
+            f"{name} ({lo[j]:g}, {hi[j]:g}), which fixes the scaling: the reservoir sees "
+            f"it far outside [0, 1]. Check the range's units, or set {name}=None to "
+            "scale by the data.", UserWarning, stacklevel=user_stacklevel())

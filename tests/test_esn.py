@@ -832,3 +832,21 @@ def test_score_checks_its_sample_weight_on_every_path():
             est.score(d.U_test, d.Y_test, sample_weight=w)
         with pytest.raises(ValueError, match=match):
             penalised_score(ev, sample_weight=w)
+
+
+def test_data_far_outside_a_declared_range_warn_naming_the_range():
+    from sklearn_piesn.datasets import make_four_tank
+    d = make_four_tank(n_train=300, n_val=0, n_colloc=0, n_test=0, random_state=0)
+    top = d.Y_train.max()
+    # levels in cm against a range given in m: 100 x off
+    with pytest.warns(UserWarning, match=r"Y reaches .* spans outside output_range \(0, 0\.4\)"):
+        ESNRegressor(30, washout=20, output_range=(0.0, 0.4), random_state=0).fit(
+            d.U_train, d.Y_train)
+    with pytest.warns(UserWarning, match=r"U reaches .* outside input_range"):
+        ESNRegressor(30, washout=20, input_range=(0.0, 0.05), random_state=0).fit(
+            d.U_train, d.Y_train)
+    # data a little beyond the range (a transient past the envelope) is no mistake
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        ESNRegressor(30, washout=20, output_range=(0.0, 0.8 * top), random_state=0).fit(
+            d.U_train, d.Y_train)
