@@ -691,13 +691,20 @@ def test_algorithm_1_from_a_rejected_physics_start_says_it_did_not_run():
     assert any("max_iter=3" in s and "refinement does not run" in s for s in said)
 
 
-def test_a_fitted_piesn_steps_the_residual_it_was_fitted_with():
+@pytest.fixture
+def exact_tank():
+    """A PI-ESN fitted on Euler four-tank data with its exact residual, and the data."""
     d = make_four_tank(n_train=400, n_val=0, n_colloc=200, n_test=100, random_state=0)
     est = PhysicsInformedESNRegressor(40, washout=20, residual=FourTank().residual(d.dt),
                                       random_state=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    return est, d
+
+
+def test_a_fitted_piesn_steps_the_residual_it_was_fitted_with(exact_tank):
+    est, d = exact_tank
     hist = dict(U_past=d.U[:600], Y_past=d.Y[:600])    # the test follows the collocation
     nominal = est.predict_physics(d.U_test, **hist, estimated=False)
     assert_allclose(nominal, d.Y_test, atol=1e-9)      # Euler data, exact physics
@@ -708,13 +715,8 @@ def test_a_fitted_piesn_steps_the_residual_it_was_fitted_with():
     assert_array_equal(est.predict_physics(d.U_test, **hist, estimated=False), nominal)
 
 
-def test_predict_physics_names_what_it_needs_and_takes_a_batch():
-    d = make_four_tank(n_train=400, n_val=0, n_colloc=200, n_test=100, random_state=0)
-    est = PhysicsInformedESNRegressor(40, washout=20, residual=FourTank().residual(d.dt),
-                                      random_state=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+def test_predict_physics_names_what_it_needs_and_takes_a_batch(exact_tank):
+    est, d = exact_tank
     with pytest.raises(ValueError, match="pass the measured history with U_past= and Y_past="):
         est.predict_physics(d.U_test, U_past=None, Y_past=None)
     hist = dict(U_past=d.U[:600], Y_past=d.Y[:600])
