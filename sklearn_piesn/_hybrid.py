@@ -13,7 +13,7 @@ from . import _sequences
 from ._arguments import extend_parameters
 from ._esn import ESNRegressor
 from .training._state_scaling import _rescale_hidden, _span, _state_scale
-from ._scaling import AffineScaler, check_range
+from ._scaling import AffineScaler, check_range, check_state_range
 from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning
 from .physics._inputs import PHYSICS_PARAMETERS, PhysicsInputsMixin
@@ -372,7 +372,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         """The physics estimated on the whole record and on its head, and the state scale."""
         obs, n = spec.observed, spec.n_states
         obs_range = check_range(self.output_range, len(obs), "output_range", self.scaling)
-        state_range = check_range(self.state_range, n, "state_range", self.scaling, per="state")
+        state_range = check_state_range(self.state_range, n, self.scaling, Y_cat, obs)
         obs_span = (_span(*obs_range) if obs_range is not None
                     else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
         scale, hidden_known = _state_scale(self, spec, obs_span, state_range)

@@ -29,7 +29,7 @@ from ._pretraining import candidate_readouts, physics_rows, refit, stack_targets
 from ._readout import ridge_readout
 from ._reservoir import teacher_forced_states
 from ._rollout import PhysicsSolveError, for_solving, solve_forward
-from ._scaling import check_range
+from ._scaling import check_range, check_state_range
 from ._selection import select
 from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
@@ -193,7 +193,7 @@ def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held, n_components):
     obs, hid = spec.observed, spec.hidden
     n_head = held.n_head
     obs_range = check_range(est.output_range, n_obs, "output_range", est.scaling)
-    state_range = check_range(est.state_range, n, "state_range", est.scaling, per="state")
+    state_range = check_state_range(est.state_range, n, est.scaling, Y_cat, obs)
     obs_span = (_span(*obs_range) if obs_range is not None
                 else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
     scale, hidden_known = _state_scale(est, spec, obs_span, state_range)

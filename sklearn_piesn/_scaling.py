@@ -149,3 +149,35 @@ def warn_if_far_outside(V, bounds, name, data_name, far=0.5):
             f"{name} ({lo[j]:g}, {hi[j]:g}), which fixes the scaling: the reservoir sees "
             f"it far outside [0, 1]. Check the range's units, or set {name}=None to "
             "scale by the data.", UserWarning, stacklevel=user_stacklevel())
+
+
+def check_state_range(value, n_states, method, Y, observed):
+    """:func:`check_range` of ``state_range``, the measured columns checked against ``Y``.
+
+    Parameters
+    ----------
+    value : pair (lo, hi) or None
+    n_states : int
+    method : str
+        The estimator's ``scaling``.
+    Y : ndarray of shape (n_rows, n_observed)
+        The measured states.
+    observed : ndarray of int
+        The state each column of ``Y`` measures.
+
+    Returns
+    -------
+    pair of ndarray of shape (n_states,), or None
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn._scaling import check_state_range
+    >>> lo, hi = check_state_range((0.0, 2.0), 3, "minmax", np.ones((4, 1)), np.array([1]))
+    >>> hi.tolist()
+    [2.0, 2.0, 2.0]
+    """
+    bounds = check_range(value, n_states, "state_range", method, per="state")
+    if bounds is not None:
+        warn_if_far_outside(Y, (bounds[0][observed], bounds[1][observed]), "state_range", "Y")
+    return bounds

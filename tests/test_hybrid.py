@@ -890,3 +890,10 @@ def test_an_empty_history_names_u_past():
                 _fit(d)):
         with pytest.raises(ValueError, match=r"U_past has no steps \(shape \(0, 2\)\)"):
             est.predict(d.U_test, U_past=d.U_train[:0], Y_past=d.Y_train[:0])
+
+
+def test_measured_states_far_outside_a_declared_state_range_warn():
+    d = make_four_tank(observed=("h1", "h2"), **SMALL)
+    with pytest.warns(UserWarning, match=r"Y reaches .* spans outside state_range"):
+        _fit(d, observed_states=[0, 1], state_range=(0.0, 0.3), validation_fraction=0,
+             hybrid="output", correction_ridge=1.0)
