@@ -398,6 +398,16 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         )
         return rng
 
+    def __setstate__(self, state):
+        super().__setstate__(state)
+        if "W_" in self.__dict__ and "_structure" not in self.__dict__:
+            # fitted before fit kept its settings (an earlier 0.1.0 pickle): they
+            # are the parameters it was pickled with
+            self._structure = FittedStructure(float(self.leak_rate), bool(self.readout_input),
+                                              bool(self.fit_intercept), int(self.washout))
+        if "residual_" in self.__dict__ and "nominal_residual_" not in self.__dict__:
+            self.nominal_residual_ = getattr(self, "residual", None)
+
     @property
     def _reservoir(self):
         return Reservoir(self.W_, self.W_in_, self.W_fb_, self.W_b_, self._structure.leak_rate)

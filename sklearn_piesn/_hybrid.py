@@ -537,6 +537,16 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
                             self.model_choice_.start, self._fitted_washout)
 
+    def _physics_alone_step(self, hs):
+        """The physics alone's step of a :class:`HistoryStart`, for predict and the exports.
+
+        Linearised (an implicit scheme's chord matrix) at the middle of the
+        input range, where no scenario is: a scenario's run is then its own in
+        a batch, and the exports step as ``predict`` does.
+        """
+        u_mid = 0.5 * (self.input_scaler_.lo_ + self.input_scaler_.hi_)
+        return hs.physics_step(u_mid, self.output_scaler_.offset_)
+
     def _start(self, U, U_past, Y_past, start, validated=False):
         """The batch's start (one row per scenario) from its measured history.
 
@@ -574,9 +584,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if hs.network is not None:
             S, P, _ = hs.network.run(self.W_correction_, start, U_t)
         else:
-            # linearised where no scenario is: a scenario's run is its own in a batch
-            u_mid = 0.5 * (self.input_scaler_.lo_ + self.input_scaler_.hi_)
-            step = hs.physics_step(u_mid, self.output_scaler_.offset_)
+            step = self._physics_alone_step(hs)
             drive = np.concatenate([start.u[None], U_t[:-1]])
             S = step.run(start.s, drive)
             P = S

@@ -449,10 +449,10 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
             # a batch of scenarios, one history each or one shared: one solve each
             n = len(U) if U.ndim == 3 else None
             if U.ndim != 3 or (U_past.ndim == 3 and len(U_past) != n):
+                held = f"{n} scenarios" if n is not None else "a single sequence"
                 raise ValueError(
-                    f"U holds {n if n is not None else 'a single sequence'} scenarios but "
-                    f"U_past {len(U_past) if U_past.ndim == 3 else 'one'} history; pass one "
-                    "history per scenario (3-D) or one shared history (2-D).")
+                    f"U_past holds {len(U_past)} scenario histories but U holds {held}; "
+                    "pass one history per scenario (3-D) or one shared history (2-D).")
             hist = (zip(U_past, Y_past) if U_past.ndim == 3
                     else [(U_past, Y_past)] * n)
             return np.stack([self.predict_physics(u, U_past=up, Y_past=yp,

@@ -850,3 +850,16 @@ def test_data_far_outside_a_declared_range_warn_naming_the_range():
         warnings.simplefilter("error", UserWarning)
         ESNRegressor(30, washout=20, output_range=(0.0, 0.8 * top), random_state=0).fit(
             d.U_train, d.Y_train)
+
+
+def test_a_model_pickled_before_fit_kept_its_settings_still_predicts():
+    import pickle
+
+    from sklearn_piesn.datasets import make_four_tank
+    d = make_four_tank(n_train=300, n_val=0, n_colloc=0, n_test=50, random_state=0)
+    est = ESNRegressor(30, washout=20, random_state=0).fit(d.U_train, d.Y_train)
+    P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    # what an earlier 0.1.0 pickle holds: no frozen settings
+    del est.__dict__["_structure"]
+    old = pickle.loads(pickle.dumps(est))
+    assert_array_equal(old.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train), P)

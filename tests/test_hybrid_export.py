@@ -409,3 +409,41 @@ def test_the_torch_module_names_what_is_wrong_with_its_arguments(leaky):
     esn = ESNRegressor(30, washout=20, random_state=0).fit(U, Y).to_torch()
     with pytest.raises(ValueError, match=r"u must have shape \(B, 2\)"):
         esn.step(torch.tensor([[2.0]], dtype=torch.float64), esn.initial_state(U, Y))
+
+
+def test_a_torch_implicit_step_at_rest_still_has_its_derivative():
+    from sklearn_piesn.control._hybrid_torch import _TorchPhysics
+    from sklearn_piesn.physics._step import PhysicsStep
+
+    def backward_euler(x_next, x, u):       # rest where x**3 = u
+        return x_next - x - 0.5 * (-x_next ** 3 + u)
+
+    step = PhysicsStep.of(backward_euler, np.full((1, 1), 0.5), np.full((1, 1), 0.125),
+                          np.ones(1))
+    x = torch.tensor([[0.5], [0.2]], dtype=torch.float64, requires_grad=True)
+    u = torch.tensor([[0.125], [0.0]], dtype=torch.float64, requires_grad=True)
+    nxt = _TorchPhysics(step, torch.float64, "cpu")(x, u)
+    nxt.sum().backward()
+    # the implicit function's derivative, dx'/du = 0.5 / (1 + 1.5 x'^2), for the
+    # row at rest (converged at its first check) as for the other
+    x_next = nxt.detach().numpy().ravel()
+    assert_allclose(u.grad.numpy().ravel(), 0.5 / (1 + 1.5 * x_next ** 2), rtol=1e-6)
+    assert_allclose(x.grad.numpy().ravel(), 1.0 / (1 + 1.5 * x_next ** 2), rtol=1e-6)
+
+
+def test_a_float32_export_of_an_implicit_scheme_needs_no_full_solves(monkeypatch):
+    from sklearn_piesn.physics._step import PhysicsStep
+    d = make_four_tank(**dict(DATA, n_test=40))
+    est = _fit(d, hybrid="output", validation_fraction=0,
+               residual=FourTank().residual(d.dt, scheme="trapezoidal"))
+    net = est.to_torch(dtype="float32")
+    state = net.initial_state(d.U_train, d.Y_train, batch_size=5)
+
+    def refuse(*args):
+        raise AssertionError("a full solve: the chord iteration asked for float64 rounding")
+
+    monkeypatch.setattr(PhysicsStep, "_solve_rows", refuse)
+    Y = net.rollout(torch.as_tensor(np.stack([d.U_test] * 5), dtype=torch.float32),
+                    state=state)
+    P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
+    assert_allclose(Y.detach().numpy()[0], P, rtol=0, atol=1e-3 * np.abs(P).max())

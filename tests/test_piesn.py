@@ -720,6 +720,10 @@ def test_predict_physics_names_what_it_needs_and_takes_a_batch(exact_tank):
     with pytest.raises(ValueError, match="pass the measured history with U_past= and Y_past="):
         est.predict_physics(d.U_test, U_past=None, Y_past=None)
     hist = dict(U_past=d.U[:600], Y_past=d.Y[:600])
+    with pytest.raises(ValueError, match="U_past holds 2 scenario histories but U holds a "
+                                         "single sequence"):
+        est.predict_physics(d.U_test, U_past=np.stack([d.U[:600]] * 2),
+                            Y_past=np.stack([d.Y[:600]] * 2))
     B = np.stack([d.U_test[:50], d.U_test[50:]])
     batch = est.predict_physics(B, **hist)
     assert batch.shape == (2, 50, 4)

@@ -54,7 +54,7 @@ def _pieces(estimator):
         raise ValueError(f"The rule chose {winner.label}, which has no physics step: "
                          "est.to_casadi() exports the network alone.")
     hs = estimator._history_start()
-    step = hs.physics_step(estimator.input_scaler_.offset_, estimator.output_scaler_.offset_)
+    step = estimator._physics_alone_step(hs)
     return hs, step
 
 

@@ -85,6 +85,9 @@ class _TorchPhysics:
         self.plant_step = plant_step(step.residual) if step.explicit else None
         self.A_inv_T = torch.as_tensor(step.A_inv.T, dtype=dtype, device=device).clone()
         self.scale = torch.as_tensor(step.scale, dtype=dtype, device=device).clone()
+        # predict's tolerance, or what the dtype can resolve (float32: 1e-9 of a
+        # state is below its rounding, and every row would take the full solve)
+        self.tol = max(_TOL, 16.0 * torch.finfo(dtype).eps)
 
     def _residual(self, x_next, x, u):
         r = self.residual(x_next, x, u)
@@ -108,11 +111,13 @@ class _TorchPhysics:
         for _ in range(MAX_CHORD):
             r = self._residual(nxt, x, u)
             with torch.no_grad():
-                done = ((r.abs() <= _TOL * (nxt.abs() + self.scale))
+                done = ((r.abs() <= self.tol * (nxt.abs() + self.scale))
                         | ~torch.isfinite(r)).all(dim=-1)
                 going = going & ~done
             if not bool(going.any()):
-                return nxt
+                # one more chord step, of value zero, so that a row converged
+                # at its first check (a plant at rest) has a derivative too
+                return nxt - (r - r.detach()) @ self.A_inv_T
             nxt = torch.where(going[..., None], nxt - r @ self.A_inv_T, nxt)
         with torch.no_grad():
             rows = going.reshape(-1).nonzero().reshape(-1).cpu().numpy()
@@ -127,7 +132,8 @@ class _TorchPhysics:
         # iteration differentiates to the exact derivative only as it converges)
         n = x.shape[-1]
         x2, u2, s2 = x.reshape(-1, n), u.reshape(-1, u.shape[-1]), star.reshape(-1, n)
-        out = nxt.reshape(-1, n)
+        r = self._residual(nxt, x, u)
+        out = (nxt - (r - r.detach()) @ self.A_inv_T).reshape(-1, n)
         for i in rows:
             xi, ui, si = x2[i:i + 1], u2[i:i + 1], s2[i:i + 1]
             J = torch.autograd.functional.jacobian(
@@ -232,7 +238,7 @@ class HybridModule(torch.nn.Module):
         self.variant = winner.variant if self.kind == "hybrid" else None
         net = hs.network
         u_off, u_sc = estimator.input_scaler_.offset_, estimator.input_scaler_.scale_
-        step = hs.physics_step(u_off, estimator.output_scaler_.offset_)
+        step = estimator._physics_alone_step(hs)
         if net is None:
             s_off, s_sc = np.zeros(hs.n_states), np.ones(hs.n_states)
             n_x = 0
