@@ -52,6 +52,12 @@ class FittedStructure(NamedTuple):
     fit_intercept: bool
     washout: int
 
+    @classmethod
+    def of(cls, estimator):
+        """The structure an estimator's parameters give now."""
+        return cls(float(estimator.leak_rate), bool(estimator.readout_input),
+                   bool(estimator.fit_intercept), int(estimator.washout))
+
 
 class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
     r"""Echo state network regressor for dynamical systems with inputs.
@@ -381,8 +387,7 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         Every fit starts here, so here the settings the network is built with
         are frozen (:class:`FittedStructure`).
         """
-        self._structure = FittedStructure(float(self.leak_rate), bool(self.readout_input),
-                                          bool(self.fit_intercept), int(self.washout))
+        self._structure = FittedStructure.of(self)
         rng = check_random_state(self.random_state)
         self.W_, self.W_in_, self.W_fb_, self.W_b_ = initialize_weights(
             rng,
@@ -403,10 +408,7 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         if "W_" in self.__dict__ and "_structure" not in self.__dict__:
             # fitted before fit kept its settings (an earlier 0.1.0 pickle): they
             # are the parameters it was pickled with
-            self._structure = FittedStructure(float(self.leak_rate), bool(self.readout_input),
-                                              bool(self.fit_intercept), int(self.washout))
-        if "residual_" in self.__dict__ and "nominal_residual_" not in self.__dict__:
-            self.nominal_residual_ = getattr(self, "residual", None)
+            self._structure = FittedStructure.of(self)
 
     @property
     def _reservoir(self):

@@ -4,6 +4,7 @@ import warnings
 
 import numpy as np
 
+from ._envelope import FAR_OUTSIDE
 from ._warn import user_stacklevel
 
 
@@ -105,7 +106,7 @@ def check_range(value, n_columns, name, method, per="column"):
     return lo, hi
 
 
-def warn_if_far_outside(V, bounds, name, data_name, far=0.5):
+def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE):
     """Warn when the data lie far outside a declared ``(lo, hi)`` range.
 
     A declared range fixes the scaling, so data far outside it reach the
@@ -121,7 +122,8 @@ def warn_if_far_outside(V, bounds, name, data_name, far=0.5):
         The validated range (:func:`check_range`); None: nothing to check.
     name, data_name : str
         The range's parameter and the data's argument, for the message.
-    far : float, default=0.5
+    far : float, default=FAR_OUTSIDE
+        0.5, as for predictions.
 
     Examples
     --------

@@ -133,15 +133,14 @@ class _TorchPhysics:
         n = x.shape[-1]
         x2, u2, s2 = x.reshape(-1, n), u.reshape(-1, u.shape[-1]), star.reshape(-1, n)
         r = self._residual(nxt, x, u)
-        out = (nxt - (r - r.detach()) @ self.A_inv_T).reshape(-1, n)
+        out = list((nxt - (r - r.detach()) @ self.A_inv_T).reshape(-1, n).unbind(0))
         for i in rows:
             xi, ui, si = x2[i:i + 1], u2[i:i + 1], s2[i:i + 1]
             J = torch.autograd.functional.jacobian(
                 lambda z: self._residual(z, xi.detach(), ui.detach())[0], si[0])
             r = self._residual(si, xi, ui)
-            step = torch.linalg.solve(J, (r - r.detach())[0])
-            out = torch.cat([out[:i], (si[0] - step)[None], out[i + 1:]])
-        return out.reshape(x.shape)
+            out[i] = si[0] - torch.linalg.solve(J, (r - r.detach())[0])
+        return torch.stack(out).reshape(x.shape)
 
 
 class HybridModule(torch.nn.Module):

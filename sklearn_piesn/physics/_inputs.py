@@ -161,6 +161,12 @@ class PhysicsInputsMixin:
             )
         return int(r.shape[1])
 
+    def __setstate__(self, state):
+        super().__setstate__(state)
+        if "residual_" in self.__dict__ and "nominal_residual_" not in self.__dict__:
+            # fitted before the residual as passed was kept (an earlier 0.1.0 pickle)
+            self.nominal_residual_ = self.residual
+
     def _validate_colloc(self, u_colloc, lengths, per_sequence=True):
         """The collocation sequences as float arrays, each checked like ``U``.
 
