@@ -18,7 +18,12 @@ from sklearn.utils.validation import (
 from . import _sequences
 from ._envelope import OutputEnvelope, warn_if_far
 from ._free_run import evaluate_free_run, penalised_score
-from ._input_checks import PredictionInputsMixin, check_dense_finite, names_of_sequences
+from ._input_checks import (
+    PredictionInputsMixin,
+    check_dense_finite,
+    check_steps,
+    names_of_sequences,
+)
 from ._network import Network
 from ._readout import readout_features, ridge_readout, split_readout
 from ._reservoir import Reservoir, initialize_weights, teacher_forced_states
@@ -339,7 +344,9 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
             U_cat, Y_cat, lengths = U_seqs[0], Y_seqs[0], None
             # validate_data keeps the input names of a frame, never the outputs'
             input_names, output_names = None, _get_feature_names(Y_cat)
-            n_u = check_dense_finite(U_cat, "U")[:1]
+            u_shape = check_dense_finite(U_cat, "U")
+            check_steps(u_shape, "U")
+            n_u = u_shape[:1]
             if Y_cat is not None:
                 n_y = check_dense_finite(Y_cat, "Y")[:1]
                 if n_u and n_y and n_u != n_y:

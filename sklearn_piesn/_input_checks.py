@@ -16,7 +16,7 @@ from sklearn.utils.validation import (
 
 from . import _sequences
 
-__all__ = ["check_dense_finite", "names_of_sequences", "PredictionInputsMixin"]
+__all__ = ["check_dense_finite", "check_steps", "names_of_sequences", "PredictionInputsMixin"]
 
 
 def check_dense_finite(A, name):
@@ -31,6 +31,23 @@ def check_dense_finite(A, name):
     if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
         raise ValueError(f"Input {name} contains NaN or infinity.")
     return a.shape
+
+
+def check_steps(shape, name):
+    """Refuse inputs that are not steps by columns, or have no step, naming the argument.
+
+    ``shape`` is the array's shape (:func:`check_dense_finite`'s result).
+    scikit-learn's messages for these speak of ``X`` and "samples"; an input
+    sequence is ``(n_steps, n_inputs)`` here, a single input signal too.
+    """
+    if len(shape) == 1:
+        raise ValueError(
+            f"{name} must be 2-D, (n_steps, n_inputs); got shape {shape}. Reshape your "
+            f"data: a single input signal is one column, {name}.reshape(-1, 1).")
+    if len(shape) == 2 and shape[0] == 0:
+        raise ValueError(
+            f"{name} has no steps (shape {shape}); pass at least one step"
+            + (" of measured history." if name == "U_past" else "."))
 
 
 def names_of_sequences(seqs, name):
@@ -140,12 +157,7 @@ class PredictionInputsMixin:
             else:
                 flat = validate_data(self, flat, dtype=np.float64, reset=False)
             return flat.reshape(batch.shape)
-        shape = check_dense_finite(U, name)
-        if len(shape) == 2 and shape[0] == 0:
-            # scikit-learn's own message speaks of "samples" and names no argument
-            raise ValueError(
-                f"{name} has no steps (shape {shape}); pass at least one step"
-                + (" of measured history." if name == "U_past" else "."))
+        check_steps(check_dense_finite(U, name), name)
         self._check_input_names(U, name)
         U = np.asarray(U) if not hasattr(U, "columns") else U
         n_cols = U.shape[1] if getattr(U, "ndim", 0) == 2 else None

@@ -252,7 +252,7 @@ def test_bad_inputs(linear_data, mimo_data):
         ESNRegressor().fit(U, Yb)
     with pytest.raises(ValueError, match="washout"):
         ESNRegressor(washout=2000).fit(U, Y)
-    with pytest.raises(ValueError, match="0 sample"):
+    with pytest.raises(ValueError, match="U has no steps"):
         ESNRegressor().fit(U[:0], Y[:0])
     with pytest.raises(ValueError, match="empty sequence"):
         ESNRegressor().fit([U[:100], U[:0]], [Y[:100], Y[:0]])
@@ -306,6 +306,15 @@ def test_errors_name_the_argument_passed(linear_data, mimo_data):
         est.predict(U[500:], U_past=U[:500, :1], Y_past=Y[:500])
     with pytest.raises(ValueError, match=r"^Input U_past\[1\] contains NaN"):
         est.predict(np.stack([U[:10]] * 2), U_past=[U[:50], Ub[:50]], Y_past=[Y[:50]] * 2)
+    # scikit-learn's messages for these say "samples" and print the array
+    with pytest.raises(ValueError, match=r"^U must be 2-D.*U.reshape\(-1, 1\)"):
+        ESNRegressor().fit(U[:, 0], Y[:, 0])
+    with pytest.raises(ValueError, match=r"^U has no steps \(shape \(0, 2\)\)"):
+        ESNRegressor().fit(U[:0], Y[:0])
+    with pytest.raises(ValueError, match=r"^U must be 2-D"):
+        est.predict(U[:10, 0])
+    with pytest.raises(ValueError, match=r"^U_past must be 2-D"):
+        est.predict(U[500:], U_past=U[:500, 0], Y_past=Y[:500])
 
 def test_known_ranges_fix_the_minmax_scaling():
     rng = np.random.default_rng(0)
