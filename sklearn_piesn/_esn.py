@@ -17,7 +17,7 @@ from sklearn.utils.validation import (
 
 from . import _sequences
 from ._envelope import OutputEnvelope, warn_if_far
-from ._free_run import evaluate_free_run, penalised_score
+from ._free_run import evaluate_free_run, penalised_score, predicted_rows_weights
 from ._input_checks import (
     PredictionInputsMixin,
     check_dense_finite,
@@ -426,6 +426,11 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         """Rows of history before a scored block, as fitted."""
         return self._structure.washout
 
+    @property
+    def _score_history(self):
+        """Leading rows of a scored block that are its measured history."""
+        return self._fitted_washout
+
     def _features(self, X, U_s):
         st = self._structure
         return readout_features(X, U_s, st.readout_input, st.fit_intercept)
@@ -733,8 +738,10 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         y : array-like of shape (n_steps,) or (n_steps, n_outputs)
             The measured outputs ``Y`` of the same steps (named ``y`` because
             scikit-learn's scorers pass it by that name).
-        sample_weight : array-like of shape (n_steps - washout,), optional
-            Weights of the predicted rows.
+        sample_weight : array-like of shape (n_steps,) or (n_steps - washout,), optional
+            Weights of the predicted rows, or of every row of ``U`` (as
+            scikit-learn's cross-validation slices them), the history's
+            then unused.
 
         Returns
         -------
@@ -752,7 +759,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         True
         """
         ev = self._evaluate_free_run(U, y)
-        return penalised_score(ev, r2_score, sample_weight=sample_weight)
+        weights = predicted_rows_weights(sample_weight, len(U), len(ev.Y_true))
+        return penalised_score(ev, r2_score, sample_weight=weights)
 
     def _evaluate_free_run(self, U, Y):
         """Validate a scored block once and evaluate its free run and probe."""
@@ -761,10 +769,12 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         if U.ndim != 2:
             raise ValueError("score takes one sequence U of shape (n_steps, n_inputs).")
         Y = self._validate_outputs(Y, (len(U),), "y", "U")
-        if len(U) <= self._fitted_washout:
+        if len(U) <= self._score_history:
             raise ValueError(
-                f"Scoring needs more than washout={self._fitted_washout} steps of U and Y "
-                f"(the first washout rows are history); got {len(U)}."
+                f"Scoring needs more than {self._score_history} steps of U and Y (the first "
+                f"{self._score_history} rows are history: washout={self._fitted_washout}, "
+                f"and at least one where the physics steps from a measured state); got "
+                f"{len(U)}."
             )
         return evaluate_free_run(self, U, Y)
 

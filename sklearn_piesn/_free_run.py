@@ -46,7 +46,8 @@ from sklearn.metrics import (
 )
 from sklearn.utils.validation import _check_sample_weight
 
-__all__ = ["FreeRunEvaluation", "evaluate_free_run", "penalised_score", "PROBE_FACTOR"]
+__all__ = ["FreeRunEvaluation", "evaluate_free_run", "penalised_score", "predicted_rows_weights",
+           "PROBE_FACTOR"]
 
 #: Length of the stability probe, in multiples of the scored block's length.
 PROBE_FACTOR = 10
@@ -193,7 +194,7 @@ def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
     -------
     FreeRunEvaluation
     """
-    w = int(estimator._fitted_washout)
+    w = int(estimator._score_history)
     history = (U[:w], Y[:w]) if w else (None, None)
     Y_pred = estimator._predict(U[w:], *history, validated=True)
     n_probe = (min(max(int(round(probe_factor * (len(U) - w))), MIN_PROBE), MAX_PROBE)
@@ -211,6 +212,43 @@ def evaluate_free_run(estimator, U, Y, *, probe_factor=PROBE_FACTOR):
     clipped = np.clip(probe, env.lo, env.hi)
     outside = env.excess_amount(probe)
     return FreeRunEvaluation(Y[w:], Y_pred, outside, clipped, probe)
+
+
+def predicted_rows_weights(sample_weight, n_steps, n_predicted):
+    """The weights of a scored block's predicted rows.
+
+    Given for the predicted rows, they are returned as they are; given for
+    every row of the block (``n_steps``, as a cross-validation that slices
+    the weights by the fold's rows passes them), the history's are dropped.
+
+    Parameters
+    ----------
+    sample_weight : array-like or None
+    n_steps : int
+        Rows of the scored block, its history included.
+    n_predicted : int
+        Rows predicted after the history.
+
+    Returns
+    -------
+    array-like or None
+
+    Examples
+    --------
+    >>> predicted_rows_weights([1.0, 1.0, 2.0, 3.0], 4, 2)
+    [2.0, 3.0]
+    """
+    if sample_weight is None or np.ndim(sample_weight) != 1:
+        return sample_weight  # None, or a scalar: scikit-learn's check takes them
+    n = len(sample_weight)
+    if n == n_steps and n != n_predicted:
+        return sample_weight[n_steps - n_predicted:]
+    if n != n_predicted:
+        raise ValueError(
+            f"sample_weight has {n} entries; pass one per predicted row ({n_predicted}) "
+            f"or one per step of U ({n_steps}: the first {n_steps - n_predicted}, the "
+            "history's, are then unused).")
+    return sample_weight
 
 
 _SQUARED = {r2_score, mean_squared_error, root_mean_squared_error}

@@ -522,6 +522,13 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     def _uses_physics(self):
         return self.model_choice_.winner.kind != "esn"
 
+    @property
+    def _score_history(self):
+        # the physics steps from the last measured state, so a scored block
+        # starts with one row of history even at washout=0
+        w = self._fitted_washout
+        return max(w, 1) if self._uses_physics else w
+
     def _history_start(self, kind=None, estimated=True):
         """The :class:`HistoryStart` of the winner (``kind=None``) or of the physics alone.
 
@@ -557,7 +564,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             raise ValueError(
                 f"The {self.model_choice_.winner.label} model steps the physics from the "
                 "last measured state: pass the measured history with U_past= and Y_past= "
-                "(at least washout steps of inputs and measured outputs before U).")
+                f"(at least {max(self._fitted_washout, 1)} steps of inputs and measured "
+                "outputs before U).")
         if not validated:
             U_past = self._validate_inputs(U_past, "U_past")
             Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])

@@ -835,12 +835,22 @@ def test_score_checks_its_sample_weight_on_every_path():
     ev = replace(ev, probe_outside=np.ones((3, ev.Y_true.shape[1])))
     assert ev.unstable
     for w, match in ((np.full(n, np.nan), "NaN"), (-np.ones(n), "Negative values"),
-                     (np.ones(n + 20), r"sample_weight\.shape"),
                      (np.zeros(n), "at least one non-zero")):
         with pytest.raises(ValueError, match=match):
             est.score(d.U_test, d.Y_test, sample_weight=w)
         with pytest.raises(ValueError, match=match):
             penalised_score(ev, sample_weight=w)
+    with pytest.raises(ValueError, match=r"sample_weight\.shape"):
+        penalised_score(ev, sample_weight=np.ones(n + 20))
+    # weights of every row of U, as cross-validation slices them by the fold's
+    # rows: the history's 20 are unused
+    w = np.random.default_rng(0).uniform(0.5, 2.0, n + 20)
+    assert est.score(d.U_test, d.Y_test, sample_weight=w) == est.score(
+        d.U_test, d.Y_test, sample_weight=w[20:])
+    assert est.score(d.U_test, d.Y_test, sample_weight=w) != est.score(d.U_test, d.Y_test)
+    with pytest.raises(ValueError, match=r"sample_weight has 85 entries; pass one per "
+                                         r"predicted row \(80\) or one per step of U \(100"):
+        est.score(d.U_test, d.Y_test, sample_weight=np.ones(n + 5))
 
 
 def test_data_far_outside_a_declared_range_warn_naming_the_range():

@@ -351,6 +351,21 @@ def test_several_sequences_hold_out_the_end_of_each():
     assert np.all(np.isfinite(P))
 
 
+def test_a_hybrid_at_washout_zero_scores_after_one_row_of_history():
+    # the physics steps from the last measured state: washout=0 keeps one row
+    d = _leaky_tank()
+    est = _fit(d, washout=0, hybrid="output", correction_ridge=1.0, validation_fraction=0)
+    assert est.model_choice_.winner.kind == "hybrid"
+    U, Y = d.U_test, d.Y_test
+    P = est.predict(U[1:], U_past=U[:1], Y_past=Y[:1])
+    from sklearn.metrics import r2_score
+    assert est.score(U, Y) == pytest.approx(r2_score(Y[1:], P), rel=1e-12)
+    w = np.linspace(1.0, 2.0, len(U))
+    assert est.score(U, Y, sample_weight=w) == est.score(U, Y, sample_weight=w[1:])
+    with pytest.raises(ValueError, match="at least 1 steps of inputs"):
+        est.predict(U)
+
+
 def test_a_failed_fit_leaves_the_estimator_as_it_was():
     d = _leaky_tank()
     est = _fit(d)
