@@ -197,8 +197,18 @@ class _CasadiNamespace:
     def __init__(self):
         import casadi as ca
 
+        symbolic = (ca.SX, ca.MX, ca.DM)
+
         def each(f):
-            return np.frompyfunc(f, 1, 1)
+            elementwise = np.frompyfunc(f, 1, 1)
+
+            def apply(x):
+                # a bare CasADi value (``y[..., 0]`` of a one-state plant)
+                # would pass through its __array_ufunc__, which casadi 3.8
+                # warns about: it takes the CasADi function itself
+                return f(x) if isinstance(x, symbolic) else elementwise(x)
+
+            return apply
 
         self.sqrt, self.exp, self.log = each(ca.sqrt), each(ca.exp), each(ca.log)
         self.sin, self.cos, self.tanh = each(ca.sin), each(ca.cos), each(ca.tanh)

@@ -5,6 +5,7 @@ import doctest
 import pickle
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -324,6 +325,27 @@ def test_namespace_of_float_arrays_is_numpy_and_of_a_tensor_is_torch():
     assert namespace(x, x).name == "numpy"
     assert namespace(x, torch.zeros(2)).name == "torch"
     assert namespace(np.arange(3), x).name == "numpy"
+
+
+def test_casadi_functions_on_a_bare_casadi_value_raise_no_numpy_warning():
+    # a one-state plant's y[..., 0] is a bare CasADi value, which numpy's
+    # ufunc machinery hands to casadi's __array_ufunc__ (a FutureWarning in
+    # casadi 3.8); the namespace calls the CasADi function on it directly
+    ca = pytest.importorskip("casadi")
+    x = ca.SX.sym("x")
+    y = np.array([x, x + 1.0], dtype=object)
+    xp = namespace(y)
+    assert xp.name == "casadi"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for name in ("sqrt", "exp", "log", "sin", "cos", "tanh", "abs", "relu"):
+            f = getattr(xp, name)
+            bare, each = f(x), f(y)
+            fn = ca.Function("f", [x], [bare, each[1]])
+            assert float(fn(0.3)[0]) == pytest.approx(float(ca.Function(
+                "g", [x], [getattr(ca, {"abs": "fabs"}.get(name, name))(x)
+                           if name != "relu" else ca.fmax(x, 0.0)])(0.3)))
+            assert float(fn(0.3)[1]) == pytest.approx(float(fn(1.3)[0]))
 
 
 def test_four_tank_guard_shared_by_simulation_and_residual():
