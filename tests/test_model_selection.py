@@ -264,6 +264,46 @@ def test_grid_search_refuses_time_breaking_cv(seq, cv):
         grid_search(small_esn(), U, Y, param_grid={"ridge": [1e-5]}, cv=cv)
 
 
+def test_a_searched_washout_is_checked_against_the_folds_value_by_value(seq):
+    # one split's history serves one washout: a candidate with a smaller one
+    # would score rows it was trained on
+    from sklearn_piesn.model_selection._common import searched_washouts
+    U, Y = seq
+    cv = ContiguousSplit(500, 200, history=W)
+    with pytest.raises(ValueError, match=r"tries washout=5, .* 15 rows it was trained on"):
+        grid_search(small_esn(), U, Y, param_grid={"washout": [5, W]}, cv=cv)
+    with pytest.raises(ValueError, match="tries washout=5"):
+        optuna_search(small_esn(), U, Y, param_space={"washout": CategoricalDistribution(
+            [5, W])}, cv=cv, n_trials=1)
+    assert searched_washouts([{"washout": [30, 5]}, {"ridge": [1.0]}, {"washout": 5}]) == [5, 30]
+    from optuna.distributions import IntDistribution
+    assert searched_washouts({"washout": IntDistribution(10, 40)}) == [10, 40]
+
+
+@pytest.mark.parametrize("shape", ["list", "3-D"])
+def test_the_search_helpers_refuse_several_sequences_by_name(seq, shape):
+    U, Y = seq
+    U2 = [U[:400], U[400:]] if shape == "list" else np.stack([U[:400], U[400:]])
+    Y2 = [Y[:400], Y[400:]] if shape == "list" else np.stack([Y[:400], Y[400:]])
+    for cv in (None, ContiguousSplit(300, 100, history=W)):
+        with pytest.raises(ValueError, match="U holds several sequences"):
+            grid_search(small_esn(), U2, Y2, param_grid={"ridge": [1e-5]}, cv=cv)
+
+
+def test_a_search_on_frames_raises_no_feature_name_warning(seq):
+    # the probed refit scores the last block as a frame, as it was fitted
+    pd = pytest.importorskip("pandas")
+    U, Y = seq
+    U_df = pd.DataFrame(U, columns=["u"])
+    Y_df = pd.DataFrame(np.asarray(Y).reshape(len(U), -1), columns=["y"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        warnings.filterwarnings("ignore", category=UnstableRefitWarning)
+        search = grid_search(small_esn(), U_df, Y_df, param_grid={"ridge": [1e-6, 1e-4]},
+                             cv=ContiguousSplit(500, 200, history=W))
+    assert list(search.best_estimator_.feature_names_in_) == ["u"]
+
+
 def test_grid_search_default_cv_is_contiguous(seq):
     U, Y = seq
     search = grid_search(small_esn(), U, Y, param_grid={"ridge": [1e-6, 1e-4]})

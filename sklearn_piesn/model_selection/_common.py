@@ -5,6 +5,8 @@ import warnings
 
 import numpy as np
 
+from sklearn.base import clone
+from sklearn.utils import _safe_indexing
 from sklearn.utils.validation import _num_samples
 
 from .._warn import user_stacklevel
@@ -27,19 +29,66 @@ def check_param_names(estimator, names, what):
         )
 
 
-def prepare_cv(cv, estimator, U):
-    """Default to the dissertation's contiguous split and check time order."""
-    if isinstance(U, (list, tuple)) and len(U) and getattr(U[0], "ndim", 0) == 2:
+def _several_sequences(U):
+    if isinstance(U, (list, tuple)) and len(U) and np.ndim(U[0]) == 2:
+        return True
+    return getattr(U, "ndim", None) == 3
+
+
+def searched_washouts(space):
+    """The ``washout`` values a grid or an Optuna space tries (an empty list if none).
+
+    ``space`` is a ``param_grid`` (a dict or a list of dicts of value lists)
+    or a ``param_space`` (a dict of Optuna distributions): an integer
+    distribution gives its two ends, the values between lying within them.
+    """
+    grids = space if isinstance(space, (list, tuple)) else [space or {}]
+    values = []
+    for grid in grids:
+        v = grid.get("washout")
+        if v is None:
+            continue
+        if hasattr(v, "choices"):
+            values.extend(v.choices)
+        elif hasattr(v, "low") and hasattr(v, "high"):
+            values.extend([v.low, v.high])
+        else:
+            values.extend(np.atleast_1d(v).tolist())
+    return sorted({int(w) for w in values})
+
+
+def prepare_cv(cv, estimator, U, washouts=()):
+    """Default to the dissertation's contiguous split and check time order.
+
+    ``washouts``: the values of ``washout`` a search tries; the folds are
+    checked against each (a candidate's ``score`` takes its own washout rows
+    of a fold as history), not only against the template's.
+    """
+    if _several_sequences(U):
         raise ValueError(
-            "The search helpers split one sequence in time; U is a list of "
-            "sequences. Concatenate them only if they are consecutive, or pass an "
-            "explicit list of (train, test) index pairs as cv."
+            "The search helpers split one sequence in time; U holds several sequences "
+            "(a list of them or a 3-D array), and score takes one. Search on one "
+            "sequence (the sequences concatenated only if they are consecutive in "
+            "time), or fit the estimator on all of them with the parameters found."
         )
     n_samples = _num_samples(U)
     if cv is None:
         washout = estimator.get_params().get("washout", 0)
         cv = ContiguousSplit(history=washout)
-    return check_time_cv(cv, n_samples, estimator=estimator)
+    cv = check_time_cv(cv, n_samples, estimator=estimator)
+    for w in washouts:
+        if w == estimator.get_params().get("washout"):
+            continue
+        try:
+            cv = check_time_cv(cv, n_samples, estimator=clone(estimator).set_params(washout=w))
+        except ValueError as exc:
+            raise ValueError(
+                f"The search tries washout={w}, for which the folds do not hold: {exc} "
+                "One split cannot serve several washouts (each scores its own washout "
+                "rows of a fold as history): search once per washout, with history "
+                "equal to it."
+            ) from None
+    return cv
 
 
 #: Candidates tried, best first, when the refit of the best one is unstable.
@@ -85,12 +134,10 @@ def probed_refit(estimator, U, y, cv, ranked, fit_params, first=None):
         When the refit kept is not the best-scored candidate's, and when no
         refit tried is stable.
     """
-    from sklearn.base import clone
-
     if not hasattr(estimator, "_evaluate_free_run") or not ranked:
         return first, ranked[0][0] if ranked else None, ranked[0][1] if ranked else None, []
-    U_arr, y_arr = np.asarray(U), np.asarray(y)
-    block = list(cv.split(U_arr))[-1][1]
+    # sliced as given: a frame stays a frame, as the estimator was fitted on
+    block = list(cv.split(np.asarray(U)))[-1][1]
     rejected, fallback = [], None
     for k, (key, params) in enumerate(ranked[:REFIT_TRIES]):
         if k == 0 and first is not None:
@@ -100,7 +147,8 @@ def probed_refit(estimator, U, y, cv, ranked, fit_params, first=None):
         if fallback is None:
             fallback = (est, key, params)
         try:
-            unstable = est._evaluate_free_run(U_arr[block], y_arr[block]).unstable
+            unstable = est._evaluate_free_run(_safe_indexing(U, block),
+                                              _safe_indexing(y, block)).unstable
         except (ValueError, FloatingPointError):
             unstable = True
         if not unstable:

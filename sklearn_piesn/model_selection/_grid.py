@@ -5,7 +5,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from sklearn.model_selection import GridSearchCV
 
-from ._common import check_param_names, prepare_cv, probed_refit
+from ._common import check_param_names, prepare_cv, probed_refit, searched_washouts
 from ._scoring import resolve_scoring
 from ._spaces import dissertation_grid
 
@@ -117,7 +117,7 @@ def grid_search(estimator, U, y, *, param_grid=None, cv=None, scoring=None, n_jo
     if param_grid is None:
         param_grid = dissertation_grid()
     check_param_grid(estimator, param_grid)
-    cv = prepare_cv(cv, estimator, U)
+    cv = prepare_cv(cv, estimator, U, searched_washouts(param_grid))
     search = GridSearchCV(estimator, param_grid, scoring=resolve_scoring(scoring), n_jobs=n_jobs,
                           refit=refit, cv=cv, verbose=verbose, pre_dispatch=pre_dispatch,
                           error_score=error_score)

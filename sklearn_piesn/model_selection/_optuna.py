@@ -19,7 +19,7 @@ import numpy as np
 from sklearn.base import clone
 from sklearn.utils import check_random_state
 
-from ._common import check_param_names, prepare_cv, probed_refit
+from ._common import check_param_names, prepare_cv, probed_refit, searched_washouts
 from ._scoring import resolve_scoring
 from ._spaces import dissertation_space
 from ._storage import import_optuna, open_storage
@@ -271,7 +271,7 @@ def optuna_search(estimator, U, y, *, param_space=None, n_trials=50, cv=None, sc
             "An in-memory storage cannot be shared by n_jobs > 1 processes; pass "
             "storage=None (a temporary journal file is used), a file path or a URL."
         )
-    cv = prepare_cv(cv, estimator, U)
+    cv = prepare_cv(cv, estimator, U, searched_washouts(space))
     fit_params = dict(fit_params or {})
     if random_state is None or isinstance(random_state, numbers.Integral):
         seed = None if random_state is None else int(random_state)
