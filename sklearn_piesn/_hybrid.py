@@ -137,7 +137,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Unmeasured states are reconstructed along the record by multiple
         shooting and, at prediction, over the measured history.
     state_range : pair (lo, hi) or None, default=None
-        Known range of every state, for the scaling of unmeasured ones.
+        Known range of every state, for the scaling of unmeasured ones (it
+        has no effect, and says so, when every state is measured).
     estimate_parameters : {"auto", True, False}, default="auto"
         Whether to estimate the residual's trainable parameters.
     validation_fraction : float in [0, 0.5), default=0.2
@@ -372,7 +373,13 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         """The physics estimated on the whole record and on its head, and the state scale."""
         obs, n = spec.observed, spec.n_states
         obs_range = check_range(self.output_range, len(obs), "output_range", self.scaling)
-        state_range = check_state_range(self.state_range, n, self.scaling, Y_cat, obs)
+        state_range = check_state_range(self.state_range, n, self.scaling, Y_cat, obs,
+                                        "and it scales the unmeasured states")
+        if state_range is not None and not len(spec.hidden):
+            warnings.warn(
+                "state_range has no effect: every state is measured, and measured states "
+                "are scaled as Y is (by output_range, or by the data); it scales the "
+                "unmeasured states only.", UserWarning, stacklevel=user_stacklevel())
         obs_span = (_span(*obs_range) if obs_range is not None
                     else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
         scale, hidden_known = _state_scale(self, spec, obs_span, state_range)

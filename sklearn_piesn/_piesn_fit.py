@@ -193,7 +193,9 @@ def _physics_stage(est, spec, U_seq, Y_seq, Y_cat, held, n_components):
     obs, hid = spec.observed, spec.hidden
     n_head = held.n_head
     obs_range = check_range(est.output_range, n_obs, "output_range", est.scaling)
-    state_range = check_state_range(est.state_range, n, est.scaling, Y_cat, obs)
+    state_range = check_state_range(est.state_range, n, est.scaling, Y_cat, obs,
+                                    "and it sets the state envelope and the scaling of "
+                                    "the unmeasured states")
     obs_span = (_span(*obs_range) if obs_range is not None
                 else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
     scale, hidden_known = _state_scale(est, spec, obs_span, state_range)

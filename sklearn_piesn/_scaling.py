@@ -106,7 +106,10 @@ def check_range(value, n_columns, name, method, per="column"):
     return lo, hi
 
 
-def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE):
+_FIXES_THE_SCALING = "which fixes the scaling: the reservoir sees it far outside [0, 1]"
+
+
+def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE, why=_FIXES_THE_SCALING):
     """Warn when the data lie far outside a declared ``(lo, hi)`` range.
 
     A declared range fixes the scaling, so data far outside it reach the
@@ -124,6 +127,9 @@ def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE):
         The range's parameter and the data's argument, for the message.
     far : float, default=FAR_OUTSIDE
         0.5, as for predictions.
+    why : str, optional
+        What the range does, for the message (by default: it fixes the
+        scaling of the data).
 
     Examples
     --------
@@ -148,12 +154,11 @@ def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE):
         value = V[:, j].min() if below[j] >= above[j] else V[:, j].max()
         warnings.warn(
             f"{data_name} reaches {value:g} in column {j}, {out[j]:.1f} spans outside "
-            f"{name} ({lo[j]:g}, {hi[j]:g}), which fixes the scaling: the reservoir sees "
-            f"it far outside [0, 1]. Check the range's units, or set {name}=None to "
-            "scale by the data.", UserWarning, stacklevel=user_stacklevel())
+            f"{name} ({lo[j]:g}, {hi[j]:g}), {why}. Check the range's units, or set "
+            f"{name}=None to scale by the data.", UserWarning, stacklevel=user_stacklevel())
 
 
-def check_state_range(value, n_states, method, Y, observed):
+def check_state_range(value, n_states, method, Y, observed, role):
     """:func:`check_range` of ``state_range``, the measured columns checked against ``Y``.
 
     Parameters
@@ -166,6 +171,8 @@ def check_state_range(value, n_states, method, Y, observed):
         The measured states.
     observed : ndarray of int
         The state each column of ``Y`` measures.
+    role : str
+        What the range does in the estimator, for the warning.
 
     Returns
     -------
@@ -175,11 +182,14 @@ def check_state_range(value, n_states, method, Y, observed):
     --------
     >>> import numpy as np
     >>> from sklearn_piesn._scaling import check_state_range
-    >>> lo, hi = check_state_range((0.0, 2.0), 3, "minmax", np.ones((4, 1)), np.array([1]))
+    >>> lo, hi = check_state_range((0.0, 2.0), 3, "minmax", np.ones((4, 1)), np.array([1]),
+    ...                            "and it scales the unmeasured states")
     >>> hi.tolist()
     [2.0, 2.0, 2.0]
     """
     bounds = check_range(value, n_states, "state_range", method, per="state")
     if bounds is not None:
-        warn_if_far_outside(Y, (bounds[0][observed], bounds[1][observed]), "state_range", "Y")
+        # measured states are scaled as Y is: this checks the range's units
+        warn_if_far_outside(Y, (bounds[0][observed], bounds[1][observed]), "state_range", "Y",
+                            why=f"so it is likely in other units than the measurements, {role}")
     return bounds

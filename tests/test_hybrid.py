@@ -909,6 +909,21 @@ def test_an_empty_history_names_u_past():
 
 def test_measured_states_far_outside_a_declared_state_range_warn():
     d = make_four_tank(observed=("h1", "h2"), **SMALL)
-    with pytest.warns(UserWarning, match=r"Y reaches .* spans outside state_range"):
+    with pytest.warns(UserWarning, match=r"Y reaches .* spans outside state_range .*likely in "
+                                         r"other units .* scales the unmeasured states"):
         _fit(d, observed_states=[0, 1], state_range=(0.0, 0.3), validation_fraction=0,
              hybrid="output", correction_ridge=1.0)
+
+
+def test_a_state_range_with_every_state_measured_says_it_has_no_effect():
+    # the hybrid scales measured states as Y is: state_range scales the
+    # unmeasured ones only, so with none it changes nothing, and says so
+    d = _leaky_tank()
+    kw = dict(validation_fraction=0, hybrid="output", correction_ridge=1.0)
+    with pytest.warns(UserWarning, match="state_range has no effect: every state is measured"):
+        est = _fit(d, state_range=(0.0, 0.6), **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        ref = _fit(d, **kw)
+    hist = dict(U_past=d.U_train, Y_past=d.Y_train)
+    np.testing.assert_array_equal(est.predict(d.U_test, **hist), ref.predict(d.U_test, **hist))
