@@ -115,9 +115,12 @@ templates_path = []
 exclude_patterns = ["_build", "generated/*.inc", "**.ipynb_checkpoints", "auto_examples/*.py",
                     "auto_examples/*.ipynb", "auto_examples/*.zip", "auto_examples/*.json",
                     "auto_examples/*.md5", "sg_execution_times.rst"]
+suppress_warnings = []
 if not WITH_GALLERY:
     exclude_patterns.append("auto_examples")
-suppress_warnings = []
+    # the pages' links to the examples have no target in this quick build
+    # (the full build, which CI runs with -W, checks every one of them)
+    suppress_warnings += ["ref.ref", "ref.doc", "toc.excluded", "toc.not_readable"]
 
 html_theme = "pydata_sphinx_theme"
 html_title = f"sklearn-piesn {release}"
