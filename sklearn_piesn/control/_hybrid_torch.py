@@ -66,7 +66,7 @@ def _as_dtype(dtype):
 
 
 class _TorchPhysics:
-    """The :class:`~sklearn_piesn.physics._step.PhysicsStep` of a model, on tensors.
+    r"""The :class:`~sklearn_piesn.physics._step.PhysicsStep` of a model, on tensors.
 
     Explicit schemes: the plant's own step (or ``x - F(x, x, u)``), one
     evaluation.  Implicit ones: the chord iteration of ``predict`` with its
