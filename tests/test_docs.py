@@ -4,6 +4,7 @@ import ast
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,3 +124,21 @@ def test_the_readme_points_a_new_plant_to_its_residual_page():
     assert example and (ROOT / example).is_file()
     # before the feature list, next to the usage a newcomer reads first
     assert readme.index(target) < readme.index("- `ESNRegressor`")
+
+
+def test_the_hybrid_pages_example_and_its_exports_run_as_written():
+    # the user guide's hybrid page: a leak the equations lack, corrected by
+    # the network, then the same model exported to torch and CasADi
+    pytest.importorskip("casadi")
+    using, loop = _rst_blocks(ROOT / "docs" / "user_guide" / "hybrid.rst")
+    ns = {}
+    exec(compile(using, "hybrid.rst", "exec"), ns)  # noqa: S102
+    mse = {k: float(((ns[k] - ns["Y_new"]) ** 2).mean()) for k in ("Y_hat", "Y_phys")}
+    assert mse["Y_hat"] < 0.1 * mse["Y_phys"], mse  # the page says 0.0015 against 0.093
+    assert ns["est"].model_choice_.winner.label == "full hybrid (ridge 1e-05)"
+    parts = ns["parts"]
+    assert abs(parts.physics + parts.correction - ns["Y_hat"]).max() < 1e-12
+    exec(compile(loop, "hybrid.rst", "exec"), ns)  # noqa: S102
+    ref = ns["Y_hat"][:300]
+    assert abs(ns["Y_torch"].detach().numpy() - ref).max() < 1e-8
+    assert abs(np.array(ns["Y_casadi"]) - ref).max() < 1e-8
