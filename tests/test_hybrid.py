@@ -850,7 +850,8 @@ def test_scoring_data_frames_raises_no_feature_name_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         score = est.score(U_t, Y_t)
-    assert score == est.score(d.U_test, d.Y_test)
+    with pytest.warns(UserWarning, match="valid feature names"):  # scikit-learn's, for arrays
+        assert score == est.score(d.U_test, d.Y_test)
 
 
 def test_the_components_have_the_shape_of_the_prediction():
@@ -921,7 +922,7 @@ def test_a_state_range_with_every_state_measured_says_it_has_no_effect():
     d = _leaky_tank()
     kw = dict(validation_fraction=0, hybrid="output", correction_ridge=1.0)
     with pytest.warns(UserWarning, match="state_range has no effect: every state is measured"):
-        est = _fit(d, state_range=(0.0, 0.6), **kw)
+        est = _fit(d, state_range=(0.0, 12.0), **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         ref = _fit(d, **kw)
