@@ -26,7 +26,8 @@ from sklearn_piesn._experiments._published import (
 from sklearn_piesn._experiments._runs import physics_alone, recording
 from sklearn_piesn._experiments._runtime import euler_rollout
 from sklearn_piesn._experiments._search import QUICK_GRID, grid_search_esn
-from sklearn_piesn._experiments._verdict import REDUCTION_POINTS, VALUE_FACTOR, checks, verdict
+from sklearn_piesn._experiments._verdict import (REDUCTION_POINTS, VALUE_FACTOR, checks,
+                                                 physics_floor, verdict)
 
 matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
@@ -161,6 +162,20 @@ def test_verdict_names_counts_and_the_physics_floor():
     last = " ".join(lines[-1].split())  # one wrapped line
     assert last.startswith("physics alone: t c test MSE 0 against 0.4 cm^2")
     assert last.endswith("the networks do not beat the physics they are given.")
+    assert any("Read this first" in line for line in lines)  # 2 worse: where it is explained
+
+
+def test_the_physics_floor_calls_two_errors_at_rounding_a_tie():
+    # data made by the physics' own steps: physics 0 and a hybrid at 1e-31
+    # against an ESN at 8.6 are both exact, and neither beats the other
+    rows = [dict(_row(8.6, 0.1), model="ESN"), dict(_row(1.06e-31, 0.1), model="hybrid")]
+    phys = dict(rows[0], model=PHYSICS_ALONE, mean=0.0, published=math.nan)
+    last = " ".join(physics_floor(rows + [phys])[-1].split())
+    assert last.endswith("for the best network (hybrid): a tie: both are exact to rounding "
+                         "(below 1e-20 of the ESN's MSE).")
+    rows[1]["mean"] = 1e-6  # a real error, if a small one, is not a tie
+    last = " ".join(physics_floor(rows + [phys])[-1].split())
+    assert last.endswith("do not beat the physics they are given.")
 
 
 def test_published_values_agree_with_the_dissertations_own_relations():

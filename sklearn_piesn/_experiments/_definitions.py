@@ -86,7 +86,11 @@ COMMON_NOTES = [
     "fixed as in eq. 31 or self-adaptive as in eq. 37, has nothing to act on). "
     "'..., Alg. 1 (L-BFGS)' or '(Adam)' = the dissertation's Algorithm 1 "
     "(PhysicsLossESNRegressor): start from the ESN's readout (pretraining='ridge') and "
-    "refine it with the dissertation's optimizer and that row's loss weighting.",
+    "refine it with the dissertation's optimizer and that row's loss weighting. hybrid = "
+    "HybridESNRegressor: the same physics steps every prediction and the network learns only "
+    "what it misses; its fit compares the ESN, the physics alone and the hybrids on held-out "
+    "stretches of the training data and keeps the simplest model the data support (with "
+    "exact physics, a correction that is zero to rounding).",
     "published = the dissertation's number for the model of that name; the default and the "
     "Algorithm 1 row are both compared with it. reduction vs ESN = 100 (1 - MSE / MSE of the "
     "ESN), of the means: positive when the model beats the ESN (the dissertation prints it "

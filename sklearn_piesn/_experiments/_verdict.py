@@ -29,6 +29,13 @@ REDUCTION_POINTS = 10.0
 #: Quantities whose published values are checked, and whether larger is better.
 CHECKED = {"MSE": False, "speed-up": True}
 OUTCOMES = ("reproduced", "better", "worse", "not measured")
+#: Test MSEs below this fraction of the ESN's are both exact to rounding: a tie.
+EXACT_FRACTION = 1e-20
+#: Where the verdict's "worse" counts are explained.
+READ_FIRST = ("read docs/results.rst, 'Read this first', before quoting these: the package "
+              "reproduces the dissertation's reductions against the ESN on some settings, "
+              "not its absolute errors (on fig. 35, the four-tank, they are 6 to 170 times the "
+              "published ones).")
 
 
 @dataclass(frozen=True)
@@ -167,6 +174,9 @@ def verdict(rows, width=100):
             f"ESN within {REDUCTION_POINTS:g} percentage points); "
             + ", ".join(f"{counts[o]} {o}" for o in OUTCOMES[1:]) + ".")
     lines = [head]
+    if counts["worse"]:
+        lines.append(textwrap.fill(READ_FIRST, width, initial_indent="  ",
+                                   subsequent_indent="    "))
     for outcome in OUTCOMES:
         items = [c.describe() for c in cs if c.outcome == outcome]
         if items:
@@ -208,11 +218,19 @@ def physics_floor(rows, width=100):
         best = min(nets, key=lambda r: r["mean"])
         unit = phys[0].get("unit", "")
         unit = f" {unit}" if unit and unit != "dimensionless" else ""
-        beats = best["mean"] < phys[0]["mean"]
+        esn = [r["mean"] for r in nets if r["model"] == "ESN"]
+        exact = EXACT_FRACTION * (esn[0] if esn else 1.0)
+        if max(best["mean"], phys[0]["mean"]) <= exact:
+            # the data were made by the physics' own steps: both reproduce them
+            # to rounding, and which of two rounding errors is smaller means nothing
+            how = ("a tie: both are exact to rounding (below "
+                   f"{EXACT_FRACTION:g} of the ESN's MSE).")
+        elif best["mean"] < phys[0]["mean"]:
+            how = "the networks beat the physics they are given."
+        else:
+            how = "the networks do not beat the physics they are given."
         out.append(textwrap.fill(
             f"physics alone: {table} {condition} test MSE {_num(phys[0]['mean'])} against "
-            f"{_num(best['mean'])}{unit} for the best network ({best['model']}): the networks "
-            + ("beat the physics they are given." if beats
-               else "do not beat the physics they are given."),
+            f"{_num(best['mean'])}{unit} for the best network ({best['model']}): {how}",
             width, initial_indent="  ", subsequent_indent="    "))
     return out
