@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from sklearn_piesn import ESNRegressor, HybridESNRegressor
+from sklearn_piesn import ESNRegressor, HybridESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn._experiments._mismatch_setup import FourTankWithLeaks
 from sklearn_piesn._experiments._rig import rig_run
 from sklearn_piesn._rollout import solve_forward
@@ -928,3 +928,25 @@ def test_a_state_range_with_every_state_measured_says_it_has_no_effect():
         ref = _fit(d, **kw)
     hist = dict(U_past=d.U_train, Y_past=d.Y_train)
     np.testing.assert_array_equal(est.predict(d.U_test, **hist), ref.predict(d.U_test, **hist))
+
+
+def _numpy_residual(y_next, y, u):
+    return np.asarray(y_next) - np.asarray(y)
+
+
+@pytest.mark.parametrize("cls", [HybridESNRegressor, PhysicsInformedESNRegressor])
+def test_a_residual_written_in_numpy_is_refused_by_name_and_the_model_is_kept(cls):
+    # torch's own "Can't call numpy() on Tensor that requires grad" named
+    # neither the parameter nor the cure
+    d = _leaky_tank()
+    est = cls(n_reservoir=30, residual=FourTank().residual(d.dt), random_state=0)
+    colloc = {} if cls is HybridESNRegressor else dict(u_colloc=[d.U_test])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(d.U_train, d.Y_train, **colloc)
+    before = est.predict(d.U_test[:20], U_past=d.U_train, Y_past=d.Y_train)
+    est.set_params(residual=_numpy_residual)
+    with pytest.raises(TypeError, match=r"residual must work on torch tensors.*namespace"):
+        est.fit(d.U_train, d.Y_train, **colloc)
+    est.set_params(residual=FourTank().residual(d.dt))
+    assert_array_equal(est.predict(d.U_test[:20], U_past=d.U_train, Y_past=d.Y_train), before)

@@ -122,7 +122,21 @@ class PhysicsInputsMixin:
         xn_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
         x_t = torch.as_tensor(x, dtype=dtype).requires_grad_(True)
         u_t = torch.tensor(U_cat[:n], dtype=dtype)  # a copy: U may be a read-only memmap
-        r = residual_rows(self.residual(xn_t, x_t, u_t), n)
+        try:
+            out = self.residual(xn_t, x_t, u_t)
+        except (RuntimeError, TypeError) as err:
+            if "numpy" not in str(err):
+                raise
+            # torch's own message names neither the residual nor the cure
+            raise TypeError(
+                "residual must work on torch tensors: it is called with tensors that "
+                "require gradients (the physics loss and the parameter estimation "
+                f"differentiate it), and it turned one into a numpy array ({err}). Write "
+                "it with torch operations, or with sklearn_piesn.systems.namespace's "
+                "functions (xp.sqrt, xp.stack, ...), which work on numpy arrays, torch "
+                "tensors and CasADi symbols alike; ODEPlant(rhs).residual(dt) builds the "
+                "residual from such a right-hand side.") from err
+        r = residual_rows(out, n)
         if self.observed_states is not None and r.shape[1] != spec.n_states:
             raise ValueError(
                 f"residual returned {r.shape[1]} components per row but covers "
