@@ -153,10 +153,14 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         The hybrid variant; "auto" lets the rule try the output, full and
         parallel hybrids (the input hybrid, which has no physics backbone, was
         the worst model wherever it won in the mismatch study; it is tried
-        only by name).
+        only by name).  A variant named here is the only hybrid the rule
+        tries, beside the ESN and the physics alone, which it may still
+        choose; with ``validation_fraction=0`` it is the model.
     correction_ridge : float or "auto", default="auto"
         Ridge of the correction readout; "auto" lets the rule try
-        ``1e-6 ... 1e4``.
+        ``1e-6 ... 1e4``.  A number fixes it for every hybrid the rule tries
+        (the rule may still choose the ESN or the physics alone, unless
+        ``validation_fraction=0``).
     collocation_weight : float >= 0, default=0.0
         Weight :math:`w` of the physics loss over the collocation inputs
         passed to :meth:`fit`.  The physics alone continues the record over
@@ -179,7 +183,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
     Attributes
     ----------
-    model_choice_ : ModelChoice
+    model_choice_ : :class:`~sklearn_piesn.model_selection.ModelChoice`
         The winner (``winner.kind`` is ``"hybrid"``, ``"physics"`` or
         ``"esn"``), every candidate's held-out scores, the rule, and where
         free runs start after a history (``start``: the last measured state,
@@ -366,7 +370,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if winner.kind != "hybrid":
             warnings.warn(
                 f"The rule chose {winner.label}, not a hybrid: {RULE}. Scores (best of "
-                f"each kind): {choice.summary()}. See model_choice_.",
+                f"each kind; '>=': a lower bound, the probe not run): {choice.summary()}. "
+                "See model_choice_.",
                 ModelChoiceWarning, stacklevel=user_stacklevel())
 
     def _physics_fits(self, spec, U_seq, Y_seq, Y_cat, split):

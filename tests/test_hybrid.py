@@ -396,6 +396,27 @@ def test_one_standard_error_rule_prefers_the_simpler_model():
     assert choose([physics, replace_score(hyb, 0.5)]).winner.kind == "hybrid"
 
 
+def test_the_choice_keeps_each_candidates_bar_and_the_winner_is_the_simplest_under_it():
+    rng = np.random.default_rng(3)
+    noise = rng.normal(1.0, 0.2, 200)
+    slightly = noise - 0.005 + np.repeat([0.1, -0.1] * 5, 20)
+    errors = np.stack([noise, slightly])
+    cands = [CandidateScore("physics (estimated)", "physics", "estimated", None,
+                            float(noise.mean()), 0.0),
+             CandidateScore("output hybrid", "hybrid", "output", 1e-4,
+                            float(slightly.mean()), 0.0)]
+    choice = choose(cands, step_errors=errors)
+    best = slightly.mean()
+    # the bar: the best score plus the larger of the paired and the best's own SE
+    expected = [best + max(standard_error(e - slightly), standard_error(slightly))
+                for e in errors]
+    assert_allclose(choice.bars, expected, rtol=1e-12)
+    within = [c for c, b in zip(choice.candidates, choice.bars) if c.score <= b]
+    assert choice.winner is cands[0] and cands[0] in within
+    # without per-step errors there is no bar: the lowest score won outright
+    assert choose(cands).bars == ()
+
+
 def test_a_hair_within_the_best_scores_own_error_is_no_evidence():
     # Every candidate at the noise floor: the estimated physics differs from
     # the best hybrid by a hair, consistently (paired standard error tiny),

@@ -20,6 +20,9 @@ free run continuing from the measured rows before it.
 - :func:`make_free_run_scorer`: free-run versions of any metric;
   :func:`make_physics_scorer`: how closely a PI-ESN's free run follows the
   physics, for choosing its hyperparameters without more measured data.
+- :class:`ModelChoice`, :class:`CandidateScore`: what the hybrid's own
+  selection chose and every score that decided
+  (:attr:`~sklearn_piesn.HybridESNRegressor.model_choice_`).
 """
 
 from ._grid import grid_search
@@ -27,6 +30,7 @@ from ._optuna import optuna_search
 from ._scoring import make_free_run_scorer, make_physics_scorer
 from ._spaces import dissertation_grid, dissertation_space, recommended_grid, recommended_space
 from ._split import ContiguousSplit, ForwardChainingSplit, check_time_cv
+from ..training._rule import CandidateScore, ModelChoice
 
 __all__ = [
     "ContiguousSplit",
@@ -40,4 +44,6 @@ __all__ = [
     "optuna_search",
     "make_free_run_scorer",
     "make_physics_scorer",
+    "ModelChoice",
+    "CandidateScore",
 ]

@@ -95,22 +95,40 @@ _VARIANT_ORDER = ("output", "parallel", "full", "input")
 
 @dataclass(frozen=True)
 class CandidateScore:
-    """One candidate's held-out score.
+    r"""One candidate's held-out score, as :func:`choose` compares it.
 
-    Attributes
+    The rule's score of a candidate is :math:`E = E_{held} + E_{probe}`: the
+    normalised mean squared error of its free run over the held-out blocks,
+    :math:`E_{held} = \frac{1}{n_y} \sum_j \frac{1}{n c_j^2} \sum_n
+    (\hat y_{n,j} - y_{n,j})^2` with :math:`c_j` the span of output ``j``,
+    plus what its stability probe's steps outside the plant's envelope are
+    charged (:func:`penalised_error`).  Each field is an attribute of the
+    same name (the record is frozen).
+
+    Parameters
     ----------
     name : str
         E.g. ``"ESN"``, ``"physics (estimated)"``, ``"output hybrid"``.
     kind : {"esn", "physics", "hybrid"}
+        What the candidate is.
     variant : str or None
         The hybrid variant; for ``kind="physics"`` ``"user"`` or
         ``"estimated"``.
     ridge : float or None
         The readout's ridge (None for the physics alone).
     held_out_error : float
-        Normalised mean squared error of the held-out free run.
+        :math:`E_{held}`, normalised mean squared error of the held-out free
+        run.
     probe_penalty : float
-        What the probe's steps outside the envelope add to it.
+        :math:`E_{probe}`, what the probe's steps outside the envelope add;
+        NaN where the probe was not run.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.model_selection import CandidateScore
+    >>> c = CandidateScore("output hybrid", "hybrid", "output", 1e-4, 0.001, 0.0)
+    >>> c.label, c.score
+    ('output hybrid (ridge 0.0001)', 0.001)
     """
 
     name: str
@@ -122,7 +140,14 @@ class CandidateScore:
 
     @property
     def probed(self):
-        """Whether the probe ran (not needed when the held-out error alone lost)."""
+        """Whether the probe ran (not needed when the held-out error alone lost).
+
+        Examples
+        --------
+        >>> from sklearn_piesn.model_selection import CandidateScore
+        >>> CandidateScore("ESN", "esn", None, 1e-5, 0.3, float("nan")).probed
+        False
+        """
         return not np.isnan(self.probe_penalty)
 
     @property
@@ -130,12 +155,25 @@ class CandidateScore:
         """``held_out_error + probe_penalty``: what the rule compares.
 
         Unprobed, the held-out error alone: a lower bound of the score.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.model_selection import CandidateScore
+        >>> CandidateScore("ESN", "esn", None, 1e-5, 0.25, 0.5).score
+        0.75
         """
         return self.held_out_error + (self.probe_penalty if self.probed else 0.0)
 
     @property
     def label(self):
-        """The name with the ridge, for tables and warnings."""
+        """The name with the ridge, for tables and warnings.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.model_selection import CandidateScore
+        >>> CandidateScore("physics (user)", "physics", "user", None, 0.1, 0.0).label
+        'physics (user)'
+        """
         return self.name if self.ridge is None else f"{self.name} (ridge {self.ridge:g})"
 
 
@@ -143,7 +181,10 @@ class CandidateScore:
 class ModelChoice:
     """Which model a fit uses, and the scores that decided.
 
-    Attributes
+    :attr:`~sklearn_piesn.HybridESNRegressor.model_choice_` holds one; each
+    field is an attribute of the same name (the record is frozen).
+
+    Parameters
     ----------
     winner : CandidateScore
         The model used (refitted on the whole record).
@@ -165,10 +206,19 @@ class ModelChoice:
         (:func:`~sklearn_piesn.training._hybrid_fit.choose_start`).  Empty
         without validation, and where the measurements show no noise (the
         measured start is then exact).
+    bars : tuple of float
+        Per candidate, in the order of ``candidates``, the score it had to
+        reach to count as within one standard error of the best: the best
+        score plus the standard error of the candidate's per-step difference
+        to the best (at least the best's own), and at least
+        :data:`EXACT_SCORE`.  The winner is the simplest candidate with
+        ``score <= bar``.  Empty where no standard error was computed (no
+        validation, or the lowest score won outright).
 
     Examples
     --------
-    >>> from sklearn_piesn.training._rule import CandidateScore, choose
+    >>> from sklearn_piesn.model_selection import CandidateScore
+    >>> from sklearn_piesn.training._rule import choose
     >>> esn = CandidateScore("ESN", "esn", None, 1e-5, 0.02, 0.0)
     >>> hyb = CandidateScore("output hybrid", "hybrid", "output", 1e-4, 0.001, 0.0)
     >>> choose([esn, hyb]).winner.name
@@ -181,15 +231,56 @@ class ModelChoice:
     rule: str = RULE
     start: str = "measured"
     start_scores: tuple = ()
+    bars: tuple = ()
 
     def best(self, kind, variant=None):
-        """The best-scoring candidate of a kind (and variant), or None."""
+        """The best-scoring candidate of a kind (and variant), or None.
+
+        Parameters
+        ----------
+        kind : {"esn", "physics", "hybrid"}
+            The candidates' :attr:`CandidateScore.kind`.
+        variant : str, optional
+            And their variant (``"user"``, ``"estimated"``, ``"output"``, ...).
+
+        Returns
+        -------
+        CandidateScore or None
+            The lowest :attr:`CandidateScore.score` among them.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.model_selection import CandidateScore, ModelChoice
+        >>> a = CandidateScore("output hybrid", "hybrid", "output", 1e-4, 0.002, 0.0)
+        >>> b = CandidateScore("full hybrid", "hybrid", "full", 1e-4, 0.001, 0.0)
+        >>> ModelChoice(b, (a, b), True).best("hybrid").name
+        'full hybrid'
+        """
         pool = [c for c in self.candidates
                 if c.kind == kind and (variant is None or c.variant == variant)]
         return min(pool, key=lambda c: c.score) if pool else None
 
     def summary(self):
-        """A line per kind: the best candidate of each and its score."""
+        """A line per kind: the best candidate of each and its score.
+
+        A score written ``>= x`` is a lower bound: that candidate's held-out
+        error alone already lost, so its stability probe, which can only add
+        to the score, was not run.
+
+        Returns
+        -------
+        str
+            ``"label: score; ..."`` for the ESN, the physics alone with the
+            user's and the estimated parameters, and the best hybrid.
+
+        Examples
+        --------
+        >>> from sklearn_piesn.model_selection import CandidateScore, ModelChoice
+        >>> esn = CandidateScore("ESN", "esn", None, 1e-5, 0.02, float("nan"))
+        >>> hyb = CandidateScore("output hybrid", "hybrid", "output", 1e-4, 0.001, 0.0)
+        >>> ModelChoice(hyb, (esn, hyb), True).summary()
+        'ESN (ridge 1e-05): >= 0.02; output hybrid (ridge 0.0001): 0.001'
+        """
         rows = []
         for kind, variant in [("esn", None), ("physics", "user"), ("physics", "estimated"),
                               ("hybrid", None)]:
@@ -323,7 +414,8 @@ def choose(candidates, penalty=None, step_errors=None, min_block=1):
     within = [i for i, c in enumerate(candidates)
               if c.probed and np.isfinite(c.score) and c.score <= bar[i]]
     winner = min(within, key=lambda i: (simplicity(candidates[i]), i))
-    return ModelChoice(candidates[winner], tuple(candidates), True)
+    return ModelChoice(candidates[winner], tuple(candidates), True,
+                       bars=tuple(float(b) for b in bar))
 
 
 def penalised_error(Y, Y_pred, probe, lo, hi, probe_lo=None, probe_hi=None):
