@@ -577,7 +577,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 f"The {self.model_choice_.winner.label} model steps the physics from the "
                 "last measured state: pass the measured history with U_past= and Y_past= "
                 f"(at least {max(self._fitted_washout, 1)} steps of inputs and measured "
-                "outputs before U).")
+                "outputs before U). A scorer named by string (scoring="
+                "'neg_mean_squared_error') calls predict without one: score with est.score "
+                "or sklearn_piesn.model_selection.make_free_run_scorer, which take the "
+                "fold's first rows as the history.")
         if not validated:
             U_past = self._validate_inputs(U_past, "U_past")
             Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])

@@ -971,3 +971,25 @@ def test_a_residual_written_in_numpy_is_refused_by_name_and_the_model_is_kept(cl
         est.fit(d.U_train, d.Y_train, **colloc)
     est.set_params(residual=FourTank().residual(d.dt))
     assert_array_equal(est.predict(d.U_test[:20], U_past=d.U_train, Y_past=d.Y_train), before)
+
+
+def test_a_string_scorer_is_told_to_use_the_free_run_scorer_which_works():
+    # scikit-learn's string scorers call predict(U) with no history, which a
+    # model that steps the physics cannot start from
+    from sklearn.metrics import mean_squared_error
+    from sklearn.model_selection import cross_val_score
+
+    from sklearn_piesn.model_selection import ContiguousSplit, make_free_run_scorer
+    d = _leaky_tank()
+    est = HybridESNRegressor(n_reservoir=40, washout=30, residual=FourTank().residual(d.dt),
+                             validation_fraction=0, hybrid="output", correction_ridge=1.0,
+                             input_range=d.input_range, output_range=d.output_range,
+                             random_state=0)
+    cv = ContiguousSplit(n_val=0.25)
+    with pytest.raises(ValueError, match="make_free_run_scorer"):
+        cross_val_score(est, d.U_train, d.Y_train, cv=cv, scoring="neg_mean_squared_error",
+                        error_score="raise")
+    scorer = make_free_run_scorer(mean_squared_error, greater_is_better=False)
+    scores = cross_val_score(est, d.U_train, d.Y_train, cv=cv, scoring=scorer,
+                             error_score="raise")
+    assert np.all(np.isfinite(scores)) and np.all(scores < 0)
