@@ -738,10 +738,11 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         y : array-like of shape (n_steps,) or (n_steps, n_outputs)
             The measured outputs ``Y`` of the same steps (named ``y`` because
             scikit-learn's scorers pass it by that name).
-        sample_weight : array-like of shape (n_steps,) or (n_steps - washout,), optional
-            Weights of the predicted rows, or of every row of ``U`` (as
-            scikit-learn's cross-validation slices them), the history's
-            then unused.
+        sample_weight : array-like of shape (n_steps,) or (n_predicted,), optional
+            Weights of the predicted rows (``n_predicted = n_steps -
+            washout``; a hybrid that steps the physics keeps at least one row
+            of history), or of every row of ``U`` (as scikit-learn's
+            cross-validation slices them), the history's then unused.
 
         Returns
         -------
@@ -770,11 +771,12 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
             raise ValueError("score takes one sequence U of shape (n_steps, n_inputs).")
         Y = self._validate_outputs(Y, (len(U),), "y", "U")
         if len(U) <= self._score_history:
+            why = f"washout={self._fitted_washout}"
+            if self._score_history > self._fitted_washout:
+                why += ", and at least one where the physics steps from a measured state"
             raise ValueError(
                 f"Scoring needs more than {self._score_history} steps of U and Y (the first "
-                f"{self._score_history} rows are history: washout={self._fitted_washout}, "
-                f"and at least one where the physics steps from a measured state); got "
-                f"{len(U)}."
+                f"{self._score_history} rows are history: {why}); got {len(U)}."
             )
         return evaluate_free_run(self, U, Y)
 

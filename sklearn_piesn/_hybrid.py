@@ -573,11 +573,12 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         block's), as in :meth:`ESNRegressor._history`.
         """
         if U_past is None or Y_past is None:
+            n_history = max(self._fitted_washout, 1)
             raise ValueError(
                 f"The {self.model_choice_.winner.label} model steps the physics from the "
                 "last measured state: pass the measured history with U_past= and Y_past= "
-                f"(at least {max(self._fitted_washout, 1)} steps of inputs and measured "
-                "outputs before U). A scorer named by string (scoring="
+                f"(at least {n_history} step{'s' if n_history > 1 else ''} of inputs and "
+                "measured outputs before U). A scorer named by string (scoring="
                 "'neg_mean_squared_error') calls predict without one: score with est.score "
                 "or sklearn_piesn.model_selection.make_free_run_scorer, which take the "
                 "fold's first rows as the history.")

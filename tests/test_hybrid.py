@@ -362,8 +362,18 @@ def test_a_hybrid_at_washout_zero_scores_after_one_row_of_history():
     assert est.score(U, Y) == pytest.approx(r2_score(Y[1:], P), rel=1e-12)
     w = np.linspace(1.0, 2.0, len(U))
     assert est.score(U, Y, sample_weight=w) == est.score(U, Y, sample_weight=w[1:])
-    with pytest.raises(ValueError, match="at least 1 steps of inputs"):
+    with pytest.raises(ValueError, match="at least 1 step of inputs"):
         est.predict(U)
+    with pytest.raises(ValueError, match=r"washout=0, and at least one where the physics"):
+        est.score(U[:1], Y[:1])
+
+
+def test_a_plain_esn_too_short_to_score_names_its_washout_alone():
+    d = _leaky_tank()
+    esn = ESNRegressor(n_reservoir=30, washout=20, random_state=0).fit(d.U_train, d.Y_train)
+    with pytest.raises(ValueError, match=r"history: washout=20\); got 10") as info:
+        esn.score(d.U_test[:10], d.Y_test[:10])
+    assert "physics" not in str(info.value)
 
 
 def test_a_failed_fit_leaves_the_estimator_as_it_was():
