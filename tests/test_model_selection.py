@@ -275,9 +275,16 @@ def test_a_searched_washout_is_checked_against_the_folds_value_by_value(seq):
     with pytest.raises(ValueError, match="tries washout=5"):
         optuna_search(small_esn(), U, Y, param_space={"washout": CategoricalDistribution(
             [5, W])}, cv=cv, n_trials=1)
-    assert searched_washouts([{"washout": [30, 5]}, {"ridge": [1.0]}, {"washout": 5}]) == [5, 30]
+    assert searched_washouts([{"washout": [30, 5]}, {"ridge": [1.0]}, {"washout": 5}]) == [
+        ("washout", 5), ("washout", 30)]
     from optuna.distributions import IntDistribution
-    assert searched_washouts({"washout": IntDistribution(10, 40)}) == [10, 40]
+    assert searched_washouts({"washout": IntDistribution(10, 40)}) == [
+        ("washout", 10), ("washout", 40)]
+    # an estimator inside a pipeline: the same check, under the step's name
+    from sklearn.pipeline import Pipeline
+    pipe = Pipeline([("esn", small_esn())])
+    with pytest.raises(ValueError, match=r"tries esn__washout=5, .* 15 rows it was trained on"):
+        grid_search(pipe, U, Y, param_grid={"esn__washout": [5, W]}, cv=cv)
 
 
 @pytest.mark.parametrize("shape", ["list", "3-D"])

@@ -36,31 +36,41 @@ def _several_sequences(U):
 
 
 def searched_washouts(space):
-    """The ``washout`` values a grid or an Optuna space tries (an empty list if none).
+    """The washouts a grid or an Optuna space tries: ``(name, value)`` pairs, sorted.
 
     ``space`` is a ``param_grid`` (a dict or a list of dicts of value lists)
     or a ``param_space`` (a dict of Optuna distributions): an integer
     distribution gives its two ends, the values between lying within them.
+    The parameter is ``washout``, or ``step__washout`` for an estimator
+    inside a pipeline.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.model_selection._common import searched_washouts
+    >>> searched_washouts([{"washout": [30, 5]}, {"esn__washout": [10]}])
+    [('esn__washout', 10), ('washout', 5), ('washout', 30)]
     """
     grids = space if isinstance(space, (list, tuple)) else [space or {}]
-    values = []
+    values = set()
     for grid in grids:
-        v = grid.get("washout")
-        if v is None:
-            continue
-        if hasattr(v, "choices"):
-            values.extend(v.choices)
-        elif hasattr(v, "low") and hasattr(v, "high"):
-            values.extend([v.low, v.high])
-        else:
-            values.extend(np.atleast_1d(v).tolist())
-    return sorted({int(w) for w in values})
+        for name, v in grid.items():
+            if name != "washout" and not name.endswith("__washout"):
+                continue
+            if hasattr(v, "choices"):
+                found = v.choices
+            elif hasattr(v, "low") and hasattr(v, "high"):
+                found = [v.low, v.high]
+            else:
+                found = np.atleast_1d(v).tolist()
+            values.update((name, int(w)) for w in found)
+    return sorted(values)
 
 
 def prepare_cv(cv, estimator, U, washouts=()):
     """Default to the dissertation's contiguous split and check time order.
 
-    ``washouts``: the values of ``washout`` a search tries; the folds are
+    ``washouts``: the ``(name, value)`` washouts a search tries
+    (:func:`searched_washouts`); the folds are
     checked against each (a candidate's ``score`` takes its own washout rows
     of a fold as history), not only against the template's.
     """
@@ -76,14 +86,16 @@ def prepare_cv(cv, estimator, U, washouts=()):
         washout = estimator.get_params().get("washout", 0)
         cv = ContiguousSplit(history=washout)
     cv = check_time_cv(cv, n_samples, estimator=estimator)
-    for w in washouts:
-        if w == estimator.get_params().get("washout"):
+    params = estimator.get_params(deep=True)
+    for name, w in washouts:
+        if w == params.get(name):
             continue
         try:
-            cv = check_time_cv(cv, n_samples, estimator=clone(estimator).set_params(washout=w))
+            cv = check_time_cv(cv, n_samples,
+                               estimator=clone(estimator).set_params(**{name: w}))
         except ValueError as exc:
             raise ValueError(
-                f"The search tries washout={w}, for which the folds do not hold: {exc} "
+                f"The search tries {name}={w}, for which the folds do not hold: {exc} "
                 "One split cannot serve several washouts (each scores its own washout "
                 "rows of a fold as history): search once per washout, with history "
                 "equal to it."
