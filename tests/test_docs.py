@@ -140,5 +140,6 @@ def test_the_hybrid_pages_example_and_its_exports_run_as_written():
     assert abs(parts.physics + parts.correction - ns["Y_hat"]).max() < 1e-12
     exec(compile(loop, "hybrid.rst", "exec"), ns)  # noqa: S102
     ref = ns["Y_hat"][:300]
-    assert abs(ns["Y_torch"].detach().numpy() - ref).max() < 1e-8
-    assert abs(np.array(ns["Y_casadi"]) - ref).max() < 1e-8
+    # the page says 1e-13 (2.8e-14 measured): the same arithmetic, in another order
+    assert abs(ns["Y_torch"].detach().numpy() - ref).max() < 1e-11
+    assert abs(np.array(ns["Y_casadi"]) - ref).max() < 1e-11

@@ -223,8 +223,8 @@ def physics_floor(rows, width=100):
         if max(best["mean"], phys[0]["mean"]) <= exact:
             # the data were made by the physics' own steps: both reproduce them
             # to rounding, and which of two rounding errors is smaller means nothing
-            how = ("a tie: both are exact to rounding (below "
-                   f"{EXACT_FRACTION:g} of the ESN's MSE).")
+            of = "of the ESN's MSE" if esn else "in the table's unit"
+            how = f"a tie: both are exact to rounding (below {EXACT_FRACTION:g} {of})."
         elif best["mean"] < phys[0]["mean"]:
             how = "the networks beat the physics they are given."
         else:

@@ -100,7 +100,8 @@ class CandidateScore:
     The rule's score of a candidate is :math:`E = E_{held} + E_{probe}`: the
     normalised mean squared error of its free run over the held-out blocks,
     :math:`E_{held} = \frac{1}{n_y} \sum_j \frac{1}{n c_j^2} \sum_n
-    (\hat y_{n,j} - y_{n,j})^2` with :math:`c_j` the span of output ``j``,
+    (\hat y_{n,j} - y_{n,j})^2` with :math:`c_j` the span of the plant's
+    envelope of output ``j`` (``output_envelope_``, the operating range),
     plus what its stability probe's steps outside the plant's envelope are
     charged (:func:`penalised_error`).  Each field is an attribute of the
     same name (the record is frozen).
