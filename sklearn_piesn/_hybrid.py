@@ -369,7 +369,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                                   if hybrid_net is not None else np.zeros(len(obs)))
         if winner.kind != "hybrid":
             warnings.warn(
-                f"The rule chose {winner.label}, not a hybrid: {RULE}. Scores (best of "
+                f"The rule chose {winner.label}, not a hybrid: {RULE}. "
+                f"{choice.decision()[0].upper()}{choice.decision()[1:]}. Scores (best of "
                 f"each kind; '>=': a lower bound, the probe not run): {choice.summary()}. "
                 "See model_choice_.",
                 ModelChoiceWarning, stacklevel=user_stacklevel())

@@ -321,6 +321,8 @@ def test_the_warning_names_the_rule_and_points_at_the_caller():
     assert rec[0].filename == __file__
     assert est.model_choice_.winner.kind == "physics"
     assert est.model_choice_.summary() in str(rec[0].message)
+    decision = est.model_choice_.decision()
+    assert decision[1:] in str(rec[0].message) and est.model_choice_.winner.label in decision
 
 
 def test_predict_needs_a_history_and_network_exports_refuse_the_physics():
@@ -425,6 +427,28 @@ def test_the_choice_keeps_each_candidates_bar_and_the_winner_is_the_simplest_und
     assert choice.winner is cands[0] and cands[0] in within
     # without per-step errors there is no bar: the lowest score won outright
     assert choose(cands).bars == ()
+
+
+def test_the_decision_line_gives_the_winners_score_its_bar_and_the_lowest():
+    phys = CandidateScore("physics (estimated)", "physics", "estimated", None, 1.0, 0.0)
+    hyb = CandidateScore("output hybrid", "hybrid", "output", 1.0, 0.9, 0.0)
+    errors = np.array([[1.0, 1.0, 1.0, 1.0], [0.6, 1.2, 0.6, 1.2]])
+    choice = choose([phys, hyb], step_errors=errors)
+    bar = choice.bars[0]
+    assert choice.winner is phys and bar == pytest.approx(0.9 + standard_error(errors[1] - 1.0))
+    assert choice.decision() == (
+        f"physics (estimated) scored 1, under its bar {bar:.3g}: the lowest score (output "
+        f"hybrid (ridge 1), 0.9) plus the standard error of the two's per-step difference "
+        f"({bar - 0.9:.3g})")
+    # the lowest wins outright: said so
+    far = choose([phys, replace_score(hyb, 0.1)],
+                 step_errors=np.stack([errors[0], 0.1 * errors[1]]))
+    assert far.decision() == "output hybrid (ridge 1) scored 0.1, the lowest score"
+    # both exact to rounding: a tie, not a standard error
+    tiny = [replace_score(phys, 1e-30), replace_score(hyb, 1e-31)]
+    tie = choose(tiny, step_errors=np.stack([np.full(4, 1e-30), np.full(4, 1e-31)]))
+    assert tie.winner.kind == "physics" and tie.decision().endswith("exact to rounding, a tie")
+    assert choose([phys, hyb]).decision() == "output hybrid (ridge 1) scored 0.9"
 
 
 def test_a_hair_within_the_best_scores_own_error_is_no_evidence():

@@ -261,6 +261,46 @@ class ModelChoice:
                 if c.kind == kind and (variant is None or c.variant == variant)]
         return min(pool, key=lambda c: c.score) if pool else None
 
+    def decision(self):
+        """Why the winner won, in numbers: its score, its bar and the lowest score.
+
+        Returns
+        -------
+        str
+            E.g. ``"physics (estimated) scored 0.00137, under its bar 0.0015:
+            the lowest score (output hybrid (ridge 1), 0.000419) plus the
+            standard error of the two's per-step difference (0.00108)"``;
+            the winner's score alone where no bar was computed.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn.model_selection import CandidateScore
+        >>> from sklearn_piesn.training._rule import choose
+        >>> phys = CandidateScore("physics (estimated)", "physics", "estimated", None, 1.0, 0.0)
+        >>> hyb = CandidateScore("output hybrid", "hybrid", "output", 1.0, 0.9, 0.0)
+        >>> errors = np.array([[1.0, 1.0, 1.0, 1.0], [0.6, 1.2, 0.6, 1.2]])
+        >>> print(choose([phys, hyb], step_errors=errors).decision())
+        ... # doctest: +NORMALIZE_WHITESPACE
+        physics (estimated) scored 1, under its bar 1.07: the lowest score (output hybrid
+        (ridge 1), 0.9) plus the standard error of the two's per-step difference (0.173)
+        """
+        w = self.winner
+        if not self.bars:
+            return f"{w.label} scored {w.score:.3g}"
+        i = next(k for k, c in enumerate(self.candidates) if c is w or c == w)
+        bar = self.bars[i]
+        pool = [c for c in self.candidates if c.probed and np.isfinite(c.score)]
+        best = min(pool, key=lambda c: c.score)
+        if best is w or best == w:
+            return f"{w.label} scored {w.score:.3g}, the lowest score"
+        if bar <= EXACT_SCORE:
+            return (f"{w.label} scored {w.score:.3g} and the lowest ({best.label}) "
+                    f"{best.score:.3g}: both at or below {EXACT_SCORE:g}, exact to rounding, a tie")
+        return (f"{w.label} scored {w.score:.3g}, under its bar {bar:.3g}: the lowest score "
+                f"({best.label}, {best.score:.3g}) plus the standard error of the two's "
+                f"per-step difference ({bar - best.score:.3g})")
+
     def summary(self):
         """A line per kind: the best candidate of each and its score.
 
