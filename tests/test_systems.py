@@ -822,7 +822,10 @@ def test_trainable_parameters_stay_within_bounds():
 @pytest.mark.parametrize(
     "plant, kwargs, match",
     [
-        (FourTank(), dict(estimate=("a5",)), r"'a5' is not a parameter of FourTank"),
+        (FourTank(), dict(estimate=("a5",)),
+         r"'a5' is not a parameter of FourTank; its real-valued parameters are \['A1', "),
+        # ODEPlant's equations are a function: say how to give them a parameter
+        (ODEPlant(vdp_rhs, 2, 1), dict(estimate=("mu",)), r"subclass sklearn_piesn.systems.Plant"),
         (FourTank(), dict(estimate=("a1", "a1")), "each parameter once"),
         (FourTank(), dict(estimate=(1,)), "1 is not a parameter"),
         (ODEPlant(vdp_rhs, 2, 1), dict(estimate=("func",)), "parameter 'func' of ODEPlant is not a real number"),
