@@ -40,6 +40,7 @@ the data cannot determine.
 """
 
 import copy
+import numbers
 import warnings
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -195,6 +196,10 @@ def _check_dependence(problem, J):
         start += size
 
 
+def _is_real(value):
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def _parameter_report(residual, params, theta, cov_theta, initial):
     """Physical values and standard errors (delta method) of the parameters."""
     import torch
@@ -225,6 +230,10 @@ def _parameter_report(residual, params, theta, cov_theta, initial):
         return fitted, report
     values = physical()
     init_values = initial_physical = getattr(residual, "physical_parameters")()
+    # the plant's own values as the user wrote them: the constrained
+    # parameterisation's round trip gives 3.0000000000000004 for 3.0
+    plant = getattr(residual, "plant", None)
+    given = plant.get_params(deep=False) if hasattr(plant, "get_params") else {}
     report = {}
     for name, v in values.items():
         grads = torch.autograd.grad(v.sum(), fitted_params, allow_unused=True)
@@ -235,7 +244,8 @@ def _parameter_report(residual, params, theta, cov_theta, initial):
         report[name] = ParameterEstimate(
             float(val) if val.ndim == 0 else val,
             float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else np.nan,
-            float(init_values[name].detach()) if initial_physical[name].ndim == 0
+            (float(given[name]) if _is_real(given.get(name))
+             else float(init_values[name].detach())) if initial_physical[name].ndim == 0
             else init_values[name].detach().cpu().numpy())
     return fitted, report
 

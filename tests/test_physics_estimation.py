@@ -65,7 +65,9 @@ def test_estimation_recovers_exact_parameters_on_noise_free_euler_data():
         p = est.physics_params_[name]
         assert p.value == pytest.approx(0.071, rel=1e-6)
         assert p.std_error < 1e-3 * 0.071
-    assert est.physics_params_["a1"].initial == pytest.approx(0.071 * 1.15)
+    # the value as written, not its round trip through the bounded parameterisation
+    assert est.physics_params_["a1"].initial == wrong.a1
+    assert est.physics_params_["a2"].initial == wrong.a2
     # the estimated physics alone now predicts the collocation region exactly
     P = est.predict_physics(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train)
     assert_allclose(P, d.Y_colloc, rtol=1e-5, atol=1e-5)
