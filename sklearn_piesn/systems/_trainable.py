@@ -48,17 +48,17 @@ def _estimated_names(plant, estimate):
     """The names to estimate, checked against the plant's scalar real parameters."""
     names = (estimate,) if isinstance(estimate, str) else tuple(estimate)
     params = plant.get_params(deep=False)
-    from ._base import ODEPlant
-
     real = sorted(k for k, v in params.items() if isinstance(v, numbers.Real)
                   and not isinstance(v, bool) and k != "default_dt")
     for name in names:
         if not isinstance(name, str) or name not in params:
-            if isinstance(plant, ODEPlant):
-                # its equations are a function: their constants are not parameters
+            if callable(params.get("func")):
+                # an ODEPlant: its equations are a function, whose constants
+                # are not parameters
                 raise ValueError(
-                    f"estimate: {name!r} is not a parameter of ODEPlant, whose right-hand "
-                    "side is a plain function with no parameters of its own. To estimate "
+                    f"estimate: {name!r} is not a parameter of {type(plant).__name__}, whose "
+                    "right-hand side is a plain function with no parameters of its own. To "
+                    "estimate "
                     f"{name!r}, subclass sklearn_piesn.systems.Plant with {name!r} as a "
                     "constructor argument and write rhs with it (see the user guide's 'A "
                     "residual for your own plant')."
