@@ -1,0 +1,28 @@
+"""The benchmark scripts' own plants and runs, on one small case each (they print what they measure)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+bench_new_plants = pytest.importorskip("bench_new_plants")
+
+
+def test_the_hybrid_corrects_a_pendulums_missing_friction_far_below_both_baselines():
+    # a plant that is not in the package, written as the docs tell a user:
+    # the friction missing, the length guessed 20% long and estimated
+    r = bench_new_plants.new_plant_run(dict(plant="pendulum", seed=0, noise=0.0,
+                                            n_reservoir=150))
+    assert r["winner"].endswith("hybrid (ridge 1e-06)")
+    assert r["hybrid"] < 1e-3 * min(r["ESN"], r["physics"])
+
+
+def test_every_new_plant_integrates_and_its_user_equations_differ_from_the_truth():
+    for name, cfg in bench_new_plants.PLANTS.items():
+        U = cfg["inputs"](200, 0)
+        true = cfg["true"].simulate(U, y0=cfg["y0"], dt=cfg["dt"], method="LSODA")
+        user = cfg["user"].simulate(U, y0=cfg["y0"], dt=cfg["dt"], method="LSODA")
+        assert np.all(np.isfinite(true)), name
+        assert np.max(np.abs(true - user)) > 1e-3 * np.ptp(true), name
