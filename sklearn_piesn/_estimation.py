@@ -229,7 +229,7 @@ def _parameter_report(residual, params, theta, cov_theta, initial):
             start += size
         return fitted, report
     values = physical()
-    init_values = initial_physical = getattr(residual, "physical_parameters")()
+    init_values = getattr(residual, "physical_parameters")()
     # the plant's own values as the user wrote them: the constrained
     # parameterisation's round trip gives 3.0000000000000004 for 3.0
     plant = getattr(residual, "plant", None)
@@ -241,12 +241,12 @@ def _parameter_report(residual, params, theta, cov_theta, initial):
                             for gr, p in zip(grads, fitted_params)])
         var = float(g @ cov_theta @ g)
         val = v.detach().cpu().numpy()
+        init = init_values[name].detach().cpu().numpy()
+        if init.ndim == 0:
+            init = float(given[name]) if _is_real(given.get(name)) else float(init)
         report[name] = ParameterEstimate(
             float(val) if val.ndim == 0 else val,
-            float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else np.nan,
-            (float(given[name]) if _is_real(given.get(name))
-             else float(init_values[name].detach())) if initial_physical[name].ndim == 0
-            else init_values[name].detach().cpu().numpy())
+            float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else np.nan, init)
     return fitted, report
 
 

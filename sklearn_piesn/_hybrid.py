@@ -368,9 +368,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.correction_share_ = (self._correction_share(U_seq, full.states)
                                   if hybrid_net is not None else np.zeros(len(obs)))
         if winner.kind != "hybrid":
+            why = choice.decision()
             warnings.warn(
                 f"The rule chose {winner.label}, not a hybrid: {RULE}. "
-                f"{choice.decision()[0].upper()}{choice.decision()[1:]}. Scores (best of "
+                f"{why[:1].upper()}{why[1:]}. Scores (best of "
                 f"each kind; '>=': a lower bound, the probe not run): {choice.summary()}. "
                 "See model_choice_.",
                 ModelChoiceWarning, stacklevel=user_stacklevel())

@@ -57,11 +57,10 @@ def _estimated_names(plant, estimate):
                 # are not parameters
                 raise ValueError(
                     f"estimate: {name!r} is not a parameter of {type(plant).__name__}, whose "
-                    "right-hand side is a plain function with no parameters of its own. To "
-                    "estimate "
-                    f"{name!r}, subclass sklearn_piesn.systems.Plant with {name!r} as a "
-                    "constructor argument and write rhs with it (see the user guide's 'A "
-                    "residual for your own plant')."
+                    "right-hand side is a plain function with no parameters of its own. "
+                    f"To estimate {name!r}, subclass sklearn_piesn.systems.Plant with "
+                    f"{name!r} as a constructor argument and write rhs with it (see the user "
+                    "guide's 'A residual for your own plant')."
                 )
             raise ValueError(
                 f"estimate: {name!r} is not a parameter of {type(plant).__name__}; "
