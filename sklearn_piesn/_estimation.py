@@ -118,28 +118,45 @@ def trainable_parameters(residual):
 NOISE_FLOOR = 1e-3
 
 
-def noise_level(Y, span):
+def noise_level(Y, span, saturated=None):
     """Measurement noise per column from second differences, floored.
 
     For a signal smooth on the sampling scale, ``y[n+1] - 2 y[n] + y[n-1]``
     is dominated by white noise of variance ``6 sigma^2``; a robust scale (the
     median absolute deviation) ignores the input steps.  The floor,
     ``1e-3`` of the span, stands for the physics' own discretisation error
-    on noise-free data.
+    on noise-free data.  ``saturated`` (bool, ``Y``'s shape) marks readings
+    at a sensor's bound, which carry no noise: differences touching one are
+    left out.
     """
     floor = NOISE_FLOOR * span
     if len(Y) < 5:
         return floor
     d2 = Y[2:] - 2 * Y[1:-1] + Y[:-2]
+    if saturated is not None and np.any(saturated):
+        touched = saturated[2:] | saturated[1:-1] | saturated[:-2]
+        d2 = np.where(touched, np.nan, d2)
+        # a column saturated throughout has nothing to measure its noise by
+        d2 = np.where(np.all(touched, axis=0), 0.0, d2)
+        with np.errstate(invalid="ignore"):
+            mad = np.nanmedian(np.abs(d2 - np.nanmedian(d2, axis=0)), axis=0) * 1.4826
+        return np.maximum(mad / np.sqrt(6.0), floor)
     mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0) * 1.4826
     return np.maximum(mad / np.sqrt(6.0), floor)
 
 
 def _equation_error_start(problem, sequences, theta0, max_iter=20):
-    """Gauss-Newton on the one-step residual over measured transitions."""
+    """Gauss-Newton on the one-step residual over measured transitions.
+
+    A transition from or to a saturated reading measures no state: left out.
+    """
     Xn = np.vstack([Y[1:] for _, Y in sequences])
     X = np.vstack([Y[:-1] for _, Y in sequences])
     U = np.vstack([U[:-1] for U, _ in sequences])
+    if problem.sensor is not None:
+        keep = ~(problem.sensor.saturated(Xn) | problem.sensor.saturated(X)).any(axis=1)
+        if keep.sum() >= 2:
+            Xn, X, U = Xn[keep], X[keep], U[keep]
     w = 1.0 / problem.scale
     theta = theta0.copy()
 
@@ -251,7 +268,8 @@ def _parameter_report(residual, params, theta, cov_theta, initial):
 
 
 def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate=True,
-                     window=None, start=None, max_iter=30, dtype=None, device=None):
+                     window=None, start=None, max_iter=30, dtype=None, device=None,
+                     sensor=None):
     """Estimate a residual's trainable parameters and the full state trajectory.
 
     Parameters
@@ -277,6 +295,11 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
         where the sequences agree).
     max_iter : int, default=30
         Levenberg-Marquardt iterations.
+    sensor : SensorRange, optional
+        Where the sensors saturate: a saturated reading says only that the
+        state is beyond the bound, so it is matched one-sided
+        (:meth:`~sklearn_piesn._sensor.SensorRange.one_sided`) and gives no
+        noise estimate.
 
     Returns
     -------
@@ -296,7 +319,7 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
     window = max(1, min(window, max(lengths) - 1))
     Y_all = np.vstack([Y for _, Y in sequences])
     span_obs = np.asarray(scale, float)[observed]
-    noise = noise_level(Y_all, span_obs)
+    noise = noise_level(Y_all, span_obs, None if sensor is None else sensor.saturated(Y_all))
     theta0 = (np.concatenate([p.detach().cpu().numpy().reshape(-1) for _, p in params])
               if params else np.zeros(0))
     initial = [p.detach().cpu().numpy().copy() if p.ndim else float(p.detach())
@@ -308,7 +331,7 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
     theta = theta0 if start is None or not start.parameters else _theta_of(start, params)
     record = ShootingRecord(residual=residual, sequences=sequences, observed=observed,
                             n_states=n_states, scale=scale, params=params, noise=noise,
-                            dtype=dtype, device=device)
+                            dtype=dtype, device=device, sensor=sensor)
     problem, z, e, J = _finite_start(record, window, theta, start)
     z, n_iter, cost, J = _levenberg_marquardt(problem, z, e, J, max_iter)
     theta, S = problem.split(z)

@@ -14,6 +14,7 @@ from ._arguments import extend_parameters
 from ._esn import ESNRegressor
 from .training._state_scaling import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range, check_state_range
+from ._sensor import SensorRange
 from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning
 from .physics._inputs import PHYSICS_PARAMETERS, PhysicsInputsMixin
@@ -27,6 +28,7 @@ from .training._hybrid_fit import (
     fit_readout,
     make_step,
     reconstruct,
+    saturated_steps,
     score_candidates,
     split_record,
     unvalidated_choice,
@@ -58,7 +60,7 @@ class HybridComponents(NamedTuple):
 
 
 @extend_parameters(ESNRegressor, **PHYSICS_PARAMETERS, hybrid="auto", correction_ridge="auto",
-                   collocation_weight=0.0)
+                   collocation_weight=0.0, sensor_range=None)
 class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Hybrid model: the physics steps the plant, an echo state network corrects it.
 
@@ -180,6 +182,20 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         doubled Van der Pol's mean, while it lowered the means of the other
         two by taming one run each that extrapolates (see the user guide's
         hybrid page, and ``benchmarks/bench_collocation.py``).
+    sensor_range : pair (lo, hi) or None, default=None
+        The range each measured output's sensor reads, in ``Y``'s units
+        (scalars, or one value per output; None or +-inf for a side that
+        does not saturate).  A reading at or beyond a bound is *saturated*: it
+        says only that the state is there or beyond, :math:`y = \min(\max(C
+        s, y_{lo}), y_{hi})`.  The physics then steps the state itself (a
+        level above its sensor's top goes on rising and draining as the
+        equations say): the reconstruction matches a saturated reading
+        one-sided, the correction is not fitted to it, a history's
+        saturated last state is reconstructed, and every physics and hybrid
+        output (``predict``, ``score``, the rule's held-out scores,
+        ``predict_physics``, the exports) is the sensor's reading of the
+        model's state; :meth:`predict_states` gives the state itself.  The
+        plain ESN candidate learns the readings as they are.
 
     Attributes
     ----------
@@ -262,6 +278,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "hybrid": [StrOptions({"auto", *VARIANTS})],
         "correction_ridge": [StrOptions({"auto"}), Interval(Real, 0, None, closed="left")],
         "collocation_weight": [Interval(Real, 0, None, closed="left")],
+        "sensor_range": ["array-like", None],
     }
 
     # ------------------------------------------------------------ fit
@@ -313,8 +330,11 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
         split, settings = self._split(lengths, spec)
+        sensor = self._check_sensor(Y_cat)
+        saturated = saturated_steps(Y_seq, sensor)
 
-        full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split)
+        full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split,
+                                                            sensor)
 
         # ---- scalings and the reservoir (the plain ESN's, bit for bit)
         self._fit_scalers(U_cat, Y_cat)
@@ -342,7 +362,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if split.validated:
             data = HybridData(U_seq, Y_seq, obs, n, split, self.input_scaler_.lo_,
                               self.input_scaler_.hi_,
-                              colloc, esn, step_of, scale)
+                              colloc, esn, step_of, scale, sensor, saturated)
             choice = score_candidates(build, settings, data, head, full, self.residual,
                                       self.output_envelope_, rng)
         else:
@@ -352,7 +372,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if winner.kind == "hybrid":
             hybrid_net = build(winner.variant, full.residual)
             W_corr = fit_readout(hybrid_net, settings, U_seq, full.states, [winner.ridge],
-                                 rng, colloc)[0]
+                                 rng, colloc, saturated)[0]
         self.n_states_ = n
         self.observed_states_ = obs.copy()
         self.residual_ = full.residual
@@ -365,6 +385,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.W_correction_ = W_corr
         self.model_choice_ = choice
         self._scale = scale
+        self._sensor = sensor
         self.correction_share_ = (self._correction_share(U_seq, full.states)
                                   if hybrid_net is not None else np.zeros(len(obs)))
         if winner.kind != "hybrid":
@@ -376,7 +397,24 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "See model_choice_.",
                 ModelChoiceWarning, stacklevel=user_stacklevel())
 
-    def _physics_fits(self, spec, U_seq, Y_seq, Y_cat, split):
+    def _check_sensor(self, Y_cat):
+        """The validated ``sensor_range`` (None without), readings beyond it said."""
+        sensor = SensorRange.check(self.sensor_range, Y_cat.shape[1])
+        if sensor is not None:
+            # a saturating sensor reads its bound: readings well beyond it are
+            # more likely a range in other units than noise on a saturated one
+            span = np.ptp(Y_cat, axis=0)
+            beyond = (Y_cat < sensor.lo - 0.01 * span) | (Y_cat > sensor.hi + 0.01 * span)
+            if beyond.any():
+                share = beyond.any(axis=1).mean()
+                warnings.warn(
+                    f"{share:.1%} of the rows of Y read more than 1% of the data's span "
+                    f"beyond sensor_range={self.sensor_range!r}, where a saturated sensor "
+                    "reads its bound: check the range's units. They count as saturated.",
+                    UserWarning, stacklevel=user_stacklevel())
+        return sensor
+
+    def _physics_fits(self, spec, U_seq, Y_seq, Y_cat, split, sensor=None):
         """The physics estimated on the whole record and on its head, and the state scale."""
         obs, n = spec.observed, spec.n_states
         obs_range = check_range(self.output_range, len(obs), "output_range", self.scaling)
@@ -399,15 +437,16 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             if split.validated:
                 # the head is part of the record: its warnings repeat the record's
                 warnings.simplefilter("ignore")
-            head = reconstruct(self.residual, *heads, obs, n, scale, estimate=spec.estimate)
+            head = reconstruct(self.residual, *heads, obs, n, scale, estimate=spec.estimate,
+                               sensor=sensor)
             if not hidden_known:
                 scale = _rescale_hidden(scale, spec.hidden, head.states)
                 head = reconstruct(self.residual, *heads, obs, n, scale,
-                                   estimate=spec.estimate, start=head)
+                                   estimate=spec.estimate, start=head, sensor=sensor)
         full = head
         if split.validated:
             full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
-                               estimate=spec.estimate, start=head)
+                               estimate=spec.estimate, start=head, sensor=sensor)
         return full, head, scale, state_range
 
     def _split(self, lengths, spec):
@@ -517,6 +556,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "use the physics.", UserWarning, stacklevel=user_stacklevel())
 
     def _finish_plain(self):
+        self._sensor = None
         self.n_states_ = self.n_outputs_
         self.observed_states_ = np.arange(self.n_outputs_)
         self.residual_ = None
@@ -556,7 +596,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         residual = self.residual_ if estimated else self.nominal_residual_
         net = self.hybrid_network_ if kind == "hybrid" else None
         return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
-                            self.model_choice_.start, self._fitted_washout)
+                            self.model_choice_.start, self._fitted_washout, self._sensor)
 
     def _physics_alone_step(self, hs):
         """The physics alone's step of a :class:`HistoryStart`, for predict and the exports.
@@ -643,9 +683,13 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         U = U if validated else self._validate_inputs(U)
         return self._run(U, U_past, Y_past, validated=validated)[0]
 
+    def _read(self, Y):
+        """The physics' measured states as the sensors read them (``sensor_range``)."""
+        return Y if self._sensor is None else self._sensor.read(Y)
+
     def _predict(self, U, U_past=None, Y_past=None, validated=False):
         Y = self._predict_network(U, U_past, Y_past, validated)
-        return Y if not self._uses_physics else Y[..., self.observed_states_]
+        return Y if not self._uses_physics else self._read(Y[..., self.observed_states_])
 
     def predict_states(self, U, *, U_past=None, Y_past=None):
         """Free-run prediction of every state, measured or not.
@@ -661,7 +705,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         -------
         S : ndarray of shape (n_steps, n_states), with a leading n_scenarios axis for a batch
             The unmeasured states are the physics' own steps (NaN when the
-            rule chose the plain ESN, which has no equations for them).
+            rule chose the plain ESN, which has no equations for them).  The
+            measured ones are the model's states, not clipped to
+            ``sensor_range``: where a sensor saturates, what it would read
+            is ``predict``'s.
 
         Examples
         --------
@@ -697,7 +744,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Returns
         -------
         HybridComponents
-            ``physics + correction == prediction`` for every measured output.
+            ``physics + correction == prediction`` for every measured output
+            (with a ``sensor_range``, ``prediction`` is the sensors' reading
+            of that sum).
 
         Examples
         --------
@@ -719,7 +768,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         obs = self.observed_states_
         # shaped as predict's output (1-D for a model fitted on a 1-D Y)
         return HybridComponents(*(self._format_output(a) for a in
-                                  (P[..., obs], S[..., obs] - P[..., obs], S[..., obs])))
+                                  (P[..., obs], S[..., obs] - P[..., obs],
+                                   self._read(S[..., obs]))))
 
     def predict_physics(self, U, *, U_past, Y_past, estimated=True):
         """The physics alone, stepped from the last state of a measured history.
@@ -756,7 +806,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             raise ValueError("This estimator was fitted without a residual; set "
                              "residual=... and fit again to use it.")
         S, _ = self._run(self._validate_inputs(U), U_past, Y_past, "physics", estimated)
-        return self._format_output(S[..., self.observed_states_])
+        return self._format_output(self._read(S[..., self.observed_states_]))
 
     # ------------------------------------------------------------ control
     def _refuse_export(self, what):

@@ -126,7 +126,9 @@ def reactor_run(task):
     task : dict
         ``seed`` (the reservoir, the two APRBS coolant signals, the noise and
         the user's guess of ``ua``), ``noise`` (K), and optionally
-        ``n_train`` and ``n_val`` (default 1000 and 2000 samples).
+        ``n_train`` and ``n_val`` (default 1000 and 2000 samples) and
+        ``sensor_range`` (True: the hybrid is told that the sensor reads at
+        most :data:`SENSOR_MAX`).
 
     Returns
     -------
@@ -150,8 +152,9 @@ def reactor_run(task):
     guess = StirredTank(ua=2.092 * factor)
     kw = dict(ESN, input_range=StirredTank.input_bounds,
               output_range=np.array([[300.0], [SENSOR_MAX]]), random_state=seed)
+    sensor = (None, SENSOR_MAX) if task.get("sensor_range") else None
     scores, hyb = rig_scores(kw, guess.residual(DT, scheme="rk4", estimate=ESTIMATE), [1],
-                             U[:n_train], Y[:n_train], U[n_train:], truth)
+                             U[:n_train], Y[:n_train], U[n_train:], truth, sensor)
     return dict(task, **scores, ua=factor,
                 ua_estimated=hyb.physics_params_["ua"].value / 2.092,
                 saturated=float(np.mean(Y[:n_train] >= SENSOR_MAX)))

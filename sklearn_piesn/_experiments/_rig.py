@@ -139,7 +139,7 @@ def _physics_rmse(hybrid, U, hist, Y, estimated):
         return np.inf
 
 
-def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth):
+def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth, sensor_range=None):
     """The ESN and the default hybrid on one rig record, and each model's free-run RMSE.
 
     Parameters
@@ -155,6 +155,8 @@ def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth):
         The inputs after it, predicted in free run from the record.
     truth : ndarray
         What the predictions are scored against.
+    sensor_range : pair or None, default=None
+        The hybrid's ``sensor_range`` (the physics read through the sensor).
 
     Returns
     -------
@@ -169,8 +171,8 @@ def rig_scores(kw, residual, observed_states, U_tr, Y_tr, U_va, truth):
     with warnings.catch_warnings(), threadpool_limits(1):
         warnings.simplefilter("ignore")
         esn = ESNRegressor(**kw).fit(U_tr, Y_tr)
-        hyb = HybridESNRegressor(**kw, residual=residual,
-                                 observed_states=observed_states).fit(U_tr, Y_tr)
+        hyb = HybridESNRegressor(**kw, residual=residual, observed_states=observed_states,
+                                 sensor_range=sensor_range).fit(U_tr, Y_tr)
         scores = dict(esn=_rmse(esn.predict(U_va, **hist), truth),
                       user=_physics_rmse(hyb, U_va, hist, truth, estimated=False),
                       estimated=_physics_rmse(hyb, U_va, hist, truth, estimated=True),
@@ -187,8 +189,9 @@ def rig_run(task):
     task : dict
         ``seed`` (the reservoir, the two APRBS signals, the noise and the
         user's guess of every coefficient, 0.7-1.3 x the truth), ``noise``
-        (V), and optionally ``n_train``, ``n_val`` (default 1024 each) and
-        ``n_reservoir``.
+        (V), and optionally ``n_train``, ``n_val`` (default 1024 each),
+        ``n_reservoir`` and ``sensor_range`` (True: the hybrid is told the
+        sensor's range, 0 to :data:`SENSOR_MAX`).
 
     Returns
     -------
@@ -208,6 +211,7 @@ def rig_run(task):
     kw = dict(ESN, input_range=CascadedTanks.input_bounds,
               output_range=np.array([[0.0], [SENSOR_MAX]]), random_state=seed)
     kw["n_reservoir"] = task.get("n_reservoir", kw["n_reservoir"])
+    sensor = (0.0, SENSOR_MAX) if task.get("sensor_range") else None
     scores, _ = rig_scores(kw, guess.residual(DT, scheme="rk4", estimate=ESTIMATE), [1],
-                           U[:n_train], Y[:n_train], U[n_train:], Y[n_train:])
+                           U[:n_train], Y[:n_train], U[n_train:], Y[n_train:], sensor)
     return dict(task, **scores)

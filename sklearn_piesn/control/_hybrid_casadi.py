@@ -77,7 +77,9 @@ def hybrid_casadi_step(estimator):
 
     and returns ``next_state = [x'; s'; u[n]]`` with ``s' = \hat s`` (``p``
     for the parallel hybrid) and ``y = C \hat s``, as
-    :meth:`~sklearn_piesn.HybridESNRegressor.predict` does.
+    :meth:`~sklearn_piesn.HybridESNRegressor.predict` does (read through the
+    sensors, ``fmin(fmax(y, lo), hi)``, where the estimator has a
+    ``sensor_range``).
 
     Parameters
     ----------
@@ -129,7 +131,7 @@ def hybrid_casadi_step(estimator):
     x, s, u_prev = state[:n_x], state[n_x:n_x + n_s], state[n_x + n_s:]
     p = physics(s, u_prev)
     if net is None:
-        return ca.Function("hybrid_step", [state, u], [ca.vertcat(p, u), p[obs]],
+        return ca.Function("hybrid_step", [state, u], [ca.vertcat(p, u), _read(hs, p[obs], ca)],
                            ["state", "u"], ["next_state", "y"])
     r = net.reservoir
     W = estimator.W_correction_
@@ -158,8 +160,25 @@ def hybrid_casadi_step(estimator):
     C[np.arange(len(obs)), obs] = 1.0
     out = ca.mtimes(ca.DM(np.eye(n_s) - C.T @ C), p) + ca.mtimes(ca.DM(C.T), y)
     s_next = out if net.feedback else p
-    return ca.Function("hybrid_step", [state, u], [ca.vertcat(x_next, s_next, u), y],
+    return ca.Function("hybrid_step", [state, u],
+                       [ca.vertcat(x_next, s_next, u), _read(hs, y, ca)],
                        ["state", "u"], ["next_state", "y"])
+
+
+def _read(hs, y, ca):
+    """Outputs as the sensors read them: ``fmin(fmax(y, lo), hi)`` where a bound is finite."""
+    if hs.sensor is None:
+        return y
+    lo, hi = hs.sensor.lo, hs.sensor.hi
+    rows = []
+    for j in range(y.shape[0]):
+        v = y[j]
+        if np.isfinite(lo[j]):
+            v = ca.fmax(v, float(lo[j]))
+        if np.isfinite(hi[j]):
+            v = ca.fmin(v, float(hi[j]))
+        rows.append(v)
+    return ca.vertcat(*rows)
 
 
 def hybrid_state(estimator, U_past, Y_past):

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from .._sensor import SensorRange
+
 __all__ = ["HorizonModel"]
 
 #: Central-difference step of the physics' Jacobians, relative to each
@@ -57,6 +59,7 @@ class _Tape:
     A: np.ndarray        # (H + 1, N) the activations a_n of steps 0..H
     S_prev: np.ndarray   # (H, n_s) the states the physics of steps 1..H started from
     U_prev: np.ndarray   # (H, n_u) the inputs it held
+    read: np.ndarray     # (H, n_o) where the sensors read the outputs unsaturated
 
 
 class HorizonModel:
@@ -94,6 +97,9 @@ class HorizonModel:
         self.physics = m.numpy_physics
         self.feedback = m.feedback
         self.obs = m.observed.numpy()
+        # the outputs are the sensors' readings; +-inf bounds read everything
+        self.sensor = SensorRange(m.sensor_lo.numpy().astype(float),
+                                  m.sensor_hi.numpy().astype(float))
         n_s, n_u, n_o = m.n_states, m.n_inputs, m.n_outputs
         self.C = np.zeros((n_o, n_s))
         self.C[np.arange(n_o), self.obs] = 1.0
@@ -155,7 +161,7 @@ class HorizonModel:
         ndarray of shape (n_outputs,)
         """
         x, s, u = self._numpy(state)
-        return self._step(x, s, u, u, 0.0)[3]
+        return self.sensor.read(self._step(x, s, u, u, 0.0)[3])
 
     def run(self, state, V, y_now, offset):
         """The outputs of steps 1..H after a step 0 with ``V[0]`` and ``y_now`` put in.
@@ -176,6 +182,10 @@ class HorizonModel:
         Returns
         -------
         Y : ndarray of shape (H, n_outputs)
+            As the sensors read them (the module's ``sensor_lo``,
+            ``sensor_hi``); the fed-back states are the model's own, and a
+            saturated ``y_now`` is put in only where it contradicts them
+            (:meth:`~sklearn_piesn._sensor.SensorRange.put_back`).
         tape : _Tape
         """
         x, s, u = self._numpy(state)
@@ -186,7 +196,7 @@ class HorizonModel:
         Y = np.empty((H, len(self.obs)))
         x, p, A[0], y = self._step(x, s, u, V[0], 0.0)
         if self.feedback:
-            s = self.E @ p + self.C.T @ (y if y_now is None else y_now)
+            s = self.E @ p + self.C.T @ (y if y_now is None else self.sensor.put_back(y, y_now))
         else:
             s = p
         drive = np.vstack([V[1:], V[-1:]])
@@ -196,7 +206,8 @@ class HorizonModel:
             x, p, A[n + 1], Y[n] = self._step(x, s, u, drive[n], d)
             s = self.E @ p + self.C.T @ Y[n] if self.feedback else p
             u = drive[n]
-        return Y, _Tape(A, S_prev, U_prev)
+        read = ~self.sensor.saturated(Y)
+        return self.sensor.read(Y), _Tape(A, S_prev, U_prev, read)
 
     def _jacobians(self, S, U):
         """``dPhi/ds`` (H, n_s, n_s) and ``dPhi/du`` (H, n_s, n_u) by central differences."""
@@ -232,7 +243,8 @@ class HorizonModel:
         keep = 1.0 - self.alpha
         for n in range(H, 0, -1):
             a = tape.A[n]
-            y_bar = grad_Y[n - 1] + (self.C @ lam_s if self.feedback else 0.0)
+            # a saturated reading does not move with the plan
+            y_bar = grad_Y[n - 1] * tape.read[n - 1] + (self.C @ lam_s if self.feedback else 0.0)
             x_bar = lam_x + self.O_x.T @ y_bar
             p_bar = self.O_p.T @ y_bar + (self.E @ lam_s if self.feedback else lam_s)
             z_bar = self.alpha * x_bar * (1.0 - a * a)

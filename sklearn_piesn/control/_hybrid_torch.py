@@ -188,6 +188,9 @@ class HybridModule(torch.nn.Module):
         ``n_states`` every state of the physics.
     observed : torch.Tensor of int
         The state of each measured column.
+    sensor_lo, sensor_hi : torch.Tensor
+        The estimator's ``sensor_range`` (+-inf where none): the outputs of
+        :meth:`step` and :meth:`rollout` are clipped to it, the states are not.
     leak_rate : float
 
     Examples
@@ -261,6 +264,9 @@ class HybridModule(torch.nn.Module):
         buffer("s_offset", s_off)
         buffer("s_scale", s_sc)
         buffer("observed", hs.observed, torch.long)
+        sensor = hs.sensor
+        buffer("sensor_lo", np.full(self.n_outputs, -np.inf) if sensor is None else sensor.lo)
+        buffer("sensor_hi", np.full(self.n_outputs, np.inf) if sensor is None else sensor.hi)
         if net is None:
             self.leak_rate, self.backbone, self.feedback, self.drives = 1.0, True, True, False
             return
@@ -357,7 +363,8 @@ class HybridModule(torch.nn.Module):
             From :meth:`initial_state` or a previous :meth:`step`.
         y_measured : tensor of shape (B, n_outputs), optional
             The measured states at step ``n``: they replace the model's own
-            in the returned state (teacher forcing).  The parallel hybrid
+            in the returned state (teacher forcing); a reading saturated at
+            the sensor's range only where the model's state is inside it.  The parallel hybrid
             feeds nothing measured back; its state is left unchanged.
 
         Returns
@@ -393,7 +400,8 @@ class HybridModule(torch.nn.Module):
                              f"{self.n_inputs}); got {tuple(u.shape)}.")
         self._check_state(state, u.shape[0], "u holds")
         s, out = self._advance(u, state)
-        y = out[..., self.observed]
+        own = out[..., self.observed]
+        y = self._read(own)
         if y_measured is not None and self.feedback:
             y_measured = self._tensor(y_measured, "y_measured")
             if y_measured.numel() != y.numel():
@@ -401,6 +409,11 @@ class HybridModule(torch.nn.Module):
                     f"y_measured must hold the {self.n_outputs} measured outputs of each "
                     f"scenario, shape {tuple(y.shape)}; got {tuple(y_measured.shape)}.")
             y_measured = y_measured.reshape(y.shape)
+            # a saturated reading says the state is at the bound or beyond it
+            y_measured = torch.where(y_measured >= self.sensor_hi,
+                                     torch.maximum(own, y_measured), y_measured)
+            y_measured = torch.where(y_measured <= self.sensor_lo,
+                                     torch.minimum(own, y_measured), y_measured)
             s = HybridState(s.reservoir, s.states.index_copy(-1, self.observed, y_measured),
                             s.input)
         return y, s
@@ -542,7 +555,9 @@ class HybridModule(torch.nn.Module):
         """Run the model free over ``U`` and return the measured outputs, differentiably.
 
         Like :meth:`~sklearn_piesn.HybridESNRegressor.predict`: the columns
-        ``observed`` of :meth:`rollout_states`.
+        ``observed`` of :meth:`rollout_states`, as the sensors read them
+        (clipped to the estimator's ``sensor_range``, where it has one: the
+        gradient through a saturated reading is zero).
 
         Parameters
         ----------
@@ -573,4 +588,8 @@ class HybridModule(torch.nn.Module):
         >>> net.rollout(U, d.U_train, d.Y_train).shape
         torch.Size([2, 20, 4])
         """
-        return self.rollout_states(U, U_past, Y_past, state)[..., self.observed]
+        return self._read(self.rollout_states(U, U_past, Y_past, state)[..., self.observed])
+
+    def _read(self, y):
+        """Measured states as the sensors read them (the estimator's ``sensor_range``)."""
+        return torch.minimum(torch.maximum(y, self.sensor_lo), self.sensor_hi)

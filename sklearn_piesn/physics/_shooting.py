@@ -47,6 +47,9 @@ class ShootingRecord:
         The measurement noise of each output, :math:`\sigma_y`.
     dtype, device
         Torch's, for residuals evaluated through torch.
+    sensor : SensorRange or None
+        Where the sensors saturate: a saturated reading is matched one-sided
+        (a state beyond the bound agrees with it).
     """
 
     residual: object
@@ -58,6 +61,7 @@ class ShootingRecord:
     noise: np.ndarray
     dtype: object
     device: object
+    sensor: object = None
 
 
 class _Window(NamedTuple):
@@ -120,6 +124,7 @@ class _Problem:
                 mask[window, k] = False  # the next window's start measures it
         self.mask = mask
         self.Y_w = Y_w
+        self.sensor = record.sensor
         self.U_w = U_w
         self.sig_y = noise  # (n_obs,), physical
         # continuity of consecutive windows, three times tighter than the noise
@@ -193,11 +198,23 @@ class _Problem:
 
     def errors(self, X, S):
         """Weighted residual vector from window rollouts ``X`` (L + 1, K, n)."""
-        meas = (X[:, :, self.observed] - self.Y_w) / self.sig_y
-        parts = [meas[self.t_idx, self.k_idx].reshape(-1)]
+        return self._errors(X, S)[0]
+
+    def _errors(self, X, S):
+        """The residual vector, and where its measurement errors depend on ``X``.
+
+        A saturated reading is matched one-sided
+        (:meth:`~sklearn_piesn._sensor.SensorRange.one_sided`): its error and
+        derivative are zero while the state is beyond the bound.
+        """
+        meas = X[:, :, self.observed] - self.Y_w
+        active = None
+        if self.sensor is not None:
+            meas, active = self.sensor.one_sided(meas, self.Y_w)
+        parts = [(meas / self.sig_y)[self.t_idx, self.k_idx].reshape(-1)]
         if self.links:
             parts.append(((X[self.L, self.links] - S[self.next_of_links]) / self.sig_c).reshape(-1))
-        return np.concatenate(parts)
+        return np.concatenate(parts), active
 
     def residual_vector(self, z):
         theta, S = self.split(z)
@@ -213,7 +230,7 @@ class _Problem:
         U_rep = np.concatenate([self.U_w] * (n + 1), axis=1)
         X_all = self.simulate(f, S_rep, U_rep)
         X = X_all[:, :K]
-        e = self.errors(X, S)
+        e, active = self._errors(X, S)
         dX = (X_all[:, K:].reshape(self.L + 1, n, K, n) - X[:, None]) / h  # (t, i, k, state)
         cols = []
         for j in range(self.n_theta):
@@ -221,20 +238,22 @@ class _Problem:
             th = theta.copy()
             th[j] += step
             Xj = self.simulate(self.function(th), S)
-            cols.append(self._error_derivative((Xj - X) / step))
-        state_cols = self._state_jacobian(dX)
+            cols.append(self._error_derivative((Xj - X) / step, active))
+        state_cols = self._state_jacobian(dX, active)
         J = np.column_stack(cols + [state_cols]) if cols else state_cols
         return e, J
 
-    def _error_derivative(self, dX):
+    def _error_derivative(self, dX, active=None):
         """Derivative of the residual vector for parameter rollout derivatives ``dX``."""
         meas = dX[:, :, self.observed] / self.sig_y
+        if active is not None:
+            meas = meas * active
         parts = [meas[self.t_idx, self.k_idx].reshape(-1)]
         if self.links:
             parts.append((dX[self.L, self.links] / self.sig_c).reshape(-1))
         return np.concatenate(parts)
 
-    def _state_jacobian(self, dX):
+    def _state_jacobian(self, dX, active=None):
         """Columns of the window states: dense (rows, K * n)."""
         n = self.n
         obs = self.observed
@@ -242,6 +261,8 @@ class _Problem:
         m_rows = len(t_idx) * len(obs) + len(self.links) * n
         J = np.zeros((m_rows, self.K * n))
         block = dX[t_idx, :, k_idx][:, :, obs] / self.sig_y  # (rows_tk, i, j)
+        if active is not None:
+            block = block * active[t_idx, k_idx][:, None, :]
         rows = np.arange(len(t_idx))[:, None] * len(obs) + np.arange(len(obs))[None, :]
         for i in range(n):
             J[rows, (k_idx * n + i)[:, None]] = block[:, i, :]

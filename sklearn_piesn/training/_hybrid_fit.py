@@ -8,7 +8,9 @@
    then every candidate fitted without each fold's blocks and scored on them,
    the held-out ends and the blocks before them
    (:mod:`~sklearn_piesn.training._folds`, :mod:`~sklearn_piesn.training._rule`);
-4. :func:`fit_readout`: the winner's readout on the whole record.
+4. :func:`~sklearn_piesn.training._hybrid_readout.fit_readout`: the winner's
+   readout on the whole record (the regression's rows:
+   :mod:`~sklearn_piesn.training._hybrid_readout`).
 
 :class:`HybridSettings` holds what the estimator's parameters say; nothing
 here reads the estimator.
@@ -26,14 +28,16 @@ from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
 from ._folds import blocked_folds
-from ._hybrid_network import RunState, TrainingRows
+from ._hybrid_network import RunState
+from ._hybrid_readout import (RecordRows, candidate_readouts, collocation_rows, fit_readout,
+                              measured_rows)
 from ._hybrid_start import STARTS, history_states, measured_columns, simulated_tail
 from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "esn_network",
            "esn_readout", "make_step", "unvalidated_choice", "choose_start", "head_starts",
-           "RecordRows", "collocation_rows"]
+           "RecordRows", "collocation_rows", "measured_rows", "saturated_steps"]
 
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
 #: the best ridge of a correction spans 10^4 between clean and noisy data, and
@@ -139,34 +143,48 @@ def split_record(lengths, fraction, washout):
     return Split(head, any(h < n for h, n in zip(head, lengths)))
 
 
-def _with_measured(states, Y_seq, observed):
+def _with_measured(states, Y_seq, observed, sensor=None):
+    """The reconstructed states with the measurements put back (a saturated one consistently)."""
     out = []
     for X, Y in zip(states, Y_seq):
         X = np.array(X[:len(Y)], dtype=float, copy=True)
-        X[:, observed] = Y
+        X[:, observed] = Y if sensor is None else sensor.put_back(X[:, observed], Y)
         out.append(X)
     return out
 
 
-def reconstruct(residual, U_seq, Y_seq, observed, n_states, scale, *, estimate, start=None):
+def saturated_steps(Y_seq, sensor):
+    """Per sequence, the steps with a saturated reading (bool), or None without a sensor range."""
+    if sensor is None:
+        return None
+    return [sensor.saturated(np.asarray(Y)).any(axis=1) for Y in Y_seq]
+
+
+def reconstruct(residual, U_seq, Y_seq, observed, n_states, scale, *, estimate, start=None,
+                sensor=None):
     """The physics' parameters and every state along the sequences.
 
-    Nothing to estimate (no trainable parameter, every state measured): the
-    states are the measurements.  Otherwise multiple shooting, from
-    ``start`` (a PhysicsFit) where given.
+    Nothing to estimate (no trainable parameter, every state measured, no
+    saturated reading): the states are the measurements.  Otherwise multiple
+    shooting, from ``start`` (a PhysicsFit) where given; a reading saturated
+    at a bound of ``sensor`` (:class:`~sklearn_piesn._sensor.SensorRange`)
+    is matched one-sided, and the state there is the reconstruction's, at or
+    beyond the bound.
 
     Returns
     -------
     PhysicsFit
     """
     hidden = len(observed) < n_states
-    if not estimate and not hidden:
+    saturated = saturated_steps(Y_seq, sensor)
+    if not estimate and not hidden and not (saturated and any(s.any() for s in saturated)):
         states = [np.asarray(Y, dtype=float)[:, np.argsort(observed)] for Y in Y_seq]
         return PhysicsFit(residual, {}, states)
     fit = estimate_physics(residual, list(zip(U_seq, Y_seq)), observed, n_states, scale,
-                           estimate=estimate, start=None if start is None else start.estimate)
-    return PhysicsFit(fit.residual, fit.parameters, _with_measured(fit.states, Y_seq, observed),
-                      fit)
+                           estimate=estimate, start=None if start is None else start.estimate,
+                           sensor=sensor)
+    return PhysicsFit(fit.residual, fit.parameters,
+                      _with_measured(fit.states, Y_seq, observed, sensor), fit)
 
 
 # ---------------------------------------------------------------- the network
@@ -193,143 +211,6 @@ def esn_readout(net, settings, U_seq, Y_seq, rng):
         cross = cross + F.T @ Y_s[w:]
     return solve_ridge(gram, cross, ridge_penalty(len(gram), settings.esn_ridge,
                                                   settings.fit_intercept))
-
-
-def _feedback_noise(hybrid, settings, n_steps, rng):
-    """Scaled noise on a sequence's fed-back states (``feedback_noise``), or None."""
-    if not (settings.feedback_noise and hybrid.feedback):
-        return None
-    return rng.normal(0.0, settings.feedback_noise, size=(n_steps, len(hybrid.observed)))
-
-
-def collocation_rows(hybrid, u_colloc, last_state, last_input, washout):
-    r"""The physics loss over the collocation inputs, as regression rows.
-
-    The physics alone continues the record over ``u_colloc``: it steps the
-    record's last state with its last input to the first collocation step,
-    :math:`s_c[0] = \Phi(s[N-1], u[N-1])`, as the stability probe does, and
-    runs on, :math:`s_c[n+1] = \Phi(s_c[n], u_c[n])`.  Along that run the
-    physics' residual is zero, and so is the correction it needs.  The hybrid is teacher-forced
-    along it, and its rows (targets: a zero correction for the variants with
-    the physics as backbone, the physics' own states for the input hybrid)
-    join the record's with the weight :math:`w` of ``collocation_weight``:
-
-    .. math::
-
-        \min_W \sum_{n \in \text{record}} \lVert t_n - W f_n \rVert^2
-        + w \sum_{n \in \text{colloc}} \lVert t_{c,n} - W f_{c,n} \rVert^2
-        + \beta \lVert W \rVert^2
-
-    This is the physics loss :math:`J_{phy}` of the dissertation's PI-ESN
-    (the residual of the equations on the network's free run over the
-    collocation inputs), taken along the trajectory on which it vanishes, as
-    its first stage does, so that it stays one ridge solve.  The weight is
-    per row, so the collocation loss weighs ``w n_colloc / n_record`` against
-    the record's.  The reservoir starts the collocation run from rest, and
-    its first ``washout`` rows are left out, as for a measured sequence.
-    Steps where the physics leaves its domain (non-finite) give no row.
-
-    Parameters
-    ----------
-    hybrid : HybridNetwork
-    u_colloc : ndarray of shape (n_colloc, n_inputs)
-        Several collocation sequences come concatenated: one physics run.
-    last_state : ndarray of shape (n_states,)
-        The last state of the rows the readout is fitted on (the record's in
-        the refit and the later folds, the head's in the first fold).
-    last_input : ndarray of shape (n_inputs,)
-        The input that moves it to the first collocation step.
-    washout : int
-
-    Returns
-    -------
-    TrainingRows
-
-    Examples
-    --------
-    Along the physics' own run a backbone variant's targets are zero:
-
-    >>> import numpy as np
-    >>> from sklearn_piesn import HybridESNRegressor
-    >>> from sklearn_piesn.datasets import make_four_tank
-    >>> from sklearn_piesn.systems import FourTank
-    >>> from sklearn_piesn.training._hybrid_fit import collocation_rows
-    >>> d = make_four_tank(n_train=300, n_val=0, n_colloc=100, n_test=0, random_state=0)
-    >>> est = HybridESNRegressor(50, washout=20, hybrid="full", correction_ridge=1.0,
-    ...                          validation_fraction=0, random_state=0,
-    ...                          residual=FourTank().residual(d.dt))
-    >>> est = est.fit(d.U_train, d.Y_train)
-    >>> rows = collocation_rows(est.hybrid_network_, d.u_colloc, d.Y_train[-1],
-    ...                         d.U_train[-1], 20)
-    >>> rows.features.shape[0], float(np.abs(rows.targets).max())
-    (80, 0.0)
-    """
-    s = np.asarray(last_state, dtype=float)
-    drive = np.vstack([np.asarray(last_input, dtype=float)[None], u_colloc[:-1]])
-    S_c = hybrid.physics.run(s[None], drive[:, None, :])[:, 0]
-    rows = hybrid.teacher_forced_rows(u_colloc, S_c, washout)
-    ok = (np.all(np.isfinite(rows.features), axis=1)
-          & np.all(np.isfinite(rows.targets), axis=1))
-    return TrainingRows(rows.features[ok], rows.targets[ok], rows.physics[ok])
-
-
-def _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq):
-    """``w F_c^T F_c`` and ``w F_c^T T_c`` of :func:`collocation_rows` (0 without).
-
-    The physics continues the last of the sequences ``U_seq, S_seq``.
-    """
-    if not settings.collocation_weight or u_colloc is None or len(u_colloc) < 2:
-        return 0.0, 0.0
-    rows = collocation_rows(hybrid, u_colloc, S_seq[-1][-1], U_seq[-1][-1], settings.washout)
-    w = settings.collocation_weight
-    return w * (rows.features.T @ rows.features), w * (rows.features.T @ rows.targets)
-
-
-def _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc=None):
-    gram = np.zeros((hybrid.n_features, hybrid.n_features))
-    cross = np.zeros((hybrid.n_features, len(hybrid.observed)))
-    for U, S in zip(U_seq, S_seq):
-        rows = hybrid.teacher_forced_rows(U, S, settings.washout,
-                                          _feedback_noise(hybrid, settings, len(U), rng))
-        # rows that ran away overflow here; _check_rows refuses what is not finite
-        with np.errstate(over="ignore", invalid="ignore"):
-            gram += rows.features.T @ rows.features
-            cross += rows.features.T @ rows.targets
-    g, c = _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq)
-    return gram + g, cross + c
-
-
-class _RowsNotFinite(FloatingPointError):
-    """A hybrid's readout rows over the record are not finite: its physics ran away there."""
-
-
-_ROWS_NOT_FINITE = (
-    "The {what} rows over the training record are not finite: its physics ran away there "
-    "(the parallel hybrid runs it alone over the record). Check the residual's parameters "
-    "and scheme (a shorter dt, or scheme='trapezoidal' for stiff equations), or choose "
-    "another hybrid variant.")
-
-
-def _check_rows(gram, cross, what):
-    if not (np.isfinite(gram).all() and np.isfinite(cross).all()):
-        raise _RowsNotFinite(_ROWS_NOT_FINITE.format(what=what))
-
-
-def fit_readout(hybrid, settings, U_seq, S_seq, ridges, rng, u_colloc=None):
-    """Correction readouts of ``hybrid`` for each ridge, from one set of rows.
-
-    With ``u_colloc`` and a ``settings.collocation_weight``, the rows of
-    :func:`collocation_rows` (continuing the last of the sequences) join them.
-
-    Returns
-    -------
-    W_out : ndarray of shape (n_ridges, n_observed, n_features)
-    """
-    gram, cross = _normal_equations(hybrid, settings, U_seq, S_seq, rng, u_colloc)
-    _check_rows(gram, cross, f"{hybrid.variant} hybrid's")
-    return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r,
-                                                             settings.fit_intercept))
-                     for r in ridges])
 
 
 # ---------------------------------------------------------------- free runs
@@ -422,6 +303,24 @@ def _hybrid_family(hybrid, W_batch, ridges, U_head, S_head, U_held, probe_inputs
     cands = [CandidateScore(f"{hybrid.variant} hybrid", "hybrid", hybrid.variant, r,
                             np.nan, np.nan) for r in ridges]
     return _Family(cands, S[..., obs].transpose(1, 0, 2), probe)
+
+
+def _read(sensor, Y):
+    """Outputs as the sensors read them; what is not finite stays so (a run that diverged)."""
+    if sensor is None:
+        return Y
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isfinite(Y), sensor.read(Y), Y)
+
+
+def _family_outputs(parts, sensor):
+    """A family's held-out outputs over all its blocks, as the model reports them.
+
+    The physics' states are read through the sensors (``sensor``); the ESN
+    learnt the readings themselves.
+    """
+    Y = np.concatenate([part.held for part in parts], axis=1)
+    return Y if parts[0].candidates[0].kind == "esn" else _read(sensor, Y)
 
 
 def _step_errors(Y_pred, Y, lo, hi):
@@ -545,7 +444,8 @@ def choose_start(data, folds, envelope):
             _held_out_physics(step, S, U, Uh)[:, 0, obs]
             for (held_out, residual, starts), step in zip(folds, steps)
             for (U, _, Uh, _), S in zip(held_out, starts(residual, name))]))
-    held, _ = penalised_error(Y, np.stack(runs), np.empty((len(STARTS), 0, len(obs))),
+    held, _ = penalised_error(Y, _read(data.sensor, np.stack(runs)),
+                              np.empty((len(STARTS), 0, len(obs))),
                               envelope.lo, envelope.hi)
     cands = [CandidateScore(f"physics from the {name} state", "physics", "start", None,
                             float(h), 0.0) for name, h in zip(STARTS, held)]
@@ -577,60 +477,6 @@ def _probe_envelope(families, lo, hi):
     return probe_lo, probe_hi, physics_probes
 
 
-@dataclass(frozen=True)
-class RecordRows:
-    """A hybrid's teacher-forced rows over the whole record, for blocked folds.
-
-    A fold's readout is the ridge regression on the record's rows without
-    those of its blocks: the normal equations of the whole record less the
-    blocks' (the rows after a block keep the reservoir state that ran
-    through it, as they do in the record; no block's targets enter).
-
-    Attributes
-    ----------
-    rows : list of TrainingRows
-        One per sequence.
-    skip : int
-        Leading steps of each sequence without a row.
-    gram, cross : ndarray
-        ``F^T F`` and ``F^T T`` over every row.
-    """
-
-    rows: list
-    skip: int
-    gram: np.ndarray
-    cross: np.ndarray
-
-    @classmethod
-    def of(cls, hybrid, settings, U_seq, S_seq, rng, u_colloc=None):
-        """The rows of every sequence, with ``settings.feedback_noise`` drawn from ``rng``.
-
-        The collocation rows (:func:`collocation_rows`), where weighted, are
-        in ``gram`` and ``cross``: no fold holds them out.
-        """
-        rows = [hybrid.teacher_forced_rows(U, S, settings.washout,
-                                           _feedback_noise(hybrid, settings, len(U), rng))
-                for U, S in zip(U_seq, S_seq)]
-        g, c = _collocation_terms(hybrid, settings, u_colloc, U_seq, S_seq)
-        with np.errstate(over="ignore", invalid="ignore"):  # as in fit_readout's rows
-            gram = sum(r.features.T @ r.features for r in rows) + g
-            cross = sum(r.features.T @ r.targets for r in rows) + c
-        return cls(rows, max(int(settings.washout), 1), gram, cross)
-
-    def readouts(self, fold, ridges, fit_intercept):
-        """The fold's readouts at each ridge: (n_ridges, n_observed, n_features)."""
-        gram, cross = self.gram.copy(), self.cross.copy()
-        with np.errstate(over="ignore", invalid="ignore"):
-            for i, a, b in fold.blocks:
-                lo, hi = max(a - self.skip, 0), max(b - self.skip, 0)
-                F, T = self.rows[i].features[lo:hi], self.rows[i].targets[lo:hi]
-                gram -= F.T @ F
-                cross -= F.T @ T
-        _check_rows(gram, cross, "hybrid's")
-        return np.stack([solve_ridge(gram, cross, ridge_penalty(len(gram), r, fit_intercept))
-                         for r in ridges])
-
-
 def _fold_families(settings, data, physics, backbone, hybrids, readouts, W_esn, held_out,
                    probes, starts):
     """Every candidate of one fold, run over its blocks.
@@ -654,20 +500,6 @@ def _fold_families(settings, data, physics, backbone, hybrids, readouts, W_esn, 
                                         U, S, Uh, p)
                          for (U, _, Uh, _), S, p in zip(held_out, S_backbone, probes)])
     return families
-
-
-def _candidate_readouts(hybrid, settings, solve):
-    """``solve()``, the readouts of a variant at every ridge, or NaN where they are not finite.
-
-    Rows that are not finite (a parallel hybrid's physics, run alone over the
-    record, ran away where the plant did not) give no readout: the variant's
-    held-out runs then score infinite, and the rule passes it over.  (Checked
-    before the solve: a least-squares fallback on such rows can take minutes.)
-    """
-    try:
-        return solve()
-    except _RowsNotFinite:
-        return np.full((len(settings.ridges), len(hybrid.observed), hybrid.n_features), np.nan)
 
 
 def score_candidates(build, settings, data, physics_head, physics_full, physics_user,
@@ -740,14 +572,15 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         if k == 0:
             S_tr = [S[:h] for S, h in zip(fit.states, data.split.head)]
             solve = {v: partial(fit_readout, h, settings, U_tr, S_tr, settings.ridges, rng,
-                                data.u_colloc) for v, h in hybrids.items()}
+                                data.u_colloc, data.saturated_heads()) for v, h in hybrids.items()}
         else:
             if record is None:
                 record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng,
-                                           data.u_colloc) for v, h in hybrids.items()}
+                                           data.u_colloc, data.saturated)
+                          for v, h in hybrids.items()}
             solve = {v: partial(record[v].readouts, fold, settings.ridges,
                                 settings.fit_intercept) for v in hybrids}
-        readouts = {v: _candidate_readouts(h, settings, solve[v]) for v, h in hybrids.items()}
+        readouts = {v: candidate_readouts(h, settings, solve[v]) for v, h in hybrids.items()}
 
         def starts(residual, of=fold_starts[k]):
             # each held-out run's history, as the chosen start sees it
@@ -762,8 +595,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
     n_end = sum(len(Yh) for *_, Yh in per_fold[0])
     lo, hi = envelope.lo, envelope.hi
     index = [(f, j) for f, fam in enumerate(families) for j in range(len(fam[0].candidates))]
-    held_pred = np.concatenate([np.concatenate([part.held for part in fam], axis=1)
-                                for fam in families])
+    held_pred = np.concatenate([_family_outputs(fam, data.sensor) for fam in families])
     held, _ = penalised_error(Y_held, held_pred, np.empty((len(index), 0, len(obs))), lo, hi)
     probe_lo, probe_hi, physics_probes = _probe_envelope(families, lo, hi)
     cache = {}
@@ -816,6 +648,12 @@ class HybridData:
         ``step_of(residual)`` gives the :class:`PhysicsStep` of a residual.
     scale : ndarray of shape (n_states,)
         Typical magnitude of each state (the physics estimates' tolerances).
+    sensor : SensorRange or None
+        Where the sensors saturate: every candidate's held-out outputs are
+        scored as the sensors read them.
+    saturated : list of ndarray of bool or None
+        Per sequence, the steps with a saturated reading
+        (:func:`saturated_steps`).
     """
 
     U_seq: list
@@ -829,6 +667,14 @@ class HybridData:
     esn: Network
     step_of: object
     scale: np.ndarray
+    sensor: object = None
+    saturated: object = None
+
+    def saturated_heads(self):
+        """:attr:`saturated` over each sequence's head (the first fold's training rows)."""
+        if self.saturated is None:
+            return None
+        return [a[:h] for a, h in zip(self.saturated, self.split.head)]
 
 
 def unvalidated_choice(settings):

@@ -134,15 +134,19 @@ def simulated_tail(step, U_past, S_past, k):
     return S
 
 
-def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed=False):
+def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed=False,
+                   sensor=None):
     """Every state over a measured history, as a free run's start sees it.
 
-    With every state measured and ``smoothed=False`` the states are the
-    measurements.  Otherwise the physics reconstructs them by multiple
-    shooting at fixed parameters (:func:`~sklearn_piesn._estimation.estimate_physics`):
-    over the whole history where states are unmeasured, over its last
+    With every state measured, no saturated reading and ``smoothed=False``
+    the states are the measurements.  Otherwise the physics reconstructs
+    them by multiple shooting at fixed parameters
+    (:func:`~sklearn_piesn._estimation.estimate_physics`): over the whole
+    history where states are unmeasured, over its last
     :data:`SMOOTHING_STEPS` steps otherwise.  Unsmoothed, the measured
-    columns are then put back exactly.
+    columns are then put back: exactly, or where a reading is saturated at a
+    bound of ``sensor``, the reconstruction at or beyond it
+    (:meth:`~sklearn_piesn._sensor.SensorRange.put_back`).
 
     Parameters
     ----------
@@ -153,6 +157,7 @@ def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed
     n_states : int
     scale : ndarray of shape (n_states,)
     smoothed : bool, default=False
+    sensor : SensorRange, optional
 
     Returns
     -------
@@ -179,13 +184,20 @@ def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed
     S = np.zeros(Y_past.shape[:-1] + (n_states,))
     S[:, observed] = Y_past
     hidden = n_states > len(observed)
-    if not hidden and not smoothed:
+    saturated = sensor is not None and bool(sensor.saturated(Y_past).any())
+    if not hidden and not smoothed and not saturated:
         return S
     lo = 0 if hidden else max(len(Y_past) - SMOOTHING_STEPS, 0)
     fit = estimate_physics(residual, [(U_past[lo:], Y_past[lo:])], observed, n_states, scale,
-                           estimate=False)
+                           estimate=False, sensor=sensor if saturated else None)
     S[lo:] = np.asarray(fit.states[0][:len(Y_past) - lo], dtype=float)
-    return S if smoothed else measured_columns(S, Y_past, observed)
+    if smoothed:
+        return S
+    if not saturated:
+        return measured_columns(S, Y_past, observed)
+    out = S.copy()
+    out[:, observed] = sensor.put_back(S[:, observed], Y_past)
+    return out
 
 
 @dataclass(frozen=True)
@@ -212,6 +224,9 @@ class HistoryStart:
     warm_up_steps : int, default=50
         The tail of a simulated start, the estimator's ``washout`` (the
         parallel hybrid's warm-up, which its network holds too).
+    sensor : SensorRange or None, default=None
+        Where the sensors saturate: a saturated reading in the history is
+        reconstructed by the physics (:func:`history_states`).
 
     Examples
     --------
@@ -235,6 +250,7 @@ class HistoryStart:
     scale: np.ndarray
     start: str = "measured"
     warm_up_steps: int = 50
+    sensor: object = None
 
     def __post_init__(self):
         if self.start not in STARTS:
@@ -283,7 +299,7 @@ class HistoryStart:
             smoothed; the last steps are simulated for the simulated start.
         """
         S = history_states(self.residual, U_past, Y_past, self.observed, self.n_states,
-                           self.scale, self.start.startswith("smoothed"))
+                           self.scale, self.start.startswith("smoothed"), self.sensor)
         if not self.start.endswith("simulated"):
             return S
         k = min(max(int(self.warm_up_steps), 1), len(S))

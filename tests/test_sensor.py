@@ -1,0 +1,263 @@
+"""Sensors that saturate: ``sensor_range`` in the reconstruction, the fit, predict and the exports."""
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from numpy.testing import assert_allclose
+
+from sklearn_piesn import HybridESNRegressor
+from sklearn_piesn._sensor import SensorRange
+from sklearn_piesn.datasets import aprbs
+from sklearn_piesn.exceptions import ModelChoiceWarning
+from sklearn_piesn.systems import Plant, namespace
+from sklearn_piesn.training._hybrid_fit import measured_rows, reconstruct
+from sklearn_piesn.training._hybrid_network import TrainingRows
+
+TOP = 12.0  # cm: where the level sensor saturates
+DT = 2.0
+
+
+class Tank(Plant):
+    """A tank filled by a pump and drained through an outlet, with a leak ``leak h``."""
+
+    state_names, state_units = ("h",), ("cm",)
+    input_names, input_units = ("pump",), ("V",)
+    state_bounds = np.array([[0.0], [40.0]])
+    input_bounds = np.array([[0.5], [5.0]])
+    default_dt = DT
+
+    def __init__(self, A=30.0, k=3.0, a=0.07, leak=0.0, g=981.0):
+        self.A, self.k, self.a, self.leak, self.g = A, k, a, leak, g
+
+    def rhs(self, y, u):
+        xp = namespace(y, u)
+        h = xp.relu(y[..., 0])
+        return xp.stack([(self.k * u[..., 0] - self.a * xp.sqrt(2 * self.g * h + 1e-9)
+                          - self.leak * h) / self.A])
+
+    def project(self, y):
+        return namespace(y).relu(y)
+
+
+def _record(plant=None, n=1400, seed=0, noise=0.0):
+    """Euler steps of ``plant`` (exact for the user's Euler residual) and the clipped readings."""
+    plant = Tank() if plant is None else plant
+    U = aprbs(n, 0.5, 5.0, 15, 60, random_state=seed).reshape(-1, 1)
+    H = plant.simulate(U, y0=[5.0], dt=DT, method="euler")
+    Y = H + np.random.default_rng(seed).normal(0.0, noise * np.ptp(H), H.shape)
+    return U, H, np.minimum(Y, TOP)
+
+
+def _fit(U, Y, **kw):
+    kw = dict(dict(n_reservoir=80, washout=40, random_state=0, input_range=(0.5, 5.0),
+                   output_range=(0.0, 40.0), residual=Tank().residual(DT)), **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelChoiceWarning)
+        return HybridESNRegressor(**kw).fit(U, Y)
+
+
+# ------------------------------------------------------------ the range itself
+def test_the_range_reads_clips_and_puts_back_as_a_saturating_sensor_does():
+    s = SensorRange.check((None, [12.0, 5.0]), 2)
+    assert s.lo.tolist() == [-np.inf, -np.inf] and s.hi.tolist() == [12.0, 5.0]
+    Y = np.array([[12.0, 1.0], [3.0, 5.0]])
+    assert s.saturated(Y).tolist() == [[True, False], [False, True]]
+    assert s.read(np.array([[20.0, -3.0]])).tolist() == [[12.0, -3.0]]
+    # a saturated reading keeps an estimate beyond its bound and raises one below it
+    assert s.put_back(np.array([[15.0, 0.0], [2.0, 4.0]]), Y).tolist() == [[15.0, 1.0],
+                                                                             [3.0, 5.0]]
+    err, active = s.one_sided(np.array([[2.0, 0.5], [-1.0, -2.0]]), Y)
+    assert err.tolist() == [[0.0, 0.5], [-1.0, -2.0]]
+    assert active.tolist() == [[False, True], [True, True]]
+    assert SensorRange.check((None, np.inf), 3) is None     # saturates nowhere
+
+
+@pytest.mark.parametrize("value, match", [
+    ((0.0,), "pair"), ((0.0, [1.0, 2.0, 3.0]), "one value per"), ((5.0, 1.0), "hi > lo"),
+    ((np.nan, 1.0), "NaN"),
+])
+def test_a_bad_sensor_range_is_refused_by_name(value, match):
+    U, _, Y = _record(n=300)
+    est = HybridESNRegressor(20, washout=20, residual=Tank().residual(DT), sensor_range=value)
+    with pytest.raises(ValueError, match=match) as info:
+        est.fit(U, Y)
+    assert "sensor_range" in str(info.value)
+    assert not hasattr(est, "model_choice_")      # the failed fit left nothing
+
+
+def test_readings_beyond_the_range_are_said_to_be_in_other_units():
+    U, _, Y = _record(n=400)
+    with pytest.warns(UserWarning, match="beyond sensor_range.*units"):
+        _fit(U, Y, sensor_range=(None, 0.5 * TOP), validation_fraction=0)
+
+
+# ------------------------------------------------------------ the reconstruction
+def test_the_reconstruction_recovers_the_level_above_the_sensor():
+    U, H, Y = _record(n=1400)
+    above = Y[:, 0] >= TOP
+    assert 0.2 < above.mean() < 0.8          # the record spends a while saturated
+    scale = np.array([40.0])
+    fit = reconstruct(Tank().residual(DT), [U], [Y], np.array([0]), 1, scale,
+                      estimate=False, sensor=SensorRange.check((None, TOP), 1))
+    S = fit.states[0]
+    # exact physics: the trajectory the unsaturated readings and the one-sided
+    # ones allow is the true one (to the shooting's tolerances)
+    assert np.max(np.abs(S[above] - H[above])) < 1e-3 * np.ptp(H)
+    assert_allclose(S[~above], Y[~above], rtol=0, atol=0)     # measured where it reads
+    assert np.max(H[above]) > TOP + 5                       # what the sensor never saw
+    plain = reconstruct(Tank().residual(DT), [U], [Y], np.array([0]), 1, scale,
+                        estimate=False)
+    assert np.max(np.abs(plain.states[0] - H)) > 5          # the readings as states
+
+
+def test_a_parameter_estimated_from_clipped_readings_is_unbiased():
+    plant = Tank(a=0.07)
+    U, _, Y = _record(plant, n=1400)
+    user = Tank(a=0.091).residual(DT, estimate=("a",))
+    kw = dict(estimate=True)
+    fits = [reconstruct(user, [U], [Y], np.array([0]), 1, np.array([40.0]), **kw,
+                        sensor=s) for s in (SensorRange.check((None, TOP), 1), None)]
+    a_sensor, a_plain = (f.parameters["a"].value for f in fits)
+    assert abs(a_sensor - 0.07) < 1e-4
+    assert abs(a_plain - 0.07) > 0.002         # the clipped level read as the level
+
+
+def test_a_row_with_a_saturated_target_adds_nothing_to_the_regression():
+    F, T = np.arange(12.0).reshape(6, 2), np.ones((6, 1))
+    saturated = np.array([0, 0, 1, 0, 1, 0, 0], bool)   # one step more than rows
+    rows = measured_rows(TrainingRows(F, T, T), saturated, washout=1)
+    assert rows.features.shape == F.shape            # the steps keep their rows
+    assert_allclose(rows.features[[1, 3]], 0.0) and rows.targets[[1, 3]].sum() == 0
+    assert_allclose(rows.features[[0, 2, 4, 5]], F[[0, 2, 4, 5]])
+
+
+# ------------------------------------------------------------ fit and predict
+@pytest.fixture(scope="module")
+def exact():
+    """Exact physics, a record and a test that both saturate, a history ending saturated."""
+    U, H, Y = _record(n=1400)
+    cut = int(np.flatnonzero(Y[:1000, 0] >= TOP)[-1]) + 1   # the history ends saturated
+    assert Y[cut - 1, 0] >= TOP and H[cut - 1, 0] > TOP + 0.5
+    return U, H, Y, cut
+
+
+def test_the_physics_alone_continues_a_history_that_ends_saturated(exact):
+    U, H, Y, cut = exact
+    hist = dict(U_past=U[:cut], Y_past=Y[:cut])
+    est = _fit(U[:cut], Y[:cut], sensor_range=(None, TOP))
+    P = est.predict_physics(U[cut:cut + 300], **hist)
+    # the start is reconstructed above the top, and the physics is exact
+    assert np.max(np.abs(P - np.minimum(H[cut:cut + 300], TOP))) < 1e-3
+    S = est.predict_states(U[cut:cut + 300], **hist)
+    assert S.max() > TOP + 1 and est.predict(U[cut:cut + 300], **hist).max() <= TOP
+    plain = _fit(U[:cut], Y[:cut])
+    P0 = plain.predict_physics(U[cut:cut + 300], **hist)
+    assert np.max(np.abs(P0 - np.minimum(H[cut:cut + 300], TOP))) > 0.3   # started at 12
+
+
+def test_the_hybrid_with_a_missing_leak_beats_both_baselines_through_the_sensor():
+    true = Tank(leak=0.03)
+    U, H, Y = _record(true, n=1600, seed=1)
+    nt = 800
+    hist = dict(U_past=U[:nt], Y_past=Y[:nt])
+    truth = np.minimum(H[nt:], TOP)
+    user = Tank(a=0.091).residual(DT, estimate=("a",))
+    mse = {}
+    for name, sr in (("plain", None), ("sensor", (None, TOP))):
+        est = _fit(U[:nt], Y[:nt], residual=user, sensor_range=sr, n_reservoir=100)
+        mse[name] = np.mean((est.predict(U[nt:], **hist) - truth) ** 2)
+        mse[name + " physics"] = np.mean((est.predict_physics(U[nt:], **hist) - truth) ** 2)
+    from sklearn_piesn import ESNRegressor
+
+    esn = ESNRegressor(100, washout=40, random_state=0, input_range=(0.5, 5.0),
+                       output_range=(0.0, 40.0)).fit(U[:nt], Y[:nt])
+    mse["ESN"] = np.mean((esn.predict(U[nt:], **hist) - truth) ** 2)
+    # knowing the sensor makes the physics a backbone again: well below both
+    # baselines, and far below the same hybrid that reads 12 cm as the level
+    assert mse["sensor"] < 0.5 * min(mse["ESN"], mse["sensor physics"])
+    assert mse["sensor"] < 0.2 * mse["plain"]
+
+
+def test_every_candidate_is_scored_as_the_sensor_reads_it(exact):
+    U, H, Y, cut = exact
+    est = _fit(U[:cut], Y[:cut], sensor_range=(None, TOP))
+    # exact physics read through the sensor: the physics wins with a held-out
+    # error at rounding (unclipped it would be scored against the clip)
+    best = min(c.held_out_error for c in est.model_choice_.candidates if c.kind == "physics")
+    assert best < 1e-10
+
+
+def test_the_components_add_up_before_the_sensor_reads_them(leaky_fit):
+    est, U, Y, nt = leaky_fit
+    c = est.predict_components(U[nt:], U_past=U[:nt], Y_past=Y[:nt])
+    total = c.physics + c.correction
+    assert total.max() > TOP
+    assert_allclose(c.prediction, np.minimum(total, TOP), rtol=0, atol=0)
+
+
+# ------------------------------------------------------------ the exports
+@pytest.fixture(scope="module")
+def leaky_fit():
+    true = Tank(leak=0.03)
+    U, H, Y = _record(true, n=1200, seed=0)
+    nt = 900
+    est = _fit(U[:nt], Y[:nt], residual=Tank(a=0.091).residual(DT), hybrid="output",
+               validation_fraction=0, correction_ridge=1e-2, sensor_range=(None, TOP))
+    return est, U, Y, nt
+
+
+def test_the_exports_read_through_the_sensor_as_predict_does(leaky_fit):
+    from sklearn_piesn.control import network_state
+
+    est, U, Y, nt = leaky_fit
+    hist = dict(U_past=U[:nt], Y_past=Y[:nt])
+    expected = est.predict(U[nt:], **hist)
+    assert expected.max() == TOP and est.predict_states(U[nt:], **hist).max() > TOP
+    net = est.to_torch()
+    Y_t = net.rollout(torch.tensor(U[nt:]), U[:nt], Y[:nt]).numpy()
+    assert_allclose(Y_t, expected, rtol=0, atol=1e-8)
+    step, s = est.to_casadi(), network_state(est, U[:nt], Y[:nt])
+    out = []
+    for u in U[nt:]:
+        s, y = step(s, u)
+        out.append(y.full().ravel())
+    assert_allclose(np.array(out), expected, rtol=0, atol=1e-8)
+
+
+def test_a_saturated_measurement_fed_to_the_module_keeps_the_state_above_it(leaky_fit):
+    est, U, Y, nt = leaky_fit
+    net = est.to_torch()
+    state = net.initial_state(U[:nt], Y[:nt])
+    u = torch.tensor(U[nt:nt + 1])
+    y_own, after = net.step(u, state)
+    own = after.states[0, 0].item()
+    _, fed = net.step(u, state, y_measured=torch.tensor([[TOP]]))
+    # the reading says only "at the top or above": a state above is kept,
+    # one below is raised to it
+    assert fed.states[0, 0].item() == max(own, TOP)
+    _, low = net.step(u, state, y_measured=torch.tensor([[3.0]]))
+    assert low.states[0, 0].item() == 3.0
+
+
+def test_the_predictor_horizon_reads_through_the_sensor_with_its_adjoint(leaky_fit):
+    from sklearn_piesn.control import HybridPredictor
+
+    est, U, Y, nt = leaky_fit
+    net = est.to_torch()
+    pred = HybridPredictor(net)
+    pred.reset(U[:nt - 1], Y[:nt - 1])
+    V = torch.tensor(U[nt:nt + 60], requires_grad=True)
+    Y_h = pred.predict(V, Y[nt - 1])
+    assert Y_h.max().item() <= TOP
+    (Y_h ** 2).sum().backward()
+    # the reference: finite differences of the horizon run itself
+    loss = lambda W: float((pred.predict(torch.tensor(W), Y[nt - 1]) ** 2).sum())  # noqa: E731
+    rng = np.random.default_rng(0)
+    for n in rng.integers(0, 50, 4):
+        W_p, W_m = U[nt:nt + 60].copy(), U[nt:nt + 60].copy()
+        W_p[n, 0] += 1e-5
+        W_m[n, 0] -= 1e-5
+        fd = (loss(W_p) - loss(W_m)) / 2e-5
+        assert abs(V.grad[n, 0].item() - fd) <= 1e-4 * max(abs(fd), 1.0)
