@@ -22,6 +22,10 @@ MSEs are against the noise-free measurements.
   ``k3`` and guess the stiffness 25% low (estimated).
 - ``saturating``: the tank, its level sensor clipped at 12 cm; the user's
   equations know nothing of the clip.
+- ``saturating-known``: the same, the user passing the sensor's range
+  (``sensor_range=(None, 12.0)``, from its data sheet), so the physics steps
+  the level above the sensor's top and every physics output is read through
+  it, the physics alone's included.
 
 A run counts as worse when the hybrid ends above 1.1 x the better of its ESN
 and the physics alone
@@ -111,7 +115,7 @@ def _tank_inputs(n, seed):
 
 #: Per plant: the true plant, the user's, the uncertain parameter, the input
 #: signal, the start, the record's and the test's lengths, the measured states
-#: and the sensor's clip.
+#: the sensor's clip, and the sensor range the user passes (None: not known).
 PLANTS = {
     "pendulum": dict(true=Pendulum(c=0.3), user=Pendulum(length=1.2, c=0.0),
                      estimate=("length",), dt=0.05, y0=[0.0, 0.0], n_train=1200, n_test=800,
@@ -128,6 +132,7 @@ PLANTS = {
                        dt=2.0, y0=[5.0], n_train=800, n_test=800, inputs=_tank_inputs,
                        observed=None, clip=12.0, spectral_radius=0.8),
 }
+PLANTS["saturating-known"] = dict(PLANTS["saturating"], sensor_range=(None, 12.0))
 
 
 def _mse(P, T):
@@ -160,6 +165,7 @@ def new_plant_run(task):
         esn = ESNRegressor(**kw).fit(U[:nt], Y[:nt])
         out["ESN"] = _mse(esn.predict(U[nt:], **hist), T)
         extra = {} if cfg["observed"] is None else dict(observed_states=cfg["observed"])
+        extra["sensor_range"] = cfg.get("sensor_range")
         hyb = HybridESNRegressor(**kw, **extra,
                                  residual=user.residual(cfg["dt"], scheme="rk4",
                                                         estimate=cfg["estimate"]))
@@ -193,7 +199,7 @@ def main():
     rows = run_tasks(new_plant_run, tasks, args.n_jobs, "new plants", True)
     print(f"\nMean test MSE over {args.runs} runs (N_x {args.n_reservoir}) against the noise-free "
           "measurements, and the hybrid runs above 1.1 x the better baseline")
-    head = (f"{'plant':<11} {'noise':>5} {'ESN':>10} {'phys user':>10} {'phys est':>10} "
+    head = (f"{'plant':<17} {'noise':>5} {'ESN':>10} {'phys user':>10} {'phys est':>10} "
             f"{'hybrid':>10} {'worse':>6}  winners")
     print(head)
     print("-" * len(head))
@@ -210,7 +216,7 @@ def main():
                 kinds[key] = kinds.get(key, 0) + 1
             mean = {k: np.mean([r[k] for r in rs]) for k in
                     ("ESN", "physics_user", "physics_estimated", "hybrid")}
-            print(f"{p:<11} {z:>5.2f} {mean['ESN']:>10.3g} {mean['physics_user']:>10.3g} "
+            print(f"{p:<17} {z:>5.2f} {mean['ESN']:>10.3g} {mean['physics_user']:>10.3g} "
                   f"{mean['physics_estimated']:>10.3g} {mean['hybrid']:>10.3g} "
                   f"{len(worse):>6}  " + ", ".join(f"{k} {v}" for k, v in sorted(kinds.items())))
             for r in worse:

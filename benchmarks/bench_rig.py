@@ -27,7 +27,9 @@ than 1.1 x the better of the ESN and the physics alone.
 
 Run: ``python benchmarks/bench_rig.py`` (``--runs 10 --n-jobs 2``, about two
 minutes on two cores); ``--noise`` sets the sensor noise's standard deviation
-in V.
+in V.  ``--sensor-range`` tells the hybrid where the sensor saturates
+(``sensor_range``; the ESN and the physics alone's coefficients are
+estimated as that implies).
 
 ``--rig reactor`` runs the second rig instead
 (:mod:`sklearn_piesn._experiments._reactor`): a cooled stirred-tank reactor
@@ -64,10 +66,15 @@ def main():
     parser.add_argument("--noise", type=float, nargs="+", default=None,
                         help="sensor noise standard deviations to run, in the rig's unit "
                              "(default: tanks 0.02 0.1 V, reactor 0.1 0.5 K)")
+    parser.add_argument("--sensor-range", action="store_true",
+                        help="tell the hybrid the sensor's range (tanks 0 to 10 V, reactor at "
+                             "most 325 K), so that its physics is read through the saturating "
+                             "sensor")
     args = parser.parse_args()
     run, title, unit, default_noise = RIGS[args.rig]
     noise = default_noise if args.noise is None else args.noise
-    tasks = [dict(seed=s, noise=e) for e in noise for s in range(args.runs)]
+    extra = dict(sensor_range=True) if args.sensor_range else {}
+    tasks = [dict(seed=s, noise=e, **extra) for e in noise for s in range(args.runs)]
     runs = run_tasks(run, tasks, n_jobs=args.n_jobs, desc=args.rig)
     print(f"{title}, {args.runs} runs per noise level\n")
     print(f"{'noise ' + unit:>7} {'model':<20} {'median':>7} {'min':>7} {'max':>7}")

@@ -26,3 +26,13 @@ def test_every_new_plant_integrates_and_its_user_equations_differ_from_the_truth
         user = cfg["user"].simulate(U, y0=cfg["y0"], dt=cfg["dt"], method="LSODA")
         assert np.all(np.isfinite(true)), name
         assert np.max(np.abs(true - user)) > 1e-3 * np.ptp(true), name
+
+
+def test_a_sensor_range_given_turns_the_saturating_tank_into_a_hybrid_win():
+    # the level sensor clips at 12 cm: read as the level, the clip defeats the
+    # physics; with sensor_range the physics steps the level above it
+    task = dict(seed=0, noise=0.0, n_reservoir=150)
+    known = bench_new_plants.new_plant_run(dict(task, plant="saturating-known"))
+    unknown = bench_new_plants.new_plant_run(dict(task, plant="saturating"))
+    assert known["hybrid"] < 0.5 * min(known["ESN"], known["physics"])
+    assert known["hybrid"] < 0.2 * unknown["hybrid"]
