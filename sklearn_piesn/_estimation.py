@@ -335,7 +335,9 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
     problem, z, e, J = _finite_start(record, window, theta, start)
     z, n_iter, cost, J = _levenberg_marquardt(problem, z, e, J, max_iter)
     theta, S = problem.split(z)
-    dof = max(J.shape[0] - J.shape[1], 1)
+    # a saturated reading the state agrees with is a row of zeros: no datum
+    rows = J.shape[0] if sensor is None else int(np.count_nonzero(np.any(J != 0, axis=1)))
+    dof = max(rows - J.shape[1], 1)
     info = _parameter_information(J, problem.n_theta)
     try:
         cov = (cost / dof) * np.linalg.inv(info) if info.size else info

@@ -195,7 +195,11 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         output (``predict``, ``score``, the rule's held-out scores,
         ``predict_physics``, the exports) is the sensor's reading of the
         model's state; :meth:`predict_states` gives the state itself.  The
-        plain ESN candidate learns the readings as they are.
+        plain ESN candidate learns the readings as they are.  The pair is
+        ``(lo, hi)``, each a scalar or one value per output (not one pair
+        per output).  A sensor that adds its noise after it saturates reads
+        just inside the bound: give the bound a noise level inside the
+        range it reads, or such readings count as measured.
 
     Attributes
     ----------
@@ -514,7 +518,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             raise ValueError("observed_states needs a residual: without physics the "
                              "network has no equations for the unmeasured states.")
         super()._fit(U, Y)
-        # checked all the same, so that a bad u_colloc is refused with or without physics
+        # checked all the same, so that a bad u_colloc or sensor_range is refused
+        # with or without physics
+        SensorRange.check(self.sensor_range, self.n_outputs_)
         seqs = U if _sequences.is_sequence_collection(U, "U") else [U]
         self._validate_colloc(u_colloc, [len(np.asarray(u)) for u in seqs], per_sequence=False)
         self._warn_without_physics(u_colloc)
@@ -545,7 +551,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                     "correction_ridge": not (isinstance(self.correction_ridge, str)
                                              and self.correction_ridge == "auto"),
                     "collocation_weight": bool(self.collocation_weight),
-                    "state_range": self.state_range is not None}
+                    "state_range": self.state_range is not None,
+                    "sensor_range": self.sensor_range is not None}
         unused = [f"{name}={getattr(self, name)!r}" for name, given in set_here.items() if given]
         if u_colloc is not None:
             unused.append("u_colloc")

@@ -43,16 +43,16 @@ class SensorRange:
 
     @classmethod
     def check(cls, value, n_outputs, name="sensor_range"):
-        """Validate a user's ``(lo, hi)``: scalars or one value per output, ``None`` unbounded.
+        """Validate a user's ``(lo, hi)``: each a scalar or one value per output.
 
-        Returns None for ``value=None``.
+        ``None`` (for a side, or an output's entry) or an infinity: no bound
+        there.  Returns None for ``value=None`` or where nothing is bounded.
         """
         if value is None:
             return None
         try:
             lo, hi = value
-            lo, hi = (np.broadcast_to(np.asarray(inf if v is None else v, dtype=float),
-                                      (n_outputs,)).copy()
+            lo, hi = (np.broadcast_to(_bound(v, inf), (n_outputs,)).copy()
                       for v, inf in ((lo, -np.inf), (hi, np.inf)))
         except (TypeError, ValueError):
             raise ValueError(
@@ -105,3 +105,13 @@ class SensorRange:
         above, below = self.above(Y), self.below(Y)
         active = ~((above & (error >= 0)) | (below & (error <= 0)))
         return np.where(active, error, 0.0), active
+
+
+def _bound(value, unbounded):
+    """One side of a range as floats, ``None`` (whole or per entry) as ``unbounded``."""
+    if value is None:
+        return np.asarray(unbounded, dtype=float)
+    entries = np.asarray(value, dtype=object)
+    if any(isinstance(v, (str, bytes)) for v in entries.ravel()):
+        raise TypeError("a bound is a number, not a string")
+    return np.where(entries == None, unbounded, entries).astype(float)  # noqa: E711

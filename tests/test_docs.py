@@ -130,7 +130,7 @@ def test_the_hybrid_pages_example_and_its_exports_run_as_written():
     # the user guide's hybrid page: a leak the equations lack, corrected by
     # the network, then the same model exported to torch and CasADi
     pytest.importorskip("casadi")
-    using, loop = _rst_blocks(ROOT / "docs" / "user_guide" / "hybrid.rst")
+    using, _, loop = _rst_blocks(ROOT / "docs" / "user_guide" / "hybrid.rst")
     ns = {}
     exec(compile(using, "hybrid.rst", "exec"), ns)  # noqa: S102
     mse = {k: float(((ns[k] - ns["Y_new"]) ** 2).mean()) for k in ("Y_hat", "Y_phys")}
@@ -143,3 +143,19 @@ def test_the_hybrid_pages_example_and_its_exports_run_as_written():
     # the page says 1e-13 (2.8e-14 measured): the same arithmetic, in another order
     assert abs(ns["Y_torch"].detach().numpy() - ref).max() < 1e-11
     assert abs(np.array(ns["Y_casadi"]) - ref).max() < 1e-11
+
+
+def test_the_hybrid_pages_sensor_example_runs_as_written():
+    # "Sensors that saturate": the level above the sensor's top is the rig's,
+    # the prediction is what the sensor reads, and both beat the physics alone
+    block = _rst_blocks(ROOT / "docs" / "user_guide" / "hybrid.rst")[1]
+    assert "sensor_range=(None, 12.0)" in block
+    ns = {}
+    exec(compile(block, "hybrid.rst", "exec"), ns)  # noqa: S102
+    Y_new = ns["Y"][900:]
+    est, history = ns["est"], ns["history"]
+    mse = float(((ns["Y_hat"] - Y_new) ** 2).mean())
+    physics = float(((est.predict_physics(ns["U_new"], **history) - Y_new) ** 2).mean())
+    assert mse < 0.05 * physics, (mse, physics)          # the page: 0.00102 against 0.146
+    assert ns["Y_hat"].max() <= 12.0
+    assert abs(ns["levels"].max() - ns["H"][900:].max()) < 0.2   # 16.4 both

@@ -261,3 +261,77 @@ def test_the_predictor_horizon_reads_through_the_sensor_with_its_adjoint(leaky_f
         W_m[n, 0] -= 1e-5
         fd = (loss(W_p) - loss(W_m)) / 2e-5
         assert abs(V.grad[n, 0].item() - fd) <= 1e-4 * max(abs(fd), 1.0)
+
+
+# ------------------------------------------------------------ from a review
+def test_without_a_residual_a_sensor_range_is_checked_and_said_to_do_nothing():
+    U, _, Y = _record(n=300)
+    with pytest.raises(ValueError, match="sensor_range needs hi > lo"):
+        HybridESNRegressor(20, washout=20, sensor_range=(5.0, 1.0)).fit(U, Y)
+    with pytest.warns(UserWarning, match=r"sensor_range=\(None, 12.0\).*no effect"):
+        HybridESNRegressor(20, washout=20, sensor_range=(None, 12.0)).fit(U, Y)
+
+
+def test_a_none_entry_leaves_that_output_unbounded():
+    s = SensorRange.check(([None, 0.0], [10.0, None]), 2)
+    assert s.lo.tolist() == [-np.inf, 0.0] and s.hi.tolist() == [10.0, np.inf]
+    with pytest.raises(ValueError, match="pair"):
+        SensorRange.check(("0", "10"), 1)
+
+
+def test_the_rules_starts_do_not_see_past_a_saturated_head(exact):
+    # a later fold's history must be reconstructed from its own readings, as
+    # predict reconstructs a history: the record's reconstruction has seen
+    # what follows the block
+    from sklearn_piesn.training._hybrid_fit import head_starts
+    from sklearn_piesn.training._hybrid_start import history_states
+
+    U, H, Y, cut = exact
+    est = _fit(U[:cut], Y[:cut], sensor_range=(None, TOP))
+    sensor = est._sensor
+    S_record = est.reconstructed_states_[0]
+    assert abs(S_record[cut - 1, 0] - H[cut - 1, 0]) < 1e-3    # the record's, with hindsight
+
+    class Data:   # what head_starts reads of HybridData
+        observed, n_states, scale = np.array([0]), 1, est._scale
+
+    Data.sensor = sensor
+    saturated = np.flatnonzero(Y[:cut - 50, 0] >= TOP)
+    k = int(saturated[len(saturated) // 2]) + 1      # a head that ends saturated
+    assert Y[k - 1, 0] >= TOP
+    held = [(U[:k], S_record[:k], U[k:cut], Y[k:cut])]
+    got = head_starts(held, Data, 40)(est.residual_, "measured")[0]
+    alone = history_states(est.residual_, U[:k], Y[:k], np.array([0]), 1, est._scale,
+                           sensor=sensor)
+    assert_allclose(got, alone, rtol=0, atol=1e-12)
+
+
+def test_the_parallel_predictor_keeps_the_rows_a_saturated_history_needs(exact):
+    # the parallel hybrid warms up again before each prediction from the rows
+    # the predictor kept: they must give the state predict starts from
+    from sklearn_piesn.control import HybridPredictor
+
+    U, H, Y, cut = exact
+    est = _fit(U[:cut], Y[:cut], residual=Tank(a=0.091).residual(DT), hybrid="parallel",
+               validation_fraction=0, correction_ridge=1e-2, sensor_range=(None, TOP))
+    net = est.to_torch()
+    pred = HybridPredictor(net)
+    pred.reset(U[:cut], Y[:cut])
+    kept = net.initial_state(np.array(pred._recent[0]), np.array(pred._recent[1]))
+    whole = net.initial_state(U[:cut], Y[:cut])
+    for a, b in zip(kept, whole):
+        assert_allclose(a.numpy(), b.numpy(), rtol=0, atol=1e-9)
+
+
+def test_flat_saturated_stretches_do_not_hide_the_noise():
+    from sklearn_piesn._estimation import noise_level
+
+    rng = np.random.default_rng(0)
+    level = 10 + 5 * np.sin(np.linspace(0, 20, 3000))[:, None]
+    Y = np.minimum(level + rng.normal(0, 0.1, level.shape), 8.5)   # saturated 60%
+    sensor = SensorRange.check((None, 8.5), 1)
+    assert sensor.saturated(Y).mean() > 0.5
+    span = np.array([10.0])
+    masked = noise_level(Y, span, sensor.saturated(Y))[0]
+    assert abs(masked - 0.1) < 0.02               # the noise of the readings that read
+    assert noise_level(Y, span)[0] < 0.05          # the flat rows pull it to the floor

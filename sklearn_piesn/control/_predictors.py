@@ -466,7 +466,11 @@ class HybridPredictor(_Predictor):
 
     with ``u[k+H]`` the last planned input held, and ``d = y[k] - \hat
     y[k]`` (the model's error on the newest measurement, added to every
-    measured state and fed back with it) when ``disturbance`` is set.  The
+    measured state and fed back with it) when ``disturbance`` is set.  With
+    the estimator's ``sensor_range``, ``\hat y`` and the horizon are the
+    sensor's readings of the model's states, and a saturated ``y[k]``
+    replaces a state only where that state lies inside the sensor's range
+    (beyond it, the model's own is kept).  The
     parallel hybrid feeds nothing measured back: before every prediction it
     warms up again over the newest rows of the history, as ``predict`` would
     from that history, so the measurements still enter.
@@ -557,11 +561,12 @@ class HybridPredictor(_Predictor):
             self._state = self.module.initial_state(U, Y)
         # the parallel hybrid warms up again before each prediction, over
         # the newest rows: keep as many as its warm-up needs, and a smoothed
-        # start the rows its reconstruction takes (all measured: the last
+        # start, or a sensor whose saturated readings are reconstructed, the
+        # rows that reconstruction takes (all measured: the last
         # SMOOTHING_STEPS, so it starts as predict does)
         history = self.module._history
         keep = getattr(history.network, "warm_up_steps", 1)
-        if history.start.startswith("smoothed"):
+        if history.start.startswith("smoothed") or history.sensor is not None:
             keep = max(keep, SMOOTHING_STEPS)
         self._recent = (list(U[-keep:]), list(Y[-keep:]), keep)
 

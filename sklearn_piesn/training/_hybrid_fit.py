@@ -345,10 +345,18 @@ def head_starts(held_out, data, warm_up_steps):
     and smoothed start with the last ``warm_up_steps`` steps simulated by the
     physics (:func:`~sklearn_piesn.training._hybrid_start.simulated_tail`).
     Each is computed on the first call for a residual and kept for the next.
+    With a sensor that saturated in a head, its saturated states are
+    reconstructed from the head's readings alone, as for the unmeasured
+    ones (the record's reconstruction has seen what follows).
     """
     kept = {}
     tails = {}
-    hidden = data.n_states > len(data.observed)
+    obs = data.observed
+    hidden = data.n_states > len(obs)
+    # the readings as the sensor gave them: put-back states read through it
+    readings = [_read(data.sensor, S[:, obs]) for _, S, _, _ in held_out]
+    saturated = data.sensor is not None and any(data.sensor.saturated(Y).any()
+                                                for Y in readings)
 
     def starts(residual, start):
         if start.endswith("simulated"):
@@ -359,18 +367,18 @@ def head_starts(held_out, data, warm_up_steps):
                     simulated_tail(step, U, S, warm_up_steps)
                     for (U, _, _, _), S in zip(held_out, starts(residual, base))]
             return tails[id(residual), start]
-        if start == "measured" and not hidden:
+        if start == "measured" and not hidden and not saturated:
             return [S for _, S, _, _ in held_out]
         if id(residual) not in kept:
             kept[id(residual)] = [
-                history_states(residual, U, S[:, data.observed], data.observed,
-                               data.n_states, data.scale, smoothed=True)
-                for U, S, _, _ in held_out]
+                history_states(residual, U, Y, obs, data.n_states, data.scale,
+                               smoothed=True, sensor=data.sensor)
+                for (U, _, _, _), Y in zip(held_out, readings)]
         smoothed = kept[id(residual)]
         if start == "smoothed":
             return smoothed
-        return [measured_columns(S_s, S[:, data.observed], data.observed)
-                for S_s, (_, S, _, _) in zip(smoothed, held_out)]
+        return [measured_columns(S_s, Y, obs, data.sensor)
+                for S_s, Y in zip(smoothed, readings)]
 
     return starts
 
@@ -434,7 +442,9 @@ def choose_start(data, folds, envelope):
     obs = data.observed
     span = data.scale[obs]
     measured = np.vstack([S[:, obs] for held_out, _, _ in folds for _, S, _, _ in held_out])
-    if np.all(noise_level(measured, span) <= NOISE_FLOOR * span):
+    # saturated readings are flat, and no measure of the noise
+    at_bound = None if data.sensor is None else data.sensor.saturated(measured)
+    if np.all(noise_level(measured, span, at_bound) <= NOISE_FLOOR * span):
         return "measured", ()
     Y = np.concatenate([Yh for held_out, _, _ in folds for *_, Yh in held_out])
     steps = [data.step_of(residual) for _, residual, _ in folds]

@@ -63,14 +63,18 @@ def require_history(U_past, Y_past):
                          "the measured history (U_past and Y_past).")
 
 
-def measured_columns(S, Y, observed):
+def measured_columns(S, Y, observed, sensor=None):
     """The states ``S`` with the measured ones put back: ``C^T y + (I - C^T C) s``.
+
+    A reading saturated at a bound of ``sensor`` is put back only where the
+    estimate contradicts it (:meth:`~sklearn_piesn._sensor.SensorRange.put_back`).
 
     Parameters
     ----------
     S : ndarray of shape (n_steps, n_states)
     Y : ndarray of shape (n_steps, n_observed)
     observed : ndarray of int
+    sensor : SensorRange, optional
 
     Returns
     -------
@@ -85,7 +89,7 @@ def measured_columns(S, Y, observed):
     [[2.0, 0.0, 1.0]]
     """
     out = np.array(S, dtype=float)
-    out[:, observed] = Y
+    out[:, observed] = Y if sensor is None else sensor.put_back(out[:, observed], Y)
     return out
 
 
@@ -193,11 +197,7 @@ def history_states(residual, U_past, Y_past, observed, n_states, scale, smoothed
     S[lo:] = np.asarray(fit.states[0][:len(Y_past) - lo], dtype=float)
     if smoothed:
         return S
-    if not saturated:
-        return measured_columns(S, Y_past, observed)
-    out = S.copy()
-    out[:, observed] = sensor.put_back(S[:, observed], Y_past)
-    return out
+    return measured_columns(S, Y_past, observed, sensor if saturated else None)
 
 
 @dataclass(frozen=True)
@@ -295,8 +295,10 @@ class HistoryStart:
         Returns
         -------
         S_past : ndarray of shape (n_past, n_states)
-            The measured columns are ``Y_past`` exactly, unless the start is
-            smoothed; the last steps are simulated for the simulated start.
+            The measured columns are ``Y_past`` exactly (a saturated reading
+            put back only where the reconstruction contradicts it), unless
+            the start is smoothed; the last steps are simulated for the
+            simulated start.
         """
         S = history_states(self.residual, U_past, Y_past, self.observed, self.n_states,
                            self.scale, self.start.startswith("smoothed"), self.sensor)
