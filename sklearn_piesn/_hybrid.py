@@ -14,7 +14,7 @@ from ._arguments import extend_parameters
 from ._esn import ESNRegressor
 from .training._state_scaling import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range, check_state_range
-from ._sensor import SensorRange
+from ._sensor import SensorRange, clip_suggestion
 from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning
 from .physics._inputs import PHYSICS_PARAMETERS, PhysicsInputsMixin
@@ -402,8 +402,15 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 ModelChoiceWarning, stacklevel=user_stacklevel())
 
     def _check_sensor(self, Y_cat):
-        """The validated ``sensor_range`` (None without), readings beyond it said."""
+        """The validated ``sensor_range`` (None without), readings beyond it said.
+
+        Without one, a record that sits exactly at its own extreme in many
+        rows, as a saturating sensor's does, gets a warning that suggests it.
+        """
         sensor = SensorRange.check(self.sensor_range, Y_cat.shape[1])
+        suggestion = clip_suggestion(Y_cat) if sensor is None else None
+        if suggestion:
+            warnings.warn(suggestion, UserWarning, stacklevel=user_stacklevel())
         if sensor is not None:
             # a saturating sensor reads its bound: readings well beyond it are
             # more likely a range in other units than noise on a saturated one

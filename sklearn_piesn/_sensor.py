@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SensorRange"]
+__all__ = ["SensorRange", "looks_clipped", "clip_suggestion"]
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: equality would be ambiguous
@@ -105,6 +105,84 @@ class SensorRange:
         above, below = self.above(Y), self.below(Y)
         active = ~((above & (error >= 0)) | (below & (error <= 0)))
         return np.where(active, error, 0.0), active
+
+
+#: Fewest rows at exactly a column's extreme that look like a sensor's clip
+#: (and at least this share of the record): a noisy reading repeats a float
+#: exactly only where something holds it there.
+CLIP_ROWS, CLIP_SHARE = 5, 0.01
+#: Least step into a clipped extreme, as a share of the output's span (the
+#: median over the times the record reaches it).
+CLIP_KINK = 1e-4
+
+
+def looks_clipped(Y):
+    """Per output, the extremes that a record sits at exactly, as a saturating sensor would.
+
+    A noisy measurement almost never repeats a value to the last bit; one
+    that reads exactly its own maximum (or minimum) in at least
+    :data:`CLIP_ROWS` rows and :data:`CLIP_SHARE` of the record, while no
+    value inside repeats that often, and that reaches it at a rate (the step
+    into it at least :data:`CLIP_KINK` of the span, where a state settling in
+    a steady state creeps to its last bit), was probably held there by its
+    sensor (or by a physical bound, a tank running empty).
+
+    Returns
+    -------
+    list of (int, str, float)
+        ``(output, "hi" or "lo", value)`` for each such extreme.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn._sensor import looks_clipped
+    >>> y = np.minimum(np.random.default_rng(0).normal(8.0, 2.0, (500, 1)), 10.0)
+    >>> looks_clipped(y)
+    [(0, 'hi', 10.0)]
+    """
+    Y = np.asarray(Y, dtype=float)
+    need = max(CLIP_ROWS, int(np.ceil(CLIP_SHARE * len(Y))))
+    found = []
+    for j in range(Y.shape[1]):
+        values, counts = np.unique(Y[:, j], return_counts=True)
+        if len(values) < 3 or counts[1:-1].max() >= CLIP_ROWS:
+            continue
+        col = Y[:, j]
+        for side, k in (("lo", 0), ("hi", -1)):
+            at = col == values[k]
+            entries = np.flatnonzero(at[1:] & ~at[:-1])   # the step before each
+            if counts[k] >= need and len(entries) and np.median(
+                    np.abs(col[entries] - values[k])) >= CLIP_KINK * np.ptp(col):
+                found.append((j, side, float(values[k])))
+    return found
+
+
+def clip_suggestion(Y):
+    """What to tell a user whose record :func:`looks_clipped`, or None.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn._sensor import clip_suggestion
+    >>> y = np.minimum(np.random.default_rng(0).normal(8.0, 2.0, (500, 1)), 10.0)
+    >>> print(clip_suggestion(y))  # doctest: +ELLIPSIS
+    Y looks clipped: output 0 reads exactly 10, its maximum, in 85 rows, ... pass sensor_range=(None, 10.0), ...
+    """
+    clipped = looks_clipped(Y)
+    if not clipped:
+        return None
+    m = Y.shape[1]
+    bounds = {"lo": [None] * m, "hi": [None] * m}
+    for j, side, value in clipped:
+        bounds[side][j] = value
+    said = "; ".join(
+        f"output {j} reads exactly {value:g}, its {'maximum' if side == 'hi' else 'minimum'}, "
+        f"in {np.count_nonzero(Y[:, j] == value)} rows" for j, side, value in clipped)
+    lo, hi = ((b[0] if m == 1 else b) for b in (bounds["lo"], bounds["hi"]))
+    return (f"Y looks clipped: {said}, as a sensor that saturates reads. If it does, pass "
+            f"sensor_range=({lo!r}, {hi!r}), so that the physics steps the state beyond the "
+            "sensor's range and the outputs are read through it; if the plant itself holds "
+            "there (a tank running empty), ignore this.")
 
 
 def _bound(value, unbounded):

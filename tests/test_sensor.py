@@ -335,3 +335,21 @@ def test_flat_saturated_stretches_do_not_hide_the_noise():
     masked = noise_level(Y, span, sensor.saturated(Y))[0]
     assert abs(masked - 0.1) < 0.02               # the noise of the readings that read
     assert noise_level(Y, span)[0] < 0.05          # the flat rows pull it to the floor
+
+
+def test_a_record_that_looks_clipped_gets_sensor_range_suggested():
+    # a user who does not know the sensor saturates: the record says so
+    U, _, Y = _record(n=800, noise=0.01)
+    with pytest.warns(UserWarning, match=r"looks clipped.*sensor_range=\(None, 12.0\)"):
+        _fit(U, Y, validation_fraction=0)
+    # noise-free simulations settle in steady states to the last bit: no alarm
+    from sklearn_piesn._sensor import looks_clipped
+    from sklearn_piesn.datasets import make_four_tank
+
+    for seed in range(5):
+        assert looks_clipped(make_four_tank(random_state=seed).Y_train) == []
+    assert looks_clipped(make_four_tank(n_train=300, n_val=0, n_colloc=100, n_test=0,
+                                        random_state=0).Y_train) == []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        _fit(U, Y, validation_fraction=0, sensor_range=(None, TOP))   # told: quiet
