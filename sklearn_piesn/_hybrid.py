@@ -14,7 +14,7 @@ from ._arguments import extend_parameters
 from ._esn import ESNRegressor
 from .training._state_scaling import _rescale_hidden, _span, _state_scale
 from ._scaling import AffineScaler, check_range, check_state_range
-from ._sensor import SensorRange, clip_suggestion
+from ._sensor import SensorRange, checked_sensor_range
 from ._warn import user_stacklevel
 from .exceptions import ModelChoiceWarning
 from .physics._inputs import PHYSICS_PARAMETERS, PhysicsInputsMixin
@@ -334,7 +334,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
         split, settings = self._split(lengths, spec)
-        sensor = self._check_sensor(Y_cat)
+        sensor = checked_sensor_range(self.sensor_range, Y_cat)
         saturated = saturated_steps(Y_seq, sensor)
 
         full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split,
@@ -400,30 +400,6 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 f"each kind; '>=': a lower bound, the probe not run): {choice.summary()}. "
                 "See model_choice_.",
                 ModelChoiceWarning, stacklevel=user_stacklevel())
-
-    def _check_sensor(self, Y_cat):
-        """The validated ``sensor_range`` (None without), readings beyond it said.
-
-        Without one, a record that sits exactly at its own extreme in many
-        rows, as a saturating sensor's does, gets a warning that suggests it.
-        """
-        sensor = SensorRange.check(self.sensor_range, Y_cat.shape[1])
-        suggestion = clip_suggestion(Y_cat) if sensor is None else None
-        if suggestion:
-            warnings.warn(suggestion, UserWarning, stacklevel=user_stacklevel())
-        if sensor is not None:
-            # a saturating sensor reads its bound: readings well beyond it are
-            # more likely a range in other units than noise on a saturated one
-            span = np.ptp(Y_cat, axis=0)
-            beyond = (Y_cat < sensor.lo - 0.01 * span) | (Y_cat > sensor.hi + 0.01 * span)
-            if beyond.any():
-                share = beyond.any(axis=1).mean()
-                warnings.warn(
-                    f"{share:.1%} of the rows of Y read more than 1% of the data's span "
-                    f"beyond sensor_range={self.sensor_range!r}, where a saturated sensor "
-                    "reads its bound: check the range's units. They count as saturated.",
-                    UserWarning, stacklevel=user_stacklevel())
-        return sensor
 
     def _physics_fits(self, spec, U_seq, Y_seq, Y_cat, split, sensor=None):
         """The physics estimated on the whole record and on its head, and the state scale."""

@@ -31,7 +31,7 @@ import numpy as np
 from .exceptions import PhysicsSolveError
 
 __all__ = ["solve_forward", "rollout_torch", "chord_matrix", "numpy_view", "stepping_plant",
-           "PhysicsSolveError", "explain_non_finite"]
+           "projecting_plant", "PhysicsSolveError", "explain_non_finite"]
 
 #: Relative tolerance of a solved step, ``|F| <= tol (|x| + scale)``.
 TOLERANCE = 1e-9
@@ -95,6 +95,28 @@ def plant_step(residual):
     # a partial, not a lambda: a fitted model that has stepped keeps it, and
     # must still pickle
     return partial(plant.advance, dt=view.dt, scheme=view.scheme)
+
+
+def projecting_plant(residual):
+    """The plant whose implicit-scheme residual ``residual`` is, for its projection; or None.
+
+    An implicit scheme (``"trapezoidal"``) has no plant step to take instead
+    of the solve, so a forward solve of it steps to the root of the residual
+    and then projects it as :meth:`~sklearn_piesn.systems.Plant.advance`
+    projects an explicit step (a tank that runs empty stops at 0 cm).  Only a
+    :class:`~sklearn_piesn.systems.StepResidual` as the package writes it
+    (its ``__call__`` not overridden), of a plant that overrides
+    :meth:`~sklearn_piesn.systems.Plant.project`, has one.
+    """
+    from .systems import Plant, StepResidual
+
+    view = for_solving(residual)
+    if not isinstance(view, StepResidual) or type(view).__call__ is not StepResidual.__call__:
+        return None
+    plant = view.plant
+    if view.scheme in EXPLICIT_SCHEMES or type(plant).project is Plant.project:
+        return None
+    return plant
 
 
 def stepping_plant(residual):

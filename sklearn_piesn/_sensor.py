@@ -1,10 +1,13 @@
 """The sensors' range: readings that saturate at a bound say only that the state is beyond it."""
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SensorRange", "looks_clipped", "clip_suggestion"]
+from ._warn import user_stacklevel
+
+__all__ = ["SensorRange", "looks_clipped", "clip_suggestion", "checked_sensor_range"]
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: equality would be ambiguous
@@ -183,6 +186,38 @@ def clip_suggestion(Y):
             f"sensor_range=({lo!r}, {hi!r}), so that the physics steps the state beyond the "
             "sensor's range and the outputs are read through it; if the plant itself holds "
             "there (a tank running empty), ignore this.")
+
+
+def checked_sensor_range(value, Y):
+    """An estimator's ``sensor_range`` validated against its record ``Y``.
+
+    Returns the :class:`SensorRange` (None without one).  Readings more than
+    1% of the data's span beyond it get a warning (a saturating sensor reads
+    its bound: more likely a range in other units); without one, a record
+    that :func:`looks_clipped` gets the :func:`clip_suggestion`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn._sensor import checked_sensor_range
+    >>> checked_sensor_range((0.0, 10.0), np.array([[1.0], [10.0]])).hi.tolist()
+    [10.0]
+    """
+    sensor = SensorRange.check(value, Y.shape[1])
+    if sensor is None:
+        suggestion = clip_suggestion(Y)
+        if suggestion:
+            warnings.warn(suggestion, UserWarning, stacklevel=user_stacklevel())
+        return None
+    span = np.ptp(Y, axis=0)
+    beyond = (Y < sensor.lo - 0.01 * span) | (Y > sensor.hi + 0.01 * span)
+    if beyond.any():
+        warnings.warn(
+            f"{beyond.any(axis=1).mean():.1%} of the rows of Y read more than 1% of the "
+            f"data's span beyond sensor_range={value!r}, where a saturated sensor reads its "
+            "bound: check the range's units. They count as saturated.",
+            UserWarning, stacklevel=user_stacklevel())
+    return sensor
 
 
 def _bound(value, unbounded):

@@ -447,3 +447,40 @@ def test_a_float32_export_of_an_implicit_scheme_needs_no_full_solves(monkeypatch
                     state=state)
     P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
     assert_allclose(Y.detach().numpy()[0], P, rtol=0, atol=1e-3 * np.abs(P).max())
+
+
+def test_an_implicit_step_of_a_tank_that_runs_empty_is_projected_everywhere():
+    # trapezoidal: from 0.01 cm with the pump off, the root of the residual lies
+    # below empty (the drain at the start overshoots); the plant's projection
+    # stops it at 0 in predict's solve, the torch module and the CasADi step
+    from sklearn_piesn.control._hybrid_casadi import _physics_function
+    from sklearn_piesn.control._hybrid_torch import _TorchPhysics
+    from sklearn_piesn.physics._step import PhysicsStep
+    from sklearn_piesn.systems import Plant
+
+    class Tank(Plant):
+        state_names, state_units = ("h",), ("cm",)
+        input_names, input_units = ("pump",), ("V",)
+        state_bounds, input_bounds = np.array([[0.0], [20.0]]), np.array([[0.0], [5.0]])
+        default_dt = 2.0
+
+        def rhs(self, y, u):
+            xp = namespace(y, u)
+            h = xp.relu(y[..., 0])
+            return xp.stack([(3.0 * u[..., 0] - 0.07 * xp.sqrt(1962.0 * h + 1e-9)) / 30.0])
+
+        def project(self, y):
+            return namespace(y).relu(y)
+
+    residual = Tank().residual(2.0, scheme="trapezoidal")
+    x, u = np.array([[0.01]]), np.array([[0.0]])
+    step = PhysicsStep.of(residual, np.array([5.0]), np.array([1.0]), np.array([20.0]))
+    root = step._solved_rows(x, u)
+    assert root[0, 0] < -1e-4 and abs(residual(root, x, u)).max() < 1e-9 * 20.0  # solved
+    assert step(x, u)[0, 0] == 0.0
+    t = _TorchPhysics(step, torch.float64, "cpu")(torch.tensor(x), torch.tensor(u))
+    assert t.item() == 0.0
+    import casadi
+
+    c = _physics_function(step, 1, 1, casadi)(x[0], u[0])
+    assert float(c) == 0.0

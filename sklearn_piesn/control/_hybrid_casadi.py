@@ -13,7 +13,9 @@ of matrix-vector nodes.
 import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
-from ..physics._compiled import explicit_step_function, symbolic_residual
+from .._backend import symbolic
+from .._rollout import projecting_plant
+from ..physics._compiled import explicit_step_function, on_symbols, symbolic_residual
 from ..training._hybrid_start import require_history
 from ._common import import_casadi
 
@@ -43,8 +45,22 @@ def _physics_function(step, n_states, n_inputs, ca):
                     [_symbolic_residual(step.residual, s_next, s, u, ca)])
     solve = ca.rootfinder("physics_solve", "newton", F, {"abstol": 1e-13})
     s_m, u_m = ca.MX.sym("s", n_states), ca.MX.sym("u", n_inputs)
-    return ca.Function("physics", [s_m, u_m], [solve(s_m, ca.vertcat(s_m, u_m))],
-                       ["s", "u"], ["s_next"])
+    root = solve(s_m, ca.vertcat(s_m, u_m))
+    plant = projecting_plant(step.residual)
+    if plant is not None:
+        # projected as predict's solve is (a tank that runs empty stops at 0)
+        root = _projected(plant, root, n_states, ca)
+    return ca.Function("physics", [s_m, u_m], [root], ["s", "u"], ["s_next"])
+
+
+def _projected(plant, root, n_states, ca):
+    """``plant.project`` of a CasADi column, through an SX function of it."""
+    z = ca.SX.sym("z", n_states)
+    try:
+        out = on_symbols(lambda: plant.project(symbolic(z)))
+    except TypeError as err:
+        raise TypeError(f"to_casadi(): {err}") from err.__cause__
+    return ca.Function("project", [z], [ca.vertcat(*out.tolist())])(root)
 
 
 def _pieces(estimator):

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from sklearn.utils.validation import check_is_fitted
 
-from .._rollout import MAX_CHORD, plant_step
+from .._rollout import MAX_CHORD, plant_step, projecting_plant
 from ..physics._step import _TOL
 from ..training._hybrid_start import require_history
 
@@ -83,6 +83,8 @@ class _TorchPhysics:
         self.residual = step.residual
         self.explicit = step.explicit
         self.plant_step = plant_step(step.residual) if step.explicit else None
+        # an implicit plant residual's solve is projected, as predict's is
+        self.projecting = None if step.explicit else projecting_plant(step.residual)
         self.A_inv_T = torch.as_tensor(step.A_inv.T, dtype=dtype, device=device).clone()
         self.scale = torch.as_tensor(step.scale, dtype=dtype, device=device).clone()
         # predict's tolerance, or what the dtype can resolve (float32: 1e-9 of a
@@ -103,6 +105,10 @@ class _TorchPhysics:
             return self.plant_step(x, u)
         if self.explicit:
             return x - self._residual(x, x, u)
+        nxt = self._solved(x, u)
+        return nxt if self.projecting is None else self.projecting.project(nxt)
+
+    def _solved(self, x, u):
         # PhysicsStep.rows on tensors: each row stops once converged (the others
         # may need more), and rows the chord iteration leaves unconverged take
         # the full solve's value, with one Newton step there for the gradient

@@ -14,6 +14,9 @@ dF/dx_next``) and applies
 
 once for an explicit scheme (Euler, RK4: ``F = x_next - G(x_n, u_n)``, so
 ``A = I`` and one update is exact) and until converged for an implicit one.
+A plant's residual steps as its simulator does, projected into the plant's
+domain (:meth:`~sklearn_piesn.systems.Plant.advance`): an explicit scheme
+takes the plant's own step, an implicit one projects the solved step.
 """
 
 from dataclasses import dataclass
@@ -30,6 +33,7 @@ from .._rollout import (
     for_solving,
     numpy_backend,
     plant_step,
+    projecting_plant,
     solve_forward,
 )
 
@@ -172,6 +176,12 @@ class PhysicsStep:
         if self.explicit:
             compiled = self._compiled_after_warm_up()
             return compiled(x, u) if compiled is not None else self._numpy_rows(x, u)
+        nxt = self._solved_rows(x, u)
+        plant = self._projecting_plant
+        return nxt if plant is None else plant.project(nxt)
+
+    def _solved_rows(self, x, u):
+        """The implicit step's root, row by row (unprojected)."""
         nxt = x.copy()
         rows = np.arange(len(x))
         for _ in range(MAX_CHORD):
@@ -257,6 +267,11 @@ class PhysicsStep:
         state.pop("_compiled", None)
         state.pop("_calls", None)
         return state
+
+    @cached_property
+    def _projecting_plant(self):
+        # an implicit plant residual's plant, whose projection follows the solve
+        return projecting_plant(self.residual)
 
     @cached_property
     def _plant_step(self):
