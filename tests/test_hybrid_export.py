@@ -484,3 +484,25 @@ def test_an_implicit_step_of_a_tank_that_runs_empty_is_projected_everywhere():
 
     c = _physics_function(step, 1, 1, casadi)(x[0], u[0])
     assert float(c) == 0.0
+
+
+def test_a_trapezoidal_step_into_an_empty_tank_is_solved_where_the_chord_iteration_fails():
+    # pump 1 off and tank 4 empty: the drain's square root is steep at the root,
+    # the chord iteration and the forward solve's refreshes do not reach the
+    # tolerance, and Newton's method with fresh Jacobians does (in 3 iterations)
+    from sklearn_piesn.physics._step import PhysicsStep
+
+    d = make_four_tank(n_train=600, n_val=0, n_colloc=0, n_test=300, random_state=1)
+    residual = FourTank().residual(d.dt, scheme="trapezoidal")
+    scale = np.ptp(d.Y_train, axis=0)
+    step = PhysicsStep.of(residual, d.Y_train[0], d.U_train[0], scale)
+    x, u = d.Y_train[292:293], d.U_train[292:293]
+    assert x[0, 3] == 0.0 and u[0, 0] < 1e-3
+    nxt = step(x, u)
+    assert np.all(np.isfinite(nxt))
+    assert np.all(np.abs(residual(nxt, x, u)) <= 1e-9 * (np.abs(nxt) + scale))
+    # and so a hybrid on this record fits, its exports stepping as predict does
+    est = _fit(d, hybrid="output", validation_fraction=0, residual=residual)
+    Y = _casadi_run(est, d, 100)
+    assert_allclose(Y, est.predict(d.U_test[:100], U_past=d.U_train, Y_past=d.Y_train),
+                    rtol=0, atol=1e-6)

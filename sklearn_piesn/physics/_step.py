@@ -43,6 +43,10 @@ __all__ = ["PhysicsStep"]
 
 #: Relative tolerance of an implicit step (that of the forward solve).
 _TOL = 1e-9
+#: The Newton fallback of a step the chord iteration does not solve
+#: (:meth:`PhysicsStep._newton_row`): its iterations, the halvings of its line
+#: search, and its difference step as a share of each state's scale.
+_NEWTON_ITER, _NEWTON_HALVINGS, _NEWTON_STEP = 30, 20, 1e-7
 #: Calls of :meth:`PhysicsStep.rows` in numpy before an explicit step is
 #: compiled (:mod:`~sklearn_piesn.physics._compiled`): its tracing and check
 #: cost about as many numpy steps.
@@ -285,5 +289,42 @@ class PhysicsStep:
             try:
                 out[i] = solve_forward(self.residual, x[i], u[i][None], self.scale)[0]
             except PhysicsSolveError:
-                out[i] = np.nan
+                out[i] = self._newton_row(x[i:i + 1], u[i:i + 1])
         return out
+
+    def _newton_row(self, x, u):
+        """One row's step by Newton's method with the Jacobian at every iterate.
+
+        The chord iteration of the forward solve keeps one Jacobian, and
+        fails where the residual's slope changes fast near the root: a tank
+        that runs empty, whose drain ``a sqrt(2 g h)`` is steep at ``h = 0``,
+        under the trapezoidal scheme.  Newton's method with forward-difference
+        Jacobians and a halving line search on the residual's norm converges
+        there in a few iterations.  NaN where it does not.
+        """
+        n = x.shape[1]
+        h = _NEWTON_STEP * self.scale
+        z = x.copy()
+        with np.errstate(all="ignore"):
+            r = call_residual(self.residual, z, x, u, self.backend)
+            for _ in range(_NEWTON_ITER):
+                if np.all(np.abs(r) <= _TOL * (np.abs(z) + self.scale)):
+                    return z[0]
+                Z = np.repeat(z, n, axis=0) + np.diag(h)
+                R = call_residual(self.residual, Z, np.repeat(x, n, axis=0),
+                                  np.repeat(u, n, axis=0), self.backend)
+                try:
+                    dz = np.linalg.solve(((R - r) / h[:, None]).T, r[0])
+                except np.linalg.LinAlgError:
+                    break
+                norm, t = np.linalg.norm(r), 1.0
+                for _ in range(_NEWTON_HALVINGS):
+                    z_new = z - t * dz
+                    r_new = call_residual(self.residual, z_new, x, u, self.backend)
+                    if np.all(np.isfinite(r_new)) and np.linalg.norm(r_new) < norm:
+                        break
+                    t *= 0.5
+                else:
+                    break
+                z, r = z_new, r_new
+        return np.full(n, np.nan)
