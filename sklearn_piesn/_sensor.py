@@ -212,11 +212,11 @@ def checked_sensor_range(value, Y):
     span = np.ptp(Y, axis=0)
     beyond = (Y < sensor.lo - 0.01 * span) | (Y > sensor.hi + 0.01 * span)
     if beyond.any():
-        warnings.warn(
-            f"{beyond.any(axis=1).mean():.1%} of the rows of Y read more than 1% of the "
-            f"data's span beyond sensor_range={value!r}, where a saturated sensor reads its "
-            "bound: check the range's units. They count as saturated.",
-            UserWarning, stacklevel=user_stacklevel())
+        share = beyond.any(axis=1).mean()
+        message = (f"{share:.1%} of the rows of Y read more than 1% of the data's span "
+                   f"beyond sensor_range={value!r}, where a saturated sensor reads its "
+                   "bound: check the range's units. They count as saturated.")
+        warnings.warn(message, UserWarning, stacklevel=user_stacklevel())
     return sensor
 
 
