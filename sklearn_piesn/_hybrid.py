@@ -536,7 +536,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                     "collocation_weight": bool(self.collocation_weight),
                     "state_range": self.state_range is not None,
                     "sensor_range": self.sensor_range is not None}
-        unused = [f"{name}={getattr(self, name)!r}" for name, given in set_here.items() if given]
+        # one line each, an array's repr included
+        unused = [f"{name}={' '.join(repr(getattr(self, name)).split())}"
+                  for name, given in set_here.items() if given]
         if u_colloc is not None:
             unused.append("u_colloc")
         if unused:

@@ -191,10 +191,12 @@ def clip_suggestion(Y):
 def checked_sensor_range(value, Y):
     """An estimator's ``sensor_range`` validated against its record ``Y``.
 
-    Returns the :class:`SensorRange` (None without one).  Readings more than
-    1% of the data's span beyond it get a warning (a saturating sensor reads
-    its bound: more likely a range in other units); without one, a record
-    that :func:`looks_clipped` gets the :func:`clip_suggestion`.
+    Returns the :class:`SensorRange` (None without one).  Every reading of an
+    output beyond its range is an error (a range in other units); some
+    readings more than 1% of the data's span beyond it, or a record that
+    :func:`looks_clipped` at another value than the bound given, get a
+    warning (a saturating sensor reads its bound); without a range, a record
+    that looks clipped gets the :func:`clip_suggestion`.
 
     Examples
     --------
@@ -211,11 +213,28 @@ def checked_sensor_range(value, Y):
         return None
     span = np.ptp(Y, axis=0)
     beyond = (Y < sensor.lo - 0.01 * span) | (Y > sensor.hi + 0.01 * span)
+    if beyond.all(axis=0).any():
+        j = int(np.flatnonzero(beyond.all(axis=0))[0])
+        raise ValueError(
+            f"Every reading of output {j} of Y ({Y[:, j].min():g} to {Y[:, j].max():g}) lies "
+            f"beyond sensor_range={value!r} (lo={sensor.lo.tolist()}, hi={sensor.hi.tolist()}"
+            "): give the range in Y's units, as (lo, hi) with one value per output in each.")
+    notes = []
     if beyond.any():
-        share = beyond.any(axis=1).mean()
-        message = (f"{share:.1%} of the rows of Y read more than 1% of the data's span "
-                   f"beyond sensor_range={value!r}, where a saturated sensor reads its "
-                   "bound: check the range's units. They count as saturated.")
+        notes.append(f"{beyond.any(axis=1).mean():.1%} of the rows of Y read more than 1% of "
+                     "the data's span beyond it, where a saturated sensor reads its bound")
+    for j, side, v in looks_clipped(Y):
+        bound = (sensor.hi if side == "hi" else sensor.lo)[j]
+        if abs(bound - v) > 1e-9 * max(span[j], abs(v)):
+            notes.append(f"output {j} reads exactly {v:g}, its "
+                         f"{'maximum' if side == 'hi' else 'minimum'}, in "
+                         f"{np.count_nonzero(Y[:, j] == v)} rows, as a sensor saturated "
+                         f"there would, where the range's {side} for it is {bound:g}")
+    if notes:
+        message = (f"sensor_range={value!r} may be wrong: " + "; ".join(notes) + ". Give the "
+                   "values the sensors read when saturated, in Y's units, as (lo, hi) with "
+                   "one value per output in each (not one pair per output). Readings at or "
+                   "beyond a bound count as saturated.")
         warnings.warn(message, UserWarning, stacklevel=user_stacklevel())
     return sensor
 

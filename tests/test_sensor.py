@@ -87,10 +87,17 @@ def test_a_bad_sensor_range_is_refused_by_name(value, match):
     assert not hasattr(est, "model_choice_")      # the failed fit left nothing
 
 
-def test_readings_beyond_the_range_are_said_to_be_in_other_units():
-    U, _, Y = _record(n=400)
-    with pytest.warns(UserWarning, match="beyond sensor_range.*units"):
+def test_a_range_that_does_not_match_the_readings_is_said_to_be_wrong():
+    # found by a newcomer: a top in mm (121 for 12.1 cm) was taken silently,
+    # one in m refused nothing, one a little off blamed the units
+    U, _, Y = _record(n=800, noise=0.01)
+    with pytest.warns(UserWarning, match=r"may be wrong: .*beyond it"):
         _fit(U, Y, sensor_range=(None, 0.5 * TOP), validation_fraction=0)
+    for top in (10 * TOP, TOP + 0.4):     # above what the sensor reads when saturated
+        with pytest.warns(UserWarning, match=r"reads exactly 12, its maximum.*hi for it is"):
+            _fit(U, Y, sensor_range=(None, top), validation_fraction=0)
+    with pytest.raises(ValueError, match=r"Every reading of output 0 .* beyond sensor_range"):
+        _fit(U, Y, sensor_range=(2 * TOP, None), validation_fraction=0)   # lo above them all
 
 
 # ------------------------------------------------------------ the reconstruction
