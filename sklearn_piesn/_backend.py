@@ -213,7 +213,9 @@ class _CasadiNamespace:
         self.sqrt, self.exp, self.log = each(ca.sqrt), each(ca.exp), each(ca.log)
         self.sin, self.cos, self.tanh = each(ca.sin), each(ca.cos), each(ca.tanh)
         self.abs = each(ca.fabs)
-        self.relu = each(lambda x: ca.fmax(x, 0.0))
+        # (x + |x|) / 2 is max(x, 0) exactly, and keeps a NaN (a failed solve)
+        # where fmax(NaN, 0) would be 0, as numpy's and torch's relu keep it
+        self.relu = each(lambda x: 0.5 * (x + ca.fabs(x)))
 
     @staticmethod
     def cast(*arrays):

@@ -334,7 +334,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         U_seq, Y_seq = _sequences.split(U_cat, lengths), _sequences.split(Y_cat, lengths)
         obs, n = spec.observed, spec.n_states
         split, settings = self._split(lengths, spec)
-        sensor = checked_sensor_range(self.sensor_range, Y_cat)
+        sensor = checked_sensor_range(self.sensor_range, Y_cat, lengths)
         saturated = saturated_steps(Y_seq, sensor)
 
         full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split,

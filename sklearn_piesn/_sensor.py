@@ -114,21 +114,33 @@ class SensorRange:
 #: (and at least this share of the record): a noisy reading repeats a float
 #: exactly only where something holds it there.
 CLIP_ROWS, CLIP_SHARE = 5, 0.01
+#: How many times the rows of each of the next three levels inward the
+#: extreme must hold: a quantised signal (an ADC's steps) dwells near its
+#: peak too, in the top levels alike, where a clip piles the record up on one.
+CLIP_RATIO = 4.0
 #: Least step into a clipped extreme, as a share of the output's span (the
 #: median over the times the record reaches it).
 CLIP_KINK = 1e-4
 
 
-def looks_clipped(Y):
+def looks_clipped(Y, lengths=None):
     """Per output, the extremes that a record sits at exactly, as a saturating sensor would.
 
-    A noisy measurement almost never repeats a value to the last bit; one
-    that reads exactly its own maximum (or minimum) in at least
-    :data:`CLIP_ROWS` rows and :data:`CLIP_SHARE` of the record, while no
-    value inside repeats that often, and that reaches it at a rate (the step
-    into it at least :data:`CLIP_KINK` of the span, where a state settling in
-    a steady state creeps to its last bit), was probably held there by its
-    sensor (or by a physical bound, a tank running empty).
+    An extreme looks clipped when the record reads exactly that value in at
+    least :data:`CLIP_ROWS` rows and :data:`CLIP_SHARE` of them, in
+    :data:`CLIP_RATIO` times as many rows as each of the next three distinct
+    values inward (a smooth, or quantised, signal dwells at its peak and just
+    below it alike), and reaches it at a rate: the step into it is at least
+    :data:`CLIP_KINK` of the span in the median, where a noise-free state
+    settling in a steady state creeps to its last bit.  A sensor (or a
+    physical bound, a tank running empty) holds a record there.
+
+    Parameters
+    ----------
+    Y : ndarray of shape (n_steps, n_outputs)
+    lengths : list of int, optional
+        The lengths of the sequences ``Y`` concatenates: a step into the
+        extreme across a sequence's start is none.
 
     Returns
     -------
@@ -145,22 +157,26 @@ def looks_clipped(Y):
     """
     Y = np.asarray(Y, dtype=float)
     need = max(CLIP_ROWS, int(np.ceil(CLIP_SHARE * len(Y))))
+    starts = np.cumsum([0] + list(lengths or [len(Y)]))[:-1]
     found = []
     for j in range(Y.shape[1]):
-        values, counts = np.unique(Y[:, j], return_counts=True)
-        if len(values) < 3 or counts[1:-1].max() >= CLIP_ROWS:
-            continue
         col = Y[:, j]
-        for side, k in (("lo", 0), ("hi", -1)):
+        values, counts = np.unique(col, return_counts=True)
+        if len(values) < 3:
+            continue
+        for side, k, inward in (("lo", 0, counts[1:4]), ("hi", -1, counts[-4:-1])):
+            if counts[k] < max(need, CLIP_RATIO * inward.max()):
+                continue
             at = col == values[k]
             entries = np.flatnonzero(at[1:] & ~at[:-1])   # the step before each
-            if counts[k] >= need and len(entries) and np.median(
-                    np.abs(col[entries] - values[k])) >= CLIP_KINK * np.ptp(col):
+            entries = entries[~np.isin(entries + 1, starts)]
+            if len(entries) and np.median(np.abs(col[entries] - values[k])) >= (
+                    CLIP_KINK * np.ptp(col)):
                 found.append((j, side, float(values[k])))
     return found
 
 
-def clip_suggestion(Y):
+def clip_suggestion(Y, lengths=None):
     """What to tell a user whose record :func:`looks_clipped`, or None.
 
     Examples
@@ -171,7 +187,7 @@ def clip_suggestion(Y):
     >>> print(clip_suggestion(y))  # doctest: +ELLIPSIS
     Y looks clipped: output 0 reads exactly 10, its maximum, in 85 rows, ... pass sensor_range=(None, 10.0), ...
     """
-    clipped = looks_clipped(Y)
+    clipped = looks_clipped(Y, lengths)
     if not clipped:
         return None
     m = Y.shape[1]
@@ -188,7 +204,7 @@ def clip_suggestion(Y):
             "there (a tank running empty), ignore this.")
 
 
-def checked_sensor_range(value, Y):
+def checked_sensor_range(value, Y, lengths=None):
     """An estimator's ``sensor_range`` validated against its record ``Y``.
 
     Returns the :class:`SensorRange` (None without one).  Every reading of an
@@ -207,7 +223,7 @@ def checked_sensor_range(value, Y):
     """
     sensor = SensorRange.check(value, Y.shape[1])
     if sensor is None:
-        suggestion = clip_suggestion(Y)
+        suggestion = clip_suggestion(Y, lengths)
         if suggestion:
             warnings.warn(suggestion, UserWarning, stacklevel=user_stacklevel())
         return None
@@ -223,9 +239,10 @@ def checked_sensor_range(value, Y):
     if beyond.any():
         notes.append(f"{beyond.any(axis=1).mean():.1%} of the rows of Y read more than 1% of "
                      "the data's span beyond it, where a saturated sensor reads its bound")
-    for j, side, v in looks_clipped(Y):
+    for j, side, v in looks_clipped(Y, lengths):
         bound = (sensor.hi if side == "hi" else sensor.lo)[j]
-        if abs(bound - v) > 1e-9 * max(span[j], abs(v)):
+        # a side left unbounded is no claim; float32 data round the bound
+        if np.isfinite(bound) and abs(bound - v) > 1e-6 * max(span[j], abs(v)):
             notes.append(f"output {j} reads exactly {v:g}, its "
                          f"{'maximum' if side == 'hi' else 'minimum'}, in "
                          f"{np.count_nonzero(Y[:, j] == v)} rows, as a sensor saturated "

@@ -92,10 +92,11 @@ def test_a_non_finite_row_steps_as_numpy_steps_it():
     assert_array_equal(got[2], compiled(X[2:], U[2:])[0])
 
 
-def test_equations_whose_nan_a_clip_would_hide_are_not_compiled():
-    # sqrt of a negative level is NaN in both, but the clip of the projection
-    # keeps NaN in numpy (np.maximum) and makes it 0 in C (fmax); the check's
-    # samples take the level below 0 and see the difference
+def test_a_clip_keeps_the_nan_of_equations_outside_their_domain_compiled_too():
+    # sqrt of a negative level is NaN in both; the clip of the projection keeps
+    # it in numpy (np.maximum) and, written (x + |x|) / 2, in C too (fmax would
+    # make it 0 and an empty tank of a state outside the domain), so the
+    # compiled step agrees with numpy, NaN for NaN, and is used
     from sklearn_piesn.systems import namespace
 
     def residual(x_next, x, u):
@@ -104,7 +105,13 @@ def test_equations_whose_nan_a_clip_would_hide_are_not_compiled():
 
     one = np.ones(1)
     rows = lambda x, u: x - residual(x, x, u)      # noqa: E731
-    assert compiled_step(residual, rows, one, one, one) is None
+    compiled = compiled_step(residual, rows, one, one, one)
+    assert compiled is not None
+    x, u = np.array([[-0.5], [0.3], [4.0]]), np.array([[1.0], [-1.0], [0.5]])
+    with np.errstate(invalid="ignore"):
+        expected = rows(x, u)
+    assert np.isnan(expected[0, 0]) and expected[1, 0] == 0.0
+    assert_allclose(compiled(x, u), expected, rtol=1e-12, atol=0)   # NaN where numpy's
 
 
 def test_equations_that_do_not_trace_or_disagree_stay_in_numpy():

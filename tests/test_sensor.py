@@ -360,3 +360,25 @@ def test_a_record_that_looks_clipped_gets_sensor_range_suggested():
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         _fit(U, Y, validation_fraction=0, sensor_range=(None, TOP))   # told: quiet
+
+
+def test_the_clip_test_tells_an_adc_peak_from_a_clip_and_a_sequence_start_from_a_step():
+    # found by a review: a quantised sine dwells at its top level as much as
+    # below it (no clip); an 8-bit record clipped at 255 piles up on one level
+    from sklearn_piesn._sensor import looks_clipped
+
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 12 * np.pi, 800)
+    false_alarms = 0
+    for k in range(50):
+        wave = 5 + 4 * np.sin(t + rng.uniform(0, 6)) + rng.normal(0, 0.005, t.shape)
+        false_alarms += bool(looks_clipped(np.round(wave * 4095 / 10)[:, None]))
+    assert false_alarms <= 1
+    wave = 128 + 150 * np.sin(t) + rng.normal(0, 2, t.shape)
+    assert looks_clipped(np.clip(np.round(wave), 0, 255)[:, None]) == [
+        (0, "lo", 0.0), (0, "hi", 255.0)]
+    # eight noise-free records, each from rest at 2.0: no step into 2.0 at all
+    seqs = [2.0 + np.r_[np.zeros(10), rng.uniform(3, 13) * (1 - np.exp(-np.arange(90) / 9))]
+            for _ in range(8)]
+    Y = np.concatenate(seqs)[:, None]
+    assert looks_clipped(Y, lengths=[100] * 8) == []

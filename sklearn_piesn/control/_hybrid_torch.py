@@ -114,18 +114,24 @@ class _TorchPhysics:
         # the full solve's value, with one Newton step there for the gradient
         nxt = x
         going = torch.ones(x.shape[:-1], dtype=torch.bool, device=x.device)
+        stray = torch.zeros_like(going)   # an iterate outside the residual's domain
         for _ in range(MAX_CHORD):
             r = self._residual(nxt, x, u)
             with torch.no_grad():
-                done = ((r.abs() <= self.tol * (nxt.abs() + self.scale))
-                        | ~torch.isfinite(r)).all(dim=-1)
-                going = going & ~done
+                finite = torch.isfinite(r).all(dim=-1)
+                stray = stray | (going & ~finite)
+                going = going & finite & ~(r.abs() <= self.tol * (nxt.abs() + self.scale)
+                                           ).all(dim=-1)
             if not bool(going.any()):
+                if bool(stray.any()):
+                    break
                 # one more chord step, of value zero, so that a row converged
                 # at its first check (a plant at rest) has a derivative too
                 return nxt - (r - r.detach()) @ self.A_inv_T
             nxt = torch.where(going[..., None], nxt - r @ self.A_inv_T, nxt)
         with torch.no_grad():
+            # as in PhysicsStep: the full solve, NaN where it finds no root
+            going = going | stray
             rows = going.reshape(-1).nonzero().reshape(-1).cpu().numpy()
             flat = lambda a: a.detach().reshape(-1, a.shape[-1]).cpu().numpy()  # noqa: E731
             solved = self.step._solve_rows(flat(x)[rows], flat(u)[rows])

@@ -185,21 +185,27 @@ class PhysicsStep:
         return nxt if plant is None else plant.project(nxt)
 
     def _solved_rows(self, x, u):
-        """The implicit step's root, row by row (unprojected)."""
+        """The implicit step's root, row by row (unprojected; NaN where none was found)."""
         nxt = x.copy()
         rows = np.arange(len(x))
+        left = []   # rows whose iterate left the residual's domain
         for _ in range(MAX_CHORD):
             r = call_residual(self.residual, nxt[rows], x[rows], u[rows], self.backend)
             # a row stops once it has converged (or left the domain), so that its
             # step does not depend on the rows solved with it
-            going = ~np.all((np.abs(r) <= _TOL * (np.abs(nxt[rows]) + self.scale))
-                            | ~np.isfinite(r), axis=1)
-            if not going.any():
-                return nxt
+            finite = np.all(np.isfinite(r), axis=1)
+            left.append(rows[~finite])
+            going = finite & ~np.all(np.abs(r) <= _TOL * (np.abs(nxt[rows]) + self.scale),
+                                     axis=1)
             rows = rows[going]
+            if not len(rows):
+                break
             nxt[rows] = nxt[rows] - r[going] @ self.A_inv.T
-        # slow contraction: a full solve of those rows, fresh chord matrices
-        nxt[rows] = self._solve_rows(x[rows], u[rows])
+        # slow contraction, or an iterate outside the domain: the full solve,
+        # which gives NaN where it finds no root (never a clipped stray iterate)
+        rows = np.concatenate([rows] + left)
+        if len(rows):
+            nxt[rows] = self._solve_rows(x[rows], u[rows])
         return nxt
 
     def run(self, s0, U_drive):
@@ -284,47 +290,65 @@ class PhysicsStep:
         return plant_step(self.residual)
 
     def _solve_rows(self, x, u):
-        out = np.empty_like(x)
-        for i in range(len(x)):
+        """Rows the chord iteration leaves unsolved: Newton first, the forward solve after."""
+        out = self._newton_rows(x, u)
+        for i in np.flatnonzero(~np.all(np.isfinite(out), axis=1)):
             try:
                 out[i] = solve_forward(self.residual, x[i], u[i][None], self.scale)[0]
             except PhysicsSolveError:
-                out[i] = self._newton_row(x[i:i + 1], u[i:i + 1])
+                out[i] = np.nan
         return out
 
-    def _newton_row(self, x, u):
-        """One row's step by Newton's method with the Jacobian at every iterate.
+    def _newton_rows(self, x, u):
+        """Rows' steps by Newton's method with the Jacobian at every iterate, all at once.
 
-        The chord iteration of the forward solve keeps one Jacobian, and
-        fails where the residual's slope changes fast near the root: a tank
-        that runs empty, whose drain ``a sqrt(2 g h)`` is steep at ``h = 0``,
-        under the trapezoidal scheme.  Newton's method with forward-difference
-        Jacobians and a halving line search on the residual's norm converges
-        there in a few iterations.  NaN where it does not.
+        The chord iteration keeps one Jacobian, and fails where the residual's
+        slope changes fast near the root: a tank that runs empty, whose drain
+        ``a sqrt(2 g h)`` is steep at ``h = 0``, under the trapezoidal scheme.
+        Newton's method with forward-difference Jacobians (one batched
+        residual call for every row's perturbations) and a halving line search
+        on each row's residual norm converges there in a few iterations.  NaN
+        for the rows where it does not.
         """
-        n = x.shape[1]
+        k, n = x.shape
         h = _NEWTON_STEP * self.scale
         z = x.copy()
+        out = np.full_like(x, np.nan)
+        rows = np.arange(k)
         with np.errstate(all="ignore"):
             r = call_residual(self.residual, z, x, u, self.backend)
-            for _ in range(_NEWTON_ITER):
-                if np.all(np.abs(r) <= _TOL * (np.abs(z) + self.scale)):
-                    return z[0]
-                Z = np.repeat(z, n, axis=0) + np.diag(h)
-                R = call_residual(self.residual, Z, np.repeat(x, n, axis=0),
-                                  np.repeat(u, n, axis=0), self.backend)
-                try:
-                    dz = np.linalg.solve(((R - r) / h[:, None]).T, r[0])
-                except np.linalg.LinAlgError:
+            for it in range(_NEWTON_ITER + 1):
+                done = np.all(np.abs(r) <= _TOL * (np.abs(z) + self.scale), axis=1)
+                out[rows[done]] = z[done]
+                keep = ~done & np.all(np.isfinite(r), axis=1)
+                rows, z, r = rows[keep], z[keep], r[keep]
+                if not len(rows) or it == _NEWTON_ITER:
                     break
-                norm, t = np.linalg.norm(r), 1.0
+                xs, us = x[rows], u[rows]
+                Z = (np.repeat(z, n, axis=0) + np.tile(np.diag(h), (len(rows), 1)))
+                R = call_residual(self.residual, Z, np.repeat(xs, n, axis=0),
+                                  np.repeat(us, n, axis=0), self.backend)
+                # J[i, a, b] = dF_a / dz_b of row i
+                J = ((R.reshape(len(rows), n, n) - r[:, None, :]) / h[None, :, None])
+                J = J.transpose(0, 2, 1)
+                good = np.all(np.isfinite(J), axis=(1, 2)) & (np.abs(np.linalg.det(J)) > 0)
+                rows, z, r, xs, us, J = (a[good] for a in (rows, z, r, xs, us, J))
+                if not len(rows):
+                    break
+                dz = np.linalg.solve(J, r[..., None])[..., 0]
+                norm, t = np.linalg.norm(r, axis=1), np.ones(len(rows))
+                z_new, r_new = z - dz, call_residual(self.residual, z - dz, xs, us,
+                                                     self.backend)
                 for _ in range(_NEWTON_HALVINGS):
-                    z_new = z - t * dz
-                    r_new = call_residual(self.residual, z_new, x, u, self.backend)
-                    if np.all(np.isfinite(r_new)) and np.linalg.norm(r_new) < norm:
+                    worse = ~(np.all(np.isfinite(r_new), axis=1)
+                              & (np.linalg.norm(r_new, axis=1) < norm))
+                    if not worse.any():
                         break
-                    t *= 0.5
-                else:
-                    break
-                z, r = z_new, r_new
-        return np.full(n, np.nan)
+                    t[worse] *= 0.5
+                    z_new[worse] = z[worse] - t[worse, None] * dz[worse]
+                    r_new[worse] = call_residual(self.residual, z_new[worse], xs[worse],
+                                                 us[worse], self.backend)
+                # rows whose search found no descent stop here, unsolved
+                ok = np.all(np.isfinite(r_new), axis=1) & (np.linalg.norm(r_new, axis=1) < norm)
+                rows, z, r = rows[ok], z_new[ok], r_new[ok]
+        return out
