@@ -182,7 +182,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         doubled Van der Pol's mean, while it lowered the means of the other
         two by taming one run each that extrapolates (see the user guide's
         hybrid page, and ``benchmarks/bench_collocation.py``).
-    sensor_range : pair (lo, hi) or None, default=None
+    sensor_range : pair (lo, hi), "auto" or None, default=None
         The range each measured output's sensor reads, in ``Y``'s units
         (scalars, or one value per output; None or +-inf for a side that
         does not saturate).  A reading at or beyond a bound is *saturated*: it
@@ -199,7 +199,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         ``(lo, hi)``, each a scalar or one value per output (not one pair
         per output).  A sensor that adds its noise after it saturates reads
         just inside the bound: give the bound a noise level inside the
-        range it reads, or such readings count as measured.
+        range it reads, or such readings count as measured.  ``"auto"``
+        takes the extremes the record sits at as a clipped sensor's does
+        (:func:`~sklearn_piesn._sensor.looks_clipped`), none where it looks
+        unclipped; :attr:`sensor_range_` says which.
 
     Attributes
     ----------
@@ -233,6 +236,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         The scaling of every state.
     reconstructed_states_ : list of ndarray
         Every state along each training sequence.
+    sensor_range_ : tuple of ndarray (lo, hi) or None
+        The sensors' range the fit used (``-inf``/``inf`` where a side does
+        not saturate), as given or found (``sensor_range="auto"``); None
+        without one.
     correction_share_ : ndarray of shape (n_outputs,)
         RMS of the correction over RMS of the output's variation along the
         training record (teacher-forced): 0 is the physics alone.
@@ -282,7 +289,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "hybrid": [StrOptions({"auto", *VARIANTS})],
         "correction_ridge": [StrOptions({"auto"}), Interval(Real, 0, None, closed="left")],
         "collocation_weight": [Interval(Real, 0, None, closed="left")],
-        "sensor_range": ["array-like", None],
+        "sensor_range": ["array-like", StrOptions({"auto"}), None],
     }
 
     # ------------------------------------------------------------ fit
@@ -390,6 +397,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.model_choice_ = choice
         self._scale = scale
         self._sensor = sensor
+        self.sensor_range_ = None if sensor is None else (sensor.lo.copy(), sensor.hi.copy())
         self.correction_share_ = (self._correction_share(U_seq, full.states)
                                   if hybrid_net is not None else np.zeros(len(obs)))
         if winner.kind != "hybrid":
@@ -503,7 +511,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         super()._fit(U, Y)
         # checked all the same, so that a bad u_colloc or sensor_range is refused
         # with or without physics
-        SensorRange.check(self.sensor_range, self.n_outputs_)
+        if not (isinstance(self.sensor_range, str) and self.sensor_range == "auto"):
+            SensorRange.check(self.sensor_range, self.n_outputs_)
         seqs = U if _sequences.is_sequence_collection(U, "U") else [U]
         self._validate_colloc(u_colloc, [len(np.asarray(u)) for u in seqs], per_sequence=False)
         self._warn_without_physics(u_colloc)
@@ -549,6 +558,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
     def _finish_plain(self):
         self._sensor = None
+        self.sensor_range_ = None
         self.n_states_ = self.n_outputs_
         self.observed_states_ = np.arange(self.n_outputs_)
         self.residual_ = None

@@ -185,7 +185,7 @@ def clip_suggestion(Y, lengths=None):
     >>> from sklearn_piesn._sensor import clip_suggestion
     >>> y = np.minimum(np.random.default_rng(0).normal(8.0, 2.0, (500, 1)), 10.0)
     >>> print(clip_suggestion(y))  # doctest: +ELLIPSIS
-    Y looks clipped: output 0 reads exactly 10, its maximum, in 85 rows, ... pass sensor_range=(None, 10.0), ...
+    Y looks clipped: output 0 reads exactly 10, its maximum, in 85 rows, ... pass sensor_range=(None, 10.0) (or ...), ...
     """
     clipped = looks_clipped(Y, lengths)
     if not clipped:
@@ -199,15 +199,17 @@ def clip_suggestion(Y, lengths=None):
         f"in {np.count_nonzero(Y[:, j] == value)} rows" for j, side, value in clipped)
     lo, hi = ((b[0] if m == 1 else b) for b in (bounds["lo"], bounds["hi"]))
     return (f"Y looks clipped: {said}, as a sensor that saturates reads. If it does, pass "
-            f"sensor_range=({lo!r}, {hi!r}), so that the physics steps the state beyond the "
-            "sensor's range and the outputs are read through it; if the plant itself holds "
-            "there (a tank running empty), ignore this.")
+            f"sensor_range=({lo!r}, {hi!r}) (or sensor_range='auto', which takes the extremes "
+            "found so), so that the physics steps the state beyond the sensor's range and the "
+            "outputs are read through it; if the plant itself holds there (a tank running "
+            "empty), ignore this.")
 
 
 def checked_sensor_range(value, Y, lengths=None):
     """An estimator's ``sensor_range`` validated against its record ``Y``.
 
-    Returns the :class:`SensorRange` (None without one).  Every reading of an
+    Returns the :class:`SensorRange` (None without one); ``value="auto"``
+    the extremes that :func:`looks_clipped` (None where none does).  Every reading of an
     output beyond its range is an error (a range in other units); some
     readings more than 1% of the data's span beyond it, or a record that
     :func:`looks_clipped` at another value than the bound given, get a
@@ -221,6 +223,8 @@ def checked_sensor_range(value, Y, lengths=None):
     >>> checked_sensor_range((0.0, 10.0), np.array([[1.0], [10.0]])).hi.tolist()
     [10.0]
     """
+    if isinstance(value, str) and value == "auto":
+        return _found_range(Y, lengths)
     sensor = SensorRange.check(value, Y.shape[1])
     if sensor is None:
         suggestion = clip_suggestion(Y, lengths)
@@ -254,6 +258,15 @@ def checked_sensor_range(value, Y, lengths=None):
                    "beyond a bound count as saturated.")
         warnings.warn(message, UserWarning, stacklevel=user_stacklevel())
     return sensor
+
+
+def _found_range(Y, lengths):
+    """The range ``sensor_range="auto"`` takes: the extremes that :func:`looks_clipped`."""
+    lo, hi = np.full(Y.shape[1], -np.inf), np.full(Y.shape[1], np.inf)
+    found = looks_clipped(Y, lengths)
+    for j, side, v in found:
+        (hi if side == "hi" else lo)[j] = v
+    return SensorRange(lo, hi) if found else None
 
 
 def _bound(value, unbounded):

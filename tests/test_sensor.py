@@ -382,3 +382,20 @@ def test_the_clip_test_tells_an_adc_peak_from_a_clip_and_a_sequence_start_from_a
             for _ in range(8)]
     Y = np.concatenate(seqs)[:, None]
     assert looks_clipped(Y, lengths=[100] * 8) == []
+
+
+def test_auto_takes_the_extremes_the_record_sits_at():
+    U, _, Y = _record(n=800, noise=0.01)
+    auto = _fit(U, Y, validation_fraction=0, sensor_range="auto")
+    lo, hi = auto.sensor_range_
+    assert lo.tolist() == [-np.inf] and hi.tolist() == [12.0]
+    given = _fit(U, Y, validation_fraction=0, sensor_range=(None, TOP))
+    hist = dict(U_past=U[:600], Y_past=Y[:600])
+    assert_allclose(auto.predict(U[600:], **hist), given.predict(U[600:], **hist),
+                    rtol=0, atol=0)
+    # a record that does not look clipped: no range, and none said
+    U2, H2, _ = _record(n=800, noise=0.0)
+    H2 = H2 + np.random.default_rng(5).normal(0, 0.05, H2.shape)
+    assert _fit(U2, H2, validation_fraction=0, sensor_range="auto").sensor_range_ is None
+    with pytest.raises(ValueError, match="sensor_range"):
+        _fit(U, Y, sensor_range="on")
