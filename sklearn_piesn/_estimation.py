@@ -133,15 +133,12 @@ def noise_level(Y, span, saturated=None):
     if len(Y) < 5:
         return floor
     d2 = Y[2:] - 2 * Y[1:-1] + Y[:-2]
-    if saturated is not None and np.any(saturated):
+    if saturated is not None:
         touched = saturated[2:] | saturated[1:-1] | saturated[:-2]
-        d2 = np.where(touched, np.nan, d2)
         # a column saturated throughout has nothing to measure its noise by
-        d2 = np.where(np.all(touched, axis=0), 0.0, d2)
-        with np.errstate(invalid="ignore"):
-            mad = np.nanmedian(np.abs(d2 - np.nanmedian(d2, axis=0)), axis=0) * 1.4826
-        return np.maximum(mad / np.sqrt(6.0), floor)
-    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0) * 1.4826
+        d2 = np.where(np.all(touched, axis=0), 0.0, np.where(touched, np.nan, d2))
+    # the median of the differences left (nanmedian: the median where none is left out)
+    mad = np.nanmedian(np.abs(d2 - np.nanmedian(d2, axis=0)), axis=0) * 1.4826
     return np.maximum(mad / np.sqrt(6.0), floor)
 
 

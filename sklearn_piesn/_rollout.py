@@ -108,15 +108,20 @@ def projecting_plant(residual):
     (its ``__call__`` not overridden), of a plant that overrides
     :meth:`~sklearn_piesn.systems.Plant.project`, has one.
     """
-    from .systems import Plant, StepResidual
+    from .systems import Plant
 
     view = for_solving(residual)
-    if not isinstance(view, StepResidual) or type(view).__call__ is not StepResidual.__call__:
+    if not _packaged_step_residual(view) or view.scheme in EXPLICIT_SCHEMES:
         return None
     plant = view.plant
-    if view.scheme in EXPLICIT_SCHEMES or type(plant).project is Plant.project:
-        return None
-    return plant
+    return None if type(plant).project is Plant.project else plant
+
+
+def _packaged_step_residual(residual):
+    """Whether ``residual`` is a StepResidual as the package writes it (``__call__`` its own)."""
+    from .systems import StepResidual
+
+    return isinstance(residual, StepResidual) and type(residual).__call__ is StepResidual.__call__
 
 
 def stepping_plant(residual):
@@ -129,9 +134,7 @@ def stepping_plant(residual):
     itself: its ``plant`` is the one it was built from, without the override
     and at the initial parameter values.
     """
-    from .systems import StepResidual
-
-    if not isinstance(residual, StepResidual) or type(residual).__call__ is not StepResidual.__call__:
+    if not _packaged_step_residual(residual):
         return None
     plant = residual.plant
     if residual.scheme not in EXPLICIT_SCHEMES or not hasattr(plant, "advance"):

@@ -83,8 +83,14 @@ class SensorRange:
         return self.above(Y) | self.below(Y)
 
     def read(self, Y):
-        r"""What the sensors read of outputs ``Y``: :math:`\min(\max(Y, lo), hi)`."""
-        return np.clip(Y, self.lo, self.hi)
+        r"""What the sensors read of outputs ``Y``: :math:`\min(\max(Y, lo), hi)`.
+
+        What is not finite stays so: a run that diverged is no reading at
+        the bound.
+        """
+        Y = np.asarray(Y, dtype=float)
+        with np.errstate(invalid="ignore"):
+            return np.where(np.isfinite(Y), np.clip(Y, self.lo, self.hi), Y)
 
     def put_back(self, S_obs, Y):
         r"""Estimated measured states ``S_obs`` made consistent with the readings ``Y``.

@@ -44,7 +44,7 @@ __all__ = ["PhysicsStep"]
 #: Relative tolerance of an implicit step (that of the forward solve).
 _TOL = 1e-9
 #: The Newton fallback of a step the chord iteration does not solve
-#: (:meth:`PhysicsStep._newton_row`): its iterations, the halvings of its line
+#: (:meth:`PhysicsStep._newton_rows`): its iterations, the halvings of its line
 #: search, and its difference step as a share of each state's scale.
 _NEWTON_ITER, _NEWTON_HALVINGS, _NEWTON_STEP = 30, 20, 1e-7
 #: Calls of :meth:`PhysicsStep.rows` in numpy before an explicit step is
@@ -337,11 +337,15 @@ class PhysicsStep:
                     break
                 dz = np.linalg.solve(J, r[..., None])[..., 0]
                 norm, t = np.linalg.norm(r, axis=1), np.ones(len(rows))
+
+                def descends(r_new):
+                    return np.all(np.isfinite(r_new), axis=1) & (
+                        np.linalg.norm(r_new, axis=1) < norm)
+
                 z_new, r_new = z - dz, call_residual(self.residual, z - dz, xs, us,
                                                      self.backend)
                 for _ in range(_NEWTON_HALVINGS):
-                    worse = ~(np.all(np.isfinite(r_new), axis=1)
-                              & (np.linalg.norm(r_new, axis=1) < norm))
+                    worse = ~descends(r_new)
                     if not worse.any():
                         break
                     t[worse] *= 0.5
@@ -349,6 +353,6 @@ class PhysicsStep:
                     r_new[worse] = call_residual(self.residual, z_new[worse], xs[worse],
                                                  us[worse], self.backend)
                 # rows whose search found no descent stop here, unsolved
-                ok = np.all(np.isfinite(r_new), axis=1) & (np.linalg.norm(r_new, axis=1) < norm)
+                ok = descends(r_new)
                 rows, z, r = rows[ok], z_new[ok], r_new[ok]
         return out

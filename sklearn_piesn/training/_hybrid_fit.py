@@ -306,11 +306,8 @@ def _hybrid_family(hybrid, W_batch, ridges, U_head, S_head, U_held, probe_inputs
 
 
 def _read(sensor, Y):
-    """Outputs as the sensors read them; what is not finite stays so (a run that diverged)."""
-    if sensor is None:
-        return Y
-    with np.errstate(invalid="ignore"):
-        return np.where(np.isfinite(Y), sensor.read(Y), Y)
+    """Outputs as the sensors read them (``Y`` itself without a sensor range)."""
+    return Y if sensor is None else sensor.read(Y)
 
 
 def _family_outputs(parts, sensor):
