@@ -33,9 +33,10 @@ from .training._hybrid_fit import (
     split_record,
     unvalidated_choice,
 )
+from .training._hybrid_error_term import error_term_fits
 from .training._hybrid_network import AUTO_VARIANTS, VARIANTS, HybridNetwork
 from .training._hybrid_start import HistoryStart
-from .training._rule import RULE, CandidateScore, ModelChoice
+from .training._rule import LINEAR_ERROR, RULE, CandidateScore, ModelChoice
 
 __all__ = ["HybridESNRegressor", "HybridComponents"]
 
@@ -60,7 +61,7 @@ class HybridComponents(NamedTuple):
 
 
 @extend_parameters(ESNRegressor, **PHYSICS_PARAMETERS, hybrid="auto", correction_ridge="auto",
-                   collocation_weight=0.0, sensor_range=None)
+                   collocation_weight=0.0, sensor_range=None, error_term="linear")
 class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     r"""Hybrid model: the physics steps the plant, an echo state network corrects it.
 
@@ -86,15 +87,17 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     measured fed back: robust to measurement noise).
 
     ``fit`` decides by **one rule** which model to use: the plain ESN on the
-    same reservoir, the physics alone (the user's parameters and the
-    estimated ones) and every hybrid variant at every ridge of the grid are
+    same reservoir, the physics alone (the user's parameters, the estimated
+    ones, and the estimated ones with a linear error term, ``error_term``)
+    and every hybrid variant at every ridge of the grid are
     fitted on the record without a held-out block and free-run over it, in
     four blocked folds (the end of each sequence and the blocks of its length
     before it, :mod:`sklearn_piesn.training._folds`), each scored by its
     normalised error, charged for leaving the plant's envelope on a
     stability probe.  The simplest candidate within one
     standard error of the best (the one-standard-error rule; simplest: the
-    estimated physics, the user's physics, the backbone hybrids from the
+    estimated physics, the user's physics, the physics with its linear error
+    term, the backbone hybrids from the
     strongest ridge to the weakest, the input hybrid, the ESN) wins and is
     refitted on the whole record
     (:mod:`sklearn_piesn.training._rule`).  :attr:`model_choice_` holds the
@@ -203,6 +206,28 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         takes the extremes the record sits at as a clipped sensor's does
         (:func:`~sklearn_piesn._sensor.looks_clipped`), none where it looks
         unclipped; :attr:`sensor_range_` says which.
+    error_term : {"linear"} or None, default="linear"
+        ``"linear"``: the rule also tries the physics with a term linear in
+        the scaled state and input added to every measured state's equation
+        (an unmeasured state's stays the user's),
+        :math:`\dot s = f(s, u; \theta) + D E [z(s); z(u); 1]`
+        (:func:`sklearn_piesn.systems.with_linear_error`), its coefficients
+        ``E`` estimated with the residual's uncertain parameters by the same
+        output-error multiple shooting, on the head of the record for the
+        rule's first fold and on the whole record for the others and the
+        refit (:mod:`~sklearn_piesn.training._hybrid_error_term`).  Any
+        smooth missing term is linear to first order where the record
+        operates, and such a term extrapolates as the equations do: on the
+        mismatch study's four-tank with its leak missing the mean test MSE
+        fell from 0.0202 to 4.9e-7 cm^2 without noise, on Van der Pol with
+        its friction missing from 0.277 to 4.5e-24 (see the user guide's
+        hybrid page and ``benchmarks/bench_linear_error.py``).  It needs a
+        residual made by ``plant.residual(dt, ...)`` (a plain function's
+        plant is unknown: the candidate is then not offered) and a
+        validated fit (``validation_fraction > 0``); it costs one more
+        multiple-shooting estimate on the head and one on the record, with
+        ``n_states x (n_states + n_inputs + 1)`` more parameters.  None
+        does without it.
 
     Attributes
     ----------
@@ -230,6 +255,15 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         and the rule's ``physics (user)`` candidate step, so that a later
         ``set_params(residual=...)`` changes no fitted model.
     physics_params_ : dict of str to ParameterEstimate
+    error_term_residual_ : PlantResidual or None
+        The physics with its linear error term estimated on the whole record
+        (``error_term="linear"``; None where it was not fitted), what predicts
+        when the rule chooses ``physics (linear error term)``, and
+        :meth:`predict_physics` with ``error_term=True``.
+    error_term_params_ : dict of str to ParameterEstimate
+        Its coefficients (``error_<state>_<state, input or 1>``, see
+        :func:`sklearn_piesn.systems.linear_error_names`); its physical
+        parameters are in ``error_term_residual_.parameter_values()``.
     n_states_ : int
     observed_states_ : ndarray of int
     state_scaler_ : AffineScaler
@@ -290,6 +324,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         "correction_ridge": [StrOptions({"auto"}), Interval(Real, 0, None, closed="left")],
         "collocation_weight": [Interval(Real, 0, None, closed="left")],
         "sensor_range": ["array-like", StrOptions({"auto"}), None],
+        "error_term": [StrOptions({"linear"}), None],
     }
 
     # ------------------------------------------------------------ fit
@@ -346,6 +381,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
         full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split,
                                                             sensor)
+        errors = self._error_term_fits(spec, U_seq, Y_seq, split, sensor, head, scale)
 
         # ---- scalings and the reservoir (the plain ESN's, bit for bit)
         self._fit_scalers(U_cat, Y_cat)
@@ -375,7 +411,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                               self.input_scaler_.hi_,
                               colloc, esn, step_of, scale, sensor, saturated)
             choice = score_candidates(build, settings, data, head, full, self.residual,
-                                      self.output_envelope_, rng)
+                                      self.output_envelope_, rng, errors)
         else:
             choice = unvalidated_choice(settings)
         winner = choice.winner
@@ -389,6 +425,9 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.residual_ = full.residual
         self.nominal_residual_ = self.residual
         self.physics_params_ = full.parameters
+        self.error_term_residual_ = None if errors is None else errors.full.residual
+        self.error_term_params_ = {} if errors is None else {
+            k: v for k, v in errors.full.parameters.items() if k in errors.names}
         self.reconstructed_states_ = full.states
         self.state_scaler_ = AffineScaler.from_parts(self.scaling, s_offset, s_scale)
         self.W_p_ = W_p
@@ -443,6 +482,18 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
                                estimate=spec.estimate, start=head, sensor=sensor)
         return full, head, scale, state_range
+
+    def _error_term_fits(self, spec, U_seq, Y_seq, split, sensor, head, scale):
+        """The physics with its linear error term (None: not asked for, or not a candidate).
+
+        Only the rule chooses it, so without held-out data it is not fitted.
+        """
+        if self.error_term is None or not split.validated:
+            return None
+        heads = ([u[:h] for u, h in zip(U_seq, split.head)],
+                 [y[:h] for y, h in zip(Y_seq, split.head)])
+        return error_term_fits(head, heads, (U_seq, Y_seq), spec.observed, spec.n_states,
+                               scale, estimate=spec.estimate, sensor=sensor)
 
     def _split(self, lengths, spec):
         """The held-out ends of the sequences, and the settings that follow from them."""
@@ -564,6 +615,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.residual_ = None
         self.nominal_residual_ = None
         self.physics_params_ = {}
+        self.error_term_residual_ = None
+        self.error_term_params_ = {}
         self.reconstructed_states_ = None
         self.state_scaler_ = self.output_scaler_
         self.W_p_ = None
@@ -585,17 +638,23 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         w = self._fitted_washout
         return max(w, 1) if self._uses_physics else w
 
-    def _history_start(self, kind=None, estimated=True):
+    def _history_start(self, kind=None, estimated=True, error_term=False):
         """The :class:`HistoryStart` of the winner (``kind=None``) or of the physics alone.
 
-        Returns the start and whether it runs the estimated physics.
+        ``estimated``: the estimated parameters (else the user's);
+        ``error_term``: the physics with its linear error term.
         """
         winner = self.model_choice_.winner
         if kind is None:
             kind = winner.kind
-            # the physics the rule chose: the user's parameters or the estimated ones
+            # the physics the rule chose: the user's parameters, the estimated
+            # ones, or those with the linear error term
             estimated = not (kind == "physics" and winner.variant == "user")
-        residual = self.residual_ if estimated else self.nominal_residual_
+            error_term = kind == "physics" and winner.variant == LINEAR_ERROR
+        if error_term:
+            residual = self.error_term_residual_
+        else:
+            residual = self.residual_ if estimated else self.nominal_residual_
         net = self.hybrid_network_ if kind == "hybrid" else None
         return HistoryStart(net, residual, self.observed_states_, self.n_states_, self._scale,
                             self.model_choice_.start, self._fitted_washout, self._sensor)
@@ -640,13 +699,14 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "scenario (3-D) or one shared history (2-D).")
         return start.batch(U_past, Y_past, len(U)) if batched else start(U_past, Y_past)
 
-    def _run(self, U, U_past, Y_past, kind=None, estimated=True, validated=False):
+    def _run(self, U, U_past, Y_past, kind=None, estimated=True, validated=False,
+             error_term=False):
         """States and physics predictions (physical units) of a free run.
 
         ``kind`` is the winner's by default; ``"physics"`` runs the physics
-        alone.
+        alone (``error_term``: with its linear error term).
         """
-        hs = self._history_start(kind, estimated)
+        hs = self._history_start(kind, estimated, error_term)
         start = self._start(U, U_past, Y_past, hs, validated)
         U_t = U.transpose(1, 0, 2) if U.ndim == 3 else U[:, None, :]
         if hs.network is not None:
@@ -657,16 +717,17 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             S = step.run(start.s, drive)
             P = S
         if not np.all(np.isfinite(S)):
-            raise FloatingPointError(self._diverged(S, kind, estimated))
+            raise FloatingPointError(self._diverged(S, kind, estimated, error_term))
         S, P = (S.transpose(1, 0, 2), P.transpose(1, 0, 2)) if U.ndim == 3 else (S[:, 0], P[:, 0])
         return S, P
 
-    def _diverged(self, S, kind, estimated):
+    def _diverged(self, S, kind, estimated, error_term=False):
         """What a free run ``S`` (steps, rows, states) that left the finite numbers says."""
         step = int(np.flatnonzero(~np.isfinite(S).all(axis=(1, 2)))[0]) + 1
         winner = self.model_choice_.winner
         if kind == "physics":
-            which = "estimated parameters" if estimated else "the residual as passed"
+            which = ("its linear error term" if error_term else
+                     "estimated parameters" if estimated else "the residual as passed")
             name = f"physics alone ({which})"
         else:
             name = f"{winner.label} model"
@@ -773,7 +834,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                                   (P[..., obs], S[..., obs] - P[..., obs],
                                    self._read(S[..., obs]))))
 
-    def predict_physics(self, U, *, U_past, Y_past, estimated=True):
+    def predict_physics(self, U, *, U_past, Y_past, estimated=True, error_term=False):
         """The physics alone, stepped from the last state of a measured history.
 
         Parameters
@@ -785,6 +846,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         estimated : bool, default=True
             Use :attr:`residual_` (estimated parameters); False the residual
             as passed.
+        error_term : bool, default=False
+            Use :attr:`error_term_residual_`, the physics with its estimated
+            linear error term (``estimated`` is then ignored); an error when
+            the fit has none.
 
         Returns
         -------
@@ -807,7 +872,13 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         if self.nominal_residual_ is None:
             raise ValueError("This estimator was fitted without a residual; set "
                              "residual=... and fit again to use it.")
-        S, _ = self._run(self._validate_inputs(U), U_past, Y_past, "physics", estimated)
+        if error_term and self.error_term_residual_ is None:
+            raise ValueError(
+                "This fit has no physics with a linear error term: it is estimated only "
+                "with error_term='linear', a residual made by plant.residual(dt, ...) and "
+                "validation_fraction > 0 (the rule chooses it).")
+        S, _ = self._run(self._validate_inputs(U), U_past, Y_past, "physics", estimated,
+                         error_term=error_term)
         return self._format_output(self._read(S[..., self.observed_states_]))
 
     # ------------------------------------------------------------ control

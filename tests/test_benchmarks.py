@@ -10,12 +10,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 bench_new_plants = pytest.importorskip("bench_new_plants")
 
 
-def test_the_hybrid_corrects_a_pendulums_missing_friction_far_below_both_baselines():
+def test_the_default_corrects_a_pendulums_missing_friction_far_below_both_baselines():
     # a plant that is not in the package, written as the docs tell a user:
-    # the friction missing, the length guessed 20% long and estimated
+    # the friction missing, the length guessed 20% long and estimated; the
+    # friction is linear in the velocity, so the physics with its linear
+    # error term wins the rule
     r = bench_new_plants.new_plant_run(dict(plant="pendulum", seed=0, noise=0.0,
                                             n_reservoir=150))
-    assert r["winner"].endswith("hybrid (ridge 1e-06)")
+    assert r["winner"] == "physics (linear error term)"
     assert r["hybrid"] < 1e-3 * min(r["ESN"], r["physics"])
 
 

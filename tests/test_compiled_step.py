@@ -219,7 +219,7 @@ def test_a_hybrid_predicts_the_same_with_and_without_the_compiled_step(monkeypat
                        n_val=0, n_colloc=0, n_test=200)
     kw = dict(n_reservoir=60, feedback_scaling=0.2, washout=30, input_range=d.input_range,
               output_range=d.output_range, residual=FourTank().residual(d.dt),
-              random_state=0)
+              random_state=0, error_term=None)  # a hybrid wins: its step is compiled
     hist = dict(U_past=d.U_train, Y_past=d.Y_train)
     preds = []
     for compiled in (True, False):

@@ -269,7 +269,9 @@ def test_exact_physics_is_not_spoiled():
 
 def test_a_missing_term_is_learned_beyond_both_baselines():
     d = _leaky_tank()
-    est = _fit(d)
+    # the hybrid itself: the rule's physics with a linear error term, which
+    # this leak is exactly, has its own tests (test_linear_error.py)
+    est = _fit(d, error_term=None)
     P = est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
     physics = est.predict_physics(d.U_test, U_past=d.U_train, Y_past=d.Y_train)
     esn = ESNRegressor(**{k: v for k, v in est.get_params().items()
@@ -380,7 +382,7 @@ def test_a_plain_esn_too_short_to_score_names_its_washout_alone():
 
 def test_a_failed_fit_leaves_the_estimator_as_it_was():
     d = _leaky_tank()
-    est = _fit(d)
+    est = _fit(d, error_term=None)
     before = est.W_correction_.copy()
     with pytest.raises(ValueError):
         est.set_params(observed_states=[0, 7]).fit(d.U_train, d.Y_train)

@@ -34,8 +34,8 @@ def leaky_hidden():
                           n_val=0, n_colloc=400, n_test=0, observed=("h1", "h2"))
 
 
-def _fit(d, weight, colloc=True, variant="full", validation_fraction=0.0):
-    est = HybridESNRegressor(80, feedback_scaling=0.2, washout=WASHOUT,
+def _fit(d, weight, colloc=True, variant="full", validation_fraction=0.0, **kw):
+    est = HybridESNRegressor(80, feedback_scaling=0.2, washout=WASHOUT, **kw,
                              input_range=d.input_range, output_range=d.output_range,
                              residual=FourTank().residual(d.dt), hybrid=variant,
                              correction_ridge=1e-2, validation_fraction=validation_fraction,
@@ -115,7 +115,7 @@ def test_the_rule_scores_readouts_fitted_with_the_collocation_rows(leaky):
     # the winner's correction along the collocation run shrinks as above
     sizes, held = [], []
     for w in (0.0, 10.0):
-        est = _fit(leaky, w, validation_fraction=0.2)
+        est = _fit(leaky, w, validation_fraction=0.2, error_term=None)
         assert est.model_choice_.winner.kind == "hybrid"
         sizes.append(np.sqrt(np.mean((_rows(est, leaky)[1].features
                                       @ est.W_correction_.T) ** 2)))

@@ -14,6 +14,8 @@ derived from it.
 - :class:`PlantResidual`: the same residual as a ``torch.nn.Module`` whose
   chosen physical parameters are trainable (``plant.residual(dt,
   estimate=...)``);
+- :func:`with_linear_error`: a plant with a linear error term whose
+  coefficients are parameters to estimate (:func:`linear_error_names`);
 - :func:`namespace`: numpy or torch functions for writing a right-hand side
   once.
 
@@ -25,6 +27,7 @@ from .._backend import namespace
 from ._base import SCHEMES, SIMULATION_METHODS, ODEPlant, Plant, StepResidual
 from ._esp import ElectricSubmersiblePump
 from ._four_tank import FourTank
+from ._linear_error import linear_error_names, with_linear_error
 from ._van_der_pol import VanDerPol
 
 __all__ = [
@@ -38,6 +41,8 @@ __all__ = [
     "SCHEMES",
     "SIMULATION_METHODS",
     "namespace",
+    "with_linear_error",
+    "linear_error_names",
 ]
 
 

@@ -9,7 +9,6 @@ import math
 import numbers
 
 import torch
-from sklearn.base import clone
 
 from .._backend import is_tensor
 from ._residual import StepResidual, _PlantDimensions
@@ -276,8 +275,13 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         Returns
         -------
         Plant
-            A clone of :attr:`plant` with the estimated parameters set to
-            :meth:`parameter_values`; the other parameters as given.
+            A shallow copy of :attr:`plant` with the estimated parameters set
+            to :meth:`parameter_values`; the other parameters as given (the
+            same objects: a plant stores its parameters verbatim and derives
+            nothing from them in its constructor).  A copy, not a
+            :func:`~sklearn.base.clone`: the multiple shooting's numpy
+            evaluations make one per parameter per Jacobian, and a clone of a
+            plant with many parameters costs a millisecond.
 
         Examples
         --------
@@ -291,7 +295,10 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         >>> type(plant).__name__, round(plant.a2, 6), round(plant.a4, 6), plant.k1
         ('FourTank', 0.06, 0.071, 3.0)
         """
-        return clone(self.plant).set_params(**self.parameter_values())
+        plant = copy.copy(self.plant)
+        for name, value in self.parameter_values().items():
+            setattr(plant, name, value)
+        return plant
 
     def _plant_with_tensors(self):
         """A shallow copy of the plant whose estimated parameters are tensors."""

@@ -32,7 +32,8 @@ from ._hybrid_network import RunState
 from ._hybrid_readout import (RecordRows, candidate_readouts, collocation_rows, fit_readout,
                               measured_rows)
 from ._hybrid_start import STARTS, history_states, measured_columns, simulated_tail
-from ._rule import MIN_HELD_OUT, CandidateScore, ModelChoice, choose, penalised_error
+from ._rule import (LINEAR_ERROR, MIN_HELD_OUT, CandidateScore, ModelChoice, choose,
+                    penalised_error)
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "esn_network",
@@ -466,12 +467,15 @@ def _probe_envelope(families, lo, hi):
     It takes in where the physics itself goes on the probe: held at a corner
     of the input box, the plant may leave the range that the record and
     ``output_range`` know (the ESP does), and a model that follows its
-    equations there must not lose to one that stays in by being wrong.
+    equations there must not lose to one that stays in by being wrong.  The
+    physics with a linear error term is a correction of the equations, and
+    does not widen it: a coefficient that makes it run away is charged.
     """
     probe_lo, probe_hi = lo.copy(), hi.copy()
     physics_probes = {}
     for f, fam in enumerate(families):
-        if fam[0].candidates[0].kind != "physics":
+        first = fam[0].candidates[0]
+        if first.kind != "physics" or first.variant == LINEAR_ERROR:
             continue
         physics_probes[f] = [part.probe([0]) for part in fam]
         runs = [r for parts in physics_probes[f] for r in parts if r is not None]
@@ -510,7 +514,7 @@ def _fold_families(settings, data, physics, backbone, hybrids, readouts, W_esn, 
 
 
 def score_candidates(build, settings, data, physics_head, physics_full, physics_user,
-                     envelope, rng):
+                     envelope, rng, error_fits=None):
     """Fit every candidate without each fold's blocks and score it on them.
 
     The folds (:func:`~sklearn_piesn.training._folds.blocked_folds`) are the
@@ -546,6 +550,11 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         Of the measured outputs.
     rng : numpy.random.RandomState
         Draws the feedback noise.
+    error_fits : ErrorTermFits, optional
+        The physics with its linear error term
+        (:mod:`~sklearn_piesn.training._hybrid_error_term`), one more
+        candidate (on the heads in the first fold, the whole record's in the
+        others, as the estimated physics).
 
     Returns
     -------
@@ -573,6 +582,9 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
                   for _, _, Uh, _ in entries]
         physics = [("user", physics_user)] + ([("estimated", fit.residual)]
                                               if settings.estimate else [])
+        if error_fits is not None:
+            physics.append((LINEAR_ERROR, (error_fits.head if k == 0 else
+                                           error_fits.full).residual))
         hybrids = {v: build(v, fit.residual) for v in settings.variants}
         U_tr, Y_tr = fold.training(lengths, data.U_seq, data.Y_seq)
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)

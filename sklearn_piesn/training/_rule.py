@@ -67,7 +67,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error"]
+__all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error", "LINEAR_ERROR"]
 
 #: The rule, as stated in warnings and in :attr:`ModelChoice.rule`.
 RULE = ("the simplest model whose normalised mean squared error over the held-out blocks "
@@ -89,6 +89,9 @@ EXACT_SCORE = 1e-20
 #: or two steps each and the error of a free run is mostly its first steps'.
 #: (The PI-ESN-a's trust decision uses the same floor.)
 MIN_HELD_OUT = 20
+#: The variant of the physics with its linear error term estimated
+#: (:mod:`~sklearn_piesn.training._hybrid_error_term`).
+LINEAR_ERROR = "linear error term"
 #: The hybrid variants from the one closest to the physics to the farthest.
 _VARIANT_ORDER = ("output", "parallel", "full", "input")
 
@@ -312,7 +315,8 @@ class ModelChoice:
         -------
         str
             ``"label: score; ..."`` for the ESN, the physics alone with the
-            user's and the estimated parameters, and the best hybrid.
+            user's and the estimated parameters and with its linear error
+            term, and the best hybrid.
 
         Examples
         --------
@@ -324,7 +328,7 @@ class ModelChoice:
         """
         rows = []
         for kind, variant in [("esn", None), ("physics", "user"), ("physics", "estimated"),
-                              ("hybrid", None)]:
+                              ("physics", LINEAR_ERROR), ("hybrid", None)]:
             c = self.best(kind, variant)
             if c is not None:
                 bound = "" if c.probed else ">= "
@@ -348,7 +352,9 @@ def simplicity(c):
         # nominal values are the further guess (a four-tank missing its leak:
         # the nominal physics was within the noise of the best on a short
         # held-out stretch and 20 x the estimated physics over the test)
-        return (0, 0.0 if c.variant == "estimated" else 1.0, 0)
+        # then the equations with the linear error term: a correction of
+        # theirs, but of a few coefficients, not a reservoir's readout
+        return (0, {"estimated": 0.0, "user": 1.0}.get(c.variant, 2.0), 0)
     if c.kind == "hybrid" and c.variant != "input":
         order = _VARIANT_ORDER.index(c.variant) if c.variant in _VARIANT_ORDER else 9
         return (1, -float(np.log10(max(c.ridge, 1e-300))), order)

@@ -1,0 +1,147 @@
+"""The physics with a linear error term, estimated by multiple shooting (issue 19).
+
+Where the user's equations miss a term, the hybrid's rule now also tries the
+physics with a term linear in the scaled state and input added to every
+state's equation (``HybridESNRegressor(error_term="linear")``, the default;
+:func:`sklearn_piesn.systems.with_linear_error`), its coefficients estimated
+with the plant's uncertain parameters by the output-error multiple shooting
+the hybrid already runs.  Any smooth missing term is linear to first order
+about the operating region, and an output-error fit keeps the measurement
+noise out of the regressors, where a one-step (teacher-forced) fit of the
+same term on a noisy record is biased and its feedback loop amplifies the
+bias.
+
+Per reservoir and noise level (the mismatch study's scenario (c), a term
+missing; test MSE against the noise-free truth) it fits the default
+``HybridESNRegressor`` with and without the error term (``error_term=None``,
+the default before) on the same reservoir and reports:
+
+- the plain ESN;
+- the physics alone, the user's and the estimated parameters;
+- the physics with its estimated linear error term, alone
+  (``predict_physics(..., error_term=True)``);
+- the default without the error term, and with it (the rule's winners);
+
+and how many runs of the default end more than 1.1 x the better of the ESN
+and the physics alone (the user's or the estimated, the better over the
+test).
+
+Run: ``python benchmarks/bench_linear_error.py --runs 10 --n-jobs 2``
+(about 6 minutes on 2 cores), ``--plants four-tank --noise 0.01`` for one row.
+"""
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from sklearn_piesn import ESNRegressor, HybridESNRegressor
+from sklearn_piesn._experiments._core import run_tasks
+from sklearn_piesn._experiments._greybox import MISMATCH_PLANTS, _scale_of, _sizes
+from sklearn_piesn._experiments._hybrid_targets import worse_than_baselines
+
+
+def _mse(P, T, scale):
+    d = P - T if scale is None else (P - T) / scale
+    return float(np.mean(d ** 2))
+
+
+def linear_error_run(task):
+    """One plant, reservoir and noise level: the baselines and the default with and without."""
+    cfg = MISMATCH_PLANTS[task["plant"]]
+    sizes = _sizes(cfg, "full")
+    seed, noise = task["seed"], task["noise"]
+    data = cfg["make"](plant=cfg["missing"](), random_state=seed, noise=noise, **sizes)
+    nt, nf = sizes["n_train"], sizes["n_colloc"]
+    U, Y = data.U, data.Y
+    truth = data.Y_true[nt + nf:]
+    scale = _scale_of(data.Y_true[:nt], cfg["scaled"])
+    kw = dict(cfg["esn"], input_range=data.input_range, output_range=data.output_range,
+              random_state=seed,
+              residual=cfg["plant"]().residual(data.dt, estimate=cfg["missing_estimate"]))
+    hist = dict(U_past=U[:nt], Y_past=Y[:nt])
+    out = dict(plant=task["plant"], seed=seed, noise=noise)
+
+    def nmse(P):
+        return float(np.mean((P - truth) ** 2 / truth.var(axis=0)))
+
+    with warnings.catch_warnings(), threadpool_limits(1):
+        warnings.simplefilter("ignore")
+        esn = ESNRegressor(**{k: v for k, v in kw.items() if k != "residual"})
+        out["ESN"] = _mse(esn.fit(U[:nt], Y[:nt]).predict(U[nt:], **hist)[nf:], truth, scale)
+        for tag, term in (("before", None), ("default", "linear")):
+            t0 = time.perf_counter()
+            hyb = HybridESNRegressor(**kw, error_term=term)
+            hyb.fit(U[:nt], Y[:nt], u_colloc=[data.u_colloc])
+            out[f"{tag}_fit_s"] = time.perf_counter() - t0
+            P = hyb.predict(U[nt:], **hist)[nf:]
+            out[tag], out[f"{tag}_nmse"] = _mse(P, truth, scale), nmse(P)
+            out[f"{tag}_winner"] = hyb.model_choice_.winner.label
+        phys = [hyb.predict_physics(U[nt:], **hist, estimated=e)[nf:] for e in (False, True)]
+        out["physics_user"], out["physics_estimated"] = (_mse(p, truth, scale) for p in phys)
+        best = min(phys, key=lambda p: _mse(p, truth, scale))
+        out["physics"], out["physics_nmse"] = _mse(best, truth, scale), nmse(best)
+        try:
+            P = hyb.predict_physics(U[nt:], **hist, error_term=True)[nf:]
+            out["error_term"] = _mse(P, truth, scale)
+        except FloatingPointError:  # the error term's own run may leave the numbers
+            out["error_term"] = np.inf
+    return out
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--n-jobs", type=int, default=1)
+    parser.add_argument("--plants", default="four-tank,vdp-forced")
+    parser.add_argument("--noise", default="0,0.01,0.05",
+                        help="comma-separated noise levels (fractions)")
+    args = parser.parse_args()
+    plants = args.plants.split(",")
+    noises = [float(z) for z in args.noise.split(",")]
+    tasks = [dict(plant=p, noise=z, seed=k) for p in plants for z in noises
+             for k in range(args.runs)]
+    rows = run_tasks(linear_error_run, tasks, args.n_jobs, "linear error term", True)
+    print("\nScenario (c), a term missing: mean test MSE over the runs (four-tank cm^2, "
+          "Van der Pol dimensionless, the ESP min-max scaled)")
+    head = (f"{'plant':<11} {'noise':>5} {'runs':>4} {'ESN':>9} {'phys user':>9} "
+            f"{'phys est':>9} {'err term':>9} {'before':>9} {'default':>9} {'ratio':>6} "
+            f"{'worse':>9} {'fit s':>10}")
+    print(head)
+    print("-" * len(head))
+    for p in plants:
+        for z in noises:
+            rs = [r for r in rows if r["plant"] == p and r["noise"] == z]
+            mean = {k: float(np.mean([r[k] for r in rs])) for k in (
+                "ESN", "physics_user", "physics_estimated", "error_term", "before",
+                "default")}
+            best = min(mean["ESN"], mean["physics_estimated"])
+            worse = {tag: [r["seed"] for r in rs if worse_than_baselines(
+                r[tag], r["ESN"], r["physics"], r[f"{tag}_nmse"], r["physics_nmse"])]
+                for tag in ("before", "default")}
+            fits = "/".join(f"{np.median([r[f'{t}_fit_s'] for r in rs]):.1f}"
+                            for t in ("before", "default"))
+            print(f"{p:<11} {z:>5.2f} {len(rs):>4} {mean['ESN']:>9.3g} "
+                  f"{mean['physics_user']:>9.3g} {mean['physics_estimated']:>9.3g} "
+                  f"{mean['error_term']:>9.3g} {mean['before']:>9.3g} {mean['default']:>9.3g} "
+                  f"{mean['default'] / best:>6.3g} "
+                  f"{len(worse['before']):>4}/{len(worse['default']):<4} {fits:>10}"
+                  + (f"  (worse now: seeds {worse['default']})" if worse["default"] else ""))
+    print("\nerr term: the physics with its estimated linear error term alone; before: the "
+          "default with error_term=None; ratio: the default's mean over the better of the "
+          "ESN's and the estimated physics' means (issue 19: <= 0.1 x without noise on the "
+          "four-tank and the ESP, <= 0.5 x with; <= 1 x on Van der Pol); worse: runs above "
+          "1.1 x the better of their ESN and physics alone, before/now; fit s: median fit "
+          "time before/now (one BLAS thread)")
+    winners = {}
+    for r in rows:
+        key = (r["plant"], r["noise"], r["default_winner"].split(" (ridge")[0])
+        winners[key] = winners.get(key, 0) + 1
+    print("winners now: " + "; ".join(f"{p} {z:g}: {w} {n}"
+                                       for (p, z, w), n in sorted(winners.items())))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,156 @@
+"""The physics with a linear error term: the plant, its estimate, the rule's candidate, the exports."""
+
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from numpy.testing import assert_allclose
+from sklearn.base import clone
+
+from sklearn_piesn import HybridESNRegressor
+from sklearn_piesn.datasets import aprbs
+from sklearn_piesn.exceptions import ModelChoiceWarning
+from sklearn_piesn.systems import FourTank, Plant, linear_error_names, namespace, with_linear_error
+from sklearn_piesn.training._rule import LINEAR_ERROR, CandidateScore, simplicity
+
+DT = 2.0
+
+
+class Tank(Plant):
+    """A tank filled by a pump and drained through an outlet, with a leak ``leak h``."""
+
+    state_names, state_units = ("h",), ("cm",)
+    input_names, input_units = ("pump",), ("V",)
+    state_bounds = np.array([[0.0], [40.0]])
+    input_bounds = np.array([[0.5], [5.0]])
+    default_dt = DT
+
+    def __init__(self, A=30.0, k=3.0, a=0.07, leak=0.0, g=981.0):
+        self.A, self.k, self.a, self.leak, self.g = A, k, a, leak, g
+
+    def rhs(self, y, u):
+        xp = namespace(y, u)
+        h = xp.relu(y[..., 0])
+        return xp.stack([(self.k * u[..., 0] - self.a * xp.sqrt(2 * self.g * h + 1e-9)
+                          - self.leak * h) / self.A])
+
+    def project(self, y):
+        return namespace(y).relu(y)
+
+
+def _record(plant, n=1000, seed=0):
+    """Euler steps of ``plant``: exact for an Euler residual with the same equations."""
+    U = aprbs(n, 0.5, 5.0, 15, 60, random_state=seed).reshape(-1, 1)
+    return U, plant.simulate(U, y0=[5.0], dt=DT, method="euler")
+
+
+def _fit(U, Y, **kw):
+    kw = dict(dict(n_reservoir=40, washout=40, random_state=0, input_range=(0.5, 5.0),
+                   output_range=(0.0, 40.0), residual=Tank().residual(DT)), **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelChoiceWarning)
+        return HybridESNRegressor(**kw).fit(U, Y)
+
+
+@pytest.fixture(scope="module")
+def leak():
+    """A record of the tank with a leak its user's equations lack, the outlet estimated."""
+    U, H = _record(Tank(leak=0.05), n=1000)
+    nt = 700
+    est = _fit(U[:nt], H[:nt], residual=Tank(a=0.08).residual(DT, estimate=("a",)))
+    return est, U, H, nt
+
+
+def test_zero_coefficients_are_the_plant_itself_and_the_two_paths_agree():
+    plant = FourTank(a1=0.08)
+    aug = with_linear_error(plant, [[0.0] * 4, [20.0] * 4], [[0.0, 0.0], [5.0, 5.0]])
+    rng = np.random.default_rng(0)
+    y, u = rng.uniform(0, 20, (6, 4)), rng.uniform(0, 5, (6, 2))
+    assert_allclose(aug.rhs(y, u), plant.rhs(y, u), rtol=0, atol=0)
+    names = linear_error_names(aug)
+    assert len(names) == 4 * 7 and names[0] == "error_h1_h1" and names[6] == "error_h1_1"
+    aug.set_params(**{n: float(v) for n, v in zip(names, rng.normal(size=28))})
+    # numpy's one product and torch's term by term (the estimate's path)
+    by_terms = aug.rhs(torch.tensor(y), torch.tensor(u)).numpy()
+    assert_allclose(aug.rhs(y, u), by_terms, rtol=1e-12, atol=1e-12)
+    # the term itself, by hand: row h2, at the top of every range
+    top_y, top_u = np.full((1, 4), 20.0), np.full((1, 2), 5.0)
+    term = aug.rhs(top_y, top_u) - plant.rhs(top_y, top_u)
+    E = np.array([getattr(aug, n) for n in names]).reshape(4, 7)
+    assert_allclose(term[0], 20.0 * E.sum(axis=1), rtol=1e-12)
+
+
+def test_the_plant_pickles_clones_and_refuses_a_second_term():
+    aug = with_linear_error(Tank(a=0.08), [[0.0], [20.0]], [[0.5], [5.0]])
+    aug.set_params(error_h_h=-0.1)
+    for other in (pickle.loads(pickle.dumps(aug)), clone(aug)):
+        assert type(other) is type(aug) and other.a == 0.08 and other.error_h_h == -0.1
+        assert_allclose(other.error_state_range, aug.error_state_range)
+    assert isinstance(aug, Tank) and type(aug).__name__ == "TankWithLinearError"
+    with pytest.raises(ValueError, match="linear error term already"):
+        with_linear_error(aug, [[0.0], [20.0]], [[0.5], [5.0]])
+    with pytest.raises(ValueError, match=r"state_range must be a finite array of shape \(2, 1\)"):
+        with_linear_error(Tank(), [0.0, 20.0, 1.0], [[0.5], [5.0]])
+
+
+def test_a_missing_leak_is_found_as_its_closed_form_coefficients(leak):
+    est, U, H, nt = leak
+    assert est.model_choice_.winner.label == "physics (linear error term)"
+    # leak h = leak (c + r z): the coefficients of z and of 1, over the span 2 r
+    lo, hi = est.error_term_residual_.plant.error_state_range[:, 0]
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    p = est.error_term_params_
+    assert_allclose(p["error_h_h"].value, -0.05 * half / (hi - lo) / 30.0, rtol=1e-5)
+    assert_allclose(p["error_h_1"].value, -0.05 * centre / (hi - lo) / 30.0, rtol=1e-5)
+    assert_allclose(est.error_term_params_["error_h_pump"].value, 0.0, atol=1e-7)
+    # and the outlet, which the physics alone had bent to absorb the leak
+    assert_allclose(est.error_term_residual_.parameter_values()["a"], 0.07, rtol=1e-5)
+    assert abs(est.physics_params_["a"].value - 0.07) > 1e-3
+    hist = dict(U_past=U[:nt], Y_past=H[:nt])
+    P = est.predict(U[nt:], **hist)
+    alone = est.predict_physics(U[nt:], **hist)
+    assert_allclose(P, est.predict_physics(U[nt:], **hist, error_term=True), rtol=0, atol=0)
+    assert np.mean((P - H[nt:]) ** 2) < 1e-8 * np.mean((alone - H[nt:]) ** 2)
+
+
+def test_the_exports_and_a_pickle_step_the_error_term(leak):
+    from sklearn_piesn.control import network_state
+
+    est, U, H, nt = leak
+    hist = dict(U_past=U[:nt], Y_past=H[:nt])
+    expected = est.predict(U[nt:], **hist)
+    assert_allclose(pickle.loads(pickle.dumps(est)).predict(U[nt:], **hist), expected,
+                    rtol=0, atol=0)
+    Y_t = est.to_torch().rollout(torch.tensor(U[nt:]), U[:nt], H[:nt]).numpy()
+    assert_allclose(Y_t, expected, rtol=0, atol=1e-9)
+    step, s = est.to_casadi(), network_state(est, U[:nt], H[:nt])
+    out = []
+    for u in U[nt:]:
+        s, y = step(s, u)
+        out.append(y.full().ravel())
+    assert_allclose(np.array(out), expected, rtol=0, atol=1e-9)
+
+
+def test_error_term_none_and_a_plain_residual_offer_no_such_candidate():
+    U, H = _record(Tank(leak=0.05), n=700)
+
+    def residual(y_next, y, u):  # the user's equations as a plain function
+        return y_next - y - DT * Tank().rhs(y, u)
+
+    for kw in (dict(error_term=None), dict(residual=residual)):
+        est = _fit(U, H, **kw)
+        assert est.error_term_residual_ is None and est.error_term_params_ == {}
+        assert est.model_choice_.best("physics", LINEAR_ERROR) is None
+        with pytest.raises(ValueError, match="no physics with a linear error term"):
+            est.predict_physics(U[-50:], U_past=U[:-50], Y_past=H[:-50], error_term=True)
+
+
+def test_the_rule_orders_it_after_the_equations_and_before_every_hybrid():
+    def c(kind, variant, ridge=None):
+        return CandidateScore("x", kind, variant, ridge, 0.0, 0.0)
+
+    order = [c("physics", "estimated"), c("physics", "user"), c("physics", LINEAR_ERROR),
+             c("hybrid", "output", 1e4), c("hybrid", "parallel", 1e-6), c("esn", None, 1e-5)]
+    assert sorted(order, key=simplicity) == order
