@@ -16,10 +16,13 @@ steps to learn the whole plant from.
 :class:`~sklearn_piesn.HybridESNRegressor` keeps the user's equations as the
 backbone of every step, ``h_hat[n] = Phi(h_hat[n-1], u[n-1]) + correction``,
 and trains the network only on what they miss.  Its ``fit`` compares the
-plain ESN, the physics alone and each hybrid variant on held-out blocks of
-the record (its end and the blocks before it) and keeps the simplest within
-one standard error of the best (``model_choice_``).  Every number below is
-computed when the page is built.
+plain ESN, the physics alone, the physics with a linear error term whose
+coefficients it estimates (``error_term="linear"``, the default: the seepage
+``c h`` is such a term) and each hybrid variant on held-out blocks of the
+record (its end and the blocks before it) and keeps the simplest within one
+standard error of the best (``model_choice_``).  The same rule without the
+error term (``error_term=None``) shows what the network alone learns.
+Every number below is computed when the page is built.
 """
 
 import os
@@ -74,18 +77,24 @@ hybrid = HybridESNRegressor(**params, residual=user.residual(DT, scheme="rk4"))
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     hybrid.fit(U[:n_train], Y[:n_train])
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    network = HybridESNRegressor(**params, residual=user.residual(DT, scheme="rk4"),
+                                 error_term=None).fit(U[:n_train], Y[:n_train])
 history = dict(U_past=U[:n_train], Y_past=Y[:n_train])
 preds = {
     "ESN": esn.predict(U[n_train:], **history),
     "physics alone": hybrid.predict_physics(U[n_train:], **history),
-    "hybrid": hybrid.predict(U[n_train:], **history),
+    "the rule's model": hybrid.predict(U[n_train:], **history),
+    "error_term=None": network.predict(U[n_train:], **history),
 }
 test = {name: float(np.mean((P - Y_true[n_train:]) ** 2)) for name, P in preds.items()}
 for name, value in test.items():
-    print(f"{name:14s} test MSE against the noise-free level: {value:.3g} cm^2")
+    print(f"{name:16s} test MSE against the noise-free level: {value:.3g} cm^2")
 choice = hybrid.model_choice_
 print(f"The rule chose: {choice.winner.label} (best of each kind on the held-out "
-      f"blocks: {choice.summary()}).")
+      f"blocks: {choice.summary()}); without the error term: "
+      f"{network.model_choice_.winner.label}.")
 for w in caught:
     print("Warning:", w.message)
 best = min(test, key=test.get)
@@ -94,13 +103,13 @@ print(f"Lowest test MSE: {best}.")
 # %%
 # How much of the prediction is physics
 # -------------------------------------
-# ``predict_components`` splits the hybrid's prediction into the physics'
+# ``predict_components`` splits a hybrid's prediction into the physics'
 # one-step prediction from the model's own previous level and the
 # network's correction, which here stands in for the seepage.
-if choice.winner.kind == "hybrid":
-    parts = hybrid.predict_components(U[n_train:], **history)
+if network.model_choice_.winner.kind == "hybrid":
+    parts = network.predict_components(U[n_train:], **history)
     print(f"correction: RMS {np.sqrt(np.mean(parts.correction ** 2)):.3g} cm; "
-          f"correction_share_ {hybrid.correction_share_[0]:.3g} of the level's variation")
+          f"correction_share_ {network.correction_share_[0]:.3g} of the level's variation")
 
 t = DT * np.arange(len(U))
 plot_prediction(t[n_train:], Y_true[n_train:], preds, output_names=["h"],

@@ -77,9 +77,9 @@ print(f"The sensor is saturated in {np.mean(Y[:n_train] >= TOP):.0%} of the reco
       f"{H.max():.1f} cm.")
 
 # %%
-# The ESN and the hybrid with and without the sensor's range
-# ----------------------------------------------------------
-# The same reservoir for all; the outlet area is estimated in both hybrids.
+# The ESN and the default with and without the sensor's range
+# -----------------------------------------------------------
+# The same reservoir for all; the outlet area is estimated in both fits.
 params = dict(n_reservoir=150, spectral_radius=0.8, input_scaling=0.3, feedback_scaling=0.2,
               ridge=1e-6, washout=50, random_state=SEED,
               input_range=rig.input_bounds, output_range=rig.state_bounds)
@@ -96,11 +96,15 @@ for name, sensor_range in (("without the range", None), ("with the range", (None
         if not issubclass(w.category, ModelChoiceWarning):
             print(f"{name}: {w.category.__name__}: {w.message}")
     models[name] = est
-    preds[f"hybrid, {name}"] = est.predict(U[n_train:], **history)
+    preds[f"default, {name}"] = est.predict(U[n_train:], **history)
     preds[f"physics alone, {name}"] = est.predict_physics(U[n_train:], **history)
     print(f"{name}: the rule chose {est.model_choice_.winner.label}; outlet area "
           f"estimated {est.physics_params_['a'].value:.4f} (the rig's is 0.12: a larger one "
-          "stands in for the missing seepage)")
+          "stands in for the missing seepage)", end="")
+    if est.error_term_residual_ is not None:
+        print(", with the linear error term "
+              f"{est.error_term_residual_.parameter_values()['a']:.4f}", end="")
+    print()
 for label, P in preds.items():
     mse = float(np.mean((P - reading[n_train:]) ** 2))
     print(f"{label:32s} test MSE against the sensor's noise-free reading: {mse:.3g} cm^2")
@@ -110,19 +114,19 @@ for label, P in preds.items():
 # ---------------------------------------------
 # ``predict`` reads through the sensor; ``predict_states`` is the level the
 # physics steps, which goes on above the sensor's top.  No reading constrains
-# the level up there: it is the estimated physics' with the correction
-# extrapolated, and may miss the rig's peak (the sensor cannot tell).
+# the level up there: it is the chosen model's (the physics with its error
+# term or its correction) extrapolated, and may miss the rig's peak.
 levels = models["with the range"].predict_states(U[n_train:], **history)
 t = DT * np.arange(n_train, n) / 60.0
 fig, ax = plt.subplots(figsize=(9, 4.5))
 ax.plot(t, H[n_train:, 0], color="0.6", lw=3, label="level (the rig)")
 ax.plot(t, reading[n_train:, 0], color="k", lw=1.2, label="sensor reading (noise-free)")
 for label, style in (("ESN", dict(color="tab:blue", ls="-")),
-                     ("hybrid, without the range", dict(color="tab:red", ls="--")),
-                     ("hybrid, with the range", dict(color="tab:green", ls="-"))):
+                     ("default, without the range", dict(color="tab:red", ls="--")),
+                     ("default, with the range", dict(color="tab:green", ls="-"))):
     ax.plot(t, preds[label][:, 0], lw=1.2, label=label, **style)
 ax.plot(t, levels[:, 0], color="darkgreen", ls=":", lw=2.2,
-        label="hybrid with the range: its level (predict_states)")
+        label="default with the range: its level (predict_states)")
 ax.axhline(TOP, color="tab:purple", ls="-.", lw=1)
 ax.annotate("sensor's top, 12 cm", (t[0], TOP), xytext=(4, 4), textcoords="offset points",
             color="tab:purple")
@@ -135,7 +139,10 @@ plt.show()
 
 # %%
 # Over the benchmark's five seeds (``benchmarks/bench_new_plants.py``, rows
-# ``saturating`` and ``saturating-known``) the hybrid's mean test MSE falls
-# from 2.11 to 0.0781 cm^2 without noise and from 1.24 to 0.194 cm^2 with 2%
-# when the range is given, against the ESN's 2.1 and 0.943 and the
-# estimated physics' 0.25 and 0.249 (read through the same sensor).
+# ``saturating`` and ``saturating-known``) the default's mean test MSE falls
+# from 1.34 to 1.06e-10 cm^2 without noise and from 1.1 to 0.00235 cm^2 with
+# 2% when the range is given (the rule taking the physics with its linear
+# error term: the seepage is linear in the level), against the ESN's 2.1 and
+# 0.943 and the estimated physics' 0.25 and 0.249 (read through the same
+# sensor).  Without the error term the hybrid's fell from 2.11 to 0.0781 and
+# from 1.24 to 0.194.

@@ -10,9 +10,11 @@ into the same set-point tracking MPC:
 
 - the plain ESN;
 - the user's physics alone (no leak);
-- the hybrid (:class:`~sklearn_piesn.HybridESNRegressor`): the user's
-  physics steps every prediction, with its outlet areas estimated from the
-  record, and the network learns what it misses.
+- the default :class:`~sklearn_piesn.HybridESNRegressor` ("hybrid" below):
+  the user's physics steps every prediction, with its outlet areas
+  estimated from the record, and its rule chooses what corrects it, a
+  reservoir or a linear error term in the equations (estimated with the
+  outlets), or nothing.
 
 The true physics, leak included, is the ideal they are measured against.
 ``est.to_torch()`` of the hybrid carries its physics step, and
@@ -67,9 +69,14 @@ hybrid = HybridESNRegressor(**params,
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # the rule's choice is printed below
     hybrid.fit(U, Y)
-print(f"The hybrid's rule chose: {hybrid.model_choice_.winner.label}; a1, a2 estimated "
-      f"{hybrid.physics_params_['a1'].value:.4f}, {hybrid.physics_params_['a2'].value:.4f} "
-      "cm^2 (the rig's 0.071: the outlets absorb part of the leak).")
+print(f"The hybrid's rule chose: {hybrid.model_choice_.winner.label}. a1, a2 estimated "
+      f"alone {hybrid.physics_params_['a1'].value:.4f}, "
+      f"{hybrid.physics_params_['a2'].value:.4f} cm^2 (the rig's 0.071: the outlets absorb "
+      "part of the leak)", end="")
+if hybrid.error_term_residual_ is not None:
+    est = hybrid.error_term_residual_.parameter_values()
+    print(f"; with the linear error term {est['a1']:.4f}, {est['a2']:.4f} cm^2", end="")
+print(".")
 
 # %%
 # The same controller around each model

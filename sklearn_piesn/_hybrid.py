@@ -34,9 +34,10 @@ from .training._hybrid_fit import (
     unvalidated_choice,
 )
 from .training._hybrid_error_term import error_term_fits
+from .training._hybrid_readout import correction_share
 from .training._hybrid_network import AUTO_VARIANTS, VARIANTS, HybridNetwork
 from .training._hybrid_start import HistoryStart
-from .training._rule import LINEAR_ERROR, RULE, CandidateScore, ModelChoice
+from .training._rule import LINEAR_ERROR, CandidateScore, ModelChoice, warn_not_a_hybrid
 
 __all__ = ["HybridESNRegressor", "HybridComponents"]
 
@@ -219,9 +220,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         smooth missing term is linear to first order where the record
         operates, and such a term extrapolates as the equations do: on the
         mismatch study's four-tank with its leak missing the mean test MSE
-        fell from 0.0202 to 4.9e-7 cm^2 without noise, on Van der Pol with
-        its friction missing from 0.277 to 4.5e-24 (see the user guide's
-        hybrid page and ``benchmarks/bench_linear_error.py``).  It needs a
+        fell from 0.0202 to 8.96e-6 cm^2 without noise and from 0.0345 to
+        0.0181 with 1%, on Van der Pol with its friction missing from 0.277
+        to 2.3e-24 (see the user guide's hybrid page and
+        ``benchmarks/bench_linear_error.py``).  It needs a
         residual made by ``plant.residual(dt, ...)`` (a plain function's
         plant is unknown: the candidate is then not offered) and a
         validated fit (``validation_fraction > 0``); it costs one more
@@ -381,7 +383,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
         full, head, scale, state_range = self._physics_fits(spec, U_seq, Y_seq, Y_cat, split,
                                                             sensor)
-        errors = self._error_term_fits(spec, U_seq, Y_seq, split, sensor, head, scale)
+        errors = None if self.error_term is None else error_term_fits(
+            head, U_seq, Y_seq, split, obs, n, scale, estimate=spec.estimate, sensor=sensor)
 
         # ---- scalings and the reservoir (the plain ESN's, bit for bit)
         self._fit_scalers(U_cat, Y_cat)
@@ -426,8 +429,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self.nominal_residual_ = self.residual
         self.physics_params_ = full.parameters
         self.error_term_residual_ = None if errors is None else errors.full.residual
-        self.error_term_params_ = {} if errors is None else {
-            k: v for k, v in errors.full.parameters.items() if k in errors.names}
+        self.error_term_params_ = {} if errors is None else errors.coefficients
         self.reconstructed_states_ = full.states
         self.state_scaler_ = AffineScaler.from_parts(self.scaling, s_offset, s_scale)
         self.W_p_ = W_p
@@ -437,16 +439,11 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self._scale = scale
         self._sensor = sensor
         self.sensor_range_ = None if sensor is None else (sensor.lo.copy(), sensor.hi.copy())
-        self.correction_share_ = (self._correction_share(U_seq, full.states)
-                                  if hybrid_net is not None else np.zeros(len(obs)))
+        self.correction_share_ = (
+            correction_share(hybrid_net, W_corr, U_seq, full.states, self.washout)
+            if hybrid_net is not None else np.zeros(len(obs)))
         if winner.kind != "hybrid":
-            why = choice.decision()
-            warnings.warn(
-                f"The rule chose {winner.label}, not a hybrid: {RULE}. "
-                f"{why[:1].upper()}{why[1:]}. Scores (best of "
-                f"each kind; '>=': a lower bound, the probe not run): {choice.summary()}. "
-                "See model_choice_.",
-                ModelChoiceWarning, stacklevel=user_stacklevel())
+            warn_not_a_hybrid(choice)
 
     def _physics_fits(self, spec, U_seq, Y_seq, Y_cat, split, sensor=None):
         """The physics estimated on the whole record and on its head, and the state scale."""
@@ -482,18 +479,6 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             full = reconstruct(self.residual, U_seq, Y_seq, obs, n, scale,
                                estimate=spec.estimate, start=head, sensor=sensor)
         return full, head, scale, state_range
-
-    def _error_term_fits(self, spec, U_seq, Y_seq, split, sensor, head, scale):
-        """The physics with its linear error term (None: not asked for, or not a candidate).
-
-        Only the rule chooses it, so without held-out data it is not fitted.
-        """
-        if self.error_term is None or not split.validated:
-            return None
-        heads = ([u[:h] for u, h in zip(U_seq, split.head)],
-                 [y[:h] for y, h in zip(Y_seq, split.head)])
-        return error_term_fits(head, heads, (U_seq, Y_seq), spec.observed, spec.n_states,
-                               scale, estimate=spec.estimate, sensor=sensor)
 
     def _split(self, lengths, spec):
         """The held-out ends of the sequences, and the settings that follow from them."""
@@ -541,18 +526,6 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             offset[spec.hidden] = lo
             scale[spec.hidden] = _span(lo, hi)
         return offset, scale
-
-    def _correction_share(self, U_seq, S_seq):
-        net, W = self.hybrid_network_, self.W_correction_
-        corr, total = [], []
-        for U, S in zip(U_seq, S_seq):
-            rows = net.teacher_forced_rows(U, S, self.washout)
-            c = rows.features @ W.T
-            corr.append(c if net.backbone else c - rows.physics)
-            total.append((rows.targets + rows.physics) if net.backbone else rows.targets)
-        corr, total = np.vstack(corr), np.vstack(total)
-        spread = np.sqrt(np.mean((total - total.mean(axis=0)) ** 2, axis=0))
-        return np.sqrt(np.mean(corr ** 2, axis=0)) / np.where(spread > 0, spread, 1.0)
 
     def _fit_plain(self, U, Y, u_colloc):
         """``residual=None``: the plain ESN, and what then has no effect said."""

@@ -133,11 +133,16 @@ def test_the_hybrid_pages_example_and_its_exports_run_as_written():
     using, _, loop = _rst_blocks(ROOT / "docs" / "user_guide" / "hybrid.rst")
     ns = {}
     exec(compile(using, "hybrid.rst", "exec"), ns)  # noqa: S102
-    mse = {k: float(((ns[k] - ns["Y_new"]) ** 2).mean()) for k in ("Y_hat", "Y_phys")}
-    assert mse["Y_hat"] < 0.1 * mse["Y_phys"], mse  # the page says 0.0015 against 0.093
-    assert ns["est"].model_choice_.winner.label == "full hybrid (ridge 1e-05)"
+    mse = {k: float(((ns[k] - ns["Y_new"]) ** 2).mean()) for k in ("Y_hat", "Y_phys", "Y_net")}
+    # the page says 1.6e-26 for the error term, 0.0015 for the hybrid, 0.093 alone
+    assert mse["Y_hat"] < 1e-20 and mse["Y_net"] < 0.03 * mse["Y_phys"], mse
+    assert ns["est"].model_choice_.winner.label == "physics (linear error term)"
+    assert ns["hyb"].model_choice_.winner.label == "full hybrid (ridge 1e-05)"
+    p = ns["est"].error_term_params_
+    assert abs(p["error_h1_h1"].value + 0.0015) < 1e-9 and abs(p["error_h2_h2"].value + 0.0015) < 1e-9
+    assert abs(ns["est"].error_term_residual_.parameter_values()["a1"] - 0.071) < 1e-9
     parts = ns["parts"]
-    assert abs(parts.physics + parts.correction - ns["Y_hat"]).max() < 1e-12
+    assert abs(parts.physics + parts.correction - ns["Y_net"]).max() < 1e-12
     exec(compile(loop, "hybrid.rst", "exec"), ns)  # noqa: S102
     ref = ns["Y_hat"][:300]
     # the page says 1e-13 (2.8e-14 measured): the same arithmetic, in another order

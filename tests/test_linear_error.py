@@ -12,32 +12,9 @@ from sklearn.base import clone
 from sklearn_piesn import HybridESNRegressor
 from sklearn_piesn.datasets import aprbs
 from sklearn_piesn.exceptions import ModelChoiceWarning
-from sklearn_piesn.systems import FourTank, Plant, linear_error_names, namespace, with_linear_error
+from sklearn_piesn.systems import FourTank, linear_error_names, with_linear_error
 from sklearn_piesn.training._rule import LINEAR_ERROR, CandidateScore, simplicity
-
-DT = 2.0
-
-
-class Tank(Plant):
-    """A tank filled by a pump and drained through an outlet, with a leak ``leak h``."""
-
-    state_names, state_units = ("h",), ("cm",)
-    input_names, input_units = ("pump",), ("V",)
-    state_bounds = np.array([[0.0], [40.0]])
-    input_bounds = np.array([[0.5], [5.0]])
-    default_dt = DT
-
-    def __init__(self, A=30.0, k=3.0, a=0.07, leak=0.0, g=981.0):
-        self.A, self.k, self.a, self.leak, self.g = A, k, a, leak, g
-
-    def rhs(self, y, u):
-        xp = namespace(y, u)
-        h = xp.relu(y[..., 0])
-        return xp.stack([(self.k * u[..., 0] - self.a * xp.sqrt(2 * self.g * h + 1e-9)
-                          - self.leak * h) / self.A])
-
-    def project(self, y):
-        return namespace(y).relu(y)
+from tank_plant import DT, Tank
 
 
 def _record(plant, n=1000, seed=0):
@@ -154,3 +131,19 @@ def test_the_rule_orders_it_after_the_equations_and_before_every_hybrid():
     order = [c("physics", "estimated"), c("physics", "user"), c("physics", LINEAR_ERROR),
              c("hybrid", "output", 1e4), c("hybrid", "parallel", 1e-6), c("esn", None, 1e-5)]
     assert sorted(order, key=simplicity) == order
+
+
+def test_its_probe_is_charged_where_the_physics_as_written_widens_the_envelope():
+    from sklearn_piesn.training._hybrid_fit import _Family, _probe_envelope
+
+    def family(variant, top):
+        cand = CandidateScore(f"physics ({variant})", "physics", variant, None, 0.0, 0.0)
+        run = np.array([[0.5], [top]])
+        return [_Family([cand], run[None], lambda rows, run=run: [run])]
+
+    lo, hi = np.array([0.0]), np.array([1.0])
+    # the user's equations going to 3 widen the envelope to 3; the same
+    # equations with an error term going to 50 do not: that excursion is charged
+    p_lo, p_hi, probes = _probe_envelope([family("estimated", 3.0),
+                                          family(LINEAR_ERROR, 50.0)], lo, hi)
+    assert p_lo[0] == 0.0 and p_hi[0] == 3.0 and set(probes) == {0}

@@ -11,34 +11,11 @@ from sklearn_piesn import HybridESNRegressor
 from sklearn_piesn._sensor import SensorRange
 from sklearn_piesn.datasets import aprbs
 from sklearn_piesn.exceptions import ModelChoiceWarning
-from sklearn_piesn.systems import Plant, namespace
 from sklearn_piesn.training._hybrid_fit import measured_rows, reconstruct
 from sklearn_piesn.training._hybrid_network import TrainingRows
+from tank_plant import DT, Tank
 
 TOP = 12.0  # cm: where the level sensor saturates
-DT = 2.0
-
-
-class Tank(Plant):
-    """A tank filled by a pump and drained through an outlet, with a leak ``leak h``."""
-
-    state_names, state_units = ("h",), ("cm",)
-    input_names, input_units = ("pump",), ("V",)
-    state_bounds = np.array([[0.0], [40.0]])
-    input_bounds = np.array([[0.5], [5.0]])
-    default_dt = DT
-
-    def __init__(self, A=30.0, k=3.0, a=0.07, leak=0.0, g=981.0):
-        self.A, self.k, self.a, self.leak, self.g = A, k, a, leak, g
-
-    def rhs(self, y, u):
-        xp = namespace(y, u)
-        h = xp.relu(y[..., 0])
-        return xp.stack([(self.k * u[..., 0] - self.a * xp.sqrt(2 * self.g * h + 1e-9)
-                          - self.leak * h) / self.A])
-
-    def project(self, y):
-        return namespace(y).relu(y)
 
 
 def _record(plant=None, n=1400, seed=0, noise=0.0):

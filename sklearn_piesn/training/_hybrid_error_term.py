@@ -64,6 +64,11 @@ class ErrorTermFits(NamedTuple):
     full: object
     names: tuple
 
+    @property
+    def coefficients(self):
+        """The coefficients' estimates on the record, by name (``error_term_params_``)."""
+        return {k: v for k, v in self.full.parameters.items() if k in self.names}
+
 
 def extensible(residual):
     """Whether the residual is a plant's (``plant.residual(...)``), so that it can be extended."""
@@ -104,7 +109,8 @@ def _extended(residual, state_range, input_range, estimate, observed):
                               bounds=bounds), active)
 
 
-def error_term_fits(head, heads, record, observed, n_states, scale, *, estimate, sensor=None):
+def error_term_fits(head, U_seq, Y_seq, split, observed, n_states, scale, *, estimate,
+                    sensor=None):
     """Estimate the physics with the error term on the heads, then on the whole record.
 
     Parameters
@@ -112,8 +118,11 @@ def error_term_fits(head, heads, record, observed, n_states, scale, *, estimate,
     head : PhysicsFit
         The physics estimated on the heads: its parameters are the start,
         and its states give the scalings' ranges.
-    heads, record : tuple of (list of U, list of Y)
-        The heads of the training sequences, and the sequences.
+    U_seq, Y_seq : list of ndarray
+        The training sequences.
+    split : Split
+        Their heads; without held-out data there is no choice for the
+        candidate to enter, and nothing is fitted.
     observed, n_states, scale, sensor
         As for :func:`~sklearn_piesn.training._hybrid_fit.reconstruct`.
     estimate : bool
@@ -123,9 +132,14 @@ def error_term_fits(head, heads, record, observed, n_states, scale, *, estimate,
     Returns
     -------
     ErrorTermFits or None
-        None where the residual is not a plant's, or the estimate fails (a
-        start the physics diverges from): the candidate is then not offered.
+        None without held-out data, where the residual is not a plant's, or
+        where the estimate fails (a start the physics diverges from): the
+        candidate is then not offered.
     """
+    if not split.validated:
+        return None
+    heads = ([u[:h] for u, h in zip(U_seq, split.head)],
+             [y[:h] for y, h in zip(Y_seq, split.head)])
     if not extensible(head.residual):
         return None
     S = np.vstack(head.states)
@@ -140,9 +154,8 @@ def error_term_fits(head, heads, record, observed, n_states, scale, *, estimate,
             warnings.simplefilter("ignore")
             fit_head = reconstruct(residual, *heads, observed, n_states, scale, estimate=True,
                                    sensor=sensor)
-            fit_full = fit_head if record is None else reconstruct(
-                fit_head.residual, *record, observed, n_states, scale, estimate=True,
-                start=fit_head, sensor=sensor)
+            fit_full = reconstruct(fit_head.residual, U_seq, Y_seq, observed, n_states,
+                                   scale, estimate=True, start=fit_head, sensor=sensor)
     except (ValueError, FloatingPointError, np.linalg.LinAlgError):
         return None
     return ErrorTermFits(fit_head, fit_full, names)

@@ -513,6 +513,17 @@ def _fold_families(settings, data, physics, backbone, hybrids, readouts, W_esn, 
     return families
 
 
+def _physics_candidates(user, fit, estimated, error_fits, fold):
+    """``(variant, residual)`` of each physics alone of a fold: the user's, the fit's, with its error term.
+
+    The first fold's error term is the heads' estimate, as its ``fit`` is.
+    """
+    out = [("user", user)] + ([("estimated", fit.residual)] if estimated else [])
+    if error_fits is not None:
+        out.append((LINEAR_ERROR, (error_fits.head if fold == 0 else error_fits.full).residual))
+    return out
+
+
 def score_candidates(build, settings, data, physics_head, physics_full, physics_user,
                      envelope, rng, error_fits=None):
     """Fit every candidate without each fold's blocks and score it on them.
@@ -580,11 +591,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         # the probes start from the end of the record only (the first fold)
         probes = [_probe(Uh, data.u_lo, data.u_hi, data.u_colloc) if k == 0 else []
                   for _, _, Uh, _ in entries]
-        physics = [("user", physics_user)] + ([("estimated", fit.residual)]
-                                              if settings.estimate else [])
-        if error_fits is not None:
-            physics.append((LINEAR_ERROR, (error_fits.head if k == 0 else
-                                           error_fits.full).residual))
+        physics = _physics_candidates(physics_user, fit, settings.estimate, error_fits, k)
         hybrids = {v: build(v, fit.residual) for v in settings.variants}
         U_tr, Y_tr = fold.training(lengths, data.U_seq, data.Y_seq)
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)

@@ -17,7 +17,7 @@ from .._readout import ridge_penalty, solve_ridge
 from ._hybrid_network import TrainingRows
 
 __all__ = ["fit_readout", "RecordRows", "collocation_rows", "measured_rows",
-           "candidate_readouts"]
+           "candidate_readouts", "correction_share"]
 
 def _feedback_noise(hybrid, settings, n_steps, rng):
     """Scaled noise on a sequence's fed-back states (``feedback_noise``), or None."""
@@ -256,3 +256,55 @@ def candidate_readouts(hybrid, settings, solve):
         return solve()
     except _RowsNotFinite:
         return np.full((len(settings.ridges), len(hybrid.observed), hybrid.n_features), np.nan)
+
+
+def correction_share(hybrid, W_out, U_seq, S_seq, washout):
+    r"""RMS of the correction over RMS of the output's variation, along the record.
+
+    Per measured output, over the teacher-forced rows of every sequence:
+
+    .. math::
+
+        \frac{\sqrt{\overline{c^2}}}{\sqrt{\overline{(y - \bar y)^2}}},
+        \qquad c = W^{out} \phi - [\text{input hybrid}]\, C z(p)
+
+    in scaled units (the correction of a backbone variant is its readout's
+    output; the input hybrid's is what it adds to the physics' prediction):
+    0 is the physics alone (``HybridESNRegressor.correction_share_``).
+
+    Parameters
+    ----------
+    hybrid : HybridNetwork
+    W_out : ndarray of shape (n_observed, n_features)
+    U_seq, S_seq : list of ndarray
+        The training sequences' inputs and every state along them.
+    washout : int
+
+    Returns
+    -------
+    ndarray of shape (n_observed,)
+
+    Examples
+    --------
+    A zero readout corrects nothing:
+
+    >>> import numpy as np
+    >>> from sklearn_piesn import HybridESNRegressor
+    >>> from sklearn_piesn.datasets import make_four_tank
+    >>> from sklearn_piesn.training._hybrid_readout import correction_share
+    >>> d = make_four_tank(n_train=300, n_val=0, n_colloc=0, n_test=10)
+    >>> est = HybridESNRegressor(20, residual=d.plant.residual(d.dt), hybrid="output",
+    ...                          validation_fraction=0, random_state=0).fit(d.U_train, d.Y_train)
+    >>> W = np.zeros_like(est.W_correction_)
+    >>> correction_share(est.hybrid_network_, W, [d.U_train], est.reconstructed_states_, 50)
+    array([0., 0., 0., 0.])
+    """
+    corr, total = [], []
+    for U, S in zip(U_seq, S_seq):
+        rows = hybrid.teacher_forced_rows(U, S, washout)
+        c = rows.features @ W_out.T
+        corr.append(c if hybrid.backbone else c - rows.physics)
+        total.append((rows.targets + rows.physics) if hybrid.backbone else rows.targets)
+    corr, total = np.vstack(corr), np.vstack(total)
+    spread = np.sqrt(np.mean((total - total.mean(axis=0)) ** 2, axis=0))
+    return np.sqrt(np.mean(corr ** 2, axis=0)) / np.where(spread > 0, spread, 1.0)

@@ -63,11 +63,16 @@ whatever their standard errors: there every candidate is exact to rounding,
 and the simplest wins.
 """
 
+import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error", "LINEAR_ERROR"]
+from .._warn import user_stacklevel
+from ..exceptions import ModelChoiceWarning
+
+__all__ = ["CandidateScore", "ModelChoice", "choose", "penalised_error", "LINEAR_ERROR",
+           "warn_not_a_hybrid"]
 
 #: The rule, as stated in warnings and in :attr:`ModelChoice.rule`.
 RULE = ("the simplest model whose normalised mean squared error over the held-out blocks "
@@ -512,3 +517,30 @@ def penalised_error(Y, Y_pred, probe, lo, hi, probe_lo=None, probe_hi=None):
     held = np.where(np.isfinite(held), held, np.inf)
     pen = np.where(np.isfinite(pen), pen, np.inf)
     return held, pen
+
+
+def warn_not_a_hybrid(choice):
+    """Warn that the rule chose no hybrid, with its reasons in numbers.
+
+    Parameters
+    ----------
+    choice : ModelChoice
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from sklearn_piesn.training._rule import CandidateScore, ModelChoice, warn_not_a_hybrid
+    >>> physics = CandidateScore("physics (estimated)", "physics", "estimated", None, 0.1, 0.0)
+    >>> with warnings.catch_warnings(record=True) as w:
+    ...     warnings.simplefilter("always")
+    ...     warn_not_a_hybrid(ModelChoice(physics, (physics,), True))
+    >>> str(w[0].message)[:50]
+    'The rule chose physics (estimated), not a hybrid: '
+    """
+    why = choice.decision()
+    warnings.warn(
+        f"The rule chose {choice.winner.label}, not a hybrid: {RULE}. "
+        f"{why[:1].upper()}{why[1:]}. Scores (best of "
+        f"each kind; '>=': a lower bound, the probe not run): {choice.summary()}. "
+        "See model_choice_.",
+        ModelChoiceWarning, stacklevel=user_stacklevel())
