@@ -2,7 +2,7 @@ r"""The stage of a hybrid fit that estimates the physics with a linear error ter
 
 Where the user's equations miss a term, the rule's candidates include the
 physics with a term linear in the scaled state and input added to every
-state's equation (:func:`sklearn_piesn.systems.with_linear_error`), its
+measured state's equation (:func:`sklearn_piesn.systems.with_linear_error`), its
 coefficients estimated together with the residual's uncertain parameters by
 the same output-error multiple shooting
 (:func:`~sklearn_piesn.training._hybrid_fit.reconstruct`):
