@@ -12,7 +12,7 @@ from sklearn.base import clone
 from sklearn_piesn import HybridESNRegressor
 from sklearn_piesn.datasets import aprbs
 from sklearn_piesn.exceptions import ModelChoiceWarning
-from sklearn_piesn.systems import FourTank, linear_error_names, with_linear_error
+from sklearn_piesn.systems import FourTank, Plant, linear_error_names, namespace, with_linear_error
 from sklearn_piesn.training._rule import LINEAR_ERROR, CandidateScore, simplicity
 from tank_plant import DT, Tank
 
@@ -147,3 +147,48 @@ def test_its_probe_is_charged_where_the_physics_as_written_widens_the_envelope()
     p_lo, p_hi, probes = _probe_envelope([family("estimated", 3.0),
                                           family(LINEAR_ERROR, 50.0)], lo, hi)
     assert p_lo[0] == 0.0 and p_hi[0] == 3.0 and set(probes) == {0}
+
+
+def test_the_plant_simulates_with_scipys_solvers_and_names_that_would_collide_fall_back():
+    aug = with_linear_error(Tank(), [[0.0], [20.0]], [[0.5], [5.0]])
+    aug.set_params(error_h_h=-0.01, error_h_1=0.002)
+    U = aprbs(300, 0.5, 5.0, 15, 60, random_state=0).reshape(-1, 1)
+    # solve_ivp calls rhs with the states of many instants and one input
+    stiff = aug.simulate(U, y0=[5.0], dt=DT, method="BDF")
+    assert_allclose(stiff, aug.simulate(U, y0=[5.0], dt=DT, method="RK45"), rtol=1e-3,
+                    atol=1e-3)
+
+    class Odd(Plant):
+        state_names, state_units = ("a", "a_b"), ("-", "-")
+        input_names, input_units = ("b_c", "c"), ("-", "-")
+
+        def rhs(self, y, u):
+            return namespace(y, u).stack([-y[..., 0], -y[..., 1]])
+
+    names = linear_error_names(Odd())
+    assert len(set(names)) == len(names) == 2 * 5 and names[:2] == ["error_s0_s0", "error_s0_s1"]
+
+
+def test_a_frozen_parameter_stays_frozen_and_a_constant_state_gets_no_row():
+    from sklearn_piesn.training._hybrid_error_term import _extended
+
+    residual = Tank(a=0.08).residual(DT, estimate=("a", "k"))
+    residual.unconstrained["k"].requires_grad_(False)
+    ranges = (np.array([[2.0], [9.0]]), np.array([[0.5], [5.0]]))
+    extended, names = _extended(residual, *ranges, True, [0])
+    assert "k" not in extended.estimate and "a" in extended.estimate
+    assert names == ("error_h_h", "error_h_pump", "error_h_1")
+    # held at one level over the head: its row cannot be told apart from zero
+    _, names = _extended(residual, np.array([[3.0], [3.0]]), ranges[1], True, [0])
+    assert names == ()
+
+
+def test_a_hybrid_pickled_before_the_error_term_loads_without_one(leak):
+    est = clone(leak[0])
+    U, H, nt = leak[1], leak[2], leak[3]
+    est.fit(U[:nt], H[:nt])
+    for name in ("error_term", "error_term_residual_", "error_term_params_"):
+        del est.__dict__[name]           # as a pickle of the release before has it
+    old = pickle.loads(pickle.dumps(est))
+    assert old.error_term is None and old.error_term_residual_ is None
+    assert old.get_params()["error_term"] is None and old.error_term_params_ == {}

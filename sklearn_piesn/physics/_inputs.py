@@ -180,6 +180,10 @@ class PhysicsInputsMixin:
         if "residual_" in self.__dict__ and "nominal_residual_" not in self.__dict__:
             # fitted before the residual as passed was kept (an earlier 0.1.0 pickle)
             self.nominal_residual_ = self.residual
+        if "hybrid_network_" in self.__dict__ and "error_term_residual_" not in self.__dict__:
+            # a hybrid fitted before the linear error term: it had none
+            self.__dict__.setdefault("error_term", None)
+            self.error_term_residual_, self.error_term_params_ = None, {}
 
     def _validate_colloc(self, u_colloc, lengths, per_sequence=True):
         """The collocation sequences as float arrays, each checked like ``U``.

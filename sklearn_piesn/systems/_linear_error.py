@@ -23,7 +23,9 @@ plant's own uncertain parameters.  :class:`~sklearn_piesn.HybridESNRegressor`
 does so itself (``error_term="linear"``) and lets its rule choose.
 
 The new plant's class is a subclass of the plant's own, made once per class;
-it pickles (by the class it was made from) and clones as any plant does.
+its instances pickle (by the class they were made from) and clone as any
+plant does.  The class itself is made at run time and has no importable
+name, so pickle an instance, not the class.
 """
 
 import inspect
@@ -47,11 +49,17 @@ def _identifier(name, fallback):
     return out if out and out.isidentifier() and not out.startswith("_") else fallback
 
 
+def _built(states, inputs):
+    return [f"error_{row}_{col}" for row in states for col in states + inputs + ["1"]]
+
+
 def _feature_names(plant):
     states = [_identifier(n, f"s{j}") for j, n in enumerate(plant.state_names)]
     inputs = [_identifier(n, f"u{k}") for k, n in enumerate(plant.input_names)]
-    if len(set(states + inputs)) < len(states) + len(inputs):
-        # two names that read alike as identifiers: fall back to positions
+    names = _built(states, inputs)
+    if len(set(states + inputs)) < len(states) + len(inputs) or len(set(names)) < len(names):
+        # names that read alike as identifiers, or whose joins do (states a
+        # and a_b, inputs b_c and c: error_a_b_c twice): positions instead
         states = [f"s{j}" for j in range(len(states))]
         inputs = [f"u{k}" for k in range(len(inputs))]
     return states, inputs
@@ -78,8 +86,7 @@ def linear_error_names(plant):
     >>> linear_error_names(VanDerPol())
     ['error_h1_h1', 'error_h1_h2', 'error_h1_u', 'error_h1_1', 'error_h2_h1', 'error_h2_h2', 'error_h2_u', 'error_h2_1']
     """
-    states, inputs = _feature_names(plant)
-    return [f"error_{row}_{col}" for row in states for col in states + inputs + ["1"]]
+    return _built(*_feature_names(plant))
 
 
 def _range(value, n, name):
@@ -130,7 +137,10 @@ def _linear_error_class(base, names, n_s, n_u):
             # numpy with plain coefficients (a simulation, the shooting's
             # numpy passes): one product for every row
             E = np.array(E).reshape(n_s, width)
-            z = np.concatenate([y, u], axis=-1)
+            # a solver's rhs(y, u) may pass the inputs of one instant for many states
+            lead = np.broadcast_shapes(np.shape(y)[:-1], np.shape(u)[:-1])
+            z = np.concatenate([np.broadcast_to(y, lead + (n_s,)),
+                                np.broadcast_to(u, lead + (n_u,))], axis=-1)
             z = np.where(half > 0, (z - centre) / np.where(half > 0, half, 1.0), 0.0)
             return f + (s_hi - s_lo) * (z @ E[:, :-1].T + E[:, -1])
         return _term_by_term(f, y, u, E, centre, half, s_hi - s_lo, namespace(y, u))
@@ -139,8 +149,16 @@ def _linear_error_class(base, names, n_s, n_u):
         # pickled by the class it extends, which is importable by name
         return _rebuild, (key, self.get_params(deep=False))
 
+    def __copy__(self):
+        # what PlantResidual.to_plant makes once per parameter per Jacobian:
+        # the attributes, not a rebuild through the constructor
+        other = cls.__new__(cls)
+        other.__dict__.update(self.__dict__)
+        return other
+
     cls = type(f"{base.__name__}WithLinearError", (base,), {
-        "__init__": __init__, "rhs": rhs, "__reduce__": __reduce__, "_error_base": base,
+        "__init__": __init__, "rhs": rhs, "__reduce__": __reduce__, "__copy__": __copy__,
+        "_error_base": base,
         "__module__": base.__module__,
         "__doc__": (f":class:`{base.__name__}` with a linear error term "
                     "(:func:`sklearn_piesn.systems.with_linear_error`)."),

@@ -56,8 +56,9 @@ class ErrorTermFits(NamedTuple):
         As :func:`~sklearn_piesn.training._hybrid_fit.reconstruct` returns
         them; ``full.residual`` is what predicts when the rule chooses it.
     names : tuple of str
-        The error term's coefficients that were estimated (those of states
-        and inputs that vary over the head).
+        The error term's coefficients that were estimated: the rows of the
+        measured states, the columns of the states and inputs, that vary
+        over the head.
     """
 
     head: object
@@ -77,9 +78,15 @@ def extensible(residual):
 
 
 def _plant_of(residual):
-    """The residual's plant with its current (estimated) parameter values, and their names."""
+    """The residual's plant with its current (estimated) parameter values, and their names.
+
+    The names are those the estimate trains: a parameter the user froze
+    (``unconstrained[name].requires_grad_(False)``) stays as it is.
+    """
     if hasattr(residual, "to_plant"):
-        return residual.to_plant(), tuple(residual.estimate), dict(residual.bounds)
+        names = tuple(n for n in residual.estimate
+                      if residual.unconstrained[n].requires_grad)
+        return residual.to_plant(), names, {n: residual.bounds[n] for n in names}
     return residual.plant, (), {}
 
 
@@ -96,17 +103,22 @@ def _extended(residual, state_range, input_range, estimate, observed):
     coefficients = linear_error_names(extended)
     n_s, n_u = len(state_range[0]), len(input_range[0])
     width = n_s + n_u + 1
-    varies = np.concatenate([state_range[1] > state_range[0], input_range[1] > input_range[0],
-                             [True]])
+    varies = np.concatenate([_varies(*state_range), _varies(*input_range), [True]])
     measured = np.isin(np.arange(n_s), observed)
-    # a state or input that is constant over the head has no column to fit;
+    # a state or input that is constant over the head has no column to fit,
+    # and a state constant there no row (its term is scaled by its span);
     # an unmeasured state's equation stays the user's (a term there is told
     # only through the outputs, and fitted to them it bends the hidden state)
     active = tuple(c for i, c in enumerate(coefficients)
-                   if varies[i % width] and measured[i // width])
+                   if varies[i % width] and measured[i // width] and varies[i // width])
     bounds.update({c: (-np.inf, np.inf) for c in active})  # an error has either sign
     return (extended.residual(residual.dt, residual.scheme, estimate=names + active,
                               bounds=bounds), active)
+
+
+def _varies(lo, hi):
+    """Whether each column spans more than rounding over the head."""
+    return (hi - lo) > 1e-9 * np.maximum(np.maximum(abs(lo), abs(hi)), 1e-300)
 
 
 def error_term_fits(head, U_seq, Y_seq, split, observed, n_states, scale, *, estimate,
@@ -146,8 +158,12 @@ def error_term_fits(head, U_seq, Y_seq, split, observed, n_states, scale, *, est
     U = np.vstack(heads[0])
     state_range = np.array([S.min(axis=0), S.max(axis=0)])
     input_range = np.array([U.min(axis=0), U.max(axis=0)])
-    residual, names = _extended(head.residual, state_range, input_range, estimate, observed)
     try:
+        # a plant whose parameter names clash with the term's is not extended
+        residual, names = _extended(head.residual, state_range, input_range, estimate,
+                                    observed)
+        if not names:
+            return None  # no measured state varies: nothing to correct
         with warnings.catch_warnings():
             # the coefficients were not the user's to choose: what the data
             # cannot determine of them is for the rule to judge, not a warning

@@ -1,8 +1,8 @@
 r"""The one rule that picks a physics-informed model on held-out data.
 
 Every candidate (the plain ESN on the same reservoir, the physics alone with
-the user's and with the estimated parameters, each hybrid variant at each
-ridge) is fitted on the training record without a held-out block and
+the user's and with the estimated parameters, the physics with a linear
+error term estimated with them, each hybrid variant at each ridge) is fitted on the training record without a held-out block and
 free-runs over the block from the measured history before it, for each fold
 of :mod:`~sklearn_piesn.training._folds` (the held-out end of each sequence
 and the blocks before it).  Its score is the normalised mean squared error of
@@ -52,7 +52,9 @@ physics was tiny, so it was out, while the user's wrong physics, its
 differences noisier, was in and won (1.86 over the test against the
 estimated physics' 0.011).  Simplicity orders the models by how far they depart from the
 user's equations: the physics alone with the estimated parameters (the user
-marked them uncertain), then with the user's, then the hybrids with the physics as their backbone from the
+marked them uncertain), then with the user's, then with a linear error term
+(a few coefficients, :mod:`~sklearn_piesn.training._hybrid_error_term`),
+then the hybrids with the physics as their backbone from the
 strongest ridge to the weakest (a strong ridge is the physics alone), then
 the input hybrid (the physics only drives its reservoir), then the plain ESN,
 which keeps none of the physics.  So a correction that predicts a short, noisy held-out
@@ -121,8 +123,8 @@ class CandidateScore:
     kind : {"esn", "physics", "hybrid"}
         What the candidate is.
     variant : str or None
-        The hybrid variant; for ``kind="physics"`` ``"user"`` or
-        ``"estimated"``.
+        The hybrid variant; for ``kind="physics"`` ``"user"``,
+        ``"estimated"`` or :data:`LINEAR_ERROR` (``"linear error term"``).
     ridge : float or None
         The readout's ridge (None for the physics alone).
     held_out_error : float
