@@ -27,7 +27,7 @@ and the physics alone (the user's or the estimated, the better over the
 test).
 
 Run: ``python benchmarks/bench_linear_error.py --runs 10 --n-jobs 2``
-(about 6 minutes on 2 cores), ``--plants four-tank --noise 0.01`` for one row.
+(about 3 minutes on 2 cores), ``--plants four-tank --noise 0.01`` for one row.
 """
 
 import argparse

@@ -85,12 +85,12 @@ history = dict(U_past=U[:n_train], Y_past=Y[:n_train])
 preds = {
     "ESN": esn.predict(U[n_train:], **history),
     "physics alone": hybrid.predict_physics(U[n_train:], **history),
-    "the rule's model": hybrid.predict(U[n_train:], **history),
-    "error_term=None": network.predict(U[n_train:], **history),
+    "default": hybrid.predict(U[n_train:], **history),
+    "hybrid (error_term=None)": network.predict(U[n_train:], **history),
 }
 test = {name: float(np.mean((P - Y_true[n_train:]) ** 2)) for name, P in preds.items()}
 for name, value in test.items():
-    print(f"{name:16s} test MSE against the noise-free level: {value:.3g} cm^2")
+    print(f"{name:24s} test MSE against the noise-free level: {value:.3g} cm^2")
 choice = hybrid.model_choice_
 print(f"The rule chose: {choice.winner.label} (best of each kind on the held-out "
       f"blocks: {choice.summary()}); without the error term: "
