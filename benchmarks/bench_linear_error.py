@@ -41,11 +41,7 @@ from sklearn_piesn import ESNRegressor, HybridESNRegressor
 from sklearn_piesn._experiments._core import run_tasks
 from sklearn_piesn._experiments._greybox import MISMATCH_PLANTS, _scale_of, _sizes
 from sklearn_piesn._experiments._hybrid_targets import worse_than_baselines
-
-
-def _mse(P, T, scale):
-    d = P - T if scale is None else (P - T) / scale
-    return float(np.mean(d ** 2))
+from sklearn_piesn._experiments._runs import mse as _mse
 
 
 def linear_error_run(task):

@@ -459,8 +459,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         obs_span = (_span(*obs_range) if obs_range is not None
                     else _span(Y_cat.min(axis=0), Y_cat.max(axis=0)))
         scale, hidden_known = _state_scale(self, spec, obs_span, state_range)
-        heads = ([u[:h] for u, h in zip(U_seq, split.head)],
-                 [y[:h] for y, h in zip(Y_seq, split.head)])
+        heads = (split.of(U_seq), split.of(Y_seq))
         # the head first, then the whole record from it: the candidates are
         # scored with physics that has not seen the held-out end (the rule's
         # first fold; its later folds take the whole record's)

@@ -17,6 +17,8 @@ from sklearn_piesn.datasets import make_four_tank
 from sklearn_piesn.exceptions import ModelChoiceWarning
 from sklearn_piesn.systems import FourTank, namespace
 
+from casadi_steps import casadi_run
+
 #: 300 free-run steps, as the issue's target asks
 DATA = dict(n_train=600, n_val=0, n_colloc=0, n_test=300)
 
@@ -211,15 +213,7 @@ def test_a_custom_plant_written_with_namespace_exports(leaky):
 
 # ------------------------------------------------------------ CasADi
 def _casadi_run(est, d, n_steps):
-    from sklearn_piesn.control import network_state
-
-    step = est.to_casadi()
-    s = network_state(est, d.U_train, d.Y_train)
-    out = []
-    for u in d.U_test[:n_steps]:
-        s, y = step(s, u)
-        out.append(y.full().ravel())
-    return np.array(out)
+    return casadi_run(est, d.U_train, d.Y_train, d.U_test[:n_steps])
 
 
 @pytest.mark.parametrize("hybrid, hidden", CASES)

@@ -14,6 +14,7 @@ from sklearn_piesn.datasets import aprbs
 from sklearn_piesn.exceptions import ModelChoiceWarning
 from sklearn_piesn.systems import FourTank, Plant, linear_error_names, namespace, with_linear_error
 from sklearn_piesn.training._rule import LINEAR_ERROR, CandidateScore, simplicity
+from casadi_steps import casadi_run
 from tank_plant import DT, Tank
 
 
@@ -93,8 +94,6 @@ def test_a_missing_leak_is_found_as_its_closed_form_coefficients(leak):
 
 
 def test_the_exports_and_a_pickle_step_the_error_term(leak):
-    from sklearn_piesn.control import network_state
-
     est, U, H, nt = leak
     hist = dict(U_past=U[:nt], Y_past=H[:nt])
     expected = est.predict(U[nt:], **hist)
@@ -102,12 +101,7 @@ def test_the_exports_and_a_pickle_step_the_error_term(leak):
                     rtol=0, atol=0)
     Y_t = est.to_torch().rollout(torch.tensor(U[nt:]), U[:nt], H[:nt]).numpy()
     assert_allclose(Y_t, expected, rtol=0, atol=1e-9)
-    step, s = est.to_casadi(), network_state(est, U[:nt], H[:nt])
-    out = []
-    for u in U[nt:]:
-        s, y = step(s, u)
-        out.append(y.full().ravel())
-    assert_allclose(np.array(out), expected, rtol=0, atol=1e-9)
+    assert_allclose(casadi_run(est, U[:nt], H[:nt], U[nt:]), expected, rtol=0, atol=1e-9)
 
 
 def test_error_term_none_and_a_plain_residual_offer_no_such_candidate():

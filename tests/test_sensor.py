@@ -13,6 +13,7 @@ from sklearn_piesn.datasets import aprbs
 from sklearn_piesn.exceptions import ModelChoiceWarning
 from sklearn_piesn.training._hybrid_fit import measured_rows, reconstruct
 from sklearn_piesn.training._hybrid_network import TrainingRows
+from casadi_steps import casadi_run
 from tank_plant import DT, Tank
 
 TOP = 12.0  # cm: where the level sensor saturates
@@ -193,8 +194,6 @@ def leaky_fit():
 
 
 def test_the_exports_read_through_the_sensor_as_predict_does(leaky_fit):
-    from sklearn_piesn.control import network_state
-
     est, U, Y, nt = leaky_fit
     hist = dict(U_past=U[:nt], Y_past=Y[:nt])
     expected = est.predict(U[nt:], **hist)
@@ -202,12 +201,7 @@ def test_the_exports_read_through_the_sensor_as_predict_does(leaky_fit):
     net = est.to_torch()
     Y_t = net.rollout(torch.tensor(U[nt:]), U[:nt], Y[:nt]).numpy()
     assert_allclose(Y_t, expected, rtol=0, atol=1e-8)
-    step, s = est.to_casadi(), network_state(est, U[:nt], Y[:nt])
-    out = []
-    for u in U[nt:]:
-        s, y = step(s, u)
-        out.append(y.full().ravel())
-    assert_allclose(np.array(out), expected, rtol=0, atol=1e-8)
+    assert_allclose(casadi_run(est, U[:nt], Y[:nt], U[nt:]), expected, rtol=0, atol=1e-8)
 
 
 def test_a_saturated_measurement_fed_to_the_module_keeps_the_state_above_it(leaky_fit):

@@ -150,8 +150,7 @@ def error_term_fits(head, U_seq, Y_seq, split, observed, n_states, scale, *, est
     """
     if not split.validated:
         return None
-    heads = ([u[:h] for u, h in zip(U_seq, split.head)],
-             [y[:h] for y, h in zip(Y_seq, split.head)])
+    heads = (split.of(U_seq), split.of(Y_seq))
     if not extensible(head.residual):
         return None
     S = np.vstack(head.states)

@@ -99,6 +99,18 @@ class Split:
     head: list
     validated: bool
 
+    def of(self, sequences):
+        """Each sequence cut to its head (``sequences[i][:head[i]]``).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_piesn.training._hybrid_fit import Split
+        >>> [len(a) for a in Split([3, 5], True).of([np.zeros(4), np.zeros(8)])]
+        [3, 5]
+        """
+        return [s[:h] for s, h in zip(sequences, self.head)]
+
 
 @dataclass(frozen=True)
 class PhysicsFit:
@@ -596,7 +608,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
         U_tr, Y_tr = fold.training(lengths, data.U_seq, data.Y_seq)
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)
         if k == 0:
-            S_tr = [S[:h] for S, h in zip(fit.states, data.split.head)]
+            S_tr = data.split.of(fit.states)
             solve = {v: partial(fit_readout, h, settings, U_tr, S_tr, settings.ridges, rng,
                                 data.u_colloc, data.saturated_heads()) for v, h in hybrids.items()}
         else:
@@ -700,7 +712,7 @@ class HybridData:
         """:attr:`saturated` over each sequence's head (the first fold's training rows)."""
         if self.saturated is None:
             return None
-        return [a[:h] for a, h in zip(self.saturated, self.split.head)]
+        return self.split.of(self.saturated)
 
 
 def unvalidated_choice(settings):
