@@ -807,6 +807,9 @@ def test_trainable_parameters_stay_within_bounds():
                 z.fill_(raw)
         v = res.parameter_values()
         assert 0.0 <= v["gamma1"] <= 1.0 and 0.5 <= v["gamma2"] <= 0.9
+        # the shooting's float map of the same coordinates: the same plant
+        at = res.plant_at({n: raw for n in res.estimate})
+        assert {n: getattr(at, n) for n in v} == pytest.approx(v, rel=1e-14, abs=1e-300)
         assert v["k1"] == raw  # unconstrained: the coordinate is the value
         if abs(raw) <= 30:
             assert v["a1"] > 0 and 0.0 < v["gamma1"] < 1.0

@@ -137,6 +137,7 @@ class _Problem:
         self.t_idx, self.k_idx = np.nonzero(mask)
         self._module = copy.deepcopy(residual) if params else None
         self._fast = _numpy_view(residual) is not None
+        self._coordinates = _plant_coordinates(residual, params) if self._fast else None
 
     # -- the residual at given parameters, as a numpy function
     def function(self, theta):
@@ -153,6 +154,15 @@ class _Problem:
                 x = np.zeros((1, self.n))
                 backend = self._backend = numpy_backend(self.residual, x, self.U_w[0, :1])
             return _as_numpy(self.residual, backend, self.dtype, self.device)
+        if self._coordinates is not None:
+            # a plant's scalar parameters: the plant at theta directly, in
+            # floats (through the module's tensors, each of the Jacobian's
+            # parameter passes cost half a millisecond on a 30-parameter plant)
+            from ..systems import StepResidual
+
+            names, frozen = self._coordinates
+            plant = self.residual.plant_at({**frozen, **dict(zip(names, theta.tolist()))})
+            return StepResidual(plant, self.residual.dt, self.residual.scheme)
         import torch
 
         with torch.no_grad():
@@ -273,6 +283,25 @@ class _Problem:
             J[rows_r, k * n:(k + 1) * n] = dX[self.L, :, k].T / self.sig_c[:, None]
             J[rows_r, (k + 1) * n:(k + 2) * n] -= diag
         return J
+
+
+def _plant_coordinates(residual, params):
+    """The plant parameter behind each trainable coordinate, and the frozen ones' values.
+
+    None unless every trainable parameter is a scalar coordinate of a
+    :class:`~sklearn_piesn.systems.PlantResidual` (``unconstrained.<name>``).
+    A coordinate the user froze keeps its current value, which need not be
+    the plant's.
+    """
+    bounds = getattr(residual, "bounds", None)
+    names = []
+    for name, p in params:
+        prefix, _, key = name.partition(".")
+        if prefix != "unconstrained" or bounds is None or key not in bounds or p.ndim != 0:
+            return None
+        names.append(key)
+    frozen = {n: float(z.detach()) for n, z in residual.unconstrained.items() if n not in names}
+    return names, frozen
 
 
 def _as_numpy(residual, backend, dtype, device):

@@ -30,6 +30,7 @@ name, so pickle an instance, not the class.
 
 import inspect
 import re
+from typing import NamedTuple
 
 import numpy as np
 
@@ -108,7 +109,6 @@ def _linear_error_class(base, names, n_s, n_u):
     if clash:
         raise ValueError(f"{base.__name__} already has parameters named {clash}; the linear "
                          "error term needs these names for its own.")
-    width = n_s + n_u + 1
 
     def __init__(self, *, error_state_range=None, error_input_range=None, **kwargs):
         coefficients = {n: kwargs.pop(n, 0.0) for n in names}
@@ -128,22 +128,22 @@ def _linear_error_class(base, names, n_s, n_u):
 
     def rhs(self, y, u):
         f = base.rhs(self, y, u)
-        s_lo, s_hi = _range(self.error_state_range, n_s, "error_state_range")
-        u_lo, u_hi = _range(self.error_input_range, n_u, "error_input_range")
-        half = np.concatenate([s_hi - s_lo, u_hi - u_lo]) / 2
-        centre = np.concatenate([s_hi + s_lo, u_hi + u_lo]) / 2
-        E = [getattr(self, n) for n in names]
-        if isinstance(f, np.ndarray) and all(isinstance(e, float) for e in E):
+        term = self.__dict__.get("_error_cache")
+        if term is None:
+            term = self.__dict__["_error_cache"] = _Term.of(self, names, n_s, n_u)
+        if isinstance(f, np.ndarray) and term.matrix is not None:
             # numpy with plain coefficients (a simulation, the shooting's
-            # numpy passes): one product for every row
-            E = np.array(E).reshape(n_s, width)
-            # a solver's rhs(y, u) may pass the inputs of one instant for many states
-            lead = np.broadcast_shapes(np.shape(y)[:-1], np.shape(u)[:-1])
-            z = np.concatenate([np.broadcast_to(y, lead + (n_s,)),
-                                np.broadcast_to(u, lead + (n_u,))], axis=-1)
-            z = np.where(half > 0, (z - centre) / np.where(half > 0, half, 1.0), 0.0)
-            return f + (s_hi - s_lo) * (z @ E[:, :-1].T + E[:, -1])
-        return _term_by_term(f, y, u, E, centre, half, s_hi - s_lo, namespace(y, u))
+            # numpy passes): the term folded into ``A_s y + A_u u + b``, two
+            # products for every row (a solver's rhs(y, u) may pass the
+            # inputs of one instant for many states: matmul broadcasts)
+            return f + (y @ term.matrix[0] + u @ term.matrix[1] + term.matrix[2])
+        return _term_by_term(f, y, u, term.coefficients, term.centre, term.half, term.span,
+                             namespace(y, u))
+
+    def __setattr__(self, name, value):
+        # the term is read from the attributes once, then kept until one is set
+        self.__dict__.pop("_error_cache", None)
+        base.__setattr__(self, name, value)
 
     def __reduce__(self):
         # pickled by the class it extends, which is importable by name
@@ -157,7 +157,7 @@ def _linear_error_class(base, names, n_s, n_u):
         return other
 
     cls = type(f"{base.__name__}WithLinearError", (base,), {
-        "__init__": __init__, "rhs": rhs, "__reduce__": __reduce__, "__copy__": __copy__,
+        "__init__": __init__, "rhs": rhs, "__setattr__": __setattr__, "__reduce__": __reduce__, "__copy__": __copy__,
         "_error_base": base,
         "__module__": base.__module__,
         "__doc__": (f":class:`{base.__name__}` with a linear error term "
@@ -165,6 +165,35 @@ def _linear_error_class(base, names, n_s, n_u):
     })
     _CLASSES[key] = cls
     return cls
+
+
+class _Term(NamedTuple):
+    """The error term's constants as a plant's attributes give them (validated once)."""
+
+    coefficients: list
+    matrix: object  # (A_s.T, A_u.T, b) in floats, or None where a coefficient is a tensor
+    centre: np.ndarray
+    half: np.ndarray
+    span: np.ndarray
+
+    @classmethod
+    def of(cls, plant, names, n_s, n_u):
+        s_lo, s_hi = _range(plant.error_state_range, n_s, "error_state_range")
+        u_lo, u_hi = _range(plant.error_input_range, n_u, "error_input_range")
+        half = np.concatenate([s_hi - s_lo, u_hi - u_lo]) / 2
+        centre = np.concatenate([s_hi + s_lo, u_hi + u_lo]) / 2
+        span = s_hi - s_lo
+        E = [getattr(plant, n) for n in names]
+        matrix = None
+        if all(isinstance(e, float) for e in E):
+            # span_i (sum_j e_ij (x_j - c_j) / h_j + e_i1) = A x + b; a column
+            # without a span (held constant) contributes nothing
+            E_m = np.array(E).reshape(n_s, -1)
+            inv = np.divide(1.0, half, out=np.zeros_like(half), where=half > 0)
+            A = span[:, None] * E_m[:, :-1] * inv
+            b = span * E_m[:, -1] - A @ centre
+            matrix = (np.ascontiguousarray(A[:, :n_s].T), np.ascontiguousarray(A[:, n_s:].T), b)
+        return cls(E, matrix, centre, half, span)
 
 
 def _term_by_term(f, y, u, E, centre, half, span, xp):

@@ -21,14 +21,32 @@ _POSITIVE = (0.0, math.inf)
 
 
 def _to_physical(z, lo, hi):
-    """Physical value of the unconstrained coordinate ``z`` within ``(lo, hi)``."""
+    """Physical value of the unconstrained coordinate ``z`` (a tensor or a float) within ``(lo, hi)``."""
     if math.isinf(lo) and math.isinf(hi):
         return z
+    tensor = is_tensor(z)
+    exp = torch.exp if tensor else _exp
     if math.isinf(hi):
-        return lo + torch.exp(z)
+        return lo + exp(z)
     if math.isinf(lo):
-        return hi - torch.exp(z)
-    return lo + (hi - lo) * torch.sigmoid(z)
+        return hi - exp(z)
+    return lo + (hi - lo) * (torch.sigmoid(z) if tensor else _sigmoid(z))
+
+
+def _exp(z):
+    """``math.exp``, infinite where it overflows (as torch's is)."""
+    try:
+        return math.exp(z)
+    except OverflowError:
+        return math.inf
+
+
+def _sigmoid(z):
+    """The logistic function of a float, without overflow at either end."""
+    if z >= 0:
+        return 1.0 / (1.0 + math.exp(-z))
+    e = math.exp(z)
+    return e / (1.0 + e)
 
 
 def _to_unconstrained(value, lo, hi):
@@ -298,6 +316,40 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         plant = copy.copy(self.plant)
         for name, value in self.parameter_values().items():
             setattr(plant, name, value)
+        return plant
+
+    def plant_at(self, unconstrained):
+        r"""A new plant of the same class with the parameters at given unconstrained coordinates.
+
+        The map :math:`\theta(z)` of :meth:`physical_parameters`, in floats:
+        what the multiple shooting's numpy passes evaluate at every trial
+        point, without a round trip through the module's tensors.  It agrees
+        with :meth:`to_plant` at the same coordinates to rounding (``math``'s
+        exponential against torch's).
+
+        Parameters
+        ----------
+        unconstrained : dict of str to float
+            The coordinate ``z`` of some of the estimated parameters; the
+            others keep the plant's values as given.
+
+        Returns
+        -------
+        Plant
+            A shallow copy of :attr:`plant` (see :meth:`to_plant`).
+
+        Examples
+        --------
+        Within bounds ``(0, 1)``, :math:`\gamma = \sigma(z)`, so ``z = 0`` is the middle:
+
+        >>> from sklearn_piesn.systems import FourTank
+        >>> residual = FourTank().residual(1.0, estimate="gamma1", bounds={"gamma1": (0.0, 1.0)})
+        >>> residual.plant_at({"gamma1": 0.0}).gamma1
+        0.5
+        """
+        plant = copy.copy(self.plant)
+        for name, z in unconstrained.items():
+            setattr(plant, name, float(_to_physical(float(z), *self.bounds[name])))
         return plant
 
     def _plant_with_tensors(self):

@@ -371,10 +371,7 @@ class HybridNetwork:
             return empty, empty.copy(), RunState(x0.copy(), s0.copy(), u0.copy())
         lay = _RunLayout.of(self, W_out)
         key = np.concatenate([x0, s0, u0, U.transpose(1, 0, 2).reshape(n_rows, -1)], axis=1)
-        first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)[1:]
-        inverse = inverse.reshape(-1)
-        if len(first) == n_rows:
-            first, inverse = np.arange(n_rows), np.arange(n_rows)
+        first, inverse = _distinct_rows(key)
         n_run = len(first)
         U_s = (U - self.u_offset) / self.u_scale
         v = np.zeros((n_run, lay.width))
@@ -430,6 +427,22 @@ class HybridNetwork:
         else:
             out[...] = P[:, inverse]
             out[..., self.observed] = y
+
+
+def _distinct_rows(key):
+    """The first of each distinct row of ``key``, and which of them each row is.
+
+    Rows are compared by their bytes: a hash per row, where ``np.unique``
+    over rows of thousands of columns sorts them as records (40 ms for the
+    rule's probes of one four-tank fit).
+    """
+    seen, first = {}, []
+    inverse = np.empty(len(key), dtype=int)
+    for i, row in enumerate(np.ascontiguousarray(key)):
+        inverse[i] = seen.setdefault(row.tobytes(), len(first))
+        if inverse[i] == len(first):
+            first.append(i)
+    return np.asarray(first, dtype=int), inverse
 
 
 def _reservoir_step(x, v_drive, M_drive, drive, by_row, keep, leak, u_drive):
