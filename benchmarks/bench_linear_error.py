@@ -26,8 +26,17 @@ and how many runs of the default end more than 1.1 x the better of the ESN
 and the physics alone (the user's or the estimated, the better over the
 test).
 
+``--plants four-tank-pump`` runs the four-tank of scenario (c) with another
+missing term instead of the leak, one the linear error term cannot
+represent: pumps whose flow falls off quadratically away from mid-voltage
+(``k V - c (V - 2.5)^2``, ``c = 0.3`` cm^3/s/V^2), so that the hybrids'
+network has something left to learn on top of the corrected physics (they
+step the physics with its error term where that predicts the held-out ends
+better alone, ``model_choice_.backbone``).
+
 Run: ``python benchmarks/bench_linear_error.py --runs 10 --n-jobs 2``
-(about 3 minutes on 2 cores), ``--plants four-tank --noise 0.01`` for one row.
+(about 3 minutes on 2 cores), ``--plants four-tank --noise 0.01`` for one row,
+``--plants four-tank-pump --noise 0,0.01`` for the pump curve.
 """
 
 import argparse
@@ -42,14 +51,37 @@ from sklearn_piesn._experiments._core import run_tasks
 from sklearn_piesn._experiments._greybox import MISMATCH_PLANTS, _scale_of, _sizes
 from sklearn_piesn._experiments._hybrid_targets import worse_than_baselines
 from sklearn_piesn._experiments._runs import mse as _mse
+from sklearn_piesn.systems import FourTank, namespace
+
+
+class FourTankWithPumpCurve(FourTank):
+    """The four-tank whose pumps deliver ``k V - c (V - 2.5)^2``, split as the pumps' flows are."""
+
+    def __init__(self, curve=0.3):
+        super().__init__()
+        self.curve = curve
+
+    def rhs(self, y, u):
+        xp = namespace(y, u)
+        y, u = xp.cast(y, u)
+        loss1, loss2 = (self.curve * (u[..., i] - 2.5) ** 2 for i in (0, 1))
+        return super().rhs(y, u) - xp.stack([
+            self.gamma1 * loss1 / self.A1, self.gamma2 * loss2 / self.A2,
+            (1 - self.gamma2) * loss2 / self.A3, (1 - self.gamma1) * loss1 / self.A4])
+
+
+#: The studies' plants by name, and the truth each is simulated with.
+TRUTHS = {"four-tank-pump": ("four-tank", FourTankWithPumpCurve)}
 
 
 def linear_error_run(task):
     """One plant, reservoir and noise level: the baselines and the default with and without."""
-    cfg = MISMATCH_PLANTS[task["plant"]]
+    name, truth = TRUTHS.get(task["plant"], (task["plant"], None))
+    cfg = MISMATCH_PLANTS[name]
     sizes = _sizes(cfg, "full")
     seed, noise = task["seed"], task["noise"]
-    data = cfg["make"](plant=cfg["missing"](), random_state=seed, noise=noise, **sizes)
+    truth = cfg["missing"]() if truth is None else truth()
+    data = cfg["make"](plant=truth, random_state=seed, noise=noise, **sizes)
     nt, nf = sizes["n_train"], sizes["n_colloc"]
     U, Y = data.U, data.Y
     truth = data.Y_true[nt + nf:]
@@ -75,6 +107,7 @@ def linear_error_run(task):
             P = hyb.predict(U[nt:], **hist)[nf:]
             out[tag], out[f"{tag}_nmse"] = _mse(P, truth, scale), nmse(P)
             out[f"{tag}_winner"] = hyb.model_choice_.winner.label
+            out[f"{tag}_backbone"] = hyb.model_choice_.backbone
         phys = [hyb.predict_physics(U[nt:], **hist, estimated=e)[nf:] for e in (False, True)]
         out["physics_user"], out["physics_estimated"] = (_mse(p, truth, scale) for p in phys)
         best = min(phys, key=lambda p: _mse(p, truth, scale))
@@ -137,6 +170,12 @@ def main():
         winners[key] = winners.get(key, 0) + 1
     print("winners now: " + "; ".join(f"{p} {z:g}: {w} {n}"
                                        for (p, z, w), n in sorted(winners.items())))
+    bones = {}
+    for r in rows:
+        key = (r["plant"], r["noise"], r["default_backbone"])
+        bones[key] = bones.get(key, 0) + 1
+    print("the hybrids' backbone now: " + "; ".join(
+        f"{p} {z:g}: {b} {n}" for (p, z, b), n in sorted(bones.items())))
 
 
 if __name__ == "__main__":

@@ -38,3 +38,19 @@ def test_a_sensor_range_given_turns_the_saturating_tank_into_a_hybrid_win():
     unknown = bench_new_plants.new_plant_run(dict(task, plant="saturating"))
     assert known["hybrid"] < 0.5 * min(known["ESN"], known["physics"])
     assert known["hybrid"] < 0.2 * unknown["hybrid"]
+
+
+def test_the_pump_curve_four_tank_loses_its_closed_form_flow_and_no_more():
+    # the benchmark's truth with a term the linear error term cannot hold:
+    # each pump delivers c (V - 2.5)^2 less, split between its two tanks as
+    # its flow is, so the volume balance loses exactly the two pumps' losses
+    bench_linear_error = pytest.importorskip("bench_linear_error")
+    truth = bench_linear_error.FourTankWithPumpCurve(curve=0.3)
+    plant = bench_linear_error.FourTank()
+    rng = np.random.default_rng(0)
+    h, V = rng.uniform(1, 20, (8, 4)), rng.uniform(0, 5, (8, 2))
+    areas = np.array([plant.A1, plant.A2, plant.A3, plant.A4])
+    lost = ((plant.rhs(h, V) - truth.rhs(h, V)) * areas).sum(axis=1)
+    np.testing.assert_allclose(lost, 0.3 * ((V - 2.5) ** 2).sum(axis=1), rtol=1e-12)
+    mid = np.full((8, 2), 2.5)
+    np.testing.assert_allclose(truth.rhs(h, mid), plant.rhs(h, mid), rtol=0, atol=0)
