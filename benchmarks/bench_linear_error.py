@@ -112,11 +112,16 @@ def linear_error_run(task):
         out["physics_user"], out["physics_estimated"] = (_mse(p, truth, scale) for p in phys)
         best = min(phys, key=lambda p: _mse(p, truth, scale))
         out["physics"], out["physics_nmse"] = _mse(best, truth, scale), nmse(best)
-        try:
-            P = hyb.predict_physics(U[nt:], **hist, error_term=True)[nf:]
-            out["error_term"] = _mse(P, truth, scale)
-        except FloatingPointError:  # the error term's own run may leave the numbers
-            out["error_term"] = np.inf
+        if hyb.error_term_residual_ is None:
+            # its estimate failed (a start the physics diverges from): the
+            # candidate was not offered
+            out["error_term"] = np.nan
+        else:
+            try:
+                P = hyb.predict_physics(U[nt:], **hist, error_term=True)[nf:]
+                out["error_term"] = _mse(P, truth, scale)
+            except FloatingPointError:  # the error term's own run may leave the numbers
+                out["error_term"] = np.inf
     return out
 
 
@@ -143,7 +148,8 @@ def main():
     for p in plants:
         for z in noises:
             rs = [r for r in rows if r["plant"] == p and r["noise"] == z]
-            mean = {k: float(np.mean([r[k] for r in rs])) for k in (
+            # nan: a run whose error term was not estimated (counted below)
+            mean = {k: float(np.nanmean([r[k] for r in rs])) for k in (
                 "ESN", "physics_user", "physics_estimated", "error_term", "before",
                 "default")}
             best = min(mean["ESN"], mean["physics_estimated"])
@@ -157,7 +163,9 @@ def main():
                   f"{mean['error_term']:>9.3g} {mean['before']:>9.3g} {mean['default']:>9.3g} "
                   f"{mean['default'] / best:>6.3g} "
                   f"{len(worse['before']):>4}/{len(worse['default']):<4} {fits:>10}"
-                  + (f"  (worse now: seeds {worse['default']})" if worse["default"] else ""))
+                  + (f"  (worse now: seeds {worse['default']})" if worse["default"] else "")
+                  + "".join(f"  (no error term: seed {r['seed']})" for r in rs
+                            if np.isnan(r["error_term"])))
     print("\nerr term: the physics with its estimated linear error term alone; before: the "
           "default with error_term=None; ratio: the default's mean over the better of the "
           "ESN's and the estimated physics' means (issue 19: <= 0.1 x without noise on the "
