@@ -29,10 +29,7 @@ test).
 ``--plants four-tank-pump`` runs the four-tank of scenario (c) with another
 missing term instead of the leak, one the linear error term cannot
 represent: pumps whose flow falls off quadratically away from mid-voltage
-(``k V - c (V - 2.5)^2``, ``c = 0.3`` cm^3/s/V^2), so that the hybrids'
-network has something left to learn on top of the corrected physics (they
-step the physics with its error term where that predicts the held-out ends
-better alone, ``model_choice_.backbone``).
+(``k V - c (V - 2.5)^2``, ``c = 0.3`` cm^3/s/V^2).
 
 Run: ``python benchmarks/bench_linear_error.py --runs 10 --n-jobs 2``
 (about 3 minutes on 2 cores), ``--plants four-tank --noise 0.01`` for one row,
@@ -107,7 +104,6 @@ def linear_error_run(task):
             P = hyb.predict(U[nt:], **hist)[nf:]
             out[tag], out[f"{tag}_nmse"] = _mse(P, truth, scale), nmse(P)
             out[f"{tag}_winner"] = hyb.model_choice_.winner.label
-            out[f"{tag}_backbone"] = hyb.model_choice_.backbone
         phys = [hyb.predict_physics(U[nt:], **hist, estimated=e)[nf:] for e in (False, True)]
         out["physics_user"], out["physics_estimated"] = (_mse(p, truth, scale) for p in phys)
         best = min(phys, key=lambda p: _mse(p, truth, scale))
@@ -178,12 +174,6 @@ def main():
         winners[key] = winners.get(key, 0) + 1
     print("winners now: " + "; ".join(f"{p} {z:g}: {w} {n}"
                                        for (p, z, w), n in sorted(winners.items())))
-    bones = {}
-    for r in rows:
-        key = (r["plant"], r["noise"], r["default_backbone"])
-        bones[key] = bones.get(key, 0) + 1
-    print("the hybrids' backbone now: " + "; ".join(
-        f"{p} {z:g}: {b} {n}" for (p, z, b), n in sorted(bones.items())))
 
 
 if __name__ == "__main__":

@@ -248,9 +248,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
     W_p_ : ndarray of shape (n_reservoir, n_states)
         Weights of the scaled physics prediction in the reservoir's drive.
     hybrid_network_ : HybridNetwork or None
-        The winning hybrid's fixed part, with the physics it steps: the
-        estimated (``residual_``), or ``error_term_residual_`` where
-        ``model_choice_.backbone`` is ``"linear error term"``.
+        The winning hybrid's fixed part.
     residual_ : callable
         The residual with the estimated parameters.
     nominal_residual_ : callable or None
@@ -420,12 +418,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         else:
             choice = unvalidated_choice(settings)
         winner = choice.winner
-        # the physics the hybrids step: the estimated, or with its error term
-        bone = errors.full if choice.backbone == LINEAR_ERROR else full
         hybrid_net, W_corr = None, None
         if winner.kind == "hybrid":
-            hybrid_net = build(winner.variant, bone.residual)
-            W_corr = fit_readout(hybrid_net, settings, U_seq, bone.states, [winner.ridge],
+            hybrid_net = build(winner.variant, full.residual)
+            W_corr = fit_readout(hybrid_net, settings, U_seq, full.states, [winner.ridge],
                                  rng, colloc, saturated)[0]
         self.n_states_ = n
         self.observed_states_ = obs.copy()
@@ -444,7 +440,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         self._sensor = sensor
         self.sensor_range_ = None if sensor is None else (sensor.lo.copy(), sensor.hi.copy())
         self.correction_share_ = (
-            correction_share(hybrid_net, W_corr, U_seq, bone.states, self.washout)
+            correction_share(hybrid_net, W_corr, U_seq, full.states, self.washout)
             if hybrid_net is not None else np.zeros(len(obs)))
         if winner.kind != "hybrid":
             warn_not_a_hybrid(choice)
@@ -626,8 +622,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             # the physics the rule chose: the user's parameters, the estimated
             # ones, or those with the linear error term
             estimated = not (kind == "physics" and winner.variant == "user")
-            error_term = (winner.variant == LINEAR_ERROR if kind == "physics"
-                          else kind == "hybrid" and self.model_choice_.backbone == LINEAR_ERROR)
+            error_term = kind == "physics" and winner.variant == LINEAR_ERROR
         if error_term:
             residual = self.error_term_residual_
         else:

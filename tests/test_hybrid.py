@@ -793,12 +793,10 @@ def test_a_variant_whose_physics_runs_away_over_the_record_is_passed_over():
     # finite: it must score infinite and lose, not abort the fit (it raised
     # "The ridge solution for W_out is not finite" on a stirred-tank reactor
     # whose equations let it ignite), and the physics alone, asked for
-    # anyway, must say that it is what diverged and where.  (With the linear
-    # error term the hybrids step the corrected physics, which settles: the
-    # term is left out to keep the runaway backbone.)
+    # anyway, must say that it is what diverged and where.
     U = aprbs(600, 0.5, 1.5, 20, 60, random_state=0)
     X = _Runaway().simulate(U, y0=[1.0], method="rk4")
-    est = HybridESNRegressor(30, random_state=0, washout=30, error_term=None,
+    est = HybridESNRegressor(30, random_state=0, washout=30,
                              residual=_Runaway(c=0.5).residual(0.1, scheme="rk4"),
                              input_range=(0.5, 1.5), output_range=(0.0, 2.0))
     est.fit(U[:400], X[:400])

@@ -186,33 +186,3 @@ def test_a_hybrid_pickled_before_the_error_term_loads_without_one(leak):
     old = pickle.loads(pickle.dumps(est))
     assert old.error_term is None and old.error_term_residual_ is None
     assert old.get_params()["error_term"] is None and old.error_term_params_ == {}
-
-
-class _PumpCurve(Tank):
-    """The tank whose pump delivers less away from mid-range: a term quadratic in the input."""
-
-    def rhs(self, y, u):
-        return super().rhs(y, u) - 0.6 * (u - 2.75) ** 2 / self.A
-
-
-def test_the_hybrids_step_the_physics_with_its_error_term_where_that_predicts_better():
-    # the error term corrects the outlet's linear part; what is quadratic in
-    # the input is left for the network, on top of the corrected physics
-    U, H = _record(_PumpCurve(), n=1200, seed=1)
-    nt = 900
-    est = _fit(U[:nt], H[:nt], n_reservoir=60,
-               residual=Tank(a=0.08).residual(DT, estimate=("a",)))
-    choice = est.model_choice_
-    assert choice.backbone == LINEAR_ERROR and choice.winner.kind == "hybrid"
-    hist = dict(U_past=U[:nt], Y_past=H[:nt])
-    P = est.predict(U[nt:], **hist)
-    alone = est.predict_physics(U[nt:], **hist, error_term=True)
-    assert np.mean((P - H[nt:]) ** 2) < 0.1 * np.mean((alone - H[nt:]) ** 2)
-    # without its correction the hybrid is its backbone, step for step
-    est.W_correction_ = np.zeros_like(est.W_correction_)
-    assert_allclose(est.predict(U[nt:], **hist), alone, rtol=0, atol=1e-9)
-    # the exports step the same backbone (the correction still zeroed)
-    rollout = est.to_torch().rollout(torch.tensor(U[nt:])[None], U[:nt], H[:nt])
-    assert_allclose(rollout[0].detach().numpy(), alone, rtol=0, atol=1e-9)
-    assert_allclose(casadi_run(est, U[:nt], H[:nt], U[nt:nt + 50]), alone[:50], rtol=0,
-                    atol=1e-9)

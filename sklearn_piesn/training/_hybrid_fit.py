@@ -28,7 +28,6 @@ from .._readout import ridge_penalty, solve_ridge
 from .._reservoir import teacher_forced_states
 from ..physics._step import PhysicsStep
 from ._folds import blocked_folds
-from ._hybrid_backbone import ESTIMATED, choose_backbone
 from ._hybrid_network import RunState
 from ._hybrid_readout import (RecordRows, candidate_readouts, collocation_rows, fit_readout,
                               measured_rows)
@@ -462,8 +461,9 @@ def choose_start(data, folds, envelope):
     runs = []
     for name in STARTS:
         runs.append(np.concatenate([
-            _physics_over(step, held_out, starts(residual, name), obs)
-            for (held_out, residual, starts), step in zip(folds, steps)]))
+            _held_out_physics(step, S, U, Uh)[:, 0, obs]
+            for (held_out, residual, starts), step in zip(folds, steps)
+            for (U, _, Uh, _), S in zip(held_out, starts(residual, name))]))
     held, _ = penalised_error(Y, _read(data.sensor, np.stack(runs)),
                               np.empty((len(STARTS), 0, len(obs))),
                               envelope.lo, envelope.hi)
@@ -525,30 +525,6 @@ def _fold_families(settings, data, physics, backbone, hybrids, readouts, W_esn, 
     return families
 
 
-def _backbones(data, entries, starts, start, fits, error_fits, envelope):
-    """The hybrids' backbone (:func:`choose_backbone`) and its fit in each fold.
-
-    ``fits``: the estimated physics of each fold; with the error term, the
-    first fold's is its estimate on the heads and the others' the record's.
-    """
-    if error_fits is None:
-        return ESTIMATED, fits
-    backbone = choose_backbone(
-        np.concatenate([Yh for *_, Yh in entries]),
-        *(_read(data.sensor, _physics_over(data.step_of(f.residual), entries,
-                                           starts(f.residual, start), data.observed))
-          for f in (fits[0], error_fits.head)), envelope)
-    if backbone == ESTIMATED:
-        return backbone, fits
-    return backbone, [error_fits.head] + [error_fits.full] * (len(fits) - 1)
-
-
-def _physics_over(step, entries, starts, observed):
-    """The physics alone over a fold's blocks from their starts: (n_steps, n_observed)."""
-    return np.concatenate([_held_out_physics(step, S, U, Uh)[:, 0, observed]
-                           for (U, _, Uh, _), S in zip(entries, starts)])
-
-
 def _physics_candidates(user, fit, estimated, error_fits, fold):
     """``(variant, residual)`` of each physics alone of a fold: the user's, the fit's, with its error term.
 
@@ -577,10 +553,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
     held-out error alone is no lower than the best score so far (a probe only
     adds to a score), so the winner is the rule's without probing every
     candidate.  The probe's charge is per step of the first fold, as it was
-    when that fold was all that was held out.  The hybrids step the physics
-    that :func:`~sklearn_piesn.training._hybrid_backbone.choose_backbone`
-    picks: the estimated one, or with ``error_fits`` the physics with its
-    linear error term where it does better alone on the first fold.
+    when that fold was all that was held out.
 
     Parameters
     ----------
@@ -624,24 +597,23 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
     fold_starts = [head_starts(entries, data, settings.washout) for entries in per_fold]
     start, start_scores = choose_start(
         data, [(e, fit.residual, s) for e, fit, s in zip(per_fold, fits, fold_starts)], envelope)
-    backbone, bones = _backbones(data, per_fold[0], fold_starts[0], start, fits, error_fits,
-                                 envelope)
-    record = families = None
-    for k, (fold, fit, bone, entries) in enumerate(zip(folds, fits, bones, per_fold)):
+    record = None
+    families = None
+    for k, (fold, fit, entries) in enumerate(zip(folds, fits, per_fold)):
         # the probes start from the end of the record only (the first fold)
         probes = [_probe(Uh, data.u_lo, data.u_hi, data.u_colloc) if k == 0 else []
                   for _, _, Uh, _ in entries]
         physics = _physics_candidates(physics_user, fit, settings.estimate, error_fits, k)
-        hybrids = {v: build(v, bone.residual) for v in settings.variants}
+        hybrids = {v: build(v, fit.residual) for v in settings.variants}
         U_tr, Y_tr = fold.training(lengths, data.U_seq, data.Y_seq)
         W_esn = esn_readout(data.esn, settings, U_tr, Y_tr, rng)
         if k == 0:
-            S_tr = data.split.of(bone.states)
+            S_tr = data.split.of(fit.states)
             solve = {v: partial(fit_readout, h, settings, U_tr, S_tr, settings.ridges, rng,
                                 data.u_colloc, data.saturated_heads()) for v, h in hybrids.items()}
         else:
             if record is None:
-                record = {v: RecordRows.of(h, settings, data.U_seq, bone.states, rng,
+                record = {v: RecordRows.of(h, settings, data.U_seq, fit.states, rng,
                                            data.u_colloc, data.saturated)
                           for v, h in hybrids.items()}
             solve = {v: partial(record[v].readouts, fold, settings.ridges,
@@ -652,7 +624,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
             # each held-out run's history, as the chosen start sees it
             return of(residual, start)
 
-        fold_families = _fold_families(settings, data, physics, bone.residual, hybrids,
+        fold_families = _fold_families(settings, data, physics, fit.residual, hybrids,
                                        readouts, W_esn, entries, probes, starts)
         families = fold_families if families is None else [
             f + g for f, g in zip(families, fold_families)]
@@ -689,7 +661,7 @@ def score_candidates(build, settings, data, physics_head, physics_full, physics_
                   for (f, j), h in zip(index, held)]
     hold = max(_hold_lengths(np.concatenate([Uh for _, _, Uh, _ in held_out])))
     choice = choose(candidates, penalty, _step_errors(held_pred, Y_held, lo, hi), hold)
-    return replace(choice, start=start, start_scores=start_scores, backbone=backbone)
+    return replace(choice, start=start, start_scores=start_scores)
 
 
 @dataclass(frozen=True)

@@ -225,11 +225,6 @@ class ModelChoice:
         :data:`EXACT_SCORE`.  The winner is the simplest candidate with
         ``score <= bar``.  Empty where no standard error was computed (no
         validation, or the lowest score won outright).
-    backbone : {"estimated", "linear error term"}, default="estimated"
-        The physics the hybrid candidates step and correct: the physics with
-        the estimated parameters, or with its linear error term where that
-        did better alone on the held-out ends
-        (:func:`~sklearn_piesn.training._hybrid_backbone.choose_backbone`).
 
     Examples
     --------
@@ -248,7 +243,6 @@ class ModelChoice:
     start: str = "measured"
     start_scores: tuple = ()
     bars: tuple = ()
-    backbone: str = "estimated"
 
     def best(self, kind, variant=None):
         """The best-scoring candidate of a kind (and variant), or None.
