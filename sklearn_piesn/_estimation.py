@@ -193,10 +193,6 @@ def _equation_error_start(problem, sequences, theta0, max_iter=20):
     return theta
 
 
-class _NoEffect(ValueError):
-    """A trainable parameter whose every derivative is zero where the estimate stands."""
-
-
 def _check_dependence(problem, J):
     """A parameter with an all-zero Jacobian column is not used by the residual."""
     if J.shape[1] == 0:
@@ -205,7 +201,7 @@ def _check_dependence(problem, J):
     start = 0
     for (name, _), size in zip(problem.params, problem.sizes):
         if np.all(norms[start:start + size] == 0):
-            raise _NoEffect(
+            raise ValueError(
                 f"The residual does not depend on its trainable parameter {name!r}: its "
                 "derivative is zero on the training data. Freeze it "
                 f"(residual.get_parameter({name!r}).requires_grad_(False)) or use it in "
@@ -334,18 +330,7 @@ def estimate_physics(residual, sequences, observed, n_states, scale, *, estimate
                             n_states=n_states, scale=scale, params=params, noise=noise,
                             dtype=dtype, device=device, sensor=sensor)
     problem, z, e, J = _finite_start(record, window, theta, start)
-    try:
-        z, n_iter, cost, J = _levenberg_marquardt(problem, z, e, J, max_iter)
-    except _NoEffect:
-        if np.array_equal(z[:problem.n_theta], theta):
-            raise  # the parameters as given: the residual does not use one
-        # the equation-error start put a parameter where it acts on nothing
-        # (with a linear error term and noise, a four-tank's outlet a1 at
-        # 1e-34 cm^2, the term's coefficient of h1 draining the tank in its
-        # place: in the log coordinate no step moves it), so the given
-        # values start
-        problem, z, e, J = _finite_start(record, window, theta, start, equation_error=False)
-        z, n_iter, cost, J = _levenberg_marquardt(problem, z, e, J, max_iter)
+    z, n_iter, cost, J = _levenberg_marquardt(problem, z, e, J, max_iter)
     theta, S = problem.split(z)
     # a saturated reading the state agrees with is a row of zeros: no datum
     rows = J.shape[0] if sensor is None else int(np.count_nonzero(np.any(J != 0, axis=1)))
@@ -405,7 +390,7 @@ MAX_JACOBIAN = 2 ** 27
 RUNAWAY_SPANS = 100.0
 
 
-def _finite_start(record, window, theta, start, equation_error=True):
+def _finite_start(record, window, theta, start):
     """The multiple-shooting problem and its starting point, with windows the physics survives.
 
     Multiple shooting bounds how far a wrong model can run from the data by
@@ -431,9 +416,6 @@ def _finite_start(record, window, theta, start, equation_error=True):
         The user's (or the previous estimate's) unconstrained parameters.
     start : PhysicsEstimate or None
         A previous estimate to start from (see :func:`estimate_physics`).
-    equation_error : bool, default=True
-        Whether the equation-error parameters are a candidate start (where
-        every state is measured and ``start`` is None).
 
     Returns
     -------
@@ -450,7 +432,7 @@ def _finite_start(record, window, theta, start, equation_error=True):
     while True:
         problem = _Problem(record, window)
         candidates = [theta]
-        if record.params and full and start is None and equation_error:
+        if record.params and full and start is None:
             if first_guess is None:
                 first_guess = _equation_error_start(problem, sequences, theta)
             candidates.insert(0, first_guess)

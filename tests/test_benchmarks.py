@@ -54,30 +54,3 @@ def test_the_pump_curve_four_tank_loses_its_closed_form_flow_and_no_more():
     np.testing.assert_allclose(lost, 0.3 * ((V - 2.5) ** 2).sum(axis=1), rtol=1e-12)
     mid = np.full((8, 2), 2.5)
     np.testing.assert_allclose(truth.rhs(h, mid), plant.rhs(h, mid), rtol=0, atol=0)
-
-
-def test_the_error_term_is_estimated_where_the_equation_error_start_shuts_an_outlet():
-    # with 1% noise the one-step (equation-error) start of the pump-curve
-    # four-tank with its error term put a1 at 1e-34 cm^2, the term's h1
-    # coefficient draining the tank instead: a1 then acts on nothing, the
-    # estimate raised "does not depend on its trainable parameter 'a1'", and
-    # the candidate was not offered; the given values start it instead
-    import warnings
-
-    from sklearn_piesn import HybridESNRegressor
-    from sklearn_piesn.datasets import make_four_tank
-
-    bench_linear_error = pytest.importorskip("bench_linear_error")
-    # the benchmark's record (its inputs are drawn for all of its steps)
-    d = make_four_tank(plant=bench_linear_error.FourTankWithPumpCurve(), n_train=800, n_val=0,
-                       n_colloc=2000, n_test=2000, noise=0.01, random_state=1)
-    est = HybridESNRegressor(40, washout=50, random_state=1, input_range=d.input_range,
-                             output_range=d.output_range,
-                             residual=bench_linear_error.FourTank().residual(
-                                 d.dt, estimate=("a1", "a2")))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        est.fit(d.U_train, d.Y_train)
-    assert est.error_term_residual_ is not None
-    values = est.error_term_residual_.parameter_values()
-    assert 0.01 < values["a1"] < 1.0 and np.all(np.isfinite(list(values.values())))
