@@ -77,8 +77,8 @@ def linear_error_run(task):
     cfg = MISMATCH_PLANTS[name]
     sizes = _sizes(cfg, "full")
     seed, noise = task["seed"], task["noise"]
-    truth = cfg["missing"]() if truth is None else truth()
-    data = cfg["make"](plant=truth, random_state=seed, noise=noise, **sizes)
+    true_plant = cfg["missing"]() if truth is None else truth()
+    data = cfg["make"](plant=true_plant, random_state=seed, noise=noise, **sizes)
     nt, nf = sizes["n_train"], sizes["n_colloc"]
     U, Y = data.U, data.Y
     truth = data.Y_true[nt + nf:]

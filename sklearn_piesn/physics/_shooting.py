@@ -135,9 +135,11 @@ class _Problem:
         self.next_of_links = [k + 1 for k in self.links]
         self.A_inv, self.updates = None, 1
         self.t_idx, self.k_idx = np.nonzero(mask)
-        self._module = copy.deepcopy(residual) if params else None
         self._fast = _numpy_view(residual) is not None
         self._coordinates = _plant_coordinates(residual, params) if self._fast else None
+        # the module is only stepped through where the plant cannot be set directly
+        self._module = (copy.deepcopy(residual) if params and self._coordinates is None
+                        else None)
 
     # -- the residual at given parameters, as a numpy function
     def function(self, theta):

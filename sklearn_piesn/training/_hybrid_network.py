@@ -439,8 +439,8 @@ def _distinct_rows(key):
     seen, first = {}, []
     inverse = np.empty(len(key), dtype=int)
     for i, row in enumerate(np.ascontiguousarray(key)):
-        inverse[i] = seen.setdefault(row.tobytes(), len(first))
-        if inverse[i] == len(first):
+        j = inverse[i] = seen.setdefault(row.tobytes(), len(first))
+        if j == len(first):  # a row not seen before
             first.append(i)
     return np.asarray(first, dtype=int), inverse
 
