@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .physics._shooting import ShootingRecord, _Problem
+from .physics._shooting import BATCH_FLOATS, ShootingRecord, _Problem, parameter_steps
 from .exceptions import IdentifiabilityWarning
 from ._warn import user_stacklevel
 
@@ -162,12 +162,23 @@ def _equation_error_start(problem, sequences, theta0, max_iter=20):
             r = (problem.function(th)(Xn, X, U) * w).reshape(-1)
             if not jac:
                 return r, None
+            steps = parameter_steps(th)
+            rows = range(len(th))
+            batch = (problem.perturbed_function(th, steps, rows, X, U)
+                     if len(th) * Xn.size <= BATCH_FLOATS else None)
+            if batch is not None:  # every perturbation at once
+                # each perturbation's rows in full, as its own plant gets them
+                # (a broadcast operand takes another matrix product's path)
+                R = (batch(*[np.broadcast_to(A, (len(th),) + A.shape).copy()
+                             for A in (Xn, X, U)]) * w).reshape(len(th), -1)
+                # C order, as the column stack below is (the products with
+                # J then round alike)
+                return r, np.ascontiguousarray(((R - r) / steps[:, None]).T)
             cols = []
-            for j in range(len(th)):
-                step = 1e-6 * max(1.0, abs(th[j]))
+            for j in rows:
                 t = th.copy()
-                t[j] += step
-                cols.append(((problem.function(t)(Xn, X, U) * w).reshape(-1) - r) / step)
+                t[j] += steps[j]
+                cols.append(((problem.function(t)(Xn, X, U) * w).reshape(-1) - r) / steps[j])
         return r, np.column_stack(cols)
 
     r, J = evaluate(theta, True)

@@ -17,7 +17,7 @@ from sklearn_piesn._rollout import for_solving, plant_step, solve_forward
 from sklearn_piesn.datasets import aprbs, make_four_tank
 from sklearn_piesn.exceptions import IdentifiabilityWarning
 from sklearn_piesn.model_selection import ContiguousSplit
-from sklearn_piesn.systems import FourTank, ODEPlant, namespace
+from sklearn_piesn.systems import FourTank, ODEPlant, Plant, namespace
 
 DT = 0.1
 
@@ -99,6 +99,85 @@ def test_start_of_lowest_finite_cost_is_taken(tank):
     assert_array_equal(z[:1], true)
     e = problem.residual_vector(z)  # prepared at the chosen start
     assert np.all(np.isfinite(e))
+
+
+def _shooting_problem(residual, U, Y, window=20):
+    from sklearn_piesn._estimation import _Problem, trainable_parameters
+    from sklearn_piesn.physics._shooting import ShootingRecord
+
+    params = trainable_parameters(residual)
+    scale = Y.max(0) - Y.min(0)
+    record = ShootingRecord(residual, [(U, Y)], np.arange(Y.shape[1]), Y.shape[1], scale,
+                            params, 1e-3 * scale, torch.float64, torch.device("cpu"))
+    theta = np.concatenate([p.detach().numpy().reshape(-1) for _, p in params])
+    theta = theta + 0.01 * np.random.default_rng(0).standard_normal(len(theta))
+    problem = _Problem(record, window)
+    S0 = np.array([Y[w.start] for w in problem.windows])
+    problem.prepare(theta, S0[:1])
+    return problem, theta, np.concatenate([theta, (S0 / scale).reshape(-1)])
+
+
+@pytest.mark.parametrize("plant_name", ["four-tank", "vdp-forced", "esp"])
+def test_the_jacobians_parameters_stepped_as_one_batch_agree_with_one_plant_each(plant_name):
+    # the multiple shooting's parameter columns: every perturbed plant stepped
+    # at once (parameters as columns of a batch) against one rollout per
+    # parameter; the plants with their linear error term (30 parameters on
+    # the four-tank), whose coefficients fold into a batch of matrices
+    from sklearn_piesn._estimation import _equation_error_start
+    from sklearn_piesn._experiments._greybox import MISMATCH_PLANTS
+    from sklearn_piesn.training._hybrid_error_term import _extended
+
+    cfg = MISMATCH_PLANTS[plant_name]
+    d = cfg["make"](plant=cfg["missing"](), random_state=0, **cfg["sizes"])
+    U, Y = d.U[:300], d.Y[:300]
+    residual, names = _extended(
+        cfg["plant"]().residual(d.dt, estimate=tuple(cfg["missing_estimate"])),
+        np.array([Y.min(0), Y.max(0)]), np.array([U.min(0), U.max(0)]), True,
+        np.arange(Y.shape[1]))
+    assert len(names) >= 6
+    out = []
+    for broadcasts in (None, False):  # None: tested, then batched; False: one plant each
+        problem, theta, z = _shooting_problem(residual, U, Y)
+        problem._broadcasts = broadcasts
+        e, J = problem.jacobian(z)
+        start = _equation_error_start(problem, [(U, Y)], theta, max_iter=3)
+        out.append((e, J, start, problem._broadcasts))
+    (e1, J1, g1, used), (e2, J2, g2, _) = out
+    assert used is True  # the batch was taken
+    assert_array_equal(e1, e2)
+    # the same floating-point operations row by row: equal up to the rounding
+    # of the matrix products, which forward differences divide by their step
+    assert_allclose(J1, J2, rtol=1e-7, atol=1e-9 * np.abs(J2).max())
+    assert_allclose(g1, g2, rtol=1e-6, atol=1e-9)
+
+
+class _FloatGain(Plant):
+    """A tank whose equation reads its gain as a float: a batch of plants cannot broadcast."""
+
+    state_names, state_units = ("h",), ("m",)
+    input_names, input_units = ("q",), ("m/s",)
+    state_bounds = np.array([[0.0], [10.0]])
+    input_bounds = np.array([[0.0], [1.0]])
+
+    def __init__(self, k=0.5):
+        self.k = k
+
+    def rhs(self, y, u):
+        return u - float(self.k) * y
+
+
+def test_a_plant_that_does_not_broadcast_its_parameters_is_stepped_one_plant_each():
+    plant = _FloatGain(k=0.3)
+    U = aprbs(400, 0.0, 1.0, 10, 30, random_state=0)
+    Y = plant.simulate(U, y0=[0.5], dt=DT, method="euler")
+    problem, theta, z = _shooting_problem(_FloatGain(k=0.5).residual(DT, estimate="k"), U, Y)
+    e, J = problem.jacobian(z)
+    assert problem._broadcasts is False  # tested once, then stepped one by one
+    problem._broadcasts = None
+    assert problem.perturbed_function(theta, np.full(1, 1e-6), range(1), Y, U) is None
+    fit = estimate_physics(_FloatGain(k=0.5).residual(DT, estimate="k"), [(U, Y)], [0], 1,
+                           np.ones(1))
+    assert fit.parameters["k"].value == pytest.approx(0.3, rel=1e-6)
 
 
 def test_passed_module_is_unchanged_and_the_fitted_copy_is_residual_(tank):

@@ -22,7 +22,10 @@ import numpy as np
 
 from .._rollout import chord_matrix, numpy_backend, numpy_view as _numpy_view
 
-__all__ = ["ShootingRecord", "_Problem"]
+__all__ = ["ShootingRecord", "_Problem", "parameter_steps"]
+
+#: Most floats one batch of the Jacobian's parameter rollouts holds (256 MB).
+BATCH_FLOATS = 2 ** 25
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: equality would be ambiguous
@@ -137,6 +140,7 @@ class _Problem:
         self.t_idx, self.k_idx = np.nonzero(mask)
         self._fast = _numpy_view(residual) is not None
         self._coordinates = _plant_coordinates(residual, params) if self._fast else None
+        self._broadcasts = None  # whether a batch of plants steps as one (tested once)
         # the module is only stepped through where the plant cannot be set directly
         self._module = (copy.deepcopy(residual) if params and self._coordinates is None
                         else None)
@@ -177,6 +181,61 @@ class _Problem:
         if fast is not None:
             return fast
         return _as_numpy(copy.deepcopy(self._module), "torch", self.dtype, self.device)
+
+    def _parameter_batches(self):
+        """The parameters in groups whose rollouts together stay below :data:`BATCH_FLOATS`."""
+        per = (self.L + 1) * self.K * self.n
+        size = max(1, min(self.n_theta, BATCH_FLOATS // max(per, 1)))
+        return [range(a, min(a + size, self.n_theta)) for a in range(0, self.n_theta, size)]
+
+    def perturbed_function(self, theta, steps, rows, x, u):
+        """``F`` at ``theta + steps[j] e_j`` for each ``j`` in ``rows``, batched, or None.
+
+        A batch of plants (:meth:`~sklearn_piesn.systems.PlantResidual.plant_at`
+        with arrays): with states of shape ``(len(rows), ..., n)`` (or
+        broadcasting to it) row ``r`` of the result is ``F`` at the ``r``-th
+        perturbation.  On the problem's first call the batch is compared
+        with one plant per parameter at the states ``x`` and inputs ``u``
+        (rows of them); a plant whose
+        equations do not broadcast so (a branch on a parameter's value, a
+        parameter put into an array) gives None from then on, and the
+        caller steps one plant per parameter.
+        """
+        if self._coordinates is None or self._broadcasts is False or not len(rows):
+            return None
+        from ..systems import StepResidual
+
+        names, frozen = self._coordinates
+        values = dict(zip(names, theta.tolist()))
+        batch = {name: np.full(len(rows), values[name]) for name in names}
+        for r, j in enumerate(rows):
+            batch[names[j]][r] += steps[j]
+        residual = self.residual
+        f = StepResidual(residual.plant_at({**frozen, **batch}), residual.dt, residual.scheme)
+        if self._broadcasts is None:
+            self._broadcasts = self._batch_agrees(f, theta, steps, rows, x, u)
+            if not self._broadcasts:
+                return None
+        return f
+
+    def _batch_agrees(self, f, theta, steps, rows, x, u):
+        """Whether ``f`` gives each perturbation's ``F`` at ``(x, u)`` as one plant per parameter does."""
+        try:
+            with np.errstate(all="ignore"):
+                batch = np.asarray(f(x, x, u))
+        except Exception:  # noqa: BLE001 - any failure means: step them one by one
+            return False
+        if batch.shape != (len(rows),) + x.shape:
+            return False
+        for r, j in enumerate(rows):
+            th = theta.copy()
+            th[j] += steps[j]
+            with np.errstate(all="ignore"):
+                one = self.function(th)(x, x, u)
+            if not np.allclose(batch[r], one, rtol=1e-10, atol=1e-12 * float(np.max(self.scale)),
+                               equal_nan=True):
+                return False
+        return True
 
     def prepare(self, theta, S):
         """Chord matrix and updates per step at the current point."""
@@ -244,13 +303,21 @@ class _Problem:
         X = X_all[:, :K]
         e, active = self._errors(X, S)
         dX = (X_all[:, K:].reshape(self.L + 1, n, K, n) - X[:, None]) / h  # (t, i, k, state)
+        steps = parameter_steps(theta)
         cols = []
-        for j in range(self.n_theta):
-            step = 1e-6 * max(1.0, abs(theta[j]))
-            th = theta.copy()
-            th[j] += step
-            Xj = self.simulate(self.function(th), S)
-            cols.append(self._error_derivative((Xj - X) / step, active))
+        for rows in self._parameter_batches():
+            batch = self.perturbed_function(theta, steps, rows, S, self.U_w[0])
+            if batch is None:  # one rollout per parameter
+                for j in rows:
+                    th = theta.copy()
+                    th[j] += steps[j]
+                    Xj = self.simulate(self.function(th), S)
+                    cols.append(self._error_derivative((Xj - X) / steps[j], active))
+                continue
+            X_b = self.simulate(batch, np.broadcast_to(S, (len(rows),) + S.shape),
+                                self.U_w[:, None])
+            cols += [self._error_derivative((X_b[:, r] - X) / steps[j], active)
+                     for r, j in enumerate(rows)]
         state_cols = self._state_jacobian(dX, active)
         J = np.column_stack(cols + [state_cols]) if cols else state_cols
         return e, J
@@ -285,6 +352,11 @@ class _Problem:
             J[rows_r, k * n:(k + 1) * n] = dX[self.L, :, k].T / self.sig_c[:, None]
             J[rows_r, (k + 1) * n:(k + 2) * n] -= diag
         return J
+
+
+def parameter_steps(theta):
+    """The forward-difference step of each unconstrained parameter: ``1e-6 max(1, |theta|)``."""
+    return 1e-6 * np.maximum(1.0, np.abs(theta))
 
 
 def _plant_coordinates(residual, params):

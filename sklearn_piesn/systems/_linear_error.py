@@ -184,16 +184,37 @@ class _Term(NamedTuple):
         centre = np.concatenate([s_hi + s_lo, u_hi + u_lo]) / 2
         span = s_hi - s_lo
         E = [getattr(plant, n) for n in names]
+        E_m = _coefficient_matrix(E, n_s)
         matrix = None
-        if all(isinstance(e, float) for e in E):
+        if E_m is not None:
             # span_i (sum_j e_ij (x_j - c_j) / h_j + e_i1) = A x + b; a column
             # without a span (held constant) contributes nothing
-            E_m = np.array(E).reshape(n_s, -1)
             inv = np.divide(1.0, half, out=np.zeros_like(half), where=half > 0)
-            A = span[:, None] * E_m[:, :-1] * inv
-            b = span * E_m[:, -1] - A @ centre
-            matrix = (np.ascontiguousarray(A[:, :n_s].T), np.ascontiguousarray(A[:, n_s:].T), b)
+            A = span[:, None] * E_m[..., :-1] * inv
+            b = span * E_m[..., -1] - A @ centre
+            A_s, A_u = np.swapaxes(A[..., :n_s], -1, -2), np.swapaxes(A[..., n_s:], -1, -2)
+            matrix = (np.ascontiguousarray(A_s), np.ascontiguousarray(A_u),
+                      b if b.ndim == 1 else b[:, None, :])
         return cls(E, matrix, centre, half, span)
+
+
+def _coefficient_matrix(E, n_s):
+    """The coefficients as a float matrix (n_s, width), or None where one is a tensor or symbol.
+
+    A batch of plants (:meth:`~sklearn_piesn.systems.PlantResidual.plant_at`
+    with arrays: coefficients of shape ``(P, 1)`` beside plain floats) gives
+    ``(P, n_s, width)``.
+    """
+    if all(isinstance(e, float) for e in E):
+        return np.array(E).reshape(n_s, -1)
+    shapes = {e.shape for e in E if isinstance(e, np.ndarray)}
+    if len(shapes) != 1 or not all(isinstance(e, (float, np.ndarray)) for e in E):
+        return None
+    (shape,) = shapes
+    if len(shape) != 2 or shape[1] != 1:
+        return None
+    columns = [np.broadcast_to(np.asarray(e, dtype=float), shape)[:, 0] for e in E]
+    return np.stack(columns, axis=-1).reshape(shape[0], n_s, -1)
 
 
 def _term_by_term(f, y, u, E, centre, half, span, xp):

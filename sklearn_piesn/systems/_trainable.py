@@ -8,6 +8,7 @@ import copy
 import math
 import numbers
 
+import numpy as np
 import torch
 
 from .._backend import is_tensor
@@ -329,9 +330,14 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
 
         Parameters
         ----------
-        unconstrained : dict of str to float
+        unconstrained : dict of str to float or 1-D ndarray
             The coordinate ``z`` of some of the estimated parameters; the
-            others keep the plant's values as given.
+            others keep the plant's values as given.  An array of ``P``
+            coordinates sets its parameter to a column of shape ``(P, 1)``:
+            a batch of ``P`` plants, which broadcasts against states of
+            shape ``(P, n_rows, n_states)`` wherever the plant's equations
+            are written element by element (the multiple shooting's
+            Jacobian steps every parameter's perturbation so at once).
 
         Returns
         -------
@@ -346,10 +352,18 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
         >>> residual = FourTank().residual(1.0, estimate="gamma1", bounds={"gamma1": (0.0, 1.0)})
         >>> residual.plant_at({"gamma1": 0.0}).gamma1
         0.5
+        >>> residual.plant_at({"gamma1": [0.0, 100.0]}).gamma1
+        array([[0.5],
+               [1. ]])
         """
         plant = copy.copy(self.plant)
         for name, z in unconstrained.items():
-            setattr(plant, name, float(_to_physical(float(z), *self.bounds[name])))
+            lo, hi = self.bounds[name]
+            if np.ndim(z):
+                value = np.array([_to_physical(float(v), lo, hi) for v in np.ravel(z)])[:, None]
+            else:
+                value = float(_to_physical(float(z), lo, hi))
+            setattr(plant, name, value)
         return plant
 
     def _plant_with_tensors(self):
