@@ -26,11 +26,11 @@ from .training._hybrid_fit import (
     esn_network,
     esn_readout,
     fit_readout,
-    make_step,
     reconstruct,
     saturated_steps,
     score_candidates,
     split_record,
+    steps_of,
     unvalidated_choice,
 )
 from .training._hybrid_error_term import error_term_fits
@@ -400,8 +400,7 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                               size=(self.n_reservoir, n))
         self.W_out_ = esn_readout(esn, settings, U_seq, Y_seq, rng)
 
-        def step_of(residual):
-            return make_step(residual, U_seq, full.states, scale)
+        step_of = steps_of(U_seq, full.states, scale)
 
         def build(variant, residual):
             return HybridNetwork(variant, self._reservoir, W_p, step_of(residual), obs,

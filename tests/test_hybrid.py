@@ -291,6 +291,19 @@ def test_a_missing_term_is_learned_beyond_both_baselines():
     assert_allclose(c.prediction, P)
 
 
+def test_a_fit_builds_one_physics_step_per_residual(monkeypatch):
+    # the folds, probes and refit share each residual's step (and its
+    # compiled form); a step per network was built 21 times for these 3
+    made = []
+    make = PhysicsStep.of
+    monkeypatch.setattr(PhysicsStep, "of",
+                        lambda residual, *a: made.append(residual) or make(residual, *a))
+    d = _leaky_tank()
+    est = _fit(d, residual=FourTank().residual(1.0, estimate=("a1",)), error_term=None)
+    assert est.model_choice_.winner.kind == "hybrid"  # the refit stepped a residual too
+    assert len(made) == len({id(r) for r in made}) >= 2
+
+
 def test_hidden_states_are_stepped_by_the_physics():
     d = _leaky_tank(observed=("h1", "h2"))
     est = _fit(d, observed_states=[0, 1], residual=FourTank().residual(1.0))

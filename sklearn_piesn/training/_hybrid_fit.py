@@ -37,8 +37,8 @@ from ._rule import (LINEAR_ERROR, MIN_HELD_OUT, CandidateScore, ModelChoice, cho
 
 __all__ = ["HybridSettings", "HybridData", "PhysicsFit", "Split", "split_record",
            "reconstruct", "score_candidates", "fit_readout", "esn_network",
-           "esn_readout", "make_step", "unvalidated_choice", "choose_start", "head_starts",
-           "RecordRows", "collocation_rows", "measured_rows", "saturated_steps"]
+           "esn_readout", "make_step", "steps_of", "unvalidated_choice", "choose_start",
+           "head_starts", "RecordRows", "collocation_rows", "measured_rows", "saturated_steps"]
 
 #: Ridge factors of the readouts the rule tries (``correction_ridge="auto"``):
 #: the best ridge of a correction spans 10^4 between clean and noisy data, and
@@ -725,4 +725,24 @@ def unvalidated_choice(settings):
 def make_step(residual, U_seq, S_seq, scale):
     """The :class:`PhysicsStep` of a residual, linearised at the record's first row."""
     return PhysicsStep.of(residual, S_seq[0][0], U_seq[0][0], scale)
+
+
+def steps_of(U_seq, S_seq, scale):
+    """``step_of(residual)``: :func:`make_step`, once per residual for a whole fit.
+
+    The rule's folds, their probes and the winner's refit step the same few
+    residuals; one step each is linearised once and compiled once
+    (:mod:`~sklearn_piesn.physics._compiled`), where a new step per network
+    paid its numpy warm-up and its compilation again (24 steps of 5
+    residuals in the four-tank speed benchmark's fit, a seventh of it).
+    """
+    steps = {}
+
+    def step_of(residual):
+        # the residual is kept with its step, so that its id is not reused
+        if id(residual) not in steps:
+            steps[id(residual)] = residual, make_step(residual, U_seq, S_seq, scale)
+        return steps[id(residual)][1]
+
+    return step_of
 
