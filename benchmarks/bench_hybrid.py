@@ -150,19 +150,26 @@ def speed(args):
               random_state=0)
     residual = cfg["plant"]().residual(data.dt, estimate=("a1", "a2"))
     repeats = 1 if args.quick else 5
-    print("\n2. Speed (one BLAS thread, median of "
-          f"{repeats}): fit, four-tank N_x 400, 800 steps, 2000 collocation, a1 and a2 "
-          "estimated, the leak missing")
+    pairs = 1 if args.quick else 7
+    print(f"\n2. Speed (one BLAS thread, {pairs} fits of each, taken in turn): fit, "
+          "four-tank N_x 400, 800 steps, 2000 collocation, a1 and a2 estimated, the leak "
+          "missing")
     with warnings.catch_warnings(), threadpool_limits(1):
         warnings.simplefilter("ignore")
-        fits = {}
-        for name, cls in (("PI-ESN-a", PhysicsInformedESNRegressor),
-                          ("hybrid", HybridESNRegressor)):
-            fits[name] = _median_time(lambda cls=cls: cls(**kw, residual=residual).fit(
-                data.U[:nt], data.Y[:nt], u_colloc=[data.u_colloc]), repeats)
-            print(f"  {name:<9} fit {fits[name]:.2f} s")
-        print(f"  hybrid / PI-ESN-a: {fits['hybrid'] / fits['PI-ESN-a']:.2f} "
-              "(target <= 1)")
+        # in turn, so that a slower spell of the machine falls on both
+        times = {"PI-ESN-a": [], "hybrid": []}
+        for _ in range(pairs):
+            for name, cls in (("PI-ESN-a", PhysicsInformedESNRegressor),
+                              ("hybrid", HybridESNRegressor)):
+                times[name].append(_median_time(lambda cls=cls: cls(
+                    **kw, residual=residual).fit(data.U[:nt], data.Y[:nt],
+                                                 u_colloc=[data.u_colloc]), 1))
+        for name, t in times.items():
+            print(f"  {name:<9} fit median {np.median(t):.2f} s (fastest {min(t):.2f} s)")
+        ratios = np.array(times["hybrid"]) / np.array(times["PI-ESN-a"])
+        print(f"  hybrid / PI-ESN-a: median of the pairs' ratios {np.median(ratios):.2f}, "
+              f"of the medians {np.median(times['hybrid']) / np.median(times['PI-ESN-a']):.2f}"
+              " (target <= 1)")
         print("\n   free run per step (us), the hybrid's own winner; batch of 100 "
               "scenarios of 500 steps")
         print(f"  {'plant':<11} {'N_x':>4} {'ESN':>9} {'hybrid':>9} {'ratio':>6} "
