@@ -118,7 +118,8 @@ def _shooting_problem(residual, U, Y, window=20):
 
 
 @pytest.mark.parametrize("plant_name", ["four-tank", "vdp-forced", "esp"])
-def test_the_jacobians_parameters_stepped_as_one_batch_agree_with_one_plant_each(plant_name):
+def test_the_jacobians_parameters_stepped_as_one_batch_agree_with_one_plant_each(plant_name,
+                                                                                 monkeypatch):
     # the multiple shooting's parameter columns: every perturbed plant stepped
     # at once (parameters as columns of a batch) against one rollout per
     # parameter; the plants with their linear error term (30 parameters on
@@ -135,20 +136,30 @@ def test_the_jacobians_parameters_stepped_as_one_batch_agree_with_one_plant_each
         np.array([Y.min(0), Y.max(0)]), np.array([U.min(0), U.max(0)]), True,
         np.arange(Y.shape[1]))
     assert len(names) >= 6
+    from sklearn_piesn.physics import _shooting
+
     out = []
-    for broadcasts in (None, False):  # None: tested, then batched; False: one plant each
+    # None: tested, then batched (all parameters at once, then in batches of
+    # 4: a long record's rollouts are split); False: one plant each
+    for broadcasts, batch in ((None, None), (None, 4), (False, None)):
         problem, theta, z = _shooting_problem(residual, U, Y)
+        if batch:
+            per = (problem.L + 1) * problem.K * problem.n
+            monkeypatch.setattr(_shooting, "BATCH_FLOATS", batch * per)
+            assert len(problem._parameter_batches()) == -(-problem.n_theta // batch)
         problem._broadcasts = broadcasts
         e, J = problem.jacobian(z)
         start = _equation_error_start(problem, [(U, Y)], theta, max_iter=3)
         out.append((e, J, start, problem._broadcasts))
-    (e1, J1, g1, used), (e2, J2, g2, _) = out
-    assert used is True  # the batch was taken
-    assert_array_equal(e1, e2)
-    # the same floating-point operations row by row: equal up to the rounding
-    # of the matrix products, which forward differences divide by their step
-    assert_allclose(J1, J2, rtol=1e-7, atol=1e-9 * np.abs(J2).max())
-    assert_allclose(g1, g2, rtol=1e-6, atol=1e-9)
+        monkeypatch.undo()
+    e2, J2, g2, _ = out[-1]
+    for e1, J1, g1, used in out[:2]:
+        assert used is True  # the batch was taken
+        assert_array_equal(e1, e2)
+        # the same floating-point operations row by row: equal up to the rounding
+        # of the matrix products, which forward differences divide by their step
+        assert_allclose(J1, J2, rtol=1e-7, atol=1e-9 * np.abs(J2).max())
+        assert_allclose(g1, g2, rtol=1e-6, atol=1e-9)
 
 
 class _FloatGain(Plant):

@@ -24,8 +24,9 @@ from .._rollout import chord_matrix, numpy_backend, numpy_view as _numpy_view
 
 __all__ = ["ShootingRecord", "_Problem", "parameter_steps"]
 
-#: Most floats one batch of the Jacobian's parameter rollouts holds (256 MB).
-BATCH_FLOATS = 2 ** 25
+#: Most floats one batch of the Jacobian's parameter rollouts holds (64 MB;
+#: the plant's equations make a few temporaries of that size per step).
+BATCH_FLOATS = 2 ** 23
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: equality would be ambiguous
