@@ -43,11 +43,12 @@ import copy
 import numbers
 import warnings
 from dataclasses import dataclass, field
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
-from .physics._shooting import BATCH_FLOATS, ShootingRecord, _Problem, parameter_steps
+from .physics._shooting import ShootingRecord, _Problem, parameter_batches, parameter_steps
 from .exceptions import IdentifiabilityWarning
 from ._warn import user_stacklevel
 
@@ -142,6 +143,23 @@ def noise_level(Y, span, saturated=None):
     return np.maximum(mad / np.sqrt(6.0), floor)
 
 
+#: Floats per parameter of the equation-error start's batch, in units of the
+#: transitions' states: the two states broadcast, the residuals and the
+#: plant's temporaries (6.5 measured with tracemalloc on the four-tank with
+#: its error term).
+_COPIES = 8
+
+
+def _batched_residuals(f, Xn, X, U, P):
+    """``f`` at ``P`` copies of the transitions, as one plant per parameter gets them.
+
+    Full copies of the states, not broadcast views: a broadcast operand
+    takes another path through the matrix product, whose rounding differs.
+    """
+    return f(np.broadcast_to(Xn, (P,) + Xn.shape).copy(),
+             np.broadcast_to(X, (P,) + X.shape).copy(), U)
+
+
 def _equation_error_start(problem, sequences, theta0, max_iter=20):
     """Gauss-Newton on the one-step residual over measured transitions.
 
@@ -163,22 +181,17 @@ def _equation_error_start(problem, sequences, theta0, max_iter=20):
             if not jac:
                 return r, None
             steps = parameter_steps(th)
-            rows = range(len(th))
-            batch = (problem.perturbed_function(th, steps, rows, X, U)
-                     if len(th) * Xn.size <= BATCH_FLOATS else None)
-            if batch is not None:  # every perturbation at once
-                # each perturbation's rows in full, as its own plant gets them
-                # (a broadcast operand takes another matrix product's path)
-                R = (batch(*[np.broadcast_to(A, (len(th),) + A.shape).copy()
-                             for A in (Xn, X, U)]) * w).reshape(len(th), -1)
-                # C order, as the column stack below is (the products with
-                # J then round alike)
-                return r, np.ascontiguousarray(((R - r) / steps[:, None]).T)
             cols = []
-            for j in rows:
-                t = th.copy()
-                t[j] += steps[j]
-                cols.append(((problem.function(t)(Xn, X, U) * w).reshape(-1) - r) / steps[j])
+            for rows in parameter_batches(len(th), _COPIES * Xn.size):
+                R = problem.perturbed(th, steps, rows, X, U, partial(
+                    _batched_residuals, Xn=Xn, X=X, U=U, P=len(rows)))
+                if R is not None:
+                    cols += [((R[k] * w).reshape(-1) - r) / steps[j] for k, j in enumerate(rows)]
+                    continue
+                for j in rows:  # the plant does not broadcast: one plant per parameter
+                    t = th.copy()
+                    t[j] += steps[j]
+                    cols.append(((problem.function(t)(Xn, X, U) * w).reshape(-1) - r) / steps[j])
         return r, np.column_stack(cols)
 
     r, J = evaluate(theta, True)

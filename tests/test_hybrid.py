@@ -294,14 +294,17 @@ def test_a_missing_term_is_learned_beyond_both_baselines():
 def test_a_fit_builds_one_physics_step_per_residual(monkeypatch):
     # the folds, probes and refit share each residual's step (and its
     # compiled form); a step per network was built 21 times for these 3
+    from sklearn_piesn.training import _hybrid_fit
+
     made = []
-    make = PhysicsStep.of
-    monkeypatch.setattr(PhysicsStep, "of",
+    make = _hybrid_fit.make_step
+    monkeypatch.setattr(_hybrid_fit, "make_step",
                         lambda residual, *a: made.append(residual) or make(residual, *a))
     d = _leaky_tank()
     est = _fit(d, residual=FourTank().residual(1.0, estimate=("a1",)), error_term=None)
     assert est.model_choice_.winner.kind == "hybrid"  # the refit stepped a residual too
-    assert len(made) == len({id(r) for r in made}) >= 2
+    # the user's, the heads' and the record's estimates
+    assert len(made) == len({id(r) for r in made}) == 3
 
 
 def test_hidden_states_are_stepped_by_the_physics():

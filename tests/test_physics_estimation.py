@@ -146,7 +146,8 @@ def test_the_jacobians_parameters_stepped_as_one_batch_agree_with_one_plant_each
         if batch:
             per = (problem.L + 1) * problem.K * problem.n
             monkeypatch.setattr(_shooting, "BATCH_FLOATS", batch * per)
-            assert len(problem._parameter_batches()) == -(-problem.n_theta // batch)
+            assert len(_shooting.parameter_batches(problem.n_theta, per)) == -(
+                -problem.n_theta // batch)
         problem._broadcasts = broadcasts
         e, J = problem.jacobian(z)
         start = _equation_error_start(problem, [(U, Y)], theta, max_iter=3)
@@ -177,6 +178,47 @@ class _FloatGain(Plant):
         return u - float(self.k) * y
 
 
+class _TwoTanks(Plant):
+    """Two tanks in series whose equations index rows as ``y[:, 0]``, ``u[:, 0]``.
+
+    :meth:`Plant.rhs` asks for ``y[..., 0]`` (the simulator steps 1-D
+    states); the 2-D spelling worked in the estimate with one plant per
+    parameter, and must still (the states of a batch of plants have a
+    leading axis, its inputs have not).
+    """
+
+    state_names, state_units = ("h1", "h2"), ("m", "m")
+    input_names, input_units = ("q",), ("m/s",)
+    state_bounds = np.array([[0.0, 0.0], [10.0, 10.0]])
+    input_bounds = np.array([[0.0], [1.0]])
+
+    def __init__(self, k1=0.4, k2=0.2, rows_2d=()):
+        self.k1, self.k2, self.rows_2d = k1, k2, rows_2d
+
+    def rhs(self, y, u):
+        h1, h2 = (y[:, 0], y[:, 1]) if "y" in self.rows_2d else (y[..., 0], y[..., 1])
+        q = u[:, 0] if "u" in self.rows_2d else u[..., 0]
+        return np.stack([q - self.k1 * h1, self.k1 * h1 - self.k2 * h2], axis=-1)
+
+
+@pytest.mark.parametrize("rows_2d", [(), ("u",), ("y", "u")])
+def test_a_plant_that_indexes_rows_in_2d_is_estimated_as_before(rows_2d):
+    U = aprbs(600, 0.0, 1.0, 10, 30, random_state=0)
+    Y = _TwoTanks().simulate(U, y0=[0.5, 0.5], dt=DT, method="euler")
+    wrong = _TwoTanks(k1=0.5, k2=0.3, rows_2d=rows_2d)
+    problem, theta, z = _shooting_problem(wrong.residual(DT, estimate=("k1", "k2")), U, Y)
+    e, J = problem.jacobian(z)
+    # u[:, 0] is the same column batched or not; y[:, 0] of a batch of
+    # states is a window, not a column: found out, and stepped one by one
+    assert problem._broadcasts is ("y" not in rows_2d)
+    problem._broadcasts = False
+    assert_allclose(J, problem.jacobian(z)[1], rtol=1e-7, atol=1e-9 * np.abs(J).max())
+    fit = estimate_physics(wrong.residual(DT, estimate=("k1", "k2")), [(U, Y)], [0, 1], 2,
+                           np.ones(2))
+    assert fit.parameters["k1"].value == pytest.approx(0.4, rel=1e-6)
+    assert fit.parameters["k2"].value == pytest.approx(0.2, rel=1e-6)
+
+
 def test_a_plant_that_does_not_broadcast_its_parameters_is_stepped_one_plant_each():
     plant = _FloatGain(k=0.3)
     U = aprbs(400, 0.0, 1.0, 10, 30, random_state=0)
@@ -185,7 +227,7 @@ def test_a_plant_that_does_not_broadcast_its_parameters_is_stepped_one_plant_eac
     e, J = problem.jacobian(z)
     assert problem._broadcasts is False  # tested once, then stepped one by one
     problem._broadcasts = None
-    assert problem.perturbed_function(theta, np.full(1, 1e-6), range(1), Y, U) is None
+    assert problem.perturbed(theta, np.full(1, 1e-6), range(1), Y, U, lambda f: 0.0) is None
     fit = estimate_physics(_FloatGain(k=0.5).residual(DT, estimate="k"), [(U, Y)], [0], 1,
                            np.ones(1))
     assert fit.parameters["k"].value == pytest.approx(0.3, rel=1e-6)

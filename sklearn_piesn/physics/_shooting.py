@@ -22,10 +22,9 @@ import numpy as np
 
 from .._rollout import chord_matrix, numpy_backend, numpy_view as _numpy_view
 
-__all__ = ["ShootingRecord", "_Problem", "parameter_steps"]
+__all__ = ["ShootingRecord", "_Problem", "parameter_batches", "parameter_steps"]
 
-#: Most floats one batch of the Jacobian's parameter rollouts holds (64 MB;
-#: the plant's equations make a few temporaries of that size per step).
+#: Most floats one batch of the Jacobian's parameter rollouts holds (64 MB).
 BATCH_FLOATS = 2 ** 23
 
 
@@ -94,7 +93,9 @@ class _Problem:
     but on the CPU it costs some fifty plain evaluations per operation, so
     the Jacobian is taken by forward differences of plain batched rollouts:
     one rollout with every window's start perturbed in each state component
-    at once (``(1 + n) K`` rows), and one per parameter.
+    at once (``(1 + n) K`` rows), and one with every parameter perturbed at
+    once (a batch of plants, :meth:`perturbed`) where the plant's equations
+    allow it, else one per parameter.
     """
 
     def __init__(self, record, window):
@@ -183,25 +184,35 @@ class _Problem:
             return fast
         return _as_numpy(copy.deepcopy(self._module), "torch", self.dtype, self.device)
 
-    def _parameter_batches(self):
-        """The parameters in groups whose rollouts together stay below :data:`BATCH_FLOATS`."""
-        per = (self.L + 1) * self.K * self.n
-        size = max(1, min(self.n_theta, BATCH_FLOATS // max(per, 1)))
-        return [range(a, min(a + size, self.n_theta)) for a in range(0, self.n_theta, size)]
+    def perturbed(self, theta, steps, rows, x, u, evaluate):
+        """``evaluate(F)`` with ``F`` the residual at every perturbation of ``rows`` at once, or None.
 
-    def perturbed_function(self, theta, steps, rows, x, u):
-        """``F`` at ``theta + steps[j] e_j`` for each ``j`` in ``rows``, batched, or None.
-
-        A batch of plants (:meth:`~sklearn_piesn.systems.PlantResidual.plant_at`
-        with arrays): with states of shape ``(len(rows), ..., n)`` (or
-        broadcasting to it) row ``r`` of the result is ``F`` at the ``r``-th
-        perturbation.  On the problem's first call the batch is compared
-        with one plant per parameter at the states ``x`` and inputs ``u``
-        (rows of them); a plant whose
-        equations do not broadcast so (a branch on a parameter's value, a
-        parameter put into an array) gives None from then on, and the
-        caller steps one plant per parameter.
+        ``F`` is a batch of plants
+        (:meth:`~sklearn_piesn.systems.PlantResidual.plant_at` with arrays):
+        called with states of shape ``(P, N, n)`` and inputs of shape ``(N,
+        m)``, ``P = len(rows)``, its row ``r`` is the residual at ``theta +
+        steps[j] e_j``, ``j = rows[r]``.  On the problem's first call the
+        batch is compared, at the states ``x`` (N, n) and inputs ``u`` (N,
+        m) broadcast so, with one plant per parameter.  A plant whose
+        equations do not broadcast so (one that reads a parameter with
+        ``float()``, branches on its value, puts it into an array, or indexes
+        rows with ``y[:, 0]`` instead of ``y[..., 0]``), or whose ``evaluate``
+        raises, gives None from then on, and the caller steps one plant per
+        parameter.  What one point cannot show, a plant's equations must
+        keep: each row of the result depends on that row of the arguments
+        alone (as :meth:`~sklearn_piesn.systems.Plant.rhs` asks).
         """
+        f = self._perturbed_function(theta, steps, rows, x, u)
+        if f is None:
+            return None
+        try:
+            with np.errstate(all="ignore"):
+                return evaluate(f)
+        except Exception:  # noqa: BLE001 - the loop steps them (and raises what is real)
+            self._broadcasts = False
+            return None
+
+    def _perturbed_function(self, theta, steps, rows, x, u):
         if self._coordinates is None or self._broadcasts is False or not len(rows):
             return None
         from ..systems import StepResidual
@@ -220,21 +231,28 @@ class _Problem:
         return f
 
     def _batch_agrees(self, f, theta, steps, rows, x, u):
-        """Whether ``f`` gives each perturbation's ``F`` at ``(x, u)`` as one plant per parameter does."""
+        """Whether ``f`` gives each perturbation's ``F`` at ``(x, u)`` as one plant per parameter does.
+
+        At the shapes the callers use: the states with a leading batch axis,
+        the inputs without.
+        """
+        x_b = np.broadcast_to(x, (len(rows),) + x.shape)
         try:
             with np.errstate(all="ignore"):
-                batch = np.asarray(f(x, x, u))
+                batch = np.asarray(f(x_b, x_b, u))
         except Exception:  # noqa: BLE001 - any failure means: step them one by one
             return False
-        if batch.shape != (len(rows),) + x.shape:
+        if batch.shape != x_b.shape:
             return False
         for r, j in enumerate(rows):
             th = theta.copy()
             th[j] += steps[j]
             with np.errstate(all="ignore"):
                 one = self.function(th)(x, x, u)
-            if not np.allclose(batch[r], one, rtol=1e-10, atol=1e-12 * float(np.max(self.scale)),
-                               equal_nan=True):
+            # a point where the plant is not finite tests nothing
+            if not np.isfinite(one).any() or not np.allclose(
+                    batch[r], one, rtol=1e-10, atol=1e-12 * float(np.max(self.scale)),
+                    equal_nan=True):
                 return False
         return True
 
@@ -306,19 +324,19 @@ class _Problem:
         dX = (X_all[:, K:].reshape(self.L + 1, n, K, n) - X[:, None]) / h  # (t, i, k, state)
         steps = parameter_steps(theta)
         cols = []
-        for rows in self._parameter_batches():
-            batch = self.perturbed_function(theta, steps, rows, S, self.U_w[0])
-            if batch is None:  # one rollout per parameter
-                for j in rows:
-                    th = theta.copy()
-                    th[j] += steps[j]
-                    Xj = self.simulate(self.function(th), S)
-                    cols.append(self._error_derivative((Xj - X) / steps[j], active))
+        per = (self.L + 1) * self.K * self.n
+        for rows in parameter_batches(self.n_theta, per):
+            X_b = self.perturbed(theta, steps, rows, S, self.U_w[0], lambda batch, P=len(rows):
+                                 self.simulate(batch, np.broadcast_to(S, (P,) + S.shape)))
+            if X_b is not None:
+                cols += [self._error_derivative((X_b[:, r] - X) / steps[j], active)
+                         for r, j in enumerate(rows)]
                 continue
-            X_b = self.simulate(batch, np.broadcast_to(S, (len(rows),) + S.shape),
-                                self.U_w[:, None])
-            cols += [self._error_derivative((X_b[:, r] - X) / steps[j], active)
-                     for r, j in enumerate(rows)]
+            for j in rows:  # the plant does not broadcast: a rollout per parameter
+                th = theta.copy()
+                th[j] += steps[j]
+                Xj = self.simulate(self.function(th), S)
+                cols.append(self._error_derivative((Xj - X) / steps[j], active))
         state_cols = self._state_jacobian(dX, active)
         J = np.column_stack(cols + [state_cols]) if cols else state_cols
         return e, J
@@ -353,6 +371,16 @@ class _Problem:
             J[rows_r, k * n:(k + 1) * n] = dX[self.L, :, k].T / self.sig_c[:, None]
             J[rows_r, (k + 1) * n:(k + 2) * n] -= diag
         return J
+
+
+def parameter_batches(n_theta, per_parameter):
+    """The parameters' indices in groups that hold at most :data:`BATCH_FLOATS` floats.
+
+    ``per_parameter`` floats for each perturbation (its rollout, or its
+    residuals and their temporaries).
+    """
+    size = max(1, min(n_theta, BATCH_FLOATS // max(int(per_parameter), 1)))
+    return [range(a, min(a + size, n_theta)) for a in range(0, n_theta, size)]
 
 
 def parameter_steps(theta):

@@ -150,8 +150,9 @@ def _linear_error_class(base, names, n_s, n_u):
         return _rebuild, (key, self.get_params(deep=False))
 
     def __copy__(self):
-        # what PlantResidual.to_plant makes once per parameter per Jacobian:
-        # the attributes, not a rebuild through the constructor
+        # what PlantResidual.plant_at makes at every trial point of the
+        # multiple shooting: the attributes, not a rebuild through the
+        # constructor
         other = cls.__new__(cls)
         other.__dict__.update(self.__dict__)
         return other
@@ -171,7 +172,10 @@ class _Term(NamedTuple):
     """The error term's constants as a plant's attributes give them (validated once)."""
 
     coefficients: list
-    matrix: object  # (A_s.T, A_u.T, b) in floats, or None where a coefficient is a tensor
+    # (A_s.T, A_u.T, b) in floats, shapes (n_s, n_s), (n_u, n_s), (n_s,); for a
+    # batch of P plants (P, n_s, n_s), (P, n_u, n_s), (P, 1, n_s); None where a
+    # coefficient is a tensor or a symbol
+    matrix: object
     centre: np.ndarray
     half: np.ndarray
     span: np.ndarray
@@ -199,11 +203,12 @@ class _Term(NamedTuple):
 
 
 def _coefficient_matrix(E, n_s):
-    """The coefficients as a float matrix (n_s, width), or None where one is a tensor or symbol.
+    """The coefficients as a float matrix (n_s, width), or None to add them term by term.
 
     A batch of plants (:meth:`~sklearn_piesn.systems.PlantResidual.plant_at`
     with arrays: coefficients of shape ``(P, 1)`` beside plain floats) gives
-    ``(P, n_s, width)``.
+    ``(P, n_s, width)``.  None where a coefficient is a tensor, a symbol, an
+    int, or an array of another shape: the term-by-term sum handles them.
     """
     if all(isinstance(e, float) for e in E):
         return np.array(E).reshape(n_s, -1)

@@ -299,8 +299,8 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
             same objects: a plant stores its parameters verbatim and derives
             nothing from them in its constructor).  A copy, not a
             :func:`~sklearn.base.clone`: the multiple shooting's numpy
-            evaluations make one per parameter per Jacobian, and a clone of a
-            plant with many parameters costs a millisecond.
+            evaluations make one at every trial point (:meth:`plant_at`),
+            and a clone of a plant with many parameters costs a millisecond.
 
         Examples
         --------
@@ -330,19 +330,20 @@ class PlantResidual(_PlantDimensions, torch.nn.Module):
 
         Parameters
         ----------
-        unconstrained : dict of str to float or 1-D ndarray
+        unconstrained : dict of str to float or array-like of shape (P,)
             The coordinate ``z`` of some of the estimated parameters; the
-            others keep the plant's values as given.  An array of ``P``
-            coordinates sets its parameter to a column of shape ``(P, 1)``:
-            a batch of ``P`` plants, which broadcasts against states of
-            shape ``(P, n_rows, n_states)`` wherever the plant's equations
-            are written element by element (the multiple shooting's
-            Jacobian steps every parameter's perturbation so at once).
+            others keep the plant's values as given.  ``P`` coordinates of a
+            parameter make a batch of ``P`` plants (below).
 
         Returns
         -------
         Plant
-            A shallow copy of :attr:`plant` (see :meth:`to_plant`).
+            A shallow copy of :attr:`plant` (see :meth:`to_plant`).  A
+            parameter given ``P`` coordinates is a float array of shape
+            ``(P, 1)``: the plant is a batch of ``P`` plants, which steps
+            states of shape ``(P, n_rows, n_states)`` wherever its equations
+            are written element by element (the multiple shooting's
+            Jacobian steps every parameter's perturbation so at once).
 
         Examples
         --------

@@ -735,6 +735,8 @@ def steps_of(U_seq, S_seq, scale):
     (:mod:`~sklearn_piesn.physics._compiled`), where a new step per network
     paid its numpy warm-up and its compilation again (24 steps of 5
     residuals in the four-tank speed benchmark's fit, a seventh of it).
+    A step is linearised at the residual's parameters when first asked for:
+    the fit changes no residual in place once it has asked for its step.
     """
     steps = {}
 
