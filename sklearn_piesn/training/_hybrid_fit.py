@@ -747,4 +747,3 @@ def steps_of(U_seq, S_seq, scale):
         return steps[id(residual)][1]
 
     return step_of
-
