@@ -1045,3 +1045,15 @@ def test_a_string_scorer_is_told_to_use_the_free_run_scorer_which_works():
     scores = cross_val_score(est, d.U_train, d.Y_train, cv=cv, scoring=scorer,
                              error_score="raise")
     assert np.all(np.isfinite(scores)) and np.all(scores < 0)
+
+
+@pytest.mark.parametrize("make", [
+    lambda r: HybridESNRegressor(40, residual=r),
+    lambda r: PhysicsInformedESNRegressor(40, residual=r),
+])
+def test_inputs_that_are_not_the_plants_name_u_and_the_plants_inputs(make):
+    d = make_four_tank(**SMALL)
+    U3 = np.hstack([d.U_train, d.U_train[:, :1]])
+    with pytest.raises(ValueError, match=r"U has 3 columns but the residual's plant FourTank "
+                                         r"takes 2 inputs \(V1, V2\)"):
+        make(FourTank().residual(d.dt)).fit(U3, d.Y_train)

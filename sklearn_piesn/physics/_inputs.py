@@ -39,6 +39,38 @@ class _ResidualSpec:
         return len(self.hidden) == 0
 
 
+
+def _check_input_columns(residual, n_columns):
+    """Refuse ``U`` whose columns are not the plant's inputs, naming both.
+
+    The residual would refuse it too, at its first call, but with the shape of
+    a probe of a few rows that the user never passed.  Only a residual that
+    says how many inputs it takes (``n_inputs``, as plant residuals do) is
+    checked.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.systems import FourTank
+    >>> from sklearn_piesn.physics._inputs import _check_input_columns
+    >>> _check_input_columns(FourTank().residual(dt=1.0), 2)     # both pumps: fine
+    >>> _check_input_columns(FourTank().residual(dt=1.0), 3)
+    Traceback (most recent call last):
+    ...
+    ValueError: U has 3 columns but the residual's plant FourTank takes 2 inputs (V1, V2), ...
+    """
+    n_inputs = getattr(residual, "n_inputs", None)
+    if not isinstance(n_inputs, Integral) or n_inputs == n_columns:
+        return
+    plant = getattr(residual, "plant", None)
+    names = tuple(getattr(plant, "input_names", ()) or ())
+    what = f"the residual's plant {type(plant).__name__}" if plant is not None else "the residual"
+    listed = f" ({', '.join(names)})" if len(names) == n_inputs else ""
+    raise ValueError(
+        f"U has {n_columns} columns but {what} takes {n_inputs} input"
+        f"{'s' if n_inputs != 1 else ''}{listed}, one column each, in this order: pass U "
+        "with exactly the plant's inputs, or a residual for a plant whose inputs are U's "
+        "columns.")
+
 class PhysicsInputsMixin:
     """Checks of a residual and of collocation inputs, for estimators with physics.
 
@@ -115,6 +147,7 @@ class PhysicsInputsMixin:
 
         from .._physics import residual_rows
 
+        _check_input_columns(self.residual, U_cat.shape[1])
         n = min(len(Y_cat), 8)
         x = np.zeros((n, spec.n_states))
         x[:, spec.observed] = Y_cat[:n]
