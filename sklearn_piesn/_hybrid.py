@@ -725,6 +725,54 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         Y = self._predict_network(U, U_past, Y_past, validated)
         return Y if not self._uses_physics else self._read(Y[..., self.observed_states_])
 
+    def predict(self, U, *, U_past=None, Y_past=None):
+        r"""Free-run prediction of the measured outputs over the inputs ``U``.
+
+        The model the rule chose runs on from the end of the measured
+        history: the physics steps ``p[n] = Phi(s_hat[n-1], u[n-1])`` from
+        the state reached there (``model_choice_.start``), and a hybrid adds
+        its correction, :math:`C \hat z[n] = C z(p[n]) + W^{out} f[n]`.
+
+        Parameters
+        ----------
+        U : array-like of shape (n_steps, n_inputs) or (n_scenarios, n_steps, n_inputs)
+            Future inputs: one sequence, or several scenarios of equal length
+            (a 3-D array or a list of 2-D arrays), run together.
+        U_past, Y_past : array-like
+            Measured history that precedes ``U`` (``Y_past`` holds the
+            measured columns).  Required when the model uses the physics:
+            the physics needs a state to step from, which is estimated from
+            the history (unmeasured states reconstructed over it).  For a
+            batch, a 2-D history is shared by every scenario and a 3-D one
+            gives each scenario its own.  Only a fit without a residual (the
+            plain ESN) may start from the zero state without one.
+
+        Returns
+        -------
+        Y : ndarray of shape (n_steps,) or (n_steps, n_outputs), with a leading n_scenarios axis for a batch
+            Predicted outputs in the user's units, as the sensors read them
+            where ``sensor_range`` is given.
+
+        Warns
+        -----
+        OutputRangeWarning
+            When the free run leaves :attr:`output_envelope_` by more than
+            half its span.
+        ShortHistoryWarning
+            When ``U_past`` has fewer than ``washout`` steps.
+
+        Examples
+        --------
+        >>> from sklearn_piesn import HybridESNRegressor
+        >>> from sklearn_piesn.datasets import make_four_tank
+        >>> d = make_four_tank(n_train=600, n_val=0, n_colloc=0, n_test=100)
+        >>> est = HybridESNRegressor(60, residual=d.plant.residual(d.dt), random_state=0)
+        >>> est = est.fit(d.U_train, d.Y_train)
+        >>> est.predict(d.U_test, U_past=d.U_train, Y_past=d.Y_train).shape
+        (100, 4)
+        """
+        return super().predict(U, U_past=U_past, Y_past=Y_past)
+
     def predict_states(self, U, *, U_past=None, Y_past=None):
         """Free-run prediction of every state, measured or not.
 
