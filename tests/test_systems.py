@@ -949,3 +949,27 @@ def test_a_subclass_with_its_own_constructor_keeps_the_parents_parameters():
     plant = LeakyTank(leak=0.01, a1=0.05)
     assert plant.leak == 0.01 and plant.a1 == 0.05 and plant.A1 == 28.0
     assert clone(plant).get_params() == {"leak": 0.01, "a1": 0.05}
+
+
+def _one_term_too_few(y, u):
+    xp = namespace(y, u)
+    return xp.stack([u[..., 0] - y[..., 0]])  # the second state's derivative left out
+
+
+@pytest.mark.parametrize("method", ["euler", "rk4", "RK45"])
+def test_an_rhs_with_too_few_components_is_refused_not_broadcast(method):
+    # broadcast, the one derivative would drive both states
+    plant = ODEPlant(_one_term_too_few, ("level", "temperature"), ("pump",))
+    U = np.ones((5, 1))
+    with pytest.raises(ValueError, match=r"rhs returned 1 component per row for 2 states "
+                                         r"\(level, temperature\)"):
+        plant.simulate(U, y0=[1.0, 2.0], dt=0.1, method=method)
+
+
+@pytest.mark.parametrize("scheme", ["euler", "rk4", "trapezoidal"])
+def test_a_residual_with_too_few_components_is_refused_numpy_and_torch(scheme):
+    residual = ODEPlant(_one_term_too_few, 2, 1).residual(0.1, scheme=scheme)
+    y, u = np.zeros((3, 2)), np.ones((3, 1))
+    for cast in (np.asarray, torch.as_tensor):
+        with pytest.raises(ValueError, match="one derivative per state"):
+            residual(cast(y), cast(y), cast(u))

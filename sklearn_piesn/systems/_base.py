@@ -21,7 +21,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from sklearn.base import BaseEstimator
 
-from ._residual import SCHEMES, StepResidual, _check_dt
+from ._residual import SCHEMES, StepResidual, _check_dt, checked_derivative
 
 __all__ = ["Plant", "ODEPlant", "StepResidual", "SCHEMES", "SIMULATION_METHODS"]
 
@@ -221,9 +221,9 @@ class Plant(BaseEstimator):
         """
         f = self.rhs
         if scheme == "euler":
-            return y + dt * f(y, u)
+            return y + dt * checked_derivative(self, f(y, u))
         if scheme == "rk4":
-            k1 = f(y, u)
+            k1 = checked_derivative(self, f(y, u))
             k2 = f(y + (0.5 * dt) * k1, u)
             k3 = f(y + (0.5 * dt) * k2, u)
             k4 = f(y + dt * k3, u)
@@ -523,6 +523,7 @@ class Plant(BaseEstimator):
                 return
 
 
+
 class _ScipyRHS:
     """solve_ivp's ``fun(t, y)`` for a constant input (vectorized over columns)."""
 
@@ -534,8 +535,8 @@ class _ScipyRHS:
 
     def __call__(self, t, y):
         if y.ndim == 1:
-            return self.plant.rhs(y, self.u)
-        return self.plant.rhs(y.T, self.u).T
+            return checked_derivative(self.plant, self.plant.rhs(y, self.u))
+        return checked_derivative(self.plant, self.plant.rhs(y.T, self.u)).T
 
 
 class ODEPlant(Plant):

@@ -35,6 +35,41 @@ def _check_scheme(scheme):
     return scheme
 
 
+def checked_derivative(plant, f):
+    """``f``, a value of ``plant.rhs``, once its last axis is checked to hold one value per state.
+
+    An ``rhs`` that returns fewer components than the plant has states (one
+    term left out of its ``xp.stack``) would otherwise be broadcast over
+    every state: each state would silently get the first one's derivative.
+    Numpy arrays and torch tensors are checked; symbolic CasADi values pass
+    as they are.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_piesn.systems import VanDerPol
+    >>> from sklearn_piesn.systems._residual import checked_derivative
+    >>> checked_derivative(VanDerPol(), np.zeros((3, 2))).shape
+    (3, 2)
+    >>> checked_derivative(VanDerPol(), np.zeros((3, 1)))
+    Traceback (most recent call last):
+    ...
+    ValueError: VanDerPol.rhs returned 1 component per row for 2 states (h1, h2): ...
+    """
+    shape = getattr(f, "shape", None)
+    if shape is None or not (isinstance(f, np.ndarray) or type(f).__module__.startswith("torch")):
+        return f
+    n = plant.n_states
+    if len(shape) == 0 or shape[-1] != n:
+        got = 1 if len(shape) == 0 else shape[-1]
+        names = ", ".join(plant.state_names)
+        raise ValueError(
+            f"{type(plant).__name__}.rhs returned {got} component{'s' if got != 1 else ''} per "
+            f"row for {n} states ({names}): it must return one derivative per state, stacked "
+            "along the last axis in the order of state_names (xp.stack([dx1, dx2, ...]) with "
+            f"{n} terms).")
+    return f
+
 class _PlantDimensions:
     """``n_states`` and ``n_inputs`` of a residual, those of its ``plant``."""
 
@@ -150,7 +185,8 @@ class StepResidual(_PlantDimensions):
         dt = self.dt
         if self.scheme == "trapezoidal":
             f = self.plant.rhs
-            return y_next - y - (0.5 * dt) * (f(y, u) + f(y_next, u))
+            return y_next - y - (0.5 * dt) * (checked_derivative(self.plant, f(y, u))
+                                              + f(y_next, u))
         return y_next - self.plant.step(y, u, dt, self.scheme)
 
     def __repr__(self):
