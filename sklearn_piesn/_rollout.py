@@ -437,22 +437,87 @@ def _verify(residual, X, x0_rows, U, A_inv, scale, backend):
 
 
 def _solve_step(residual, prev, u, A_inv, scale, backend, step):
-    """One step solved to the tolerance: chord updates, then a fresh chord matrix."""
+    """One step solved to the tolerance: chord updates, then a fresh chord matrix.
+
+    Rows solved together share one chord matrix (the scenarios of a batch,
+    or every step of a record solved one step ahead at once), linearised at
+    the first row.  A row it cannot solve, where the residual's slope is far
+    from the first row's (a tank's outflow ``sqrt(h)`` near an empty tank
+    against a full one), is then solved alone on its own linearisation, and
+    a failure names that row.
+    """
     x = prev.copy()
     for attempt in range(3):
-        for _ in range(MAX_CHORD):
-            r = call_residual(residual, x, prev, u, backend)
-            if np.all(_converged(r, x, scale)):
-                return x, A_inv
-            x = x - r @ A_inv.T
-            if not np.all(np.isfinite(x)):
+        x, finite = _chord_updates(residual, x, prev, u, A_inv, scale, backend)
+        if not finite:
+            if explain_non_finite(_numpy_evaluate(residual, backend), prev, u,
+                                  fallback=scale) is not None:
+                # the residual is not finite where a row starts: no update can help
                 raise _non_finite_error(residual, prev, u, scale, backend, step)
-        A_inv = chord_matrix(residual, x[:1].copy(), u[:1], scale, backend)
+            done = np.zeros(len(x), dtype=bool)  # updates that diverged: each row alone
+            break
+        r = call_residual(residual, x, prev, u, backend)
+        done = _converged(r, x, scale)
+        if np.all(done):
+            return x, A_inv
+        if attempt < 2:
+            A_inv = chord_matrix(residual, x[:1].copy(), u[:1], scale, backend)
+    for i in np.flatnonzero(~done):
+        x[i] = _solve_row(residual, prev[i:i + 1], u[i:i + 1], scale, backend, step,
+                          f" (row {i} of the {len(prev)} solved together)"
+                          if len(prev) > 1 else "")
+    return x, A_inv
+
+
+def _chord_updates(residual, x, prev, u, A_inv, scale, backend):
+    """Up to :data:`MAX_CHORD` chord updates of every row; False where a row left the finite numbers."""
+    for _ in range(MAX_CHORD):
+        r = call_residual(residual, x, prev, u, backend)
+        if np.all(_converged(r, x, scale)):
+            return x, True
+        x = x - r @ A_inv.T
+        if not np.all(np.isfinite(x)):
+            return x, False
+    return x, True
+
+
+#: Newton updates (a fresh linearisation each) of a row that the shared chord
+#: matrix could not solve, and the halvings of each update's length it may try.
+ROW_NEWTON, ROW_HALVINGS = 40, 30
+
+
+def _solve_row(residual, prev, u, scale, backend, step, where):
+    """One row of a step by damped Newton; raises where it does not converge.
+
+    Each update is linearised afresh, with differences on the row's own
+    magnitude (a step of the record's scale straddles the kink of a tank near
+    empty), and halved until it lowers the residual's norm: near a square
+    root's infinite slope plain Newton steps cycle across the kink.
+    """
+    x = prev.copy()
+    r = call_residual(residual, x, prev, u, backend)
+    for _ in range(ROW_NEWTON):
+        if np.all(_converged(r, x, scale)):
+            return x[0]
+        local = np.maximum(np.abs(x[0]), 1e-6 * scale)
+        d = -(r @ chord_matrix(residual, x.copy(), u, local, backend).T)
+        norm = np.linalg.norm(r)
+        for _ in range(ROW_HALVINGS):
+            x_new = x + d
+            r_new = call_residual(residual, x_new, prev, u, backend)
+            if np.all(np.isfinite(r_new)) and np.linalg.norm(r_new) < norm:
+                break
+            d = 0.5 * d
+        else:
+            break  # no shorter update lowers the residual: stuck
+        x, r = x_new, r_new
+    if not np.all(np.isfinite(x)):
+        raise _non_finite_error(residual, prev, u, scale, backend, step)
     raise PhysicsSolveError(
-        f"the residual's forward solve did not converge at step {step}: starting from "
-        f"x = {_fmt(prev[0])}, u = {_fmt(u[0])}, the updates of x_next did not reach the "
-        "tolerance (a residual too stiff for its time step, or without a solution x_next "
-        "near this state).")
+        f"the residual's forward solve did not converge at step {step}{where}: starting "
+        f"from x = {_fmt(prev[0])}, u = {_fmt(u[0])}, the updates of x_next did not reach "
+        "the tolerance (a residual too stiff for its time step, or without a solution "
+        "x_next near this state).")
 
 
 def rollout_torch(residual, x0, U_drive, A_inv, updates=1):

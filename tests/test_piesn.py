@@ -737,3 +737,37 @@ def test_predict_physics_names_what_it_needs_and_takes_a_batch(exact_tank):
     U_nan[3] = np.nan
     with pytest.raises(ValueError, match="U contains NaN"):
         est.physics_residual(U_nan, np.zeros((100, 4)))
+
+
+def _trapezoidal_tank(y_next, y, u):
+    """A hand-written implicit tank (residuals.rst): outflow ~ sqrt(h), clamped at empty."""
+    f = lambda h: (2.0 * u - 0.5 * torch.sqrt(2 * 981.0 * h.clamp(min=0.0) + 1e-12)) / 30.0  # noqa: E731
+    return y_next - y - 0.5 * (f(y) + f(y_next))
+
+
+def test_rows_solved_together_converge_where_their_slopes_differ_from_the_first():
+    # one step ahead from every level of a record at once, from full to nearly
+    # empty: the shared chord matrix of the first (full) row cannot solve the
+    # near-empty rows, whose outflow's slope is ~100 x steeper; each is then
+    # solved alone and must match its own solve to the tolerance
+    levels = np.array([[5.0], [1.0], [0.1357], [5.6e-5], [0.02]])
+    inputs = np.array([[3.185], [1.0], [0.01369], [0.08264], [0.0]])
+    scale = np.array([20.0])
+    together = solve_forward(_trapezoidal_tank, levels, inputs[None], scale)[0]
+    alone = np.array([solve_forward(_trapezoidal_tank, x, u[None], scale)[0] for x, u in
+                      zip(levels, inputs)])
+    assert_allclose(together, alone, rtol=0, atol=1e-7 * scale[0])
+    r = _trapezoidal_tank(torch.as_tensor(together), torch.as_tensor(levels),
+                          torch.as_tensor(inputs)).numpy()
+    assert np.all(np.abs(r) <= 1e-9 * (np.abs(together) + scale))
+
+
+def test_a_row_without_a_solution_is_named_in_the_error():
+    from sklearn_piesn.exceptions import PhysicsSolveError
+
+    def square_root(y_next, y, u):  # x_next = sqrt(x): none for x < 0
+        return y_next * y_next - y
+    with pytest.raises(PhysicsSolveError, match=r"at step 0 \(row 1 of the 3 solved together\): "
+                                                r"starting from x = \[-1\]"):
+        solve_forward(square_root, np.array([[4.0], [-1.0], [9.0]]), np.zeros((1, 3, 1)),
+                      np.ones(1))
