@@ -358,7 +358,7 @@ from optuna.distributions import CategoricalDistribution, FloatDistribution  # n
 from optuna_integration import OptunaSearchCV  # noqa: E402
 
 from sklearn_piesn.model_selection import dissertation_space, optuna_search  # noqa: E402
-from sklearn_piesn.model_selection._storage import open_storage  # noqa: E402
+from sklearn_piesn.model_selection import open_storage  # noqa: E402
 
 RIDGE = {"ridge": FloatDistribution(1e-7, 1e-2, log=True)}
 COMPLETE = optuna.trial.TrialState.COMPLETE

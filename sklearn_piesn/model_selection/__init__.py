@@ -16,7 +16,8 @@ free run continuing from the measured rows before it.
   included), with ``n_jobs`` and ``fit_params`` such as ``u_colloc``.
 - :func:`optuna_search`: a checked ``OptunaSearchCV`` whose study lives in
   memory, in an SQLite or journal file, or in a database server shared by
-  worker processes on many machines.
+  worker processes on many machines; :func:`open_storage` opens the same
+  storages for Optuna's own functions (``optuna.load_study``).
 - :func:`make_free_run_scorer`: free-run versions of any metric;
   :func:`make_physics_scorer`: how closely a PI-ESN's free run follows the
   physics, for choosing its hyperparameters without more measured data.
@@ -28,6 +29,7 @@ free run continuing from the measured rows before it.
 from ._grid import grid_search
 from ._optuna import optuna_search
 from ._scoring import make_free_run_scorer, make_physics_scorer
+from ._storage import open_storage
 from ._spaces import dissertation_grid, dissertation_space, recommended_grid, recommended_space
 from ._split import ContiguousSplit, ForwardChainingSplit, check_time_cv
 from ..training._rule import CandidateScore, ModelChoice
@@ -42,6 +44,7 @@ __all__ = [
     "recommended_space",
     "grid_search",
     "optuna_search",
+    "open_storage",
     "make_free_run_scorer",
     "make_physics_scorer",
     "ModelChoice",

@@ -90,6 +90,8 @@ def open_storage(storage):
     Returns
     -------
     storage : optuna.storages.BaseStorage or None
+        What Optuna's functions (``create_study``, ``load_study``) take as
+        ``storage``; None where ``storage`` is None.
 
     Raises
     ------
@@ -100,7 +102,19 @@ def open_storage(storage):
 
     Examples
     --------
-    >>> from sklearn_piesn.model_selection._storage import open_storage
+    A study in a journal file, reopened by Optuna's own ``load_study``
+    (which takes only URLs or storage objects, not file names):
+
+    >>> import os, tempfile
+    >>> import optuna
+    >>> from sklearn_piesn.model_selection import open_storage
+    >>> path = os.path.join(tempfile.mkdtemp(), "search.log")
+    >>> _ = optuna.create_study(study_name="four-tank", storage=open_storage(path))
+    >>> optuna.load_study(study_name="four-tank", storage=open_storage(path)).study_name
+    'four-tank'
+
+    A database that cannot be reached is named, its password hidden:
+
     >>> try:
     ...     open_storage("postgresql+psycopg2://me:secret@127.0.0.1:1/db")
     ... except ValueError as exc:
