@@ -126,6 +126,23 @@ def test_step_interface_continues_like_a_rollout(pi_hidden, cascade_data):
     assert_allclose(s1.output.numpy(), ref.output.numpy(), atol=1e-12)
 
 
+
+def test_step_refuses_a_batch_of_inputs_for_one_scenarios_state(esn, pi_hidden, cascade_data):
+    U, X = cascade_data
+    net = pi_hidden.to_torch()
+    one = net.initial_state(U[:600], X[:600, :1])
+    # broadcast, one scenario's state would run under five inputs
+    with pytest.raises(ValueError, match=r"state holds 1 scenario\(s\) but u holds 5; build it "
+                                         r"with initial_state\(U_past, Y_past, batch_size=5\)"):
+        net.step(torch.tensor(U[600:605]), one)
+    # one scenario's measurement of both states, read as a row, is that scenario's
+    both = esn.to_torch()
+    start = both.initial_state(U[:600], X[:600])
+    u, y_meas = torch.tensor(U[600:601]), torch.tensor(X[600])
+    _, as_row = both.step(u, start, y_meas)
+    _, as_2d = both.step(u, start, y_meas[None])
+    assert torch.equal(as_row.output, as_2d.output)
+
 def test_to_torch_input_gradients_match_finite_differences(esn, pi_hidden, cascade_data):
     U, X = cascade_data
     for est, hist in [(esn, (U[:300], X[:300])), (pi_hidden, (U[:300], X[:300, :1]))]:

@@ -195,6 +195,8 @@ class NetworkModule(torch.nn.Module):
         Y = self._tensor(Y, name)
         if Y.ndim == len(n_steps) and self.n_outputs == 1:
             Y = Y[..., None]
+        elif name == "y_measured" and Y.ndim == 1 and tuple(n_steps) == (1,):
+            Y = Y[None]  # one scenario's measurement read as a row, as HybridModule takes it
         if tuple(Y.shape) != tuple(n_steps) + (self.n_outputs,):
             raise ValueError(
                 f"{name} must have shape {tuple(n_steps) + (self.n_outputs,)} (the measured "
@@ -316,13 +318,15 @@ class NetworkModule(torch.nn.Module):
 
         Parameters
         ----------
-        u : tensor of shape (B, n_inputs)
-            Input at step ``n``, physical units.
+        u : tensor of shape (B, n_inputs) or (n_inputs,)
+            Input at step ``n``, physical units: one row per scenario of
+            ``state`` (a 1-D ``u`` is every scenario's).
         state : NetworkState
             From :meth:`initial_state` or a previous :meth:`step`.
         y_measured : tensor of shape (B, n_outputs), optional
             The measured output at step ``n``: it, not the prediction, is fed
-            back at the next step (teacher forcing, as over a history).
+            back at the next step (teacher forcing, as over a history).  One
+            scenario's may be 1-D, ``(n_outputs,)``.
 
         Returns
         -------
@@ -359,6 +363,12 @@ class NetworkModule(torch.nn.Module):
             # broadcasting would take one column for every input
             raise ValueError(f"u must have shape (B, {self.n_inputs}) (n_inputs="
                              f"{self.n_inputs}); got {tuple(u.shape)}.")
+        rows = state.reservoir.shape[0] if state.reservoir.ndim == 2 else 1
+        if u.ndim == 2 and u.shape[0] != rows:
+            # broadcasting would run one scenario's state under every row of u
+            raise ValueError(
+                f"state holds {rows} scenario(s) but u holds {u.shape[0]}; build it with "
+                f"initial_state(U_past, Y_past, batch_size={u.shape[0]}).")
         u_s = (u - self.u_offset) / self.u_scale
         x, y_s = self._advance(u_s, state.reservoir, self._scaled(state.output))
         state = NetworkState(x, self._physical(y_s))
