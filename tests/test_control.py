@@ -351,3 +351,13 @@ def test_reproduce_mpc_tiny_run_reports_what_its_loops_did(tmp_path):
         assert np.all((loop["U"] >= 0) & (loop["U"] <= 5))
     assert result.targets and all(t.endswith("met") or "MISSED" in t for t in result.targets)
     assert result.verdict[0].startswith("verdict:") and "targets met" in result.verdict[0]
+
+
+def test_to_torch_names_a_device_this_torch_cannot_use(esn):
+    with pytest.raises(ValueError, match=r"device must be a torch device .* got 'gpu0'"):
+        esn.to_torch(device="gpu0")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match=r"device='cuda', but torch sees no CUDA device"):
+            esn.to_torch(device="cuda")
+    with pytest.raises(ValueError, match=r"dtype must be 'float64' or 'float32'"):
+        esn.to_torch(dtype="float16")

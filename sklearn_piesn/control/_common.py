@@ -40,3 +40,53 @@ def import_casadi():
             f"install the control extra: {CONTROL_EXTRA}"
         ) from err
     return casadi
+
+
+def export_dtype_and_device(dtype, device):
+    """The torch dtype and device a torch export is built on, checked by name.
+
+    Parameters
+    ----------
+    dtype : {"float64", "float32"} or torch.dtype
+    device : str or torch.device
+
+    Returns
+    -------
+    dtype : torch.dtype
+    device : torch.device
+
+    Raises
+    ------
+    ValueError
+        Naming ``dtype`` or ``device``: another dtype, a device string torch
+        does not know, or a CUDA device on a machine (or a torch build)
+        without one, where torch's own error says only that it was not
+        compiled with CUDA.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.control._common import export_dtype_and_device
+    >>> export_dtype_and_device("float32", "cpu")
+    (torch.float32, device(type='cpu'))
+    """
+    import torch
+
+    dtypes = {"float64": torch.float64, "float32": torch.float32}
+    if isinstance(dtype, torch.dtype) and dtype in dtypes.values():
+        kind = dtype
+    elif isinstance(dtype, str) and dtype in dtypes:
+        kind = dtypes[dtype]
+    else:
+        raise ValueError(
+            f"dtype must be 'float64' or 'float32' (or the torch dtype); got {dtype!r}.")
+    try:
+        where = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda:0'; got "
+                         f"{device!r} ({err}).") from err
+    if where.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(
+            f"device={device!r}, but torch sees no CUDA device here (torch "
+            f"{torch.__version__}, a {'CUDA' if torch.version.cuda else 'CPU-only'} build): "
+            "export with device='cpu', or install a CUDA build of torch on a machine with a GPU.")
+    return kind, where

@@ -19,10 +19,9 @@ from sklearn.utils.validation import check_is_fitted
 from .._rollout import MAX_CHORD, plant_step, projecting_plant
 from ..physics._step import _TOL
 from ..training._hybrid_start import require_history
+from ._common import export_dtype_and_device
 
 __all__ = ["HybridModule", "HybridState"]
-
-_DTYPES = {"float64": torch.float64, "float32": torch.float32}
 
 
 class HybridState(NamedTuple):
@@ -56,13 +55,6 @@ class HybridState(NamedTuple):
     states: torch.Tensor
     input: torch.Tensor
 
-
-def _as_dtype(dtype):
-    if isinstance(dtype, torch.dtype) and dtype in _DTYPES.values():
-        return dtype
-    if dtype in _DTYPES:
-        return _DTYPES[dtype]
-    raise ValueError(f"dtype must be 'float64' or 'float32' (or the torch dtype); got {dtype!r}.")
 
 
 class _TorchPhysics:
@@ -244,7 +236,7 @@ class HybridModule(torch.nn.Module):
             raise ValueError(
                 f"The rule chose {winner.label}, which has no physics step: export it with "
                 "est.to_torch(), which gives the network's NetworkModule.")
-        dtype = _as_dtype(dtype)
+        dtype, device = export_dtype_and_device(dtype, device)
         # a frozen copy: a later fit of the estimator replaces its physics
         self._history = copy.deepcopy(estimator._history_start())
         hs = self._history

@@ -12,11 +12,9 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from ._common import fitted_network
+from ._common import export_dtype_and_device, fitted_network
 
 __all__ = ["NetworkModule", "NetworkState"]
-
-_DTYPES = {"float64": torch.float64, "float32": torch.float32}
 
 
 class NetworkState(NamedTuple):
@@ -54,13 +52,6 @@ class NetworkState(NamedTuple):
     reservoir: torch.Tensor
     output: torch.Tensor
 
-
-def _as_dtype(dtype):
-    if isinstance(dtype, torch.dtype) and dtype in _DTYPES.values():
-        return dtype
-    if dtype in _DTYPES:
-        return _DTYPES[dtype]
-    raise ValueError(f"dtype must be 'float64' or 'float32' (or the torch dtype); got {dtype!r}.")
 
 
 class NetworkModule(torch.nn.Module):
@@ -149,7 +140,7 @@ class NetworkModule(torch.nn.Module):
         self.n_inputs = net.n_inputs
         self.n_network_outputs = net.n_outputs
         self.n_outputs = len(observed)
-        dtype = _as_dtype(dtype)
+        dtype, device = export_dtype_and_device(dtype, device)
 
         def buffer(name, value, kind=dtype):
             self.register_buffer(name, torch.as_tensor(np.ascontiguousarray(value), dtype=kind,
