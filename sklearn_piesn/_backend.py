@@ -117,8 +117,9 @@ class _NumpyNamespace:
                       else np.asarray(a, dtype=float) for a in arrays])
 
     @staticmethod
-    def stack(components):
-        """Stack the components of dy/dt along a new last axis."""
+    def stack(components, axis=-1):
+        """Stack the components of dy/dt along a new last axis (``axis=-1``, the only one)."""
+        _last_axis(axis)
         first = components[0]
         alike = type(first) is np.ndarray
         if alike:
@@ -174,8 +175,9 @@ class _TorchNamespace:
             for a in arrays
         )
 
-    def stack(self, components):
-        """Stack the components of dy/dt along a new last axis."""
+    def stack(self, components, axis=-1):
+        """Stack the components of dy/dt along a new last axis (``axis=-1``, the only one)."""
+        _last_axis(axis)
         ref = next((c for c in components if is_tensor(c)), None)
         if ref is None:
             raise TypeError("stack() needs at least one tensor component")
@@ -223,13 +225,22 @@ class _CasadiNamespace:
         return tuple(_object(a) for a in arrays)
 
     @staticmethod
-    def stack(components):
-        """Stack the components of dy/dt along a new last axis (broadcast first)."""
+    def stack(components, axis=-1):
+        """Stack the components of dy/dt along a new last axis (broadcast first; ``axis=-1`` only)."""
+        _last_axis(axis)
         return np.stack(np.broadcast_arrays(*(_object(c) for c in components)), axis=-1)
 
     def __repr__(self):
         return "namespace('casadi')"
 
+
+
+def _last_axis(axis):
+    """Refuse a stacking axis other than the last, which every plant's ``rhs`` stacks along."""
+    if axis != -1:
+        raise ValueError(
+            f"namespace stack() stacks the components of dy/dt along the last axis, one per "
+            f"state (y[..., i]); got axis={axis!r}: leave axis out (or pass axis=-1).")
 
 _NUMPY = _NumpyNamespace()
 _FLOAT = np.dtype(float)

@@ -973,3 +973,11 @@ def test_a_residual_with_too_few_components_is_refused_numpy_and_torch(scheme):
     for cast in (np.asarray, torch.as_tensor):
         with pytest.raises(ValueError, match="one derivative per state"):
             residual(cast(y), cast(y), cast(u))
+
+
+def test_namespace_stack_takes_the_numpy_habit_axis_minus_one_and_refuses_others():
+    for y in (np.ones((3, 2)), torch.ones(3, 2)):
+        xp = namespace(y, y)
+        assert tuple(xp.stack([y[..., 0], 2 * y[..., 1]], axis=-1).shape) == (3, 2)
+        with pytest.raises(ValueError, match=r"along the last axis.*got axis=0"):
+            xp.stack([y[..., 0], y[..., 1]], axis=0)
