@@ -59,7 +59,7 @@ print("In this build the lowest test MSE is the "
       + ("plain ESN's: the collocation inputs did not help." if best == 0
          else f"PI-ESN-a's with N_f = {best}."))
 
-fig, ax = plt.subplots(figsize=(6, 3.5))
+fig, ax = plt.subplots(figsize=(6, 3.5), layout="constrained")
 bars = ax.bar([str(s) for s in sizes], test_mse,
               color=["tab:red"] + ["tab:blue"] * (len(sizes) - 1))
 ax.legend(bars[:2], ["ESN", "PI-ESN-a"], fontsize=8)
@@ -77,7 +77,8 @@ plt.show()
 keep = {k: preds[k] for k in ("ESN", f"PI-ESN-a, N_f={sizes[-1]}")}
 plot_prediction(data.t[n:], data.Y[n:], keep,
                 boundaries={"collocation | test": data.t[n + n_colloc_max]},
-                output_names=data.plant.state_names, time_unit="s")
+                output_names=data.plant.state_names, output_units=("dimensionless",) * 2,
+                time_unit="s")
 plt.show()
 
 # %%
@@ -110,5 +111,6 @@ plot_prediction(data.t[n:], data.Y[n:],
                 {"PI-ESN-a, N_f=%d" % sizes[-1]: preds[f"PI-ESN-a, N_f={sizes[-1]}"],
                  "PI-ESN-a, + designed inputs": P},
                 boundaries={"collocation | test": data.t[n + n_colloc_max]},
-                output_names=data.plant.state_names, time_unit="s")
+                output_names=data.plant.state_names, output_units=("dimensionless",) * 2,
+                time_unit="s")
 plt.show()
