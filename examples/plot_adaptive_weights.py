@@ -57,7 +57,16 @@ plt.show()
 print("final s_d, s_f:", np.round(h["s_d"][-1], 2), np.round(h["s_f"][-1], 2))
 steps = h["accepted"][1:]
 print(f"refinement steps accepted: {int(np.sum(steps))} of {len(steps)}")
-if np.sum(steps) < len(steps):
+if len(steps) == 0:
+    print(f"Algorithm 1 stopped where it started.  The ridge readout fits the training "
+          f"data almost exactly (J_data = {h['j_data'][0]:.1e}), so the adaptive weights "
+          f"put e^-s_d / 2 = {h['lambda_data'][0]:.2g} on the data loss against "
+          f"e^-s_f / 2 = {h['lambda_physics'][0]:.3g} on the physics loss (J_phy = "
+          f"{h['j_physics'][0]:.2g}), and no step lowers their sum: the PI-ESN-a is the "
+          "ridge readout.  The fixed weights below "
+          + ("move it." if len(models["PI-ESN"].history_["accepted"]) > 1
+             else "do not move it either."))
+elif np.sum(steps) < len(steps):
     print("A rejected step leaves the readout where it was, so its stretch of the "
           "curves is flat: the regenerated free run's loss did not fall.")
     if h["j_data"][0] < 1e-6:
