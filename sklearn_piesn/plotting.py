@@ -169,9 +169,13 @@ def plot_prediction(
     handles, labels = axes[0].get_legend_handles_labels()
     handles += shading
     labels += [h.get_label() for h in shading]
-    # above the panels, so that it hides no data
-    axes[0].legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.02, 1.0, 0.1),
-                   mode="expand", ncol=min(len(labels), 4), fontsize=8, borderaxespad=0.0)
+    # above the panels, so that it hides no data, and above the top panel's
+    # axis multipliers ("1e7" for pressures in Pa) where it has them
+    top = [a for a in axes[0].figure.axes if a.bbox.bounds == axes[0].bbox.bounds]
+    lift = 0.07 if any(_axis_offset(a) for a in top) else 0.0
+    axes[0].legend(handles, labels, loc="lower left",
+                   bbox_to_anchor=(0.0, 1.02 + lift, 1.0, 0.1), mode="expand",
+                   ncol=min(len(labels), 4), fontsize=8, borderaxespad=0.0)
     if time_unit:
         axes[-1].set_xlabel(f"time [{time_unit}]")
     else:
@@ -181,6 +185,15 @@ def plot_prediction(
         fig.suptitle(title)
     return fig
 
+
+
+def _axis_offset(ax):
+    """The multiplier or offset that the y axis writes above itself ("1e7"), or ""."""
+    fmt = ax.yaxis.get_major_formatter()
+    if not hasattr(fmt, "get_offset"):
+        return ""
+    fmt.set_locs(ax.yaxis.get_majorticklocs())
+    return fmt.get_offset()
 
 def _mark_rejected(ax, it, values, accepted, color):
     """Crosses at the iterations whose step was rejected."""
