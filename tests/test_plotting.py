@@ -126,3 +126,19 @@ def test_noise_figure_draws_exact_runs_on_a_labelled_floor():
     np.testing.assert_allclose(hybrid.get_ydata(), floor)
     assert any("exact to rounding" in t.get_text() for t in ax.texts)
     plt.close(fig)
+
+
+@pytest.mark.parametrize("magnitude, lifted", [(1.0, False), (1e7, True)])
+def test_the_legend_clears_the_top_panels_axis_multiplier(magnitude, lifted):
+    # pressures in Pa: the axis writes '1e7' above itself, where the legend sat
+    t = np.arange(50.0)
+    truth = magnitude * (1.0 + 0.1 * np.sin(t / 5))[:, None]
+    fig = plot_prediction(t, truth, {"model": 1.01 * truth}, output_units=["Pa"])
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    offset = ax.yaxis.get_offset_text()
+    assert bool(offset.get_text()) is lifted
+    if lifted:
+        assert legend.y0 >= offset.get_window_extent().y1
+    plt.close(fig)
