@@ -44,14 +44,17 @@ S = np.full((len(scalings), len(scalings)), np.nan)
 for p, s in zip(res["params"], res["mean_test_score"]):
     if p["ridge"] == best_ridge:
         S[scalings.index(p["input_scaling"]), scalings.index(p["feedback_scaling"])] = s
-fig, ax = plt.subplots(figsize=(5, 4))
-im = ax.imshow(np.clip(S, -1, 1), origin="lower", cmap="viridis", vmin=-1, vmax=1)
+# R^2 runs from 1 down to minus infinity, and a free run charged for leaving
+# the plant's range can score far below 0; -log10(1 - R^2) keeps every
+# candidate apart (0 is R^2 = 0, 1 is R^2 = 0.9, 2 is R^2 = 0.99)
+fig, ax = plt.subplots(figsize=(5, 4), layout="constrained")
+im = ax.imshow(-np.log10(1.0 - S), origin="lower", cmap="viridis")
 ax.set_xticks(range(len(scalings)), scalings)
 ax.set_yticks(range(len(scalings)), scalings)
 ax.set_xlabel(r"feedback scaling $\delta_{fb}$")
 ax.set_ylabel(r"input scaling $\delta_{in}$")
-ax.set_title(f"validation R$^2$ of the free run (ridge {best_ridge:g})")
-fig.colorbar(im, ax=ax)
+ax.set_title(f"validation R$^2$ of the free run, as a log scale (ridge {best_ridge:g})")
+fig.colorbar(im, ax=ax, label=r"$-\log_{10}(1 - R^2)$")
 plt.show()
 
 # %%

@@ -9,8 +9,8 @@ A tank filled by a pump and drained through an orifice,
     A \\dot h = k\\, u - a \\sqrt{2 g h} - c\\, h
 
 where the user's equations know the pump and the orifice but not the small
-seepage ``c h`` through the tank's wall.  The physics alone then drifts
-below the measured level; an echo state network alone has only 400 measured
+seepage ``c h`` through the tank's wall.  The physics alone, which drains
+the tank too slowly, then drifts above the measured level; an echo state network alone has only 400 measured
 steps to learn the whole plant from.
 
 :class:`~sklearn_piesn.HybridESNRegressor` keeps the user's equations as the

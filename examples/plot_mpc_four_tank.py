@@ -116,8 +116,9 @@ plt.show()
 # %%
 # Where the ESN goes wrong
 # ------------------------
-# Every set point but the first lies above the levels the 800 training samples
-# visited.  There the ESN's steady-state gain is wrong, so its controller
+# The second and third set points lie well outside the levels the 800
+# training samples visited (printed above).  There the ESN's steady-state
+# gain is wrong, so its controller
 # settles with an offset that the plant's physics, learned by the PI-ESN-a
 # over the collocation inputs, avoids.  ``NetworkPredictor(...,
 # disturbance=True)`` adds the standard offset-free correction (a constant
