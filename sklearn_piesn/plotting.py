@@ -162,9 +162,12 @@ def plot_prediction(
         for i, (label, b) in enumerate(marks.items()):
             ax.axvline(b, color="0.25", ls=":", lw=1.4, label=label)
             if j == 0:
+                # on a white patch: a curve's peak may pass under the label
                 ax.annotate(label, (b, 1.0), xycoords=("data", "axes fraction"),
                             xytext=(3, -3), textcoords="offset points", va="top",
-                            fontsize=7, color="0.25")
+                            fontsize=7, color="0.25", zorder=5,
+                            bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none",
+                                      alpha=0.85))
         ax.set_ylabel(f"{names[j]}{unit}")
     handles, labels = axes[0].get_legend_handles_labels()
     handles += shading
