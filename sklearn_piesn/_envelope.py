@@ -145,11 +145,13 @@ class OutputEnvelope:
         return RangeExcursion(e.max(axis=0), np.mean(e > 0, axis=0), first, self.lo, self.hi)
 
 
-def warn_if_far(excursion, what, names):
+def warn_if_far(excursion, what, names, range_given=False):
     """Warn with :class:`OutputRangeWarning` when ``excursion.far``.
 
     The message names the run (``what``), the worst output and the
-    estimator parameters that usually tame an unstable feedback loop.
+    estimator parameters that usually tame an unstable feedback loop; it
+    suggests passing ``output_range`` only where none was given
+    (``range_given``: the envelope is then the data's range, widened).
     """
     if not excursion.far:
         return
@@ -161,7 +163,8 @@ def warn_if_far(excursion, what, names):
         f"[{excursion.lo[j]:.4g}, {excursion.hi[j]:.4g}] (first at step "
         f"{excursion.first_far_step}). The free run's feedback loop is probably "
         "unstable; try a larger ridge, a smaller feedback_scaling, or "
-        "feedback_noise > 0 (noise on the fed-back outputs while training), and "
-        "pass output_range if the physical range is known.",
+        "feedback_noise > 0 (noise on the fed-back outputs while training)"
+        + (", and check that output_range is in Y's units." if range_given else
+           ", and pass output_range if the physical range is known."),
         OutputRangeWarning, stacklevel=user_stacklevel(),
     )

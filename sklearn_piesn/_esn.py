@@ -679,7 +679,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         (200,)
         """
         Y = self._predict(U, U_past, Y_past)
-        warn_if_far(self.output_excursion(Y), "The free run of predict", None)
+        warn_if_far(self.output_excursion(Y), "The free run of predict", None,
+                    range_given=self.output_range is not None)
         return self._format_output(Y)
 
     def output_excursion(self, Y):

@@ -527,6 +527,9 @@ def test_range_warning_fires_on_an_unstable_readout_only():
     assert late.output_excursion(P).far
     assert late.output_excursion(P).first_far_step > 100
     assert not stable.output_excursion(P_stable).far
+    # the range was given: the advice is to check it, not to pass one
+    assert "check that output_range is in Y's units" in str(rec[0].message)
+    assert "pass output_range" not in str(rec[0].message)
 
 
 def test_scorer_ranks_a_late_divergence_below_a_stable_run():
