@@ -361,3 +361,19 @@ def test_to_torch_names_a_device_this_torch_cannot_use(esn):
             esn.to_torch(device="cuda")
     with pytest.raises(ValueError, match=r"dtype must be 'float64' or 'float32'"):
         esn.to_torch(dtype="float16")
+
+
+def test_a_history_with_the_wrong_columns_is_named_not_miscounted(esn, cascade_data):
+    U, X = cascade_data
+    model = NetworkPredictor(esn.to_torch())       # 1 input, 2 outputs
+    with pytest.raises(ValueError, match=r"Y_past has 3 columns but the model has 2 measured "
+                                         r"outputs"):
+        model.reset(U[:100], np.hstack([X[:100], X[:100, :1]]))
+
+
+def test_set_points_of_a_plant_without_a_steady_state_say_what_to_write():
+    from sklearn_piesn.control import steady_staircase
+
+    assert not hasattr(CASCADE, "steady_state")     # an ODEPlant of the user's rhs
+    with pytest.raises(TypeError, match=r"has no steady_state\(\*u\) method"):
+        steady_staircase(CASCADE, [(0.5,)], 10, controlled=(0,))

@@ -48,7 +48,7 @@ class TrackingMPC:
 
     Parameters
     ----------
-    model : NetworkPredictor or PhysicsPredictor
+    model : NetworkPredictor, HybridPredictor or PhysicsPredictor
         The internal model.
     input_bounds : array-like of shape (2, n_inputs)
         Lows and highs of the inputs (e.g. ``plant.input_bounds``); every

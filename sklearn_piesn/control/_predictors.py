@@ -34,6 +34,17 @@ class _Predictor:
         self.disturbance = disturbance
 
     def _history(self, U_past, Y_past):
+        for name, value, width, what in (("U_past", U_past, self.n_inputs, "inputs"),
+                                         ("Y_past", Y_past, self.n_outputs,
+                                          "measured outputs")):
+            shape = np.shape(value)
+            # a row of 1-D values is one column only when the model has one
+            if len(shape) != 2 and not (len(shape) == 1 and width == 1):
+                raise ValueError(f"{name} must be 2-D, (n_steps, {width}); got shape {shape}.")
+            if len(shape) == 2 and shape[1] != width:
+                raise ValueError(
+                    f"{name} has {shape[1]} columns but the model has {width} {what}; got "
+                    f"shape {shape}.")
         U = np.asarray(U_past, dtype=float).reshape(-1, self.n_inputs)
         Y = np.asarray(Y_past, dtype=float).reshape(-1, self.n_outputs)
         if len(U) != len(Y) or len(U) == 0:

@@ -43,6 +43,11 @@ def steady_staircase(plant, inputs, hold, controlled=(0,)):
     if inputs.shape[1] != plant.n_inputs or np.any(inputs < lo) or np.any(inputs > hi):
         raise ValueError(f"inputs must be rows of {plant.n_inputs} values inside the plant's "
                          f"input_bounds {lo.tolist()}..{hi.tolist()}; got {inputs.tolist()}.")
+    if not hasattr(plant, "steady_state"):
+        raise TypeError(
+            f"{type(plant).__name__} has no steady_state(*u) method, the steady state the "
+            "plant settles at under constant inputs: write one on the plant (FourTank's is "
+            "closed-form), or simulate it to rest and pass the levels as set points.")
     levels = np.array([plant.steady_state(*u)[list(controlled)] for u in inputs])
     return np.repeat(levels, int(hold), axis=0)
 
