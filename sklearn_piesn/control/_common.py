@@ -90,3 +90,24 @@ def export_dtype_and_device(dtype, device):
             f"{torch.__version__}, a {'CUDA' if torch.version.cuda else 'CPU-only'} build): "
             "export with device='cpu', or install a CUDA build of torch on a machine with a GPU.")
     return kind, where
+
+
+def check_scenarios(rows, n_rows, what):
+    """Refuse a state of ``rows`` scenarios for inputs of ``n_rows``, naming ``what`` holds them.
+
+    Broadcast, one scenario's state would run under every row of the
+    inputs.
+
+    Examples
+    --------
+    >>> from sklearn_piesn.control._common import check_scenarios
+    >>> check_scenarios(5, 5, "u holds")
+    >>> check_scenarios(1, 5, "u holds")
+    Traceback (most recent call last):
+    ...
+    ValueError: state holds 1 scenario(s) but u holds 5; build it with initial_state(U_past, Y_past, batch_size=5).
+    """
+    if rows != n_rows:
+        raise ValueError(
+            f"state holds {rows} scenario(s) but {what} {n_rows}; build it with "
+            f"initial_state(U_past, Y_past, batch_size={n_rows}).")

@@ -19,7 +19,7 @@ from sklearn.utils.validation import check_is_fitted
 from .._rollout import MAX_CHORD, plant_step, projecting_plant
 from ..physics._step import _TOL
 from ..training._hybrid_start import require_history
-from ._common import export_dtype_and_device
+from ._common import check_scenarios, export_dtype_and_device
 
 __all__ = ["HybridModule", "HybridState"]
 
@@ -315,11 +315,7 @@ class HybridModule(torch.nn.Module):
 
     def _check_state(self, state, n_rows, what):
         """A state of ``n_rows`` rows, or an error naming ``what`` it must match."""
-        rows = state.states.shape[0] if state.states.ndim == 2 else 1
-        if rows != n_rows:
-            raise ValueError(
-                f"state holds {rows} scenario(s) but {what} {n_rows}; build it with "
-                f"initial_state(U_past, Y_past, batch_size={n_rows}).")
+        check_scenarios(state.states.shape[0] if state.states.ndim == 2 else 1, n_rows, what)
 
     # ------------------------------------------------------------- steps
     def physics_step(self, s, u):

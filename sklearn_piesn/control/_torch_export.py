@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from ._common import export_dtype_and_device, fitted_network
+from ._common import check_scenarios, export_dtype_and_device, fitted_network
 
 __all__ = ["NetworkModule", "NetworkState"]
 
@@ -354,12 +354,9 @@ class NetworkModule(torch.nn.Module):
             # broadcasting would take one column for every input
             raise ValueError(f"u must have shape (B, {self.n_inputs}) (n_inputs="
                              f"{self.n_inputs}); got {tuple(u.shape)}.")
-        rows = state.reservoir.shape[0] if state.reservoir.ndim == 2 else 1
-        if u.ndim == 2 and u.shape[0] != rows:
-            # broadcasting would run one scenario's state under every row of u
-            raise ValueError(
-                f"state holds {rows} scenario(s) but u holds {u.shape[0]}; build it with "
-                f"initial_state(U_past, Y_past, batch_size={u.shape[0]}).")
+        if u.ndim == 2:
+            check_scenarios(state.reservoir.shape[0] if state.reservoir.ndim == 2 else 1,
+                            u.shape[0], "u holds")
         u_s = (u - self.u_offset) / self.u_scale
         x, y_s = self._advance(u_s, state.reservoir, self._scaled(state.output))
         state = NetworkState(x, self._physical(y_s))
