@@ -11,10 +11,12 @@ steps at n_reservoir=300 under 0.2 s.
 
 import argparse
 import time
+import warnings
 
 import numpy as np
 
 from sklearn_piesn import ESNRegressor
+from sklearn_piesn.exceptions import ShortHistoryWarning
 
 
 def best_of(fn, repeat):
@@ -49,7 +51,10 @@ def main(argv=None):
     for N in args.sizes:
         est = ESNRegressor(n_reservoir=N, random_state=0)
         t_fit = best_of(lambda: est.fit(U, Y), repeat)
-        t_run = best_of(lambda: est.predict(U), repeat) / n_steps
+        with warnings.catch_warnings():
+            # timed from the zero state on purpose, as the bare loop runs
+            warnings.simplefilter("ignore", ShortHistoryWarning)
+            t_run = best_of(lambda: est.predict(U), repeat) / n_steps
         W = est.W_ + est.W_fb_ @ est.W_out_
         C = rng.normal(size=(n_steps, N)) * 0.1
         t_bare = best_of(lambda: bare_loop(W, C), repeat) / n_steps

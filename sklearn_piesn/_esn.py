@@ -1,13 +1,12 @@
 """ESNRegressor: an echo state network with inputs and output feedback."""
 
-import warnings
 from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.metrics import r2_score
-from sklearn.utils import check_random_state
+from sklearn.utils import check_random_state, metadata_routing
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import (
     _get_feature_names,
@@ -28,9 +27,8 @@ from ._network import Network
 from ._readout import readout_features, ridge_readout, split_readout
 from ._reservoir import Reservoir, initialize_weights, teacher_forced_states
 from ._scaling import AffineScaler, check_range, warn_if_far_outside
+from ._sensor import warn_if_unreadable
 from ._teacher_forcing import TeacherForcedSequence
-from ._warn import user_stacklevel
-from .exceptions import ShortHistoryWarning
 
 
 class FittedStructure(NamedTuple):
@@ -220,6 +218,11 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
     >>> esn.predict(scenarios, U_past=U[:800], Y_past=Y[:800]).shape
     (2, 400)
     """
+
+    # U is the data (scikit-learn's X), not metadata for a router to pass on
+    __metadata_request__fit = {"U": metadata_routing.UNUSED}
+    __metadata_request__predict = {"U": metadata_routing.UNUSED}
+    __metadata_request__score = {"U": metadata_routing.UNUSED}
 
     _parameter_constraints = {
         "n_reservoir": [Interval(Integral, 1, None, closed="left")],
@@ -469,6 +472,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
 
     def _fit(self, U, Y):
         U_cat, Y_cat, lengths = self._validate_training_data(U, Y)
+        warn_if_unreadable(Y_cat, lengths, type(self).__name__,
+                           getattr(self, "output_names_in_", None))
         self._fit_scalers(U_cat, Y_cat)
         U_s = _sequences.split(self.input_scaler_.transform(U_cat), lengths)
         Y_s = _sequences.split(self.output_scaler_.transform(Y_cat), lengths)
@@ -517,6 +522,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         ``washout`` rows of a scored block or the whole block.
         """
         if U_past is None and Y_past is None:
+            if not validated:
+                self._warn_if_short_history(0)
             x, y = np.zeros(self.W_.shape[0]), np.zeros(self._n_network_outputs)
         elif U_past is None:
             raise ValueError(
@@ -554,20 +561,6 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
             x = np.broadcast_to(x, (n_scenarios, x.size)).copy()
             y = np.broadcast_to(y, (n_scenarios, y.size)).copy()
         return x, y
-
-    def _warn_if_short_history(self, n_past):
-        """Warn (:class:`ShortHistoryWarning`) when a history is shorter than washout."""
-        washout = self._fitted_washout
-        if n_past >= washout:
-            return
-        warnings.warn(
-            f"U_past has {n_past} steps, fewer than washout={washout}: the reservoir "
-            "still remembers its zero initial state at the end of it, so the prediction "
-            f"depends on where the history was cut. Pass at least {washout} steps of "
-            "measured history (fit discarded the first washout states of every sequence "
-            "for the same reason), or fit with a smaller washout.",
-            ShortHistoryWarning, stacklevel=user_stacklevel(),
-        )
 
     @property
     def _n_network_outputs(self):
@@ -679,7 +672,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         (200,)
         """
         Y = self._predict(U, U_past, Y_past)
-        warn_if_far(self.output_excursion(Y), "The free run of predict", None,
+        warn_if_far(self.output_excursion(Y), "The free run of predict",
+                    getattr(self, "output_names_in_", None),
                     range_given=self.output_range is not None)
         return self._format_output(Y)
 
@@ -715,7 +709,16 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         """
         check_is_fitted(self)
         Y = np.asarray(Y, dtype=float)
-        return self.output_envelope_.excursion(Y.reshape(-1, self.n_outputs_))
+        n = self.n_outputs_
+        if Y.ndim == 1 and n == 1:
+            Y = Y[:, None]
+        if Y.ndim not in (2, 3) or Y.shape[-1] != n:
+            raise ValueError(
+                f"Y has shape {Y.shape} but the estimator has {n} measured output(s): "
+                f"pass outputs of shape (n_steps, {n}) or (n_scenarios, n_steps, {n}), "
+                "in the columns of fit (a prediction of this estimator has that shape)."
+            )
+        return self.output_envelope_.excursion(Y.reshape(-1, n))
 
     def score(self, U, y, sample_weight=None):
         """R^2 of a free run after ``washout`` rows of history, stability-checked.

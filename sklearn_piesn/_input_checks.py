@@ -5,6 +5,8 @@ this package take ``U``, ``Y``, ``U_past``, ``Y_past`` and lists of them, so
 these checks name those, and the fix.
 """
 
+import warnings
+
 import numpy as np
 import scipy.sparse as sp
 from sklearn.utils.validation import (
@@ -15,8 +17,18 @@ from sklearn.utils.validation import (
 )
 
 from . import _sequences
+from ._envelope import FAR_OUTSIDE
+from ._scaling import warn_if_far_outside
+from ._warn import user_stacklevel
+from .exceptions import ShortHistoryWarning
 
-__all__ = ["check_dense_finite", "check_steps", "names_of_sequences", "PredictionInputsMixin"]
+__all__ = ["check_dense_finite", "check_steps", "names_of_sequences", "PredictionInputsMixin",
+           "DATA_RANGE_FAR"]
+
+#: Spans outside the training data's own range (no declared range) beyond
+#: which data given to a fitted model are taken for a mistake of units or
+#: order: a plant driven some way past its record is no mistake.
+DATA_RANGE_FAR = 3.0
 
 
 def check_dense_finite(A, name):
@@ -74,8 +86,9 @@ def names_of_sequences(seqs, name):
 class PredictionInputsMixin:
     """The checks of ``U``, ``U_past`` and ``Y_past`` at prediction, for a fitted estimator.
 
-    Needs ``n_features_in_``, ``n_outputs_`` and, where fit saw frames,
-    ``feature_names_in_`` and ``output_names_in_``.
+    Needs ``n_features_in_``, ``n_outputs_``, ``_fitted_washout``, the fitted ``input_scaler_`` and
+    ``output_scaler_`` (their ``lo_, hi_``: the range of fit) and, where fit
+    saw frames, ``feature_names_in_`` and ``output_names_in_``.
     """
 
     def _check_n_inputs(self, n_columns, name="U"):
@@ -127,11 +140,66 @@ class PredictionInputsMixin:
             f"expected {list(expected)} (output_names_in_), got {list(names)}; {fix}."
         )
 
+    def _warn_if_far_from_fit(self, V, scaler, range_name, name):
+        """Warn where data given to a fitted model lie far outside the range of fit.
+
+        The range is the declared ``input_range`` / ``output_range`` or, where
+        none was declared, the training data's own; more than half a span
+        outside the range doubled about its centre is more likely data in
+        other units (millivolts for volts) or swapped arguments than a plant
+        that strayed, and the free run then extrapolates far beyond fit.
+        """
+        lo, hi = getattr(scaler, "lo_", None), getattr(scaler, "hi_", None)
+        if lo is None or V.size == 0:
+            return
+        declared = getattr(self, range_name, None) is not None
+        # the data's own range is narrower than a declared one, and a free run
+        # may leave it some way: only a unit-sized mistake is said there
+        label = range_name if declared else "the training data's range"
+        warn_if_far_outside(
+            V.reshape(-1, V.shape[-1]), (lo, hi), label, name,
+            far=FAR_OUTSIDE if declared else DATA_RANGE_FAR,
+            why="so the free run extrapolates far beyond what fit saw",
+            advice=f"Check that {name} is in the units and column order of fit"
+                   + (" and that U_past and Y_past are not swapped" if name.endswith("_past")
+                      else "")
+                   + ("." if declared else f" (no {range_name} was given to fit)."))
+
+    def _warn_if_short_history(self, n_past):
+        """Warn (:class:`ShortHistoryWarning`) when a history is shorter than washout."""
+        washout = self._fitted_washout
+        if n_past >= washout:
+            return
+        if n_past == 0:
+            warnings.warn(
+                "predict was given no measured history (U_past, Y_past), so the free run "
+                "starts from the reservoir's zero state: its first steps are a transient "
+                "of the network, not of the plant (fit discarded the first "
+                f"washout={washout} states of every sequence for that reason). Where U "
+                "continues a record, pass the record as U_past and Y_past; to start from "
+                "zero on purpose, silence this ShortHistoryWarning.",
+                ShortHistoryWarning, stacklevel=user_stacklevel())
+            return
+        warnings.warn(
+            f"U_past has {n_past} steps, fewer than washout={washout}: the reservoir "
+            "still remembers its zero initial state at the end of it, so the prediction "
+            f"depends on where the history was cut. Pass at least {washout} steps of "
+            "measured history (fit discarded the first washout states of every sequence "
+            "for the same reason), or fit with a smaller washout.",
+            ShortHistoryWarning, stacklevel=user_stacklevel(),
+        )
+
     def _validate_inputs(self, U, name="U"):
         """Validate prediction inputs; returns physical (2-D or 3-D) arrays.
 
-        ``name`` is the argument's name in error messages (``U``, ``U_past``).
+        ``name`` is the argument's name in error messages (``U``, ``U_past``);
+        inputs far outside the range of fit warn (:meth:`_warn_if_far_from_fit`).
         """
+        U = self._validated_inputs(U, name)
+        self._warn_if_far_from_fit(U, self.input_scaler_, "input_range", name)
+        return U
+
+    def _validated_inputs(self, U, name):
         if _sequences.is_sequence_collection(U, name):
             named = []
             for i, u in enumerate(U):
@@ -190,4 +258,5 @@ class PredictionInputsMixin:
             )
         if not np.all(np.isfinite(Y)):
             raise ValueError(f"Input {name} contains NaN or infinity.")
+        self._warn_if_far_from_fit(Y, self.output_scaler_, "output_range", name)
         return Y

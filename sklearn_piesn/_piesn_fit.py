@@ -31,6 +31,7 @@ from ._reservoir import teacher_forced_states
 from ._rollout import PhysicsSolveError, for_solving, solve_forward
 from ._scaling import check_range, check_state_range
 from ._selection import select
+from ._sensor import warn_if_unreadable
 from ._teacher_forcing import TeacherForcedSequence
 from ._warn import user_stacklevel
 from .exceptions import PhysicsNotUsedWarning
@@ -144,6 +145,7 @@ def fit_physics_informed(est, settings, U, Y, u_colloc):
     where later stages read them through its network.
     """
     U_cat, Y_cat, lengths = est._validate_training_data(U, Y)
+    warn_if_unreadable(Y_cat, lengths, type(est).__name__, getattr(est, "output_names_in_", None))
     spec = est._residual_spec(Y_cat)
     n_components = est._check_residual_output(spec, U_cat, Y_cat)
     colloc = est._validate_colloc(u_colloc, lengths)

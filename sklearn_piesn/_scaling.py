@@ -109,7 +109,8 @@ def check_range(value, n_columns, name, method, per="column"):
 _FIXES_THE_SCALING = "which fixes the scaling: the reservoir sees it far outside [0, 1]"
 
 
-def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE, why=_FIXES_THE_SCALING):
+def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE, why=_FIXES_THE_SCALING,
+                        advice=None):
     """Warn when the data lie far outside a declared ``(lo, hi)`` range.
 
     A declared range fixes the scaling, so data far outside it reach the
@@ -130,6 +131,9 @@ def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE, why=_FIXES_
     why : str, optional
         What the range does, for the message (by default: it fixes the
         scaling of the data).
+    advice : str, optional
+        What to do, for the message (by default: check the range's units or
+        scale by the data).
 
     Examples
     --------
@@ -147,15 +151,21 @@ def warn_if_far_outside(V, bounds, name, data_name, far=FAR_OUTSIDE, why=_FIXES_
         return
     lo, hi = bounds
     span = hi - lo
+    # a column constant over the training data (an unforced input) has no
+    # span to measure in: it is not judged
+    ok = span > 0
+    span = np.where(ok, span, 1.0)
     below, above = (lo - V.min(axis=0)) / span, (V.max(axis=0) - hi) / span
-    out = np.maximum(below, above)
+    out = np.where(ok, np.maximum(below, above), 0.0)
     j = int(np.argmax(out))
     if out[j] > far:
         value = V[:, j].min() if below[j] >= above[j] else V[:, j].max()
+        if advice is None:
+            advice = f"Check the range's units, or set {name}=None to scale by the data."
         warnings.warn(
             f"{data_name} reaches {value:g} in column {j}, {out[j]:.1f} spans outside "
-            f"{name} ({lo[j]:g}, {hi[j]:g}), {why}. Check the range's units, or set "
-            f"{name}=None to scale by the data.", UserWarning, stacklevel=user_stacklevel())
+            f"{name} ({lo[j]:g}, {hi[j]:g}), {why}. {advice}", UserWarning,
+            stacklevel=user_stacklevel())
 
 
 def check_state_range(value, n_states, method, Y, observed, role):

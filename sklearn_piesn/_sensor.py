@@ -7,7 +7,8 @@ import numpy as np
 
 from ._warn import user_stacklevel
 
-__all__ = ["SensorRange", "looks_clipped", "clip_suggestion", "checked_sensor_range"]
+__all__ = ["SensorRange", "looks_clipped", "clip_suggestion", "checked_sensor_range",
+           "warn_if_unreadable"]
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: equality would be ambiguous
@@ -209,6 +210,61 @@ def clip_suggestion(Y, lengths=None):
             "found so), so that the physics steps the state beyond the sensor's range and the "
             "outputs are read through it; if the plant itself holds there (a tank running "
             "empty), ignore this.")
+
+
+def warn_if_unreadable(Y, lengths, model, names=None):
+    """Warn where a model without a sensor range trains on readings a sensor could not give.
+
+    Two cases a model that takes ``Y`` as the plant's outputs would learn
+    without a word: a record that :func:`looks_clipped` (a saturating
+    sensor, whose readings say only that the state is beyond the bound), and
+    an output constant over the whole record (a dead sensor, or a column
+    that holds no signal to learn).
+
+    Parameters
+    ----------
+    Y : ndarray of shape (n_steps, n_outputs)
+    lengths : list of int or None
+        The lengths of the sequences ``Y`` concatenates.
+    model : str
+        The estimator's class name, for the message.
+    names : sequence of str, optional
+        The outputs' names (``output_names_in_``).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> import numpy as np
+    >>> from sklearn_piesn._sensor import warn_if_unreadable
+    >>> y = np.minimum(np.random.default_rng(0).normal(8.0, 2.0, (500, 1)), 10.0)
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     warn_if_unreadable(y, None, "ESNRegressor")
+    >>> "reads exactly 10, its maximum" in str(caught[0].message)
+    True
+    """
+    def name(j):
+        return names[j] if names is not None and j < len(names) else f"output {j}"
+
+    if len(Y) > 1:
+        for j in np.flatnonzero(np.all(Y == Y[:1], axis=0)):
+            warnings.warn(
+                f"Y's {name(j)} is constant ({Y[0, j]:g}) over the whole record: a dead "
+                f"sensor or a column without signal, which {model} can only learn as a "
+                "constant. Check the sensor, or drop the column.", UserWarning,
+                stacklevel=user_stacklevel())
+    clipped = looks_clipped(Y, lengths)
+    if clipped:
+        said = "; ".join(
+            f"{name(j)} reads exactly {value:g}, its {'maximum' if side == 'hi' else 'minimum'}, "
+            f"in {np.count_nonzero(Y[:, j] == value)} rows" for j, side, value in clipped)
+        warnings.warn(
+            f"Y looks clipped: {said}, as a sensor that saturates reads. {model} learns "
+            "the readings as the plant's outputs, and its free run is not held to the "
+            "sensor's range; HybridESNRegressor(residual=..., sensor_range=...) models "
+            "the saturation (the state goes on beyond the bound, the sensor reads the "
+            "bound). If the plant itself holds there (a tank running empty), ignore "
+            "this.", UserWarning, stacklevel=user_stacklevel())
 
 
 def checked_sensor_range(value, Y, lengths=None):

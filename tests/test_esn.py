@@ -1,6 +1,7 @@
 """Behaviour of ESNRegressor: equations, time convention, continuation, errors."""
 
 import pickle
+import re
 import warnings
 
 import numpy as np
@@ -12,6 +13,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import FunctionTransformer
 
 from sklearn_piesn import ESNRegressor
+from sklearn_piesn.exceptions import ShortHistoryWarning
 
 from conftest import first_order_plant, nonlinear_plant
 
@@ -515,6 +517,8 @@ def _late_divergence():
 
 
 def test_range_warning_fires_on_an_unstable_readout_only():
+    import pandas as pd
+
     from sklearn_piesn import OutputRangeWarning
 
     U, Y, late, stable = _late_divergence()
@@ -530,6 +534,13 @@ def test_range_warning_fires_on_an_unstable_readout_only():
     # the range was given: the advice is to check it, not to pass one
     assert "check that output_range is in Y's units" in str(rec[0].message)
     assert "pass output_range" not in str(rec[0].message)
+    assert re.search(r"by far: output \d reaches", str(rec[0].message))
+    # fitted on a frame, the warning names the output by its column
+    names = [f"y{j}" for j in range(Y.shape[1])]
+    named = clone(late).fit(U[:800], pd.DataFrame(Y[:800], columns=names))
+    with pytest.warns(OutputRangeWarning, match=r"by far: y\d reaches"):
+        named.predict(U[820:3820], U_past=U[800:820],
+                      Y_past=pd.DataFrame(Y[800:820], columns=names))
 
 
 def test_scorer_ranks_a_late_divergence_below_a_stable_run():
@@ -743,6 +754,8 @@ def test_a_list_of_frames_keeps_and_checks_its_column_names(mimo_data):
     assert_array_equal(est.output_names_in_, ["h1", "h2"])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # no history on purpose: this checks the names' warnings
+        warnings.simplefilter("ignore", ShortHistoryWarning)
         batch = est.predict([Ud[600:700], Ud[700:800]])
     assert_allclose(batch[1], est.predict(Ud[700:800]), rtol=0, atol=1e-12)
     shuffled = Ud[["V2", "V1"]]
@@ -794,6 +807,55 @@ def test_a_history_shorter_than_washout_warns_at_the_users_line(linear_data):
         make_free_run_scorer(r2_score)(est, U[600:900], Y[600:900])
         ESNRegressor(n_reservoir=30, washout=0, random_state=0).fit(U[:600], Y[:600]).predict(
             U[600:700], U_past=U[599:600], Y_past=Y[599:600])
+
+
+def test_a_prediction_without_history_warns_that_it_starts_from_zero(linear_data):
+    from sklearn_piesn.exceptions import ShortHistoryWarning
+
+    U, Y = linear_data
+    est = ESNRegressor(n_reservoir=30, washout=50, random_state=0).fit(U[:600], Y[:600])
+    with pytest.warns(ShortHistoryWarning, match=r"^predict was given no measured history "
+                                                 r"\(U_past, Y_past\).*washout=50") as rec:
+        est.predict(U[600:700])
+    assert len(rec) == 1 and rec[0].filename == __file__
+    # with washout=0 the zero start is what fit trained from
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ShortHistoryWarning)
+        ESNRegressor(n_reservoir=30, washout=0, random_state=0).fit(U[:600], Y[:600]).predict(
+            U[600:700])
+
+
+def test_readings_no_sensor_could_give_are_said_at_fit():
+    from sklearn_piesn.datasets import make_four_tank
+    d = make_four_tank(n_train=800, n_val=0, n_colloc=0, n_test=0, random_state=0)
+    kw = dict(n_reservoir=30, washout=20, input_range=d.input_range, random_state=0)
+    Y = d.Y_train[:, :2].copy()
+    Y[:, 0] = np.minimum(Y[:, 0], 8.0)      # a level sensor that reads at most 8 cm
+    assert np.mean(Y[:, 0] == 8.0) > 0.2
+    with pytest.warns(UserWarning, match=r"^Y looks clipped: output 0 reads exactly 8, its "
+                                         r"maximum.*sensor_range") as rec:
+        ESNRegressor(**kw).fit(d.U_train, Y)
+    assert rec[0].filename == __file__
+    Y[:, 1] = 25.0                             # a dead sensor
+    with pytest.warns(UserWarning, match=r"output 1 is constant \(25\) over the whole record"):
+        ESNRegressor(**kw).fit(d.U_train, Y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        ESNRegressor(**kw).fit(d.U_train, d.Y_train)
+
+
+def test_an_input_constant_over_the_training_data_is_not_judged_at_predict(linear_data):
+    # a column without span (an unforced input) has no range to be outside of
+    U, Y = linear_data
+    U2 = np.c_[U, np.zeros(len(U))]
+    est = ESNRegressor(n_reservoir=30, washout=20, random_state=0).fit(U2[:600], Y[:600])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est.predict(U2[600:700], U_past=U2[:600], Y_past=Y[:600])
+        est.predict(U2[600:700] + [0, 1.0], U_past=U2[:600], Y_past=Y[:600])
+    said = [str(w.message) for w in caught]
+    assert not [w for w in caught if w.category is RuntimeWarning], said   # 0 / 0 was one
+    assert not [m for m in said if "spans outside" in m], said
 
 
 @pytest.mark.parametrize("change", [dict(leak_rate=0.5), dict(readout_input=True),
@@ -872,6 +934,49 @@ def test_data_far_outside_a_declared_range_warn_naming_the_range():
         warnings.simplefilter("error", UserWarning)
         ESNRegressor(30, washout=20, output_range=(0.0, 0.8 * top), random_state=0).fit(
             d.U_train, d.Y_train)
+
+
+def test_prediction_data_far_outside_the_range_of_fit_warn_naming_the_argument():
+    from sklearn_piesn import OutputRangeWarning
+    from sklearn_piesn.datasets import make_four_tank
+    d = make_four_tank(n_train=300, n_val=0, n_colloc=0, n_test=100, random_state=0)
+    U, Y = d.U_train, d.Y_train[:, :2]      # two levels for two pumps: a swap fits the shapes
+    lo, hi = d.output_range
+    est = ESNRegressor(30, washout=20, input_range=d.input_range,
+                       output_range=(lo[:2], hi[:2]), random_state=0).fit(U, Y)
+    # future inputs in millivolts against a fit in volts
+    with pytest.warns(UserWarning, match=r"^U reaches .* spans outside input_range "
+                                         r"\(0, 5\).*units and column order of fit"):
+        est.predict(d.U_test * 1000, U_past=U, Y_past=Y)
+    # levels passed as the inputs' history: swapped arguments
+    with pytest.warns(UserWarning, match=r"U_past reaches .*not swapped"):
+        est.predict(d.U_test, U_past=Y, Y_past=U)
+    # no declared range: the training data's own range
+    free = ESNRegressor(30, washout=20, random_state=0).fit(U, Y)
+    with pytest.warns(UserWarning, match=r"Y_past reaches .*the training data's range .*"
+                                         r"\(no output_range was given to fit\)"):
+        free.predict(d.U_test, U_past=U, Y_past=Y * 100)
+    # the inputs and history of fit itself are no mistake
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        warnings.simplefilter("ignore", OutputRangeWarning)
+        est.predict(d.U_test, U_past=U, Y_past=Y)
+        free.predict(d.U_test, U_past=U, Y_past=Y)
+
+
+def test_output_excursion_refuses_outputs_of_another_shape():
+    from sklearn_piesn.datasets import make_four_tank
+    d = make_four_tank(n_train=300, n_val=0, n_colloc=0, n_test=0, random_state=0)
+    lo, hi = d.output_range
+    est = ESNRegressor(30, washout=20, output_range=(lo[:2], hi[:2]),
+                       random_state=0).fit(d.U_train, d.Y_train[:, :2])
+    Y = np.c_[np.full(10, 30.0), np.full(10, 5.0)]
+    assert_array_equal(est.output_excursion(Y).max_excess, [0.0, 0.0])
+    # a transposed (2, 10) array used to be read as 10 rows of the wrong columns
+    for bad in (Y.T, d.Y_train, d.Y_train[:, :1], Y[:, 0]):
+        with pytest.raises(ValueError, match=r"Y has shape .* 2 measured output"):
+            est.output_excursion(bad)
+    assert est.output_excursion(np.stack([Y, Y])).max_excess.shape == (2,)
 
 
 def test_a_model_pickled_before_fit_kept_its_settings_still_predicts():

@@ -1,5 +1,6 @@
 """scikit-learn conformance of the estimators (``parametrize_with_checks``)."""
 
+import pytest
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sklearn_piesn import (ESNRegressor, HybridESNRegressor, PhysicsInformedESNRegressor,
@@ -62,3 +63,17 @@ def _expected_failed_checks(estimator):
 )
 def test_sklearn_compatible(estimator, check):
     check(estimator)
+
+
+@pytest.mark.parametrize("Estimator", [ESNRegressor, PhysicsInformedESNRegressor,
+                                       PhysicsLossESNRegressor, HybridESNRegressor])
+def test_metadata_routing_sees_u_as_the_data_and_the_rest_as_metadata(Estimator):
+    # U is scikit-learn's X under another name: a router must not offer it as
+    # metadata to request (set_fit_request(U=True) used to be accepted)
+    routing = Estimator(n_reservoir=10).get_metadata_routing()
+    requests = {method: set(getattr(routing, method).requests)
+                for method in ("fit", "predict", "score")}
+    assert "U" not in set().union(*requests.values())
+    assert requests["predict"] == {"U_past", "Y_past"}
+    assert requests["score"] == {"sample_weight"}
+    assert requests["fit"] == (set() if Estimator is ESNRegressor else {"u_colloc"})
