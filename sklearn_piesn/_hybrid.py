@@ -527,17 +527,12 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
 
     def _fit_plain(self, U, Y, u_colloc):
         """``residual=None``: the plain ESN, and what then has no effect said."""
-        if self.observed_states is not None:
-            raise ValueError("observed_states needs a residual: without physics the "
-                             "network has no equations for the unmeasured states.")
-        super()._fit(U, Y)
-        # checked all the same, so that a bad u_colloc or sensor_range is refused
-        # with or without physics
+        self._fit_without_physics(U, Y, u_colloc)
+        # checked all the same, so that a bad sensor_range is refused with or
+        # without physics
         if not (isinstance(self.sensor_range, str) and self.sensor_range == "auto"):
             SensorRange.check(self.sensor_range, self.n_outputs_)
-        seqs = U if _sequences.is_sequence_collection(U, "U") else [U]
-        self._validate_colloc(u_colloc, [len(np.asarray(u)) for u in seqs], per_sequence=False)
-        self._warn_without_physics(u_colloc)
+        self._warn_without_physics(u_colloc, self._unused_without_physics())
         self._finish_plain()
 
     def _collocation_run(self, u_colloc, lengths):
@@ -559,8 +554,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 UserWarning, stacklevel=user_stacklevel())
         return colloc
 
-    def _warn_without_physics(self, u_colloc):
-        """Warn that the settings which only act on the physics do nothing without it."""
+    def _unused_without_physics(self):
+        """The settings given that act only on the physics, each as ``name=value``."""
         set_here = {"hybrid": self.hybrid != "auto",
                     "correction_ridge": not (isinstance(self.correction_ridge, str)
                                              and self.correction_ridge == "auto"),
@@ -568,18 +563,12 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                     "state_range": self.state_range is not None,
                     "sensor_range": self.sensor_range is not None}
         # one line each, an array's repr included
-        unused = [f"{name}={' '.join(repr(getattr(self, name)).split())}"
-                  for name, given in set_here.items() if given]
-        if u_colloc is not None:
-            unused.append("u_colloc")
-        if unused:
-            warnings.warn(
-                f"residual=None: the model is the plain ESN, so {', '.join(unused)} "
-                "have no effect; pass residual=... (the plant's one-step residual) to "
-                "use the physics.", UserWarning, stacklevel=user_stacklevel())
+        return [f"{name}={' '.join(repr(getattr(self, name)).split())}"
+                for name, given in set_here.items() if given]
 
     def _finish_plain(self):
         self._sensor = None
+        self._scale = None  # the state scale of an earlier fit with physics
         self.sensor_range_ = None
         self.n_states_ = self.n_outputs_
         self.observed_states_ = np.arange(self.n_outputs_)
@@ -646,13 +635,18 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         ``validated=True``: the history passed the checks already (a scored
         block's), as in :meth:`ESNRegressor._history`.
         """
-        if U_past is None or Y_past is None:
-            n_history = max(self._fitted_washout, 1)
+        if (U_past is None) != (Y_past is None):
+            given, missing = ("U_past", "Y_past") if Y_past is None else ("Y_past", "U_past")
+            raise ValueError(
+                f"{given} was given without {missing}: pass U_past and Y_past together, the "
+                "inputs and the measured outputs of the same history steps.")
+        if U_past is None:
             raise ValueError(
                 f"The {self.model_choice_.winner.label} model steps the physics from the "
                 "last measured state: pass the measured history with U_past= and Y_past= "
-                f"(at least {n_history} step{'s' if n_history > 1 else ''} of inputs and "
-                "measured outputs before U). A scorer named by string (scoring="
+                "(at least 1 step of inputs and measured outputs before U, the last "
+                f"measured state; washout={self._fitted_washout} steps warm the reservoir "
+                "up). A scorer named by string (scoring="
                 "'neg_mean_squared_error') calls predict without one: score with est.score "
                 "or sklearn_piesn.model_selection.make_free_run_scorer, which take the "
                 "fold's first rows as the history.")
@@ -844,8 +838,10 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         """
         check_is_fitted(self)
         if not self._uses_physics:
-            raise ValueError("The rule chose the plain ESN: the prediction has no physics "
-                             "part (see model_choice_).")
+            why = ("It was fitted with residual=None, so it is the plain ESN"
+                   if self.residual_ is None else "The rule chose the plain ESN")
+            raise ValueError(f"{why}: the prediction has no physics part (see "
+                             "model_choice_).")
         S, P = self._run(self._validate_inputs(U), U_past, Y_past)
         obs = self.observed_states_
         # shaped as predict's output (1-D for a model fitted on a 1-D Y)

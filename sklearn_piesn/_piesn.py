@@ -355,13 +355,13 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     def _fit(self, U, Y, u_colloc):
         from ._piesn_fit import fit_physics_informed
 
-        if self.residual is None and self.observed_states is not None:
-            raise ValueError(
-                "observed_states needs a residual: without physics the network has "
-                "no equations for the unmeasured states."
-            )
+        if self.residual is None:
+            self._fit_without_physics(U, Y, u_colloc)
+            self._warn_without_physics(u_colloc)
+            self._finish_plain()
+            return
         settings = Algorithm1Settings.of(self)
-        if self.residual is None or settings.ignores_physics:
+        if settings.ignores_physics:
             super()._fit(U, Y)
             self._finish_plain()
             return

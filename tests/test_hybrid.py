@@ -6,6 +6,7 @@ import warnings
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
+from sklearn.base import clone
 
 from sklearn_piesn import ESNRegressor, HybridESNRegressor, PhysicsInformedESNRegressor
 from sklearn_piesn._experiments._mismatch_setup import FourTankWithLeaks
@@ -384,6 +385,17 @@ def test_a_hybrid_at_washout_zero_scores_after_one_row_of_history():
     assert est.score(U, Y, sample_weight=w) == est.score(U, Y, sample_weight=w[1:])
     with pytest.raises(ValueError, match="at least 1 step of inputs"):
         est.predict(U)
+    # half a history is named as such, as the plain ESN names it
+    with pytest.raises(ValueError, match=r"^U_past was given without Y_past: pass U_past and "
+                                         r"Y_past together"):
+        est.predict(U[1:], U_past=U[:1])
+    with pytest.raises(ValueError, match=r"^Y_past was given without U_past"):
+        est.predict(U[1:], Y_past=Y[:1])
+    # fitted without a residual, no rule chose: the message says which
+    plain = clone(est).set_params(residual=None).fit(d.U_train, d.Y_train)
+    with pytest.raises(ValueError, match=r"^It was fitted with residual=None, so it is the "
+                                         r"plain ESN: the prediction has no physics part"):
+        plain.predict_components(U[1:], U_past=U[:1], Y_past=Y[:1])
     with pytest.raises(ValueError, match=r"washout=0, and at least one where the physics"):
         est.score(U[:1], Y[:1])
 

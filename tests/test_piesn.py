@@ -355,11 +355,30 @@ def test_callback_stops_training(tank):
 
 def test_no_physics_is_plain_esn(tank):
     d = tank
-    pi = PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train,
-                                                          u_colloc=[d.u_colloc])
+    # collocation inputs without a residual teach nothing: said, not ignored
+    with pytest.warns(UserWarning, match=r"residual=None: the model is the plain ESN, so "
+                                         r"u_colloc have no effect.*plant.residual\(dt\)"):
+        pi = PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train,
+                                                              u_colloc=[d.u_colloc])
     esn = ESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train)
     assert_array_equal(pi.W_out_, esn.W_out_)
     assert pi.n_iter_ == 1 and pi.history_ == {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train)
+    # a bad u_colloc is refused with or without physics
+    with pytest.raises(ValueError, match=r"u_colloc\[0\] has shape .* needs 2 input columns"):
+        PhysicsInformedESNRegressor(**tank_kwargs()).fit(d.U_train, d.Y_train,
+                                                         u_colloc=[d.u_colloc[:, :1]])
+
+
+def test_a_right_hand_side_passed_as_the_residual_names_the_residual(tank):
+    d = tank
+    for est in (PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.rhs),
+                PhysicsLossESNRegressor(**tank_kwargs(), residual=d.plant.rhs)):
+        with pytest.raises(TypeError, match=r"residual must be called as residual\(x_next, x, "
+                                            r"u\).*pass plant.residual\(dt\)"):
+            est.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
 
 
 def test_a_second_collocation_sequence_teaches_its_region(tank):

@@ -8,6 +8,7 @@ trainable parameters, whether it evaluates to finite, differentiable values
 on every measured row), and the collocation inputs ``u_colloc``.
 """
 
+import warnings
 from dataclasses import dataclass
 from numbers import Integral
 
@@ -16,6 +17,7 @@ import scipy.sparse as sp
 from sklearn.utils.validation import validate_data
 
 from .. import _sequences
+from .._warn import user_stacklevel
 
 __all__ = ["PHYSICS_PARAMETERS", "PhysicsInputsMixin"]
 
@@ -158,6 +160,14 @@ class PhysicsInputsMixin:
         try:
             out = self.residual(xn_t, x_t, u_t)
         except (RuntimeError, TypeError) as err:
+            if isinstance(err, TypeError) and "positional argument" in str(err):
+                # a right-hand side f(x, u) passed where the residual is expected
+                raise TypeError(
+                    f"residual must be called as residual(x_next, x, u), the plant's "
+                    f"one-step residual; calling it with those three arguments failed "
+                    f"({err}). A plant's right-hand side rhs(x, u) is not a residual: "
+                    "pass plant.residual(dt) (or ODEPlant(rhs, ...).residual(dt) for a "
+                    "right-hand side of your own).") from err
             if "numpy" not in str(err):
                 raise
             # torch's own message names neither the residual nor the cure
@@ -217,6 +227,30 @@ class PhysicsInputsMixin:
             # a hybrid fitted before the linear error term: it had none
             self.__dict__.setdefault("error_term", None)
             self.error_term_residual_, self.error_term_params_ = None, {}
+
+    def _fit_without_physics(self, U, Y, u_colloc):
+        """``residual=None``: the plain ESN's fit, ``u_colloc`` checked all the same.
+
+        A bad ``u_colloc`` is refused with or without physics;
+        :meth:`_warn_without_physics` then says what had no effect.
+        """
+        if self.observed_states is not None:
+            raise ValueError("observed_states needs a residual: without physics the "
+                             "network has no equations for the unmeasured states.")
+        super()._fit(U, Y)
+        seqs = U if _sequences.is_sequence_collection(U, "U") else [U]
+        self._validate_colloc(u_colloc, [len(np.asarray(u)) for u in seqs], per_sequence=False)
+
+    @staticmethod
+    def _warn_without_physics(u_colloc, unused=()):
+        """Warn that ``u_colloc`` and the settings in ``unused`` do nothing without physics."""
+        unused = list(unused) + (["u_colloc"] if u_colloc is not None else [])
+        if unused:
+            warnings.warn(
+                f"residual=None: the model is the plain ESN, so {', '.join(unused)} "
+                "have no effect; pass residual=... (the plant's one-step residual, e.g. "
+                "plant.residual(dt)) to use the physics.", UserWarning,
+                stacklevel=user_stacklevel())
 
     def _validate_colloc(self, u_colloc, lengths, per_sequence=True):
         """The collocation sequences as float arrays, each checked like ``U``.
