@@ -650,6 +650,20 @@ def test_an_unstable_refit_gives_way_to_the_next_candidate():
     assert unstable._evaluate_free_run(U[450:], Y[450:]).unstable
     P = search.best_estimator_.predict(d.U[800:], U_past=U, Y_past=Y)
     assert not search.best_estimator_.output_excursion(P).far
+    # the same estimator as a Pipeline's last step, with the default split: its
+    # history is the step's washout, and its refit is probed as well
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import FunctionTransformer
+    pipe = Pipeline([("identity", FunctionTransformer()), ("esn", base)])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        piped = grid_search(pipe, U, Y, param_grid={"esn__ridge": [1e-5, 1e-3]})
+    assert piped.cv.history == 50
+    assert not [w for w in caught if "history" in str(w.message)]
+    assert [w.category for w in caught].count(UnstableRefitWarning) == 1
+    assert_allclose(piped.cv_results_["mean_test_score"], scores, rtol=1e-12)
+    assert piped.best_params_ == {"esn__ridge": 1e-3}
+    assert piped.rejected_refits_ == [{"esn__ridge": 1e-5}]
     # with one try only, no stable refit is found: the unstable best is returned, and said
     import sklearn_piesn.model_selection._common as common
     try:

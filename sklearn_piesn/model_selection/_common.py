@@ -11,7 +11,7 @@ from sklearn.utils.validation import _num_samples
 
 from .._warn import user_stacklevel
 from ..exceptions import UnstableRefitWarning
-from ._split import ContiguousSplit, check_time_cv
+from ._split import ContiguousSplit, check_time_cv, washout_of
 
 
 def check_param_names(estimator, names, what):
@@ -83,8 +83,8 @@ def prepare_cv(cv, estimator, U, washouts=()):
         )
     n_samples = _num_samples(U)
     if cv is None:
-        washout = estimator.get_params().get("washout", 0)
-        cv = ContiguousSplit(history=washout)
+        # a Pipeline's is its last step's (esn__washout)
+        cv = ContiguousSplit(history=washout_of(estimator) or 0)
     cv = check_time_cv(cv, n_samples, estimator=estimator)
     params = estimator.get_params(deep=True)
     for name, w in washouts:
@@ -101,6 +101,21 @@ def prepare_cv(cv, estimator, U, washouts=()):
                 "equal to it."
             ) from None
     return cv
+
+
+def _free_run_step(estimator):
+    """The estimator whose free run the refit's probe runs, or None.
+
+    An ESN of this package itself, or the last step of a Pipeline ending in
+    one (probed on the inputs the steps before it transform); None for other
+    estimators, which have no free run to probe.
+    """
+    if hasattr(estimator, "_evaluate_free_run"):
+        return estimator
+    steps = getattr(estimator, "steps", None)
+    if steps and hasattr(steps[-1][1], "_evaluate_free_run"):
+        return steps[-1][1]
+    return None
 
 
 #: Candidates tried, best first, when the refit of the best one is unstable.
@@ -146,7 +161,7 @@ def probed_refit(estimator, U, y, cv, ranked, fit_params, first=None):
         When the refit kept is not the best-scored candidate's, and when no
         refit tried is stable.
     """
-    if not hasattr(estimator, "_evaluate_free_run") or not ranked:
+    if _free_run_step(estimator) is None or not ranked:
         return first, ranked[0][0] if ranked else None, ranked[0][1] if ranked else None, []
     # sliced as given: a frame stays a frame, as the estimator was fitted on
     block = list(cv.split(np.asarray(U)))[-1][1]
@@ -159,8 +174,10 @@ def probed_refit(estimator, U, y, cv, ranked, fit_params, first=None):
         if fallback is None:
             fallback = (est, key, params)
         try:
-            unstable = est._evaluate_free_run(_safe_indexing(U, block),
-                                              _safe_indexing(y, block)).unstable
+            step, U_block = _free_run_step(est), _safe_indexing(U, block)
+            if step is not est:  # a Pipeline: its last step sees the transformed inputs
+                U_block = est[:-1].transform(U_block)
+            unstable = step._evaluate_free_run(U_block, _safe_indexing(y, block)).unstable
         except (ValueError, FloatingPointError):
             unstable = True
         if not unstable:

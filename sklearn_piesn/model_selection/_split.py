@@ -22,6 +22,8 @@ import numpy as np
 from sklearn.model_selection import BaseCrossValidator, check_cv
 from sklearn.utils.validation import _num_samples
 
+from .._warn import user_stacklevel
+
 __all__ = ["ContiguousSplit", "ForwardChainingSplit", "check_time_cv"]
 
 # The dissertation's split of 800 rows: 500 train, 300 validation (sec. 4.4, 5.1.2).
@@ -282,7 +284,8 @@ def _stretches(idx):
     return list(zip(starts.tolist(), stops.tolist()))
 
 
-def _washout_of(estimator):
+def washout_of(estimator):
+    """The estimator's ``washout``, a Pipeline's last step's included; None if it has none."""
     if estimator is None:
         return None
     params = estimator.get_params(deep=True)
@@ -422,7 +425,7 @@ def check_time_cv(cv, n_samples, *, estimator=None, groups=None):
             "consecutive rows. " + _fix_hint()
         )
     cv = check_cv(cv)
-    washout = _washout_of(estimator)
+    washout = washout_of(estimator)
     X = np.zeros((n_samples, 1))
     n_folds = 0
     for i, (train, test) in enumerate(cv.split(X, None, groups)):
@@ -443,6 +446,6 @@ def check_time_cv(cv, n_samples, *, estimator=None, groups=None):
             f"rows of every fold as history and does not score them. Set "
             f"history={washout}.",
             UserWarning,
-            stacklevel=2,
+            stacklevel=user_stacklevel(),
         )
     return cv
