@@ -1,5 +1,7 @@
 """Tests of sklearn_piesn.datasets: APRBS inputs and the dissertation's data sets."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -393,6 +395,14 @@ def test_noise_has_the_requested_std_and_is_reproducible():
         np.testing.assert_array_equal(again.Y, data.Y)
     other = make_four_tank(**SMALL_TANK, noise=0.02, random_state=1)
     assert not np.array_equal(other.Y - other.Y_true, e)
+
+
+def test_a_noise_given_in_percent_is_said():
+    with pytest.warns(UserWarning, match=r"noise=2 is a standard deviation of 200 % .*noise=0.02"):
+        make_four_tank(**SMALL_TANK, noise=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        make_four_tank(**SMALL_TANK, noise=0.02)
 
 
 def test_noise_level_changes_neither_inputs_nor_draws():

@@ -1,12 +1,14 @@
 """The dissertation's data sets: simulated plants split in time."""
 
 import numbers
+import warnings
 from typing import NamedTuple
 
 import numpy as np
 from sklearn.utils import Bunch, check_random_state
 
 from ..systems import ElectricSubmersiblePump, FourTank, VanDerPol
+from .._warn import user_stacklevel
 from ..systems._base import _FIXED_STEP
 from ._aprbs import aprbs
 
@@ -239,6 +241,12 @@ def _check_noise(noise):
             f"noise must be a finite number >= 0 (the standard deviation as a fraction of each "
             f"output's range), got {noise!r}."
         )
+    if noise > 1:
+        # 2 for "2 %" is the likely mistake: noise larger than the signal
+        warnings.warn(
+            f"noise={noise:g} is a standard deviation of {100 * noise:g} % of each output's "
+            f"range, larger than the signal; noise is a fraction, so 2 % is noise=0.02.",
+            UserWarning, stacklevel=user_stacklevel())
     return float(noise)
 
 
