@@ -659,7 +659,12 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
             When the free run leaves :attr:`output_envelope_` by more than
             half its span (see :meth:`output_excursion`).
         ShortHistoryWarning
-            When ``U_past`` has fewer than ``washout`` steps.
+            When ``U_past`` has fewer than ``washout`` steps, or none is given.
+        UserWarning
+            When ``U``, ``U_past`` or ``Y_past`` lie far outside the range of fit
+            (more than half a span outside ``input_range`` / ``output_range``,
+            3 spans outside the training data's range where none was given):
+            data in other units, or a swapped history.
 
         Examples
         --------

@@ -754,6 +754,11 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
             half its span.
         ShortHistoryWarning
             When ``U_past`` has fewer than ``washout`` steps.
+        UserWarning
+            When ``U``, ``U_past`` or ``Y_past`` lie far outside the range of fit
+            (more than half a span outside ``input_range`` / ``output_range``,
+            3 spans outside the training data's range where none was given):
+            data in other units, or a swapped history.
 
         Examples
         --------
