@@ -45,7 +45,8 @@ refit that diverges where the searched fit did not shows as such.
 
 Run: ``nice python benchmarks/bench_noise.py`` (20 runs, 50 trials, the
 default of ``optuna_search``: 45 minutes on a 2-core machine shared with other
-jobs, load average about 6; ``--trials 30`` takes about 60 % of that), or
+jobs, load average about 6; ``--trials 30``, which the user guide's table
+used, took 740 s at load average 3.7), or
 ``--quick`` (4 runs, 12 trials) for a look in about 2 minutes.  BLAS is
 limited to one thread in every process (a free run is a loop of small
 matrix-vector products), and ``--jobs`` worker processes (default 2) share the
