@@ -349,6 +349,20 @@ def test_bad_ranges_name_the_parameter(kwargs, match):
         ESNRegressor(n_reservoir=10, washout=5, **kwargs).fit(U, U[:, 0])
 
 
+def test_a_transposed_range_is_named_as_such():
+    U = np.linspace(0, 1, 200)[:, None]
+    Y3 = np.c_[U, 2 * U, 3 * U]
+    rows = np.array([[0.0, 1.0], [0.0, 2.0], [0.0, 3.0]])   # one (lo, hi) row per column
+    with pytest.raises(ValueError, match=r"has shape \(3, 2\): transposed\? Pass it as "
+                                         r"\(lo, hi\), shape \(2, 3\)"):
+        ESNRegressor(n_reservoir=10, washout=5, output_range=rows).fit(U, Y3)
+    Y2 = Y3[:, :2]
+    with pytest.raises(ValueError, match=r"row 0 the lows; a range given as one \(lo, hi\) "
+                                         r"row per column is transposed"):
+        ESNRegressor(n_reservoir=10, washout=5, output_range=[[0.0, 1.0], [0.5, 0.2]]).fit(U, Y2)
+    ESNRegressor(n_reservoir=10, washout=5, output_range=rows.T).fit(U, Y3)
+
+
 @pytest.mark.parametrize("random_state", [0, 3])
 def test_large_reservoir_has_the_requested_spectral_radius(random_state):
     # Seeds 0 and 3 are ones where an ARPACK dominant-eigenvalue search stopped
