@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 
 def euler_rollout(plant, U, y0, dt):
@@ -185,7 +186,10 @@ def input_scenarios(U_test, input_range, n_scenarios, seed):
 
 
 def _time_methods(est, plant, U, y0, dt, history, repeats, with_gekko):
-    """``name -> (median s, std s, outputs, repeats)`` for every method on scenarios ``U``."""
+    """``name -> (median s, std s, outputs, repeats)`` for every method on scenarios ``U``.
+
+    Timed on one BLAS thread, every method alike.
+    """
     U_past, Y_past = history
 
     def each(fn):
@@ -202,9 +206,13 @@ def _time_methods(est, plant, U, y0, dt, history, repeats, with_gekko):
     if with_gekko:
         methods["Gekko"] = each(lambda u: gekko_simulate(plant, u, y0, dt))
     out = {}
-    for name, fn in methods.items():
-        n = 1 if name == "Gekko" else repeats
-        out[name] = (*median_time(fn, n), n)
+    # one BLAS thread for every method: a batched free run is a loop of small
+    # matrix products, which extra threads on a busy machine slow down (20
+    # scenarios took 5.7 s against 0.08 s for one with the default threads)
+    with threadpool_limits(1):
+        for name, fn in methods.items():
+            n = 1 if name == "Gekko" else repeats
+            out[name] = (*median_time(fn, n), n)
     return out
 
 
