@@ -71,10 +71,10 @@ def as_array(X, name, dtype=None):
     """
     try:
         return np.asarray(X, dtype=dtype)
-    except ValueError:
-        detail = _ragged(X, name)
-        if detail is None:  # not a shape problem (e.g. text that is no number)
-            raise
+    except (ValueError, TypeError) as err:
+        detail = _ragged(X, name) if isinstance(err, ValueError) else None
+        if detail is None:  # not a shape problem: text that is no number, an object
+            raise type(err)(f"{name} must hold numbers, one row per step: {err}") from None
     raise ValueError(f"{name} is ragged: {detail}")
 
 

@@ -627,6 +627,10 @@ def test_bad_inputs(tank):
     with pytest.raises(ValueError, match=r"u_colloc\[0\] contains NaN"):
         PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(
             d.U_train, d.Y_train, u_colloc=[Ub])
+    with pytest.raises(ValueError, match=r"^u_colloc must hold numbers, one row per step: "
+                                         r"could not convert string"):
+        PhysicsInformedESNRegressor(**kw, residual=d.plant.residual(d.dt)).fit(
+            d.U_train, d.Y_train, u_colloc="colloc")
     with pytest.raises(ValueError, match="loss_weighting"):
         PhysicsLossESNRegressor(loss_weighting="magic").fit(d.U_train, d.Y_train)
     with pytest.raises(ValueError, match="device"):
