@@ -152,7 +152,13 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
         the plain ESN readout was kept.
     validation_scores_ : dict of str to float
         Held-out error of the ESN (key ``"ESN"``) and of each physics
-        candidate (``inf`` when ruled out without a probe).
+        candidate (``inf`` when ruled out without a probe).  Keys with a
+        suffix are not errors of the same kind: ``"<candidate> (probed)"``
+        is the candidate's penalised error over the held-out stretch
+        continued by its stability probe, and ``"<candidate> (restarts)"``
+        the largest excursion outside the envelope over the restarted probe
+        segments (0 inside), for the candidates that reached those checks in
+        ranking order.  Compare only the unsuffixed keys with each other.
     trust_decision_ : dict
         The numbers of the trust decision: ``esn_error`` and
         ``physics_error`` (the physics alone) on the held-out stretch, the
