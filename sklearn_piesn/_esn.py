@@ -19,6 +19,7 @@ from ._envelope import OutputEnvelope, warn_if_far
 from ._free_run import evaluate_free_run, penalised_score, predicted_rows_weights
 from ._input_checks import (
     PredictionInputsMixin,
+    RangeOfFit,
     check_dense_finite,
     check_steps,
     names_of_sequences,
@@ -387,6 +388,12 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         warn_if_far_outside(Y_cat, output_range, "output_range", "Y")
         self.input_scaler_ = AffineScaler(self.scaling).fit(U_cat, input_range)
         self.output_scaler_ = AffineScaler(self.scaling).fit(Y_cat, output_range)
+        # what predict checks its data against (the physics-informed fits
+        # replace output_scaler_ by one over every state)
+        self._ranges_of_fit = {
+            name: RangeOfFit(sc.lo_, sc.hi_, given is not None)
+            for name, sc, given in (("input_range", self.input_scaler_, input_range),
+                                    ("output_range", self.output_scaler_, output_range))}
         self.output_envelope_ = (
             OutputEnvelope(output_range[0], output_range[1], "output_range")
             if output_range is not None else OutputEnvelope.from_training(Y_cat))
@@ -715,8 +722,8 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         check_is_fitted(self)
         Y = np.asarray(Y, dtype=float)
         n = self.n_outputs_
-        if Y.ndim == 1 and n == 1:
-            Y = Y[:, None]
+        if n == 1 and Y.ndim in (1, 2) and Y.shape[-1] != 1:
+            Y = Y[..., None]   # a 1-D Y's prediction, one scenario or a batch
         if Y.ndim not in (2, 3) or Y.shape[-1] != n:
             raise ValueError(
                 f"Y has shape {Y.shape} but the estimator has {n} measured output(s): "

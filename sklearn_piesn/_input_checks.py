@@ -6,6 +6,7 @@ these checks name those, and the fix.
 """
 
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -23,12 +24,25 @@ from ._warn import user_stacklevel
 from .exceptions import ShortHistoryWarning
 
 __all__ = ["check_dense_finite", "check_steps", "names_of_sequences", "PredictionInputsMixin",
-           "DATA_RANGE_FAR"]
+           "DATA_RANGE_FAR", "RangeOfFit"]
 
 #: Spans outside the training data's own range (no declared range) beyond
 #: which data given to a fitted model are taken for a mistake of units or
-#: order: a plant driven some way past its record is no mistake.
-DATA_RANGE_FAR = 3.0
+#: order: a plant driven some way past a short record is no mistake (the
+#: four-tank's test inputs reach 3.2 spans past its 500 training steps').
+DATA_RANGE_FAR = 10.0
+
+
+class RangeOfFit(NamedTuple):
+    """The range a fit scaled one kind of data by: ``lo, hi`` per column.
+
+    ``declared``: the user's ``input_range`` / ``output_range``, else the
+    training data's minimum and maximum.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    declared: bool
 
 
 def check_dense_finite(A, name):
@@ -140,30 +154,30 @@ class PredictionInputsMixin:
             f"expected {list(expected)} (output_names_in_), got {list(names)}; {fix}."
         )
 
-    def _warn_if_far_from_fit(self, V, scaler, range_name, name):
+    def _warn_if_far_from_fit(self, V, range_name, name):
         """Warn where data given to a fitted model lie far outside the range of fit.
 
         The range is the declared ``input_range`` / ``output_range`` or, where
-        none was declared, the training data's own; more than half a span
-        outside the range doubled about its centre is more likely data in
-        other units (millivolts for volts) or swapped arguments than a plant
-        that strayed, and the free run then extrapolates far beyond fit.
+        none was declared, the training data's own (:class:`RangeOfFit`).
+        More than half a span outside a declared range, or
+        :data:`DATA_RANGE_FAR` spans outside the data's, is more likely data
+        in other units (millivolts for volts) or swapped arguments than a
+        plant that strayed.
         """
-        lo, hi = getattr(scaler, "lo_", None), getattr(scaler, "hi_", None)
-        if lo is None or V.size == 0:
+        fitted = (getattr(self, "_ranges_of_fit", None) or {}).get(range_name)
+        if fitted is None or V.size == 0:
             return
-        declared = getattr(self, range_name, None) is not None
-        # the data's own range is narrower than a declared one, and a free run
-        # may leave it some way: only a unit-sized mistake is said there
-        label = range_name if declared else "the training data's range"
+        label = range_name if fitted.declared else "the training data's range"
         warn_if_far_outside(
-            V.reshape(-1, V.shape[-1]), (lo, hi), label, name,
-            far=FAR_OUTSIDE if declared else DATA_RANGE_FAR,
+            V.reshape(-1, V.shape[-1]), (fitted.lo, fitted.hi), label, name,
+            far=FAR_OUTSIDE if fitted.declared else DATA_RANGE_FAR,
             why="so the free run extrapolates far beyond what fit saw",
             advice=f"Check that {name} is in the units and column order of fit"
                    + (" and that U_past and Y_past are not swapped" if name.endswith("_past")
                       else "")
-                   + ("." if declared else f" (no {range_name} was given to fit)."))
+                   + ("." if fitted.declared else
+                      f"; if the plant is driven there on purpose, pass {range_name} to fit "
+                      "(its physical range), which scales the data by it."))
 
     def _warn_if_short_history(self, n_past):
         """Warn (:class:`ShortHistoryWarning`) when a history is shorter than washout."""
@@ -176,8 +190,11 @@ class PredictionInputsMixin:
                 "starts from the reservoir's zero state: its first steps are a transient "
                 "of the network, not of the plant (fit discarded the first "
                 f"washout={washout} states of every sequence for that reason). Where U "
-                "continues a record, pass the record as U_past and Y_past; to start from "
-                "zero on purpose, silence this ShortHistoryWarning.",
+                "continues a record, pass the record as U_past and Y_past (a scorer named "
+                "by string, scoring='r2', passes none: est.score and sklearn_piesn."
+                "model_selection.make_free_run_scorer take a block's first washout rows as "
+                "its history); to start from zero on purpose, silence this "
+                "ShortHistoryWarning.",
                 ShortHistoryWarning, stacklevel=user_stacklevel())
             return
         warnings.warn(
@@ -196,7 +213,7 @@ class PredictionInputsMixin:
         inputs far outside the range of fit warn (:meth:`_warn_if_far_from_fit`).
         """
         U = self._validated_inputs(U, name)
-        self._warn_if_far_from_fit(U, self.input_scaler_, "input_range", name)
+        self._warn_if_far_from_fit(U, "input_range", name)
         return U
 
     def _validated_inputs(self, U, name):
@@ -258,5 +275,5 @@ class PredictionInputsMixin:
             )
         if not np.all(np.isfinite(Y)):
             raise ValueError(f"Input {name} contains NaN or infinity.")
-        self._warn_if_far_from_fit(Y, self.output_scaler_, "output_range", name)
+        self._warn_if_far_from_fit(Y, "output_range", name)
         return Y

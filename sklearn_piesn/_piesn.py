@@ -361,12 +361,12 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
     def _fit(self, U, Y, u_colloc):
         from ._piesn_fit import fit_physics_informed
 
+        settings = Algorithm1Settings.of(self)  # validated with or without physics
         if self.residual is None:
             self._fit_without_physics(U, Y, u_colloc)
             self._warn_without_physics(u_colloc)
             self._finish_plain()
             return
-        settings = Algorithm1Settings.of(self)
         if settings.ignores_physics:
             super()._fit(U, Y)
             self._finish_plain()

@@ -145,7 +145,6 @@ def fit_physics_informed(est, settings, U, Y, u_colloc):
     where later stages read them through its network.
     """
     U_cat, Y_cat, lengths = est._validate_training_data(U, Y)
-    warn_if_unreadable(Y_cat, lengths, type(est).__name__, getattr(est, "output_names_in_", None))
     spec = est._residual_spec(Y_cat)
     n_components = est._check_residual_output(spec, U_cat, Y_cat)
     colloc = est._validate_colloc(u_colloc, lengths)
@@ -156,6 +155,8 @@ def fit_physics_informed(est, settings, U, Y, u_colloc):
             "apply the physics on the training inputs, or set residual=None for "
             "a plain ESN."
         )
+    # after every check that refuses the fit: a warning, then an error, misleads
+    warn_if_unreadable(Y_cat, lengths, type(est).__name__, getattr(est, "output_names_in_", None))
     U_seq = _sequences.split(U_cat, lengths)
     Y_seq = _sequences.split(Y_cat, lengths)
     held = _held_out(est, settings, lengths)

@@ -94,7 +94,10 @@ def check_range(value, n_columns, name, method, per="column"):
         lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (n_columns,)).copy()
                   for v in value)
     except (TypeError, ValueError):
-        shape = np.shape(value) if not isinstance(value, str) else ()
+        try:
+            shape = np.shape(value) if not isinstance(value, str) else ()
+        except ValueError:  # a ragged pair has no shape
+            shape = ()
         hint = (f" It has shape {shape}: transposed? Pass it as (lo, hi), shape (2, {n_columns})."
                 if shape == (n_columns, 2) else "")
         raise ValueError(
@@ -105,7 +108,7 @@ def check_range(value, n_columns, name, method, per="column"):
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         hint = (f" A (lo, hi) pair is an array of shape (2, {n_columns}), row 0 the lows; "
                 "a range given as one (lo, hi) row per column is transposed."
-                if n_columns == 2 and np.shape(value) == (2, 2) else "")
+                if n_columns == 2 and np.asarray(value, dtype=object).shape == (2, 2) else "")
         raise ValueError(
             f"{name} needs finite bounds with hi > lo in every {per}; got "
             f"lo={lo.tolist()}, hi={hi.tolist()}.{hint}"

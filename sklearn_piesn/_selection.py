@@ -10,11 +10,12 @@ the squared distance of any output outside the plant's envelope along the
 run and the probe (the penalty of the free-run scorers, so a readout whose
 feedback loop diverges after the stretch loses).
 
-The physics is used only by a candidate whose held-out error is below the
-bar :data:`TRUST_MARGIN` sets between the ESN's error and the noise floor
-(half the ESN's excess over the noise); the best such candidate wins.  So on
-the held-out stretch the chosen readout is better than the plain ESN on the
-same reservoir, and when no candidate earns it the ESN readout is returned.  The physics itself may be wrong (wrong
+The physics is used only where the physics alone, and then a candidate,
+reach the bar :data:`TRUST_MARGIN` sets between the ESN's held-out error
+and the noise floor (at or below half the ESN's excess over the noise); the
+best such candidate wins.  So on the held-out stretch the chosen readout is
+no worse than the plain ESN on the same reservoir, and when no candidate
+earns it the ESN readout is returned.  The physics itself may be wrong (wrong
 parameters, a missing term): only measured data the candidates have not seen
 decide.
 """

@@ -212,6 +212,10 @@ def clip_suggestion(Y, lengths=None):
             "empty), ignore this.")
 
 
+#: Relative peak-to-peak below which an output counts as constant.
+FLAT_RTOL = 1e-9
+
+
 def warn_if_unreadable(Y, lengths, model, names=None):
     """Warn where a model without a sensor range trains on readings a sensor could not give.
 
@@ -246,14 +250,18 @@ def warn_if_unreadable(Y, lengths, model, names=None):
     def name(j):
         return names[j] if names is not None and j < len(names) else f"output {j}"
 
-    if len(Y) > 1:
-        for j in np.flatnonzero(np.all(Y == Y[:1], axis=0)):
-            warnings.warn(
-                f"Y's {name(j)} is constant ({Y[0, j]:g}) over the whole record: a dead "
-                f"sensor or a column without signal, which {model} can only learn as a "
-                "constant. Check the sensor, or drop the column.", UserWarning,
-                stacklevel=user_stacklevel())
-    clipped = looks_clipped(Y, lengths)
+    if len(Y) < 2:
+        return
+    # constant to rounding: a noise-free record held at a steady state drifts
+    # in its last bits, which is no clipping either
+    flat = np.ptp(Y, axis=0) <= FLAT_RTOL * np.maximum(1.0, np.abs(Y).max(axis=0))
+    for j in np.flatnonzero(flat):
+        warnings.warn(
+            f"Y's {name(j)} is constant ({Y[0, j]:g}) over the whole record: a dead "
+            f"sensor, a plant held at one steady state, or a column without signal, "
+            f"which {model} can only learn as a constant. Check the sensor and the "
+            "excitation, or drop the column.", UserWarning, stacklevel=user_stacklevel())
+    clipped = [c for c in looks_clipped(Y, lengths) if not flat[c[0]]]
     if clipped:
         said = "; ".join(
             f"{name(j)} reads exactly {value:g}, its {'maximum' if side == 'hi' else 'minimum'}, "

@@ -131,8 +131,9 @@ class ShortHistoryWarning(UserWarning):
 
     Raised by ``predict``, ``predict_states`` and ``physics_residual`` (and
     :func:`sklearn_piesn.control.network_state`) when ``U_past`` has fewer
-    than ``washout`` steps, and by a plain ESN's ``predict`` given no history
-    at all.  The reservoir starts from the zero state, and
+    than ``washout`` steps, and by ``predict`` and ``predict_states`` given
+    no history at all (``network_state`` without one is its documented zero
+    state, and quiet).  The reservoir starts from the zero state, and
     ``fit`` discards the first ``washout`` states of every sequence because
     they still remember that start; after a shorter history the free run
     starts from such a state, so the prediction depends on where the history

@@ -2,6 +2,8 @@
 
 import sys
 
+import warnings
+
 import numpy as np
 import pytest
 import torch
@@ -191,6 +193,12 @@ def test_network_state_names_u_past_in_its_errors(esn):
 
     with pytest.raises(ValueError, match="U_past contains NaN"):
         network_state(esn, np.full((10, 1), np.nan), np.zeros((10, 2)))
+    with pytest.raises(ValueError, match="Y_past must have shape"):
+        network_state(esn, np.zeros((10, 1)), np.zeros((10, 3)))
+    # no history is its documented zero state: no warning that names predict
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        network_state(esn)
 
 
 # -------------------------------------------------------------- CasADi export

@@ -341,6 +341,8 @@ def test_known_ranges_fix_the_minmax_scaling():
     (dict(input_range=((0, 0, 0), (1, 1, 1))), "input_range must be a pair"),
     (dict(output_range=(0.0, np.inf)), "output_range needs finite"),
     (dict(output_range=(0.0,)), "output_range must be a pair"),
+    (dict(input_range=((0, 0), (5, 5, 5))), "input_range must be a pair"),   # ragged
+    (dict(input_range=(0, (5, -1))), "input_range must be a pair"),   # ragged
     (dict(input_range=(0.0, 1.0), scaling="standard"), "needs scaling='minmax'"),
 ])
 def test_bad_ranges_name_the_parameter(kwargs, match):
@@ -853,6 +855,15 @@ def test_readings_no_sensor_could_give_are_said_at_fit():
     Y[:, 1] = 25.0                             # a dead sensor
     with pytest.warns(UserWarning, match=r"output 1 is constant \(25\) over the whole record"):
         ESNRegressor(**kw).fit(d.U_train, Y)
+    # a noise-free plant held at a steady state drifts in its last bits: constant, not clipped
+    from sklearn_piesn.systems import FourTank
+    plant = FourTank()
+    steady = plant.simulate(np.full((300, 2), 2.5), plant.steady_state(2.5, 2.5), d.dt)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ESNRegressor(**kw).fit(np.full((300, 2), 2.5), steady)
+    said = [str(w.message) for w in caught]
+    assert sum("is constant" in m for m in said) == 4 and not [m for m in said if "clipped" in m]
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         ESNRegressor(**kw).fit(d.U_train, d.Y_train)
@@ -968,8 +979,15 @@ def test_prediction_data_far_outside_the_range_of_fit_warn_naming_the_argument()
     # no declared range: the training data's own range
     free = ESNRegressor(30, washout=20, random_state=0).fit(U, Y)
     with pytest.warns(UserWarning, match=r"Y_past reaches .*the training data's range .*"
-                                         r"\(no output_range was given to fit\)"):
+                                         r"pass output_range to fit"):
         free.predict(d.U_test, U_past=U, Y_past=Y * 100)
+    # a short record's range is narrow: a plant driven past it is no mistake
+    # (the four-tank's test inputs reach 3.2 spans past its 300 training steps')
+    short = ESNRegressor(30, washout=20, random_state=0).fit(U[:300], Y[:300])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        warnings.simplefilter("ignore", OutputRangeWarning)
+        short.predict(d.U_test, U_past=U, Y_past=Y)
     # the inputs and history of fit itself are no mistake
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
@@ -991,6 +1009,14 @@ def test_output_excursion_refuses_outputs_of_another_shape():
         with pytest.raises(ValueError, match=r"Y has shape .* 2 measured output"):
             est.output_excursion(bad)
     assert est.output_excursion(np.stack([Y, Y])).max_excess.shape == (2,)
+    # a model of a 1-D Y predicts (n_steps,) or, batched, (n_scenarios, n_steps)
+    one = ESNRegressor(30, washout=20, output_range=(lo[0], hi[0]),
+                       random_state=0).fit(d.U_train, d.Y_train[:, 0])
+    batch = one.predict(np.stack([d.U_train[:50], d.U_train[50:100]]),
+                        U_past=d.U_train[:30], Y_past=d.Y_train[:30, 0])
+    assert batch.shape == (2, 50)
+    assert_allclose(one.output_excursion(batch).max_excess,
+                    one.output_excursion(batch.ravel()).max_excess)
 
 
 def test_a_model_pickled_before_fit_kept_its_settings_still_predicts():

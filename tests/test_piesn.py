@@ -372,8 +372,35 @@ def test_no_physics_is_plain_esn(tank):
                                                          u_colloc=[d.u_colloc[:, :1]])
 
 
+def test_a_physics_informed_fit_checks_its_history_against_the_range_of_fit(tank):
+    # its output scaler covers every state, so the check reads the range fit kept
+    d = tank
+    pi = PhysicsInformedESNRegressor(**tank_kwargs(d), residual=d.plant.residual(d.dt))
+    pi.fit(d.U_train, d.Y_train, u_colloc=[d.u_colloc])
+    with pytest.warns(UserWarning, match=r"^Y_past reaches .* spans outside output_range"):
+        pi.predict(d.u_colloc, U_past=d.U_train, Y_past=d.Y_train * 100)
+
+
+def test_setting_checks_run_without_a_residual_too():
+    U, Y = first_order_data(300)
+    with pytest.raises(ValueError, match=r"s_init must be a pair"):
+        PhysicsLossESNRegressor(n_reservoir=10, s_init=(1, 2, 3)).fit(U, Y)
+
+
 def test_a_right_hand_side_passed_as_the_residual_names_the_residual(tank):
     d = tank
+    # a TypeError inside a residual of the right signature is its own
+    base = d.plant.residual(d.dt)
+
+    def two(a, b):
+        return a
+
+    def residual(y_next, y, u):
+        return base(y_next, y, u) + 0 * two(y_next)
+
+    with pytest.raises(TypeError, match=r"two\(\) missing 1 required positional argument"):
+        PhysicsInformedESNRegressor(**tank_kwargs(), residual=residual).fit(
+            d.U_train, d.Y_train, u_colloc=[d.u_colloc])
     for est in (PhysicsInformedESNRegressor(**tank_kwargs(), residual=d.plant.rhs),
                 PhysicsLossESNRegressor(**tank_kwargs(), residual=d.plant.rhs)):
         with pytest.raises(TypeError, match=r"residual must be called as residual\(x_next, x, "

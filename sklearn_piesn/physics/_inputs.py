@@ -8,6 +8,7 @@ trainable parameters, whether it evaluates to finite, differentiable values
 on every measured row), and the collocation inputs ``u_colloc``.
 """
 
+import inspect
 import warnings
 from dataclasses import dataclass
 from numbers import Integral
@@ -160,7 +161,7 @@ class PhysicsInputsMixin:
         try:
             out = self.residual(xn_t, x_t, u_t)
         except (RuntimeError, TypeError) as err:
-            if isinstance(err, TypeError) and "positional argument" in str(err):
+            if isinstance(err, TypeError) and not _takes_three(self.residual):
                 # a right-hand side f(x, u) passed where the residual is expected
                 raise TypeError(
                     f"residual must be called as residual(x_next, x, u), the plant's "
@@ -316,6 +317,21 @@ class PhysicsInputsMixin:
                 "training sequence) or train on a single sequence."
             )
         return out
+
+
+def _takes_three(residual):
+    """Whether ``residual`` can be called with three positional arguments.
+
+    True where its signature cannot be read: only a signature that refuses
+    ``(x_next, x, u)`` (a right-hand side ``rhs(x, u)``) says it cannot.
+    """
+    try:
+        inspect.signature(residual).bind(None, None, None)
+    except TypeError:
+        return False
+    except ValueError:  # no signature to read (a builtin)
+        return True
+    return True
 
 
 def _trainable(residual):
