@@ -45,6 +45,21 @@ def _color(name, i):
     return _COLORS[max(known, key=len)] if known else _CYCLE[i % len(_CYCLE)]
 
 
+def _distinct_colors(names):
+    """One colour per name: its model's (:func:`_color`), unless an earlier name took it.
+
+    Two labels of one model ("PI-ESN-a, N_f=0", "PI-ESN-a, N_f=2000") would
+    otherwise be drawn alike; the later ones take the first cycle colours no
+    other name uses.
+    """
+    wanted = [_color(k, i) for i, k in enumerate(names)]
+    spare = [c for c in _CYCLE if c not in wanted]
+    out = []
+    for c in wanted:
+        out.append(c if c not in out else (spare.pop(0) if spare else c))
+    return out
+
+
 def _boundaries(boundaries):
     """``{label: time}`` from a mapping or a plain sequence of times."""
     if isinstance(boundaries, dict):
@@ -141,6 +156,7 @@ def plot_prediction(
     names = output_names or [f"y{i}" for i in range(n_out)]
     units = output_units or [""] * n_out
     marks = _boundaries(boundaries)
+    colors = _distinct_colors(list(preds))
     shading = []
     for j, ax in enumerate(axes):
         unit = f" [{units[j]}]" if units[j] and units[j] != "-" else ""
@@ -149,7 +165,7 @@ def plot_prediction(
             ax.set_zorder(ax_err.get_zorder() + 1)
             ax.patch.set_visible(False)
             shading = [
-                ax_err.fill_between(t, np.abs(v[:, j] - Y_true[:, j]), color=_color(k, i),
+                ax_err.fill_between(t, np.abs(v[:, j] - Y_true[:, j]), color=colors[i],
                                     alpha=0.18, linewidth=0, label=f"|error| {k}")
                 for i, (k, v) in enumerate(preds.items())
             ]
@@ -158,7 +174,7 @@ def plot_prediction(
             ax_err.set_ylim(bottom=0)
         ax.plot(t, Y_true[:, j], color="black", lw=1.4, label="truth")
         for i, (k, v) in enumerate(preds.items()):
-            ax.plot(t, v[:, j], color=_color(k, i), lw=1.0, ls="--", label=k)
+            ax.plot(t, v[:, j], color=colors[i], lw=1.0, ls=_LINESTYLES[1 + i % 3], label=k)
         for i, (label, b) in enumerate(marks.items()):
             ax.axvline(b, color="0.25", ls=":", lw=1.4, label=label)
             if j == 0:

@@ -42,6 +42,19 @@ def test_plot_prediction_panels_errors_and_boundaries():
     assert panels[1].get_xlabel() == "time [s]"
 
 
+def test_two_labels_of_one_model_are_drawn_apart():
+    # "PI-ESN-a, N_f=0" and "PI-ESN-a, N_f=2000" took the same blue, dashed
+    t = np.arange(100) * 0.1
+    Y = np.sin(t)[:, None]
+    fig = plot_prediction(t, Y, {"ESN": Y + 0.1, "PI-ESN-a, N_f=0": Y + 0.2,
+                                 "PI-ESN-a, N_f=2000": Y + 0.01})
+    lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
+    a, b = lines["PI-ESN-a, N_f=0"], lines["PI-ESN-a, N_f=2000"]
+    assert a.get_color() != b.get_color() and a.get_linestyle() != b.get_linestyle()
+    assert len({lines[k].get_color() for k in ("ESN", "PI-ESN-a, N_f=0",
+                                               "PI-ESN-a, N_f=2000")}) == 3
+
+
 def test_plot_prediction_time_axis_without_a_unit():
     fig = plot_prediction(np.arange(10), np.arange(10.0), {"m": np.arange(10.0)}, boundaries=[5])
     assert fig.axes[0].get_xlabel() == "time step"
@@ -142,3 +155,21 @@ def test_the_legend_clears_the_top_panels_axis_multiplier(magnitude, lifted):
     if lifted:
         assert legend.y0 >= offset.get_window_extent().y1
     plt.close(fig)
+
+
+def test_closed_loops_that_agree_stay_apart_to_the_eye():
+    # the true physics' loop lay exactly under the hybrid's, both thin and solid
+    from sklearn_piesn.control import ClosedLoopResult, plot_closed_loop
+
+    run = ClosedLoopResult(
+        t=np.array([0.0, 0.5, 1.0]), Y=np.array([[1.0], [1.3], [1.5]]),
+        U=np.array([[2.0], [2.0]]), set_points=np.full((3, 1), 1.5), controlled=(0,),
+        input_bounds=np.array([[0.0], [2.0]]), output_bounds=np.array([[0.0], [2.0]]),
+        cpu_time=np.zeros(2), wall_time=np.zeros(2), dt=0.5)
+    fig = plot_closed_loop({"true physics": run, "hybrid": run, "ESN": run, "user's": run})
+    lines = [ln for ln in fig.axes[0].get_lines() if ln.get_label() in
+             ("true physics", "hybrid", "ESN", "user's")]
+    styles = [(ln.get_linewidth(), ln.get_linestyle()) for ln in lines]
+    assert len(set(styles)) == 4                       # each loop its own width and dash
+    widths = [w for w, _ in styles]
+    assert widths == sorted(widths, reverse=True)      # the first underneath, widest

@@ -16,7 +16,9 @@ def plot_closed_loop(results, output_names=None, output_units=None, input_names=
     """Plot the controlled outputs, set points and inputs of closed-loop runs, a panel each.
 
     Each controlled output gets a panel with every model's run and the set
-    point (dashed); each input a panel with its bounds (grey).  Set-point
+    point (dashed black); each input a panel with its bounds (grey).  The
+    first run is drawn as a wide pale band and the later ones thinner, each
+    in its own dash pattern, so that runs that agree stay apart to the eye.  Set-point
     changes are dotted vertical lines labelled with the new targets.
 
     Parameters
@@ -74,12 +76,16 @@ def plot_closed_loop(results, output_names=None, output_units=None, input_names=
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     t = first.t
     for m, (name, res) in enumerate(results.items()):
-        color = colors[m % len(colors)]
+        # loops that track alike lie on top of each other: the first is a wide
+        # pale band and the later ones thinner, each in its own dash, so that
+        # every loop stays visible where they agree
+        style = dict(color=colors[m % len(colors)], lw=max(1.4, 3.2 - 0.6 * m),
+                     alpha=0.5 if m == 0 else 0.95,
+                     ls="-" if m == 0 else ("-", "--", "-.", ":")[m % 4], label=name)
         for i, c in enumerate(controlled):
-            axes[i].plot(res.t, res.Y[:, c], color=color, lw=1.3, label=name)
+            axes[i].plot(res.t, res.Y[:, c], **style)
         for j in range(n_in):
-            axes[len(controlled) + j].step(res.t[:-1], res.U[:, j], where="post", color=color,
-                                           lw=1.1, label=name)
+            axes[len(controlled) + j].step(res.t[:-1], res.U[:, j], where="post", **style)
     for i, c in enumerate(controlled):
         ax = axes[i]
         ax.plot(t, first.set_points[:, i], "k--", lw=1.2, label="set point")
