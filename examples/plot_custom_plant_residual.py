@@ -16,7 +16,8 @@ contract: ``residual(y_next, y, u)`` on torch tensors in physical units, one
 row per transition.
 
 The data here come from an accurate integrator, not from the residual's own
-scheme, so even the plant's equations simulated alone make a (small) error;
+scheme, so even the plant's equations simulated alone make an error of
+their own, however small (printed below);
 every number below is computed when the page is built.
 """
 

@@ -7,11 +7,14 @@ different size (pressures of about 1e7 Pa, a flow of about 1e-2 m^3/s) and an
 algebraic part (reservoir inflow, choke flow, friction, pump head).  The
 algebraic variables are explicit functions of the states and inputs, so the
 DAE is an ODE after substitution, and its one-step residual is the physics
-loss.  The residual must be *scaled*: in raw units the physics loss is ~1e15
-times the data loss, which is what broke the dissertation's adaptive weights.
+loss.  The residual must be *scaled*: in raw units its pressure components
+are some eight orders of magnitude above its flow component (printed
+below), so a raw physics loss sees only the pressures, and its size has
+nothing to do with the data loss's; that is what broke the dissertation's
+adaptive weights.
 
-Every number on this page is computed when the page is built; the sentences
-printed after the table say what these numbers show.
+Every number on this page is computed when the page is built; the printed
+sentences say what these numbers show.
 """
 
 import os
@@ -49,8 +52,11 @@ print("algebraic variables at the first steps:",
 residual = data.plant.residual(data.dt, scheme="euler")
 r = residual(data.Y[1:n], data.Y[:n - 1], data.U[:n - 1])
 span = Y.max(axis=0) - Y.min(axis=0)
-print("RMS residual, raw:   ", np.sqrt(np.mean(r ** 2, axis=0)))
+rms_raw = np.sqrt(np.mean(r ** 2, axis=0))
+print("RMS residual, raw:   ", rms_raw)
 print("RMS residual, scaled:", np.sqrt(np.mean((r / span) ** 2, axis=0)))
+print(f"In raw units the largest component's RMS is {rms_raw.max() / rms_raw.min():.1e} "
+      "times the smallest's.")
 
 # %%
 # PI-ESN-a with the dissertation's Bayesian-search hyperparameters
@@ -88,7 +94,7 @@ print(f"The physics alone ({mse['physics alone']:.2g}) needs no network and took
       f"{t_euler:.2f} s against the network's {t_net:.2f} s free run for the same "
       f"{len(F)} steps.")
 
-plot_prediction(data.t[n:], data.Y[n:], {"ESN": E, "PI-ESN-a": P},
+plot_prediction(data.t[n:], data.Y[n:], {"ESN": E, "PI-ESN-a": P, "physics alone": F},
                 boundaries={"collocation | test": data.t[n + len(data.u_colloc)]},
                 output_names=data.plant.state_names, output_units=data.plant.state_units,
                 time_unit="s", title="ESP: free runs after the training data")

@@ -90,10 +90,19 @@ plt.show()
 # How the physics earned its place
 # --------------------------------
 # The fit tried readouts taught by the physics-solved trajectory with several
-# weights and kept one only if its free run beat the ESN's on a held-out
-# stretch of the measured record (``validation_scores_``, scaled MSE; ``inf``
-# marks a candidate ruled out before its probe).  ``physics_weight_`` is the
-# weight kept, 0 when the plain ESN readout won.
+# weights.  Each had to bring its free run over a held-out stretch of the
+# measured record below a bar between the ESN's error there and the noise
+# (``validation_scores_``, scaled MSE; ``inf`` marks a candidate ruled out
+# before its probe), and then stay in the plant's envelope over a long
+# stability probe.  Where the physics alone predicts the stretch as well as
+# the best of them, the candidate whose free run follows the physics-solved
+# trajectory most closely wins, not the one with the lowest held-out error:
+# the stretch is short, and the physics covers the collocation region too;
+# otherwise the lowest held-out error wins.  ``physics_weight_`` is the weight
+# kept, 0 when the plain ESN readout won; ``trust_decision_`` holds the bar.
 for name, score in pi.validation_scores_.items():
+    if name.endswith(("(probed)", "(restarts)")):
+        continue  # the probes' own figures, not held-out errors
     print(f"  {str(name):36s} held-out error {score:.3g}")
-print(f"weight of the physics-solved rows kept: {pi.physics_weight_:g}")
+print(f"bar to reach: {pi.trust_decision_['bar']:.3g}; weight of the physics-solved rows "
+      f"kept: {pi.physics_weight_:g}")

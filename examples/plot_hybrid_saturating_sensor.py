@@ -18,7 +18,8 @@ Read as the level, the clipped record misleads the physics: the estimate of
 :class:`~sklearn_piesn.HybridESNRegressor` steps the level itself, fits
 its correction only where the sensor reads the level, and reports every
 output as the sensor would read it; ``predict_states`` gives the level.
-Every number below is computed when the page is built.
+Every number below is computed when the page is built, except the
+benchmark's in the last section.
 """
 
 import os
@@ -84,7 +85,11 @@ params = dict(n_reservoir=150, spectral_radius=0.8, input_scaling=0.3, feedback_
               ridge=1e-6, washout=50, random_state=SEED,
               input_range=rig.input_bounds, output_range=rig.state_bounds)
 history = dict(U_past=U[:n_train], Y_past=Y[:n_train])
-esn = ESNRegressor(**params).fit(U[:n_train], Y[:n_train])
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    esn = ESNRegressor(**params).fit(U[:n_train], Y[:n_train])
+for w in caught:   # the ESN too says the record looks clipped: it has no sensor_range
+    print(f"ESN: {w.category.__name__}: {w.message}")
 preds, models = {"ESN": esn.predict(U[n_train:], **history)}, {}
 for name, sensor_range in (("without the range", None), ("with the range", (None, TOP))):
     with warnings.catch_warnings(record=True) as caught:
@@ -98,16 +103,27 @@ for name, sensor_range in (("without the range", None), ("with the range", (None
     models[name] = est
     preds[f"default, {name}"] = est.predict(U[n_train:], **history)
     preds[f"physics alone, {name}"] = est.predict_physics(U[n_train:], **history)
-    print(f"{name}: the rule chose {est.model_choice_.winner.label}; outlet area "
-          f"estimated {est.physics_params_['a'].value:.4f} (the rig's is 0.12: a larger one "
-          "stands in for the missing seepage)", end="")
+    a_alone = est.physics_params_['a'].value
+    print(f"{name}: the rule chose {est.model_choice_.winner.label}; outlet area estimated "
+          f"alone {a_alone:.4f} (the rig's is 0.12"
+          + (": a larger one stands in for the missing seepage)" if a_alone > 0.12 else ")"),
+          end="")
     if est.error_term_residual_ is not None:
-        print(", with the linear error term "
+        print(", with the linear error term, which models the seepage, "
               f"{est.error_term_residual_.parameter_values()['a']:.4f}", end="")
     print()
 for label, P in preds.items():
     mse = float(np.mean((P - reading[n_train:]) ** 2))
     print(f"{label:32s} test MSE against the sensor's noise-free reading: {mse:.3g} cm^2")
+# Against the reading, a model that does not know the sensor is charged for
+# every level it predicts above 12 cm, even a right one.  Against the rig's
+# level, each default's own level: without the range its prediction is its
+# level, with the range ``predict_states`` gives it.
+for name, model in models.items():
+    level = (model.predict_states(U[n_train:], **history) if name == "with the range"
+             else preds[f"default, {name}"])
+    print(f"default, {name}: test MSE of its level against the rig's: "
+          f"{float(np.mean((level[:, 0] - H[n_train:, 0]) ** 2)):.3g} cm^2")
 
 # %%
 # What the sensor reads, and the level above it
@@ -138,8 +154,9 @@ fig.tight_layout()
 plt.show()
 
 # %%
-# Over the benchmark's five seeds (``benchmarks/bench_new_plants.py``, rows
-# ``saturating`` and ``saturating-known``) the default's mean test MSE falls
+# Measured by the benchmark, not on this page: over its five seeds
+# (``benchmarks/bench_new_plants.py``, rows ``saturating`` and
+# ``saturating-known``) the default's mean test MSE falls
 # from 1.34 to 1.06e-10 cm^2 without noise and from 1.1 to 0.00235 cm^2 with
 # 2% when the range is given (the rule taking the physics with its linear
 # error term: the seepage is linear in the level), against the ESN's 2.1 and

@@ -39,6 +39,7 @@ from sklearn_piesn.control import (HybridPredictor, NetworkPredictor, PhysicsPre
                                    TrackingMPC, closed_loop, plot_closed_loop,
                                    steady_staircase)
 from sklearn_piesn.datasets import make_four_tank
+from sklearn_piesn.exceptions import ModelChoiceWarning
 from sklearn_piesn.systems import FourTank, namespace
 
 FAST = os.environ.get("PIESN_EXAMPLES_FAST") == "1"
@@ -67,7 +68,7 @@ esn = ESNRegressor(**params).fit(U, Y)
 hybrid = HybridESNRegressor(**params,
                             residual=FourTank().residual(data.dt, estimate=("a1", "a2")))
 with warnings.catch_warnings():
-    warnings.simplefilter("ignore")  # the rule's choice is printed below
+    warnings.simplefilter("ignore", ModelChoiceWarning)  # the rule's choice is printed below
     hybrid.fit(U, Y)
 print(f"The hybrid's rule chose: {hybrid.model_choice_.winner.label}. a1, a2 estimated "
       f"alone {hybrid.physics_params_['a1'].value:.4f}, "
@@ -91,7 +92,8 @@ models = {
     "true physics (with the leak)": PhysicsPredictor(rig, data.dt),
     "user's physics (no leak)": PhysicsPredictor(FourTank(), data.dt),
     "ESN": NetworkPredictor(esn.to_torch()),
-    "hybrid": HybridPredictor(hybrid.to_torch()),
+    # named by what its rule chose: a reservoir, or the physics with an error term
+    f"hybrid ({hybrid.model_choice_.winner.label})": HybridPredictor(hybrid.to_torch()),
 }
 results, cpu = {}, {}
 for name, model in models.items():
@@ -101,11 +103,20 @@ for name, model in models.items():
     cpu[name] = float(np.median(results[name].cpu_time))
 
 ideal = results["true physics (with the leak)"].iae().mean()
-print(f"{'internal model':30s} {'mean IAE [cm s]':>16s} {'vs true physics':>16s} "
+print(f"{'internal model':36s} {'mean IAE [cm s]':>16s} {'vs true physics':>16s} "
       f"{'CPU per step [ms]':>18s}")
 for name, res in results.items():
     iae = res.iae().mean()
-    print(f"{name:30s} {iae:16.1f} {100 * (iae / ideal - 1):+15.1f}% {1e3 * cpu[name]:18.1f}")
+    gap = 100 * (iae / ideal - 1)
+    gap = 0.0 if abs(gap) < 0.05 else gap   # no "-0.0%"
+    print(f"{name:36s} {iae:16.1f} {gap:+15.1f}% {1e3 * cpu[name]:18.1f}")
+# The CPU column is each controller's median time per step, optimiser
+# iterations included: a model the optimiser needs more iterations with (the
+# user's physics, which keeps missing the set point) costs more per step
+# than its own prediction, and PhysicsPredictor differentiates the plant's
+# equations by torch's autograd where HybridPredictor runs its horizon in
+# numpy with an adjoint gradient (about 6.5 ms against 1.0 ms for one
+# prediction and its gradient at horizon 20, measured apart).
 violations = sum(r.input_violations() + r.output_violations() for r in results.values())
 print(f"Constraint violations over all loops: {violations}.")
 

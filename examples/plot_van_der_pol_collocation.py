@@ -14,11 +14,12 @@ printed sentences say what these numbers show.
 """
 
 import os
+import warnings
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sklearn_piesn import ESNRegressor, PhysicsInformedESNRegressor
+from sklearn_piesn import ESNRegressor, OutputRangeWarning, PhysicsInformedESNRegressor
 from sklearn_piesn.datasets import make_van_der_pol
 from sklearn_piesn.plotting import plot_prediction
 
@@ -49,7 +50,12 @@ for n_f in sizes:
     else:
         model = PhysicsInformedESNRegressor(**params, residual=residual)
         model.fit(U, Y, u_colloc=[data.U[n:n + n_f]])
-    P = model.predict(data.U[n:], U_past=U, Y_past=Y)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", OutputRangeWarning)
+        P = model.predict(data.U[n:], U_past=U, Y_past=Y)
+    if caught:  # said below, with the model's error, instead of as a bare warning
+        print(f"N_f = {n_f:5d}: the free run leaves the output range by far (an unstable "
+              "feedback loop); its error counts in the MSE")
     test_mse.append(np.mean((P[n_colloc_max:] - data.Y[test]) ** 2))
     preds["ESN" if n_f == 0 else f"PI-ESN-a, N_f={n_f}"] = P
     print(f"N_f = {n_f:5d}: test MSE {test_mse[-1]:.4f}")
@@ -78,20 +84,23 @@ keep = {k: preds[k] for k in ("ESN", f"PI-ESN-a, N_f={sizes[-1]}")}
 plot_prediction(data.t[n:], data.Y[n:], keep,
                 boundaries={"collocation | test": data.t[n + n_colloc_max]},
                 output_names=data.plant.state_names, output_units=("dimensionless",) * 2,
-                time_unit="s")
+                time_unit="s", title="Forced Van der Pol: the ESN and the PI-ESN-a over "
+                                     "the collocation and test inputs")
 plt.show()
 
 # %%
 # Collocation inputs that cover the operating range
 # -------------------------------------------------
-# More is not always better: the dissertation (fig. 30) found N_f = 2000 worse
-# than 1000 or 1500.  What matters is where the inputs go.  A network
-# extrapolates at its peril to forcing levels it has seen neither in training
-# nor in collocation; the lines below print whether this test region has such
-# levels.  The physics needs no measurement, so collocation inputs can be
-# *designed*: here a second collocation sequence, an APRBS over the whole
-# input range, starts from the same end of the training data (``u_colloc``
-# takes a list of futures of the training sequence).
+# The dissertation (fig. 30) found N_f = 2000 worse than 1000 or 1500; the
+# line printed above says which size did best in this build.  Where the
+# inputs go may matter as much as how many there are: the test region may
+# force the oscillator at levels that neither training nor collocation
+# visited (the lines below print whether it does).  The physics needs no
+# measurement, so collocation inputs can be *designed*: here a second
+# collocation sequence, an APRBS over the whole input range, starts from the
+# same end of the training data (``u_colloc`` takes a list of futures of the
+# training sequence).  Whether it helps is measured, not assumed: the printed
+# verdict compares it with the longest plain collocation run.
 from sklearn_piesn.datasets import aprbs  # noqa: E402
 
 seen = np.unique(data.U[:n + n_colloc_max])
@@ -112,5 +121,6 @@ plot_prediction(data.t[n:], data.Y[n:],
                  "PI-ESN-a, + designed inputs": P},
                 boundaries={"collocation | test": data.t[n + n_colloc_max]},
                 output_names=data.plant.state_names, output_units=("dimensionless",) * 2,
-                time_unit="s")
+                time_unit="s", title="Forced Van der Pol: collocation inputs as recorded "
+                                     "and with a designed sequence added")
 plt.show()
