@@ -347,7 +347,11 @@ def test_the_headline_table_says_when_algorithm_1_kept_no_step(tiny_four_tank):
     assert alg1["algorithm_1"] and alg1["refinement_steps"] == alg1["n_iter"] - 1 >= 0
     assert not recs["PI-ESN-a"]["algorithm_1"]   # the default runs no refinement
     notes = [n for n in tiny_four_tank.notes if n.startswith("refinement: PI-ESN-a, Alg. 1")]
-    assert len(notes) == 1 and notes[0] in tiny_four_tank.report()
+    # printed wrapped at the report's width
+    assert len(notes) == 1 and " ".join(notes[0].split()) in " ".join(
+        tiny_four_tank.report().split())
+    assert max(len(line) for line in tiny_four_tank.report().splitlines()
+               if line.startswith(("note:", "      "))) <= 100
     kept, steps = alg1["refinement_kept"], alg1["refinement_steps"]
     said = ("ran no step in its 1 fit" if steps == 0 else
             f"kept {'none' if kept == 0 else kept} of the {steps}")

@@ -15,6 +15,7 @@ import os
 import platform
 import signal
 import sys
+import textwrap
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -32,6 +33,8 @@ SUMMARY_COLUMNS = ("table", "condition", "region", "model", "quantity", "unit", 
                    "published_reduction_pct")
 #: The order in which regions are shown.
 REGION_ORDER = ("colloc", "test", "total")
+#: Width the printed notes are wrapped at, as the verdict is.
+NOTE_WIDTH = 100
 
 
 def base_model(name):
@@ -494,7 +497,11 @@ class ExperimentResult:
         title = f"== {self.name}  ({self.wall_time:.1f} s) =="
         parts = [title, format_table(self.rows)]
         if self.notes:
-            parts.append("\n".join(f"note: {n}" for n in self.notes))
+            # wrapped as the verdict is: a note of 300 characters on one line
+            # is unreadable in a terminal
+            parts.append("\n".join(textwrap.fill(f"note: {n}", NOTE_WIDTH,
+                                                  subsequent_indent="      ")
+                                    for n in self.notes))
         parts.append("\n".join(self.verdict))
         return "\n".join(parts)
 

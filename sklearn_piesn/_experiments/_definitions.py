@@ -70,7 +70,8 @@ VDP_FORCED_ESN = dict(n_reservoir=200, spectral_radius=0.8, leak_rate=1.0, input
 
 COMMON_NOTES = [
     "how to read: MSE = mean squared error over all outputs and steps of a region, in the "
-    "unit of the table heading. Every model predicts in one free run: it starts at the end "
+    "unit of the table heading; Nx = the reservoir's size (n_reservoir); measured = this "
+    "package's result, published = the dissertation's. Every model predicts in one free run: it starts at the end "
     "of the training data and feeds back its own predictions, with no measured output after "
     "that. colloc = the steps right after the training data (the physics-informed models are "
     "given their inputs, never their outputs); test = the steps after those.",

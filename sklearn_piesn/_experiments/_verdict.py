@@ -33,9 +33,9 @@ OUTCOMES = ("reproduced", "better", "worse", "not measured")
 EXACT_FRACTION = 1e-20
 #: Where the verdict's "worse" counts are explained.
 READ_FIRST = ("read docs/results.rst, 'Read this first', before quoting these: the package "
-              "reproduces the dissertation's reductions against the ESN on some settings, "
-              "not its absolute errors (on fig. 35, the four-tank, the ESN's and the default "
-              "PI-ESN-a's are 6 to 170 times the published ones).")
+              "reproduces the dissertation's reductions against the ESN on most settings, "
+              "its absolute errors on few (on fig. 35, the four-tank, the ESN's and the "
+              "default PI-ESN-a's are 6 to 170 times the published ones).")
 
 
 @dataclass(frozen=True)
