@@ -27,6 +27,13 @@ def test_tiny_study_writes_files_and_checks_its_targets(name, tmp_path):
     assert result.targets and all(re.search(r"(: |\()(met|MISSED)\b", t)
                                   for t in result.targets), result.targets
     assert result.n_excluded == 0
+    # the warnings recorded per run are counted in a note, as cli.rst says
+    from sklearn_piesn._experiments._settings import COUNTED_WARNINGS
+    hits = {col: sum(bool(r.get(col)) for r in result.records) for col in COUNTED_WARNINGS}
+    counted = [n for n in result.notes if n.startswith("warnings recorded per run")]
+    assert len(counted) == (1 if any(hits.values()) else 0)
+    for col, hit in hits.items():
+        assert (f"{col} (" in counted[0]) == bool(hit) if counted else not hit
     models = {r["model"] for r in result.records}
     if name == "mismatch":
         assert {"ESN", "physics (user's)", "physics (estimated)", "PI-ESN-a (frozen)",

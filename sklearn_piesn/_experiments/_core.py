@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._settings import PHYSICS_ALONE
+from ._settings import COUNTED_WARNINGS, PHYSICS_ALONE
 
 #: The order in which models are shown (variants such as "PI-ESN-a, Alg. 1
 #: (L-BFGS)" follow the model they are a variant of).
@@ -208,7 +208,8 @@ def _fmt(x, digits=4):
 
 
 def _fmt_pct(x):
-    return "-" if x is None or not math.isfinite(x) else f"{x:.0f}%"
+    # + 0.0: a reduction of -0.3 % prints 0 %, not -0 %
+    return "-" if x is None or not math.isfinite(x) else f"{round(x) + 0.0:.0f}%"
 
 
 def _fmt_ratio(measured, published):
@@ -301,6 +302,45 @@ def format_table(rows):
 
 
 # --------------------------------------------------------------------- notes
+def warning_notes(records):
+    """One note counting the warnings the runs recorded instead of printing them.
+
+    Parameters
+    ----------
+    records : list of dict
+        Per-run records, each with the ``True``/``False`` columns of
+        :data:`~sklearn_piesn._experiments._settings.COUNTED_WARNINGS`
+        where its model can raise them.
+
+    Returns
+    -------
+    list of str
+        None or one note: per warning, the runs of each model that raised it.
+
+    Examples
+    --------
+    >>> from sklearn_piesn._experiments._core import warning_notes
+    >>> recs = [dict(model="PI-ESN-a", physics_not_used=flag) for flag in (True, False, True)]
+    >>> print(warning_notes(recs)[0])
+    warnings recorded per run in runs.csv, not printed: physics_not_used (PhysicsNotUsedWarning) in 2 of 3 runs of PI-ESN-a.
+    """
+    said = []
+    for column, cls in COUNTED_WARNINGS.items():
+        counts = {}
+        for r in records:
+            if column in r:
+                hit, total = counts.get(r["model"], (0, 0))
+                counts[r["model"]] = (hit + bool(r[column]), total + 1)
+        parts = [f"{hit} of {total} runs of {model}"
+                 for model, (hit, total) in sorted(counts.items(), key=lambda kv: _model_key(kv[0]))
+                 if hit]
+        if parts:
+            said.append(f"{column} ({cls.__name__}) in " + ", ".join(parts))
+    if not said:
+        return []
+    return ["warnings recorded per run in runs.csv, not printed: " + "; ".join(said) + "."]
+
+
 def refinement_notes(records):
     """One note per model whose fits ran Algorithm 1's refinement: the steps it kept.
 
@@ -470,7 +510,8 @@ class ExperimentResult:
 
     def __post_init__(self):
         # derived from the records, so that no experiment can leave them out
-        self.notes = list(self.notes) + refinement_notes(self.records)
+        self.notes = (list(self.notes) + refinement_notes(self.records)
+                      + warning_notes(self.records))
 
     @property
     def n_excluded(self):

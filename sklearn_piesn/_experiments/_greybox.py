@@ -298,7 +298,7 @@ def mismatch_targets(records):
                     f"better of ESN and user's physics {best:.4g}: {'met' if ok else 'MISSED'}")
             if sc.startswith("(b)") or sc.startswith("(c)"):
                 red = _pct(est, e)
-                line += (f"; {red:.0f}% below the ESN (target >= 50%: "
+                line += (f"; {round(red) + 0.0:.0f}% below the ESN (target >= 50%: "
                          f"{'met' if red >= 50 else 'MISSED'})")
             lines.append(line)
             frozen = [(r["run"], r["mse_test"]) for r in records
@@ -347,16 +347,19 @@ def mismatch(ctx):
         "(its only parameter); ESP PI x1.25, M x0.75. (c) the true plant has a term the "
         "user's physics lacks: four-tank a linear leak 0.003 h from tanks 1 and 2; Van der Pol "
         "an extra friction 0.3 h2; ESP a choke opening offset +0.08; the PI-ESN-a estimates "
-        "(a1, a2), mu, and (C_c, PI) there. (d) = (b) with Gaussian measurement noise; (c) "
-        "with noise the same with Gaussian noise on the measurements.",
+        "(a1, a2), mu, and (C_c, PI) there. (d) = (b) with Gaussian measurement noise, and "
+        "(c) with noise = (c) with it.",
         "hybrid = HybridESNRegressor with the PI-ESN-a's reservoir and residual and its "
-        "default rule: the ESN, the physics alone (estimated and nominal) and the output, "
-        "full and parallel hybrids at every ridge scored on the held-out end of the record, "
-        "the simplest within one standard error of the best refitted; the PI-ESN-a is the "
-        "dissertation's model (physics teacher forcing, trust gate).",
+        "default rule: the ESN, the physics alone (estimated and nominal), the physics with "
+        "its linear error term and the output, full and parallel hybrids at every ridge "
+        "scored on held-out blocks of the record, the simplest within one standard error of "
+        "the best refitted (the row is the model the rule chose, often the physics alone: "
+        "runs.csv's winner names it); the PI-ESN-a is the package's default "
+        "PhysicsInformedESNRegressor (physics teacher forcing, trust gate).",
     ]
     if fits:
-        notes.append(f"four-tank PI-ESN-a fit with estimated parameters (Nx 400, 2000 "
+        n_colloc = _sizes(MISMATCH_PLANTS["four-tank"], ctx.profile)["n_colloc"]
+        notes.append(f"four-tank PI-ESN-a fit with estimated parameters (Nx 400, {n_colloc} "
                      f"collocation steps): median {np.median(fits):.2f} s over {len(fits)} fits "
                      "(target: at most 2 s).")
     figures = {"mismatch.png": mismatch_figure(records, plants, scenarios)}

@@ -168,7 +168,7 @@ def loop_task(task):
 
 def _row(table, variant, model, quantity, unit, value):
     return dict(table=table, condition=variant, model=model, region="closed loop",
-                quantity=quantity, unit=unit, mean=float(value), std=0.0, n_runs=1,
+                quantity=quantity, unit=unit, mean=float(value), std=math.nan, n_runs=1,
                 n_excluded=0, published=math.nan, reduction_pct=math.nan,
                 published_reduction_pct=math.nan)
 
@@ -282,10 +282,12 @@ def _figures(runs, plant, s):
         stem = "mpc_tracking" if table == NOMINAL else "mpc_leak_tracking"
         file = f"{stem}.png" if variant == "model predictions" else \
             f"{stem}_{variant.replace(' ', '_').replace('-', '_')}.png"
-        what = "" if table == NOMINAL else f", true plant leaking {LEAK_RATE:g} h from tanks 1-2"
+        what = "" if table == NOMINAL else (f", the true plant's tanks 1-2 leaking "
+                                            f"{LEAK_RATE:g} 1/s times their level")
+        shown = "offset-free" if VARIANTS[variant] else "no offset-free correction"
         figures[file] = plot_closed_loop(
             results, plant.state_names, plant.state_units, plant.input_names, plant.input_units,
-            title=f"four-tank MPC ({variant}{what}): h1, h2 tracking, horizon {s['horizon']} s")
+            title=f"four-tank MPC ({shown}{what}): h1, h2 tracking, horizon {s['horizon']} s")
     return figures
 
 

@@ -16,8 +16,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..exceptions import (ModelChoiceWarning, OutputRangeWarning, PhysicsMismatchWarning,
-                          PhysicsNotUsedWarning)
 from .._esn import ESNRegressor
 from .._hybrid import HybridESNRegressor
 from .._physics_loss_esn import PhysicsLossESNRegressor
@@ -25,6 +23,7 @@ from .._piesn import PhysicsInformedESNRegressor
 from ..datasets import make_esp, make_four_tank, make_van_der_pol
 from ._core import PHYSICS_ALONE
 from ._search import FULL_GRID, QUICK_GRID, grid_search_esn
+from ._settings import RECORDED_WARNINGS
 
 #: Output scaling of the reported MSE per plant: None for physical units,
 #: "minmax" for the min-max scaled outputs (the ESP; see notes).
@@ -156,14 +155,6 @@ def physics_alone(plant, U, *, U_past, Y_past, dt):
     return plant.simulate(U_all, Y_past[-1], dt, method="euler")[1:]
 
 
-#: The estimators' warnings recorded with each run instead of printed once per run
-#: among the tables: ``runs.csv`` column -> warning class.
-RECORDED_WARNINGS = {
-    "left_output_range": OutputRangeWarning,
-    "physics_not_used": PhysicsNotUsedWarning,
-    "physics_mismatch": PhysicsMismatchWarning,
-    "hybrid_not_chosen": ModelChoiceWarning,
-}
 
 
 def recording(call):
