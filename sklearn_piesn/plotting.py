@@ -21,7 +21,9 @@ __all__ = ["plot_prediction", "plot_training_history", "plot_error_vs_size"]
 
 _COLORS = {"truth": "black", "ESN": "tab:red", "PI-ESN": "tab:green", "PI-ESN-a": "tab:blue",
            "physics alone": "tab:gray", "PI-ESN-a, Alg. 1 (L-BFGS)": "tab:purple",
-           "PI-ESN, Alg. 1 (L-BFGS)": "tab:olive", "PI-ESN, Alg. 1 (Adam)": "tab:olive"}
+           "PI-ESN, Alg. 1 (L-BFGS)": "tab:olive", "PI-ESN, Alg. 1 (Adam)": "tab:olive",
+           # the closed loops' ideal and the hybrid, alike in every figure
+           "true physics": "0.3", "hybrid": "tab:green"}
 _CYCLE = ("tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 
 

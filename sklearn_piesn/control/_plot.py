@@ -2,6 +2,8 @@
 
 import numpy as np
 
+from ..plotting import _distinct_colors
+
 __all__ = ["plot_closed_loop"]
 
 
@@ -73,13 +75,14 @@ def plot_closed_loop(results, output_names=None, output_units=None, input_names=
     fig, axes = plt.subplots(n_panels, 1, figsize=(9, 2.1 * n_panels + 0.6), sharex=True,
                              squeeze=False)
     axes = axes[:, 0]
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    # a model keeps its colour from figure to figure (the ESN red, the PI-ESN-a blue)
+    colors = _distinct_colors(list(results))
     t = first.t
     for m, (name, res) in enumerate(results.items()):
         # loops that track alike lie on top of each other: the first is a wide
         # pale band and the later ones thinner, each in its own dash, so that
         # every loop stays visible where they agree
-        style = dict(color=colors[m % len(colors)], lw=max(1.4, 3.2 - 0.6 * m),
+        style = dict(color=colors[m], lw=max(1.4, 3.2 - 0.6 * m),
                      alpha=0.5 if m == 0 else 0.95,
                      ls="-" if m == 0 else ("-", "--", "-.", ":")[m % 4], label=name)
         for i, c in enumerate(controlled):
