@@ -21,6 +21,7 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ._settings import COUNTED_WARNINGS, PHYSICS_ALONE
 
@@ -673,7 +674,9 @@ def run_tasks(func, tasks, n_jobs=1, desc="runs", progress=True):
         A module-level function (picklable for joblib's process workers).
     tasks : list
     n_jobs : int, default=1
-        joblib's ``n_jobs``; 1 runs in this process.
+        joblib's ``n_jobs``; 1 runs in this process, on one BLAS thread as
+        joblib's workers on two cores are (a reservoir's small matrix
+        products run slower on more, several times slower on a busy machine).
     desc : str
         Label of the progress bar.
     progress : bool, default=True
@@ -688,9 +691,10 @@ def run_tasks(func, tasks, n_jobs=1, desc="runs", progress=True):
     out = []
     try:
         if n_jobs == 1 or len(tasks) <= 1:
-            for t in tasks:
-                out.append(func(t))
-                bar.update(1)
+            with threadpool_limits(1):
+                for t in tasks:
+                    out.append(func(t))
+                    bar.update(1)
         else:
             from joblib import Parallel, delayed
 
