@@ -90,7 +90,7 @@ def build_parser():
                           "one subfolder per experiment)")
     rep.add_argument("--quick", action="store_true",
                      help="reduced version (fewer runs, smaller sizes): about 10 s to 2 min for each "
-                          "of the dissertation's experiments, 2 to 20 min for the studies "
+                          "of the dissertation's experiments, 2 to 5 min for the studies "
                           "(mpc, mismatch, hidden-states)")
     rep.add_argument("--n-jobs", type=int, default=1, metavar="N",
                      help="independent reservoirs in parallel (joblib; a positive number, or "
