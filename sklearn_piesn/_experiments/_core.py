@@ -237,7 +237,8 @@ def format_table(rows):
     A block is one table and condition of the dissertation and one quantity;
     its heading and column headers name the quantity and its unit (MSE in
     cm^2 for the four-tank, dimensionless for Van der Pol, on min-max scaled
-    outputs for the ESP; wall time in s).
+    outputs for the ESP; wall time in s).  A block without a published
+    number (the studies beyond the dissertation) has no published columns.
 
     Parameters
     ----------
@@ -279,8 +280,11 @@ def format_table(rows):
              _fmt_pct(r["reduction_pct"]), _fmt_pct(r["published_reduction_pct"]))
             for r in block
         ]
-        # the region and the reductions only mean something for the MSE of the models
-        keep = [i for i in range(len(header)) if is_mse or i not in (0, 8, 9)]
+        # the region and the reductions only mean something for the MSE of the models,
+        # and the published columns only where the dissertation has a number
+        published = any(math.isfinite(r.get("published", math.nan)) for r in block)
+        keep = [i for i in range(len(header)) if (is_mse or i not in (0, 8, 9))
+                and (published or i not in (6, 7, 9))]
         header = tuple(header[i] for i in keep)
         lines = [tuple(line[i] for i in keep) for line in lines]
         n_left = 2 if is_mse else 1
