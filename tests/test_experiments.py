@@ -111,6 +111,17 @@ def test_format_table_shows_measured_and_published_with_units():
     assert "0.97x" in text  # measured / published of the ESN's test MSE
 
 
+def test_a_table_without_published_numbers_leaves_their_columns_out():
+    rows = summarize([_rec("ESN", 0, 0.5, 1.5), _rec("PI-ESN-a", 0, 0.05, 1.503)])
+    for r in rows:
+        r["unit"] = "cm^2"
+    header = format_table(rows).splitlines()[1]
+    assert "published" not in header and "measured/published" not in header
+    assert "reduction vs ESN" in header
+    # a reduction of -0.2 % prints 0 %, never -0 %
+    assert "-0%" not in format_table(rows) and " 0%" in format_table(rows)
+
+
 def test_variants_are_compared_with_their_models_published_number():
     recs = [_rec("ESN", 0, 1.0, 2.0), _rec("PI-ESN-a", 0, 0.1, 0.2),
             _rec("PI-ESN-a, Alg. 1 (L-BFGS)", 0, 0.5, 1.0), _rec(PHYSICS_ALONE, 0, 0.0, 0.0)]
