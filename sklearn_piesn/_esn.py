@@ -544,8 +544,7 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
             )
         else:
             if not validated:
-                U_past = self._validate_inputs(U_past, "U_past")
-                self._warn_if_short_history(U_past.shape[-2])
+                U_past, Y_past = self._validated_history(U_past, Y_past)
             if U_past.ndim == 3 and n_scenarios is not None and len(U_past) != n_scenarios:
                 raise ValueError(
                     f"U_past holds {len(U_past)} scenario histories but U holds "
@@ -557,8 +556,6 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
                     "U_past is a batch of histories (3-D) but U is a single "
                     "sequence; pass a 2-D U_past, or a batch of scenarios as U."
                 )
-            if not validated:
-                Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
             Y_past = self._embed(Y_past)
             if len(U_past.shape) == 3:  # time first inside the loops
                 U_past, Y_past = U_past.transpose(1, 0, 2), Y_past.transpose(1, 0, 2)
@@ -670,7 +667,7 @@ class ESNRegressor(PredictionInputsMixin, RegressorMixin, BaseEstimator):
         UserWarning
             When ``U``, ``U_past`` or ``Y_past`` lie far outside the range of fit
             (more than half a span outside ``input_range`` / ``output_range``,
-            3 spans outside the training data's range where none was given):
+            10 spans outside the training data's range where none was given):
             data in other units, or a swapped history.
 
         Examples

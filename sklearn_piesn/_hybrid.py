@@ -651,11 +651,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
                 "or sklearn_piesn.model_selection.make_free_run_scorer, which take the "
                 "fold's first rows as the history.")
         if not validated:
-            U_past = self._validate_inputs(U_past, "U_past")
-            Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
-            if start.network is not None:
-                # the physics alone has no reservoir to remember a cut history
-                self._warn_if_short_history(U_past.shape[-2])
+            U_past, Y_past = self._validated_history(U_past, Y_past,
+                                                     warn_short=start.network is not None)
         batched = U.ndim == 3
         if U_past.ndim == 3 and (not batched or len(U_past) != len(U)):
             raise ValueError(
@@ -755,10 +752,8 @@ class HybridESNRegressor(PhysicsInputsMixin, ESNRegressor):
         ShortHistoryWarning
             When ``U_past`` has fewer than ``washout`` steps.
         UserWarning
-            When ``U``, ``U_past`` or ``Y_past`` lie far outside the range of fit
-            (more than half a span outside ``input_range`` / ``output_range``,
-            3 spans outside the training data's range where none was given):
-            data in other units, or a swapped history.
+            When the data lie far outside the range of fit, as for
+            :meth:`ESNRegressor.predict <sklearn_piesn.ESNRegressor.predict>`.
 
         Examples
         --------

@@ -100,9 +100,9 @@ def names_of_sequences(seqs, name):
 class PredictionInputsMixin:
     """The checks of ``U``, ``U_past`` and ``Y_past`` at prediction, for a fitted estimator.
 
-    Needs ``n_features_in_``, ``n_outputs_``, ``_fitted_washout``, the fitted ``input_scaler_`` and
-    ``output_scaler_`` (their ``lo_, hi_``: the range of fit) and, where fit
-    saw frames, ``feature_names_in_`` and ``output_names_in_``.
+    Needs ``n_features_in_``, ``n_outputs_``, ``_fitted_washout``,
+    ``_ranges_of_fit`` (:class:`RangeOfFit` by range name) and, where fit saw
+    frames, ``feature_names_in_`` and ``output_names_in_``.
     """
 
     def _check_n_inputs(self, n_columns, name="U"):
@@ -249,6 +249,18 @@ class PredictionInputsMixin:
         if n_cols is not None:
             self._check_n_inputs(n_cols, name)
         return validate_data(self, U, dtype=np.float64, reset=False)
+
+    def _validated_history(self, U_past, Y_past, warn_short=True):
+        """A user's measured history, checked: ``U_past``, then ``Y_past`` against its steps.
+
+        ``warn_short``: a history shorter than ``washout`` warns
+        (:meth:`_warn_if_short_history`); the physics alone, which has no
+        reservoir to remember where the history was cut, does not.
+        """
+        U_past = self._validate_inputs(U_past, "U_past")
+        if warn_short:
+            self._warn_if_short_history(U_past.shape[-2])
+        return U_past, self._validate_outputs(Y_past, U_past.shape[:-1])
 
     def _validate_outputs(self, Y, n_steps, name="Y_past", u_name="U_past"):
         """Validate measured outputs (physical, 2-D or 3-D) against ``n_steps``."""

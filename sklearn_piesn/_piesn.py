@@ -449,8 +449,7 @@ class PhysicsInformedESNRegressor(PhysicsInputsMixin, ESNRegressor):
             raise ValueError("predict_physics steps the physics from the last measured "
                              "state: pass the measured history with U_past= and Y_past=.")
         U = self._validate_inputs(U)
-        U_past = self._validate_inputs(U_past, "U_past")
-        Y_past = self._validate_outputs(Y_past, U_past.shape[:-1])
+        U_past, Y_past = self._validated_history(U_past, Y_past, warn_short=False)
         if U.ndim == 3 or U_past.ndim == 3:
             # a batch of scenarios, one history each or one shared: one solve each
             n = len(U) if U.ndim == 3 else None

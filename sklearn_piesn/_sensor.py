@@ -183,6 +183,18 @@ def looks_clipped(Y, lengths=None):
     return found
 
 
+def _output_name(names, j):
+    return names[j] if names is not None and j < len(names) else f"output {j}"
+
+
+def _said_clipped(Y, clipped, names=None):
+    """``"output 0 reads exactly 10, its maximum, in 85 rows; ..."`` for :func:`looks_clipped`'s list."""
+    return "; ".join(
+        f"{_output_name(names, j)} reads exactly {value:g}, its "
+        f"{'maximum' if side == 'hi' else 'minimum'}, in {np.count_nonzero(Y[:, j] == value)} "
+        "rows" for j, side, value in clipped)
+
+
 def clip_suggestion(Y, lengths=None):
     """What to tell a user whose record :func:`looks_clipped`, or None.
 
@@ -201,9 +213,7 @@ def clip_suggestion(Y, lengths=None):
     bounds = {"lo": [None] * m, "hi": [None] * m}
     for j, side, value in clipped:
         bounds[side][j] = value
-    said = "; ".join(
-        f"output {j} reads exactly {value:g}, its {'maximum' if side == 'hi' else 'minimum'}, "
-        f"in {np.count_nonzero(Y[:, j] == value)} rows" for j, side, value in clipped)
+    said = _said_clipped(Y, clipped)
     lo, hi = ((b[0] if m == 1 else b) for b in (bounds["lo"], bounds["hi"]))
     return (f"Y looks clipped: {said}, as a sensor that saturates reads. If it does, pass "
             f"sensor_range=({lo!r}, {hi!r}) (or sensor_range='auto', which takes the extremes "
@@ -247,9 +257,6 @@ def warn_if_unreadable(Y, lengths, model, names=None):
     >>> "reads exactly 10, its maximum" in str(caught[0].message)
     True
     """
-    def name(j):
-        return names[j] if names is not None and j < len(names) else f"output {j}"
-
     if len(Y) < 2:
         return
     # constant to rounding: a noise-free record held at a steady state drifts
@@ -257,17 +264,14 @@ def warn_if_unreadable(Y, lengths, model, names=None):
     flat = np.ptp(Y, axis=0) <= FLAT_RTOL * np.maximum(1.0, np.abs(Y).max(axis=0))
     for j in np.flatnonzero(flat):
         warnings.warn(
-            f"Y's {name(j)} is constant ({Y[0, j]:g}) over the whole record: a dead "
+            f"Y's {_output_name(names, j)} is constant ({Y[0, j]:g}) over the whole record: a dead "
             f"sensor, a plant held at one steady state, or a column without signal, "
             f"which {model} can only learn as a constant. Check the sensor and the "
             "excitation, or drop the column.", UserWarning, stacklevel=user_stacklevel())
     clipped = [c for c in looks_clipped(Y, lengths) if not flat[c[0]]]
     if clipped:
-        said = "; ".join(
-            f"{name(j)} reads exactly {value:g}, its {'maximum' if side == 'hi' else 'minimum'}, "
-            f"in {np.count_nonzero(Y[:, j] == value)} rows" for j, side, value in clipped)
         warnings.warn(
-            f"Y looks clipped: {said}, as a sensor that saturates reads. {model} learns "
+            f"Y looks clipped: {_said_clipped(Y, clipped, names)}, as a sensor that saturates reads. {model} learns "
             "the readings as the plant's outputs, and its free run is not held to the "
             "sensor's range; HybridESNRegressor(residual=..., sensor_range=...) models "
             "the saturation (the state goes on beyond the bound, the sensor reads the "

@@ -320,7 +320,7 @@ def warning_notes(records):
     Returns
     -------
     list of str
-        None or one note: per warning, the runs of each model that raised it.
+        Empty, or one note: per warning, the runs of each model that raised it.
 
     Examples
     --------

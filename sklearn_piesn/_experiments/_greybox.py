@@ -32,6 +32,7 @@ from ._hybrid_targets import _mean, _pct, hybrid_targets
 from .._piesn import PhysicsInformedESNRegressor
 from ..exceptions import (IdentifiabilityWarning, OutputRangeWarning, PhysicsMismatchWarning,
                           PhysicsNotUsedWarning)
+from ._core import _fmt_pct
 from ._greybox_figures import NOISE_SWEEP, hidden_figure, mismatch_figure, noise_figure, sweep
 from ._mismatch_setup import (MISMATCH_PLANTS, SCENARIOS, _UNITS, ESPWithChokeOffset,
                               FourTankWithLeaks, VanDerPolWithFriction, _scale_of)
@@ -298,7 +299,7 @@ def mismatch_targets(records):
                     f"better of ESN and user's physics {best:.4g}: {'met' if ok else 'MISSED'}")
             if sc.startswith("(b)") or sc.startswith("(c)"):
                 red = _pct(est, e)
-                line += (f"; {round(red) + 0.0:.0f}% below the ESN (target >= 50%: "
+                line += (f"; {_fmt_pct(red)} below the ESN (target >= 50%: "
                          f"{'met' if red >= 50 else 'MISSED'})")
             lines.append(line)
             frozen = [(r["run"], r["mse_test"]) for r in records

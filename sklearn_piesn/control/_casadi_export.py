@@ -149,13 +149,10 @@ def network_state(estimator, U_past=None, Y_past=None):
         return hybrid_state(estimator, U_past, Y_past)
     fitted_network(estimator)  # NotFittedError first
     n_scenarios = None
-    if U_past is not None:
-        U_past = estimator._validate_inputs(U_past, name="U_past")
-        estimator._warn_if_short_history(U_past.shape[-2])
+    if U_past is not None and Y_past is not None:
+        U_past, Y_past = estimator._validated_history(U_past, Y_past)
         n_scenarios = len(U_past) if U_past.ndim == 3 else None
-        if Y_past is not None:
-            Y_past = estimator._validate_outputs(Y_past, U_past.shape[:-1])
-    # validated here: no history is this function's documented zero state, not
-    # a prediction missing its history
+    # validated here (half a history is refused there): no history is this
+    # function's documented zero state, not a prediction missing its history
     x, y_s = estimator._history(U_past, Y_past, n_scenarios, validated=True)
     return np.concatenate([x, estimator.output_scaler_.inverse_transform(y_s)], axis=-1)

@@ -236,8 +236,7 @@ def hybrid_state(estimator, U_past, Y_past):
     (36,)
     """
     require_history(U_past, Y_past)
-    U = estimator._validate_inputs(U_past, "U_past")
-    Y = estimator._validate_outputs(Y_past, U.shape[:-1])
+    U, Y = estimator._validated_history(U_past, Y_past, warn_short=False)
     hs = estimator._history_start()
     start = hs.batch(U, Y, len(U)) if U.ndim == 3 else hs(U, Y)
     state = np.concatenate([start.x, start.s, start.u], axis=-1)

@@ -56,7 +56,6 @@ class HybridState(NamedTuple):
     input: torch.Tensor
 
 
-
 class _TorchPhysics:
     r"""The :class:`~sklearn_piesn.physics._step.PhysicsStep` of a model, on tensors.
 

@@ -53,7 +53,6 @@ class NetworkState(NamedTuple):
     output: torch.Tensor
 
 
-
 class NetworkModule(torch.nn.Module):
     r"""A fitted echo state network as a differentiable torch module.
 

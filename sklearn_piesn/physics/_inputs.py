@@ -42,7 +42,6 @@ class _ResidualSpec:
         return len(self.hidden) == 0
 
 
-
 def _check_input_columns(residual, n_columns):
     """Refuse ``U`` whose columns are not the plant's inputs, naming both.
 
@@ -73,6 +72,7 @@ def _check_input_columns(residual, n_columns):
         f"{'s' if n_inputs != 1 else ''}{listed}, one column each, in this order: pass U "
         "with exactly the plant's inputs, or a residual for a plant whose inputs are U's "
         "columns.")
+
 
 class PhysicsInputsMixin:
     """Checks of a residual and of collocation inputs, for estimators with physics.
@@ -330,7 +330,7 @@ def _takes_three(residual):
     except TypeError:
         return False
     except ValueError:  # no signature to read (a builtin)
-        return True
+        pass
     return True
 
 
